@@ -1,0 +1,274 @@
+"""The paper's controller: potentials, auxiliary system and heading control (pure, no I/O).
+
+Every function is vectorised over vehicles. One aircraft (the agent daemon) is the N = 1 case
+with its neighbour list; the batch simulator passes all N aircraft at once. Neighbour
+information arrives as *directed links*: ``receiver[m]`` is the row of the vehicle that hears
+link ``m`` and ``neighbour_aux[m]`` the auxiliary position ``z^alpha_j`` it heard.
+
+Frame: local East-North metres, heading ``phi`` counter-clockwise from east, turn rate
+``omega`` counter-clockwise positive (CONTROLLER.md section 1).
+
+Equation numbers refer to the paper; CONTROLLER.md restates them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from swarm_agent.params import ControlGains, SwarmGeometry
+
+TRACKING_LAWS = ("eq23", "eq9")
+
+# Inside the avoidance radius the printed formula gives A = 0 and no gradient, which would
+# switch repulsion off exactly where it is needed most. The auxiliaries never get there
+# (Theorem 5.1) in continuous time; should discrete time or stale peer data ever put them
+# there, distances are clamped just outside ``a`` so that repulsion stays at its maximum.
+_INSIDE_A_CLAMP = 1.0 + 1e-9
+_D_EPS_M = 1e-9
+
+
+def wrap_angle_rad(angle: np.ndarray | float) -> np.ndarray:
+    """Wrap into (-pi, pi]."""
+    wrapped = np.mod(np.asarray(angle, dtype=float) + np.pi, 2.0 * np.pi) - np.pi
+    return np.where(wrapped == -np.pi, np.pi, wrapped)
+
+
+# --- Potentials (eqs. 2-5) -------------------------------------------------------------
+
+
+def attraction(v: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """T(v, w) = 1/2 |v - w|^2 (eq. 2), over the last axis."""
+    d = np.asarray(v) - np.asarray(w)
+    return 0.5 * np.einsum("...i,...i->...", d, d)
+
+
+def _clamped_d2(d2: np.ndarray, a: float) -> np.ndarray:
+    return np.maximum(d2, a * a * _INSIDE_A_CLAMP)
+
+
+def avoidance_from_d2(d2: np.ndarray, a: float, b: float) -> np.ndarray:
+    """A as a function of the squared distance (eq. 3): 0 beyond b, -> inf as d -> a+."""
+    d2 = _clamped_d2(np.asarray(d2, dtype=float), a)
+    ratio = np.minimum(0.0, (d2 - b * b) / (d2 - a * a))
+    return ratio * ratio
+
+
+def avoidance(v: np.ndarray, w: np.ndarray, a: float, b: float) -> np.ndarray:
+    """A(v, w, a, b) of eq. 3, over the last axis."""
+    d = np.asarray(v) - np.asarray(w)
+    return avoidance_from_d2(np.einsum("...i,...i->...", d, d), a, b)
+
+
+def avoidance_gradient_coeff(d2: np.ndarray, a: float, b: float) -> np.ndarray:
+    """Scalar c(d^2) with dA/dv = c * (v - w) (eq. 5); c <= 0 for a < d < b, 0 beyond b."""
+    d2 = _clamped_d2(np.asarray(d2, dtype=float), a)
+    a2, b2 = a * a, b * b
+    delta = d2 - a2
+    coeff = 4.0 * (b2 - a2) * (d2 - b2) / (delta * delta * delta)
+    return np.where(d2 < b2, coeff, 0.0)
+
+
+def avoidance_gradient(v: np.ndarray, w: np.ndarray, a: float, b: float) -> np.ndarray:
+    """dA(v, w, a, b)/dv of eq. 5 (points from v toward w inside b)."""
+    d = np.asarray(v, dtype=float) - np.asarray(w, dtype=float)
+    d2 = np.einsum("...i,...i->...", d, d)
+    return avoidance_gradient_coeff(d2, a, b)[..., None] * d
+
+
+def sigma_h(geometry: SwarmGeometry) -> float:
+    """sigma_h of eq. 9: the value of A(., ., r^alpha, R^alpha) at distance h^alpha."""
+    h2, big2, small2 = geometry.h_alpha_m**2, geometry.R_alpha_m**2, geometry.r_alpha_m**2
+    return (h2 - big2) ** 2 / (h2 - small2) ** 2
+
+
+# --- Auxiliary system (eqs. 8-13, 23) ----------------------------------------------------
+
+
+def _sum_per_receiver(receiver: np.ndarray, values: np.ndarray, n: int) -> np.ndarray:
+    """Sum link values (M,) or (M, 2) into their receiver rows."""
+    if values.ndim == 1:
+        return np.bincount(receiver, weights=values, minlength=n)
+    out = np.empty((n, values.shape[1]))
+    for k in range(values.shape[1]):
+        out[:, k] = np.bincount(receiver, weights=values[:, k], minlength=n)
+    return out
+
+
+def _normalised(vec: np.ndarray, sigma: float) -> np.ndarray:
+    """vec / (|vec| + sigma), row-wise: the saturating normalisation of eqs. 9 and 12."""
+    norm = np.sqrt(np.einsum("ij,ij->i", vec, vec))
+    return vec / (norm + sigma)[:, None]
+
+
+@dataclass(frozen=True)
+class AuxiliaryCommand:
+    """Velocities of the target z^o and the auxiliary z^alpha, and what drove them."""
+
+    target_velocity: np.ndarray  # u^o_i, (N, 2) m/s
+    aux_velocity: np.ndarray  # u^alpha_i, (N, 2) m/s
+    threat_gradient: np.ndarray  # c_i = sum_j dA(z^a_i, z^a_j, r^a, h^a)/dz^a_i, (N, 2)
+    avoiding: np.ndarray  # (N,) bool: eq. 23's rotation active, or eq. 9's tracking faded
+
+
+def auxiliary_command(
+    target: np.ndarray,
+    aux_position: np.ndarray,
+    desired_position: np.ndarray,
+    desired_velocity: np.ndarray,
+    receiver: np.ndarray,
+    neighbour_aux: np.ndarray,
+    gains: ControlGains,
+    geometry: SwarmGeometry,
+    law: str = "eq23",
+) -> AuxiliaryCommand:
+    """u^o_i (eq. 9 or 23) and u^alpha_i (eqs. 12-13) for every row.
+
+    ``target`` z^o, ``aux_position`` z^alpha, ``desired_*`` z^d and z^d-dot, all (N, 2).
+    ``receiver`` (M,) int rows and ``neighbour_aux`` (M, 2): the links heard this step.
+    """
+    n = aux_position.shape[0]
+    sigma = geometry.sigma
+    receiver = np.asarray(receiver, dtype=np.intp)
+    offset = aux_position[receiver] - neighbour_aux  # z^a_i - z^a_j per link
+    d2 = np.einsum("ij,ij->i", offset, offset)
+
+    track = desired_velocity - gains.kappa_o_m_s[:, None] * _normalised(
+        target - desired_position, sigma
+    )
+
+    coeff_h = avoidance_gradient_coeff(d2, geometry.r_alpha_m, geometry.h_alpha_m)
+    threat = _sum_per_receiver(receiver, coeff_h[:, None] * offset, n)
+
+    if law == "eq23":
+        threat_norm = np.sqrt(np.einsum("ij,ij->i", threat, threat))
+        rotate = (threat_norm > 0.0) & (np.einsum("ij,ij->i", threat, track) >= 0.0)
+        safe_norm = np.where(threat_norm > 0.0, threat_norm, 1.0)
+        perpendicular = np.stack((-threat[:, 1], threat[:, 0]), axis=1) / safe_norm[:, None]
+        u_target = np.where(
+            rotate[:, None], gains.gamma_m_s[:, None] * perpendicular, track
+        )
+        avoiding = rotate
+    elif law == "eq9":
+        a_big = avoidance_from_d2(d2, geometry.r_alpha_m, geometry.R_alpha_m)
+        fade = np.maximum(0.0, 1.0 - _sum_per_receiver(receiver, a_big, n) / sigma_h(geometry))
+        u_target = track * fade[:, None]
+        avoiding = fade < 1.0
+    else:
+        raise ValueError(f"law must be one of {TRACKING_LAWS}, got {law!r}")
+
+    grad_v = (aux_position - target) + threat  # dV_i/dz^alpha_i of eq. 13
+    u_aux = u_target - gains.kappa_alpha_m_s[:, None] * _normalised(grad_v, sigma)
+    return AuxiliaryCommand(u_target, u_aux, threat, avoiding)
+
+
+# --- Heading control (eqs. 14-17) --------------------------------------------------------
+
+
+def _shape(distance_m: np.ndarray, r_phi_m: np.ndarray) -> np.ndarray:
+    """s(D) = min{r^3, (D - r)^3 + r^3} / r^3 of eq. 15."""
+    r3 = r_phi_m**3
+    return np.minimum(r3, (distance_m - r_phi_m) ** 3 + r3) / r3
+
+
+def aux_heading(position: np.ndarray, aux_position: np.ndarray, r_phi_m: np.ndarray) -> np.ndarray:
+    """phi^alpha_i of eq. 15."""
+    rel = aux_position - position
+    distance = np.hypot(rel[:, 0], rel[:, 1])
+    return np.arctan2(rel[:, 1], rel[:, 0]) * _shape(distance, r_phi_m)
+
+
+@dataclass(frozen=True)
+class HeadingCommand:
+    turn_rate_rad_s: np.ndarray  # omega_i after saturation, CCW positive, (N,)
+    unsaturated_turn_rate_rad_s: np.ndarray  # omega_i of eq. 14 before saturation
+    aux_heading_rad: np.ndarray  # phi^alpha_i of eq. 15
+    heading_error_rad: np.ndarray  # wrap(phi^alpha_i - phi_i)
+
+
+def heading_command(
+    position: np.ndarray,
+    heading_rad: np.ndarray,
+    aux_position: np.ndarray,
+    aux_velocity: np.ndarray,
+    gains: ControlGains,
+) -> HeadingCommand:
+    """omega_i of eq. 14 with the exact phi^alpha-dot of eqs. 16-17, saturated to +-omega-bar."""
+    v = gains.speed_m_s
+    r_phi = gains.r_phi_m
+    rel = aux_position - position
+    rel_dot = aux_velocity - v[:, None] * np.stack((np.cos(heading_rad), np.sin(heading_rad)), 1)
+    distance = np.hypot(rel[:, 0], rel[:, 1])
+    degenerate = distance < _D_EPS_M
+    safe_d = np.where(degenerate, 1.0, distance)
+
+    theta = np.where(degenerate, 0.0, np.arctan2(rel[:, 1], rel[:, 0]))
+    theta_dot = (rel[:, 0] * rel_dot[:, 1] - rel[:, 1] * rel_dot[:, 0]) / safe_d**2
+    d_dot = (rel[:, 0] * rel_dot[:, 0] + rel[:, 1] * rel_dot[:, 1]) / safe_d
+    shape = _shape(distance, r_phi)
+    inside = distance < r_phi
+    shape_dot = np.where(inside, 3.0 * (distance - r_phi) ** 2 * d_dot / r_phi**3, 0.0)
+
+    phi_alpha = theta * shape
+    phi_alpha_dot = np.where(degenerate, 0.0, theta_dot * shape + theta * shape_dot)
+    error = wrap_angle_rad(phi_alpha - heading_rad)
+    omega = gains.k_heading_rad_s * error / (1.0 + np.abs(error)) + phi_alpha_dot
+    limit = gains.turn_rate_limit_rad_s
+    return HeadingCommand(np.clip(omega, -limit, limit), omega, phi_alpha, error)
+
+
+# --- Initialisation (Remark 4.1) ---------------------------------------------------------
+
+
+def initial_aux_position(
+    position: np.ndarray, heading_rad: np.ndarray, gains: ControlGains
+) -> tuple[np.ndarray, np.ndarray]:
+    """z^alpha_i(0) per Remark 4.1, so that phi^alpha_i(0) = phi_i(0).
+
+    Placed at D0 = min(r_B, r_phi) in direction theta0 = phi(0) / s(D0). Returns the positions
+    and a boolean per row telling whether phi^alpha(0) = phi(0) was reachable (|theta0| <= pi);
+    where it is not, theta0 is clipped to +-pi and the heading loop absorbs the rest.
+    """
+    d0 = np.minimum(gains.r_b_m, gains.r_phi_m)
+    theta0 = wrap_angle_rad(heading_rad) / _shape(d0, gains.r_phi_m)
+    exact = np.abs(theta0) <= np.pi
+    theta0 = np.clip(theta0, -np.pi, np.pi)
+    aux = position + d0[:, None] * np.stack((np.cos(theta0), np.sin(theta0)), axis=1)
+    return aux, exact
+
+
+# --- One controller step -----------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ControlOutput:
+    turn_rate_rad_s: np.ndarray  # saturated omega, (N,)
+    target_velocity: np.ndarray  # u^o, (N, 2)
+    aux_velocity: np.ndarray  # u^alpha, (N, 2)
+    avoiding: np.ndarray  # (N,) bool
+    heading: HeadingCommand
+
+
+def control_step(
+    position: np.ndarray,
+    heading_rad: np.ndarray,
+    target: np.ndarray,
+    aux_position: np.ndarray,
+    desired_position: np.ndarray,
+    desired_velocity: np.ndarray,
+    receiver: np.ndarray,
+    neighbour_aux: np.ndarray,
+    gains: ControlGains,
+    geometry: SwarmGeometry,
+    law: str = "eq23",
+) -> ControlOutput:
+    """Auxiliary command then heading command: everything a vehicle computes in one tick."""
+    aux = auxiliary_command(
+        target, aux_position, desired_position, desired_velocity,
+        receiver, neighbour_aux, gains, geometry, law,
+    )
+    heading = heading_command(position, heading_rad, aux_position, aux.aux_velocity, gains)
+    return ControlOutput(
+        heading.turn_rate_rad_s, aux.target_velocity, aux.aux_velocity, aux.avoiding, heading
+    )
