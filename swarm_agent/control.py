@@ -27,12 +27,12 @@ TRACKING_LAWS = ("eq23", "eq9")
 # there, distances are clamped just outside ``a`` so that repulsion stays at its maximum.
 _INSIDE_A_CLAMP = 1.0 + 1e-9
 _D_EPS_M = 1e-9
+_TWO_PI = 2.0 * np.pi
 
 
 def wrap_angle_rad(angle: np.ndarray | float) -> np.ndarray:
     """Wrap into (-pi, pi]."""
-    wrapped = np.mod(np.asarray(angle, dtype=float) + np.pi, 2.0 * np.pi) - np.pi
-    return np.where(wrapped == -np.pi, np.pi, wrapped)
+    return np.pi - (np.pi - np.asarray(angle, dtype=float)) % _TWO_PI
 
 
 # --- Potentials (eqs. 2-5) -------------------------------------------------------------
@@ -66,8 +66,7 @@ def avoidance_gradient_coeff(d2: np.ndarray, a: float, b: float) -> np.ndarray:
     d2 = _clamped_d2(np.asarray(d2, dtype=float), a)
     a2, b2 = a * a, b * b
     delta = d2 - a2
-    coeff = 4.0 * (b2 - a2) * (d2 - b2) / (delta * delta * delta)
-    return np.where(d2 < b2, coeff, 0.0)
+    return (4.0 * (b2 - a2)) * np.minimum(d2 - b2, 0.0) / (delta * delta * delta)
 
 
 def avoidance_gradient(v: np.ndarray, w: np.ndarray, a: float, b: float) -> np.ndarray:
@@ -84,22 +83,23 @@ def sigma_h(geometry: SwarmGeometry) -> float:
 
 
 # --- Auxiliary system (eqs. 8-13, 23) ----------------------------------------------------
+#
+# The per-step code below works on x and y columns separately and avoids np.where/np.stack:
+# for the one-aircraft case each NumPy call costs about a microsecond, and the agent's control
+# tick must stay well inside its budget.
 
 
-def _sum_per_receiver(receiver: np.ndarray, values: np.ndarray, n: int) -> np.ndarray:
-    """Sum link values (M,) or (M, 2) into their receiver rows."""
-    if values.ndim == 1:
-        return np.bincount(receiver, weights=values, minlength=n)
-    out = np.empty((n, values.shape[1]))
-    for k in range(values.shape[1]):
-        out[:, k] = np.bincount(receiver, weights=values[:, k], minlength=n)
+def _pairs(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    out = np.empty((x.shape[0], 2))
+    out[:, 0] = x
+    out[:, 1] = y
     return out
 
 
-def _normalised(vec: np.ndarray, sigma: float) -> np.ndarray:
-    """vec / (|vec| + sigma), row-wise: the saturating normalisation of eqs. 9 and 12."""
-    norm = np.sqrt(np.einsum("ij,ij->i", vec, vec))
-    return vec / (norm + sigma)[:, None]
+def _normalise(x: np.ndarray, y: np.ndarray, sigma: float) -> tuple[np.ndarray, np.ndarray]:
+    """(x, y) / (|(x, y)| + sigma), row-wise: the saturating normalisation of eqs. 9 and 12."""
+    scale = 1.0 / (np.hypot(x, y) + sigma)
+    return x * scale, y * scale
 
 
 @dataclass(frozen=True)
@@ -128,39 +128,43 @@ def auxiliary_command(
     ``target`` z^o, ``aux_position`` z^alpha, ``desired_*`` z^d and z^d-dot, all (N, 2).
     ``receiver`` (M,) int rows and ``neighbour_aux`` (M, 2): the links heard this step.
     """
+    if law not in TRACKING_LAWS:
+        raise ValueError(f"law must be one of {TRACKING_LAWS}, got {law!r}")
     n = aux_position.shape[0]
     sigma = geometry.sigma
-    receiver = np.asarray(receiver, dtype=np.intp)
-    offset = aux_position[receiver] - neighbour_aux  # z^a_i - z^a_j per link
-    d2 = np.einsum("ij,ij->i", offset, offset)
+    ax, ay = aux_position[:, 0], aux_position[:, 1]
+    ox = ax[receiver] - neighbour_aux[:, 0]  # z^a_i - z^a_j per link
+    oy = ay[receiver] - neighbour_aux[:, 1]
+    d2 = ox * ox + oy * oy
 
-    track = desired_velocity - gains.kappa_o_m_s[:, None] * _normalised(
-        target - desired_position, sigma
-    )
+    # Tracking candidate, first factor of eq. 9: z^d-dot - kappa^o (z^o - z^d) / (|.| + sigma).
+    ex, ey = _normalise(target[:, 0] - desired_position[:, 0], target[:, 1] - desired_position[:, 1], sigma)
+    track_x = desired_velocity[:, 0] - gains.kappa_o_m_s * ex
+    track_y = desired_velocity[:, 1] - gains.kappa_o_m_s * ey
 
     coeff_h = avoidance_gradient_coeff(d2, geometry.r_alpha_m, geometry.h_alpha_m)
-    threat = _sum_per_receiver(receiver, coeff_h[:, None] * offset, n)
+    cx = np.bincount(receiver, weights=coeff_h * ox, minlength=n)
+    cy = np.bincount(receiver, weights=coeff_h * oy, minlength=n)
 
     if law == "eq23":
-        threat_norm = np.sqrt(np.einsum("ij,ij->i", threat, threat))
-        rotate = (threat_norm > 0.0) & (np.einsum("ij,ij->i", threat, track) >= 0.0)
-        safe_norm = np.where(threat_norm > 0.0, threat_norm, 1.0)
-        perpendicular = np.stack((-threat[:, 1], threat[:, 0]), axis=1) / safe_norm[:, None]
-        u_target = np.where(
-            rotate[:, None], gains.gamma_m_s[:, None] * perpendicular, track
-        )
-        avoiding = rotate
-    elif law == "eq9":
-        a_big = avoidance_from_d2(d2, geometry.r_alpha_m, geometry.R_alpha_m)
-        fade = np.maximum(0.0, 1.0 - _sum_per_receiver(receiver, a_big, n) / sigma_h(geometry))
-        u_target = track * fade[:, None]
-        avoiding = fade < 1.0
+        c_norm = np.hypot(cx, cy)
+        avoiding = (c_norm > 0.0) & (cx * track_x + cy * track_y >= 0.0)
+        # gamma [-c_2, c_1] / |c| where avoiding, the tracking candidate elsewhere.
+        rotate_scale = avoiding * (gains.gamma_m_s / (c_norm + (c_norm == 0.0)))
+        keep = 1.0 - avoiding
+        uo_x = keep * track_x - rotate_scale * cy
+        uo_y = keep * track_y + rotate_scale * cx
     else:
-        raise ValueError(f"law must be one of {TRACKING_LAWS}, got {law!r}")
+        a_big = avoidance_from_d2(d2, geometry.r_alpha_m, geometry.R_alpha_m)
+        fade = np.maximum(0.0, 1.0 - np.bincount(receiver, weights=a_big, minlength=n) / sigma_h(geometry))
+        uo_x, uo_y = track_x * fade, track_y * fade
+        avoiding = fade < 1.0
 
-    grad_v = (aux_position - target) + threat  # dV_i/dz^alpha_i of eq. 13
-    u_aux = u_target - gains.kappa_alpha_m_s[:, None] * _normalised(grad_v, sigma)
-    return AuxiliaryCommand(u_target, u_aux, threat, avoiding)
+    # dV_i/dz^alpha_i of eq. 13, then eq. 12.
+    gx, gy = _normalise(ax - target[:, 0] + cx, ay - target[:, 1] + cy, sigma)
+    ua_x = uo_x - gains.kappa_alpha_m_s * gx
+    ua_y = uo_y - gains.kappa_alpha_m_s * gy
+    return AuxiliaryCommand(_pairs(uo_x, uo_y), _pairs(ua_x, ua_y), _pairs(cx, cy), avoiding)
 
 
 # --- Heading control (eqs. 14-17) --------------------------------------------------------
@@ -168,15 +172,15 @@ def auxiliary_command(
 
 def _shape(distance_m: np.ndarray, r_phi_m: np.ndarray) -> np.ndarray:
     """s(D) = min{r^3, (D - r)^3 + r^3} / r^3 of eq. 15."""
-    r3 = r_phi_m**3
-    return np.minimum(r3, (distance_m - r_phi_m) ** 3 + r3) / r3
+    u = np.minimum(distance_m - r_phi_m, 0.0)
+    return 1.0 + u * u * u / r_phi_m**3
 
 
 def aux_heading(position: np.ndarray, aux_position: np.ndarray, r_phi_m: np.ndarray) -> np.ndarray:
     """phi^alpha_i of eq. 15."""
-    rel = aux_position - position
-    distance = np.hypot(rel[:, 0], rel[:, 1])
-    return np.arctan2(rel[:, 1], rel[:, 0]) * _shape(distance, r_phi_m)
+    rx = aux_position[:, 0] - position[:, 0]
+    ry = aux_position[:, 1] - position[:, 1]
+    return np.arctan2(ry, rx) * _shape(np.hypot(rx, ry), r_phi_m)
 
 
 @dataclass(frozen=True)
@@ -197,25 +201,27 @@ def heading_command(
     """omega_i of eq. 14 with the exact phi^alpha-dot of eqs. 16-17, saturated to +-omega-bar."""
     v = gains.speed_m_s
     r_phi = gains.r_phi_m
-    rel = aux_position - position
-    rel_dot = aux_velocity - v[:, None] * np.stack((np.cos(heading_rad), np.sin(heading_rad)), 1)
-    distance = np.hypot(rel[:, 0], rel[:, 1])
-    degenerate = distance < _D_EPS_M
-    safe_d = np.where(degenerate, 1.0, distance)
+    rx = aux_position[:, 0] - position[:, 0]
+    ry = aux_position[:, 1] - position[:, 1]
+    rdx = aux_velocity[:, 0] - v * np.cos(heading_rad)  # x-tilde-dot
+    rdy = aux_velocity[:, 1] - v * np.sin(heading_rad)
+    distance = np.hypot(rx, ry)
+    safe_d = np.maximum(distance, _D_EPS_M)  # at D = 0: theta = 0 and both rates vanish
 
-    theta = np.where(degenerate, 0.0, np.arctan2(rel[:, 1], rel[:, 0]))
-    theta_dot = (rel[:, 0] * rel_dot[:, 1] - rel[:, 1] * rel_dot[:, 0]) / safe_d**2
-    d_dot = (rel[:, 0] * rel_dot[:, 0] + rel[:, 1] * rel_dot[:, 1]) / safe_d
-    shape = _shape(distance, r_phi)
-    inside = distance < r_phi
-    shape_dot = np.where(inside, 3.0 * (distance - r_phi) ** 2 * d_dot / r_phi**3, 0.0)
+    theta = np.arctan2(ry, rx)
+    theta_dot = (rx * rdy - ry * rdx) / (safe_d * safe_d)  # eq. 16
+    d_dot = (rx * rdx + ry * rdy) / safe_d
+    u = np.minimum(distance - r_phi, 0.0)  # only inside r_phi does s(D) vary
+    r3 = r_phi**3
+    shape = 1.0 + u * u * u / r3
+    shape_dot = 3.0 * u * u * d_dot / r3
 
-    phi_alpha = theta * shape
-    phi_alpha_dot = np.where(degenerate, 0.0, theta_dot * shape + theta * shape_dot)
+    phi_alpha = theta * shape  # eq. 15
+    phi_alpha_dot = theta_dot * shape + theta * shape_dot  # eq. 17 (eq. 16 where u = 0)
     error = wrap_angle_rad(phi_alpha - heading_rad)
-    omega = gains.k_heading_rad_s * error / (1.0 + np.abs(error)) + phi_alpha_dot
+    omega = gains.k_heading_rad_s * error / (1.0 + np.abs(error)) + phi_alpha_dot  # eq. 14
     limit = gains.turn_rate_limit_rad_s
-    return HeadingCommand(np.clip(omega, -limit, limit), omega, phi_alpha, error)
+    return HeadingCommand(np.minimum(np.maximum(omega, -limit), limit), omega, phi_alpha, error)
 
 
 # --- Initialisation (Remark 4.1) ---------------------------------------------------------
