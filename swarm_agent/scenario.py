@@ -100,13 +100,40 @@ class Scenario:
 
 def load_scenario(path: str | Path, overrides: Sequence[str] = ()) -> Scenario:
     """Read, override (``KEY=VALUE``, TOML values) and validate a scenario file."""
+    raw = read_scenario_toml(path)
+    apply_overrides(raw, overrides)
+    return scenario_from_dict(raw, source=str(path))
+
+
+def read_scenario_toml(path: str | Path, _depth: int = 0) -> dict:
+    """The file's tables, with ``scenario.extends = "base.toml"`` merged underneath.
+
+    A variant names its base (relative to itself) and states only what differs: tables merge
+    key by key, anything else (numbers, arrays, the vehicle list) replaces the base's value.
+    """
     path = Path(path)
     try:
         raw = tomllib.loads(path.read_text())
     except (OSError, tomllib.TOMLDecodeError) as exc:
         raise ConfigError([Violation("toml", f"{path}: {exc}")], str(path)) from None
-    apply_overrides(raw, overrides)
-    return scenario_from_dict(raw, source=str(path))
+    meta = raw.get("scenario", {})
+    base_name = meta.pop("extends", None) if isinstance(meta, dict) else None
+    if base_name is None:
+        return raw
+    if _depth > 8:
+        raise ConfigError([Violation("extends", f"{path}: scenario.extends nests too deep (a cycle?)")], str(path))
+    base = read_scenario_toml(path.parent / str(base_name), _depth + 1)
+    return _merge(base, raw)
+
+
+def _merge(base: dict, over: Mapping) -> dict:
+    out = dict(base)
+    for key, value in over.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = value
+    return out
 
 
 def apply_overrides(raw: dict, overrides: Sequence[str]) -> None:

@@ -1,0 +1,151 @@
+"""swarm-sim: batch runs, parameter checks and parameter design."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from sim_bridge.exit_codes import EXIT_CONFIG, EXIT_OK, EXIT_SEPARATION_VIOLATION
+from swarm_agent.params import ConfigError
+
+
+def _radio_from(args, scenario):
+    from sim_bridge.radio import RadioParams
+
+    raw = dict(scenario.sections.get("radio", {}))
+    if args.loss is not None:
+        raw["loss_probability"] = args.loss
+    if args.latency is not None:
+        raw["latency_s"] = args.latency / 1000.0
+    if args.jitter is not None:
+        raw["jitter_s"] = args.jitter / 1000.0
+    if args.seed is not None:
+        raw["seed"] = args.seed
+    return RadioParams.from_dict(raw)
+
+
+def cmd_batch(args) -> int:
+    from sim_bridge.batch import simulate
+    from sim_bridge.recorder import write_run_output
+    from swarm_agent.scenario import load_scenario
+
+    scenario = load_scenario(args.config, args.set)
+    for warning in scenario.warnings:
+        print(f"warning: {warning}", file=sys.stderr)
+    radio = _radio_from(args, scenario)
+    result = simulate(
+        scenario,
+        duration_s=args.duration,
+        dt_s=args.dt,
+        radio=radio,
+        record_every_s=args.record_every,
+        progress=not args.no_progress,
+    )
+    metrics = write_run_output(result.record, args.out, plots=not args.no_plots)
+    print(_summary(metrics, Path(args.out)))
+    violated = metrics["separation_violations"] or metrics["aux_violations"]
+    return EXIT_SEPARATION_VIOLATION if violated else EXIT_OK
+
+
+def _summary(m: dict, out: Path) -> str:
+    p = m["params"]
+    conflicts = ", ".join(f"{c['start_s']:.1f}-{c['end_s']:.1f} s" for c in m["conflicts"]) or "none"
+    lines = [
+        f"{m['scenario']} ({m['mode']}): {m['duration_s']:.1f} s simulated in {m['wall_time_s']:.2f} s "
+        f"(x{m['realtime_factor']:.0f} real time)",
+        f"  min vehicle distance {m['min_vehicle_distance_m']:.2f} m (r = {p['r_m']} m), "
+        f"min auxiliary distance {m['min_aux_distance_m']:.2f} m (r_alpha = {p['r_alpha_m']} m), "
+        f"violations {m['separation_violations']} / {m['aux_violations']}",
+        f"  conflicts: {conflicts}",
+        f"  converged: {sum(v['converged'] for v in m['vehicles'])}/{len(m['vehicles'])}, "
+        f"worst final tracking error {max(v['final_tracking_error_m'] for v in m['vehicles']):.2f} m",
+        f"  written to {out}/ (metrics.json, timeseries.csv, trajectories.png, separation.png, tracking_error.png)",
+    ]
+    return "\n".join(lines)
+
+
+def cmd_check(args) -> int:
+    from swarm_agent.scenario import initial_state, load_scenario
+
+    scenario = load_scenario(args.config, args.set)
+    initial_state(scenario)
+    print(f"{args.config}: {scenario.name}, {len(scenario.vehicles)} vehicles, accepted")
+    for warning in scenario.warnings:
+        print(f"  warning: {warning}")
+    return EXIT_OK
+
+
+def cmd_design(args) -> int:
+    from swarm_agent.design import AircraftLimits, DesignError, design_swarm
+
+    try:
+        aircraft = [AircraftLimits.parse(spec) for spec in args.aircraft]
+        design = design_swarm(
+            aircraft, comm_range_m=args.range, safe_distance_m=args.safe_distance,
+            heading_gain_fraction=args.heading_gain_fraction,
+        )
+    except DesignError as exc:
+        print(f"design impossible: {exc}", file=sys.stderr)
+        return EXIT_CONFIG
+    print(design.report())
+    if args.toml:
+        Path(args.toml).write_text(design.to_toml())
+        print(f"parameters written to {args.toml}")
+    if args.json:
+        print(json.dumps(design.as_dict(), indent=2))
+    return EXIT_OK
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="swarm-sim", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    batch = sub.add_parser("batch", help="in-process simulation of a scenario")
+    batch.add_argument("config", help="scenario TOML, e.g. config/paper8.toml")
+    batch.add_argument("--out", required=True, help="output directory")
+    batch.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
+    batch.add_argument("--dt", type=float, help="integration step in s (default: the scenario's)")
+    batch.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                       help="override a scenario value, e.g. swarm.h_alpha_m=21 (repeatable)")
+    batch.add_argument("--loss", type=float, help="peer message loss probability")
+    batch.add_argument("--latency", type=float, help="peer message latency in ms")
+    batch.add_argument("--jitter", type=float, help="extra uniform peer latency in ms")
+    batch.add_argument("--seed", type=int, help="seed of the radio's loss and jitter")
+    batch.add_argument("--record-every", type=float, default=0.1, help="sample period of the time series, s")
+    batch.add_argument("--no-progress", action="store_true", help="no progress bar")
+    batch.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    batch.set_defaults(func=cmd_batch)
+
+    check = sub.add_parser("check", help="validate a scenario and list every warning")
+    check.add_argument("config")
+    check.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    check.set_defaults(func=cmd_check)
+
+    design = sub.add_parser("design", help="propose parameters from aircraft limits")
+    design.add_argument(
+        "--aircraft", action="append", required=True, metavar="SPEC",
+        help="NAME:speed=V,bank=DEG[,desired=VD] (m/s, degrees); repeat for each aircraft type",
+    )
+    design.add_argument("--range", type=float, help="communication range R in m (default: the smallest that works)")
+    design.add_argument("--safe-distance", type=float, required=True, help="minimum separation r in m")
+    design.add_argument("--heading-gain-fraction", type=float, default=0.2,
+                        help="share of the turn-rate limit given to the heading gain k (default 0.2)")
+    design.add_argument("--toml", help="write the vehicle types and swarm tables to this file")
+    design.add_argument("--json", action="store_true", help="also print the design as JSON")
+    design.set_defaults(func=cmd_design)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_CONFIG
+
+
+if __name__ == "__main__":
+    sys.exit(main())

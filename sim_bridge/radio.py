@@ -1,0 +1,161 @@
+"""Simulated radio between vehicles: range limit, loss, latency and jitter, all seeded.
+
+Loss and jitter are drawn from a counter-based hash of (seed, receiver, sender, sequence
+number), not from a stateful generator, so that the batch simulator (arrays of links) and the
+multi-process swarm (one message at a time) make the *same* decision for the same message, in
+any order, without sharing state.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import Any, Mapping
+
+import numpy as np
+
+from swarm_agent.params import ConfigError, Violation
+
+_MASK64 = np.uint64(0xFFFFFFFFFFFFFFFF)
+
+
+@dataclass(frozen=True)
+class RadioParams:
+    """Link model. ``range_m = None`` means the scenario's communication range R."""
+
+    range_m: float | None = None
+    loss_probability: float = 0.0
+    latency_s: float = 0.0
+    jitter_s: float = 0.0  # extra latency, uniform in [0, jitter_s)
+    seed: int = 0
+    max_age_s: float = 1.0  # older peer information is dropped (neighbour table staleness)
+
+    @property
+    def ideal(self) -> bool:
+        return self.loss_probability == 0.0 and self.latency_s == 0.0 and self.jitter_s == 0.0
+
+    @classmethod
+    def from_dict(cls, raw: Mapping[str, Any], where: str = "radio") -> "RadioParams":
+        allowed = {f.name for f in fields(cls)}
+        problems = [
+            Violation("unknown_key", f"{where}.{k}: unknown key (allowed: {', '.join(sorted(allowed))})")
+            for k in sorted(set(raw) - allowed)
+        ]
+        params = cls(**{k: v for k, v in raw.items() if k in allowed})
+        problems += params.check(where)
+        if problems:
+            raise ConfigError(problems, f"[{where}]")
+        return params
+
+    def check(self, where: str = "radio") -> list[Violation]:
+        out = []
+
+        def bad(name, rule, text):
+            out.append(Violation(rule, f"{where}.{name}: {text}, got {getattr(self, name)!r}"))
+
+        def finite(x):
+            return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+        if self.range_m is not None and not (finite(self.range_m) and self.range_m > 0):
+            bad("range_m", "positive", "must be > 0")
+        if not (finite(self.loss_probability) and 0.0 <= self.loss_probability < 1.0):
+            bad("loss_probability", "probability", "must be in [0, 1)")
+        for name in ("latency_s", "jitter_s"):
+            if not (finite(getattr(self, name)) and getattr(self, name) >= 0.0):
+                bad(name, "non_negative", "must be >= 0")
+        if not (finite(self.max_age_s) and self.max_age_s > self.latency_s + self.jitter_s):
+            bad("max_age_s", "max_age", "must exceed latency_s + jitter_s")
+        if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:
+            bad("seed", "seed", "must be a non-negative integer")
+        return out
+
+
+def _splitmix64(x: np.ndarray) -> np.ndarray:
+    x = (x + np.uint64(0x9E3779B97F4A7C15)) & _MASK64
+    x = ((x ^ (x >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)) & _MASK64
+    x = ((x ^ (x >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)) & _MASK64
+    return x ^ (x >> np.uint64(31))
+
+
+class LinkModel:
+    """Per-message fate: delivered or lost, and its latency."""
+
+    def __init__(self, params: RadioParams):
+        self.params = params
+        self._seed = np.uint64(params.seed & 0xFFFFFFFF)
+
+    def _uniform(self, receiver_id, sender_id, seq, stream: int) -> np.ndarray:
+        """Deterministic U[0, 1) per (receiver, sender, seq, stream)."""
+        r = np.asarray(receiver_id, dtype=np.uint64)
+        s = np.asarray(sender_id, dtype=np.uint64)
+        q = np.asarray(seq, dtype=np.int64).astype(np.uint64)
+        with np.errstate(over="ignore"):
+            key = _splitmix64(self._seed ^ (np.uint64(stream) << np.uint64(40)))
+            key = _splitmix64(key ^ r)
+            key = _splitmix64(key ^ (s << np.uint64(16)))
+            key = _splitmix64(key ^ q)
+        return (key >> np.uint64(11)).astype(np.float64) * (1.0 / 9007199254740992.0)
+
+    def delivered(self, receiver_id, sender_id, seq) -> np.ndarray:
+        """True where the message ``seq`` from ``sender_id`` reaches ``receiver_id``."""
+        if self.params.loss_probability == 0.0:
+            return np.ones(np.broadcast(receiver_id, sender_id, seq).shape, dtype=bool)
+        return self._uniform(receiver_id, sender_id, seq, 1) >= self.params.loss_probability
+
+    def latency_s(self, receiver_id, sender_id, seq) -> np.ndarray:
+        """Latency of each message: latency_s plus uniform jitter."""
+        base = np.full(np.broadcast(receiver_id, sender_id, seq).shape, self.params.latency_s)
+        if self.params.jitter_s == 0.0:
+            return base
+        return base + self.params.jitter_s * self._uniform(receiver_id, sender_id, seq, 2)
+
+    def in_range(self, distance_m: np.ndarray, default_range_m: float) -> np.ndarray:
+        """Range limit on the true distance between the two vehicles."""
+        limit = default_range_m if self.params.range_m is None else self.params.range_m
+        return np.asarray(distance_m) <= limit
+
+
+class DelayedNeighbourView:
+    """What each receiver last heard from each sender, for the batch simulator's arrays.
+
+    Every vehicle broadcasts its state once per step (sequence number = step index). For a link
+    (i <- j) at step k the receiver holds the newest message m <= k that was delivered and has
+    arrived (m*dt + latency(m) <= k*dt) - exactly what a neighbour table keeping the highest
+    sequence number would hold. Messages older than ``max_age_s`` are forgotten.
+    """
+
+    def __init__(self, link: LinkModel, n: int, dt_s: float, ids: np.ndarray):
+        self.link = link
+        self.dt_s = dt_s
+        self.ids = np.asarray(ids, dtype=np.int64)
+        self.depth = int(math.ceil(link.params.max_age_s / dt_s)) + 1
+        self._history = np.zeros((self.depth, n, 2))
+        self.stale_links = 0  # link-steps with nothing usable within max_age
+        self.heard_links = 0
+
+    def publish(self, step: int, aux_position: np.ndarray) -> None:
+        self._history[step % self.depth] = aux_position
+
+    def heard(self, step: int, receiver: np.ndarray, sender: np.ndarray):
+        """(mask of links with information, their aux positions (M', 2), age in steps (M',))."""
+        m = len(receiver)
+        chosen_age = np.full(m, -1, dtype=np.int64)
+        pending = np.arange(m)
+        r_id, s_id = self.ids[receiver], self.ids[sender]
+        first = int(self.link.params.latency_s // self.dt_s)
+        for age in range(first, min(self.depth, step + 1)):
+            if pending.size == 0:
+                break
+            seq = step - age
+            ok = self.link.delivered(r_id[pending], s_id[pending], seq)
+            if self.link.params.jitter_s or self.link.params.latency_s:
+                lat = self.link.latency_s(r_id[pending], s_id[pending], seq)
+                ok &= seq * self.dt_s + lat <= step * self.dt_s + 1e-12
+            chosen_age[pending[ok]] = age
+            pending = pending[~ok]
+        mask = chosen_age >= 0
+        self.stale_links += int(m - mask.sum())
+        self.heard_links += int(mask.sum())
+        ages = chosen_age[mask]
+        slots = (step - ages) % self.depth
+        return mask, self._history[slots, sender[mask]], ages
