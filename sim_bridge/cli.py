@@ -32,8 +32,7 @@ def cmd_batch(args) -> int:
     from swarm_agent.scenario import load_scenario
 
     scenario = load_scenario(args.config, args.set)
-    for warning in scenario.warnings:
-        print(f"warning: {warning}", file=sys.stderr)
+    _print_warnings(scenario.warnings, sys.stderr)
     radio = _radio_from(args, scenario)
     result = simulate(
         scenario,
@@ -51,7 +50,10 @@ def cmd_batch(args) -> int:
 
 def _summary(m: dict, out: Path) -> str:
     p = m["params"]
-    conflicts = ", ".join(f"{c['start_s']:.1f}-{c['end_s']:.1f} s" for c in m["conflicts"]) or "none"
+    c = m["conflicts"]
+    conflicts = "none"
+    if c:
+        conflicts = f"from {c[0]['start_s']:.1f} s to {c[-1]['end_s']:.1f} s ({len(c)} interval(s) inside h_alpha)"
     lines = [
         f"{m['scenario']} ({m['mode']}): {m['duration_s']:.1f} s simulated in {m['wall_time_s']:.2f} s "
         f"(x{m['realtime_factor']:.0f} real time)",
@@ -72,9 +74,20 @@ def cmd_check(args) -> int:
     scenario = load_scenario(args.config, args.set)
     initial_state(scenario)
     print(f"{args.config}: {scenario.name}, {len(scenario.vehicles)} vehicles, accepted")
-    for warning in scenario.warnings:
-        print(f"  warning: {warning}")
+    _print_warnings(scenario.warnings, sys.stdout, every=True)
     return EXIT_OK
+
+
+def _print_warnings(warnings, stream, every: bool = False) -> None:
+    """All warnings with ``every``; otherwise the first of each rule and a count."""
+    by_rule: dict[str, list] = {}
+    for w in warnings:
+        by_rule.setdefault(w.rule, []).append(w)
+    for rule, items in by_rule.items():
+        for w in items if every else items[:1]:
+            print(f"warning: {w}", file=stream)
+        if not every and len(items) > 1:
+            print(f"warning: [{rule}] ... and {len(items) - 1} more (swarm-sim check lists them)", file=stream)
 
 
 def cmd_design(args) -> int:

@@ -104,6 +104,9 @@ _TIMESERIES_FMT = (
     "%.4f",  # aux offset
 )
 
+# Remark 4.1 starts the auxiliary exactly r_B away: allow round-off on that boundary.
+_LENGTH_TOL_M = 1e-6
+
 # Up to this many vehicles, pairwise distances are computed over all pairs at once.
 _ALL_PAIRS_MAX_N = 64
 # Number of pair distances evaluated per chunk (bounds memory for long runs).
@@ -522,7 +525,7 @@ def compute_metrics(record: RunRecord, series: SafetySeries | None = None) -> di
                 "converged": converged,
                 "peak_tracking_error_time_s": _time(peak_t),
                 "time_to_converge_s": _time(_time_to_converge(t, e, r_b)),
-                "aux_offset_within_r_b": bool(math.isfinite(max_off) and max_off <= r_b),
+                "aux_offset_within_r_b": bool(math.isfinite(max_off) and max_off <= r_b + _LENGTH_TOL_M),
             }
         )
 
