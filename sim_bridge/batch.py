@@ -8,6 +8,7 @@ states z^o, z^alpha are integrated by forward Euler, as the agent daemon does at
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -23,35 +24,69 @@ _OMEGA_EPS = 1e-9
 
 
 def advance_unicycle(position, heading_rad, speed_m_s, turn_rate_rad_s, dt_s):
-    """Exact solution of eq. 1 over dt for a constant turn rate (arcs, or lines when omega = 0)."""
-    phi_next = heading_rad + turn_rate_rad_s * dt_s
-    turning = np.abs(turn_rate_rad_s) > _OMEGA_EPS
-    safe_w = np.where(turning, turn_rate_rad_s, 1.0)
-    dx = np.where(
-        turning,
-        speed_m_s / safe_w * (np.sin(phi_next) - np.sin(heading_rad)),
-        speed_m_s * dt_s * np.cos(heading_rad),
-    )
-    dy = np.where(
-        turning,
-        -speed_m_s / safe_w * (np.cos(phi_next) - np.cos(heading_rad)),
-        speed_m_s * dt_s * np.sin(heading_rad),
-    )
-    return position + np.stack((dx, dy), axis=1), wrap_angle_rad(phi_next)
+    """Exact solution of eq. 1 over dt for a constant turn rate.
+
+    The arc's chord has length v dt sin(h)/h along the mid-step heading phi + h, h = omega dt / 2
+    (a straight line when omega = 0, where sinc is 1).
+    """
+    half_turn = 0.5 * dt_s * turn_rate_rad_s
+    chord = speed_m_s * dt_s * np.sinc(half_turn / np.pi)
+    mid = heading_rad + half_turn
+    moved = np.empty_like(position)
+    moved[:, 0] = position[:, 0] + chord * np.cos(mid)
+    moved[:, 1] = position[:, 1] + chord * np.sin(mid)
+    return moved, wrap_angle_rad(heading_rad + 2.0 * half_turn)
+
+
+class NeighbourSearch:
+    """Pairs of vehicles within range, O(N log N), with a Verlet list between k-d tree builds.
+
+    Candidates are the pairs within ``range + skin`` at the last build. Vehicles fly at most
+    ``max_speed`` each, so a pair's distance changes by at most 2 max_speed dt per step; until
+    that adds up to ``skin`` no pair outside the candidates can be within range, and filtering
+    the candidates by their true distance is exact.
+    """
+
+    def __init__(self, range_m: float, max_speed_m_s: float, dt_s: float, skin_fraction: float = 0.25):
+        self.range_m = range_m
+        self.skin_m = skin_fraction * range_m
+        self._steps_valid = max(1, int(self.skin_m / (2.0 * max_speed_m_s * dt_s)))
+        self._age = self._steps_valid
+        self._a = self._b = np.empty(0, dtype=np.intp)
+        self.builds = 0
+
+    def pairs(self, position: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(i, j, squared distance) for every pair i < j within range."""
+        if self._age >= self._steps_valid:
+            candidates = cKDTree(position).query_pairs(self.range_m + self.skin_m, output_type="ndarray")
+            self._a, self._b = candidates[:, 0].copy(), candidates[:, 1].copy()
+            self._age = 0
+            self.builds += 1
+        self._age += 1
+        dx = position[self._a, 0] - position[self._b, 0]
+        dy = position[self._a, 1] - position[self._b, 1]
+        d2 = dx * dx + dy * dy
+        near = d2 <= self.range_m * self.range_m
+        return self._a[near], self._b[near], d2[near]
 
 
 def neighbour_links(position: np.ndarray, range_m: float) -> tuple[np.ndarray, np.ndarray]:
     """Directed links (receiver, sender) for every pair within range: O(N log N)."""
     pairs = cKDTree(position).query_pairs(range_m, output_type="ndarray")
-    if pairs.size == 0:
-        empty = np.empty(0, dtype=np.intp)
-        return empty, empty
-    return np.concatenate((pairs[:, 0], pairs[:, 1])), np.concatenate((pairs[:, 1], pairs[:, 0]))
+    return _directed(pairs[:, 0], pairs[:, 1])
+
+
+def _directed(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    return np.concatenate((a, b)), np.concatenate((b, a))
 
 
 @dataclass
 class SafetyTally:
-    """Step-exact separation figures, over every integration step (not only samples)."""
+    """Step-exact separation figures, over every integration step (not only samples).
+
+    Only pairs within communication range are looked at: a pair closer than r or auxiliaries
+    closer than r_alpha is always within range, since r_alpha + 2 max r_B = r + 4 max r_B < R.
+    """
 
     min_vehicle_m: float = np.inf
     min_vehicle_t_s: float = 0.0
@@ -59,19 +94,19 @@ class SafetyTally:
     separation_violations: int = 0
     aux_violations: int = 0
 
-    def update(self, t_s, position, aux, receiver, sender, r_m, r_alpha_m):
-        if receiver.size == 0:
+    def update(self, t_s, aux, a, b, vehicle_d2, r_m, r_alpha_m):
+        if a.size == 0:
             return
-        half = receiver.size // 2  # links come in both directions; look at each pair once
-        a, b = receiver[:half], sender[:half]
-        d_vehicle = np.hypot(*(position[a] - position[b]).T)
-        d_aux = np.hypot(*(aux[a] - aux[b]).T)
-        k = int(np.argmin(d_vehicle))
-        if d_vehicle[k] < self.min_vehicle_m:
-            self.min_vehicle_m, self.min_vehicle_t_s = float(d_vehicle[k]), float(t_s)
-        self.min_aux_m = min(self.min_aux_m, float(d_aux.min()))
-        self.separation_violations += bool(d_vehicle[k] < r_m)
-        self.aux_violations += bool(d_aux.min() < r_alpha_m)
+        k = int(np.argmin(vehicle_d2))
+        d_min = math.sqrt(vehicle_d2[k])
+        dx = aux[a, 0] - aux[b, 0]
+        dy = aux[a, 1] - aux[b, 1]
+        aux_min = math.sqrt(float(np.min(dx * dx + dy * dy)))
+        if d_min < self.min_vehicle_m:
+            self.min_vehicle_m, self.min_vehicle_t_s = d_min, float(t_s)
+        self.min_aux_m = min(self.min_aux_m, aux_min)
+        self.separation_violations += d_min < r_m
+        self.aux_violations += aux_min < r_alpha_m
 
 
 @dataclass
@@ -117,11 +152,13 @@ def simulate(
     tally = SafetyTally()
     bar = _progress_bar(steps, scenario.name) if progress else None
     started = time.perf_counter()
+    search = NeighbourSearch(comm_range, float(gains.speed_m_s.max()), dt)
     for step in range(steps + 1):
         t = step * dt
         desired, desired_dot = tracks.evaluate(t)
-        receiver, sender = neighbour_links(position, comm_range)
-        tally.update(t, position, aux, receiver, sender, geometry.safe_distance_m, geometry.r_alpha_m)
+        a, b, d2 = search.pairs(position)
+        tally.update(t, aux, a, b, d2, geometry.safe_distance_m, geometry.r_alpha_m)
+        receiver, sender = _directed(a, b)
         if view is None:
             heard_aux = aux[sender]
         else:

@@ -36,6 +36,10 @@ _SCENARIO_KEYS = {"name", "description", "duration_s", "step_s", "law"}
 _SWARM_KEYS = {"comm_range_m", "safe_distance_m", "r_alpha_m", "R_alpha_m", "h_alpha_m", "sigma"}
 _VEHICLE_KEYS = {"id", "type", "trajectory", "initial_position_m", "initial_heading_rad", *VEHICLE_FIELDS}
 
+# Ids travel in the peer-state message as uint32; flying vehicles also need a MAVLink system id
+# (1..255), which the agent takes from its own configuration.
+MAX_VEHICLE_ID = 2**32 - 1
+
 # ArduPilot SITL's default home (Canberra Model Aircraft Club), used when a scenario has no origin.
 DEFAULT_ORIGIN = (-35.363261, 149.165230, 584.0)
 
@@ -264,8 +268,8 @@ def _vehicles(raw: Mapping, problems: list[Violation]) -> list[VehicleSpec]:
             continue
         _unknown(entry, _VEHICLE_KEYS, where, problems)
         vid = entry.get("id")
-        if isinstance(vid, bool) or not isinstance(vid, int) or not 1 <= vid <= 255:
-            problems.append(Violation("vehicle_id", f"{where}.id: must be an integer in 1..255 (a MAVLink system id), got {vid!r}"))
+        if isinstance(vid, bool) or not isinstance(vid, int) or not 1 <= vid <= MAX_VEHICLE_ID:
+            problems.append(Violation("vehicle_id", f"{where}.id: must be an integer in 1..{MAX_VEHICLE_ID}, got {vid!r}"))
             continue
         if vid in seen:
             problems.append(Violation("vehicle_id", f"{where}.id: {vid} is used twice"))

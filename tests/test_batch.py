@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from sim_bridge.batch import advance_unicycle, neighbour_links, simulate
+from sim_bridge.batch import NeighbourSearch, advance_unicycle, neighbour_links, simulate
 from sim_bridge.cli import main
 from sim_bridge.radio import RadioParams
 from sim_bridge.recorder import compute_metrics
@@ -108,6 +108,22 @@ def test_neighbour_links_match_all_pairs_on_a_random_swarm():
     d = np.hypot(*(pos[:, None] - pos[None]).transpose(2, 0, 1))
     expected = set(zip(*np.nonzero((d <= 40.0) & ~np.eye(400, dtype=bool))))
     assert set(zip(receiver.tolist(), sender.tolist())) == expected
+
+
+def test_verlet_neighbour_list_stays_exact_while_vehicles_move():
+    rng = np.random.default_rng(1)
+    n, v, dt = 300, 2.0, 0.05
+    pos = rng.uniform(0, 300, (n, 2))
+    heading = rng.uniform(-np.pi, np.pi, n)
+    search = NeighbourSearch(40.0, v, dt)
+    for _ in range(200):  # several list rebuilds
+        a, b, d2 = search.pairs(pos)
+        d = np.hypot(*(pos[:, None] - pos[None]).transpose(2, 0, 1))
+        expected = set(zip(*np.nonzero(np.triu(d <= 40.0, k=1))))
+        assert set(zip(a.tolist(), b.tolist())) == expected
+        assert np.allclose(np.sqrt(d2), d[a, b])
+        pos, heading = advance_unicycle(pos, heading, np.full(n, v), rng.uniform(-1, 1, n), dt)
+    assert search.builds >= 2
 
 
 def test_unicycle_step_is_exact_on_a_circle():
