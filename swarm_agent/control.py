@@ -13,7 +13,7 @@ Equation numbers refer to the paper; CONTROLLER.md restates them.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -63,9 +63,8 @@ def avoidance(v: np.ndarray, w: np.ndarray, a: float, b: float) -> np.ndarray:
 
 def avoidance_gradient_coeff(d2: np.ndarray, a: float, b: float) -> np.ndarray:
     """Scalar c(d^2) with dA/dv = c * (v - w) (eq. 5); c <= 0 for a < d < b, 0 beyond b."""
-    d2 = _clamped_d2(np.asarray(d2, dtype=float), a)
     a2, b2 = a * a, b * b
-    delta = d2 - a2
+    delta = np.maximum(d2, a2 * _INSIDE_A_CLAMP) - a2
     return (4.0 * (b2 - a2)) * np.minimum(d2 - b2, 0.0) / (delta * delta * delta)
 
 
@@ -102,8 +101,7 @@ def _normalise(x: np.ndarray, y: np.ndarray, sigma: float) -> tuple[np.ndarray, 
     return x * scale, y * scale
 
 
-@dataclass(frozen=True)
-class AuxiliaryCommand:
+class AuxiliaryCommand(NamedTuple):
     """Velocities of the target z^o and the auxiliary z^alpha, and what drove them."""
 
     target_velocity: np.ndarray  # u^o_i, (N, 2) m/s
@@ -183,8 +181,7 @@ def aux_heading(position: np.ndarray, aux_position: np.ndarray, r_phi_m: np.ndar
     return np.arctan2(ry, rx) * _shape(np.hypot(rx, ry), r_phi_m)
 
 
-@dataclass(frozen=True)
-class HeadingCommand:
+class HeadingCommand(NamedTuple):
     turn_rate_rad_s: np.ndarray  # omega_i after saturation, CCW positive, (N,)
     unsaturated_turn_rate_rad_s: np.ndarray  # omega_i of eq. 14 before saturation
     aux_heading_rad: np.ndarray  # phi^alpha_i of eq. 15
@@ -247,8 +244,7 @@ def initial_aux_position(
 # --- One controller step -----------------------------------------------------------------
 
 
-@dataclass(frozen=True)
-class ControlOutput:
+class ControlOutput(NamedTuple):
     turn_rate_rad_s: np.ndarray  # saturated omega, (N,)
     target_velocity: np.ndarray  # u^o, (N, 2)
     aux_velocity: np.ndarray  # u^alpha, (N, 2)

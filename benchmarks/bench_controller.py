@@ -1,0 +1,56 @@
+"""Controller cost per aircraft-step, as the agent daemon calls it (one row, M neighbours).
+
+    taskset -c 0 .venv/bin/python -m benchmarks.bench_controller
+
+Times ``swarm_agent.control.control_step`` for one aircraft with 0, 8 and 32 neighbours whose
+auxiliaries lie inside h_alpha (every avoidance term active), and the batch form per aircraft.
+Prints the median of repeated runs.
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+import timeit
+
+import numpy as np
+
+from swarm_agent.control import control_step
+from swarm_agent.params import ControlGains, SwarmGeometry, VehicleParams
+
+VEHICLE = VehicleParams(1.5, math.pi, 1.0, 10.0, 6.75, 0.35, 0.15, 2.39, 0.02)
+GEOMETRY = SwarmGeometry(40.0, 4.0, 19.14, 24.86, 22.0, 0.1)
+
+
+def case(n_rows: int, neighbours_per_row: int, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    gains = ControlGains.of([VEHICLE] * n_rows)
+    aux = rng.uniform(-1000, 1000, (n_rows, 2))
+    receiver = np.repeat(np.arange(n_rows), neighbours_per_row)
+    angle = rng.uniform(-math.pi, math.pi, receiver.size)
+    dist = rng.uniform(19.5, 21.9, receiver.size)  # inside h_alpha: every term is live
+    neighbour_aux = aux[receiver] + dist[:, None] * np.stack((np.cos(angle), np.sin(angle)), 1)
+    position = aux + rng.uniform(-5, 5, (n_rows, 2))
+    return (
+        position, rng.uniform(-math.pi, math.pi, n_rows), aux + 0.5, aux,
+        aux + 30.0, np.tile([0.7, 0.7], (n_rows, 1)), receiver, neighbour_aux, gains, GEOMETRY,
+    )
+
+
+def per_call_us(args, number: int) -> float:
+    runs = timeit.repeat(lambda: control_step(*args), number=number, repeat=7)
+    return statistics.median(runs) / number * 1e6
+
+
+def main() -> None:
+    print("one aircraft (agent daemon):")
+    for m in (0, 8, 32):
+        print(f"  {m:>2} neighbours: {per_call_us(case(1, m), 2000):7.1f} us per aircraft-step")
+    print("batch form (per aircraft):")
+    for n in (100, 1000):
+        t = per_call_us(case(n, 8), 50)
+        print(f"  N={n:>4}, 8 neighbours each: {t / n:7.2f} us per aircraft-step ({t:.0f} us per call)")
+
+
+if __name__ == "__main__":
+    main()
