@@ -178,21 +178,22 @@ def plot_trajectories(
     r_alpha = record.param("r_alpha_m")
 
     windows = [(t0, split_s, marker_spacing_s[0]), (split_s, t_end, marker_spacing_s[1])]
-    # Same limits in both panels, from everything drawn.
-    in_run = t <= t_end + 1e-9
-    pts = np.concatenate(
-        [
-            _finite_xy(record.desired_position_m[in_run][:, shown]),
-            _finite_xy(record.position_m[in_run][:, shown]),
-            _finite_xy(record.aux_position_m[in_run][:, shown]),
-        ]
-    )
-    if pts.shape[0]:
-        lo, hi = pts.min(axis=0), pts.max(axis=0)
-    else:
-        lo, hi = np.array([-1.0, -1.0]), np.array([1.0, 1.0])
-    pad = 0.05 * max(float(np.max(hi - lo)), 1.0) + (0.5 * r_alpha if r_alpha else 0.0)
-    lo, hi = lo - pad, hi + pad
+    def limits(sel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Each panel is scaled to what it draws (the paper: +-2R, then +-6R)."""
+        pts = np.concatenate(
+            [
+                _finite_xy(record.desired_position_m[sel][:, shown]),
+                _finite_xy(record.position_m[sel][:, shown]),
+                _finite_xy(record.aux_position_m[sel][:, shown]),
+            ]
+        )
+        if pts.shape[0]:
+            lo, hi = pts.min(axis=0), pts.max(axis=0)
+        else:
+            lo, hi = np.array([-1.0, -1.0]), np.array([1.0, 1.0])
+        pad = 0.05 * max(float(np.max(hi - lo)), 1.0) + (0.5 * r_alpha if r_alpha else 0.0)
+        centre, half = 0.5 * (lo + hi), 0.5 * float(np.max(hi - lo)) + pad  # square: equal aspect
+        return centre - half, centre + half
 
     with plt.rc_context(_STYLE):
         fig, axes = plt.subplots(1, 2, figsize=(11.0, 5.6), layout="constrained")
@@ -226,6 +227,7 @@ def plot_trajectories(
                         linewidth=0.9, zorder=5,
                     )
                 )
+            lo, hi = limits(sel)
             ax.set_xlim(lo[0], hi[0])
             ax.set_ylim(lo[1], hi[1])
             ax.set_aspect("equal", adjustable="box")
