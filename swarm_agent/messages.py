@@ -1,0 +1,122 @@
+"""The messages passed between the parts, defined once: telemetry, peer state, setpoint.
+
+Positions are East-North metres in the swarm frame (about the configured origin); headings
+``phi`` are counter-clockwise from east; turn rates counter-clockwise positive. Times are
+seconds on the swarm time base: the autopilot's clock (UTC in flight, the shared simulated
+clock in SITL runs).
+
+``PeerState`` has a versioned little-endian wire encoding (48 bytes); ``decode_peer_state``
+rejects anything malformed with ``PeerStateError`` naming the reason, so that receivers can
+count and drop it.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import struct
+from dataclasses import dataclass
+
+
+class PeerStatus(enum.IntFlag):
+    """Flags a vehicle sets on the state it shares."""
+
+    NOMINAL = 0
+    TELEMETRY_STALE = 1  # own telemetry old: position is a prediction, agent not commanding
+    AUTOPILOT_LINK_LOST = 2  # no heartbeat from the autopilot: last known state, extrapolated
+    NOT_COMMANDING = 4  # operator took the aircraft out of GUIDED; agent only publishes
+    AVOIDING = 8  # eq. 23 rotation (or eq. 9 fade) active
+
+    @classmethod
+    def known(cls) -> int:
+        return int(cls.TELEMETRY_STALE | cls.AUTOPILOT_LINK_LOST | cls.NOT_COMMANDING | cls.AVOIDING)
+
+
+@dataclass(frozen=True)
+class Telemetry:
+    """What the agent knows of its own aircraft after one MAVLink update."""
+
+    time_s: float  # autopilot time of the sample, swarm time base
+    position_m: tuple[float, float]  # East, North
+    altitude_m: float  # above the swarm origin
+    heading_rad: float  # phi: course over ground, counter-clockwise from east
+    turn_rate_rad_s: float  # phi-dot, counter-clockwise positive
+    ground_speed_m_s: float
+    airspeed_m_s: float
+    mode: str  # autopilot mode name, e.g. "GUIDED"
+    armed: bool
+
+
+@dataclass(frozen=True)
+class Setpoint:
+    """What the agent asks of the autopilot this tick."""
+
+    time_s: float
+    turn_rate_rad_s: float  # omega, counter-clockwise positive (saturated to omega-bar)
+    bank_rad: float  # coordinated-turn bank for omega at the airspeed; positive = right wing down
+    heading_cw_from_north_rad: float  # for heading-mode setpoints (psi after a short lookahead)
+    airspeed_m_s: float
+    altitude_m: float
+
+
+@dataclass(frozen=True)
+class PeerState:
+    """What each vehicle shares with its neighbours (Remark 3.1: its auxiliary position)."""
+
+    vehicle_id: int
+    seq: int  # increases by one per publication
+    time_s: float  # swarm time base
+    position_m: tuple[float, float]  # the vehicle, for the range model and for failsafes
+    aux_position_m: tuple[float, float]  # z^alpha
+    heading_rad: float  # phi
+    speed_m_s: float
+    status: PeerStatus = PeerStatus.NOMINAL
+
+
+class PeerStateError(ValueError):
+    """A peer payload that must be dropped; ``reason`` is a short counter key."""
+
+    def __init__(self, reason: str, detail: str):
+        self.reason = reason
+        super().__init__(f"{reason}: {detail}")
+
+
+PEER_STATE_MAGIC = b"SWPS"
+PEER_STATE_VERSION = 1
+_FORMAT = struct.Struct("<4sBBHIId6f")  # magic, version, status, reserved, id, seq, time, 6 floats
+PEER_STATE_SIZE = _FORMAT.size  # 48 bytes
+MAX_ABS_COORDINATE_M = 1.0e6  # float32 keeps centimetres out to here
+
+
+def encode_peer_state(state: PeerState) -> bytes:
+    x, y = state.position_m
+    ax, ay = state.aux_position_m
+    return _FORMAT.pack(
+        PEER_STATE_MAGIC, PEER_STATE_VERSION, int(state.status), 0,
+        state.vehicle_id, state.seq & 0xFFFFFFFF, state.time_s,
+        x, y, ax, ay, state.heading_rad, state.speed_m_s,
+    )
+
+
+def decode_peer_state(payload: bytes | bytearray | memoryview) -> PeerState:
+    """Parse and validate; raise PeerStateError(reason) on anything a receiver must drop."""
+    data = bytes(payload)
+    if len(data) != PEER_STATE_SIZE:
+        raise PeerStateError("size", f"{len(data)} bytes, expected {PEER_STATE_SIZE}")
+    magic, version, status, _, vid, seq, t, x, y, ax, ay, phi, speed = _FORMAT.unpack(data)
+    if magic != PEER_STATE_MAGIC:
+        raise PeerStateError("magic", f"{magic!r}")
+    if version != PEER_STATE_VERSION:
+        raise PeerStateError("version", f"version {version}, this build speaks {PEER_STATE_VERSION}")
+    if status & ~PeerStatus.known():
+        raise PeerStateError("status", f"unknown status bits {status:#x}")
+    values = (t, x, y, ax, ay, phi, speed)
+    if not all(math.isfinite(v) for v in values):
+        raise PeerStateError("non_finite", f"NaN or inf in {values}")
+    if max(abs(x), abs(y), abs(ax), abs(ay)) > MAX_ABS_COORDINATE_M:
+        raise PeerStateError("range", f"position beyond {MAX_ABS_COORDINATE_M:g} m")
+    if abs(phi) > 4 * math.pi or not 0.0 <= speed < 1000.0:
+        raise PeerStateError("range", f"heading {phi} rad or speed {speed} m/s out of range")
+    if vid == 0:
+        raise PeerStateError("vehicle_id", "vehicle id 0")
+    return PeerState(vid, seq, t, (x, y), (ax, ay), phi, speed, PeerStatus(status))

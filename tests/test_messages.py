@@ -1,0 +1,73 @@
+"""The peer-state wire format: round trip, size, and every malformed payload rejected by reason."""
+
+import math
+import struct
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from swarm_agent.messages import (
+    PEER_STATE_SIZE,
+    PeerState,
+    PeerStateError,
+    PeerStatus,
+    decode_peer_state,
+    encode_peer_state,
+)
+
+f32 = st.floats(-1e5, 1e5, allow_nan=False, width=32)
+states = st.builds(
+    PeerState,
+    vehicle_id=st.integers(1, 2**32 - 1),
+    seq=st.integers(0, 2**32 - 1),
+    time_s=st.floats(0, 2e9, allow_nan=False),
+    position_m=st.tuples(f32, f32),
+    aux_position_m=st.tuples(f32, f32),
+    heading_rad=st.floats(-math.pi, math.pi, width=32),
+    speed_m_s=st.floats(0, 100, width=32),
+    status=st.sampled_from(list(PeerStatus)),
+)
+
+GOOD = PeerState(3, 17, 1234.5, (10.0, -20.0), (12.0, -19.0), 0.5, 18.0)
+
+
+@given(states)
+def test_encoding_round_trips(state):
+    assert decode_peer_state(encode_peer_state(state)) == state
+
+
+def test_encoding_is_48_bytes():
+    assert len(encode_peer_state(GOOD)) == PEER_STATE_SIZE == 48
+
+
+def _reason(payload):
+    with pytest.raises(PeerStateError) as info:
+        decode_peer_state(payload)
+    return info.value.reason
+
+
+def _patched(offset, fmt, value):
+    raw = bytearray(encode_peer_state(GOOD))
+    struct.pack_into(fmt, raw, offset, value)
+    return bytes(raw)
+
+
+@pytest.mark.parametrize(
+    "payload, reason",
+    [
+        (encode_peer_state(GOOD)[:-1], "size"),
+        (encode_peer_state(GOOD) + b"\0", "size"),
+        (b"", "size"),
+        (b"XXXX" + encode_peer_state(GOOD)[4:], "magic"),
+        (_patched(4, "<B", 2), "version"),
+        (_patched(5, "<B", 0x80), "status"),
+        (_patched(8, "<I", 0), "vehicle_id"),
+        (_patched(16, "<d", float("nan")), "non_finite"),
+        (_patched(24, "<f", float("inf")), "non_finite"),
+        (_patched(32, "<f", 5e6), "range"),
+        (_patched(44, "<f", -1.0), "range"),
+    ],
+)
+def test_malformed_payload_is_rejected_by_reason(payload, reason):
+    assert _reason(payload) == reason
