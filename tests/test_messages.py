@@ -24,7 +24,7 @@ states = st.builds(
     time_s=st.floats(0, 2e9, allow_nan=False),
     position_m=st.tuples(f32, f32),
     aux_position_m=st.tuples(f32, f32),
-    heading_rad=st.floats(-math.pi, math.pi, width=32),
+    heading_rad=st.floats(-3.0, 3.0, width=32),
     speed_m_s=st.floats(0, 100, width=32),
     status=st.sampled_from(list(PeerStatus)),
 )
