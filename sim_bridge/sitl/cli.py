@@ -1,0 +1,175 @@
+"""swarm-sitl: simulated ArduPlane-like fixed-wing aircraft behind MAVLink endpoints.
+
+Prints one line per aircraft on stdout when its endpoint is ready:
+``SITL ready sysid=<id> endpoint=<url>`` (with the real port when port 0 was asked for).
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import logging
+import os
+import signal
+import sys
+
+os.environ.setdefault("MAVLINK20", "1")
+
+from sim_bridge.sitl.clock import SimClock  # noqa: E402
+from sim_bridge.sitl.config import VehicleConfig, default_endpoint  # noqa: E402
+from sim_bridge.sitl.runner import SitlRunner  # noqa: E402
+from sim_bridge.sitl.transport import mavlink  # noqa: E402
+from swarm_agent.frames import GeoOrigin  # noqa: E402
+
+
+def _floats(text: str, n_min: int, n_max: int) -> list[float]:
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
+    if not n_min <= len(values) <= n_max:
+        raise argparse.ArgumentTypeError(f"expected {n_min}..{n_max} numbers, got {text!r}")
+    return values
+
+
+def _geo(text: str) -> GeoOrigin:
+    return GeoOrigin(*_floats(text, 2, 3))
+
+
+def _start(text: str) -> list[float]:
+    return _floats(text, 2, 3)
+
+
+def _mode(text: str) -> int:
+    value = mavlink.enums["PLANE_MODE"]
+    for number, entry in value.items():
+        if entry.name in (text.upper(), "PLANE_MODE_" + text.upper()):
+            return number
+    aliases = {"FBWA": mavlink.PLANE_MODE_FLY_BY_WIRE_A, "FBWB": mavlink.PLANE_MODE_FLY_BY_WIRE_B}
+    if text.upper() in aliases:
+        return aliases[text.upper()]
+    raise argparse.ArgumentTypeError(f"unknown Plane mode {text!r}")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="swarm-sitl", description=__doc__,
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--instance", type=int, default=0, help="instance I: sysid I+1, TCP 5760+10*I")
+    p.add_argument("--count", type=int, default=1, help="aircraft in this process (instances I..I+N-1)")
+    p.add_argument("--sysid", type=int, help="system id of the first aircraft (default I+1)")
+    p.add_argument("--endpoint", action="append", default=[],
+                   help="MAVLink endpoint, once per aircraft (tcpin:/udpin:/udpout:HOST:PORT; port 0 = any)")
+    p.add_argument("--home", type=_geo, default=VehicleConfig.home, help="home LAT,LON[,ALT_AMSL]")
+    p.add_argument("--swarm-origin", type=_geo, help="origin LAT,LON[,ALT] of the East/North frame (default home)")
+    p.add_argument("--start", type=_start, action="append", default=[],
+                   help="initial EAST,NORTH[,HEADING_DEG] in the frame, once per aircraft")
+    p.add_argument("--heading-deg", type=float, default=0.0, help="initial heading, clockwise from north")
+    p.add_argument("--alt", type=float, default=100.0, help="initial altitude above home, m")
+    p.add_argument("--airspeed", type=float, default=20.0, help="cruise airspeed, m/s")
+    p.add_argument("--airspeed-min", type=float, default=12.0)
+    p.add_argument("--airspeed-max", type=float, default=30.0)
+    p.add_argument("--bank-limit-deg", type=float, default=45.0, help="ROLL_LIMIT_DEG")
+    p.add_argument("--roll-tc", type=float, default=0.5, help="bank time constant, s (0 = ideal)")
+    p.add_argument("--wind", type=lambda t: _floats(t, 2, 2), default=[0.0, 0.0],
+                   help="constant wind SPEED_M_S,FROM_DEG")
+    p.add_argument("--loiter-radius", type=float, default=60.0, help="WP_LOITER_RAD, m (negative = CCW)")
+    p.add_argument("--guided-timeout", type=float, default=3.0,
+                   help="GUIDED setpoint timeout in simulated s before LOITER (0 = never)")
+    p.add_argument("--mode", type=_mode, default=mavlink.PLANE_MODE_MANUAL, help="initial Plane mode")
+    p.add_argument("--armed", action="store_true", help="start armed")
+    p.add_argument("--speedup", type=float, default=1.0, help="simulated seconds per wall second")
+    p.add_argument("--start-epoch", type=float,
+                   help="Unix time of simulated time 0, shared by all SITLs of a run (default: now)")
+    p.add_argument("--signing-key", help="MAVLink 2 signing passphrase (key = SHA-256 of it, as MAVProxy)")
+    p.add_argument("--signing-key-hex", help="MAVLink 2 signing key as 64 hex digits")
+    p.add_argument("--tlog", help="telemetry log path ({sysid} is replaced; suffixed per aircraft if N>1)")
+    p.add_argument("--truth-zenoh", action="store_true", help="publish ground truth on Zenoh")
+    p.add_argument("--zenoh-config", help="Zenoh JSON5 configuration file (implies --truth-zenoh)")
+    p.add_argument("--zenoh-mode", default="peer", choices=["peer", "client"])
+    p.add_argument("--zenoh-connect", action="append", default=[], help="Zenoh endpoint to connect to")
+    p.add_argument("--zenoh-listen", action="append", default=[], help="Zenoh endpoint to listen on")
+    p.add_argument("--swarm-id", default="default", help="swarm id in swarm/<swarm_id>/truth/<sysid>")
+    p.add_argument("--truth-rate-hz", type=float, default=20.0, help="truth samples per simulated second")
+    p.add_argument("--log-level", default="INFO")
+    return p
+
+
+def _signing_key(args) -> bytes | None:
+    if args.signing_key_hex:
+        key = bytes.fromhex(args.signing_key_hex)
+        if len(key) != 32:
+            raise SystemExit("--signing-key-hex needs 32 bytes (64 hex digits)")
+        return key
+    if args.signing_key:
+        return hashlib.sha256(args.signing_key.encode()).digest()
+    return None
+
+
+def _tlog_path(template: str | None, sysid: int, count: int) -> str | None:
+    if not template:
+        return None
+    if "{sysid}" in template:
+        return template.replace("{sysid}", str(sysid))
+    if count == 1:
+        return template
+    root, ext = os.path.splitext(template)
+    return f"{root}-{sysid}{ext or '.tlog'}"
+
+
+def vehicle_configs(args) -> list[VehicleConfig]:
+    if args.count < 1:
+        raise SystemExit("--count must be >= 1")
+    if len(args.endpoint) > args.count or len(args.start) > args.count:
+        raise SystemExit("more --endpoint/--start options than aircraft")
+    key = _signing_key(args)
+    first_sysid = args.sysid if args.sysid is not None else args.instance + 1
+    configs = []
+    for k in range(args.count):
+        sysid = first_sysid + k
+        if not 1 <= sysid <= 255:
+            raise SystemExit(f"system id {sysid} outside 1..255")
+        start = args.start[k] if k < len(args.start) else [0.0, 0.0]
+        configs.append(VehicleConfig(
+            sysid=sysid, home=args.home, swarm_origin=args.swarm_origin,
+            start_east_m=start[0], start_north_m=start[1],
+            start_heading_deg=start[2] if len(start) > 2 else args.heading_deg,
+            start_alt_rel_m=args.alt, airspeed_m_s=args.airspeed, airspeed_min_m_s=args.airspeed_min,
+            airspeed_max_m_s=args.airspeed_max, bank_limit_deg=args.bank_limit_deg, roll_tc_s=args.roll_tc,
+            wind_speed_m_s=args.wind[0], wind_from_deg=args.wind[1], loiter_radius_m=args.loiter_radius,
+            guided_timeout_s=args.guided_timeout, initial_mode=args.mode, armed=args.armed,
+            endpoint=args.endpoint[k] if k < len(args.endpoint) else default_endpoint(args.instance + k),
+            signing_key=key, tlog_path=_tlog_path(args.tlog, sysid, args.count)))
+    return configs
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=args.log_level.upper(), stream=sys.stderr,
+                        format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    if not args.speedup > 0:
+        raise SystemExit("--speedup must be > 0")
+    clock = SimClock(speedup=args.speedup, epoch_unix_s=args.start_epoch)
+    publisher = None
+    if args.truth_zenoh or args.zenoh_config:
+        from sim_bridge.sitl.truth_zenoh import ZenohTruthConfig, ZenohTruthPublisher
+
+        publisher = ZenohTruthPublisher(ZenohTruthConfig(
+            swarm_id=args.swarm_id, config_path=args.zenoh_config, mode=args.zenoh_mode,
+            connect=tuple(args.zenoh_connect), listen=tuple(args.zenoh_listen)))
+    try:
+        runner = SitlRunner(vehicle_configs(args), clock,
+                            truth_sink=publisher.publish if publisher else None,
+                            truth_rate_hz=args.truth_rate_hz)
+        signal.signal(signal.SIGTERM, lambda *_: runner.stop_event.set())
+        signal.signal(signal.SIGINT, lambda *_: runner.stop_event.set())
+        for v in runner.vehicles:
+            print(f"SITL ready sysid={v.sysid} endpoint={v.endpoint.bound_url}", flush=True)
+        runner.run()
+    finally:
+        if publisher is not None:
+            publisher.close()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,71 @@
+"""Simulated clock: fixed physics steps paced against wall time with a speed-up factor.
+
+Simulated time 0 is the *start epoch* (a Unix time). At wall time ``w`` the simulation should
+have reached ``speedup * (w - epoch)``; every SITL started with the same epoch and speed-up
+therefore agrees on simulated time, whenever it was started. Times the SITL reports are:
+
+* time since boot = simulated seconds since the epoch;
+* Unix time = epoch + simulated seconds (equal to wall time when ``speedup == 1``).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+from sim_bridge.sitl.model import PHYSICS_DT_S
+
+
+@dataclass
+class SimClock:
+    """Simulated time as a count of fixed physics steps."""
+
+    speedup: float = 1.0
+    epoch_unix_s: float | None = None
+    dt_s: float = PHYSICS_DT_S
+    steps: int = 0
+
+    def __post_init__(self) -> None:
+        if not self.speedup > 0.0:
+            raise ValueError("speedup must be > 0")
+        self._wall0 = time.time()
+        self._mono0 = time.monotonic()
+        if self.epoch_unix_s is None:
+            self.epoch_unix_s = self._wall0
+        # a SITL joining a run late starts at the run's current simulated time
+        self.steps = max(0, int(self.target_sim_s() / self.dt_s))
+
+    def wall_now_s(self) -> float:
+        """Wall time (Unix seconds) measured on the monotonic clock."""
+        return self._wall0 + (time.monotonic() - self._mono0)
+
+    @property
+    def sim_s(self) -> float:
+        """Current simulated time in seconds since the epoch."""
+        return self.steps * self.dt_s
+
+    def target_sim_s(self) -> float:
+        """Simulated time the run should have reached now."""
+        return self.speedup * (self.wall_now_s() - self.epoch_unix_s)
+
+    def steps_due(self) -> int:
+        """Number of physics steps needed to catch up with the wall clock."""
+        return max(0, int(self.target_sim_s() / self.dt_s) - self.steps)
+
+    def advance(self) -> float:
+        """Count one physics step; returns the new simulated time."""
+        self.steps += 1
+        return self.sim_s
+
+    def wall_s_until_next_step(self) -> float:
+        """Wall seconds until the next physics step is due (0 if overdue)."""
+        next_sim = (self.steps + 1) * self.dt_s
+        return max(0.0, self.epoch_unix_s + next_sim / self.speedup - self.wall_now_s())
+
+    def unix_time_s(self, sim_s: float | None = None) -> float:
+        """Simulated Unix time for a simulated time (default: now)."""
+        return self.epoch_unix_s + (self.sim_s if sim_s is None else sim_s)
+
+    def boot_ms(self) -> int:
+        """Simulated milliseconds since boot (the epoch)."""
+        return int(round(self.sim_s * 1000.0))

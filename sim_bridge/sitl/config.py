@@ -1,0 +1,41 @@
+"""Configuration of one simulated aircraft (what the command line sets)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from swarm_agent.frames import GeoOrigin
+
+
+def default_endpoint(instance: int) -> str:
+    """ArduPilot SITL convention: instance I serves MAVLink on TCP 5760 + 10*I."""
+    return f"tcpin:127.0.0.1:{5760 + 10 * instance}"
+
+
+@dataclass(frozen=True)
+class VehicleConfig:
+    sysid: int = 1
+    home: GeoOrigin = GeoOrigin(-35.363262, 149.165237, 584.0)  # ArduPilot's CMAC default
+    swarm_origin: GeoOrigin | None = None  # East/North frame origin; home when None
+    start_east_m: float = 0.0  # initial position in the East/North frame
+    start_north_m: float = 0.0
+    start_alt_rel_m: float = 100.0  # above home
+    start_heading_deg: float = 0.0  # clockwise from north
+    airspeed_m_s: float = 20.0
+    airspeed_min_m_s: float = 12.0
+    airspeed_max_m_s: float = 30.0
+    bank_limit_deg: float = 45.0
+    roll_tc_s: float = 0.5
+    wind_speed_m_s: float = 0.0
+    wind_from_deg: float = 0.0  # direction the wind blows from, clockwise from north
+    loiter_radius_m: float = 60.0  # ArduPlane WP_LOITER_RAD; negative = counter-clockwise
+    guided_timeout_s: float = 3.0  # 0 = never time out
+    initial_mode: int = 0  # Plane custom_mode (MANUAL)
+    armed: bool = False
+    endpoint: str = default_endpoint(0)
+    signing_key: bytes | None = None
+    tlog_path: str | None = None
+
+    @property
+    def frame_origin(self) -> GeoOrigin:
+        return self.swarm_origin if self.swarm_origin is not None else self.home

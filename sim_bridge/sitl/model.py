@@ -1,0 +1,201 @@
+"""Kinematic fixed-wing flight model (pure, no I/O).
+
+Constant-airspeed coordinated-turn kinematics in the local East-North frame:
+
+* bank follows the commanded bank through a first-order lag (time constant ``roll_tc_s``,
+  0 = ideal) and never exceeds ``roll_limit_rad``;
+* yaw rate ``psi_dot = g*tan(bank)/V`` (positive bank = right wing down = heading increasing
+  clockwise);
+* ground velocity = airspeed along the heading + constant wind;
+* airspeed and altitude move towards their targets at bounded rates and are then held.
+
+Guidance (what produces the commanded bank) is one of ``WingsLevel``, ``BankHold``,
+``HeadingHold`` and ``Orbit``; the vehicle layer chooses it from the flight mode.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+from swarm_agent.frames import GRAVITY_M_S2, bank_for_yaw_rate, wrap_2pi, wrap_pi
+
+PHYSICS_RATE_HZ = 100
+PHYSICS_DT_S = 1.0 / PHYSICS_RATE_HZ
+
+
+@dataclass(frozen=True)
+class WingsLevel:
+    """Fly straight: commanded bank 0."""
+
+
+@dataclass(frozen=True)
+class BankHold:
+    """Hold a commanded bank angle (radians, positive right wing down)."""
+
+    bank_rad: float
+
+
+@dataclass(frozen=True)
+class HeadingHold:
+    """Turn to a heading (CW from north) as ArduPlane's GUIDED_CHANGE_HEADING does.
+
+    The bank is limited by ``atan(lat_accel_limit/g)`` as well as by the roll limit.
+    ``use_course`` steers the ground track instead of the heading.
+    """
+
+    heading_rad: float
+    lat_accel_limit_m_s2: float
+    use_course: bool = False
+
+
+@dataclass(frozen=True)
+class Orbit:
+    """Circle a centre (East/North metres) at a radius; clockwise when ``clockwise``."""
+
+    center_east_m: float
+    center_north_m: float
+    radius_m: float
+    clockwise: bool = True
+
+
+Guidance = WingsLevel | BankHold | HeadingHold | Orbit
+
+
+@dataclass(frozen=True)
+class ModelParams:
+    """Aircraft model parameters."""
+
+    roll_limit_rad: float = math.radians(45.0)
+    roll_tc_s: float = 0.5
+    wind_east_m_s: float = 0.0
+    wind_north_m_s: float = 0.0
+    max_accel_m_s2: float = 1.5
+    max_climb_m_s: float = 3.0
+    heading_gain_per_s: float = 1.0
+    orbit_gain: float = 2.0
+
+
+@dataclass
+class AircraftState:
+    """True state of the aircraft in the local East-North frame."""
+
+    t_s: float = 0.0
+    east_m: float = 0.0
+    north_m: float = 0.0
+    alt_m: float = 100.0
+    heading_rad: float = 0.0
+    bank_rad: float = 0.0
+    airspeed_m_s: float = 20.0
+    climb_m_s: float = 0.0
+    yaw_rate_rad_s: float = 0.0
+    roll_rate_rad_s: float = 0.0
+    target_airspeed_m_s: float = 20.0
+    target_alt_m: float = 100.0
+    climb_limit_m_s: float = 0.0  # 0 = use ModelParams.max_climb_m_s
+    guidance: Guidance = field(default_factory=WingsLevel)
+
+    def ground_velocity_en(self, params: ModelParams) -> tuple[float, float]:
+        """Ground velocity (east, north) in m/s."""
+        return (
+            self.airspeed_m_s * math.sin(self.heading_rad) + params.wind_east_m_s,
+            self.airspeed_m_s * math.cos(self.heading_rad) + params.wind_north_m_s,
+        )
+
+    def groundspeed_m_s(self, params: ModelParams) -> float:
+        ve, vn = self.ground_velocity_en(params)
+        return math.hypot(ve, vn)
+
+    def course_rad(self, params: ModelParams) -> float:
+        """Course over ground, CW from north in [0, 2*pi)."""
+        ve, vn = self.ground_velocity_en(params)
+        if math.hypot(ve, vn) < 1e-6:
+            return self.heading_rad
+        return float(wrap_2pi(math.atan2(ve, vn)))
+
+
+def min_turn_radius_m(params: ModelParams, airspeed_m_s: float) -> float:
+    """Tightest coordinated-turn radius allowed by the roll limit."""
+    return airspeed_m_s**2 / (GRAVITY_M_S2 * math.tan(params.roll_limit_rad))
+
+
+def _clamp(x: float, lo: float, hi: float) -> float:
+    return lo if x < lo else hi if x > hi else x
+
+
+def _bank_to_track(err_rad: float, ff_yaw_rate: float, state: AircraftState, params: ModelParams,
+                   bank_limit: float) -> float:
+    gain = params.heading_gain_per_s
+    if params.roll_tc_s > 0.0:
+        gain = min(gain, 0.25 / params.roll_tc_s)  # keeps the lagged loop overdamped
+    yaw_rate_cmd = ff_yaw_rate + gain * err_rad
+    bank = float(bank_for_yaw_rate(yaw_rate_cmd, state.airspeed_m_s))
+    return _clamp(bank, -bank_limit, bank_limit)
+
+
+def commanded_bank(state: AircraftState, params: ModelParams) -> float:
+    """Bank command (rad) the current guidance asks for, within the limits."""
+    lim = params.roll_limit_rad
+    g = state.guidance
+    if isinstance(g, BankHold):
+        return _clamp(g.bank_rad, -lim, lim)
+    if isinstance(g, HeadingHold):
+        lim = min(lim, math.atan(max(g.lat_accel_limit_m_s2, 0.0) / GRAVITY_M_S2))
+        current = state.course_rad(params) if g.use_course else state.heading_rad
+        return _bank_to_track(float(wrap_pi(g.heading_rad - current)), 0.0, state, params, lim)
+    if isinstance(g, Orbit):
+        return _orbit_bank(g, state, params)
+    return 0.0
+
+
+def _orbit_bank(g: Orbit, state: AircraftState, params: ModelParams) -> float:
+    de = state.east_m - g.center_east_m
+    dn = state.north_m - g.center_north_m
+    dist = math.hypot(de, dn)
+    radius = max(g.radius_m, 1.0)
+    sign = 1.0 if g.clockwise else -1.0
+    bearing_from_centre = math.atan2(de, dn)  # CW from north
+    # vector field: tangent on the circle, towards the centre far outside, outwards inside
+    offset = math.atan(params.orbit_gain * (dist - radius) / radius)
+    desired_course = bearing_from_centre + sign * (math.pi / 2.0 + offset)
+    gs = state.groundspeed_m_s(params)
+    ff = sign * gs / radius if dist > 0.5 * radius else 0.0
+    err = float(wrap_pi(desired_course - state.course_rad(params)))
+    return _bank_to_track(err, ff, state, params, params.roll_limit_rad)
+
+
+def step(state: AircraftState, params: ModelParams, dt_s: float = PHYSICS_DT_S) -> AircraftState:
+    """Advance the aircraft by one fixed physics step; returns a new state."""
+    bank_cmd = commanded_bank(state, params)
+    if params.roll_tc_s > 0.0:
+        alpha = 1.0 - math.exp(-dt_s / params.roll_tc_s)
+        bank = state.bank_rad + (bank_cmd - state.bank_rad) * alpha
+    else:
+        bank = bank_cmd
+    bank = _clamp(bank, -params.roll_limit_rad, params.roll_limit_rad)
+
+    dv = _clamp(state.target_airspeed_m_s - state.airspeed_m_s, -params.max_accel_m_s2 * dt_s,
+                params.max_accel_m_s2 * dt_s)
+    airspeed = max(state.airspeed_m_s + dv, 1.0)
+    yaw_rate = GRAVITY_M_S2 * math.tan(bank) / airspeed
+    heading = float(wrap_2pi(state.heading_rad + yaw_rate * dt_s))
+
+    climb_lim = state.climb_limit_m_s if state.climb_limit_m_s > 0.0 else params.max_climb_m_s
+    dz = _clamp(state.target_alt_m - state.alt_m, -climb_lim * dt_s, climb_lim * dt_s)
+
+    mid_heading = state.heading_rad + 0.5 * yaw_rate * dt_s
+    ve = airspeed * math.sin(mid_heading) + params.wind_east_m_s
+    vn = airspeed * math.cos(mid_heading) + params.wind_north_m_s
+    return replace(
+        state,
+        t_s=state.t_s + dt_s,
+        east_m=state.east_m + ve * dt_s,
+        north_m=state.north_m + vn * dt_s,
+        alt_m=state.alt_m + dz,
+        heading_rad=heading,
+        bank_rad=bank,
+        airspeed_m_s=airspeed,
+        climb_m_s=dz / dt_s,
+        yaw_rate_rad_s=yaw_rate,
+        roll_rate_rad_s=(bank - state.bank_rad) / dt_s,
+    )

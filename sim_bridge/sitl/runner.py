@@ -1,0 +1,70 @@
+"""The SITL main loop: physics at a fixed simulated rate, socket I/O, truth publishing.
+
+Several vehicles can share one process and one clock; each has its own endpoint.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from collections.abc import Callable, Sequence
+
+from sim_bridge.sitl import transport
+from sim_bridge.sitl.clock import SimClock
+from sim_bridge.sitl.config import VehicleConfig
+from sim_bridge.sitl.truth import TruthState
+from sim_bridge.sitl.vehicle import Vehicle
+
+log = logging.getLogger("sitl")
+
+_MAX_STEPS_PER_ITERATION = 20  # keeps sockets served while catching up
+_HOUSEKEEPING_PERIOD = 50
+
+
+class SitlRunner:
+    def __init__(self, configs: Sequence[VehicleConfig], clock: SimClock,
+                 truth_sink: Callable[[TruthState], None] | None = None, truth_rate_hz: float = 20.0) -> None:
+        self.clock = clock
+        self.vehicles = [Vehicle(c, clock, clock.speedup) for c in configs]
+        self.truth_sink = truth_sink
+        self.truth_period_steps = max(1, round(1.0 / (truth_rate_hz * clock.dt_s))) if truth_rate_hz > 0 else 0
+        self.stop_event = threading.Event()
+        self._behind_warned = False
+
+    def run(self) -> None:
+        endpoints = [v.endpoint for v in self.vehicles]
+        by_endpoint = {id(v.endpoint): v for v in self.vehicles}
+        iteration = 0
+        try:
+            while not self.stop_event.is_set():
+                due = self.clock.steps_due()
+                for _ in range(min(due, _MAX_STEPS_PER_ITERATION)):
+                    self._step()
+                if due > 10 * _MAX_STEPS_PER_ITERATION and not self._behind_warned:
+                    self._behind_warned = True
+                    log.warning("simulation is %.2f s behind its clock (speed-up too high for this machine?)",
+                                due * self.clock.dt_s)
+                timeout = 0.0 if due > _MAX_STEPS_PER_ITERATION else min(self.clock.wall_s_until_next_step(), 0.05)
+                for ep, _peer, msg in transport.poll(endpoints, timeout):
+                    by_endpoint[id(ep)].handle(msg)
+                iteration += 1
+                if iteration % _HOUSEKEEPING_PERIOD == 0:
+                    for ep in endpoints:
+                        ep.housekeeping()
+        finally:
+            self.close()
+
+    def _step(self) -> None:
+        for v in self.vehicles:
+            v.step()
+        self.clock.advance()
+        if self.truth_sink is not None and self.truth_period_steps and self.clock.steps % self.truth_period_steps == 0:
+            for v in self.vehicles:
+                self.truth_sink(v.truth())
+
+    def close(self) -> None:
+        for v in self.vehicles:
+            v.endpoint.close()
+            if v.tlog is not None:
+                v.tlog.close()
+            log.info("sysid %d: final rx stats %s", v.sysid, v.stats.summary())

@@ -1,0 +1,71 @@
+"""Ground-truth state of a simulated aircraft and its versioned binary encoding.
+
+Published by the SITL on ``swarm/<swarm_id>/truth/<sysid>`` (see ``truth_key``) for the run
+recorder, separately from MAVLink. Positions are East/North metres in the swarm frame (about
+the swarm origin if one is configured, else about the SITL's home).
+
+Wire format, version 1, little-endian, 80 bytes::
+
+    u8 version, u8 sysid, u8 mode (Plane custom_mode), u8 flags (bit 0 = armed)
+    f64 sim_time_s, f64 lat_deg, f64 lon_deg, f64 east_m, f64 north_m
+    f32 alt_m (AMSL), f32 heading_cw_from_north_rad (psi), f32 phi_ccw_from_east_rad,
+    f32 bank_rad, f32 airspeed_m_s, f32 groundspeed_m_s, f32 vel_east_m_s, f32 vel_north_m_s,
+    f32 yaw_rate_rad_s
+"""
+
+from __future__ import annotations
+
+import struct
+from dataclasses import astuple, dataclass
+
+TRUTH_VERSION = 1
+_FORMAT = struct.Struct("<BBBBdddddfffffffff")
+TRUTH_SIZE = _FORMAT.size
+_FLAG_ARMED = 0x01
+
+
+def truth_key(swarm_id: str, sysid: int) -> str:
+    """Zenoh key expression of one aircraft's ground truth."""
+    return f"swarm/{swarm_id}/truth/{sysid}"
+
+
+@dataclass(frozen=True)
+class TruthState:
+    """True state of one aircraft at one simulated instant."""
+
+    sysid: int
+    mode: int
+    armed: bool
+    sim_time_s: float
+    lat_deg: float
+    lon_deg: float
+    east_m: float
+    north_m: float
+    alt_m: float
+    heading_cw_from_north_rad: float
+    phi_ccw_from_east_rad: float
+    bank_rad: float
+    airspeed_m_s: float
+    groundspeed_m_s: float
+    vel_east_m_s: float
+    vel_north_m_s: float
+    yaw_rate_rad_s: float
+
+    def encode(self) -> bytes:
+        """Binary encoding (version ``TRUTH_VERSION``)."""
+        fields = astuple(self)
+        return _FORMAT.pack(TRUTH_VERSION, self.sysid, self.mode, _FLAG_ARMED if self.armed else 0,
+                            *fields[3:])
+
+    @classmethod
+    def decode(cls, data: bytes) -> "TruthState":
+        """Decode bytes made by ``encode``; raises ValueError on a wrong version or size."""
+        if len(data) < 1:
+            raise ValueError("empty truth message")
+        if data[0] != TRUTH_VERSION:
+            raise ValueError(f"unsupported truth version {data[0]}")
+        if len(data) != TRUTH_SIZE:
+            raise ValueError(f"truth message of {len(data)} bytes, expected {TRUTH_SIZE}")
+        _version, sysid, mode, flags, *rest = _FORMAT.unpack(data)
+        return cls(sysid, mode, bool(flags & _FLAG_ARMED), *rest)
+

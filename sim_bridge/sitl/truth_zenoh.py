@@ -1,0 +1,71 @@
+"""Publishes ground truth on Zenoh (embedded peer, explicit endpoints, no multicast scouting).
+
+The session must be closed (``close`` or ``with``), and the process must not fork after
+opening it (see the Zenoh notes).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from dataclasses import dataclass, field
+
+from sim_bridge.sitl.truth import TruthState, truth_key
+
+log = logging.getLogger("sitl.truth")
+
+
+@dataclass(frozen=True)
+class ZenohTruthConfig:
+    swarm_id: str = "default"
+    config_path: str | None = None  # a Zenoh JSON5 configuration file; overrides mode/endpoints
+    mode: str = "peer"
+    connect: tuple[str, ...] = field(default_factory=tuple)
+    listen: tuple[str, ...] = field(default_factory=tuple)
+
+
+def _zenoh_config(cfg: ZenohTruthConfig):
+    import zenoh
+
+    if cfg.config_path:
+        conf = zenoh.Config.from_file(cfg.config_path)
+    else:
+        conf = zenoh.Config()
+        conf.insert_json5("mode", json.dumps(cfg.mode))
+        conf.insert_json5("connect/endpoints", json.dumps(list(cfg.connect)))
+        conf.insert_json5("listen/endpoints", json.dumps(list(cfg.listen)))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("scouting/delay", "0")
+    return conf
+
+
+class ZenohTruthPublisher:
+    """One session, one publisher per aircraft key."""
+
+    def __init__(self, cfg: ZenohTruthConfig) -> None:
+        import zenoh
+
+        zenoh.init_log_from_env_or("error")
+        self.cfg = cfg
+        self._zenoh = zenoh
+        self.session = zenoh.open(_zenoh_config(cfg))
+        self._pubs: dict[int, object] = {}
+        log.info("truth on Zenoh: swarm/%s/truth/<sysid>", cfg.swarm_id)
+
+    def publish(self, truth: TruthState) -> None:
+        pub = self._pubs.get(truth.sysid)
+        if pub is None:
+            pub = self.session.declare_publisher(
+                truth_key(self.cfg.swarm_id, truth.sysid),
+                congestion_control=self._zenoh.CongestionControl.DROP, express=True)
+            self._pubs[truth.sysid] = pub
+        pub.put(truth.encode())
+
+    def close(self) -> None:
+        for pub in self._pubs.values():
+            try:
+                pub.undeclare()
+            except Exception:
+                pass
+        self._pubs.clear()
+        self.session.close()

@@ -1,0 +1,116 @@
+"""The pure flight model and the truth encoding."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from sim_bridge.sitl import model
+from sim_bridge.sitl.truth import TRUTH_SIZE, TruthState, truth_key
+
+G = 9.80665
+
+
+def fly(state, params, seconds):
+    for _ in range(int(round(seconds * model.PHYSICS_RATE_HZ))):
+        state = model.step(state, params)
+    return state
+
+
+def test_straight_flight_north_moves_north_at_airspeed():
+    s = fly(model.AircraftState(heading_rad=0.0, airspeed_m_s=20.0), model.ModelParams(), 10.0)
+    assert math.isclose(s.north_m, 200.0, rel_tol=1e-9) and abs(s.east_m) < 1e-9
+
+
+def test_positive_bank_turns_clockwise_at_coordinated_rate():
+    p = model.ModelParams(roll_tc_s=0.0)
+    s = model.AircraftState(heading_rad=0.0, guidance=model.BankHold(math.radians(30)))
+    s = fly(s, p, 1.0)
+    rate = G * math.tan(math.radians(30)) / 20.0
+    assert math.isclose(s.heading_rad, rate * 1.0, rel_tol=1e-6)
+    assert s.east_m > 0  # turning right from north goes east
+
+
+def test_bank_follows_first_order_lag():
+    p = model.ModelParams(roll_tc_s=0.5)
+    s = fly(model.AircraftState(guidance=model.BankHold(0.4)), p, 0.5)
+    assert math.isclose(s.bank_rad, 0.4 * (1 - math.exp(-1)), rel_tol=1e-3)
+
+
+def test_bank_never_exceeds_roll_limit():
+    p = model.ModelParams(roll_limit_rad=math.radians(30), roll_tc_s=0.0)
+    s = fly(model.AircraftState(guidance=model.BankHold(math.radians(80))), p, 2.0)
+    assert math.isclose(s.bank_rad, math.radians(30))
+
+
+def test_heading_hold_limits_bank_by_lateral_acceleration():
+    p = model.ModelParams(roll_tc_s=0.0)
+    s = model.AircraftState(guidance=model.HeadingHold(math.radians(180), 3.0))
+    s = model.step(s, p)
+    assert math.isclose(abs(s.bank_rad), math.atan(3.0 / G))
+
+
+def test_heading_hold_settles_without_overshoot():
+    p = model.ModelParams(roll_tc_s=0.5)
+    s = model.AircraftState(guidance=model.HeadingHold(math.radians(90), 5.0))
+    peak = 0.0
+    for _ in range(60 * model.PHYSICS_RATE_HZ):
+        s = model.step(s, p)
+        peak = max(peak, s.heading_rad)
+    assert abs(s.heading_rad - math.radians(90)) < math.radians(0.1)
+    assert peak < math.radians(90.5)
+
+
+def test_wind_makes_track_differ_from_heading():
+    p = model.ModelParams(wind_east_m_s=5.0)
+    s = fly(model.AircraftState(heading_rad=0.0), p, 10.0)
+    assert math.isclose(s.east_m, 50.0) and math.isclose(s.north_m, 200.0)
+    assert s.heading_rad == 0.0 and s.course_rad(p) > 0.2
+
+
+def test_orbit_circles_within_radius():
+    p = model.ModelParams()
+    s = model.AircraftState(guidance=model.Orbit(0.0, 0.0, 80.0))
+    s = fly(s, p, 60.0)
+    dists = []
+    for _ in range(30 * model.PHYSICS_RATE_HZ):
+        s = model.step(s, p)
+        dists.append(math.hypot(s.east_m, s.north_m))
+        assert abs(s.bank_rad) <= p.roll_limit_rad
+    assert 70.0 < min(dists) and max(dists) < 90.0
+    assert s.yaw_rate_rad_s > 0  # clockwise
+
+
+def test_altitude_and_speed_move_to_targets_at_bounded_rates():
+    p = model.ModelParams(max_climb_m_s=3.0, max_accel_m_s2=1.5)
+    s = replace(model.AircraftState(), target_alt_m=130.0, target_airspeed_m_s=26.0)
+    s1 = fly(s, p, 2.0)
+    assert math.isclose(s1.alt_m, 106.0) and math.isclose(s1.airspeed_m_s, 23.0)
+    s2 = fly(s1, p, 20.0)
+    assert math.isclose(s2.alt_m, 130.0) and math.isclose(s2.airspeed_m_s, 26.0)
+
+
+finite = st.floats(-1e6, 1e6, allow_nan=False)
+
+
+@given(st.integers(1, 255), st.integers(0, 255), st.booleans(), st.lists(finite, min_size=14, max_size=14))
+def test_truth_round_trip(sysid, mode, armed, values):
+    t = TruthState(sysid, mode, armed, *values)
+    d = TruthState.decode(t.encode())
+    assert (d.sysid, d.mode, d.armed) == (sysid, mode, armed)
+    assert d.sim_time_s == t.sim_time_s and d.east_m == t.east_m and d.lat_deg == t.lat_deg
+    assert math.isclose(d.bank_rad, t.bank_rad, rel_tol=1e-6, abs_tol=1e-30)
+
+
+def test_truth_rejects_wrong_version_and_size():
+    data = TruthState(1, 15, True, *([0.0] * 14)).encode()
+    assert len(data) == TRUTH_SIZE
+    with pytest.raises(ValueError):
+        TruthState.decode(b"\x02" + data[1:])
+    with pytest.raises(ValueError):
+        TruthState.decode(data[:-1])
+    assert truth_key("s1", 3) == "swarm/s1/truth/3"

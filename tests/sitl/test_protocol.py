@@ -1,0 +1,310 @@
+"""Protocol tests against the SITL subprocess: identity, modes, arming, commands, streams, params."""
+
+from __future__ import annotations
+
+import math
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from sitl_harness import PLANE_MODES, heading_diff_deg
+
+G = 9.80665
+ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
+
+
+def fast_streams(c, hz: float = 10.0) -> None:
+    for msg_id in (mavlink.MAVLINK_MSG_ID_ATTITUDE, mavlink.MAVLINK_MSG_ID_VFR_HUD,
+                   mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT):
+        c.set_interval(msg_id, hz)
+
+
+def test_heartbeat_identity(sitl_factory):
+    proc = sitl_factory("--speedup", "10", "--sysid", "7")
+    c = proc.connect()
+    sitl_factory.clients.append(c)
+    hb = c.recv_type("HEARTBEAT")
+    assert hb.get_srcSystem() == 7
+    assert hb.get_srcComponent() == mavlink.MAV_COMP_ID_AUTOPILOT1
+    assert hb.type == mavlink.MAV_TYPE_FIXED_WING
+    assert hb.autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+    assert hb.custom_mode == mavlink.PLANE_MODE_MANUAL
+    assert hb.base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    assert not hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+    assert hb.system_status == mavlink.MAV_STATE_STANDBY
+    assert c.conn.mavlink20()
+    assert c.conn.flightmode == "MANUAL"
+
+
+def test_autopilot_version_home_and_mission(sitl):
+    _, c = sitl
+    assert c.command_long(mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, 1) == ACCEPTED
+    av = c.recv_type("AUTOPILOT_VERSION")
+    for cap in (mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2, mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT,
+                mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT, mavlink.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET):
+        assert av.capabilities & cap
+    assert c.command_long(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION) == ACCEPTED
+    c.recv_type("AUTOPILOT_VERSION")
+    assert c.command_long(mavlink.MAV_CMD_GET_HOME_POSITION) == ACCEPTED
+    home = c.recv_type("HOME_POSITION")
+    assert abs(home.latitude / 1e7 - (-35.363262)) < 1e-6
+    c.mav.mission_request_list_send(c.sysid, 1)
+    assert c.recv_type("MISSION_COUNT").count == 0
+    c.mav.timesync_send(0, 123456)
+    ts = c.recv_type("TIMESYNC", pred=lambda m: m.ts1 == 123456)
+    assert ts.tc1 > 0
+    st = c.recv_type("SYSTEM_TIME")
+    assert abs(ts.tc1 / 1e6 - st.time_boot_ms) < 5000
+
+
+def test_mode_change_acked_and_visible_in_heartbeat(sitl):
+    _, c = sitl
+    assert c.set_mode("GUIDED") == ACCEPTED
+    hb = c.wait_mode("GUIDED")
+    assert hb.base_mode & mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
+    c.mav.set_mode_send(c.sysid, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, mavlink.PLANE_MODE_LOITER)
+    assert c._ack(mavlink.MAV_CMD_DO_SET_MODE, 5.0) == ACCEPTED
+    c.wait_mode("LOITER")
+    assert c.command_long(mavlink.MAV_CMD_DO_SET_MODE, 1, mavlink.PLANE_MODE_QRTL) == mavlink.MAV_RESULT_FAILED
+    assert c.command_long(mavlink.MAV_CMD_DO_SET_MODE, 0, mavlink.PLANE_MODE_GUIDED) == mavlink.MAV_RESULT_DENIED
+    assert c.recv_type("HEARTBEAT").custom_mode == mavlink.PLANE_MODE_LOITER
+
+
+def test_arm_and_disarm(sitl):
+    _, c = sitl
+    assert c.command_long(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == ACCEPTED
+    hb = c.wait(lambda m: m.get_type() == "HEARTBEAT" and m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED,
+                10, "armed")
+    assert hb.system_status == mavlink.MAV_STATE_ACTIVE
+    assert c.command_long(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0) == ACCEPTED
+    c.wait(lambda m: m.get_type() == "HEARTBEAT" and not m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED,
+           10, "disarmed")
+
+
+def _turn_to(c, heading_deg: float, lat_accel: float):
+    return c.command_int(mavlink.MAV_CMD_GUIDED_CHANGE_HEADING, mavlink.HEADING_TYPE_HEADING,
+                         heading_deg, lat_accel)
+
+
+def test_change_heading_outside_guided_fails(sitl):
+    _, c = sitl
+    assert _turn_to(c, 90, 5) == mavlink.MAV_RESULT_FAILED
+
+
+def test_change_heading_turns_short_way_within_limit_and_settles(sitl_factory):
+    proc = sitl_factory("--speedup", "20", "--guided-timeout", "0", "--heading-deg", "0", "--airspeed", "20")
+    c = proc.connect()
+    sitl_factory.clients.append(c)
+    fast_streams(c)
+    assert c.set_mode("GUIDED") == ACCEPTED
+    c.wait_mode("GUIDED")
+    # GUIDED starts with a clockwise loiter: wait for a heading near north before the test turn
+    c.mav.set_attitude_target_send(0, c.sysid, 1, 198, [1, 0, 0, 0], 0, 0, 0, 0)
+    c.wait_heading(0, tol_deg=30, sim_timeout_s=60)
+    assert _turn_to(c, 0, 20) == ACCEPTED
+    c.wait_heading(0, tol_deg=1, sim_timeout_s=30)
+
+    lat_accel = 4.0
+    max_rate = math.degrees(lat_accel / 20.0)  # psi_dot <= a_lat / V
+    assert _turn_to(c, 300, lat_accel) == ACCEPTED  # short way: left, through 330
+    atts = c.collect(25.0, "ATTITUDE")
+    headings = [(a.time_boot_ms / 1000.0, math.degrees(a.yaw) % 360.0) for a in atts]
+    assert all(h <= 2.0 or h >= 299.0 for _, h in headings), "turned the long way"
+    rates = [heading_diff_deg(h2, h1) / (t2 - t1) for (t1, h1), (t2, h2) in zip(headings, headings[1:])
+             if t2 > t1]
+    assert min(rates) < -0.8 * max_rate  # it does turn left at about the limit
+    assert max(abs(r) for r in rates) <= max_rate * 1.02
+    assert max(abs(math.degrees(a.roll)) for a in atts) <= math.degrees(math.atan(lat_accel / G)) + 0.1
+    assert abs(heading_diff_deg(headings[-1][1], 300)) < 1.0  # settled
+
+    assert _turn_to(c, 90, 10.0) == ACCEPTED  # 150 deg to the right: clockwise
+    hud = c.wait_heading(90, tol_deg=0.5, sim_timeout_s=40)
+    pos = c.recv_type("GLOBAL_POSITION_INT")
+    assert pos.vy > 1900 and abs(pos.vx) < 100  # flying east (NED velocity)
+    assert abs(pos.hdg - 9000) < 100 and hud.heading in (89, 90, 91)
+
+
+def test_change_heading_bad_values_denied(sitl):
+    _, c = sitl
+    assert c.set_mode("GUIDED") == ACCEPTED
+    for p1, p2, p3 in ((1, 360, 5), (1, -1, 5), (1, math.nan, 5), (1, math.inf, 5), (2, 90, 5), (1, 90, math.nan)):
+        assert c.command_int(mavlink.MAV_CMD_GUIDED_CHANGE_HEADING, p1, p2, p3) == mavlink.MAV_RESULT_DENIED
+    assert c.command_int(mavlink.MAV_CMD_GUIDED_CHANGE_SPEED, 0, 22) == ACCEPTED
+    assert c.command_int(mavlink.MAV_CMD_GUIDED_CHANGE_SPEED, 0, 99) == mavlink.MAV_RESULT_DENIED
+    assert c.command_int(mavlink.MAV_CMD_GUIDED_CHANGE_ALTITUDE, z=150.0) == ACCEPTED
+    assert c.command_int(mavlink.MAV_CMD_GUIDED_CHANGE_ALTITUDE, z=math.nan) == mavlink.MAV_RESULT_DENIED
+    c.wait(lambda m: m.get_type() == "VFR_HUD" and abs(m.airspeed - 22) < 0.1, 20, "airspeed 22")
+    c.wait(lambda m: m.get_type() == "GLOBAL_POSITION_INT" and abs(m.relative_alt - 150000) < 500, 40, "alt 150")
+
+
+def test_bank_setpoint_gives_coordinated_turn(sitl_factory):
+    proc = sitl_factory("--speedup", "5", "--airspeed", "20")
+    c = proc.connect()
+    sitl_factory.clients.append(c)
+    fast_streams(c)
+    assert c.set_mode("GUIDED") == ACCEPTED
+    c.wait_mode("GUIDED")
+    for bank_deg in (20.0, -20.0):
+        b = math.radians(bank_deg)
+        q = [math.cos(b / 2), math.sin(b / 2), 0.0, 0.0]
+        samples = []
+        end_sim = c.sim_s + 8.0
+        while c.sim_s < end_sim:
+            c.mav.set_attitude_target_send(0, c.sysid, 1, 198, q, 0, 0, 0, 0)
+            samples += c.collect(0.1, "ATTITUDE")
+        settled = [a for a in samples if a.time_boot_ms / 1000.0 > end_sim - 4.0]
+        assert all(abs(a.roll - b) < math.radians(0.5) for a in settled)
+        (t1, y1), (t2, y2) = [(a.time_boot_ms / 1000.0, math.degrees(a.yaw)) for a in (settled[0], settled[-1])]
+        rate = math.radians(heading_diff_deg(y2, y1)) / (t2 - t1)
+        expected = G * math.tan(b) / 20.0  # positive bank: heading increases (clockwise)
+        assert math.copysign(1, rate) == math.copysign(1, bank_deg)
+        assert abs(rate - expected) < 0.03 * abs(expected)
+        # ATTITUDE reports body rates: yawspeed = psi_dot cos(bank)
+        assert abs(settled[-1].yawspeed - expected * math.cos(b)) < 0.02 * abs(expected)
+
+
+def test_setpoint_timeout_ends_in_loiter(sitl_factory):
+    proc = sitl_factory("--speedup", "10", "--guided-timeout", "2")
+    c = proc.connect()
+    sitl_factory.clients.append(c)
+    fast_streams(c, 5)
+    assert c.set_mode("GUIDED") == ACCEPTED
+    c.wait_mode("GUIDED")
+    q = [math.cos(0.1), math.sin(0.1), 0, 0]
+    for _ in range(5):
+        c.mav.set_attitude_target_send(0, c.sysid, 1, 198, q, 0, 0, 0, 0)
+        c.sleep_sim(0.2)
+    hb = c.wait_mode("LOITER", sim_timeout_s=6)
+    assert hb.system_status == mavlink.MAV_STATE_CRITICAL
+    if not any("LOITER" in t for t in c.statustexts):  # may have come before the heartbeat
+        c.wait(lambda m: m.get_type() == "STATUSTEXT" and "LOITER" in m.text, 5, "LOITER statustext")
+    # circling within the bank limit around where it was
+    pts = [(m.lat / 1e7, m.lon / 1e7) for m in c.collect(40.0, "GLOBAL_POSITION_INT")]
+    lat0, lon0 = pts[0]
+    en = [((lon - lon0) * 111320 * math.cos(math.radians(lat0)), (lat - lat0) * 110540) for lat, lon in pts]
+    assert max(math.hypot(e, n) for e, n in en) < 200.0  # 800 m flown, stays within a loiter circle
+    assert c.last["ATTITUDE"].roll <= math.radians(45.01)
+    assert c.recv_type("HEARTBEAT").custom_mode == mavlink.PLANE_MODE_LOITER
+
+
+def test_stream_rates_follow_requests(sitl):
+    _, c = sitl
+    c.sleep_sim(1.0)
+
+    def rate(msg_type: str, seconds: float = 5.0) -> float:
+        msgs = c.collect(seconds + 1.0, msg_type)
+        times = [m.time_boot_ms for m in msgs]
+        t0 = times[0]
+        return len([t for t in times if t0 <= t < t0 + seconds * 1000]) / seconds
+
+    assert abs(rate("ATTITUDE") - 1.0) < 0.25  # default 1 Hz
+    c.mav.request_data_stream_send(c.sysid, 1, mavlink.MAV_DATA_STREAM_EXTRA1, 10, 1)
+    c.sleep_sim(0.5)
+    assert abs(rate("ATTITUDE") - 10.0) < 0.5
+    c.set_interval(mavlink.MAVLINK_MSG_ID_ATTITUDE, 4.0)
+    c.sleep_sim(0.5)
+    assert abs(rate("ATTITUDE") - 4.0) < 0.5
+    assert c.command_long(mavlink.MAV_CMD_GET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_ATTITUDE) == ACCEPTED
+    assert c.recv_type("MESSAGE_INTERVAL").interval_us == 250000
+    c.set_interval(mavlink.MAVLINK_MSG_ID_ATTITUDE, 0)  # -1: off
+    c.sleep_sim(0.5)
+    assert c.collect(3.0, "ATTITUDE") == []
+    assert c.command_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 99999, 1e5) == mavlink.MAV_RESULT_DENIED
+    assert c.command_long(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_ATTITUDE) == ACCEPTED
+    c.recv_type("ATTITUDE")
+
+
+def test_parameter_list_read_set(sitl):
+    _, c = sitl
+    c.mav.param_request_list_send(c.sysid, 1)
+    first = c.recv_type("PARAM_VALUE")
+    values = {first.param_index: first}
+    while len(values) < first.param_count:
+        m = c.recv_type("PARAM_VALUE")
+        values[m.param_index] = m
+    names = {m.param_id: m.param_value for m in values.values()}
+    for name in ("SYSID_THISMAV", "ROLL_LIMIT_DEG", "AIRSPEED_CRUISE", "AIRSPEED_MIN", "AIRSPEED_MAX",
+                 "SIM_ROLL_TC", "STAT_RX_DROPPED"):
+        assert name in names
+    assert names["SYSID_THISMAV"] == 1 and names["ROLL_LIMIT_DEG"] == 45
+    assert c.param_get("AIRSPEED_CRUISE") == 20.0
+    c.mav.param_request_read_send(c.sysid, 1, b"", 0)
+    assert c.recv_type("PARAM_VALUE").param_index == 0
+    assert c.param_set("ROLL_LIMIT_DEG", 30.0) == 30.0
+    assert c.param_get("ROLL_LIMIT_DEG") == 30.0
+    assert c.param_set("ROLL_LIMIT_DEG", 120.0) == 30.0  # refused: the reply carries the old value
+    assert c.param_set("SYSID_THISMAV", 9) == 1  # read-only
+    assert c.param_get("STAT_PARAM_BAD") == 2
+    # the new roll limit holds a larger bank setpoint at 30 degrees
+    assert c.set_mode("GUIDED") == ACCEPTED
+    c.set_interval(mavlink.MAVLINK_MSG_ID_ATTITUDE, 10)
+    b = math.radians(40)
+    for _ in range(30):
+        c.mav.set_attitude_target_send(0, c.sysid, 1, 198, [math.cos(b / 2), math.sin(b / 2), 0, 0], 0, 0, 0, 0)
+        c.sleep_sim(0.2)
+    assert abs(math.degrees(c.last["ATTITUDE"].roll) - 30.0) < 0.2
+
+
+def test_speedup_runs_sim_time_faster(sitl_factory):
+    import time
+
+    k = 8.0
+    proc = sitl_factory("--speedup", str(k))
+    c = proc.connect()
+    sitl_factory.clients.append(c)
+    c.recv_type("SYSTEM_TIME")
+    samples = []  # (wall s at reception, sim ms)
+    wall_end = time.monotonic() + 2.5
+    while time.monotonic() < wall_end:
+        m = c.conn.recv_match(type="SYSTEM_TIME", blocking=True, timeout=0.5)
+        if m is not None:
+            samples.append((time.monotonic(), m.time_boot_ms))
+    (w0, s0), (w1, s1) = samples[0], samples[-1]
+    ratio = (s1 - s0) / 1000.0 / (w1 - w0)
+    assert 0.4 * k < ratio < 1.3 * k
+
+
+def test_shared_start_epoch(sitl_factory):
+    import time
+
+    epoch = time.time() - 100.0
+    procs = [sitl_factory("--speedup", "1", "--start-epoch", str(epoch), "--sysid", str(i)) for i in (1, 2)]
+    for p in procs:
+        c = p.connect()
+        sitl_factory.clients.append(c)
+        st = c.recv_type("SYSTEM_TIME")
+        assert 95_000 < st.time_boot_ms < 160_000  # sim time counts from the shared epoch
+        assert abs(st.time_unix_usec / 1e6 - (epoch + st.time_boot_ms / 1000.0)) < 0.01
+
+
+def test_several_aircraft_in_one_process(sitl_factory):
+    proc = sitl_factory("--speedup", "5", "--count", "2", "--sysid", "11", "--start", "0,0", "--start", "500,0",
+                        count=2)
+    assert set(proc.endpoints) == {11, 12}
+    for sysid in (11, 12):
+        c = proc.connect(sysid)
+        sitl_factory.clients.append(c)
+        assert c.hb.get_srcSystem() == sysid
+        assert c.set_mode("GUIDED") == ACCEPTED
+
+
+def test_mode_names_as_pymavlink_reads_them(sitl):
+    _, c = sitl
+    for name in ("GUIDED", "LOITER", "RTL", "FBWA", "AUTO", "MANUAL"):
+        assert c.set_mode(name) == ACCEPTED
+        c.wait_mode(name)
+        c.recv_type("HEARTBEAT")
+        assert c.conn.flightmode == name
+    assert PLANE_MODES["GUIDED"] == mavlink.PLANE_MODE_GUIDED
+
+
+def test_reposition_switches_to_guided_and_flies_to_the_point(sitl):
+    _, c = sitl
+    c.set_interval(mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 5)
+    lat, lon = -35.363262 + 0.01, 149.165237  # ~1.1 km north of home
+    assert c.command_int(mavlink.MAV_CMD_DO_REPOSITION, -1, 0, x=int(lat * 1e7), y=int(lon * 1e7),
+                         z=120.0) == mavlink.MAV_RESULT_FAILED  # not GUIDED and no mode-change flag
+    assert c.command_int(mavlink.MAV_CMD_DO_REPOSITION, -1, mavlink.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE,
+                         x=int(lat * 1e7), y=int(lon * 1e7), z=120.0) == ACCEPTED
+    c.wait_mode("GUIDED")
+    c.wait(lambda m: m.get_type() == "GLOBAL_POSITION_INT" and abs(m.lat / 1e7 - lat) < 0.0015
+           and abs(m.relative_alt - 120000) < 1000, 120, "arrival at the guided point")
