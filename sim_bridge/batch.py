@@ -17,7 +17,8 @@ from scipy.spatial import cKDTree
 
 from sim_bridge.radio import DelayedNeighbourView, LinkModel, RadioParams
 from sim_bridge.recorder import RunRecord, RunRecorder
-from swarm_agent.control import control_step, wrap_angle_rad
+from swarm_agent.control import control_step
+from swarm_agent.frames import wrap_pi
 from swarm_agent.scenario import Scenario, initial_state
 
 _OMEGA_EPS = 1e-9
@@ -35,7 +36,7 @@ def advance_unicycle(position, heading_rad, speed_m_s, turn_rate_rad_s, dt_s):
     moved = np.empty_like(position)
     moved[:, 0] = position[:, 0] + chord * np.cos(mid)
     moved[:, 1] = position[:, 1] + chord * np.sin(mid)
-    return moved, wrap_angle_rad(heading_rad + 2.0 * half_turn)
+    return moved, wrap_pi(heading_rad + 2.0 * half_turn)
 
 
 class NeighbourSearch:

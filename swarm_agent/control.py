@@ -17,6 +17,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from swarm_agent.frames import wrap_pi
 from swarm_agent.params import ControlGains, SwarmGeometry
 
 TRACKING_LAWS = ("eq23", "eq9")
@@ -27,12 +28,6 @@ TRACKING_LAWS = ("eq23", "eq9")
 # there, distances are clamped just outside ``a`` so that repulsion stays at its maximum.
 _INSIDE_A_CLAMP = 1.0 + 1e-9
 _D_EPS_M = 1e-9
-_TWO_PI = 2.0 * np.pi
-
-
-def wrap_angle_rad(angle: np.ndarray | float) -> np.ndarray:
-    """Wrap into (-pi, pi]."""
-    return np.pi - (np.pi - np.asarray(angle, dtype=float)) % _TWO_PI
 
 
 # --- Potentials (eqs. 2-5) -------------------------------------------------------------
@@ -215,7 +210,7 @@ def heading_command(
 
     phi_alpha = theta * shape  # eq. 15
     phi_alpha_dot = theta_dot * shape + theta * shape_dot  # eq. 17 (eq. 16 where u = 0)
-    error = wrap_angle_rad(phi_alpha - heading_rad)
+    error = wrap_pi(phi_alpha - heading_rad)
     omega = gains.k_heading_rad_s * error / (1.0 + np.abs(error)) + phi_alpha_dot  # eq. 14
     limit = gains.turn_rate_limit_rad_s
     return HeadingCommand(np.minimum(np.maximum(omega, -limit), limit), omega, phi_alpha, error)
@@ -234,7 +229,7 @@ def initial_aux_position(
     where it is not, theta0 is clipped to +-pi and the heading loop absorbs the rest.
     """
     d0 = np.minimum(gains.r_b_m, gains.r_phi_m)
-    theta0 = wrap_angle_rad(heading_rad) / _shape(d0, gains.r_phi_m)
+    theta0 = wrap_pi(heading_rad) / _shape(d0, gains.r_phi_m)
     exact = np.abs(theta0) <= np.pi
     theta0 = np.clip(theta0, -np.pi, np.pi)
     aux = position + d0[:, None] * np.stack((np.cos(theta0), np.sin(theta0)), axis=1)

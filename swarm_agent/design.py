@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 
+from swarm_agent.frames import max_turn_rate_for_bank_limit
 from swarm_agent.params import (
     SwarmGeometry,
     VehicleParams,
@@ -27,7 +28,6 @@ from swarm_agent.params import (
     split,
 )
 
-STANDARD_GRAVITY_M_S2 = 9.80665
 DEFAULT_DESIRED_SPEED_FRACTION = 0.8
 _R_PHI_MARGIN = 1.01  # stay 1 % inside eq. 18 so that round-off cannot tip it over
 _AUX_BAND_FRACTION = 0.2
@@ -46,7 +46,7 @@ class AircraftLimits:
 
     @property
     def turn_rate_limit_rad_s(self) -> float:
-        return STANDARD_GRAVITY_M_S2 * math.tan(math.radians(self.bank_limit_deg)) / self.speed_m_s
+        return float(max_turn_rate_for_bank_limit(math.radians(self.bank_limit_deg), self.speed_m_s))
 
     @property
     def v_d(self) -> float:

@@ -45,8 +45,8 @@ def enu_to_geodetic(east_m, north_m, up_m, origin: GeoOrigin):
 
 
 def wrap_pi(angle_rad):
-    """Wrap an angle to [-pi, pi)."""
-    return np.mod(np.asarray(angle_rad, dtype=float) + math.pi, TWO_PI) - math.pi
+    """Wrap an angle into (-pi, pi] (the controller's convention: +pi, never -pi)."""
+    return math.pi - (math.pi - np.asarray(angle_rad, dtype=float)) % TWO_PI
 
 
 def wrap_2pi(angle_rad):
@@ -57,7 +57,7 @@ def wrap_2pi(angle_rad):
 
 
 def heading_cw_from_north_to_phi(psi_rad):
-    """Aviation heading psi (CW from north) to controller heading phi (CCW from east), in [-pi, pi)."""
+    """Aviation heading psi (CW from north) to controller heading phi (CCW from east), in (-pi, pi]."""
     return wrap_pi(math.pi / 2.0 - np.asarray(psi_rad, dtype=float))
 
 

@@ -84,22 +84,6 @@ def test_sigma_h_is_the_avoidance_value_at_h_alpha():
     assert control.sigma_h(g) == pytest.approx(at_h)
 
 
-# --- Angle wrapping ----------------------------------------------------------------------
-
-
-@given(st.floats(-1e4, 1e4, allow_nan=False))
-def test_wrap_angle_lands_in_half_open_interval(x):
-    w = float(control.wrap_angle_rad(x))
-    assert -math.pi < w <= math.pi
-    assert math.isclose(math.cos(w), math.cos(x), abs_tol=1e-9)
-    assert math.isclose(math.sin(w), math.sin(x), abs_tol=1e-9)
-
-
-def test_wrap_angle_maps_minus_pi_to_pi():
-    assert float(control.wrap_angle_rad(-math.pi)) == pytest.approx(math.pi)
-    assert float(control.wrap_angle_rad(3 * math.pi)) == pytest.approx(math.pi)
-
-
 # --- Auxiliary system --------------------------------------------------------------------
 
 

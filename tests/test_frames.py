@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -71,7 +72,7 @@ def test_flying_north_is_psi_0_and_phi_half_pi():
 
 
 def test_flying_west_and_south():
-    assert math.isclose(frames.heading_cw_from_north_to_phi(math.radians(270)), -math.pi)
+    assert math.isclose(frames.heading_cw_from_north_to_phi(math.radians(270)), math.pi)
     assert math.isclose(frames.phi_to_heading_cw_from_north(-math.pi / 2), math.pi)
     assert math.isclose(frames.course_cw_from_north(-3.0, 0.0), math.radians(270))
 
@@ -114,14 +115,19 @@ def test_yaw_rate_turn_rate_round_trip(rate):
 @given(angles)
 def test_wrap_pi_range_and_equivalence(a):
     w = frames.wrap_pi(a)
-    assert -math.pi <= w < math.pi
+    assert -math.pi < w <= math.pi
     assert math.isclose(math.cos(w), math.cos(a), abs_tol=1e-9)
     assert math.isclose(math.sin(w), math.sin(a), abs_tol=1e-9)
 
 
+def test_wrap_pi_maps_minus_pi_to_pi():
+    assert float(frames.wrap_pi(-math.pi)) == pytest.approx(math.pi)
+    assert float(frames.wrap_pi(3 * math.pi)) == pytest.approx(math.pi)
+
+
 def test_functions_accept_arrays():
     psi = np.radians([0.0, 90.0, 180.0, 270.0])
-    np.testing.assert_allclose(frames.heading_cw_from_north_to_phi(psi), [math.pi / 2, 0.0, -math.pi / 2, -math.pi])
+    np.testing.assert_allclose(frames.heading_cw_from_north_to_phi(psi), [math.pi / 2, 0.0, -math.pi / 2, math.pi])
 
 
 def test_turn_limit_from_bank_limit():
