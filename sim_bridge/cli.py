@@ -7,7 +7,13 @@ import json
 import sys
 from pathlib import Path
 
-from sim_bridge.exit_codes import EXIT_CONFIG, EXIT_OK, EXIT_SEPARATION_VIOLATION
+from sim_bridge.exit_codes import (
+    EXIT_CONFIG,
+    EXIT_NOT_READY,
+    EXIT_OK,
+    EXIT_PROCESS_FAILED,
+    EXIT_SEPARATION_VIOLATION,
+)
 from swarm_agent.params import ConfigError
 
 
@@ -44,6 +50,41 @@ def cmd_batch(args) -> int:
     )
     metrics = write_run_output(result.record, args.out, plots=not args.no_plots)
     print(_summary(metrics, Path(args.out)))
+    violated = metrics["separation_violations"] or metrics["aux_violations"]
+    return EXIT_SEPARATION_VIOLATION if violated else EXIT_OK
+
+
+def cmd_run(args) -> int:
+    from sim_bridge.launcher import NotReady, ProcessFailed, SwarmOptions, SwarmRun
+    from sim_bridge.recorder import write_run_output
+    from swarm_agent.scenario import initial_state, load_scenario
+
+    scenario = load_scenario(args.config, args.set)
+    initial_state(scenario)  # refuse before starting anything
+    _print_warnings(scenario.warnings, sys.stderr)
+    options = SwarmOptions(
+        out_dir=Path(args.out), speedup=args.speedup, duration_s=args.duration, loss=args.loss,
+        latency_ms=args.latency, jitter_ms=args.jitter, seed=args.seed,
+        ready_timeout_s=args.ready_timeout, progress=not args.no_progress,
+    )
+    with SwarmRun(Path(args.config), scenario, options, overrides=args.set) as run:
+        try:
+            run.start()
+            run.wait_ready()
+            run.fly()
+        except NotReady as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return EXIT_NOT_READY
+        except ProcessFailed as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            code = EXIT_PROCESS_FAILED
+        else:
+            code = None
+        record = run.record()
+    metrics = write_run_output(record, args.out, plots=not args.no_plots)
+    print(_summary(metrics, Path(args.out)))
+    if code is not None:
+        return code
     violated = metrics["separation_violations"] or metrics["aux_violations"]
     return EXIT_SEPARATION_VIOLATION if violated else EXIT_OK
 
@@ -130,6 +171,21 @@ def build_parser() -> argparse.ArgumentParser:
     batch.add_argument("--no-progress", action="store_true", help="no progress bar")
     batch.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     batch.set_defaults(func=cmd_batch)
+
+    run = sub.add_parser("run", help="multi-process swarm: one SITL and one agent per aircraft")
+    run.add_argument("config")
+    run.add_argument("--out", required=True)
+    run.add_argument("--speedup", type=float, default=1.0, help="simulated seconds per wall second")
+    run.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
+    run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    run.add_argument("--loss", type=float, help="peer message loss probability")
+    run.add_argument("--latency", type=float, help="peer message latency in ms")
+    run.add_argument("--jitter", type=float, help="extra uniform peer latency in ms")
+    run.add_argument("--seed", type=int, help="seed of the radio's loss and jitter")
+    run.add_argument("--ready-timeout", type=float, default=60.0, help="wall seconds to get every aircraft ready")
+    run.add_argument("--no-progress", action="store_true")
+    run.add_argument("--no-plots", action="store_true")
+    run.set_defaults(func=cmd_run)
 
     check = sub.add_parser("check", help="validate a scenario and list every warning")
     check.add_argument("config")

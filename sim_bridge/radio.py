@@ -159,3 +159,46 @@ class DelayedNeighbourView:
         ages = chosen_age[mask]
         slots = (step - ages) % self.depth
         return mask, self._history[slots, sender[mask]], ages
+
+
+class LiveRadio:
+    """The same radio for one agent process: range on the reported true positions, seeded loss
+    by (receiver, sender, seq), latency and jitter as a delay line (``swarm_agent.peer_filter``).
+
+    In a simulated swarm the positions peers report are the SITLs' exact positions, so the range
+    test uses the true distance, as ``DelayedNeighbourView`` does in the batch simulator.
+    """
+
+    def __init__(self, params: RadioParams, own_id: int, comm_range_m: float):
+        self.link = LinkModel(params)
+        self.own_id = own_id
+        self.range_m = comm_range_m if params.range_m is None else params.range_m
+        self._queue: list[tuple[float, int, object]] = []
+        self.dropped_range = 0
+        self.dropped_loss = 0
+        self.delivered = 0
+
+    def offer(self, state, own, now_s: float) -> None:
+        if own is not None:
+            d = math.hypot(state.position_m[0] - own.position_m[0], state.position_m[1] - own.position_m[1])
+            if d > self.range_m:
+                self.dropped_range += 1
+                return
+        if not bool(self.link.delivered(self.own_id, state.vehicle_id, state.seq)):
+            self.dropped_loss += 1
+            return
+        arrival = state.time_s + float(self.link.latency_s(self.own_id, state.vehicle_id, state.seq))
+        self._queue.append((arrival, state.seq, state))
+
+    def release(self, now_s: float) -> list:
+        due = [item for item in self._queue if item[0] <= now_s]
+        if not due:
+            return []
+        self._queue = [item for item in self._queue if item[0] > now_s]
+        due.sort(key=lambda item: item[0])
+        self.delivered += len(due)
+        return [state for _, _, state in due]
+
+    def stats(self) -> dict:
+        return {"delivered": self.delivered, "dropped_range": self.dropped_range, "dropped_loss": self.dropped_loss,
+                "queued": len(self._queue)}

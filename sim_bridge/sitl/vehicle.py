@@ -31,6 +31,7 @@ SUPPORTED_MODES = {
     mavlink.PLANE_MODE_AUTO, mavlink.PLANE_MODE_RTL, mavlink.PLANE_MODE_LOITER,
     mavlink.PLANE_MODE_TAKEOFF, mavlink.PLANE_MODE_GUIDED,
 }
+MIN_AIRSPEED_M_S = 0.5
 _GUIDED_LIKE = {mavlink.PLANE_MODE_AUTO, mavlink.PLANE_MODE_RTL, mavlink.PLANE_MODE_LOITER,
                 mavlink.PLANE_MODE_GUIDED, mavlink.PLANE_MODE_CIRCLE, mavlink.PLANE_MODE_TAKEOFF}
 _MANUAL_LIKE = {mavlink.PLANE_MODE_MANUAL}
@@ -96,9 +97,10 @@ class Vehicle:
         t = ParamTable()
         t.add(Param("SYSID_THISMAV", c.sysid, is_int=True, getter=lambda: self.sysid))
         t.add(Param("ROLL_LIMIT_DEG", c.bank_limit_deg, 5.0, 85.0))
-        t.add(Param("AIRSPEED_CRUISE", c.airspeed_m_s, 5.0, 100.0))
-        t.add(Param("AIRSPEED_MIN", c.airspeed_min_m_s, 5.0, 100.0))
-        t.add(Param("AIRSPEED_MAX", c.airspeed_max_m_s, 5.0, 100.0))
+        # The kinematic model also flies the paper's 1.5-2 m/s vehicles: speeds down to 0.5 m/s.
+        t.add(Param("AIRSPEED_CRUISE", c.airspeed_m_s, MIN_AIRSPEED_M_S, 100.0))
+        t.add(Param("AIRSPEED_MIN", c.airspeed_min_m_s, MIN_AIRSPEED_M_S, 100.0))
+        t.add(Param("AIRSPEED_MAX", c.airspeed_max_m_s, MIN_AIRSPEED_M_S, 100.0))
         t.add(Param("WP_LOITER_RAD", c.loiter_radius_m, -5000.0, 5000.0))
         t.add(Param("SIM_ROLL_TC", c.roll_tc_s, 0.0, 5.0))
         t.add(Param("SIM_WIND_SPD", c.wind_speed_m_s, 0.0, 50.0))

@@ -1,0 +1,351 @@
+"""Multi-process swarm runs: one SITL and one agent process per aircraft, recorded and reported.
+
+The launcher starts every process with ``subprocess`` (never a fork of a process holding a Zenoh
+session), gives all SITLs one start epoch so that they share a simulated clock, meshes the
+agents' Zenoh sessions on loopback and adds its own observer session, through which it records
+the SITLs' ground truth and the agents' shared states. Readiness, failures and the end of the
+run are all judged from what it observes, on simulated time.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import queue
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from sim_bridge.observer import SwarmObserver
+from sim_bridge.recorder import RunRecord, RunRecorder
+from swarm_agent.agent_config import AgentSettings
+from swarm_agent.frames import phi_to_heading_cw_from_north
+from swarm_agent.messages import PeerStatus
+from swarm_agent.params import ConfigError, Violation
+from swarm_agent.scenario import Scenario
+from swarm_agent.zenoh_config import ZenohSettings
+
+log = logging.getLogger(__name__)
+
+GUIDED = 15  # ArduPlane custom_mode
+_SITL_KEYS = {"roll_tc_s", "guided_timeout_s", "loiter_radius_m", "wind_speed_m_s", "wind_from_deg", "truth_rate_hz"}
+
+
+class NotReady(RuntimeError):
+    """The swarm did not become ready in time; the message names what was missing."""
+
+
+class ProcessFailed(RuntimeError):
+    """A SITL or agent process exited during the run; the message ends with its log."""
+
+
+@dataclass(frozen=True)
+class SitlSettings:
+    """The ``[sitl]`` section: how the simulated aircraft behave in swarm runs."""
+
+    roll_tc_s: float = 0.5
+    guided_timeout_s: float = 3.0
+    loiter_radius_m: float = 60.0
+    wind_speed_m_s: float = 0.0
+    wind_from_deg: float = 0.0
+    truth_rate_hz: float = 20.0
+
+    @classmethod
+    def from_dict(cls, raw: dict) -> "SitlSettings":
+        problems = [Violation("unknown_key", f"sitl.{k}: unknown key (allowed: {', '.join(sorted(_SITL_KEYS))})")
+                    for k in sorted(set(raw) - _SITL_KEYS)]
+        for k, v in raw.items():
+            if k in _SITL_KEYS and (isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v)):
+                problems.append(Violation("number", f"sitl.{k}: must be a finite number, got {v!r}"))
+        if problems:
+            raise ConfigError(problems, "[sitl]")
+        return cls(**{k: float(v) for k, v in raw.items()})
+
+
+@dataclass(frozen=True)
+class SwarmOptions:
+    out_dir: Path
+    speedup: float = 1.0
+    duration_s: float | None = None  # default: the scenario's
+    loss: float | None = None
+    latency_ms: float | None = None
+    jitter_ms: float | None = None
+    seed: int | None = None
+    ready_timeout_s: float = 60.0  # wall seconds for every aircraft to be ready
+    lead_s: float = 4.0  # wall seconds between launch and simulated time 0
+    progress: bool = True
+    python: str = sys.executable
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@dataclass
+class Child:
+    name: str
+    proc: subprocess.Popen
+    log_path: Path
+    lines: "queue.Queue[str]" = field(default_factory=queue.Queue)
+
+    def tail(self, n: int = 25) -> str:
+        try:
+            return "\n".join(self.log_path.read_text(errors="replace").splitlines()[-n:])
+        except OSError:
+            return "(no log)"
+
+
+class SwarmRun:
+    """One run. Use as a context manager: leaving it stops every child process."""
+
+    def __init__(self, config_path: Path, scenario: Scenario, options: SwarmOptions, overrides=()):
+        self.config_path = Path(config_path)
+        self.scenario = scenario
+        self.options = options
+        self.overrides = list(overrides)
+        self.agent_settings = AgentSettings.from_dict(dict(scenario.sections.get("agent", {})))
+        self.sitl_settings = SitlSettings.from_dict(dict(scenario.sections.get("sitl", {})))
+        self.swarm_id = self.agent_settings.swarm_id
+        self.duration_s = options.duration_s if options.duration_s is not None else scenario.duration_s
+        self.children: list[Child] = []
+        self.observer: SwarmObserver | None = None
+        self.epoch_unix_s: float | None = None
+        self.out = Path(options.out_dir)
+        self.wall_time_s = 0.0
+
+    # --- start -------------------------------------------------------------------------
+
+    def __enter__(self) -> "SwarmRun":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    def start(self) -> None:
+        self.out.mkdir(parents=True, exist_ok=True)
+        (self.out / "logs").mkdir(exist_ok=True)
+        observer_port = free_port()
+        agent_ports = {v.id: free_port() for v in self.scenario.vehicles}
+        self.observer = SwarmObserver(
+            ZenohSettings(mode="peer", listen=(f"tcp/127.0.0.1:{observer_port}",)), self.swarm_id
+        ).open()
+        self.epoch_unix_s = time.time() + self.options.lead_s
+        observer_endpoint = f"tcp/127.0.0.1:{observer_port}"
+        endpoints = {vid: self._start_sitl(vid, observer_endpoint) for vid in agent_ports}
+        for vid, port in agent_ports.items():
+            others = [f"tcp/127.0.0.1:{p}" for other, p in agent_ports.items() if other != vid]
+            zenoh_file = self.out / "logs" / f"zenoh-{vid}.toml"
+            zenoh_file.write_text(
+                'mode = "peer"\n'
+                f'listen = ["tcp/127.0.0.1:{port}"]\n'
+                f"connect = {[observer_endpoint, *others]!r}\n".replace("'", '"')
+            )
+            self._start_agent(vid, endpoints[vid], zenoh_file)
+
+    def _spawn(self, name: str, cmd: list[str]) -> Child:
+        log_path = self.out / "logs" / f"{name}.log"
+        handle = open(log_path, "w")
+        proc = subprocess.Popen(
+            cmd, stdout=subprocess.PIPE, stderr=handle, text=True, start_new_session=True,
+            env={**os.environ, "PYTHONUNBUFFERED": "1", "MAVLINK20": "1"},
+        )
+        child = Child(name, proc, log_path)
+        threading.Thread(target=self._pump, args=(child, handle), daemon=True).start()
+        self.children.append(child)
+        return child
+
+    @staticmethod
+    def _pump(child: Child, handle) -> None:
+        for line in child.proc.stdout:
+            handle.write(line)
+            handle.flush()
+            child.lines.put(line.strip())
+
+    def _start_sitl(self, vid: int, observer_endpoint: str) -> str:
+        spec = self.scenario.vehicle(vid)
+        o, s = self.scenario.origin, self.sitl_settings
+        psi_deg = math.degrees(float(phi_to_heading_cw_from_north(spec.initial_heading_rad))) % 360.0
+        v = spec.params.speed_m_s
+        origin = f"{o.lat_deg},{o.lon_deg},{o.alt_m}"
+        cmd = [
+            self.options.python, "-m", "sim_bridge.sitl.cli", "--sysid", str(vid),
+            "--endpoint", "tcpin:127.0.0.1:0", f"--home={origin}", f"--swarm-origin={origin}",
+            f"--start={spec.initial_position_m[0]},{spec.initial_position_m[1]},{psi_deg}",
+            "--alt", str(self.agent_settings.altitude_m), "--airspeed", str(v),
+            "--airspeed-min", str(0.5 * v), "--airspeed-max", str(1.5 * v),
+            "--bank-limit-deg", str(self.agent_settings.bank_limit_deg), "--roll-tc", str(s.roll_tc_s),
+            f"--wind={s.wind_speed_m_s},{s.wind_from_deg}", "--loiter-radius", str(s.loiter_radius_m),
+            "--guided-timeout", str(s.guided_timeout_s), "--armed",
+            "--speedup", str(self.options.speedup), "--start-epoch", repr(self.epoch_unix_s),
+            "--truth-zenoh", "--zenoh-connect", observer_endpoint, "--swarm-id", self.swarm_id,
+            "--truth-rate-hz", str(s.truth_rate_hz), "--tlog", str(self.out / "logs" / f"sitl-{vid}.tlog"),
+        ]
+        child = self._spawn(f"sitl-{vid}", cmd)
+        deadline = time.monotonic() + 30.0
+        while time.monotonic() < deadline:
+            try:
+                line = child.lines.get(timeout=0.2)
+            except queue.Empty:
+                if child.proc.poll() is not None:
+                    break
+                continue
+            if line.startswith("SITL ready"):
+                endpoint = dict(kv.split("=", 1) for kv in line.split()[2:])["endpoint"]
+                return "tcp:" + endpoint.split(":", 1)[1]
+        raise ProcessFailed(f"{child.name} did not report ready:\n{child.tail()}")
+
+    def _start_agent(self, vid: int, mavlink_url: str, zenoh_file: Path) -> None:
+        o = self.options
+        cmd = [
+            o.python, "-m", "sim_bridge.sim_agent", "--config", str(self.config_path), "--vehicle", str(vid),
+            "--mavlink", mavlink_url, "--zenoh", str(zenoh_file), "--mission-start", repr(self.epoch_unix_s),
+            "--stats", str(self.out / "logs" / f"agent-{vid}.json"),
+        ]
+        for item in self.overrides:
+            cmd += ["--set", item]
+        for flag, value in (("--loss", o.loss), ("--latency", o.latency_ms), ("--jitter", o.jitter_ms), ("--seed", o.seed)):
+            if value is not None:
+                cmd += [flag, str(value)]
+        self._spawn(f"agent-{vid}", cmd)
+
+    # --- run ---------------------------------------------------------------------------
+
+    def check_children(self) -> None:
+        for child in self.children:
+            code = child.proc.poll()
+            if code is not None:
+                raise ProcessFailed(f"{child.name} exited with status {code}; its log ends:\n{child.tail()}")
+
+    def sim_time_s(self) -> float:
+        """The run's simulated time: the earliest of the SITLs' latest truth samples."""
+        latest = [self.observer.latest_truth(v.id) for v in self.scenario.vehicles]
+        if any(t is None for t in latest):
+            return -math.inf
+        return min(t.sim_time_s for t in latest)
+
+    def missing(self) -> list[str]:
+        """What keeps the swarm from being ready, one item per aircraft and reason."""
+        out = []
+        alive = self.observer.alive()
+        for v in self.scenario.vehicles:
+            truth, state = self.observer.latest_truth(v.id), self.observer.latest_state(v.id)
+            if truth is None:
+                out.append(f"vehicle {v.id}: no ground truth from its SITL")
+            elif truth.mode != GUIDED:
+                out.append(f"vehicle {v.id}: SITL in mode {truth.mode}, not GUIDED")
+            if v.id not in alive:
+                out.append(f"vehicle {v.id}: agent not seen on Zenoh (no liveliness token)")
+            elif state is None or state.status & PeerStatus.NOT_COMMANDING:
+                out.append(f"vehicle {v.id}: agent not commanding yet")
+        return out
+
+    def wait_ready(self) -> None:
+        deadline = time.monotonic() + self.options.ready_timeout_s
+        while True:
+            self.check_children()
+            missing = self.missing()
+            if not missing:
+                return
+            if time.monotonic() > deadline:
+                raise NotReady("swarm not ready after %g s:\n  %s" % (self.options.ready_timeout_s, "\n  ".join(missing)))
+            time.sleep(0.1)
+
+    def fly(self) -> None:
+        bar = None
+        if self.options.progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=round(self.duration_s), desc=f"{self.scenario.name} swarm", unit="sim s")
+        started = time.monotonic()
+        try:
+            while True:
+                self.check_children()
+                t = self.sim_time_s()
+                if bar is not None and t > 0:
+                    bar.update(max(0, min(round(t), bar.total) - bar.n))
+                if t >= self.duration_s:
+                    break
+                time.sleep(0.1)
+        finally:
+            self.wall_time_s = time.monotonic() - started
+            if bar is not None:
+                bar.close()
+
+    def stop(self) -> None:
+        """SIGTERM the agents, then the SITLs (so that no SITL loiters for a live agent); kill stragglers."""
+        agents = [c for c in self.children if c.name.startswith("agent")]
+        sitls = [c for c in self.children if c.name.startswith("sitl")]
+        for group in (agents, sitls):
+            for child in group:
+                if child.proc.poll() is None:
+                    try:
+                        os.killpg(child.proc.pid, signal.SIGTERM)
+                    except ProcessLookupError:
+                        pass
+            deadline = time.monotonic() + 10.0
+            for child in group:
+                try:
+                    child.proc.wait(timeout=max(0.1, deadline - time.monotonic()))
+                except subprocess.TimeoutExpired:
+                    os.killpg(child.proc.pid, signal.SIGKILL)
+                    child.proc.wait(timeout=5)
+        if self.observer is not None:
+            self.observer.close()
+            self.observer = None
+
+    # --- record ------------------------------------------------------------------------
+
+    def record(self, sample_rate_hz: float | None = None) -> RunRecord:
+        """Ground truth (and the agents' auxiliaries) resampled on one simulated-time grid."""
+        rate = sample_rate_hz or self.sitl_settings.truth_rate_hz
+        truth, states = self.observer.truth(), self.observer.states()
+        gains = self.scenario.gains()
+        grid = np.arange(0.0, self.duration_s + 1e-9, 1.0 / rate)
+        recorder = RunRecorder(
+            scenario=self.scenario.name, mode="swarm", step_s=1.0 / self.agent_settings.control_rate_hz,
+            params=self.scenario.metrics_params(), ids=self.scenario.ids, r_b_m=gains.r_b_m,
+            turn_rate_limit_rad_s=gains.turn_rate_limit_rad_s, n_samples=len(grid),
+        )
+        n = len(self.scenario.vehicles)
+        pos = np.full((len(grid), n, 2), np.nan)
+        heading = np.full((len(grid), n), np.nan)
+        omega = np.full((len(grid), n), np.nan)
+        aux = np.full((len(grid), n, 2), np.nan)
+        for k, v in enumerate(self.scenario.vehicles):
+            samples = truth.get(v.id, [])
+            if samples:
+                t = np.array([s.sim_time_s for s in samples])
+                inside = (grid >= t[0]) & (grid <= t[-1])
+                pos[inside, k, 0] = np.interp(grid[inside], t, [s.east_m for s in samples])
+                pos[inside, k, 1] = np.interp(grid[inside], t, [s.north_m for s in samples])
+                phi = np.unwrap([s.phi_ccw_from_east_rad for s in samples])
+                heading[inside, k] = np.angle(np.exp(1j * np.interp(grid[inside], t, phi)))
+                omega[inside, k] = -np.interp(grid[inside], t, [s.yaw_rate_rad_s for s in samples])
+            shared = [s for s in states.get(v.id, []) if not s.status & PeerStatus.NOT_COMMANDING]
+            if shared:
+                t = np.array([s.time_s - self.epoch_unix_s for s in shared])
+                order = np.argsort(t)
+                t = t[order]
+                inside = (grid >= t[0]) & (grid <= t[-1])
+                for c in range(2):
+                    values = np.array([s.aux_position_m[c] for s in shared])[order]
+                    aux[inside, k, c] = np.interp(grid[inside], t, values)
+        tracks = self.scenario.tracks()
+        for j, t in enumerate(grid):
+            desired, _ = tracks.evaluate(t)
+            recorder.append(t, pos[j], heading[j], aux[j], desired, omega[j])
+        return recorder.finish(
+            wall_time_s=self.wall_time_s,
+            extra={"speedup": self.options.speedup, "processes": len(self.children),
+                   "observer_dropped": dict(self.observer.dropped)},
+        )

@@ -1,0 +1,116 @@
+"""The launcher's view of a simulated swarm over Zenoh: ground truth, shared states, liveliness.
+
+One session, three subscribers: ``swarm/<id>/truth/*`` (the SITLs' true states),
+``swarm/<id>/state/*`` (what the agents share) and the agents' liveliness tokens. Callbacks
+only decode and append; readers take copies under a lock.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections import Counter, defaultdict
+
+from sim_bridge.sitl.truth import TruthState
+from swarm_agent.messages import PeerState, PeerStateError, decode_peer_state
+from swarm_agent.zenoh_config import ZenohSettings, build_zenoh_config
+
+
+class SwarmObserver:
+    def __init__(self, settings: ZenohSettings, swarm_id: str):
+        self.settings = settings
+        self.swarm_id = swarm_id
+        self._lock = threading.Lock()
+        self._truth: dict[int, list[TruthState]] = defaultdict(list)
+        self._states: dict[int, list[PeerState]] = defaultdict(list)
+        self._alive: set[int] = set()
+        self.dropped: Counter[str] = Counter()
+        self._session = None
+        self._handles: list = []
+
+    def open(self) -> "SwarmObserver":
+        import zenoh
+
+        zenoh.init_log_from_env_or("error")
+        self._session = zenoh.open(build_zenoh_config(self.settings))
+        root = f"swarm/{self.swarm_id}"
+        self._handles = [
+            self._session.declare_subscriber(f"{root}/truth/*", self._on_truth),
+            self._session.declare_subscriber(f"{root}/state/*", self._on_state),
+            self._session.liveliness().declare_subscriber(f"{root}/alive/*", self._on_alive, history=True),
+        ]
+        return self
+
+    def close(self) -> None:
+        for handle in self._handles:
+            try:
+                handle.undeclare()
+            except Exception:  # closing must not fail on a half-open session
+                pass
+        self._handles = []
+        if self._session is not None:
+            self._session.close()
+            self._session = None
+
+    def __enter__(self) -> "SwarmObserver":
+        return self.open()
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # --- callbacks (short, no zenoh calls) ---------------------------------------------
+
+    def _on_truth(self, sample) -> None:
+        try:
+            truth = TruthState.decode(bytes(sample.payload.to_bytes()))
+        except ValueError:
+            self.dropped["truth"] += 1
+            return
+        with self._lock:
+            self._truth[truth.sysid].append(truth)
+
+    def _on_state(self, sample) -> None:
+        try:
+            state = decode_peer_state(sample.payload.to_bytes())
+        except PeerStateError as exc:
+            self.dropped[exc.reason] += 1
+            return
+        with self._lock:
+            self._states[state.vehicle_id].append(state)
+
+    def _on_alive(self, sample) -> None:
+        try:
+            vid = int(str(sample.key_expr).rsplit("/", 1)[1])
+        except ValueError:
+            self.dropped["alive_key"] += 1
+            return
+        import zenoh
+
+        with self._lock:
+            if sample.kind == zenoh.SampleKind.DELETE:
+                self._alive.discard(vid)
+            else:
+                self._alive.add(vid)
+
+    # --- readers -----------------------------------------------------------------------
+
+    def truth(self) -> dict[int, list[TruthState]]:
+        with self._lock:
+            return {k: list(v) for k, v in self._truth.items()}
+
+    def states(self) -> dict[int, list[PeerState]]:
+        with self._lock:
+            return {k: list(v) for k, v in self._states.items()}
+
+    def latest_truth(self, sysid: int) -> TruthState | None:
+        with self._lock:
+            samples = self._truth.get(sysid)
+            return samples[-1] if samples else None
+
+    def latest_state(self, vehicle_id: int) -> PeerState | None:
+        with self._lock:
+            samples = self._states.get(vehicle_id)
+            return samples[-1] if samples else None
+
+    def alive(self) -> frozenset[int]:
+        with self._lock:
+            return frozenset(self._alive)

@@ -1,0 +1,41 @@
+"""swarm-agent with the simulated radio between its peer subscription and its neighbour table.
+
+    python -m sim_bridge.sim_agent --config C --vehicle ID [agent options] [--loss P] \
+        [--latency MS] [--jitter MS] [--seed N]
+
+Used by the multi-process swarm launcher; the flying agent (``swarm-agent``) has no radio model.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from sim_bridge.radio import LiveRadio, RadioParams
+from swarm_agent import cli
+
+
+def build_parser():
+    parser = cli.build_parser()
+    parser.prog = "sim-agent"
+    parser.add_argument("--loss", type=float, help="peer message loss probability")
+    parser.add_argument("--latency", type=float, help="peer message latency, ms")
+    parser.add_argument("--jitter", type=float, help="extra uniform latency, ms")
+    parser.add_argument("--seed", type=int, help="radio seed")
+    return parser
+
+
+def radio_for(scenario, vehicle_id, args) -> LiveRadio:
+    raw = dict(scenario.sections.get("radio", {}))
+    given = {"loss_probability": args.loss, "seed": args.seed,
+             "latency_s": None if args.latency is None else args.latency / 1e3,
+             "jitter_s": None if args.jitter is None else args.jitter / 1e3}
+    raw.update({k: v for k, v in given.items() if v is not None})
+    return LiveRadio(RadioParams.from_dict(raw), vehicle_id, scenario.geometry.comm_range_m)
+
+
+def main(argv: list[str] | None = None) -> int:
+    return cli.main(argv, peer_filter_factory=radio_for, parser=build_parser())
+
+
+if __name__ == "__main__":
+    sys.exit(main())

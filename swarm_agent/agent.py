@@ -1,0 +1,288 @@
+"""The agent's loop: telemetry -> controller -> setpoint; own state -> peers; peers -> table.
+
+One tick per position sample from the autopilot (requested at the control rate), so the
+control period and every dt come from the autopilot's clock and ``--speedup`` just works.
+
+Failsafes (each logged once per transition, counted in ``stats()``):
+
+* autopilot link lost (no heartbeat for ``heartbeat_timeout_s``): keep publishing the last known
+  state flagged AUTOPILOT_LINK_LOST (its old timestamp makes peers treat us as a ghost at our
+  last position), reconnect;
+* own telemetry stale (no position for ``telemetry_timeout_s``): stop commanding, so the
+  autopilot's own GUIDED timeout takes over; publish flagged TELEMETRY_STALE;
+* operator leaves GUIDED: stop commanding, keep publishing with NOT_COMMANDING and our *vehicle*
+  position as the auxiliary, so that peers avoid where the aircraft really is; on return to
+  GUIDED the auxiliary is placed anew (Remark 4.1), unless that would put it within r^alpha of a
+  neighbour's, in which case the agent waits;
+* silent peers become ghosts in the neighbour table (``swarm_agent.neighbours``), never dropped.
+"""
+
+from __future__ import annotations
+
+import enum
+import logging
+import math
+import time
+from collections import Counter
+
+import numpy as np
+
+from swarm_agent.agent_config import AgentSettings
+from swarm_agent.autopilot import AutopilotLink, heading_setpoint_rad
+from swarm_agent.control import control_step, initial_aux_position
+from swarm_agent.frames import bank_for_turn_rate, max_turn_rate_for_bank_limit
+from swarm_agent.messages import PeerState, PeerStatus, Setpoint, Telemetry
+from swarm_agent.neighbours import NeighbourTable
+from swarm_agent.params import ConfigError, ControlGains, Violation
+from swarm_agent.peer_filter import DirectDelivery, PeerFilter
+from swarm_agent.scenario import Scenario
+from swarm_agent.timing import TickTimer
+from swarm_agent.trajectories import DesiredTracks
+
+log = logging.getLogger(__name__)
+
+
+class Phase(enum.Enum):
+    WAITING = "waiting for GUIDED"
+    ENGAGED = "engaged"
+    NOT_COMMANDING = "not commanding (operator mode)"
+    TELEMETRY_STALE = "telemetry stale"
+    LINK_LOST = "autopilot link lost"
+
+
+def check_turn_rate_reachable(scenario: Scenario, vehicle_id: int, settings: AgentSettings) -> None:
+    """omega-bar must be flyable: g tan(bank limit) / V >= omega-bar, else refuse to start."""
+    p = scenario.vehicle(vehicle_id).params
+    reachable = float(max_turn_rate_for_bank_limit(math.radians(settings.bank_limit_deg), p.speed_m_s))
+    if p.turn_rate_limit_rad_s > reachable * (1 + 1e-9):
+        raise ConfigError([Violation(
+            "turn_rate_reachable",
+            f"vehicles[id={vehicle_id}]: omega_bar={p.turn_rate_limit_rad_s:.4g} rad/s needs more than the "
+            f"bank limit allows at v={p.speed_m_s:g} m/s: g tan({settings.bank_limit_deg:g} deg)/v = {reachable:.4g} rad/s",
+        )], "agent start-up")
+
+
+class Agent:
+    def __init__(self, scenario: Scenario, vehicle_id: int, settings: AgentSettings,
+                 autopilot: AutopilotLink, peers, peer_filter: PeerFilter | None = None,
+                 wall_clock=time.monotonic):
+        check_turn_rate_reachable(scenario, vehicle_id, settings)
+        spec = scenario.vehicle(vehicle_id)
+        self.scenario = scenario
+        self.vehicle_id = vehicle_id
+        self.settings = settings
+        self.autopilot = autopilot
+        self.peers = peers
+        self.peer_filter = peer_filter or DirectDelivery()
+        self.wall = wall_clock
+        self.gains = ControlGains.of([spec.params])
+        self.tracks = DesiredTracks([spec.trajectory])
+        self.table = NeighbourTable(vehicle_id, scenario.geometry.comm_range_m, settings.peer_stale_after_s)
+        self.timer = TickTimer(1.0 / settings.control_rate_hz)
+        self.counters: Counter[str] = Counter()
+        self.phase = Phase.WAITING
+        self.mission_start_s = settings.mission_start_s
+        self.telemetry: Telemetry | None = None
+        self.telemetry_wall_s: float | None = None
+        self.target = self.aux = None  # z^o, z^alpha: (1, 2) once engaged
+        self.last_output = None
+        self.seq = 0
+        self._last_publish_s = -math.inf
+        self._started_wall_s = wall_clock()
+
+    # --- phases ------------------------------------------------------------------------
+
+    def _enter(self, phase: Phase, why: str) -> None:
+        if phase is not self.phase:
+            log.warning("vehicle %d: %s -> %s (%s)", self.vehicle_id, self.phase.value, phase.value, why)
+            self.counters[f"phase_{phase.name.lower()}"] += 1
+            self.phase = phase
+
+    @property
+    def commanding(self) -> bool:
+        return self.phase is Phase.ENGAGED
+
+    def status(self) -> PeerStatus:
+        flags = PeerStatus.NOMINAL
+        if self.phase is Phase.TELEMETRY_STALE:
+            flags |= PeerStatus.TELEMETRY_STALE
+        if self.phase is Phase.LINK_LOST:
+            flags |= PeerStatus.AUTOPILOT_LINK_LOST
+        if self.phase in (Phase.NOT_COMMANDING, Phase.WAITING):
+            flags |= PeerStatus.NOT_COMMANDING
+        if self.last_output is not None and self.commanding and bool(self.last_output.avoiding[0]):
+            flags |= PeerStatus.AVOIDING
+        return flags
+
+    # --- inputs ------------------------------------------------------------------------
+
+    def ingest_peers(self) -> None:
+        now = self.swarm_now_s()
+        for state, _ in self.peers.poll():
+            self.peer_filter.offer(state, self.telemetry, now)
+        for state in self.peer_filter.release(now):
+            self.table.update(state, now)
+        for kind, vid in self.peers.events():
+            if kind == "departed":
+                self.table.departed(vid, now)
+
+    def swarm_now_s(self) -> float:
+        """Our best estimate of the swarm time now: last sample time plus wall time since."""
+        if self.telemetry is None:
+            return 0.0
+        return self.telemetry.time_s + (self.wall() - self.telemetry_wall_s) * self.timer.speedup
+
+    def check_failsafes(self) -> None:
+        if not self.autopilot.link_alive:
+            if self.telemetry is not None or self.phase is not Phase.WAITING:
+                self._enter(Phase.LINK_LOST, f"no heartbeat for {self.settings.heartbeat_timeout_s:g} s")
+            return
+        if self.phase is Phase.LINK_LOST:
+            self._enter(Phase.WAITING, "heartbeat back")
+        stale_for = None if self.telemetry_wall_s is None else self.wall() - self.telemetry_wall_s
+        if stale_for is not None and stale_for > self.settings.telemetry_timeout_s and self.phase is Phase.ENGAGED:
+            self._enter(Phase.TELEMETRY_STALE, f"no position for {stale_for:.2f} s")
+
+    # --- one tick ----------------------------------------------------------------------
+
+    def on_telemetry(self, telemetry: Telemetry, received_wall_s: float) -> Setpoint | None:
+        previous = self.telemetry
+        self.telemetry, self.telemetry_wall_s = telemetry, received_wall_s
+        if previous is not None:
+            self.timer.observe_clock(telemetry.time_s - previous.time_s, received_wall_s)
+        in_guided = telemetry.mode == "GUIDED"
+        if not in_guided:
+            if self.phase is Phase.ENGAGED:
+                self._enter(Phase.NOT_COMMANDING, f"mode is {telemetry.mode}")
+            self.target = self.aux = None
+        elif self.phase is not Phase.ENGAGED:
+            if not self._engage(telemetry):
+                self._publish(telemetry)
+                return None
+        if self.aux is None:
+            self._publish(telemetry)
+            return None
+
+        started = self.wall()
+        if previous is not None and self.last_output is not None:
+            dt = telemetry.time_s - previous.time_s
+            if 0.0 < dt < 10.0 / self.settings.control_rate_hz:
+                self.target = self.target + self.last_output.target_velocity * dt
+                self.aux = self.aux + self.last_output.aux_velocity * dt
+            else:
+                self.counters["bad_dt"] += 1
+        t = telemetry.time_s - self.mission_start_s
+        desired, desired_dot = self.tracks.evaluate(t)
+        view = self.table.neighbours(telemetry.time_s, telemetry.position_m)
+        position = np.array([telemetry.position_m])
+        out = control_step(
+            position, np.array([telemetry.heading_rad]), self.target, self.aux, desired, desired_dot,
+            np.zeros(len(view.vehicle_ids), dtype=np.intp), view.aux_position_m,
+            self.gains, self.scenario.geometry, self.scenario.law,
+        )
+        self.last_output = out
+        setpoint = self._setpoint(telemetry, float(out.turn_rate_rad_s[0]))
+        self.autopilot.send_setpoint(
+            setpoint, self.settings.setpoint_mode, int((self.wall() - self._started_wall_s) * 1e3),
+            lateral_accel_limit_m_s2=float(self.gains.speed_m_s[0] * self.gains.turn_rate_limit_rad_s[0]),
+        )
+        self._publish(telemetry)
+        self.timer.record(compute_s=self.wall() - started, latency_s=self.wall() - received_wall_s)
+        return setpoint
+
+    def _engage(self, telemetry: Telemetry) -> bool:
+        """Place z^alpha per Remark 4.1 at the aircraft's current state and start commanding."""
+        position = np.array([telemetry.position_m])
+        aux, matched = initial_aux_position(position, np.array([telemetry.heading_rad]), self.gains)
+        view = self.table.neighbours(telemetry.time_s, telemetry.position_m)
+        if len(view.vehicle_ids):
+            d = np.hypot(*(view.aux_position_m - aux[0]).T)
+            if d.min() <= self.scenario.geometry.r_alpha_m:
+                self.counters["engage_blocked"] += 1
+                return False
+        self.aux, self.target = aux, aux.copy()
+        self.last_output = None
+        if self.mission_start_s is None:
+            self.mission_start_s = telemetry.time_s
+        if not matched[0]:
+            self.counters["initial_heading_unmatched"] += 1
+        self._enter(Phase.ENGAGED, "GUIDED, auxiliary placed")
+        return True
+
+    def _setpoint(self, telemetry: Telemetry, omega: float) -> Setpoint:
+        airspeed = float(self.gains.speed_m_s[0])
+        return Setpoint(
+            time_s=telemetry.time_s,
+            turn_rate_rad_s=omega,
+            bank_rad=float(bank_for_turn_rate(omega, airspeed)),
+            heading_cw_from_north_rad=heading_setpoint_rad(telemetry.heading_rad, omega, self.settings.heading_lookahead_s),
+            airspeed_m_s=airspeed,
+            altitude_m=self.settings.altitude_m,
+        )
+
+    def _publish(self, telemetry: Telemetry) -> None:
+        if telemetry.time_s - self._last_publish_s < 0.999 / self.settings.publish_rate_hz:
+            return
+        self._last_publish_s = telemetry.time_s
+        self.publish_state()
+
+    def publish_state(self) -> None:
+        """Share our state: auxiliary while commanding, otherwise our vehicle position."""
+        tel = self.telemetry
+        if tel is None:
+            return
+        aux = tuple(float(x) for x in self.aux[0]) if (self.aux is not None and self.commanding) else tel.position_m
+        self.seq += 1
+        self.peers.publish(PeerState(
+            self.vehicle_id, self.seq, tel.time_s, tel.position_m, aux,
+            tel.heading_rad, tel.ground_speed_m_s, self.status(),
+        ))
+
+    # --- the loop ----------------------------------------------------------------------
+
+    def start(self, heartbeat_timeout_s: float = 30.0) -> None:
+        """Connect, ask for the streams the loop needs, and engage the way the settings say."""
+        self.autopilot.wait_heartbeat(heartbeat_timeout_s)
+        self.autopilot.request_streams()
+        if self.settings.engage == "switch":
+            self.autopilot.set_mode("GUIDED")
+        if self.settings.arm and not self.autopilot.armed:
+            self.autopilot.arm()
+        self.autopilot.hold_speed_and_altitude(float(self.gains.speed_m_s[0]), self.settings.altitude_m)
+
+    def run_once(self, timeout_s: float = 0.02) -> None:
+        """Wait up to ``timeout_s`` for telemetry; tick on the newest sample; run the failsafes."""
+        samples = self.autopilot.poll(timeout_s=timeout_s)
+        received = self.wall()
+        self.ingest_peers()
+        if samples:
+            self.counters["samples_skipped"] += len(samples) - 1  # only the newest is flown
+            self.on_telemetry(samples[-1], received)
+        self.check_failsafes()
+        if self.phase in (Phase.LINK_LOST, Phase.TELEMETRY_STALE):
+            self._publish_while_silent()
+
+    def _publish_while_silent(self) -> None:
+        """Keep our last known state on the air at the publish rate, in wall time."""
+        period_wall = 1.0 / (self.settings.publish_rate_hz * max(self.timer.speedup, 1e-3))
+        now = self.wall()
+        if now - getattr(self, "_silent_publish_wall_s", -math.inf) >= period_wall:
+            self._silent_publish_wall_s = now
+            self.publish_state()
+
+    def reconnect(self) -> None:
+        log.warning("vehicle %d: reconnecting to %s", self.vehicle_id, self.autopilot.settings.url)
+        self.counters["reconnects"] += 1
+        self.autopilot.close()
+        self.autopilot.open()
+
+    def stats(self) -> dict:
+        return {
+            "vehicle_id": self.vehicle_id,
+            "phase": self.phase.name,
+            "counters": dict(self.counters),
+            "autopilot": dict(self.autopilot.counters),
+            "neighbours": self.table.stats(),
+            "peers": self.peers.stats(),
+            "timing": self.timer.summary(),
+        }

@@ -1,0 +1,285 @@
+"""MAVLink link to the autopilot (ArduPlane GUIDED first): connection, streams, modes, setpoints.
+
+This module converts between MAVLink and the typed messages of ``swarm_agent.messages`` and
+does nothing else: no control, no policy. The agent speaks as the aircraft's companion computer
+(same system id as the autopilot, component MAV_COMP_ID_ONBOARD_COMPUTER).
+
+Frames: GLOBAL_POSITION_INT gives lat/lon and a NED velocity; the agent's heading phi is the
+course over ground counter-clockwise from east, ``atan2(v_north, v_east)``; ATTITUDE's
+yawspeed (positive turning right) gives omega = -psi-dot.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import time
+from collections import Counter
+from dataclasses import dataclass
+
+os.environ.setdefault("MAVLINK20", "1")  # before pymavlink: MAVLink 2 framing from the start
+
+from pymavlink import mavutil  # noqa: E402
+from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
+
+from swarm_agent.frames import (  # noqa: E402
+    GeoOrigin,
+    geodetic_to_enu,
+    heading_cw_from_north_to_phi,
+    phi_to_heading_cw_from_north,
+    yaw_rate_to_turn_rate,
+)
+from swarm_agent.messages import Setpoint, Telemetry  # noqa: E402
+
+log = logging.getLogger(__name__)
+
+SETPOINT_MODES = ("attitude", "heading")
+PLANE_MODE_NAMES = dict(mavutil.mode_mapping_apm)  # ArduPlane custom_mode -> name
+PLANE_MODES = {name: number for number, name in PLANE_MODE_NAMES.items()}
+# SET_ATTITUDE_TARGET: ignore attitude, throttle, body pitch and yaw rate -> ArduPlane takes the roll.
+ATTITUDE_TYPE_MASK = (
+    mavlink.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE
+    | mavlink.ATTITUDE_TARGET_TYPEMASK_THROTTLE_IGNORE
+    | mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE
+    | mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE
+)
+_SLOW_GROUND_SPEED_M_S = 1.0  # below this the course is noise: use the heading instead
+
+
+class AutopilotError(RuntimeError):
+    """The autopilot refused or did not answer; the message says which command and why."""
+
+
+@dataclass(frozen=True)
+class AutopilotSettings:
+    url: str  # pymavlink URL, e.g. tcp:127.0.0.1:5760 or udpin:0.0.0.0:14551
+    system_id: int  # the autopilot's MAVLink system id
+    component_id: int = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER
+    telemetry_rate_hz: float = 20.0
+    heartbeat_timeout_s: float = 3.0  # wall time without a heartbeat = link lost
+    command_timeout_s: float = 1.5
+    command_retries: int = 3
+    signing_key_hex: str | None = None  # 64 hex digits = 32-byte MAVLink 2 signing key
+
+
+def _result_name(result: int) -> str:
+    entry = mavlink.enums["MAV_RESULT"].get(result)
+    return entry.name if entry else str(result)
+
+
+class AutopilotLink:
+    """One autopilot over one MAVLink connection."""
+
+    def __init__(self, settings: AutopilotSettings, origin: GeoOrigin):
+        self.settings = settings
+        self.origin = origin
+        self.conn = None
+        self.counters: Counter[str] = Counter()
+        self.mode: str | None = None
+        self.armed = False
+        self.last_heartbeat_wall_s: float | None = None
+        self._boot_to_swarm_s: float | None = None  # SYSTEM_TIME: unix - boot
+        self._yaw_rate_rad_s = 0.0
+        self._acks: dict[int, int] = {}
+
+    # --- connection --------------------------------------------------------------------
+
+    def open(self) -> None:
+        s = self.settings
+        self.conn = mavutil.mavlink_connection(
+            s.url, source_system=s.system_id, source_component=s.component_id, autoreconnect=True
+        )
+        if s.signing_key_hex:
+            key = bytes.fromhex(s.signing_key_hex)
+            if len(key) != 32:
+                raise ValueError("signing key must be 32 bytes (64 hex digits)")
+            self.conn.setup_signing(key, sign_outgoing=True)
+
+    def close(self) -> None:
+        if self.conn is not None:
+            self.conn.close()
+            self.conn = None
+
+    def __enter__(self) -> "AutopilotLink":
+        self.open()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    @property
+    def link_alive(self) -> bool:
+        last = self.last_heartbeat_wall_s
+        return last is not None and time.monotonic() - last < self.settings.heartbeat_timeout_s
+
+    def wait_heartbeat(self, timeout_s: float) -> None:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            self.poll(timeout_s=min(0.2, max(0.0, deadline - time.monotonic())))
+            if self.last_heartbeat_wall_s is not None:
+                return
+        raise AutopilotError(
+            f"no heartbeat from system {self.settings.system_id} on {self.settings.url} within {timeout_s:g} s"
+        )
+
+    # --- receiving ---------------------------------------------------------------------
+
+    def poll(self, timeout_s: float = 0.0) -> list[Telemetry]:
+        """Read everything waiting (blocking up to ``timeout_s`` for the first message)."""
+        out: list[Telemetry] = []
+        if self.conn is None:
+            return out
+        msg = self.conn.recv_match(blocking=timeout_s > 0, timeout=timeout_s or None)
+        while msg is not None:
+            telemetry = self._handle(msg)
+            if telemetry is not None:
+                out.append(telemetry)
+            msg = self.conn.recv_match(blocking=False)
+        return out
+
+    def _handle(self, msg) -> Telemetry | None:
+        kind = msg.get_type()
+        if kind == "BAD_DATA":
+            self.counters["bad_data"] += 1
+            return None
+        if msg.get_srcSystem() != self.settings.system_id:
+            self.counters["other_system"] += 1
+            return None
+        if kind == "HEARTBEAT":
+            if msg.get_srcComponent() == mavlink.MAV_COMP_ID_AUTOPILOT1 and msg.type != mavlink.MAV_TYPE_GCS:
+                self.last_heartbeat_wall_s = time.monotonic()
+                self.mode = PLANE_MODE_NAMES.get(msg.custom_mode, f"MODE{msg.custom_mode}")
+                self.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+        elif kind == "COMMAND_ACK":
+            self._acks[msg.command] = msg.result
+        elif kind == "SYSTEM_TIME":
+            if msg.time_unix_usec:
+                self._boot_to_swarm_s = msg.time_unix_usec / 1e6 - msg.time_boot_ms / 1e3
+        elif kind == "ATTITUDE":
+            if math.isfinite(msg.yawspeed):
+                self._yaw_rate_rad_s = msg.yawspeed
+        elif kind == "GLOBAL_POSITION_INT":
+            return self._telemetry(msg)
+        return None
+
+    def swarm_time_s(self, time_boot_ms: int) -> float:
+        """Autopilot boot time on the swarm time base (UTC, or the SITLs' shared clock)."""
+        return time_boot_ms / 1e3 + (self._boot_to_swarm_s or 0.0)
+
+    @property
+    def has_swarm_time(self) -> bool:
+        return self._boot_to_swarm_s is not None
+
+    def _telemetry(self, msg) -> Telemetry | None:
+        if msg.lat == 0 and msg.lon == 0:
+            self.counters["no_position"] += 1
+            return None
+        east, north, up = geodetic_to_enu(msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1e3, self.origin)
+        v_north, v_east = msg.vx / 100.0, msg.vy / 100.0
+        ground_speed = math.hypot(v_north, v_east)
+        if ground_speed >= _SLOW_GROUND_SPEED_M_S:
+            phi = math.atan2(v_north, v_east)  # course over ground, CCW from east
+        elif msg.hdg != 65535:
+            phi = float(heading_cw_from_north_to_phi(math.radians(msg.hdg / 100.0)))
+        else:
+            self.counters["no_heading"] += 1
+            return None
+        return Telemetry(
+            time_s=self.swarm_time_s(msg.time_boot_ms),
+            position_m=(float(east), float(north)),
+            altitude_m=float(up),
+            heading_rad=phi,
+            turn_rate_rad_s=float(yaw_rate_to_turn_rate(self._yaw_rate_rad_s)),
+            ground_speed_m_s=ground_speed,
+            airspeed_m_s=ground_speed,
+            mode=self.mode or "UNKNOWN",
+            armed=self.armed,
+        )
+
+    # --- commands ----------------------------------------------------------------------
+
+    def command(self, command: int, *params: float, use_int: bool = False) -> int:
+        """COMMAND_LONG (or COMMAND_INT) with retries until COMMAND_ACK; returns MAV_RESULT."""
+        s = self.settings
+        p = list(params) + [0.0] * (7 - len(params))
+        for attempt in range(s.command_retries):
+            self._acks.pop(command, None)
+            if use_int:
+                self.conn.mav.command_int_send(
+                    s.system_id, mavlink.MAV_COMP_ID_AUTOPILOT1, mavlink.MAV_FRAME_GLOBAL, command,
+                    0, 0, p[0], p[1], p[2], p[3], int(p[4]), int(p[5]), p[6],
+                )
+            else:
+                self.conn.mav.command_long_send(
+                    s.system_id, mavlink.MAV_COMP_ID_AUTOPILOT1, command, attempt, *p
+                )
+            deadline = time.monotonic() + s.command_timeout_s
+            while time.monotonic() < deadline:
+                self.poll(timeout_s=0.05)
+                if command in self._acks:
+                    return self._acks.pop(command)
+        raise AutopilotError(f"no COMMAND_ACK for command {command} after {s.command_retries} tries")
+
+    def _require(self, what: str, result: int) -> None:
+        if result != mavlink.MAV_RESULT_ACCEPTED:
+            raise AutopilotError(f"{what}: autopilot answered {_result_name(result)}")
+
+    def request_streams(self) -> None:
+        """Position and attitude at the control rate, the clock at 1 Hz."""
+        interval_us = 1e6 / self.settings.telemetry_rate_hz
+        for msg_id, interval in (
+            (mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, interval_us),
+            (mavlink.MAVLINK_MSG_ID_ATTITUDE, interval_us),
+            (mavlink.MAVLINK_MSG_ID_SYSTEM_TIME, 1e6),
+        ):
+            self._require(
+                f"SET_MESSAGE_INTERVAL {msg_id}",
+                self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval),
+            )
+
+    def set_mode(self, name: str) -> None:
+        number = PLANE_MODES[name]
+        self._require(
+            f"DO_SET_MODE {name}",
+            self.command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, number),
+        )
+
+    def arm(self) -> None:
+        self._require("ARM", self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1))
+
+    def hold_speed_and_altitude(self, airspeed_m_s: float, altitude_m: float) -> None:
+        """GUIDED_CHANGE_SPEED (airspeed) and GUIDED_CHANGE_ALTITUDE, as COMMAND_INT."""
+        self._require(
+            "GUIDED_CHANGE_SPEED",
+            self.command(mavlink.MAV_CMD_GUIDED_CHANGE_SPEED, 0, airspeed_m_s, 0, use_int=True),
+        )
+        self._require(
+            "GUIDED_CHANGE_ALTITUDE",
+            self.command(mavlink.MAV_CMD_GUIDED_CHANGE_ALTITUDE, 0, 0, 0, 0, 0, 0, self.origin.alt_m + altitude_m, use_int=True),
+        )
+
+    def send_setpoint(self, setpoint: Setpoint, mode: str, time_boot_ms: int, lateral_accel_limit_m_s2: float) -> None:
+        """Stream one setpoint: a bank (SET_ATTITUDE_TARGET) or a heading (GUIDED_CHANGE_HEADING)."""
+        s = self.settings
+        if mode == "attitude":
+            half = 0.5 * setpoint.bank_rad
+            self.conn.mav.set_attitude_target_send(
+                time_boot_ms & 0xFFFFFFFF, s.system_id, mavlink.MAV_COMP_ID_AUTOPILOT1, ATTITUDE_TYPE_MASK,
+                [math.cos(half), math.sin(half), 0.0, 0.0], 0.0, 0.0, 0.0, 0.0,
+            )
+        elif mode == "heading":
+            heading_deg = math.degrees(setpoint.heading_cw_from_north_rad) % 360.0
+            self.conn.mav.command_int_send(
+                s.system_id, mavlink.MAV_COMP_ID_AUTOPILOT1, mavlink.MAV_FRAME_GLOBAL,
+                mavlink.MAV_CMD_GUIDED_CHANGE_HEADING, 0, 0,
+                0, heading_deg, lateral_accel_limit_m_s2, 0, 0, 0, 0,
+            )
+        else:
+            raise ValueError(f"setpoint mode must be one of {SETPOINT_MODES}, got {mode!r}")
+        self.counters["setpoints"] += 1
+
+
+def heading_setpoint_rad(phi_rad: float, turn_rate_rad_s: float, lookahead_s: float) -> float:
+    """psi to ask for in heading mode: where omega would point the aircraft after the lookahead."""
+    return float(phi_to_heading_cw_from_north(phi_rad + turn_rate_rad_s * lookahead_s))

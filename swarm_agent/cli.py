@@ -1,0 +1,143 @@
+"""swarm-agent: fly one aircraft of a scenario beside its autopilot, until signalled."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import signal
+import sys
+import threading
+import time
+from pathlib import Path
+
+from swarm_agent.params import ConfigError
+
+log = logging.getLogger("swarm_agent")
+
+EXIT_OK = 0
+EXIT_CONFIG = 2
+EXIT_AUTOPILOT = 4
+DEFAULT_ZENOH_BASE_PORT = 17447  # vehicle i listens on base + i in the default loopback mesh
+
+
+def default_mavlink_url(vehicle_id: int) -> str:
+    """ArduPilot's SITL convention: instance I = vehicle id - 1 serves TCP 5760 + 10 I."""
+    return f"tcp:127.0.0.1:{5760 + 10 * (vehicle_id - 1)}"
+
+
+def default_zenoh(scenario, vehicle_id: int):
+    """Peer mode on loopback: listen on base + id, connect to every other vehicle of the scenario."""
+    from swarm_agent.zenoh_config import ZenohSettings
+
+    return ZenohSettings(
+        mode="peer",
+        listen=[f"tcp/127.0.0.1:{DEFAULT_ZENOH_BASE_PORT + vehicle_id}"],
+        connect=[f"tcp/127.0.0.1:{DEFAULT_ZENOH_BASE_PORT + v.id}" for v in scenario.vehicles if v.id != vehicle_id],
+    )
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="swarm-agent", description=__doc__)
+    p.add_argument("--config", required=True, help="scenario TOML (with an optional [agent] section)")
+    p.add_argument("--vehicle", type=int, required=True, help="this aircraft's id in the scenario")
+    p.add_argument("--mavlink", help="pymavlink URL of the autopilot (default tcp:127.0.0.1:5760+10*(id-1))")
+    p.add_argument("--sysid", type=int, help="autopilot system id (default: the vehicle id)")
+    p.add_argument("--zenoh", help="Zenoh settings file (default: loopback peer mesh of the scenario)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scenario value")
+    p.add_argument("--mission-start", type=float, help="swarm time (s) of the trajectories' t = 0")
+    p.add_argument("--stats", help="write loop statistics (JSON) here on exit")
+    p.add_argument("--log-level", default="INFO")
+    return p
+
+
+def main(argv: list[str] | None = None, peer_filter_factory=None, parser=None) -> int:
+    """``peer_filter_factory(scenario, vehicle_id, args)`` builds the simulated radio in SITL runs."""
+    args = (parser or build_parser()).parse_args(argv)
+    logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    from swarm_agent.agent import Agent
+    from swarm_agent.agent_config import AgentSettings
+    from swarm_agent.autopilot import AutopilotError, AutopilotLink, AutopilotSettings
+    from swarm_agent.frames import GeoOrigin
+    from swarm_agent.peers import PeerLink
+    from swarm_agent.scenario import load_scenario
+    from swarm_agent.zenoh_config import load_zenoh_settings
+
+    try:
+        scenario = load_scenario(args.config, args.set)
+        scenario.vehicle(args.vehicle)
+        raw_agent = dict(scenario.sections.get("agent", {}))
+        if args.mission_start is not None:
+            raw_agent["mission_start_s"] = args.mission_start
+        settings = AgentSettings.from_dict(raw_agent)
+        sysid = args.sysid or args.vehicle
+        if not 1 <= sysid <= 255:
+            raise ConfigError([f"--sysid: a MAVLink system id is 1..255, got {sysid} (give --sysid)"])
+        zenoh_settings = load_zenoh_settings(args.zenoh) if args.zenoh else default_zenoh(scenario, args.vehicle)
+    except (ConfigError, KeyError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_CONFIG
+
+    origin = GeoOrigin(scenario.origin.lat_deg, scenario.origin.lon_deg, scenario.origin.alt_m)
+    autopilot = AutopilotLink(
+        AutopilotSettings(
+            url=args.mavlink or default_mavlink_url(args.vehicle), system_id=sysid,
+            telemetry_rate_hz=settings.control_rate_hz, heartbeat_timeout_s=settings.heartbeat_timeout_s,
+            signing_key_hex=settings.signing_key_hex,
+        ),
+        origin,
+    )
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+
+    peers = PeerLink(zenoh_settings, settings.swarm_id, args.vehicle)
+    code = EXIT_OK
+    agent = None
+    try:
+        peers.open()
+        autopilot.open()
+        peer_filter = peer_filter_factory(scenario, args.vehicle, args) if peer_filter_factory else None
+        agent = Agent(scenario, args.vehicle, settings, autopilot, peers, peer_filter)
+        agent.start()
+        log.info("vehicle %d: running (%s setpoints)", args.vehicle, settings.setpoint_mode)
+        run(agent, stop)
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        code = EXIT_CONFIG
+    except AutopilotError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        code = EXIT_AUTOPILOT
+    finally:
+        if agent is not None and args.stats:
+            Path(args.stats).write_text(json.dumps(agent.stats(), indent=2, default=str))
+        peers.close()
+        autopilot.close()
+    return code
+
+
+def run(agent, stop: threading.Event) -> None:
+    """The loop, with reconnection after a lost link (backing off up to 5 s)."""
+    from swarm_agent.agent import Phase
+    from swarm_agent.autopilot import AutopilotError
+
+    backoff = 0.5
+    lost_since = None
+    while not stop.is_set():
+        agent.run_once()
+        if agent.phase is Phase.LINK_LOST:
+            lost_since = lost_since or time.monotonic()
+            if time.monotonic() - lost_since > backoff:
+                agent.reconnect()
+                try:
+                    agent.start(heartbeat_timeout_s=backoff)
+                    backoff, lost_since = 0.5, None
+                except AutopilotError as exc:
+                    log.warning("vehicle %d: %s", agent.vehicle_id, exc)
+                    backoff, lost_since = min(2 * backoff, 5.0), time.monotonic()
+        else:
+            lost_since = None
+
+
+if __name__ == "__main__":
+    sys.exit(main())
