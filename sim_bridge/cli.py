@@ -79,7 +79,7 @@ def cmd_run(args) -> int:
             print(f"error: {exc}", file=sys.stderr)
             code = EXIT_PROCESS_FAILED
         else:
-            code = None
+            code = EXIT_PROCESS_FAILED if run.failures else None
         record = run.record()
     metrics = write_run_output(record, args.out, plots=not args.no_plots)
     print(_summary(metrics, Path(args.out)))

@@ -122,6 +122,7 @@ class SwarmRun:
         self.epoch_unix_s: float | None = None
         self.out = Path(options.out_dir)
         self.wall_time_s = 0.0
+        self.failures: dict[str, str] = {}  # child name -> report
 
     # --- start -------------------------------------------------------------------------
 
@@ -221,10 +222,19 @@ class SwarmRun:
     # --- run ---------------------------------------------------------------------------
 
     def check_children(self) -> None:
+        """A dead SITL ends the run (its aircraft no longer exists); a dead agent is reported and
+        the run goes on: its aircraft is still in the air, loitering, and the others must keep
+        clear of it."""
         for child in self.children:
             code = child.proc.poll()
-            if code is not None:
-                raise ProcessFailed(f"{child.name} exited with status {code}; its log ends:\n{child.tail()}")
+            if code is None or child.name in self.failures:
+                continue
+            report = f"{child.name} exited with status {code}; its log ends:\n{child.tail()}"
+            self.failures[child.name] = report
+            if child.name.startswith("sitl"):
+                raise ProcessFailed(report)
+            log.error("%s", report)
+            print(f"error: {report}", file=sys.stderr)
 
     def sim_time_s(self) -> float:
         """The run's simulated time: the earliest of the SITLs' latest truth samples."""
@@ -253,6 +263,8 @@ class SwarmRun:
         deadline = time.monotonic() + self.options.ready_timeout_s
         while True:
             self.check_children()
+            if self.failures:
+                raise ProcessFailed("before the swarm was ready: " + "\n".join(self.failures.values()))
             missing = self.missing()
             if not missing:
                 return
@@ -260,7 +272,9 @@ class SwarmRun:
                 raise NotReady("swarm not ready after %g s:\n  %s" % (self.options.ready_timeout_s, "\n  ".join(missing)))
             time.sleep(0.1)
 
-    def fly(self) -> None:
+    def fly(self, until_s: float | None = None) -> None:
+        """Run until simulated time ``until_s`` (default: the run's duration)."""
+        end = self.duration_s if until_s is None else min(until_s, self.duration_s)
         bar = None
         if self.options.progress:
             from tqdm import tqdm
@@ -273,13 +287,16 @@ class SwarmRun:
                 t = self.sim_time_s()
                 if bar is not None and t > 0:
                     bar.update(max(0, min(round(t), bar.total) - bar.n))
-                if t >= self.duration_s:
+                if t >= end:
                     break
                 time.sleep(0.1)
         finally:
-            self.wall_time_s = time.monotonic() - started
+            self.wall_time_s += time.monotonic() - started
             if bar is not None:
                 bar.close()
+
+    def child(self, name: str) -> Child:
+        return next(c for c in self.children if c.name == name)
 
     def stop(self) -> None:
         """SIGTERM the agents, then the SITLs (so that no SITL loiters for a live agent); kill stragglers."""

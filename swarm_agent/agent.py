@@ -206,6 +206,8 @@ class Agent:
             self.mission_start_s = telemetry.time_s
         if not matched[0]:
             self.counters["initial_heading_unmatched"] += 1
+            log.warning("vehicle %d: heading %.3f rad is beyond Remark 4.1's reach at D0 = min(r_B, r_phi); "
+                        "the heading loop absorbs the initial error", self.vehicle_id, telemetry.heading_rad)
         self._enter(Phase.ENGAGED, "GUIDED, auxiliary placed")
         return True
 

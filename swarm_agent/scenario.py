@@ -30,7 +30,7 @@ from swarm_agent.params import (
 from swarm_agent.trajectories import DesiredTracks, Trajectory, TrajectoryError, trajectory_from_dict
 
 LAWS = ("eq23", "eq9")
-OWNED_SECTIONS = ("radio", "agent")
+OWNED_SECTIONS = ("radio", "agent", "sitl")
 _TOP_KEYS = {"scenario", "swarm", "origin", "vehicle_types", "vehicles", *OWNED_SECTIONS}
 _SCENARIO_KEYS = {"name", "description", "duration_s", "step_s", "law"}
 _SWARM_KEYS = {"comm_range_m", "safe_distance_m", "r_alpha_m", "R_alpha_m", "h_alpha_m", "sigma"}

@@ -1,0 +1,99 @@
+"""Multi-process swarm runs: SITL and agent processes per aircraft, Zenoh on loopback."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+
+import pytest
+
+from sim_bridge.launcher import GUIDED, NotReady, SwarmOptions, SwarmRun
+from sim_bridge.recorder import compute_metrics
+from swarm_agent.scenario import load_scenario
+from tests.conftest import CONFIG, ROOT
+
+LOITER = 12
+
+
+def headon_variant(tmp_path, start_m: float, duration_s: float):
+    path = tmp_path / "headon.toml"
+    path.write_text(f"""
+[scenario]
+extends = "{CONFIG / 'sitl_headon.toml'}"
+duration_s = {duration_s}
+
+[[vehicles]]
+id = 1
+type = "uav"
+initial_heading_rad = 0.0
+trajectory = {{ kind = "line", start_m = [{-start_m}, 0.0], velocity_m_s = [6.0, 0.0] }}
+
+[[vehicles]]
+id = 2
+type = "uav"
+initial_heading_rad = 3.0
+trajectory = {{ kind = "line", start_m = [{start_m}, 0.0], velocity_m_s = [-6.0, 0.0] }}
+""")
+    return path
+
+
+def test_short_swarm_run_gets_ready_stays_separated_and_writes_the_run_output(tmp_path):
+    out = tmp_path / "run"
+    proc = subprocess.run(
+        [sys.executable, "-m", "sim_bridge.cli", "run", str(CONFIG / "sitl_headon.toml"), "--out", str(out),
+         "--speedup", "10", "--duration", "60", "--no-progress"],
+        cwd=ROOT, capture_output=True, text=True, timeout=240,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["mode"] == "swarm" and metrics["separation_violations"] == 0
+    assert metrics["duration_s"] == pytest.approx(60.0, abs=0.1)
+    for name in ("timeseries.csv", "trajectories.png", "separation.png", "tracking_error.png",
+                 "logs/agent-1.log", "logs/agent-2.json", "logs/sitl-1.log", "logs/sitl-2.tlog"):
+        assert (out / name).stat().st_size > 0, name
+
+
+def test_killed_agent_is_reported_its_aircraft_loiters_and_the_other_keeps_clear(tmp_path):
+    config = headon_variant(tmp_path, start_m=1500.0, duration_s=330.0)
+    scenario = load_scenario(config)
+    options = SwarmOptions(out_dir=tmp_path / "run", speedup=10.0, progress=False)
+    with SwarmRun(config, scenario, options) as run:
+        run.start()
+        run.wait_ready()
+        run.fly(until_s=160.0)  # within radio range (R = 1545 m) from t = 121 s, before the conflict
+        os.killpg(run.child("agent-2").proc.pid, signal.SIGKILL)
+        run.fly()
+        record = run.record()
+        truth_2 = run.observer.truth()[2]
+    assert "agent-2" in run.failures and "exited" in run.failures["agent-2"]
+    assert truth_2[-1].mode == LOITER  # the autopilot's own GUIDED timeout took over
+    assert any(t.mode == GUIDED for t in truth_2)
+    metrics = compute_metrics(record)
+    assert metrics["separation_violations"] == 0
+    assert metrics["min_vehicle_distance_m"] > scenario.geometry.safe_distance_m
+    # the survivor came within radio range of the loitering aircraft and kept it as a ghost
+    assert metrics["min_vehicle_distance_m"] < scenario.geometry.comm_range_m
+    survivor = json.loads((tmp_path / "run" / "logs" / "agent-1.json").read_text())
+    assert survivor["neighbours"]["ghosts"] == 1
+
+
+def test_not_ready_in_time_names_what_is_missing(tmp_path):
+    scenario = load_scenario(CONFIG / "sitl_headon.toml")
+    options = SwarmOptions(out_dir=tmp_path / "run", speedup=1.0, ready_timeout_s=0.5, lead_s=5.0, progress=False)
+    with SwarmRun(CONFIG / "sitl_headon.toml", scenario, options) as run:
+        run.start()
+        with pytest.raises(NotReady, match="vehicle 1: .*") as info:
+            run.wait_ready()
+    assert "vehicle 2" in str(info.value)
+
+
+def test_agent_refusing_to_start_fails_the_run_with_its_log(tmp_path):
+    out = tmp_path / "run"
+    proc = subprocess.run(
+        [sys.executable, "-m", "sim_bridge.cli", "run", str(CONFIG / "sitl_headon.toml"), "--out", str(out),
+         "--speedup", "5", "--duration", "20", "--no-progress", "--set", "agent.bank_limit_deg=10"],
+        cwd=ROOT, capture_output=True, text=True, timeout=240,
+    )
+    assert proc.returncode == 4, proc.stderr[-2000:]
+    assert "turn_rate_reachable" in proc.stderr
