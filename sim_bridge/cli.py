@@ -71,15 +71,15 @@ def cmd_run(args) -> int:
         try:
             run.start()
             run.wait_ready()
+        except (NotReady, ProcessFailed) as exc:
+            print(f"error: {exc}\n(process logs in {Path(args.out) / 'logs'})", file=sys.stderr)
+            return EXIT_NOT_READY if isinstance(exc, NotReady) else EXIT_PROCESS_FAILED
+        try:
             run.fly()
-        except NotReady as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            return EXIT_NOT_READY
-        except ProcessFailed as exc:
+            code = EXIT_PROCESS_FAILED if run.failures else None
+        except ProcessFailed as exc:  # a SITL died: the run ends here, with what was recorded
             print(f"error: {exc}", file=sys.stderr)
             code = EXIT_PROCESS_FAILED
-        else:
-            code = EXIT_PROCESS_FAILED if run.failures else None
         record = run.record()
     metrics = write_run_output(record, args.out, plots=not args.no_plots)
     print(_summary(metrics, Path(args.out)))
