@@ -26,6 +26,7 @@ from swarm_agent.zenoh_config import ZenohSettings  # noqa: E402
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--connect", required=True)
+    ap.add_argument("--mode", default="peer", choices=["peer", "client"])
     ap.add_argument("--swarm", required=True)
     ap.add_argument("--id", type=int, required=True)
     ap.add_argument("--peer", type=int, required=True)
@@ -35,7 +36,7 @@ def main() -> int:
     args = ap.parse_args()
 
     patient = {"transport/link/tx/queue/congestion_control/drop/wait_before_drop": 50_000}  # as the tests
-    link = PeerLink(ZenohSettings(connect=[args.connect], extra_json5=patient), args.swarm, args.id)
+    link = PeerLink(ZenohSettings(mode=args.mode, connect=[args.connect], extra_json5=patient), args.swarm, args.id)
     if args.leave_open:
         link.open()
         print(json.dumps({"open": True}), flush=True)
