@@ -137,8 +137,8 @@ class Agent:
             if self.telemetry is not None or self.phase is not Phase.WAITING:
                 self._enter(Phase.LINK_LOST, f"no heartbeat for {self.settings.heartbeat_timeout_s:g} s")
             return
-        if self.phase is Phase.LINK_LOST:
-            self._enter(Phase.WAITING, "heartbeat back")
+        if self.phase is Phase.LINK_LOST:  # until positions flow again the state is stale
+            self._enter(Phase.TELEMETRY_STALE if self.aux is not None else Phase.WAITING, "heartbeat back")
         stale_for = None if self.telemetry_wall_s is None else self.wall() - self.telemetry_wall_s
         if stale_for is not None and stale_for > self.settings.telemetry_timeout_s and self.phase is Phase.ENGAGED:
             self._enter(Phase.TELEMETRY_STALE, f"no position for {stale_for:.2f} s")
@@ -155,10 +155,9 @@ class Agent:
             if self.phase is Phase.ENGAGED:
                 self._enter(Phase.NOT_COMMANDING, f"mode is {telemetry.mode}")
             self.target = self.aux = None
-        elif self.phase is not Phase.ENGAGED:
-            if not self._engage(telemetry):
-                self._publish(telemetry)
-                return None
+        elif self.phase is not Phase.ENGAGED and not self._resume(telemetry) and not self._engage(telemetry):
+            self._publish(telemetry)
+            return None
         if self.aux is None:
             self._publish(telemetry)
             return None
@@ -189,6 +188,18 @@ class Agent:
         self._publish(telemetry)
         self.timer.record(compute_s=self.wall() - started, latency_s=self.wall() - received_wall_s)
         return setpoint
+
+    def _resume(self, telemetry: Telemetry) -> bool:
+        """After a telemetry or link outage in GUIDED: carry on with the same auxiliary if the
+        aircraft is still within r_B of it (Theorem 4.1's invariant holds); otherwise re-engage."""
+        if self.aux is None or self.phase not in (Phase.TELEMETRY_STALE, Phase.LINK_LOST):
+            return False
+        offset = float(np.hypot(*(self.aux[0] - np.asarray(telemetry.position_m))))
+        if offset > float(self.gains.r_b_m[0]):
+            return False
+        self.last_output = None  # no integration across the outage
+        self._enter(Phase.ENGAGED, f"telemetry back, aircraft {offset:.1f} m from its auxiliary")
+        return True
 
     def _engage(self, telemetry: Telemetry) -> bool:
         """Place z^alpha per Remark 4.1 at the aircraft's current state and start commanding."""

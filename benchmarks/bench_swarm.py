@@ -1,0 +1,129 @@
+"""Multi-process swarm benchmarks: real-time factor, largest real-time swarm, agent latency, memory.
+
+    .venv/bin/python -m benchmarks.bench_swarm rtf [--speedups 1 2 3 4]
+    .venv/bin/python -m benchmarks.bench_swarm realtime [--sizes 8 16 24 32 40 50]
+
+``rtf`` flies paper8 (8 SITL + 8 agent processes, 20 Hz control) for 60 simulated seconds at each
+speed-up and reports the factor reached, the agents' deadline misses and telemetry-to-setpoint
+latency, and each process's memory. ``realtime`` flies N small fixed-wings (12 m/s, 45 deg bank,
+on a 1.5 km grid) at speed-up 1 for 30 s and reports the share of missed control deadlines: the
+largest N below 1 % is the largest swarm this machine runs in real time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import statistics
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+from sim_bridge.launcher import SwarmOptions, SwarmRun
+from swarm_agent.scenario import load_scenario
+
+ROOT = Path(__file__).resolve().parent.parent
+UAV_TYPES = (ROOT / "config" / "sitl_headon.toml").read_text().split("[swarm]", 1)[1].split("[[vehicles]]", 1)[0]
+
+
+def rss_mb(pid: int) -> float | None:
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024.0
+    except OSError:
+        return None
+    return None
+
+
+def fly(config: Path, speedup: float, duration_s: float, out: Path) -> dict:
+    scenario = load_scenario(config)
+    run = SwarmRun(config, scenario, SwarmOptions(out_dir=out, speedup=speedup, duration_s=duration_s, progress=False))
+    memory: dict[str, float] = {}
+
+    def sample_memory():
+        while not stop.is_set():
+            for child in run.children:
+                value = rss_mb(child.proc.pid)
+                if value is not None:
+                    memory[child.name] = max(memory.get(child.name, 0.0), value)
+            stop.wait(1.0)
+
+    stop = threading.Event()
+    with run:
+        run.start()
+        run.wait_ready()
+        sampler = threading.Thread(target=sample_memory, daemon=True)
+        sampler.start()
+        run.fly()
+        stop.set()
+    stats = [json.loads(p.read_text()) for p in sorted((out / "logs").glob("agent-*.json"))]
+    timing = [s["timing"] for s in stats if s["timing"].get("ticks")]
+    ticks = sum(t["ticks"] for t in timing)
+    misses = sum(t["deadline_misses"] for t in timing)
+    skipped = sum(s["counters"].get("samples_skipped", 0) for s in stats)
+    expected = duration_s * len(scenario.vehicles) * 20.0
+    return {
+        "n": len(scenario.vehicles),
+        "speedup": speedup,
+        "rtf": duration_s / run.wall_time_s,
+        "ticks": ticks,
+        "missed_share": (misses + skipped) / max(expected, 1),
+        "latency_ms_p50": statistics.median(t["latency_ms_p50"] for t in timing),
+        "latency_ms_p99": max(t["latency_ms_p99"] for t in timing),
+        "sitl_rss_mb": statistics.median(v for k, v in memory.items() if k.startswith("sitl")),
+        "agent_rss_mb": statistics.median(v for k, v in memory.items() if k.startswith("agent")),
+    }
+
+
+def grid_scenario(n: int, path: Path) -> Path:
+    side = math.ceil(math.sqrt(n))
+    vehicles = []
+    for k in range(n):
+        x, y = (k % side) * 1500.0, (k // side) * 1500.0
+        heading = 0.0 if (k // side) % 2 == 0 else 3.0
+        vx = 6.0 if heading == 0.0 else -6.0
+        vehicles.append(
+            f"[[vehicles]]\nid = {k + 1}\ntype = \"uav\"\ninitial_heading_rad = {heading}\n"
+            f"trajectory = {{ kind = \"line\", start_m = [{x}, {y}], velocity_m_s = [{vx}, 0.0] }}\n"
+        )
+    path.write_text(
+        f"[scenario]\nname = \"grid{n}\"\nduration_s = 30.0\nstep_s = 0.05\n\n"
+        f"[agent]\nswarm_id = \"grid{n}\"\n\n[swarm]{UAV_TYPES}\n" + "\n".join(vehicles)
+    )
+    return path
+
+
+def row(r: dict) -> str:
+    return (f"{r['n']:>4} {r['speedup']:>7.1f} {r['rtf']:>6.2f} {100 * r['missed_share']:>8.2f}% "
+            f"{r['latency_ms_p50']:>9.2f} {r['latency_ms_p99']:>9.2f} {r['sitl_rss_mb']:>8.0f} {r['agent_rss_mb']:>9.0f}")
+
+
+HEADER = f"{'N':>4} {'speedup':>7} {'RTF':>6} {'missed':>9} {'lat p50ms':>9} {'lat p99ms':>9} {'SITL MB':>8} {'agent MB':>9}"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="what", required=True)
+    rtf = sub.add_parser("rtf")
+    rtf.add_argument("--speedups", type=float, nargs="+", default=[1.0, 2.0, 3.0, 4.0])
+    rtf.add_argument("--duration", type=float, default=60.0)
+    realtime = sub.add_parser("realtime")
+    realtime.add_argument("--sizes", type=int, nargs="+", default=[8, 16, 24, 32, 40, 50])
+    args = parser.parse_args()
+    print(HEADER, flush=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        if args.what == "rtf":
+            for k in args.speedups:
+                print(row(fly(ROOT / "config" / "paper8.toml", k, args.duration, Path(tmp) / f"rtf{k}")), flush=True)
+        else:
+            for n in args.sizes:
+                config = grid_scenario(n, Path(tmp) / f"grid{n}.toml")
+                print(row(fly(config, 1.0, 30.0, Path(tmp) / f"grid{n}")), flush=True)
+                time.sleep(2.0)
+
+
+if __name__ == "__main__":
+    main()
