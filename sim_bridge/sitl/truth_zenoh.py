@@ -6,11 +6,11 @@ opening it (see the Zenoh notes).
 
 from __future__ import annotations
 
-import json
 import logging
 from dataclasses import dataclass, field
 
 from sim_bridge.sitl.truth import TruthState, truth_key
+from swarm_agent.zenoh_config import ZenohSettings, build_zenoh_config
 
 log = logging.getLogger("sitl.truth")
 
@@ -29,14 +29,9 @@ def _zenoh_config(cfg: ZenohTruthConfig):
 
     if cfg.config_path:
         conf = zenoh.Config.from_file(cfg.config_path)
-    else:
-        conf = zenoh.Config()
-        conf.insert_json5("mode", json.dumps(cfg.mode))
-        conf.insert_json5("connect/endpoints", json.dumps(list(cfg.connect)))
-        conf.insert_json5("listen/endpoints", json.dumps(list(cfg.listen)))
-    conf.insert_json5("scouting/multicast/enabled", "false")
-    conf.insert_json5("scouting/delay", "0")
-    return conf
+        conf.insert_json5("scouting/multicast/enabled", "false")
+        return conf
+    return build_zenoh_config(ZenohSettings(mode=cfg.mode, listen=cfg.listen, connect=cfg.connect))
 
 
 class ZenohTruthPublisher:
