@@ -29,14 +29,13 @@ from sim_bridge.recorder import RunRecord, RunRecorder
 from swarm_agent.agent_config import AgentSettings
 from swarm_agent.frames import phi_to_heading_cw_from_north
 from swarm_agent.messages import PeerStatus
-from swarm_agent.params import ConfigError, Violation
+from swarm_agent.params import Violation, settings_from_dict
 from swarm_agent.scenario import Scenario
 from swarm_agent.zenoh_config import ZenohSettings
 
 log = logging.getLogger(__name__)
 
 GUIDED = 15  # ArduPlane custom_mode
-_SITL_KEYS = {"roll_tc_s", "guided_timeout_s", "loiter_radius_m", "wind_speed_m_s", "wind_from_deg", "truth_rate_hz"}
 
 
 class NotReady(RuntimeError):
@@ -60,14 +59,14 @@ class SitlSettings:
 
     @classmethod
     def from_dict(cls, raw: dict) -> "SitlSettings":
-        problems = [Violation("unknown_key", f"sitl.{k}: unknown key (allowed: {', '.join(sorted(_SITL_KEYS))})")
-                    for k in sorted(set(raw) - _SITL_KEYS)]
-        for k, v in raw.items():
-            if k in _SITL_KEYS and (isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v)):
-                problems.append(Violation("number", f"sitl.{k}: must be a finite number, got {v!r}"))
-        if problems:
-            raise ConfigError(problems, "[sitl]")
-        return cls(**{k: float(v) for k, v in raw.items()})
+        return settings_from_dict(cls, raw, "sitl")
+
+    def check(self, where: str = "sitl") -> list[Violation]:
+        return [
+            Violation("number", f"{where}.{k}: must be a finite number, got {v!r}")
+            for k, v in vars(self).items()
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v)
+        ]
 
 
 @dataclass(frozen=True)

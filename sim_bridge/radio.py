@@ -9,12 +9,12 @@ any order, without sharing state.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any, Mapping
 
 import numpy as np
 
-from swarm_agent.params import ConfigError, Violation
+from swarm_agent.params import Violation, settings_from_dict
 
 _MASK64 = np.uint64(0xFFFFFFFFFFFFFFFF)
 
@@ -36,16 +36,7 @@ class RadioParams:
 
     @classmethod
     def from_dict(cls, raw: Mapping[str, Any], where: str = "radio") -> "RadioParams":
-        allowed = {f.name for f in fields(cls)}
-        problems = [
-            Violation("unknown_key", f"{where}.{k}: unknown key (allowed: {', '.join(sorted(allowed))})")
-            for k in sorted(set(raw) - allowed)
-        ]
-        params = cls(**{k: v for k, v in raw.items() if k in allowed})
-        problems += params.check(where)
-        if problems:
-            raise ConfigError(problems, f"[{where}]")
-        return params
+        return settings_from_dict(cls, raw, where)
 
     def check(self, where: str = "radio") -> list[Violation]:
         out = []

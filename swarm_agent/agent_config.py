@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any, Mapping
 
 from swarm_agent.autopilot import SETPOINT_MODES
-from swarm_agent.params import ConfigError, Violation
+from swarm_agent.params import Violation, settings_from_dict
 
 ENGAGE_MODES = ("switch", "wait")
 
@@ -31,16 +31,7 @@ class AgentSettings:
 
     @classmethod
     def from_dict(cls, raw: Mapping[str, Any], where: str = "agent") -> "AgentSettings":
-        allowed = {f.name for f in fields(cls)}
-        problems = [
-            Violation("unknown_key", f"{where}.{k}: unknown key (allowed: {', '.join(sorted(allowed))})")
-            for k in sorted(set(raw) - allowed)
-        ]
-        settings = cls(**{k: v for k, v in raw.items() if k in allowed})
-        problems += settings.check(where)
-        if problems:
-            raise ConfigError(problems, f"[{where}]")
-        return settings
+        return settings_from_dict(cls, raw, where)
 
     def check(self, where: str = "agent") -> list[Violation]:
         out: list[Violation] = []

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
-from typing import Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -223,6 +223,21 @@ def check_initial_aux(ids: Sequence[int], aux_position: np.ndarray, geometry: Sw
             f"needs > r_alpha={_fmt(geometry.r_alpha_m)}",
         ))
     return out
+
+
+def settings_from_dict(cls, raw: Mapping[str, Any], where: str):
+    """A settings dataclass from a config table: unknown keys and the class's own ``check(where)``
+    violations are refused together, each naming its field."""
+    allowed = {f.name for f in fields(cls)}
+    problems = [
+        Violation("unknown_key", f"{where}.{k}: unknown key (allowed: {', '.join(sorted(allowed))})")
+        for k in sorted(set(raw) - allowed)
+    ]
+    settings = cls(**{k: v for k, v in raw.items() if k in allowed})
+    problems += settings.check(where)
+    if problems:
+        raise ConfigError(problems, f"[{where}]")
+    return settings
 
 
 def split(violations: Sequence[Violation]) -> tuple[list[Violation], list[Violation]]:
