@@ -12,6 +12,7 @@ from sim_bridge.exit_codes import (
     EXIT_NOT_READY,
     EXIT_OK,
     EXIT_PROCESS_FAILED,
+    EXIT_INTERRUPTED,
     EXIT_SEPARATION_VIOLATION,
 )
 from swarm_agent.params import ConfigError
@@ -80,6 +81,9 @@ def cmd_run(args) -> int:
         except ProcessFailed as exc:  # a SITL died: the run ends here, with what was recorded
             print(f"error: {exc}", file=sys.stderr)
             code = EXIT_PROCESS_FAILED
+        except KeyboardInterrupt:  # Ctrl-C: every child is stopped on the way out, then report
+            print("interrupted: stopping every process, writing what was recorded", file=sys.stderr)
+            code = EXIT_INTERRUPTED
         record = run.record()
     metrics = write_run_output(record, args.out, plots=not args.no_plots)
     print(_summary(metrics, Path(args.out)))

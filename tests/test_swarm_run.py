@@ -5,6 +5,8 @@ import os
 import signal
 import subprocess
 import sys
+import time
+from pathlib import Path
 
 import pytest
 
@@ -97,3 +99,47 @@ def test_agent_refusing_to_start_fails_the_run_with_its_log(tmp_path):
     )
     assert proc.returncode == 4, proc.stderr[-2000:]
     assert "turn_rate_reachable" in proc.stderr
+
+
+def test_ctrl_c_on_the_launcher_leaves_no_process_behind(tmp_path):
+    out = tmp_path / "run"
+    launcher = subprocess.Popen(
+        [sys.executable, "-m", "sim_bridge.cli", "run", str(CONFIG / "sitl_headon.toml"), "--out", str(out),
+         "--speedup", "2", "--duration", "600", "--no-progress"],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    try:
+        deadline = time.monotonic() + 60
+        while not (out / "logs" / "agent-2.log").exists() or "engaged" not in (out / "logs" / "agent-2.log").read_text():
+            assert time.monotonic() < deadline and launcher.poll() is None, "swarm never got going"
+            time.sleep(0.2)
+        children = _descendants(launcher.pid)
+        assert len(children) >= 4
+        launcher.send_signal(signal.SIGINT)
+        _, err = launcher.communicate(timeout=60)
+    finally:
+        if launcher.poll() is None:
+            launcher.kill()
+    assert launcher.returncode == 130, err[-2000:]
+    time.sleep(0.5)
+    assert [pid for pid in children if _alive(pid)] == []
+    assert (out / "metrics.json").exists()
+
+
+def _descendants(pid: int) -> list[int]:
+    out = subprocess.run(["ps", "-e", "-o", "pid=,ppid="], capture_output=True, text=True).stdout.split()
+    parent = dict(zip(map(int, out[0::2]), map(int, out[1::2])))
+    found, frontier = [], {pid}
+    while frontier:
+        frontier = {p for p, pp in parent.items() if pp in frontier}
+        found += sorted(frontier)
+    return found
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    state = Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0] if Path(f"/proc/{pid}/stat").exists() else "X"
+    return state != "Z"
