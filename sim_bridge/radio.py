@@ -167,14 +167,17 @@ class LiveRadio:
         self._queue: list[tuple[float, int, object]] = []
         self.dropped_range = 0
         self.dropped_loss = 0
+        self.dropped_no_own_position = 0
         self.delivered = 0
 
     def offer(self, state, own, now_s: float) -> None:
-        if own is not None:
-            d = math.hypot(state.position_m[0] - own.position_m[0], state.position_m[1] - own.position_m[1])
-            if d > self.range_m:
-                self.dropped_range += 1
-                return
+        if own is None:  # no own position yet: the range cannot be decided, so nothing is carried
+            self.dropped_no_own_position += 1
+            return
+        d = math.hypot(state.position_m[0] - own.position_m[0], state.position_m[1] - own.position_m[1])
+        if d > self.range_m:
+            self.dropped_range += 1
+            return
         if not bool(self.link.delivered(self.own_id, state.vehicle_id, state.seq)):
             self.dropped_loss += 1
             return
@@ -192,4 +195,4 @@ class LiveRadio:
 
     def stats(self) -> dict:
         return {"delivered": self.delivered, "dropped_range": self.dropped_range, "dropped_loss": self.dropped_loss,
-                "queued": len(self._queue)}
+                "dropped_no_own_position": self.dropped_no_own_position, "queued": len(self._queue)}

@@ -152,7 +152,9 @@ class Agent:
             self.timer.observe_clock(telemetry.time_s - previous.time_s, received_wall_s)
         in_guided = telemetry.mode == "GUIDED"
         if not in_guided:
-            if self.phase is Phase.ENGAGED:
+            # fresh telemetry also ends TELEMETRY_STALE: out of GUIDED (e.g. the autopilot's own
+            # timeout loiter) that is the operator-mode failsafe, not stale telemetry any more
+            if self.phase in (Phase.ENGAGED, Phase.TELEMETRY_STALE):
                 self._enter(Phase.NOT_COMMANDING, f"mode is {telemetry.mode}")
             self.target = self.aux = None
         elif self.phase is not Phase.ENGAGED and not self._resume(telemetry) and not self._engage(telemetry):

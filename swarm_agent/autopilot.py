@@ -87,9 +87,12 @@ class AutopilotLink:
 
     def open(self) -> None:
         s = self.settings
-        self.conn = mavutil.mavlink_connection(
-            s.url, source_system=s.system_id, source_component=s.component_id, autoreconnect=True
-        )
+        try:
+            self.conn = mavutil.mavlink_connection(
+                s.url, source_system=s.system_id, source_component=s.component_id, autoreconnect=True
+            )
+        except OSError as exc:  # e.g. TCP connection refused: no autopilot listening (yet)
+            raise AutopilotError(f"cannot open {s.url}: {exc}") from exc
         if s.signing_key_hex:
             key = bytes.fromhex(s.signing_key_hex)
             if len(key) != 32:
@@ -97,9 +100,12 @@ class AutopilotLink:
             self.conn.setup_signing(key, sign_outgoing=True)
 
     def close(self) -> None:
-        if self.conn is not None:
-            self.conn.close()
-            self.conn = None
+        conn, self.conn = self.conn, None
+        if conn is not None:
+            try:
+                conn.close()
+            except (OSError, AttributeError):  # pymavlink's tcp close after a failed reconnect: no socket
+                pass
 
     def __enter__(self) -> "AutopilotLink":
         self.open()
@@ -130,12 +136,19 @@ class AutopilotLink:
         out: list[Telemetry] = []
         if self.conn is None:
             return out
-        msg = self.conn.recv_match(blocking=timeout_s > 0, timeout=timeout_s or None)
-        while msg is not None:
-            telemetry = self._handle(msg)
-            if telemetry is not None:
-                out.append(telemetry)
-            msg = self.conn.recv_match(blocking=False)
+        try:
+            msg = self.conn.recv_match(blocking=timeout_s > 0, timeout=timeout_s or None)
+            while msg is not None:
+                telemetry = self._handle(msg)
+                if telemetry is not None:
+                    out.append(telemetry)
+                msg = self.conn.recv_match(blocking=False)
+        except OSError as exc:
+            # the autopilot went away and pymavlink's own reconnection was refused: drop the
+            # connection; no heartbeat means link lost, and the agent's loop reconnects
+            log.warning("autopilot link %s failed: %s", self.settings.url, exc)
+            self.counters["link_errors"] += 1
+            self.close()
         return out
 
     def _handle(self, msg) -> Telemetry | None:
@@ -204,6 +217,8 @@ class AutopilotLink:
         s = self.settings
         p = list(params) + [0.0] * (7 - len(params))
         for attempt in range(s.command_retries):
+            if self.conn is None:  # dropped by poll() while waiting for an ACK
+                raise AutopilotError(f"command {command}: no connection to {s.url}")
             self._acks.pop(command, None)
             if use_int:
                 self.conn.mav.command_int_send(
@@ -244,6 +259,7 @@ class AutopilotLink:
             f"DO_SET_MODE {name}",
             self.command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, number),
         )
+        self.mode = name  # accepted: in that mode now, not only from the next (1 Hz) heartbeat on
 
     def arm(self) -> None:
         self._require("ARM", self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1))
@@ -262,6 +278,9 @@ class AutopilotLink:
     def send_setpoint(self, setpoint: Setpoint, mode: str, time_boot_ms: int, lateral_accel_limit_m_s2: float) -> None:
         """Stream one setpoint: a bank (SET_ATTITUDE_TARGET) or a heading (GUIDED_CHANGE_HEADING)."""
         s = self.settings
+        if self.conn is None:  # dropped by poll() in this very tick: the loop reconnects
+            self.counters["setpoints_unsent"] += 1
+            return
         if mode == "attitude":
             half = 0.5 * setpoint.bank_rad
             self.conn.mav.set_attitude_target_send(

@@ -5,13 +5,14 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import math
 import signal
 import sys
 import threading
 import time
 from pathlib import Path
 
-from swarm_agent.params import ConfigError
+from swarm_agent.params import ConfigError, Violation
 
 log = logging.getLogger("swarm_agent")
 
@@ -55,7 +56,7 @@ def main(argv: list[str] | None = None, peer_filter_factory=None, parser=None) -
     """``peer_filter_factory(scenario, vehicle_id, args)`` builds the simulated radio in SITL runs."""
     args = (parser or build_parser()).parse_args(argv)
     logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    from swarm_agent.agent import Agent
+    from swarm_agent.agent import Agent, check_turn_rate_reachable
     from swarm_agent.agent_config import AgentSettings
     from swarm_agent.autopilot import AutopilotError, AutopilotLink, AutopilotSettings
     from swarm_agent.frames import GeoOrigin
@@ -70,6 +71,12 @@ def main(argv: list[str] | None = None, peer_filter_factory=None, parser=None) -
         if args.mission_start is not None:
             raw_agent["mission_start_s"] = args.mission_start
         settings = AgentSettings.from_dict(raw_agent)
+        start = settings.mission_start_s  # AgentSettings.check does not look at it
+        if start is not None and (isinstance(start, bool) or not isinstance(start, (int, float))
+                                  or not math.isfinite(start)):
+            raise ConfigError([Violation("mission_start", f"agent.mission_start_s / --mission-start: a finite swarm "
+                                                          f"time in seconds, got {start!r}")], "[agent]")
+        check_turn_rate_reachable(scenario, args.vehicle, settings)  # refuse before connecting anything
         sysid = args.sysid or args.vehicle
         if not 1 <= sysid <= 255:
             raise ConfigError([f"--sysid: a MAVLink system id is 1..255, got {sysid} (give --sysid)"])
@@ -128,8 +135,8 @@ def run(agent, stop: threading.Event) -> None:
         if agent.phase is Phase.LINK_LOST:
             lost_since = lost_since or time.monotonic()
             if time.monotonic() - lost_since > backoff:
-                agent.reconnect()
                 try:
+                    agent.reconnect()  # raises AutopilotError while nothing listens (TCP refused)
                     agent.start(heartbeat_timeout_s=backoff)
                     backoff, lost_since = 0.5, None
                 except AutopilotError as exc:
