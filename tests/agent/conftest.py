@@ -304,6 +304,7 @@ def flight(tmp_path):
         if f.agent is not None:
             f.agent.peers.close()
             f.agent.autopilot.close()
+        f.sitl.stop()  # also a SITL a test started in place of the first one
     for fn in reversed(extra_cleanup):
         try:
             fn()

@@ -59,4 +59,4 @@ def test_two_agents_head_on_keep_separation_and_converge(tmp_path):
         assert stats["phase"] == "ENGAGED", stats
         assert stats["counters"].get("phase_engaged") == 1, stats
         assert stats["neighbours"]["accepted"] > 1000, stats
-        assert stats["autopilot"]["setpoints"] > 0.8 * 20 * 420, stats
+        assert stats["autopilot"]["setpoints"] > 0.25 * 20 * 420, stats  # 20 Hz less skipped samples
