@@ -72,6 +72,9 @@ def cmd_run(args) -> int:
         try:
             run.start()
             run.wait_ready()
+        except KeyboardInterrupt:
+            print("interrupted before the swarm was ready: stopping every process", file=sys.stderr)
+            return EXIT_INTERRUPTED
         except (NotReady, ProcessFailed) as exc:
             print(f"error: {exc}\n(process logs in {Path(args.out) / 'logs'})", file=sys.stderr)
             return EXIT_NOT_READY if isinstance(exc, NotReady) else EXIT_PROCESS_FAILED
@@ -95,6 +98,10 @@ def cmd_run(args) -> int:
 
 def _summary(m: dict, out: Path) -> str:
     p = m["params"]
+
+    def metres(x):
+        return "n/a (no pair)" if x is None else f"{x:.2f} m"
+
     c = m["conflicts"]
     conflicts = "none"
     if c:
@@ -102,8 +109,8 @@ def _summary(m: dict, out: Path) -> str:
     lines = [
         f"{m['scenario']} ({m['mode']}): {m['duration_s']:.1f} s simulated in {m['wall_time_s']:.2f} s "
         f"(x{m['realtime_factor']:.0f} real time)",
-        f"  min vehicle distance {m['min_vehicle_distance_m']:.2f} m (r = {p['r_m']} m), "
-        f"min auxiliary distance {m['min_aux_distance_m']:.2f} m (r_alpha = {p['r_alpha_m']} m), "
+        f"  min vehicle distance {metres(m['min_vehicle_distance_m'])} (r = {p['r_m']} m), "
+        f"min auxiliary distance {metres(m['min_aux_distance_m'])} (r_alpha = {p['r_alpha_m']} m), "
         f"violations {m['separation_violations']} / {m['aux_violations']}",
         f"  conflicts: {conflicts}",
         f"  converged: {sum(v['converged'] for v in m['vehicles'])}/{len(m['vehicles'])}, "

@@ -265,6 +265,12 @@ class Agent:
             self.autopilot.arm()
         self.autopilot.hold_speed_and_altitude(float(self.gains.speed_m_s[0]), self.settings.altitude_m)
 
+    def restart_streams(self, heartbeat_timeout_s: float) -> None:
+        """After a reconnection: the streams again, but never the mode. A pilot may have taken
+        the aircraft out of GUIDED during the outage; the agent re-engages only if it is in GUIDED."""
+        self.autopilot.wait_heartbeat(heartbeat_timeout_s)
+        self.autopilot.request_streams()
+
     def run_once(self, timeout_s: float = 0.02) -> None:
         """Wait up to ``timeout_s`` for telemetry; tick on the newest sample; run the failsafes."""
         samples = self.autopilot.poll(timeout_s=timeout_s)

@@ -137,7 +137,7 @@ def run(agent, stop: threading.Event) -> None:
             if time.monotonic() - lost_since > backoff:
                 try:
                     agent.reconnect()  # raises AutopilotError while nothing listens (TCP refused)
-                    agent.start(heartbeat_timeout_s=backoff)
+                    agent.restart_streams(heartbeat_timeout_s=backoff)
                     backoff, lost_since = 0.5, None
                 except AutopilotError as exc:
                     log.warning("vehicle %d: %s", agent.vehicle_id, exc)

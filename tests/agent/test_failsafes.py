@@ -146,8 +146,14 @@ def test_frozen_autopilot_link_lost_then_recovered(flight):
     assert len(lost) >= 5
     assert {s.time_s for s in lost} == {last.time_s}  # the last known state, its old timestamp
     assert all(s.position_m == pytest.approx(last.position_m, abs=0.01) for s in lost)  # float32 on the wire
-    # the agent reconnects, runs its start-up again (streams, GUIDED as engage = "switch") and commands
-    f.wait_agent(lambda a: a.phase.name == "ENGAGED" and a.counters["reconnects"] >= 1, "re-engaged", 60)
+    # the agent reconnects and asks for its streams again, but never takes the mode back: the
+    # autopilot may have left GUIDED on its own timeout (or a pilot may have) during the outage
+    f.wait_agent(lambda a: a.counters["reconnects"] >= 1 and a.phase.name in ("ENGAGED", "NOT_COMMANDING"),
+                 "reconnected", 60)
+    if f.inspect(lambda a: a.phase.name) == "NOT_COMMANDING":
+        assert f.truth().mode != PLANE_MODES["GUIDED"]
+        assert f.gcs().set_mode("GUIDED") == ACCEPTED  # the operator gives it back
+    f.wait_phase("ENGAGED")
     n_back = f.setpoints()
     f.wait_agent(lambda a: a.autopilot.counters["setpoints"] > n_back + 20, "setpoints after recovery")
     assert f.truth().mode == PLANE_MODES["GUIDED"]
@@ -167,6 +173,13 @@ def test_autopilot_restarted_on_same_port_is_reconnected(flight):
     assert not f.errors
     assert f.states()[-1].status & PeerStatus.AUTOPILOT_LINK_LOST
     f.sitl = SitlProcess(f.sitl_argv, f.tmp / "sitl-restarted.log")
+    # the new autopilot comes up outside GUIDED: the agent reconnects and streams, but does not
+    # take the aircraft into GUIDED behind the operator's back
+    f.wait_agent(lambda a: a.autopilot.link_alive and a.autopilot.mode not in (None, "GUIDED"), "new SITL heard", 60)
+    n_before = f.setpoints()
+    f.sleep_sim(3.0)
+    assert f.setpoints() == n_before
+    assert f.gcs().set_mode("GUIDED") == ACCEPTED
     f.wait_agent(lambda a: a.phase.name == "ENGAGED", "engaged on the new SITL", 60)
     n = f.setpoints()
     f.wait_agent(lambda a: a.autopilot.counters["setpoints"] > n + 20, "setpoints to the new SITL")
