@@ -117,8 +117,13 @@ class Agent:
     # --- inputs ------------------------------------------------------------------------
 
     def ingest_peers(self) -> None:
+        received = self.peers.poll()
+        if self.telemetry is None:  # no time base of our own yet to judge their age by
+            self.counters["peer_states_before_own_time"] += len(received)
+            self.peers.events()
+            return
         now = self.swarm_now_s()
-        for state, _ in self.peers.poll():
+        for state, _ in received:
             self.peer_filter.offer(state, self.telemetry, now)
         for state in self.peer_filter.release(now):
             self.table.update(state, now)
