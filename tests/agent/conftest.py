@@ -157,6 +157,7 @@ class Flight:
         """The SITL's true East/North at simulated time t_sim (linear between 20 Hz samples)."""
         import numpy as np
 
+        self.wait_sim(t_sim)  # the truth stream can lag the agent's own publication
         tr = self.observer.truth()[self.vehicle_id]
         t = [s.sim_time_s for s in tr]
         assert t[0] <= t_sim <= t[-1], (t_sim, t[0], t[-1])
