@@ -78,6 +78,8 @@ def cmd_run(args) -> int:
         except (NotReady, ProcessFailed) as exc:
             print(f"error: {exc}\n(process logs in {Path(args.out) / 'logs'})", file=sys.stderr)
             return EXIT_NOT_READY if isinstance(exc, NotReady) else EXIT_PROCESS_FAILED
+        print(f"swarm ready: {len(scenario.vehicles)} aircraft, flying {run.duration_s:g} s at x{args.speedup:g}",
+              file=sys.stderr, flush=True)
         try:
             run.fly()
             code = EXIT_PROCESS_FAILED if run.failures else None

@@ -13,10 +13,11 @@ import logging
 import math
 import os
 import queue
+import shutil
 import signal
-import socket
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from dataclasses import dataclass, field
@@ -84,10 +85,10 @@ class SwarmOptions:
     python: str = sys.executable
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+def local_endpoint(socket_dir: Path, name: str) -> str:
+    """A Zenoh listen endpoint on a Unix-domain socket: unlike a TCP port chosen in advance, it
+    cannot be taken by another session's outgoing connection before its owner binds it."""
+    return f"unixsock-stream/{socket_dir / (name + '.sock')}"
 
 
 @dataclass
@@ -122,6 +123,7 @@ class SwarmRun:
         self.out = Path(options.out_dir)
         self.wall_time_s = 0.0
         self.failures: dict[str, str] = {}  # child name -> report
+        self._socket_dir: Path | None = None
 
     # --- start -------------------------------------------------------------------------
 
@@ -134,20 +136,19 @@ class SwarmRun:
     def start(self) -> None:
         self.out.mkdir(parents=True, exist_ok=True)
         (self.out / "logs").mkdir(exist_ok=True)
-        observer_port = free_port()
-        agent_ports = {v.id: free_port() for v in self.scenario.vehicles}
-        self.observer = SwarmObserver(
-            ZenohSettings(mode="peer", listen=(f"tcp/127.0.0.1:{observer_port}",)), self.swarm_id
-        ).open()
+        # sun_path holds 107 bytes: the sockets live in a short private directory, not under --out
+        self._socket_dir = Path(tempfile.mkdtemp(prefix="swarm-zenoh-"))
+        observer_endpoint = local_endpoint(self._socket_dir, "observer")
+        agent_endpoints = {v.id: local_endpoint(self._socket_dir, f"agent-{v.id}") for v in self.scenario.vehicles}
+        self.observer = SwarmObserver(ZenohSettings(mode="peer", listen=(observer_endpoint,)), self.swarm_id).open()
         self.epoch_unix_s = time.time() + self.options.lead_s
-        observer_endpoint = f"tcp/127.0.0.1:{observer_port}"
-        endpoints = {vid: self._start_sitl(vid, observer_endpoint) for vid in agent_ports}
-        for vid, port in agent_ports.items():
-            others = [f"tcp/127.0.0.1:{p}" for other, p in agent_ports.items() if other != vid]
+        endpoints = {vid: self._start_sitl(vid, observer_endpoint) for vid in agent_endpoints}
+        for vid, listen in agent_endpoints.items():
+            others = [e for other, e in agent_endpoints.items() if other != vid]
             zenoh_file = self.out / "logs" / f"zenoh-{vid}.toml"
             zenoh_file.write_text(
                 'mode = "peer"\n'
-                f'listen = ["tcp/127.0.0.1:{port}"]\n'
+                f'listen = ["{listen}"]\n'
                 f"connect = {[observer_endpoint, *others]!r}\n".replace("'", '"')
             )
             self._start_agent(vid, endpoints[vid], zenoh_file)
@@ -318,6 +319,9 @@ class SwarmRun:
         if self.observer is not None:
             self.observer.close()
             self.observer = None
+        if self._socket_dir is not None:
+            shutil.rmtree(self._socket_dir, ignore_errors=True)
+            self._socket_dir = None
 
     # --- record ------------------------------------------------------------------------
 
@@ -326,7 +330,9 @@ class SwarmRun:
         rate = sample_rate_hz or self.sitl_settings.truth_rate_hz
         truth, states = self.observer.truth(), self.observer.states()
         gains = self.scenario.gains()
-        grid = np.arange(0.0, self.duration_s + 1e-9, 1.0 / rate)
+        reached = max((samples[-1].sim_time_s for samples in truth.values() if samples), default=0.0)
+        end = min(self.duration_s, reached)  # an interrupted run ends where it was stopped
+        grid = np.arange(0.0, end + 1e-9, 1.0 / rate)
         recorder = RunRecorder(
             scenario=self.scenario.name, mode="swarm", step_s=1.0 / self.agent_settings.control_rate_hz,
             params=self.scenario.metrics_params(), ids=self.scenario.ids, r_b_m=gains.r_b_m,

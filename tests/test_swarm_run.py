@@ -103,27 +103,33 @@ def test_agent_refusing_to_start_fails_the_run_with_its_log(tmp_path):
 
 def test_ctrl_c_on_the_launcher_leaves_no_process_behind(tmp_path):
     out = tmp_path / "run"
-    launcher = subprocess.Popen(
-        [sys.executable, "-m", "sim_bridge.cli", "run", str(CONFIG / "sitl_headon.toml"), "--out", str(out),
-         "--speedup", "2", "--duration", "600", "--no-progress"],
-        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )
+    stderr_path = tmp_path / "launcher.err"
+    with open(stderr_path, "w") as stderr:
+        launcher = subprocess.Popen(
+            [sys.executable, "-m", "sim_bridge.cli", "run", str(CONFIG / "sitl_headon.toml"), "--out", str(out),
+             "--speedup", "2", "--duration", "600", "--no-progress"],
+            cwd=ROOT, stdout=subprocess.PIPE, stderr=stderr, text=True,
+        )
     try:
         deadline = time.monotonic() + 60
-        while not (out / "logs" / "agent-2.log").exists() or "engaged" not in (out / "logs" / "agent-2.log").read_text():
+        while "swarm ready" not in stderr_path.read_text():
             assert time.monotonic() < deadline and launcher.poll() is None, "swarm never got going"
             time.sleep(0.2)
+        time.sleep(1.0)  # into the flight
         children = _descendants(launcher.pid)
         assert len(children) >= 4
         launcher.send_signal(signal.SIGINT)
-        _, err = launcher.communicate(timeout=60)
+        launcher.communicate(timeout=60)
     finally:
         if launcher.poll() is None:
             launcher.kill()
+    err = stderr_path.read_text()
     assert launcher.returncode == 130, err[-2000:]
     time.sleep(0.5)
     assert [pid for pid in children if _alive(pid)] == []
-    assert (out / "metrics.json").exists()
+    assert (out / "metrics.json").exists(), err[-3000:]
+    flown = json.loads((out / "metrics.json").read_text())["duration_s"]
+    assert 0 < flown < 60, "the report covers what was flown, not the planned 600 s"
 
 
 def _descendants(pid: int) -> list[int]:
