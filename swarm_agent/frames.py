@@ -17,12 +17,28 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
+from types import SimpleNamespace
 
 import numpy as np
-import pymap3d
 
 GRAVITY_M_S2 = 9.80665
 TWO_PI = 2.0 * math.pi
+
+
+# WGS-84
+_A_M = 6378137.0
+_F = 1.0 / 298.257223563
+_B_M = _A_M * (1.0 - _F)
+_E2 = _F * (2.0 - _F)  # first eccentricity squared
+_EP2 = _E2 / (1.0 - _E2)  # second eccentricity squared
+_NP = SimpleNamespace(sin=np.sin, cos=np.cos, sqrt=np.sqrt, atan2=np.arctan2, hypot=np.hypot,
+                      radians=np.radians, degrees=np.degrees)
+
+
+def _maths(*values):
+    """``math`` for plain numbers (the per-message path: ~10x cheaper), numpy for arrays."""
+    return math if all(isinstance(v, (int, float)) for v in values) else _NP
 
 
 @dataclass(frozen=True)
@@ -33,15 +49,53 @@ class GeoOrigin:
     lon_deg: float
     alt_m: float = 0.0
 
+    @cached_property
+    def _basis(self):
+        lat, lon = math.radians(self.lat_deg), math.radians(self.lon_deg)
+        return (math.sin(lat), math.cos(lat), math.sin(lon), math.cos(lon),
+                _geodetic_to_ecef(math, lat, lon, self.alt_m))
+
+
+def _geodetic_to_ecef(m, lat_rad, lon_rad, alt_m):
+    sin_lat, cos_lat = m.sin(lat_rad), m.cos(lat_rad)
+    n = _A_M / m.sqrt(1.0 - _E2 * sin_lat * sin_lat)  # prime-vertical radius of curvature
+    return ((n + alt_m) * cos_lat * m.cos(lon_rad), (n + alt_m) * cos_lat * m.sin(lon_rad),
+            (n * (1.0 - _E2) + alt_m) * sin_lat)
+
+
+def _ecef_to_geodetic(m, x, y, z):
+    """Bowring's method, iterated twice: sub-micrometre for altitudes from -10 to +100 km."""
+    p = m.hypot(x, y)
+    beta = m.atan2(z, (1.0 - _F) * p)  # reduced latitude, first guess
+    for _ in range(2):
+        sb, cb = m.sin(beta), m.cos(beta)
+        lat = m.atan2(z + _EP2 * _B_M * sb * sb * sb, p - _E2 * _A_M * cb * cb * cb)
+        beta = m.atan2((1.0 - _F) * m.sin(lat), m.cos(lat))
+    sin_lat = m.sin(lat)
+    alt = p * m.cos(lat) + z * sin_lat - _A_M * m.sqrt(1.0 - _E2 * sin_lat * sin_lat)
+    return lat, m.atan2(y, x), alt
+
 
 def geodetic_to_enu(lat_deg, lon_deg, alt_m, origin: GeoOrigin):
-    """Geodetic position to (east_m, north_m, up_m) about ``origin``."""
-    return pymap3d.geodetic2enu(lat_deg, lon_deg, alt_m, origin.lat_deg, origin.lon_deg, origin.alt_m)
+    """Geodetic position to (east_m, north_m, up_m) about ``origin`` (exact, through ECEF)."""
+    m = _maths(lat_deg, lon_deg, alt_m)
+    sl, cl, so, co, (x0, y0, z0) = origin._basis
+    x, y, z = _geodetic_to_ecef(m, m.radians(lat_deg), m.radians(lon_deg), alt_m)
+    dx, dy, dz = x - x0, y - y0, z - z0
+    t = co * dx + so * dy
+    return -so * dx + co * dy, -sl * t + cl * dz, cl * t + sl * dz
 
 
 def enu_to_geodetic(east_m, north_m, up_m, origin: GeoOrigin):
     """(east_m, north_m, up_m) about ``origin`` to (lat_deg, lon_deg, alt_m)."""
-    return pymap3d.enu2geodetic(east_m, north_m, up_m, origin.lat_deg, origin.lon_deg, origin.alt_m)
+    m = _maths(east_m, north_m, up_m)
+    sl, cl, so, co, (x0, y0, z0) = origin._basis
+    t = -sl * north_m + cl * up_m
+    x = x0 - so * east_m + co * t
+    y = y0 + co * east_m + so * t
+    z = z0 + cl * north_m + sl * up_m
+    lat, lon, alt = _ecef_to_geodetic(m, x, y, z)
+    return m.degrees(lat), m.degrees(lon), alt
 
 
 def wrap_pi(angle_rad):

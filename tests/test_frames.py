@@ -58,6 +58,26 @@ def test_geodetic_enu_round_trip(east, north, up):
     assert math.dist((e, n, u), (east, north, up)) < 1e-3
 
 
+@given(st.floats(-85, 85), st.floats(-180, 180), st.floats(-400, 5000),
+       st.floats(-50000, 50000), st.floats(-50000, 50000), st.floats(-500, 20000))
+def test_conversions_agree_with_pymap3d_to_a_micrometre(lat0, lon0, alt0, east, north, up):
+    pymap3d = pytest.importorskip("pymap3d")
+    origin = GeoOrigin(lat0, lon0, alt0)
+    lat, lon, alt = frames.enu_to_geodetic(east, north, up, origin)
+    ref = pymap3d.enu2geodetic(east, north, up, lat0, lon0, alt0)
+    assert math.dist(_ecef(lat, lon, alt), _ecef(*ref)) < 1e-6
+    e, n, u = frames.geodetic_to_enu(*ref, origin)
+    assert math.dist((e, n, u), pymap3d.geodetic2enu(*ref, lat0, lon0, alt0)) < 1e-6
+
+
+def test_conversions_take_arrays_elementwise():
+    east, north = np.array([0.0, 1500.0, -30000.0]), np.array([0.0, -700.0, 12000.0])
+    lat, lon, alt = frames.enu_to_geodetic(east, north, np.zeros(3), ORIGIN)
+    for k in range(3):
+        one = frames.enu_to_geodetic(float(east[k]), float(north[k]), 0.0, ORIGIN)
+        assert np.allclose((lat[k], lon[k], alt[k]), one, rtol=0, atol=1e-9)
+
+
 def test_flying_east_is_psi_90_and_phi_0():
     assert frames.heading_cw_from_north_to_phi(math.radians(90)) == 0.0
     assert frames.phi_to_heading_cw_from_north(0.0) == math.radians(90)
