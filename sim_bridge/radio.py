@@ -68,6 +68,17 @@ def _splitmix64(x: np.ndarray) -> np.ndarray:
     return x ^ (x >> np.uint64(31))
 
 
+_M64 = 0xFFFFFFFFFFFFFFFF
+
+
+def _splitmix64_int(x: int) -> int:
+    """``_splitmix64`` for one Python int: the live radio's per-message path, no numpy."""
+    x = (x + 0x9E3779B97F4A7C15) & _M64
+    x = ((x ^ (x >> 30)) * 0xBF58476D1CE4E5B9) & _M64
+    x = ((x ^ (x >> 27)) * 0x94D049BB133111EB) & _M64
+    return x ^ (x >> 31)
+
+
 class LinkModel:
     """Per-message fate: delivered or lost, and its latency."""
 
@@ -86,6 +97,24 @@ class LinkModel:
             key = _splitmix64(key ^ (s << np.uint64(16)))
             key = _splitmix64(key ^ q)
         return (key >> np.uint64(11)).astype(np.float64) * (1.0 / 9007199254740992.0)
+
+    def uniform_one(self, receiver_id: int, sender_id: int, seq: int, stream: int) -> float:
+        """``_uniform`` for one message, bit for bit (seq taken modulo 2**64 as the cast does)."""
+        key = _splitmix64_int(int(self._seed) ^ (stream << 40))
+        key = _splitmix64_int(key ^ receiver_id)
+        key = _splitmix64_int(key ^ ((sender_id << 16) & _M64))
+        key = _splitmix64_int(key ^ (seq & _M64))
+        return (key >> 11) * (1.0 / 9007199254740992.0)
+
+    def delivered_one(self, receiver_id: int, sender_id: int, seq: int) -> bool:
+        p = self.params.loss_probability
+        return p == 0.0 or self.uniform_one(receiver_id, sender_id, seq, 1) >= p
+
+    def latency_one_s(self, receiver_id: int, sender_id: int, seq: int) -> float:
+        jitter = self.params.jitter_s
+        if jitter == 0.0:
+            return self.params.latency_s
+        return self.params.latency_s + jitter * self.uniform_one(receiver_id, sender_id, seq, 2)
 
     def delivered(self, receiver_id, sender_id, seq) -> np.ndarray:
         """True where the message ``seq`` from ``sender_id`` reaches ``receiver_id``."""
@@ -178,10 +207,10 @@ class LiveRadio:
         if d > self.range_m:
             self.dropped_range += 1
             return
-        if not bool(self.link.delivered(self.own_id, state.vehicle_id, state.seq)):
+        if not self.link.delivered_one(self.own_id, state.vehicle_id, state.seq):
             self.dropped_loss += 1
             return
-        arrival = state.time_s + float(self.link.latency_s(self.own_id, state.vehicle_id, state.seq))
+        arrival = state.time_s + self.link.latency_one_s(self.own_id, state.vehicle_id, state.seq)
         self._queue.append((arrival, state.seq, state))
 
     def release(self, now_s: float) -> list:

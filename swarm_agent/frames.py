@@ -100,24 +100,33 @@ def enu_to_geodetic(east_m, north_m, up_m, origin: GeoOrigin):
 
 def wrap_pi(angle_rad):
     """Wrap an angle into (-pi, pi] (the controller's convention: +pi, never -pi)."""
+    if isinstance(angle_rad, (int, float)):  # the same arithmetic as numpy's, without its overhead
+        return math.pi - (math.pi - angle_rad) % TWO_PI
     return math.pi - (math.pi - np.asarray(angle_rad, dtype=float)) % TWO_PI
 
 
 def wrap_2pi(angle_rad):
     """Wrap an angle to [0, 2*pi)."""
+    if isinstance(angle_rad, (int, float)):
+        wrapped = angle_rad % TWO_PI
+        return wrapped - TWO_PI if wrapped >= TWO_PI else wrapped
     wrapped = np.mod(np.asarray(angle_rad, dtype=float), TWO_PI)
     # np.mod of a tiny negative number can round to exactly 2*pi
     return wrapped - TWO_PI * (wrapped >= TWO_PI)
 
 
+def _number_or_array(value):
+    return value if isinstance(value, (int, float)) else np.asarray(value, dtype=float)
+
+
 def heading_cw_from_north_to_phi(psi_rad):
     """Aviation heading psi (CW from north) to controller heading phi (CCW from east), in (-pi, pi]."""
-    return wrap_pi(math.pi / 2.0 - np.asarray(psi_rad, dtype=float))
+    return wrap_pi(math.pi / 2.0 - _number_or_array(psi_rad))
 
 
 def phi_to_heading_cw_from_north(phi_rad):
     """Controller heading phi (CCW from east) to aviation heading psi (CW from north), in [0, 2*pi)."""
-    return wrap_2pi(math.pi / 2.0 - np.asarray(phi_rad, dtype=float))
+    return wrap_2pi(math.pi / 2.0 - _number_or_array(phi_rad))
 
 
 def yaw_rate_to_turn_rate(psi_dot_rad_s):

@@ -98,25 +98,35 @@ def encode_peer_state(state: PeerState) -> bytes:
     )
 
 
+_KNOWN_STATUS_BITS = PeerStatus.known()
+_STATUS_BY_BITS = tuple(PeerStatus(bits) for bits in range(_KNOWN_STATUS_BITS + 1))  # IntFlag() is slow
+_FOUR_PI = 4.0 * math.pi
+
+
 def decode_peer_state(payload: bytes | bytearray | memoryview) -> PeerState:
-    """Parse and validate; raise PeerStateError(reason) on anything a receiver must drop."""
-    data = bytes(payload)
-    if len(data) != PEER_STATE_SIZE:
-        raise PeerStateError("size", f"{len(data)} bytes, expected {PEER_STATE_SIZE}")
-    magic, version, status, _, vid, seq, t, x, y, ax, ay, phi, speed = _FORMAT.unpack(data)
+    """Parse and validate; raise PeerStateError(reason) on anything a receiver must drop.
+
+    Every state of every peer passes through here at the publish rate: the checks are ordered
+    and written for the common, valid case (about 1 us).
+    """
+    if len(payload) != PEER_STATE_SIZE:
+        raise PeerStateError("size", f"{len(payload)} bytes, expected {PEER_STATE_SIZE}")
+    magic, version, status, _, vid, seq, t, x, y, ax, ay, phi, speed = _FORMAT.unpack(payload)
     if magic != PEER_STATE_MAGIC:
         raise PeerStateError("magic", f"{magic!r}")
     if version != PEER_STATE_VERSION:
         raise PeerStateError("version", f"version {version}, this build speaks {PEER_STATE_VERSION}")
-    if status & ~PeerStatus.known():
+    if status & ~_KNOWN_STATUS_BITS:
         raise PeerStateError("status", f"unknown status bits {status:#x}")
-    values = (t, x, y, ax, ay, phi, speed)
-    if not all(math.isfinite(v) for v in values):
-        raise PeerStateError("non_finite", f"NaN or inf in {values}")
+    # NaN or inf anywhere makes the sum non-finite; only then is each value looked at
+    if not math.isfinite(t + x + y + ax + ay + phi + speed):
+        values = (t, x, y, ax, ay, phi, speed)
+        if not all(math.isfinite(v) for v in values):
+            raise PeerStateError("non_finite", f"NaN or inf in {values}")
     if max(abs(x), abs(y), abs(ax), abs(ay)) > MAX_ABS_COORDINATE_M:
         raise PeerStateError("range", f"position beyond {MAX_ABS_COORDINATE_M:g} m")
-    if abs(phi) > 4 * math.pi or not 0.0 <= speed < 1000.0:
+    if not (-_FOUR_PI <= phi <= _FOUR_PI and 0.0 <= speed < 1000.0):
         raise PeerStateError("range", f"heading {phi} rad or speed {speed} m/s out of range")
     if vid == 0:
         raise PeerStateError("vehicle_id", "vehicle id 0")
-    return PeerState(vid, seq, t, (x, y), (ax, ay), phi, speed, PeerStatus(status))
+    return PeerState(vid, seq, t, (x, y), (ax, ay), phi, speed, _STATUS_BY_BITS[status])

@@ -140,6 +140,18 @@ def test_wrap_pi_range_and_equivalence(a):
     assert math.isclose(math.sin(w), math.sin(a), abs_tol=1e-9)
 
 
+@given(st.floats(-1e6, 1e6, allow_nan=False))
+def test_wrapping_a_number_equals_wrapping_it_as_an_array(a):
+    assert frames.wrap_pi(a) == float(frames.wrap_pi(np.array([a]))[0])
+    assert frames.wrap_2pi(a) == float(frames.wrap_2pi(np.array([a]))[0])
+    assert 0.0 <= frames.wrap_2pi(a) < 2 * math.pi
+
+
+def test_wrap_2pi_of_a_tiny_negative_angle_is_below_two_pi():
+    assert frames.wrap_2pi(-1e-300) < 2 * math.pi
+    assert frames.wrap_2pi(-1e-17) < 2 * math.pi
+
+
 def test_wrap_pi_maps_minus_pi_to_pi():
     assert float(frames.wrap_pi(-math.pi)) == pytest.approx(math.pi)
     assert float(frames.wrap_pi(3 * math.pi)) == pytest.approx(math.pi)

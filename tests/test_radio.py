@@ -2,6 +2,8 @@
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from sim_bridge.radio import DelayedNeighbourView, LinkModel, RadioParams
 from swarm_agent.params import ConfigError
@@ -85,3 +87,11 @@ def test_delayed_view_skips_lost_messages_to_the_last_delivered():
 def test_bad_radio_settings_are_refused_by_field(raw, field):
     with pytest.raises(ConfigError, match=f"radio.{field}"):
         RadioParams.from_dict(raw)
+
+
+@given(st.integers(1, 65535), st.integers(1, 65535), st.integers(0, 2**32 - 1), st.integers(0, 2**32 - 1))
+def test_one_message_fate_equals_the_vectorised_fate_bit_for_bit(receiver, sender, seq, seed):
+    link = LinkModel(RadioParams(loss_probability=0.4, latency_s=0.02, jitter_s=0.03, seed=seed))
+    assert link.uniform_one(receiver, sender, seq, 1) == float(link._uniform(receiver, sender, seq, 1))
+    assert link.delivered_one(receiver, sender, seq) == bool(link.delivered(receiver, sender, seq))
+    assert link.latency_one_s(receiver, sender, seq) == float(link.latency_s(receiver, sender, seq))
