@@ -4,7 +4,8 @@
 
 A child process publishes PeerStates through a PeerLink (peer mode), stamping each with
 CLOCK_MONOTONIC, which Linux shares between processes; this process receives them through its
-own PeerLink and takes the arrival stamp of the subscriber callback.
+own PeerLink, polled every 0.2 ms as an agent's loop would drain it, and takes the drain time
+as the arrival time (so the figures include up to 0.2 ms of polling).
 """
 
 from __future__ import annotations
@@ -58,7 +59,7 @@ def main() -> None:
             while child.poll() is None and time.monotonic() < deadline:
                 for state, arrived in link.poll():
                     delays.append(arrived - state.time_s)
-                time.sleep(0.002)
+                time.sleep(0.0002)
             for state, arrived in link.poll():
                 delays.append(arrived - state.time_s)
     finally:

@@ -85,6 +85,12 @@ class SwarmOptions:
     python: str = sys.executable
 
 
+# Dozens of Zenoh sessions share two cores here: one receive worker and no separate acceptor
+# or network runtimes per process (Zenoh's defaults are sized for one session per machine).
+# A ZENOH_RUNTIME already in the environment wins.
+ZENOH_RUNTIME = "(rx:(worker_threads:1),acc:(handover:app),net:(handover:app))"
+
+
 def local_endpoint(socket_dir: Path, name: str) -> str:
     """A Zenoh listen endpoint on a Unix-domain socket: unlike a TCP port chosen in advance, it
     cannot be taken by another session's outgoing connection before its owner binds it."""
@@ -158,7 +164,7 @@ class SwarmRun:
         handle = open(log_path, "w")
         proc = subprocess.Popen(
             cmd, stdout=subprocess.PIPE, stderr=handle, text=True, start_new_session=True,
-            env={**os.environ, "PYTHONUNBUFFERED": "1", "MAVLINK20": "1"},
+            env={"ZENOH_RUNTIME": ZENOH_RUNTIME, **os.environ, "PYTHONUNBUFFERED": "1", "MAVLINK20": "1"},
         )
         child = Child(name, proc, log_path)
         threading.Thread(target=self._pump, args=(child, handle), daemon=True).start()

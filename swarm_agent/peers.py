@@ -125,14 +125,15 @@ class PeerLink:
         self._state_prefix = f"swarm/{swarm_id}/state/"
         self._alive_prefix = f"swarm/{swarm_id}/alive/"
 
-        # Inbox: a plain callback that stamps the arrival time and appends to a bounded deque.
-        # Chosen over RingChannel because the stamp is taken on arrival, not when the agent
-        # next polls, so the neighbour table's ages and staleness are not off by up to a tick;
-        # and oversized payloads are refused before being copied. deque.append/popleft are
-        # atomic, maxlen drops the oldest (like RingChannel), and the callback makes no Zenoh
-        # call and holds no lock, so it cannot stall the session.
-        self._inbox: deque[tuple[str, bytes | int, float]] = deque(maxlen=inbox_size)
-        self._inbox_overflow = 0  # written only by the state callback thread
+        # Inbox: a RingChannel drained by the agent's own thread in poll(). A Python callback
+        # would run on a Zenoh thread and contend for the GIL with the control loop on every
+        # sample of every peer (measured: ~20 % of an agent's CPU in a 16-aircraft swarm); the
+        # ring costs nothing until polled and, like "latest state" wants, drops the oldest when
+        # full. Arrival is stamped when drained: the agent drains once per tick, and ages in
+        # the neighbour table are taken on the swarm time base, not from this stamp.
+        self._inbox_size = inbox_size
+        self._last_seq: dict[int, int] = {}
+        self._missed = 0  # sequence numbers never received (transport loss or a full ring)
         self._events: deque[tuple[str, int]] = deque(maxlen=inbox_size)
         self._alive: set[int] = set()
         self._alive_cond = threading.Condition()
@@ -163,7 +164,8 @@ class PeerLink:
         try:
             # Subscriber before the token: a peer that sees our token can count on delivery.
             self._state_sub = session.declare_subscriber(
-                self._state_prefix + "*", self._on_state, allowed_origin=zenoh.Locality.REMOTE)
+                self._state_prefix + "*", zenoh.handlers.RingChannel(self._inbox_size),
+                allowed_origin=zenoh.Locality.REMOTE)
             self._publisher = session.declare_publisher(
                 state_key(self.swarm_id, self.vehicle_id),
                 congestion_control=zenoh.CongestionControl.DROP, express=True,
@@ -213,17 +215,7 @@ class PeerLink:
     def __exit__(self, *exc_info) -> None:
         self.close()
 
-    # -- Zenoh callbacks (Zenoh's threads: short, no Zenoh calls) ----------------------------
-
-    def _on_state(self, sample) -> None:
-        t = time.monotonic()
-        payload = sample.payload
-        n = len(payload)
-        data: bytes | int = payload.to_bytes() if n <= MAX_PAYLOAD_BYTES else n
-        inbox = self._inbox
-        if len(inbox) == inbox.maxlen:
-            self._inbox_overflow += 1
-        inbox.append((str(sample.key_expr), data, t))
+    # -- Zenoh callback (Zenoh's thread: short, no Zenoh calls) -------------------------------
 
     def _on_alive(self, sample) -> None:
         key = str(sample.key_expr)
@@ -255,21 +247,26 @@ class PeerLink:
         self._counts["published"] += 1
 
     def poll(self) -> list[tuple[PeerState, float]]:
-        """Drain the inbox: valid states from other vehicles with their monotonic arrival times.
+        """Drain the inbox: valid states from other vehicles, each with the monotonic time it was drained.
 
         Exceptions raised by ``accept`` propagate (a bug in the caller's filter).
         """
         out: list[tuple[PeerState, float]] = []
-        inbox = self._inbox
-        while True:
-            try:
-                key, data, t = inbox.popleft()
-            except IndexError:
-                break
+        sub = self._state_sub
+        if sub is None:
+            return out
+        t = time.monotonic()
+        while (sample := sub.try_recv()) is not None:
             self._counts["received"] += 1
-            state = self._check(key, data)
+            payload = sample.payload
+            n = len(payload)
+            state = self._check(str(sample.key_expr), payload.to_bytes() if n <= MAX_PAYLOAD_BYTES else n)
             if state is None:
                 continue
+            last = self._last_seq.get(state.vehicle_id)
+            if last is not None and state.seq > last + 1:
+                self._missed += state.seq - last - 1
+            self._last_seq[state.vehicle_id] = state.seq
             if self.accept is not None and not self.accept(state):
                 self._drop("radio")
                 continue
@@ -332,9 +329,10 @@ class PeerLink:
 
     def stats(self) -> dict:
         """Counters: published, received (drained), delivered, joined/departed (drained
-        events), inbox_overflow, alive_bad_key, and ``dropped`` by reason."""
+        events), missed (sequence numbers never received), alive_bad_key, and ``dropped`` by
+        reason."""
         out = dict(self._counts)
-        out["inbox_overflow"] = self._inbox_overflow
+        out["missed"] = self._missed
         out["alive_bad_key"] = self._alive_bad_key
         out["dropped"] = dict(self._dropped)
         return out

@@ -54,12 +54,12 @@ def links():
     port = _free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
 
-    def make(vehicle_id: int, *, swarm: str = SWARM, accept=None) -> PeerLink:
+    def make(vehicle_id: int, *, swarm: str = SWARM, accept=None, inbox_size: int = 1024) -> PeerLink:
         if opened:
             settings = ZenohSettings(connect=[endpoint], extra_json5=PATIENT)
         else:
             settings = ZenohSettings(listen=[endpoint], extra_json5=PATIENT)
-        link = PeerLink(settings, swarm, vehicle_id, accept=accept)
+        link = PeerLink(settings, swarm, vehicle_id, accept=accept, inbox_size=inbox_size)
         opened.append(link)
         return link.open()
 
@@ -128,6 +128,20 @@ def test_settings_file_unknown_key(tmp_path):
 
 
 # -- two links in one process -----------------------------------------------------------------
+
+
+def test_a_full_inbox_keeps_the_newest_states_and_counts_the_missed_ones(links):
+    a, b = links(1, inbox_size=4), links(2)
+    assert a.wait_for_peers([2], 5.0) and b.wait_for_peers([1], 5.0)
+    b.publish(_state(2, 1))
+    assert [s.seq for s, _ in _wait(a.poll)] == [1]
+    for seq in range(2, 12):  # 10 states while the agent does not poll
+        b.publish(_state(2, seq))
+    time.sleep(0.3)
+    got = [s.seq for s, _ in a.poll()]
+    assert got == [8, 9, 10, 11]
+    assert a.stats()["missed"] == 6
+
 
 
 def test_exchange_states_and_liveliness(links):
