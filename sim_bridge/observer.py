@@ -1,8 +1,9 @@
 """The launcher's view of a simulated swarm over Zenoh: ground truth, shared states, liveliness.
 
 One session, three subscribers: ``swarm/<id>/truth/*`` (the SITLs' true states),
-``swarm/<id>/state/*`` (what the agents share) and the agents' liveliness tokens. Callbacks
-only decode and append; readers take copies under a lock.
+``swarm/<id>/state/*`` (what the agents share) and the agents' liveliness tokens. Every sample
+is kept. Callbacks only append the payload (in a 50-aircraft swarm that is 2,000 a second);
+readers decode what is new under a lock, once, and return copies.
 """
 
 from __future__ import annotations
@@ -20,6 +21,8 @@ class SwarmObserver:
         self.settings = settings
         self.swarm_id = swarm_id
         self._lock = threading.Lock()
+        self._truth_raw: list[bytes] = []  # appended by the callback, decoded by readers
+        self._states_raw: list[bytes] = []
         self._truth: dict[int, list[TruthState]] = defaultdict(list)
         self._states: dict[int, list[PeerState]] = defaultdict(list)
         self._alive: set[int] = set()
@@ -60,22 +63,33 @@ class SwarmObserver:
     # --- callbacks (short, no zenoh calls) ---------------------------------------------
 
     def _on_truth(self, sample) -> None:
-        try:
-            truth = TruthState.decode(bytes(sample.payload.to_bytes()))
-        except ValueError:
-            self.dropped["truth"] += 1
-            return
-        with self._lock:
-            self._truth[truth.sysid].append(truth)
+        self._truth_raw.append(sample.payload.to_bytes())  # list.append is atomic
 
     def _on_state(self, sample) -> None:
-        try:
-            state = decode_peer_state(sample.payload.to_bytes())
-        except PeerStateError as exc:
-            self.dropped[exc.reason] += 1
-            return
-        with self._lock:
-            self._states[state.vehicle_id].append(state)
+        self._states_raw.append(sample.payload.to_bytes())
+
+    def _decode_new(self) -> None:
+        """Decode what arrived since the last read; the caller holds the lock."""
+        raw, n = self._truth_raw, len(self._truth_raw)
+        if n:
+            for data in raw[:n]:
+                try:
+                    truth = TruthState.decode(data)
+                except ValueError:
+                    self.dropped["truth"] += 1
+                    continue
+                self._truth[truth.sysid].append(truth)
+            del raw[:n]
+        raw, n = self._states_raw, len(self._states_raw)
+        if n:
+            for data in raw[:n]:
+                try:
+                    state = decode_peer_state(data)
+                except PeerStateError as exc:
+                    self.dropped[exc.reason] += 1
+                    continue
+                self._states[state.vehicle_id].append(state)
+            del raw[:n]
 
     def _on_alive(self, sample) -> None:
         try:
@@ -95,19 +109,23 @@ class SwarmObserver:
 
     def truth(self) -> dict[int, list[TruthState]]:
         with self._lock:
+            self._decode_new()
             return {k: list(v) for k, v in self._truth.items()}
 
     def states(self) -> dict[int, list[PeerState]]:
         with self._lock:
+            self._decode_new()
             return {k: list(v) for k, v in self._states.items()}
 
     def latest_truth(self, sysid: int) -> TruthState | None:
         with self._lock:
+            self._decode_new()
             samples = self._truth.get(sysid)
             return samples[-1] if samples else None
 
     def latest_state(self, vehicle_id: int) -> PeerState | None:
         with self._lock:
+            self._decode_new()
             samples = self._states.get(vehicle_id)
             return samples[-1] if samples else None
 

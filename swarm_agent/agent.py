@@ -192,8 +192,9 @@ class Agent:
             setpoint, self.settings.setpoint_mode, int((self.wall() - self._started_wall_s) * 1e3),
             lateral_accel_limit_m_s2=float(self.gains.speed_m_s[0] * self.gains.turn_rate_limit_rad_s[0]),
         )
+        sent = self.wall()  # telemetry-to-setpoint ends here; sharing our state comes after
         self._publish(telemetry)
-        self.timer.record(compute_s=self.wall() - started, latency_s=self.wall() - received_wall_s)
+        self.timer.record(compute_s=sent - started, latency_s=sent - received_wall_s)
         return setpoint
 
     def _resume(self, telemetry: Telemetry) -> bool:
@@ -276,8 +277,11 @@ class Agent:
         self.autopilot.wait_heartbeat(heartbeat_timeout_s)
         self.autopilot.request_streams()
 
-    def run_once(self, timeout_s: float = 0.02) -> None:
-        """Wait up to ``timeout_s`` for telemetry; tick on the newest sample; run the failsafes."""
+    def run_once(self, timeout_s: float = 0.05) -> None:
+        """Wait up to ``timeout_s`` for telemetry; tick on the newest sample; run the failsafes.
+
+        The timeout bounds how late a failsafe timer is noticed (0.5 s telemetry timeout, 3 s
+        heartbeat timeout by default); telemetry, not the timeout, paces the control loop."""
         samples = self.autopilot.poll(timeout_s=timeout_s)
         received = self.wall()
         self.ingest_peers()

@@ -62,6 +62,10 @@ class SimClock:
         next_sim = (self.steps + 1) * self.dt_s
         return max(0.0, self.epoch_unix_s + next_sim / self.speedup - self.wall_now_s())
 
+    def wall_s_until_step(self, step: int) -> float:
+        """Wall seconds until step ``step`` (the one from ``step * dt_s``) is due (0 if overdue)."""
+        return max(0.0, self.epoch_unix_s + (step + 1) * self.dt_s / self.speedup - self.wall_now_s())
+
     def unix_time_s(self, sim_s: float | None = None) -> float:
         """Simulated Unix time for a simulated time (default: now)."""
         return self.epoch_unix_s + (self.sim_s if sim_s is None else sim_s)

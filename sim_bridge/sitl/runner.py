@@ -6,6 +6,7 @@ Several vehicles can share one process and one clock; each has its own endpoint.
 from __future__ import annotations
 
 import logging
+import math
 import threading
 from collections.abc import Callable, Sequence
 
@@ -44,8 +45,12 @@ class SitlRunner:
                     self._behind_warned = True
                     log.warning("simulation is %.2f s behind its clock (speed-up too high for this machine?)",
                                 due * self.clock.dt_s)
-                timeout = 0.0 if due > _MAX_STEPS_PER_ITERATION else min(self.clock.wall_s_until_next_step(), 0.05)
-                for ep, _peer, msg in transport.poll(endpoints, timeout):
+                timeout = 0.0 if due > _MAX_STEPS_PER_ITERATION else min(self._wall_s_until_next_output(), 0.05)
+                received = transport.poll(endpoints, timeout)
+                if received:  # physics up to now first: a command acts from its arrival on
+                    for _ in range(min(self.clock.steps_due(), _MAX_STEPS_PER_ITERATION)):
+                        self._step()
+                for ep, _peer, msg in received:
                     by_endpoint[id(ep)].handle(msg)
                 iteration += 1
                 if iteration % _HOUSEKEEPING_PERIOD == 0:
@@ -53,6 +58,24 @@ class SitlRunner:
                         ep.housekeeping()
         finally:
             self.close()
+
+    def _wall_s_until_next_output(self) -> float:
+        """Wall seconds until a step that sends something (telemetry or truth) is due.
+
+        Steps in between are run in a batch when that one is due, or when a message arrives
+        (so that it acts at its arrival time): the physics is the same, the process wakes
+        at the telemetry rate instead of the physics rate.
+        """
+        clock = self.clock
+        step = math.inf
+        for v in self.vehicles:
+            due_s = v.next_output_s()
+            if due_s is not None:
+                step = min(step, max(clock.steps, math.ceil(due_s / clock.dt_s - 1e-6)))
+        if self.truth_sink is not None and self.truth_period_steps:
+            # truth goes out after the step that brings the count to a multiple of the period
+            step = min(step, (clock.steps // self.truth_period_steps + 1) * self.truth_period_steps - 1)
+        return 0.05 if step == math.inf else clock.wall_s_until_step(int(step))
 
     def _step(self) -> None:
         for v in self.vehicles:

@@ -70,11 +70,23 @@ class Nav:
 
 
 class StreamScheduler:
-    """Per-message intervals in simulated seconds and when each is next due."""
+    """Per-message intervals in simulated seconds and when each is next due.
 
-    def __init__(self) -> None:
+    A stream is phase-locked: it is due at ``(k + phase_fraction) * interval``. Vehicles given
+    different phases (``phase_for_sysid``) spread their telemetry over the period, as separate
+    autopilots do, instead of waking every agent of a simulated swarm in the same instant.
+    """
+
+    def __init__(self, phase_fraction: float = 0.0) -> None:
+        if not 0.0 <= phase_fraction < 1.0:
+            raise ValueError(f"phase_fraction must be in [0, 1), got {phase_fraction}")
+        self.phase_fraction = phase_fraction
         self.interval_s: dict[int, float] = {m: 1.0 for m in DEFAULT_STREAMS}
         self.next_due_s: dict[int, float] = {m: 0.0 for m in DEFAULT_STREAMS}
+
+    def _first_due(self, interval_s: float, now_s: float) -> float:
+        phase = self.phase_fraction * interval_s
+        return now_s + (phase - now_s) % interval_s
 
     def set_interval(self, msg_id: int, interval_s: float | None, now_s: float) -> None:
         """None stops the message; otherwise it is sent every interval_s (clamped to MAX_RATE_HZ)."""
@@ -82,8 +94,8 @@ class StreamScheduler:
             self.interval_s.pop(msg_id, None)
             self.next_due_s.pop(msg_id, None)
             return
-        self.interval_s[msg_id] = max(interval_s, 1.0 / MAX_RATE_HZ)
-        self.next_due_s[msg_id] = now_s
+        self.interval_s[msg_id] = iv = max(interval_s, 1.0 / MAX_RATE_HZ)
+        self.next_due_s[msg_id] = self._first_due(iv, now_s)
 
     def set_default(self, msg_id: int, now_s: float) -> None:
         if msg_id in DEFAULT_STREAMS:
@@ -115,6 +127,11 @@ class StreamScheduler:
                 nxt = due + iv
                 self.next_due_s[msg_id] = nxt if nxt > now_s else now_s + iv
         return out
+
+
+def phase_for_sysid(sysid: int) -> float:
+    """Golden-ratio spacing: any number of consecutive ids lands spread evenly over [0, 1)."""
+    return (sysid * 0.6180339887498949) % 1.0
 
 
 def _cdeg(angle_rad: float) -> int:

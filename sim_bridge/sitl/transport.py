@@ -18,6 +18,7 @@ import os
 import select
 import socket
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, fields
 
 os.environ.setdefault("MAVLINK20", "1")
@@ -215,6 +216,7 @@ class Endpoint:
                 self.local_port = self.udp.getsockname()[1]
                 self._add_udp_peer((host, port))
         self.bound_url = f"{kind}:{host}:{self.local_port if kind != 'udpout' else port}"
+        self._held: list[bytes] | None = None  # messages held by ``coalesced``
 
     def _new_framer(self) -> Framer:
         return Framer(make_decoder(self.signing), self.counter)
@@ -284,7 +286,25 @@ class Endpoint:
         for peer in list(self.peers.values()):
             peer.framer.expire_partial()
 
+    @contextmanager
+    def coalesced(self):
+        """Messages sent to every peer inside the block leave in one write (one wakeup of the
+        reader for a physics step's telemetry, instead of one per message)."""
+        if self._held is not None:  # nested: the outer block sends
+            yield
+            return
+        self._held = []
+        try:
+            yield
+        finally:
+            held, self._held = self._held, None
+            if held:
+                self.send(held[0] if len(held) == 1 else b"".join(held))
+
     def send(self, data: bytes, only: Peer | None = None) -> None:
+        if only is None and self._held is not None:
+            self._held.append(data)
+            return
         targets = [only] if only is not None else list(self.peers.values())
         for peer in targets:
             try:

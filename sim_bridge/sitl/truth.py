@@ -16,7 +16,7 @@ Wire format, version 1, little-endian, 80 bytes::
 from __future__ import annotations
 
 import struct
-from dataclasses import astuple, dataclass
+from dataclasses import dataclass
 
 TRUTH_VERSION = 1
 _FORMAT = struct.Struct("<BBBBdddddfffffffff")
@@ -53,9 +53,12 @@ class TruthState:
 
     def encode(self) -> bytes:
         """Binary encoding (version ``TRUTH_VERSION``)."""
-        fields = astuple(self)
-        return _FORMAT.pack(TRUTH_VERSION, self.sysid, self.mode, _FLAG_ARMED if self.armed else 0,
-                            *fields[3:])
+        return _FORMAT.pack(
+            TRUTH_VERSION, self.sysid, self.mode, _FLAG_ARMED if self.armed else 0,
+            self.sim_time_s, self.lat_deg, self.lon_deg, self.east_m, self.north_m, self.alt_m,
+            self.heading_cw_from_north_rad, self.phi_ccw_from_east_rad, self.bank_rad, self.airspeed_m_s,
+            self.groundspeed_m_s, self.vel_east_m_s, self.vel_north_m_s, self.yaw_rate_rad_s,
+        )
 
     @classmethod
     def decode(cls, data: bytes) -> "TruthState":

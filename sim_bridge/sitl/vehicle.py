@@ -72,7 +72,7 @@ class Vehicle:
             self.enc.signing.sign_outgoing = True
             self.enc.signing.link_id = signing.link_id
         self.tlog = Tlog(config.tlog_path) if config.tlog_path else None
-        self.streams = streams.StreamScheduler()
+        self.streams = streams.StreamScheduler(streams.phase_for_sysid(self.sysid))
         self.params = self._make_params(speedup)
         self.mparams = self._model_params()
         self.mode = config.initial_mode if config.initial_mode in SUPPORTED_MODES else mavlink.PLANE_MODE_MANUAL
@@ -192,6 +192,11 @@ class Vehicle:
         self.armed = armed
 
     # ----------------------------------------------------------------- simulation
+    def next_output_s(self) -> float | None:
+        """Simulated time the next telemetry message is due (None: no stream is on)."""
+        due = self.streams.next_due_s
+        return min(due.values()) if due else None
+
     def step(self) -> None:
         """One physics step at the clock's current time, then the telemetry that is due."""
         now = self.clock.sim_s
@@ -200,8 +205,11 @@ class Vehicle:
                 and now - self.setpoint_time_s > tmo):
             self._setpoint_timeout(tmo)
         self.state = model.step(self.state, self.mparams, self.clock.dt_s)
-        for msg_id in self.streams.due(now):
-            self.send_message_by_id(msg_id)
+        due = self.streams.due(now)
+        if due:
+            with self.endpoint.coalesced():
+                for msg_id in due:
+                    self.send_message_by_id(msg_id)
         if now >= self._next_stats_report_s:
             self._next_stats_report_s = now + _STATS_REPORT_PERIOD_S
             self._report_stats()

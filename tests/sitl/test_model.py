@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import replace
 
@@ -103,7 +104,8 @@ def test_truth_round_trip(sysid, mode, armed, values):
     d = TruthState.decode(t.encode())
     assert (d.sysid, d.mode, d.armed) == (sysid, mode, armed)
     assert d.sim_time_s == t.sim_time_s and d.east_m == t.east_m and d.lat_deg == t.lat_deg
-    assert math.isclose(d.bank_rad, t.bank_rad, rel_tol=1e-6, abs_tol=1e-30)
+    for name in [f.name for f in dataclasses.fields(TruthState)][3:]:  # every field, in its place
+        assert math.isclose(getattr(d, name), getattr(t, name), rel_tol=1e-6, abs_tol=1e-30), name
 
 
 def test_truth_rejects_wrong_version_and_size():
