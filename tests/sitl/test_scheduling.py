@@ -1,0 +1,74 @@
+"""SITL scheduling: phase-locked telemetry streams and coalesced writes."""
+
+from __future__ import annotations
+
+import socket
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from sim_bridge.sitl.streams import StreamScheduler, phase_for_sysid
+from sim_bridge.sitl.transport import Endpoint, RxStats, StatsLog
+
+GPI = mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
+DT = 0.01
+
+
+def _send_times(scheduler: StreamScheduler, start_s: float, end_s: float) -> list[float]:
+    out, k = [], round(start_s / DT)
+    while k * DT < end_s:
+        if GPI in scheduler.due(k * DT):
+            out.append(round(k * DT, 6))
+        k += 1
+    return out
+
+
+@given(st.integers(1, 255), st.floats(0.0, 30.0))
+def test_a_stream_is_due_on_its_phase_whenever_it_was_requested(sysid, requested_s):
+    s = StreamScheduler(phase_for_sysid(sysid))
+    s.set_interval(GPI, 0.05, requested_s)
+    times = _send_times(s, requested_s, requested_s + 1.0)
+    assert len(times) in (19, 20, 21)
+    phase = phase_for_sysid(sysid) * 0.05
+    for t in times:  # each at the first physics step at or after k*interval + phase
+        assert ((t - phase) % 0.05 < DT + 1e-6) or ((t - phase) % 0.05 > 0.05 - 1e-6)
+    assert all(0.05 - 1e-6 <= b - a <= 0.05 + DT + 1e-6 for a, b in zip(times, times[1:]))
+
+
+def test_consecutive_sysids_spread_their_telemetry_over_the_period():
+    slots = []
+    for sysid in range(1, 9):
+        s = StreamScheduler(phase_for_sysid(sysid))
+        s.set_interval(GPI, 0.05, 0.0)
+        slots.append(round((_send_times(s, 0.0, 0.2)[0] % 0.05) / DT))
+    counts = [slots.count(k) for k in range(5)]
+    assert max(counts) <= 2, slots  # 8 aircraft over 5 physics steps: at most 2 at once
+
+
+def test_a_phase_outside_zero_to_one_is_refused():
+    with pytest.raises(ValueError, match="phase_fraction"):
+        StreamScheduler(1.0)
+
+
+def test_coalesced_messages_leave_in_one_write_and_in_order():
+    rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    rx.bind(("127.0.0.1", 0))
+    rx.settimeout(0.5)
+    ep = Endpoint(f"udpout:127.0.0.1:{rx.getsockname()[1]}", StatsLog(RxStats(), "test"))
+    try:
+        with ep.coalesced():
+            ep.send(b"first")
+            with ep.coalesced():  # nested blocks send with the outer one
+                ep.send(b"second")
+            rx.setblocking(False)
+            with pytest.raises(BlockingIOError):
+                rx.recv(100)  # nothing has left yet
+            rx.settimeout(0.5)
+        assert rx.recv(100) == b"firstsecond"  # one datagram
+        ep.send(b"third")
+        assert rx.recv(100) == b"third"
+    finally:
+        rx.close()
+        ep.close()
