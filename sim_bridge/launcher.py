@@ -286,7 +286,6 @@ class SwarmRun:
             from tqdm import tqdm
 
             bar = tqdm(total=round(self.duration_s), desc=f"{self.scenario.name} swarm", unit="sim s")
-        started = time.monotonic()
         try:
             while True:
                 self.check_children()
@@ -297,7 +296,9 @@ class SwarmRun:
                     break
                 time.sleep(0.1)
         finally:
-            self.wall_time_s += time.monotonic() - started
+            # the simulated span starts at the epoch (simulated time 0), not when this call did:
+            # the swarm was already flying while the launcher waited for readiness
+            self.wall_time_s = max(0.0, time.time() - self.epoch_unix_s)
             if bar is not None:
                 bar.close()
 

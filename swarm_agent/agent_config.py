@@ -28,6 +28,7 @@ class AgentSettings:
     publish_rate_hz: float = 20.0
     mission_start_s: float | None = None  # swarm time of the trajectories' t = 0 (None: first engaged tick)
     signing_key_hex: str | None = None
+    realtime_priority: int = 0  # 1-99: the control loop's thread runs SCHED_FIFO at this priority (0: normal)
 
     @classmethod
     def from_dict(cls, raw: Mapping[str, Any], where: str = "agent") -> "AgentSettings":
@@ -54,6 +55,9 @@ class AgentSettings:
             out.append(Violation("swarm_id", f"{where}.swarm_id: a non-empty key chunk without / * $ ? #, got {self.swarm_id!r}"))
         if isinstance(self.bank_limit_deg, (int, float)) and not self.bank_limit_deg < 90:
             out.append(Violation("bank_limit", f"{where}.bank_limit_deg: must be below 90, got {self.bank_limit_deg!r}"))
+        rt = self.realtime_priority
+        if isinstance(rt, bool) or not isinstance(rt, int) or not 0 <= rt <= 99:
+            out.append(Violation("realtime_priority", f"{where}.realtime_priority: an integer 0 (off) to 99, got {rt!r}"))
         if self.signing_key_hex is not None:
             try:
                 ok = len(bytes.fromhex(self.signing_key_hex)) == 32

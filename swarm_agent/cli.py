@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import logging
 import math
@@ -62,6 +63,7 @@ def main(argv: list[str] | None = None, peer_filter_factory=None, parser=None) -
     from swarm_agent.frames import GeoOrigin
     from swarm_agent.peers import PeerLink
     from swarm_agent.scenario import load_scenario
+    from swarm_agent.timing import use_realtime_priority
     from swarm_agent.zenoh_config import load_zenoh_settings
 
     try:
@@ -107,6 +109,17 @@ def main(argv: list[str] | None = None, peer_filter_factory=None, parser=None) -
         peer_filter = peer_filter_factory(scenario, args.vehicle, args) if peer_filter_factory else None
         agent = Agent(scenario, args.vehicle, settings, autopilot, peers, peer_filter)
         agent.start()
+        # Everything built so far (modules, configuration) lives for the whole flight: keep it
+        # out of the collector's full passes, which otherwise stall a tick for milliseconds.
+        gc.collect()
+        gc.freeze()
+        if settings.realtime_priority:
+            if use_realtime_priority(settings.realtime_priority):
+                log.info("vehicle %d: control loop at SCHED_FIFO priority %d", args.vehicle, settings.realtime_priority)
+            else:
+                agent.counters["realtime_priority_refused"] += 1
+                log.warning("vehicle %d: SCHED_FIFO priority %d refused (needs CAP_SYS_NICE); running at "
+                            "normal priority", args.vehicle, settings.realtime_priority)
         log.info("vehicle %d: running (%s setpoints)", args.vehicle, settings.setpoint_mode)
         run(agent, stop)
     except ConfigError as exc:

@@ -43,3 +43,20 @@ class TickTimer:
             "latency_ms_p50": float(np.percentile(lat, 50)), "latency_ms_p99": float(np.percentile(lat, 99)),
             "deadline_misses": self.deadline_misses, "speedup": self.speedup,
         }
+
+
+def use_realtime_priority(priority: int) -> bool:
+    """Run the calling thread (only: Zenoh's threads keep theirs) under SCHED_FIFO at
+    ``priority``, as flight software on a companion computer does with its control loop, so
+    that other processes on the machine do not preempt a tick. False if the system refuses
+    (it needs CAP_SYS_NICE or an RLIMIT_RTPRIO): the loop then runs at normal priority.
+    """
+    import os
+
+    if not hasattr(os, "sched_setscheduler"):
+        return False
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))  # pid 0: this thread
+    except OSError:
+        return False
+    return True
