@@ -1,7 +1,8 @@
 """Multi-process swarm benchmarks: real-time factor, largest real-time swarm, agent latency, memory.
 
     .venv/bin/python -m benchmarks.bench_swarm rtf [--speedups 1 2 3 4]
-    .venv/bin/python -m benchmarks.bench_swarm realtime [--sizes 8 16 24 32 40 50]
+    .venv/bin/python -m benchmarks.bench_swarm realtime [--sizes 8 16 20 24 28 32]
+    ... [--set agent.realtime_priority=10]   # any scenario override, for every run
 
 ``rtf`` flies paper8 (8 SITL + 8 agent processes, 20 Hz control) for 60 simulated seconds at each
 speed-up and reports the factor reached, the agents' deadline misses and telemetry-to-setpoint
@@ -38,9 +39,10 @@ def rss_mb(pid: int) -> float | None:
     return None
 
 
-def fly(config: Path, speedup: float, duration_s: float, out: Path) -> dict:
-    scenario = load_scenario(config)
-    run = SwarmRun(config, scenario, SwarmOptions(out_dir=out, speedup=speedup, duration_s=duration_s, progress=False))
+def fly(config: Path, speedup: float, duration_s: float, out: Path, overrides=()) -> dict:
+    scenario = load_scenario(config, list(overrides))
+    run = SwarmRun(config, scenario, SwarmOptions(out_dir=out, speedup=speedup, duration_s=duration_s, progress=False),
+                   overrides=list(overrides))
     memory: dict[str, float] = {}
 
     def sample_memory():
@@ -111,17 +113,20 @@ def main() -> None:
     rtf.add_argument("--speedups", type=float, nargs="+", default=[1.0, 2.0, 3.0, 4.0])
     rtf.add_argument("--duration", type=float, default=60.0)
     realtime = sub.add_parser("realtime")
-    realtime.add_argument("--sizes", type=int, nargs="+", default=[8, 16, 24, 32, 40, 50])
+    realtime.add_argument("--sizes", type=int, nargs="+", default=[8, 16, 20, 24, 28, 32])
+    for p in (rtf, realtime):
+        p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                       help="scenario override for every run, e.g. agent.realtime_priority=10")
     args = parser.parse_args()
     print(HEADER, flush=True)
     with tempfile.TemporaryDirectory() as tmp:
         if args.what == "rtf":
             for k in args.speedups:
-                print(row(fly(ROOT / "config" / "paper8.toml", k, args.duration, Path(tmp) / f"rtf{k}")), flush=True)
+                print(row(fly(ROOT / "config" / "paper8.toml", k, args.duration, Path(tmp) / f"rtf{k}", args.set)), flush=True)
         else:
             for n in args.sizes:
                 config = grid_scenario(n, Path(tmp) / f"grid{n}.toml")
-                print(row(fly(config, 1.0, 30.0, Path(tmp) / f"grid{n}")), flush=True)
+                print(row(fly(config, 1.0, 30.0, Path(tmp) / f"grid{n}", args.set)), flush=True)
                 time.sleep(2.0)
 
 

@@ -108,11 +108,12 @@ def main(argv: list[str] | None = None, peer_filter_factory=None, parser=None) -
         autopilot.open()
         peer_filter = peer_filter_factory(scenario, args.vehicle, args) if peer_filter_factory else None
         agent = Agent(scenario, args.vehicle, settings, autopilot, peers, peer_filter)
-        agent.start()
         # Everything built so far (modules, configuration) lives for the whole flight: keep it
         # out of the collector's full passes, which otherwise stall a tick for milliseconds.
+        # Before start(): the collection itself takes tens of ms, while no telemetry flows yet.
         gc.collect()
         gc.freeze()
+        agent.start()
         if settings.realtime_priority:
             if use_realtime_priority(settings.realtime_priority):
                 log.info("vehicle %d: control loop at SCHED_FIFO priority %d", args.vehicle, settings.realtime_priority)
