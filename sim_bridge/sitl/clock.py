@@ -57,11 +57,6 @@ class SimClock:
         self.steps += 1
         return self.sim_s
 
-    def wall_s_until_next_step(self) -> float:
-        """Wall seconds until the next physics step is due (0 if overdue)."""
-        next_sim = (self.steps + 1) * self.dt_s
-        return max(0.0, self.epoch_unix_s + next_sim / self.speedup - self.wall_now_s())
-
     def wall_s_until_step(self, step: int) -> float:
         """Wall seconds until step ``step`` (the one from ``step * dt_s``) is due (0 if overdue)."""
         return max(0.0, self.epoch_unix_s + (step + 1) * self.dt_s / self.speedup - self.wall_now_s())

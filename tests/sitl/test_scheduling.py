@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import socket
 
 import pytest
@@ -72,3 +73,30 @@ def test_coalesced_messages_leave_in_one_write_and_in_order():
     finally:
         rx.close()
         ep.close()
+
+
+def test_the_runner_sleeps_until_the_step_that_sends_the_next_telemetry():
+    import time
+
+    from sim_bridge.sitl.clock import SimClock
+    from sim_bridge.sitl.config import VehicleConfig
+    from sim_bridge.sitl.runner import SitlRunner
+
+    clock = SimClock(speedup=2.0, epoch_unix_s=time.time() - 10.0)
+    runner = SitlRunner([VehicleConfig(sysid=3, endpoint="tcpin:127.0.0.1:0")], clock, truth_rate_hz=0)
+    try:
+        vehicle = runner.vehicles[0]
+        for msg_id in list(vehicle.streams.next_due_s):
+            vehicle.streams.set_interval(msg_id, None, clock.sim_s)
+        for _ in range(clock.steps_due()):
+            runner._step()
+        vehicle.streams.set_interval(GPI, 0.05, clock.sim_s)
+        due_step = math.ceil(vehicle.streams.next_due_s[GPI] / clock.dt_s - 1e-6)  # first step at or after it
+        wake_wall_s = clock.epoch_unix_s + (due_step + 1) * clock.dt_s / clock.speedup
+        before = clock.wall_now_s()
+        sleep_s = runner._wall_s_until_next_output()
+        after = clock.wall_now_s()
+        assert max(0.0, wake_wall_s - after) <= sleep_s <= max(0.0, wake_wall_s - before)
+        assert wake_wall_s - before <= (0.05 + clock.dt_s) / clock.speedup  # within one period and a step
+    finally:
+        runner.close()
