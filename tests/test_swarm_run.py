@@ -56,6 +56,23 @@ def test_short_swarm_run_gets_ready_stays_separated_and_writes_the_run_output(tm
         assert (out / name).stat().st_size > 0, name
 
 
+def test_the_local_mesh_runs_on_unix_sockets_that_are_removed_after_the_run(tmp_path):
+    import tomllib
+
+    config = headon_variant(tmp_path, start_m=1500.0, duration_s=2.0)
+    run = SwarmRun(config, load_scenario(config), SwarmOptions(out_dir=tmp_path / "run", speedup=5.0, progress=False))
+    with run:
+        run.start()
+        run.wait_ready()
+        run.fly()
+    zenoh = tomllib.loads((tmp_path / "run" / "logs" / "zenoh-1.toml").read_text())
+    endpoints = [*zenoh["listen"], *zenoh["connect"]]
+    assert endpoints and all(e.startswith("unixsock-stream/") for e in endpoints)
+    socket_dir = Path(zenoh["listen"][0].split("/", 1)[1]).parent
+    assert len(str(socket_dir)) < 60  # far inside sun_path's 107 bytes whatever --out is
+    assert not socket_dir.exists()
+
+
 def test_killed_agent_is_reported_its_aircraft_loiters_and_the_other_keeps_clear(tmp_path):
     config = headon_variant(tmp_path, start_m=1500.0, duration_s=330.0)
     scenario = load_scenario(config)
