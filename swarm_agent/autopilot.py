@@ -135,6 +135,10 @@ class AutopilotLink:
         """Read everything waiting (blocking up to ``timeout_s`` for the first message)."""
         out: list[Telemetry] = []
         if self.conn is None:
+            # no link: wait as if nothing arrived, so that the loop keeps its pace instead of
+            # spinning (under SCHED_FIFO a spinning loop would starve its core) while it retries
+            if timeout_s > 0:
+                time.sleep(timeout_s)
             return out
         try:
             msg = self.conn.recv_match(blocking=timeout_s > 0, timeout=timeout_s or None)
