@@ -65,6 +65,6 @@ class SimClock:
         """Simulated Unix time for a simulated time (default: now)."""
         return self.epoch_unix_s + (self.sim_s if sim_s is None else sim_s)
 
-    def boot_ms(self) -> int:
-        """Simulated milliseconds since boot (the epoch)."""
-        return int(round(self.sim_s * 1000.0))
+    def boot_ms(self, sim_s: float | None = None) -> int:
+        """Simulated milliseconds since boot (the epoch) for a simulated time (default: now)."""
+        return int(round((self.sim_s if sim_s is None else sim_s) * 1000.0))

@@ -207,9 +207,10 @@ class Vehicle:
         self.state = model.step(self.state, self.mparams, self.clock.dt_s)
         due = self.streams.due(now)
         if due:
+            nav = self.nav()  # one state for every message of this step
             with self.endpoint.coalesced():
                 for msg_id in due:
-                    self.send_message_by_id(msg_id)
+                    self.send_message_by_id(msg_id, nav)
         if now >= self._next_stats_report_s:
             self._next_stats_report_s = now + _STATS_REPORT_PERIOD_S
             self._report_stats()
@@ -245,8 +246,10 @@ class Vehicle:
             x_n, y_e = s.north_m, s.east_m
         else:
             y_e, x_n, _ = geodetic_to_enu(lat, lon, s.alt_m, c.home)
+        # stamped with the time of the state it reports: inside a step the state is already
+        # integrated to the step's end while the clock still reads its start
         return streams.Nav(
-            boot_ms=self.clock.boot_ms(), unix_us=int(self.clock.unix_time_s() * 1e6),
+            boot_ms=self.clock.boot_ms(s.t_s), unix_us=int(self.clock.unix_time_s(s.t_s) * 1e6),
             lat_deg=float(lat), lon_deg=float(lon), alt_amsl_m=s.alt_m, alt_rel_m=s.alt_m - c.home.alt_m,
             x_north_m=float(x_n), y_east_m=float(y_e), vel_north_m_s=vn, vel_east_m_s=ve,
             vel_down_m_s=-s.climb_m_s, heading_rad=s.heading_rad, course_rad=s.course_rad(p),
@@ -295,13 +298,13 @@ class Vehicle:
         return msg_id in streams._BUILDERS or msg_id in (mavlink.MAVLINK_MSG_ID_HEARTBEAT,
                                                          mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
 
-    def send_message_by_id(self, msg_id: int) -> None:
+    def send_message_by_id(self, msg_id: int, nav: streams.Nav | None = None) -> None:
         if msg_id == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
             self.send(self.heartbeat())
         elif msg_id == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             self.send_autopilot_version()
         else:
-            msg = streams.build(self.enc, msg_id, self.nav())
+            msg = streams.build(self.enc, msg_id, nav or self.nav())
             if msg is not None:
                 self.send(msg)
 

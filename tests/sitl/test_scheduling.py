@@ -100,3 +100,27 @@ def test_the_runner_sleeps_until_the_step_that_sends_the_next_telemetry():
         assert wake_wall_s - before <= (0.05 + clock.dt_s) / clock.speedup  # within one period and a step
     finally:
         runner.close()
+
+
+def test_telemetry_is_stamped_with_the_time_of_the_state_it_reports():
+    import time
+
+    from sim_bridge.sitl.clock import SimClock
+    from sim_bridge.sitl.config import VehicleConfig
+    from sim_bridge.sitl.runner import SitlRunner
+
+    clock = SimClock(speedup=1.0, epoch_unix_s=time.time() - 5.0)
+    runner = SitlRunner([VehicleConfig(sysid=1, endpoint="tcpin:127.0.0.1:0")], clock, truth_rate_hz=0)
+    vehicle = runner.vehicles[0]
+    stamped = []
+    vehicle.send_message_by_id = lambda msg_id, nav=None: stamped.append((nav.boot_ms, vehicle.state.t_s))
+    try:
+        vehicle.streams.set_interval(GPI, 0.05, clock.sim_s)
+        for _ in range(20):
+            runner._step()
+        assert stamped
+        for boot_ms, state_time_s in stamped:  # the step integrates to its end before sending
+            assert boot_ms == round(state_time_s * 1000.0)
+        assert vehicle.truth().sim_time_s == pytest.approx(vehicle.state.t_s, abs=1e-9)
+    finally:
+        runner.close()
