@@ -5,8 +5,8 @@ does nothing else: no control, no policy. The agent speaks as the aircraft's com
 (same system id as the autopilot, component MAV_COMP_ID_ONBOARD_COMPUTER).
 
 Frames: GLOBAL_POSITION_INT gives lat/lon and a NED velocity; the agent's heading phi is the
-course over ground counter-clockwise from east, ``atan2(v_north, v_east)``; ATTITUDE's
-yawspeed (positive turning right) gives omega = -psi-dot.
+course over ground counter-clockwise from east, ``atan2(v_north, v_east)``; ATTITUDE's body
+rates and angles give the Euler yaw rate psi-dot (positive turning right), and omega = -psi-dot.
 """
 
 from __future__ import annotations
@@ -174,8 +174,14 @@ class AutopilotLink:
             if msg.time_unix_usec:
                 self._boot_to_swarm_s = msg.time_unix_usec / 1e6 - msg.time_boot_ms / 1e3
         elif kind == "ATTITUDE":
-            if math.isfinite(msg.yawspeed):
-                self._yaw_rate_rad_s = msg.yawspeed
+            # ATTITUDE's rates are body rates; the heading turns at the Euler yaw rate
+            # psi-dot = (q sin(roll) + r cos(roll)) / cos(pitch), not at r (r = psi-dot cos(bank)
+            # in a level coordinated turn)
+            roll, pitch, q, r = msg.roll, msg.pitch, msg.pitchspeed, msg.yawspeed
+            if all(map(math.isfinite, (roll, pitch, q, r))) and math.cos(pitch) > 1e-6:
+                self._yaw_rate_rad_s = (q * math.sin(roll) + r * math.cos(roll)) / math.cos(pitch)
+            else:
+                self.counters["bad_attitude"] += 1
         elif kind == "GLOBAL_POSITION_INT":
             return self._telemetry(msg)
         return None

@@ -1,17 +1,53 @@
-"""AutopilotLink without a connection (after a lost link, before reconnecting)."""
+"""AutopilotLink without a socket: polling while the link is down, and what it makes of messages."""
 
 from __future__ import annotations
 
+import math
 import time
 
-from swarm_agent.autopilot import AutopilotLink, AutopilotSettings
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from swarm_agent.autopilot import AutopilotLink, AutopilotSettings, mavlink
 from swarm_agent.frames import GeoOrigin
 
 
 def test_polling_without_a_link_waits_its_timeout_instead_of_spinning():
-    link = AutopilotLink(AutopilotSettings(url="tcp:127.0.0.1:9", system_id=1), GeoOrigin(47.0, 8.0))
+    link = _link()
     started = time.monotonic()
     for _ in range(10):
         assert link.poll(timeout_s=0.02) == []
     assert time.monotonic() - started >= 10 * 0.02  # a loop retrying the link keeps its pace
 
+
+
+def _received(msg):
+    """``msg`` as the link receives it: packed by system 1's autopilot, then decoded."""
+    sender = mavlink.MAVLink(None, 1, mavlink.MAV_COMP_ID_AUTOPILOT1)
+    return mavlink.MAVLink(None).decode(bytearray(msg.pack(sender)))
+
+
+def _link() -> AutopilotLink:
+    return AutopilotLink(AutopilotSettings(url="tcp:127.0.0.1:9", system_id=1), GeoOrigin(47.0, 8.0))
+
+
+@given(st.floats(-1.2, 1.2), st.floats(-0.5, 0.5), st.floats(-1.0, 1.0))
+def test_attitude_body_rates_give_the_euler_yaw_rate(bank_rad, pitch_rad, psi_dot_rad_s):
+    # body rates of an aircraft turning at psi_dot with constant roll and pitch
+    q = psi_dot_rad_s * math.sin(bank_rad) * math.cos(pitch_rad)
+    r = psi_dot_rad_s * math.cos(bank_rad) * math.cos(pitch_rad)
+    link = _link()
+    enc = mavlink.MAVLink(None, 1, mavlink.MAV_COMP_ID_AUTOPILOT1)
+    link._handle(_received(enc.attitude_encode(0, bank_rad, pitch_rad, 0.0, 0.0, q, r)))
+    assert link._yaw_rate_rad_s == pytest.approx(psi_dot_rad_s, abs=1e-5)  # float32 on the wire
+
+
+def test_an_attitude_with_non_finite_angles_is_counted_and_changes_nothing():
+    link = _link()
+    enc = mavlink.MAVLink(None, 1, mavlink.MAV_COMP_ID_AUTOPILOT1)
+    link._handle(_received(enc.attitude_encode(0, 0.2, 0.0, 0.0, 0.0, 0.0, 0.3)))
+    before = link._yaw_rate_rad_s
+    link._handle(_received(enc.attitude_encode(0, math.inf, 0.0, 0.0, 0.0, 0.1, 0.3)))
+    link._handle(_received(enc.attitude_encode(0, 0.2, math.nan, 0.0, 0.0, 0.1, 0.3)))
+    assert link._yaw_rate_rad_s == before and link.counters["bad_attitude"] == 2
