@@ -88,6 +88,7 @@ class Agent:
         self.last_output = None
         self.seq = 0
         self._last_publish_s = -math.inf
+        self._silent_publish_wall_s = -math.inf  # last publication while link lost or telemetry stale
         self._started_wall_s = wall_clock()
 
     # --- phases ------------------------------------------------------------------------
@@ -296,7 +297,7 @@ class Agent:
         """Keep our last known state on the air at the publish rate, in wall time."""
         period_wall = 1.0 / (self.settings.publish_rate_hz * max(self.timer.speedup, 1e-3))
         now = self.wall()
-        if now - getattr(self, "_silent_publish_wall_s", -math.inf) >= period_wall:
+        if now - self._silent_publish_wall_s >= period_wall:
             self._silent_publish_wall_s = now
             self.publish_state()
 

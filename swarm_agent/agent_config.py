@@ -55,6 +55,11 @@ class AgentSettings:
             out.append(Violation("swarm_id", f"{where}.swarm_id: a non-empty key chunk without / * $ ? #, got {self.swarm_id!r}"))
         if isinstance(self.bank_limit_deg, (int, float)) and not self.bank_limit_deg < 90:
             out.append(Violation("bank_limit", f"{where}.bank_limit_deg: must be below 90, got {self.bank_limit_deg!r}"))
+        start = self.mission_start_s
+        if start is not None and (isinstance(start, bool) or not isinstance(start, (int, float))
+                                  or not math.isfinite(start)):
+            out.append(Violation("mission_start", f"{where}.mission_start_s / --mission-start: a finite swarm "
+                                                  f"time in seconds, got {start!r}"))
         rt = self.realtime_priority
         if isinstance(rt, bool) or not isinstance(rt, int) or not 0 <= rt <= 99:
             out.append(Violation("realtime_priority", f"{where}.realtime_priority: an integer 0 (off) to 99, got {rt!r}"))

@@ -6,14 +6,13 @@ import argparse
 import gc
 import json
 import logging
-import math
 import signal
 import sys
 import threading
 import time
 from pathlib import Path
 
-from swarm_agent.params import ConfigError, Violation
+from swarm_agent.params import ConfigError
 
 log = logging.getLogger("swarm_agent")
 
@@ -73,11 +72,6 @@ def main(argv: list[str] | None = None, peer_filter_factory=None, parser=None) -
         if args.mission_start is not None:
             raw_agent["mission_start_s"] = args.mission_start
         settings = AgentSettings.from_dict(raw_agent)
-        start = settings.mission_start_s  # AgentSettings.check does not look at it
-        if start is not None and (isinstance(start, bool) or not isinstance(start, (int, float))
-                                  or not math.isfinite(start)):
-            raise ConfigError([Violation("mission_start", f"agent.mission_start_s / --mission-start: a finite swarm "
-                                                          f"time in seconds, got {start!r}")], "[agent]")
         check_turn_rate_reachable(scenario, args.vehicle, settings)  # refuse before connecting anything
         sysid = args.sysid or args.vehicle
         if not 1 <= sysid <= 255:

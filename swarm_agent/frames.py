@@ -36,9 +36,13 @@ _NP = SimpleNamespace(sin=np.sin, cos=np.cos, sqrt=np.sqrt, atan2=np.arctan2, hy
                       radians=np.radians, degrees=np.degrees)
 
 
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float))
+
+
 def _maths(*values):
     """``math`` for plain numbers (the per-message path: ~10x cheaper), numpy for arrays."""
-    return math if all(isinstance(v, (int, float)) for v in values) else _NP
+    return math if all(map(_is_number, values)) else _NP
 
 
 @dataclass(frozen=True)
@@ -66,11 +70,13 @@ def _geodetic_to_ecef(m, lat_rad, lon_rad, alt_m):
 def _ecef_to_geodetic(m, x, y, z):
     """Bowring's method, iterated twice: sub-micrometre for altitudes from -10 to +100 km."""
     p = m.hypot(x, y)
-    beta = m.atan2(z, (1.0 - _F) * p)  # reduced latitude, first guess
-    for _ in range(2):
+
+    def latitude(beta):  # Bowring's step from a reduced latitude
         sb, cb = m.sin(beta), m.cos(beta)
-        lat = m.atan2(z + _EP2 * _B_M * sb * sb * sb, p - _E2 * _A_M * cb * cb * cb)
-        beta = m.atan2((1.0 - _F) * m.sin(lat), m.cos(lat))
+        return m.atan2(z + _EP2 * _B_M * sb * sb * sb, p - _E2 * _A_M * cb * cb * cb)
+
+    lat = latitude(m.atan2(z, (1.0 - _F) * p))  # first guess of the reduced latitude
+    lat = latitude(m.atan2((1.0 - _F) * m.sin(lat), m.cos(lat)))
     sin_lat = m.sin(lat)
     alt = p * m.cos(lat) + z * sin_lat - _A_M * m.sqrt(1.0 - _E2 * sin_lat * sin_lat)
     return lat, m.atan2(y, x), alt
@@ -100,14 +106,14 @@ def enu_to_geodetic(east_m, north_m, up_m, origin: GeoOrigin):
 
 def wrap_pi(angle_rad):
     """Wrap an angle into (-pi, pi] (the controller's convention: +pi, never -pi)."""
-    if isinstance(angle_rad, (int, float)):  # the same arithmetic as numpy's, without its overhead
+    if _is_number(angle_rad):  # the same arithmetic as numpy's, without its overhead
         return math.pi - (math.pi - angle_rad) % TWO_PI
     return math.pi - (math.pi - np.asarray(angle_rad, dtype=float)) % TWO_PI
 
 
 def wrap_2pi(angle_rad):
     """Wrap an angle to [0, 2*pi)."""
-    if isinstance(angle_rad, (int, float)):
+    if _is_number(angle_rad):
         wrapped = angle_rad % TWO_PI
         return wrapped - TWO_PI if wrapped >= TWO_PI else wrapped
     wrapped = np.mod(np.asarray(angle_rad, dtype=float), TWO_PI)
@@ -116,7 +122,7 @@ def wrap_2pi(angle_rad):
 
 
 def _number_or_array(value):
-    return value if isinstance(value, (int, float)) else np.asarray(value, dtype=float)
+    return value if _is_number(value) else np.asarray(value, dtype=float)
 
 
 def heading_cw_from_north_to_phi(psi_rad):
