@@ -3,6 +3,7 @@
     .venv/bin/python -m benchmarks.bench_swarm rtf [--speedups 1 2 3 4]
     .venv/bin/python -m benchmarks.bench_swarm realtime [--sizes 8 16 20 24 28 32]
     ... [--set agent.realtime_priority=10]   # any scenario override, for every run
+    ... [--aircraft-per-sitl 10] [--set agent.peer_area_cell_m=1600]   # the large-swarm layout
 
 ``rtf`` flies paper8 (8 SITL + 8 agent processes, 20 Hz control) for 60 simulated seconds at each
 speed-up and reports the factor reached, the agents' deadline misses and telemetry-to-setpoint
@@ -16,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import statistics
 import tempfile
 import threading
@@ -39,10 +41,20 @@ def rss_mb(pid: int) -> float | None:
     return None
 
 
-def fly(config: Path, speedup: float, duration_s: float, out: Path, overrides=()) -> dict:
+def cpu_s(pid: int) -> float:
+    """User + system CPU seconds of a process, all its threads."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def fly(config: Path, speedup: float, duration_s: float, out: Path, overrides=(), aircraft_per_sitl: int = 1) -> dict:
     scenario = load_scenario(config, list(overrides))
-    run = SwarmRun(config, scenario, SwarmOptions(out_dir=out, speedup=speedup, duration_s=duration_s, progress=False),
-                   overrides=list(overrides))
+    options = SwarmOptions(out_dir=out, speedup=speedup, duration_s=duration_s, progress=False,
+                           aircraft_per_sitl=aircraft_per_sitl)
+    run = SwarmRun(config, scenario, options, overrides=list(overrides))
     memory: dict[str, float] = {}
 
     def sample_memory():
@@ -59,8 +71,11 @@ def fly(config: Path, speedup: float, duration_s: float, out: Path, overrides=()
         run.wait_ready()
         sampler = threading.Thread(target=sample_memory, daemon=True)
         sampler.start()
+        cpu0, launcher0, wall0 = {c.name: cpu_s(c.proc.pid) for c in run.children}, time.process_time(), time.monotonic()
         run.fly()
+        cpu1, launcher1, wall1 = {c.name: cpu_s(c.proc.pid) for c in run.children}, time.process_time(), time.monotonic()
         stop.set()
+    cpu_share = (sum(cpu1[k] - cpu0[k] for k in cpu1) + launcher1 - launcher0) / (wall1 - wall0)
     stats = [json.loads(p.read_text()) for p in sorted((out / "logs").glob("agent-*.json"))]
     timing = [s["timing"] for s in stats if s["timing"].get("ticks")]
     ticks = sum(t["ticks"] for t in timing)
@@ -71,6 +86,7 @@ def fly(config: Path, speedup: float, duration_s: float, out: Path, overrides=()
         "n": len(scenario.vehicles),
         "speedup": speedup,
         "rtf": duration_s / run.wall_time_s,
+        "cpu_percent": 100.0 * cpu_share,
         "ticks": ticks,
         "missed_share": (misses + skipped) / max(expected, 1),
         "latency_ms_p50": statistics.median(t["latency_ms_p50"] for t in timing),
@@ -100,10 +116,11 @@ def grid_scenario(n: int, path: Path) -> Path:
 
 def row(r: dict) -> str:
     return (f"{r['n']:>4} {r['speedup']:>7.1f} {r['rtf']:>6.2f} {100 * r['missed_share']:>8.2f}% "
-            f"{r['latency_ms_p50']:>9.2f} {r['latency_ms_p99']:>9.2f} {r['sitl_rss_mb']:>8.0f} {r['agent_rss_mb']:>9.0f}")
+            f"{r['latency_ms_p50']:>9.2f} {r['latency_ms_p99']:>9.2f} {r['sitl_rss_mb']:>8.0f} {r['agent_rss_mb']:>9.0f} "
+            f"{r['cpu_percent']:>6.0f}%")
 
 
-HEADER = f"{'N':>4} {'speedup':>7} {'RTF':>6} {'missed':>9} {'lat p50ms':>9} {'lat p99ms':>9} {'SITL MB':>8} {'agent MB':>9}"
+HEADER = f"{'N':>4} {'speedup':>7} {'RTF':>6} {'missed':>9} {'lat p50ms':>9} {'lat p99ms':>9} {'SITL MB':>8} {'agent MB':>9} {'CPU':>7}"
 
 
 def main() -> None:
@@ -117,16 +134,18 @@ def main() -> None:
     for p in (rtf, realtime):
         p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                        help="scenario override for every run, e.g. agent.realtime_priority=10")
+        p.add_argument("--aircraft-per-sitl", type=int, default=1, help="aircraft sharing a SITL process")
     args = parser.parse_args()
     print(HEADER, flush=True)
     with tempfile.TemporaryDirectory() as tmp:
         if args.what == "rtf":
             for k in args.speedups:
-                print(row(fly(ROOT / "config" / "paper8.toml", k, args.duration, Path(tmp) / f"rtf{k}", args.set)), flush=True)
+                print(row(fly(ROOT / "config" / "paper8.toml", k, args.duration, Path(tmp) / f"rtf{k}", args.set,
+                              args.aircraft_per_sitl)), flush=True)
         else:
             for n in args.sizes:
                 config = grid_scenario(n, Path(tmp) / f"grid{n}.toml")
-                print(row(fly(config, 1.0, 30.0, Path(tmp) / f"grid{n}", args.set)), flush=True)
+                print(row(fly(config, 1.0, 30.0, Path(tmp) / f"grid{n}", args.set, args.aircraft_per_sitl)), flush=True)
                 time.sleep(2.0)
 
 

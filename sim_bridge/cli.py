@@ -55,6 +55,16 @@ def cmd_batch(args) -> int:
     return EXIT_SEPARATION_VIOLATION if violated else EXIT_OK
 
 
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"an integer >= 1, got {text!r}")
+    return value
+
+
 def cmd_run(args) -> int:
     from sim_bridge.launcher import NotReady, ProcessFailed, SwarmOptions, SwarmRun
     from sim_bridge.recorder import write_run_output
@@ -66,7 +76,7 @@ def cmd_run(args) -> int:
     options = SwarmOptions(
         out_dir=Path(args.out), speedup=args.speedup, duration_s=args.duration, loss=args.loss,
         latency_ms=args.latency, jitter_ms=args.jitter, seed=args.seed,
-        ready_timeout_s=args.ready_timeout, progress=not args.no_progress,
+        ready_timeout_s=args.ready_timeout, progress=not args.no_progress, aircraft_per_sitl=args.aircraft_per_sitl,
     )
     with SwarmRun(Path(args.config), scenario, options, overrides=args.set) as run:
         try:
@@ -196,6 +206,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--jitter", type=float, help="extra uniform peer latency in ms")
     run.add_argument("--seed", type=int, help="seed of the radio's loss and jitter")
     run.add_argument("--ready-timeout", type=float, default=60.0, help="wall seconds to get every aircraft ready")
+    run.add_argument("--aircraft-per-sitl", type=_positive_int, default=1, metavar="K",
+                     help="aircraft of one speed sharing a SITL process, each on its own MAVLink endpoint "
+                          "(default 1: a SITL process per aircraft, as with ArduPilot's SITL)")
     run.add_argument("--no-progress", action="store_true")
     run.add_argument("--no-plots", action="store_true")
     run.set_defaults(func=cmd_run)

@@ -26,7 +26,9 @@ from pathlib import Path
 import numpy as np
 
 from sim_bridge.observer import SwarmObserver
+from sim_bridge.radio import RadioParams
 from sim_bridge.recorder import RunRecord, RunRecorder
+from swarm_agent.agent import check_peer_area_cells
 from swarm_agent.agent_config import AgentSettings
 from swarm_agent.frames import phi_to_heading_cw_from_north
 from swarm_agent.messages import PeerStatus
@@ -83,6 +85,7 @@ class SwarmOptions:
     lead_s: float = 4.0  # wall seconds between launch and simulated time 0
     progress: bool = True
     python: str = sys.executable
+    aircraft_per_sitl: int = 1  # > 1: aircraft of one speed share a SITL process (each keeps its endpoint)
 
 
 # Dozens of Zenoh sessions share two cores here: one receive worker and no separate acceptor
@@ -95,6 +98,24 @@ def local_endpoint(socket_dir: Path, name: str) -> str:
     """A Zenoh listen endpoint on a Unix-domain socket: unlike a TCP port chosen in advance, it
     cannot be taken by another session's outgoing connection before its owner binds it."""
     return f"unixsock-stream/{socket_dir / (name + '.sock')}"
+
+
+def sitl_groups(scenario: Scenario, per_process: int) -> list[list[int]]:
+    """Vehicle ids in SITL processes: at most ``per_process`` each, one airspeed per process
+    (the SITL's cruise settings are per process), in id order."""
+    by_speed: dict[float, list[int]] = {}
+    for v in sorted(scenario.vehicles, key=lambda v: v.id):
+        by_speed.setdefault(v.params.speed_m_s, []).append(v.id)
+    return [ids[k:k + per_process] for ids in by_speed.values() for k in range(0, len(ids), per_process)]
+
+
+def sitl_name(vids: list[int]) -> str:
+    """``sitl-3`` for one aircraft, ``sitl-3-7`` for ids 3..7, else the ids joined by ``_``."""
+    if len(vids) == 1:
+        return f"sitl-{vids[0]}"
+    if vids == list(range(vids[0], vids[0] + len(vids))):
+        return f"sitl-{vids[0]}-{vids[-1]}"
+    return "sitl-" + "_".join(map(str, vids))
 
 
 @dataclass
@@ -120,6 +141,8 @@ class SwarmRun:
         self.options = options
         self.overrides = list(overrides)
         self.agent_settings = AgentSettings.from_dict(dict(scenario.sections.get("agent", {})))
+        radio = RadioParams.from_dict(dict(scenario.sections.get("radio", {})))
+        check_peer_area_cells(scenario, self.agent_settings, radio.range_m)  # here, not in every agent's log
         self.sitl_settings = SitlSettings.from_dict(dict(scenario.sections.get("sitl", {})))
         self.swarm_id = self.agent_settings.swarm_id
         self.duration_s = options.duration_s if options.duration_s is not None else scenario.duration_s
@@ -148,7 +171,9 @@ class SwarmRun:
         agent_endpoints = {v.id: local_endpoint(self._socket_dir, f"agent-{v.id}") for v in self.scenario.vehicles}
         self.observer = SwarmObserver(ZenohSettings(mode="peer", listen=(observer_endpoint,)), self.swarm_id).open()
         self.epoch_unix_s = time.time() + self.options.lead_s
-        endpoints = {vid: self._start_sitl(vid, observer_endpoint) for vid in agent_endpoints}
+        endpoints: dict[int, str] = {}
+        for group in sitl_groups(self.scenario, self.options.aircraft_per_sitl):
+            endpoints.update(self._start_sitl(group, observer_endpoint))
         for vid, listen in agent_endpoints.items():
             others = [e for other, e in agent_endpoints.items() if other != vid]
             zenoh_file = self.out / "logs" / f"zenoh-{vid}.toml"
@@ -178,16 +203,19 @@ class SwarmRun:
             handle.flush()
             child.lines.put(line.strip())
 
-    def _start_sitl(self, vid: int, observer_endpoint: str) -> str:
-        spec = self.scenario.vehicle(vid)
+    def _start_sitl(self, vids: list[int], observer_endpoint: str) -> dict[int, str]:
+        """One SITL process for ``vids`` (aircraft of one speed): their MAVLink URLs by id."""
         o, s = self.scenario.origin, self.sitl_settings
-        psi_deg = math.degrees(float(phi_to_heading_cw_from_north(spec.initial_heading_rad))) % 360.0
-        v = spec.params.speed_m_s
+        specs = [self.scenario.vehicle(vid) for vid in vids]
+        v = specs[0].params.speed_m_s
         origin = f"{o.lat_deg},{o.lon_deg},{o.alt_m}"
-        cmd = [
-            self.options.python, "-m", "sim_bridge.sitl.cli", "--sysid", str(vid),
-            "--endpoint", "tcpin:127.0.0.1:0", f"--home={origin}", f"--swarm-origin={origin}",
-            f"--start={spec.initial_position_m[0]},{spec.initial_position_m[1]},{psi_deg}",
+        cmd = [self.options.python, "-m", "sim_bridge.sitl.cli", "--count", str(len(vids))]
+        for spec in specs:
+            psi_deg = math.degrees(float(phi_to_heading_cw_from_north(spec.initial_heading_rad))) % 360.0
+            cmd += ["--sysid", str(spec.id), "--endpoint", "tcpin:127.0.0.1:0",
+                    f"--start={spec.initial_position_m[0]},{spec.initial_position_m[1]},{psi_deg}"]
+        cmd += [
+            f"--home={origin}", f"--swarm-origin={origin}",
             "--alt", str(self.agent_settings.altitude_m), "--airspeed", str(v),
             "--airspeed-min", str(0.5 * v), "--airspeed-max", str(1.5 * v),
             "--bank-limit-deg", str(self.agent_settings.bank_limit_deg), "--roll-tc", str(s.roll_tc_s),
@@ -195,11 +223,12 @@ class SwarmRun:
             "--guided-timeout", str(s.guided_timeout_s), "--armed",
             "--speedup", str(self.options.speedup), "--start-epoch", repr(self.epoch_unix_s),
             "--truth-zenoh", "--zenoh-connect", observer_endpoint, "--swarm-id", self.swarm_id,
-            "--truth-rate-hz", str(s.truth_rate_hz), "--tlog", str(self.out / "logs" / f"sitl-{vid}.tlog"),
+            "--truth-rate-hz", str(s.truth_rate_hz), "--tlog", str(self.out / "logs" / "sitl-{sysid}.tlog"),
         ]
-        child = self._spawn(f"sitl-{vid}", cmd)
+        child = self._spawn(sitl_name(vids), cmd)
+        urls: dict[int, str] = {}
         deadline = time.monotonic() + 30.0
-        while time.monotonic() < deadline:
+        while time.monotonic() < deadline and len(urls) < len(vids):
             try:
                 line = child.lines.get(timeout=0.2)
             except queue.Empty:
@@ -207,9 +236,11 @@ class SwarmRun:
                     break
                 continue
             if line.startswith("SITL ready"):
-                endpoint = dict(kv.split("=", 1) for kv in line.split()[2:])["endpoint"]
-                return "tcp:" + endpoint.split(":", 1)[1]
-        raise ProcessFailed(f"{child.name} did not report ready:\n{child.tail()}")
+                fields = dict(kv.split("=", 1) for kv in line.split()[2:])
+                urls[int(fields["sysid"])] = "tcp:" + fields["endpoint"].split(":", 1)[1]
+        if len(urls) < len(vids):
+            raise ProcessFailed(f"{child.name} did not report ready:\n{child.tail()}")
+        return urls
 
     def _start_agent(self, vid: int, mavlink_url: str, zenoh_file: Path) -> None:
         o = self.options

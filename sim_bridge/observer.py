@@ -1,7 +1,7 @@
 """The launcher's view of a simulated swarm over Zenoh: ground truth, shared states, liveliness.
 
 One session, three subscribers: ``swarm/<id>/truth/*`` (the SITLs' true states),
-``swarm/<id>/state/*`` (what the agents share) and the agents' liveliness tokens. Every sample
+``swarm/<id>/state/**`` (what the agents share, with or without area cells) and the agents' liveliness tokens. Every sample
 is kept. Callbacks only append the payload (in a 50-aircraft swarm that is 2,000 a second);
 readers decode what is new under a lock, once, and return copies.
 """
@@ -38,7 +38,7 @@ class SwarmObserver:
         root = f"swarm/{self.swarm_id}"
         self._handles = [
             self._session.declare_subscriber(f"{root}/truth/*", self._on_truth),
-            self._session.declare_subscriber(f"{root}/state/*", self._on_state),
+            self._session.declare_subscriber(f"{root}/state/**", self._on_state),
             self._session.liveliness().declare_subscriber(f"{root}/alive/*", self._on_alive, history=True),
         ]
         return self

@@ -12,6 +12,8 @@ import sys
 
 from sim_bridge.radio import LiveRadio, RadioParams
 from swarm_agent import cli
+from swarm_agent.agent import check_peer_area_cells
+from swarm_agent.agent_config import AgentSettings
 
 
 def build_parser():
@@ -30,7 +32,9 @@ def radio_for(scenario, vehicle_id, args) -> LiveRadio:
              "latency_s": None if args.latency is None else args.latency / 1e3,
              "jitter_s": None if args.jitter is None else args.jitter / 1e3}
     raw.update({k: v for k, v in given.items() if v is not None})
-    return LiveRadio(RadioParams.from_dict(raw), vehicle_id, scenario.geometry.comm_range_m)
+    radio = LiveRadio(RadioParams.from_dict(raw), vehicle_id, scenario.geometry.comm_range_m)
+    check_peer_area_cells(scenario, AgentSettings.from_dict(scenario.sections.get("agent", {})), radio.range_m)
+    return radio
 
 
 def main(argv: list[str] | None = None) -> int:

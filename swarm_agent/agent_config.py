@@ -29,6 +29,7 @@ class AgentSettings:
     mission_start_s: float | None = None  # swarm time of the trajectories' t = 0 (None: first engaged tick)
     signing_key_hex: str | None = None
     realtime_priority: int = 0  # 1-99: the control loop's thread runs SCHED_FIFO at this priority (0: normal)
+    peer_area_cell_m: float = 0.0  # > 0: peer states keyed by area cells of this side (peers.py); 0: one key each
 
     @classmethod
     def from_dict(cls, raw: Mapping[str, Any], where: str = "agent") -> "AgentSettings":
@@ -60,6 +61,10 @@ class AgentSettings:
                                   or not math.isfinite(start)):
             out.append(Violation("mission_start", f"{where}.mission_start_s / --mission-start: a finite swarm "
                                                   f"time in seconds, got {start!r}"))
+        cell = self.peer_area_cell_m
+        if isinstance(cell, bool) or not isinstance(cell, (int, float)) or not (cell == 0 or 0 < cell < math.inf):
+            out.append(Violation("peer_area_cell", f"{where}.peer_area_cell_m: 0 (off) or a finite side in metres > 0, "
+                                                   f"got {cell!r}"))
         rt = self.realtime_priority
         if isinstance(rt, bool) or not isinstance(rt, int) or not 0 <= rt <= 99:
             out.append(Violation("realtime_priority", f"{where}.realtime_priority: an integer 0 (off) to 99, got {rt!r}"))

@@ -56,7 +56,7 @@ def main(argv: list[str] | None = None, peer_filter_factory=None, parser=None) -
     """``peer_filter_factory(scenario, vehicle_id, args)`` builds the simulated radio in SITL runs."""
     args = (parser or build_parser()).parse_args(argv)
     logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    from swarm_agent.agent import Agent, check_turn_rate_reachable
+    from swarm_agent.agent import Agent, check_peer_area_cells, check_turn_rate_reachable
     from swarm_agent.agent_config import AgentSettings
     from swarm_agent.autopilot import AutopilotError, AutopilotLink, AutopilotSettings
     from swarm_agent.frames import GeoOrigin
@@ -73,6 +73,7 @@ def main(argv: list[str] | None = None, peer_filter_factory=None, parser=None) -
             raw_agent["mission_start_s"] = args.mission_start
         settings = AgentSettings.from_dict(raw_agent)
         check_turn_rate_reachable(scenario, args.vehicle, settings)  # refuse before connecting anything
+        check_peer_area_cells(scenario, settings)
         sysid = args.sysid or args.vehicle
         if not 1 <= sysid <= 255:
             raise ConfigError([f"--sysid: a MAVLink system id is 1..255, got {sysid} (give --sysid)"])
@@ -94,7 +95,7 @@ def main(argv: list[str] | None = None, peer_filter_factory=None, parser=None) -
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
 
-    peers = PeerLink(zenoh_settings, settings.swarm_id, args.vehicle)
+    peers = PeerLink(zenoh_settings, settings.swarm_id, args.vehicle, area_cell_m=settings.peer_area_cell_m)
     code = EXIT_OK
     agent = None
     try:

@@ -2,8 +2,18 @@
 
 Keys (``<swarm>`` is the swarm id, ``<id>`` the vehicle id in decimal)::
 
-    swarm/<swarm>/state/<id>    PeerState, 48-byte wire encoding (messages.py)
-    swarm/<swarm>/alive/<id>    liveliness token, held while the agent runs
+    swarm/<swarm>/state/<id>            PeerState, 48-byte wire encoding (messages.py)
+    swarm/<swarm>/state/<i>_<j>/<id>    the same, with area cells on (below)
+    swarm/<swarm>/alive/<id>            liveliness token, held while the agent runs
+
+Area cells (``area_cell_m > 0``): the swarm frame is cut into squares of that side; a vehicle
+publishes under the cell its reported position is in (``i = floor(east / side)``, ``j =
+floor(north / side)``) and subscribes to its own cell and the eight around it, following itself
+as it moves. Zenoh routes a state only to sessions subscribed to its cell, so a peer more than
+one cell away costs a receiver nothing, where without cells every agent receives every state of
+the swarm. A peer closer than one side always lies in those nine cells: with the side at least
+the radio range, the cells only drop what the range limit would drop. The keys per vehicle stay
+few (one per cell it flies through).
 
 ``PeerLink`` converts between the wire and ``PeerState`` and does nothing else: ordering,
 staleness, range and the silent-peer failsafe live in ``neighbours.NeighbourTable``. Every
@@ -21,6 +31,7 @@ processes with ``subprocess`` or the ``spawn`` method.
 from __future__ import annotations
 
 import logging
+import math
 import re
 import threading
 import time
@@ -58,6 +69,21 @@ def state_key(swarm_id: str, vehicle_id: int) -> str:
 
 def alive_key(swarm_id: str, vehicle_id: int) -> str:
     return f"swarm/{swarm_id}/alive/{vehicle_id}"
+
+
+def area_cell(position_m: tuple[float, float], cell_m: float) -> tuple[int, int]:
+    """The area cell (i, j) of an East-North position: ``floor(east / cell_m), floor(north / cell_m)``."""
+    return math.floor(position_m[0] / cell_m), math.floor(position_m[1] / cell_m)
+
+
+def area_state_key(swarm_id: str, cell: tuple[int, int], vehicle_id: int) -> str:
+    return f"swarm/{swarm_id}/state/{cell[0]}_{cell[1]}/{vehicle_id}"
+
+
+def cells_around(cell: tuple[int, int]) -> frozenset[tuple[int, int]]:
+    """A cell and its eight neighbours: every cell within one side of a point in ``cell``."""
+    i, j = cell
+    return frozenset((i + di, j + dj) for di in (-1, 0, 1) for dj in (-1, 0, 1))
 
 
 def _parse_vehicle_id(chunk: str) -> int | None:
@@ -109,6 +135,7 @@ class PeerLink:
         *,
         accept: Callable[[PeerState], bool] | None = None,
         inbox_size: int = DEFAULT_INBOX_SIZE,
+        area_cell_m: float = 0.0,
     ) -> None:
         if not isinstance(settings, ZenohSettings):
             raise TypeError(f"settings must be ZenohSettings, got {type(settings).__name__}")
@@ -118,10 +145,14 @@ class PeerLink:
             raise ValueError(f"vehicle_id {vehicle_id!r}: expected an integer in 1..{_MAX_VEHICLE_ID}")
         if inbox_size < 1:
             raise ValueError(f"inbox_size must be >= 1, got {inbox_size}")
+        if isinstance(area_cell_m, bool) or not isinstance(area_cell_m, (int, float)) \
+                or not (area_cell_m == 0 or 0 < area_cell_m < math.inf):
+            raise ValueError(f"area_cell_m {area_cell_m!r}: 0 (off) or a finite side in metres > 0")
         self.settings = settings
         self.swarm_id = swarm_id
         self.vehicle_id = vehicle_id
         self.accept = accept
+        self.area_cell_m = float(area_cell_m)
         self._state_prefix = f"swarm/{swarm_id}/state/"
         self._alive_prefix = f"swarm/{swarm_id}/alive/"
 
@@ -144,7 +175,8 @@ class PeerLink:
 
         self._session = None
         self._publisher = None
-        self._state_sub = None
+        self._state_subs: dict[tuple[int, int] | None, object] = {}  # cell (None: no cells) -> subscriber
+        self._cell: tuple[int, int] | None = None  # the cell we publish in (area cells on)
         self._alive_sub = None
         self._token = None
         self._close_lock = threading.Lock()
@@ -163,13 +195,10 @@ class PeerLink:
         session = zenoh.open(build_zenoh_config(self.settings))
         try:
             # Subscriber before the token: a peer that sees our token can count on delivery.
-            self._state_sub = session.declare_subscriber(
-                self._state_prefix + "*", zenoh.handlers.RingChannel(self._inbox_size),
-                allowed_origin=zenoh.Locality.REMOTE)
-            self._publisher = session.declare_publisher(
-                state_key(self.swarm_id, self.vehicle_id),
-                congestion_control=zenoh.CongestionControl.DROP, express=True,
-                allowed_destination=zenoh.Locality.REMOTE)
+            # With area cells both wait for our first position (publish()).
+            if not self.area_cell_m:
+                self._state_subs[None] = self._declare_subscriber(session, self._state_prefix + "*")
+                self._publisher = self._declare_publisher(session, state_key(self.swarm_id, self.vehicle_id))
             liveliness = session.liveliness()
             self._alive_sub = liveliness.declare_subscriber(self._alive_prefix + "*", self._on_alive, history=True)
             self._token = liveliness.declare_token(alive_key(self.swarm_id, self.vehicle_id))
@@ -181,8 +210,39 @@ class PeerLink:
         with _OPEN_LINKS_LOCK:
             _OPEN_LINKS.add(self)
         _register_exit_hook()
-        log.info("peer link open: vehicle %d on %s* (%s)", self.vehicle_id, self._state_prefix, self.settings.mode)
+        log.info("peer link open: vehicle %d on %s* (%s%s)", self.vehicle_id, self._state_prefix, self.settings.mode,
+                 f", area cells of {self.area_cell_m:g} m" if self.area_cell_m else "")
         return self
+
+    def _declare_subscriber(self, session, key_expr: str):
+        return session.declare_subscriber(key_expr, zenoh.handlers.RingChannel(self._inbox_size),
+                                          allowed_origin=zenoh.Locality.REMOTE)
+
+    def _declare_publisher(self, session, key: str):
+        return session.declare_publisher(key, congestion_control=zenoh.CongestionControl.DROP, express=True,
+                                         allowed_destination=zenoh.Locality.REMOTE)
+
+    def _enter_cell(self, session, cell: tuple[int, int]) -> None:
+        """Publish under ``cell`` and listen to the nine cells around it. New subscriptions come
+        first, so no cell near us goes unheard during the change; the cells left behind are at
+        least one side (more than the radio range) away from anywhere in ``cell``."""
+        wanted = cells_around(cell)
+        for c in wanted - self._state_subs.keys():
+            self._state_subs[c] = self._declare_subscriber(session, f"{self._state_prefix}{c[0]}_{c[1]}/*")
+        for c in [c for c in self._state_subs if c not in wanted]:
+            self._undeclare(self._state_subs.pop(c))
+        old, self._publisher = self._publisher, self._declare_publisher(
+            session, area_state_key(self.swarm_id, cell, self.vehicle_id))
+        if old is not None:
+            self._undeclare(old)
+        self._cell = cell
+
+    @staticmethod
+    def _undeclare(entity) -> None:
+        try:
+            entity.undeclare()
+        except Exception as exc:  # already gone with a failed session: nothing to undo
+            log.debug("undeclare failed: %s", exc)
 
     def close(self) -> None:
         """Undeclare everything and close the session; idempotent, never raises."""
@@ -190,15 +250,12 @@ class PeerLink:
             session, self._session = self._session, None
             if session is None:
                 return
-            entities = (self._token, self._alive_sub, self._state_sub, self._publisher)
-            self._token = self._alive_sub = self._state_sub = self._publisher = None
+            entities = (self._token, self._alive_sub, *self._state_subs.values(), self._publisher)
+            self._token = self._alive_sub = self._publisher = self._cell = None
+            self._state_subs = {}
             for entity in entities:
-                if entity is None:
-                    continue
-                try:
-                    entity.undeclare()
-                except Exception as exc:  # already gone with a failed session: nothing to undo
-                    log.debug("undeclare failed: %s", exc)
+                if entity is not None:
+                    self._undeclare(entity)
             try:
                 session.close()  # not ``with``: see the Zenoh notes, 'Already borrowed'
             except Exception as exc:
@@ -240,10 +297,14 @@ class PeerLink:
         """Send our state (best effort: dropped rather than queued under congestion)."""
         if state.vehicle_id != self.vehicle_id:
             raise ValueError(f"state of vehicle {state.vehicle_id} published by vehicle {self.vehicle_id}")
-        publisher = self._publisher
-        if publisher is None:
+        session = self._session
+        if session is None:
             raise RuntimeError("PeerLink is not open")
-        publisher.put(encode_peer_state(state))
+        if self.area_cell_m:
+            cell = area_cell(state.position_m, self.area_cell_m)
+            if cell != self._cell:
+                self._enter_cell(session, cell)
+        self._publisher.put(encode_peer_state(state))
         self._counts["published"] += 1
 
     def poll(self) -> list[tuple[PeerState, float]]:
@@ -252,10 +313,12 @@ class PeerLink:
         Exceptions raised by ``accept`` propagate (a bug in the caller's filter).
         """
         out: list[tuple[PeerState, float]] = []
-        sub = self._state_sub
-        if sub is None:
-            return out
         t = time.monotonic()
+        for sub in tuple(self._state_subs.values()):
+            self._drain(sub, t, out)
+        return out
+
+    def _drain(self, sub, t: float, out: list[tuple[PeerState, float]]) -> None:
         while (sample := sub.try_recv()) is not None:
             self._counts["received"] += 1
             payload = sample.payload
@@ -272,12 +335,12 @@ class PeerLink:
                 continue
             self._counts["delivered"] += 1
             out.append((state, t))
-        return out
 
     def _check(self, key: str, data: bytes | int) -> PeerState | None:
         if not key.startswith(self._state_prefix):
             return self._drop("swarm")
-        key_id = _parse_vehicle_id(key[len(self._state_prefix):])
+        # the id is the last chunk: state/<id>, or state/<cell>/<id> with area cells
+        key_id = _parse_vehicle_id(key.rpartition("/")[2])
         if key_id is None:
             return self._drop("key")
         if isinstance(data, int):
@@ -338,4 +401,5 @@ class PeerLink:
         return out
 
 
-__all__ = ["PeerLink", "DROP_REASONS", "MAX_PAYLOAD_BYTES", "state_key", "alive_key"]
+__all__ = ["PeerLink", "DROP_REASONS", "MAX_PAYLOAD_BYTES", "state_key", "alive_key", "area_cell", "area_state_key",
+           "cells_around"]

@@ -13,9 +13,11 @@ from pathlib import Path
 
 import pytest
 import zenoh
+from hypothesis import given
+from hypothesis import strategies as st
 
 from swarm_agent.messages import PeerState, encode_peer_state
-from swarm_agent.peers import DROP_REASONS, PeerLink, state_key
+from swarm_agent.peers import DROP_REASONS, PeerLink, area_cell, area_state_key, cells_around, state_key
 from swarm_agent.zenoh_config import (ZenohSettings, ZenohSettingsError, build_zenoh_config,
                                       load_zenoh_settings)
 
@@ -54,12 +56,13 @@ def links():
     port = _free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
 
-    def make(vehicle_id: int, *, swarm: str = SWARM, accept=None, inbox_size: int = 1024) -> PeerLink:
+    def make(vehicle_id: int, *, swarm: str = SWARM, accept=None, inbox_size: int = 1024,
+             area_cell_m: float = 0.0) -> PeerLink:
         if opened:
             settings = ZenohSettings(connect=[endpoint], extra_json5=PATIENT)
         else:
             settings = ZenohSettings(listen=[endpoint], extra_json5=PATIENT)
-        link = PeerLink(settings, swarm, vehicle_id, accept=accept, inbox_size=inbox_size)
+        link = PeerLink(settings, swarm, vehicle_id, accept=accept, inbox_size=inbox_size, area_cell_m=area_cell_m)
         opened.append(link)
         return link.open()
 
@@ -312,3 +315,94 @@ def test_unclosed_link_does_not_hang_exit(links):
         pytest.fail("interpreter hung at exit with an open PeerLink")
     assert proc.returncode == 0, err
     assert json.loads(out.strip().splitlines()[-1]) == {"open": True}
+
+
+# --- area cells -------------------------------------------------------------------------------
+
+CELL_M = 1000.0
+
+
+def _at(vid: int, seq: int, east_m: float, north_m: float) -> PeerState:
+    return PeerState(vid, seq, float(seq), (east_m, north_m), (east_m, north_m), 0.0, 20.0)
+
+
+_coordinate = st.floats(-1e5, 1e5, allow_nan=False)
+
+
+@given(_coordinate, _coordinate, st.floats(0, 1), st.floats(-math.pi, math.pi), st.floats(10.0, 5000.0))
+def test_a_point_within_one_side_lies_in_the_nine_cells_around_ours(east, north, fraction, bearing, side):
+    distance = fraction * side
+    other = (east + distance * math.cos(bearing), north + distance * math.sin(bearing))
+    assert area_cell(other, side) in cells_around(area_cell((east, north), side))
+
+
+def test_area_cells_are_floored_so_negative_coordinates_do_not_share_cell_zero():
+    assert area_cell((0.0, 0.0), CELL_M) == (0, 0)
+    assert area_cell((-0.1, 999.9), CELL_M) == (-1, 0)
+    assert area_cell((2500.0, -1000.0), CELL_M) == (2, -1)
+    assert area_state_key("s", (2, -1), 7) == "swarm/s/state/2_-1/7"
+
+
+def _until_heard(receiver: PeerLink, sender: PeerLink, vid: int, where, timeout_s: float = 5.0) -> list[PeerState]:
+    """Publish from both until ``receiver`` hears ``sender`` (declarations take a moment to spread)."""
+    deadline = time.monotonic() + timeout_s
+    seq = 0
+    while time.monotonic() < deadline:
+        seq += 1
+        sender.publish(_at(vid, seq, *where))
+        got = [s for s, _ in _wait(receiver.poll, timeout_s=0.05)]
+        if got:
+            return got
+    return []
+
+
+def test_area_cells_deliver_a_peer_in_a_neighbouring_cell(links):
+    a, b = links(1, area_cell_m=CELL_M), links(2, area_cell_m=CELL_M)
+    assert a.wait_for_peers([2], 5.0)
+    a.publish(_at(1, 1, 100.0, 100.0))  # cell (0, 0): a now listens to (-1..1, -1..1)
+    got = _until_heard(a, b, 2, (-900.0, 1900.0))  # cell (-1, 1)
+    assert got and got[-1].position_m == (-900.0, 1900.0)
+
+
+def test_area_cells_never_deliver_a_peer_two_cells_away(links):
+    a = links(1, area_cell_m=CELL_M)
+    far, near = links(2, area_cell_m=CELL_M), links(3, area_cell_m=CELL_M)
+    assert a.wait_for_peers([2, 3], 5.0)
+    a.publish(_at(1, 1, 100.0, 100.0))
+    assert _until_heard(a, near, 3, (900.0, 900.0))
+    before = a.stats()["received"]
+    for seq in range(100, 120):
+        far.publish(_at(2, seq, 2100.0, 100.0))  # cell (2, 0)
+        near.publish(_at(3, seq, 900.0, 900.0))  # the sentinel: once its last state is in, so is far's
+    got = []
+    assert _wait(lambda: got.extend(s for s, _ in a.poll()) or any(s.seq == 119 for s in got))
+    assert {s.vehicle_id for s in got} == {3}
+    assert a.stats()["received"] - before == len(got)  # far's states never reached a's inbox
+
+
+def test_area_cells_follow_the_receiver_as_it_moves(links):
+    a, b = links(1, area_cell_m=CELL_M), links(2, area_cell_m=CELL_M)
+    assert a.wait_for_peers([2], 5.0)
+    a.publish(_at(1, 1, 100.0, 100.0))
+    b.publish(_at(2, 1, 3500.0, 100.0))  # cell (3, 0): out of a's cells
+    time.sleep(0.1)
+    assert a.poll() == []
+    a.publish(_at(1, 2, 2500.0, 100.0))  # a moves to (2, 0): b's cell is now next to it
+    assert _until_heard(a, b, 2, (3500.0, 100.0))
+    assert a.stats()["dropped"] == dict.fromkeys(DROP_REASONS, 0)
+
+
+def test_area_cells_off_and_on_do_not_mix(links):
+    """A swarm uses cells everywhere or nowhere: the keys differ, so the two never meet."""
+    a, b = links(1), links(2, area_cell_m=CELL_M)
+    assert a.wait_for_peers([2], 5.0)
+    for seq in range(1, 20):
+        b.publish(_at(2, seq, 0.0, 0.0))
+        time.sleep(0.01)
+    assert a.poll() == []
+
+
+@pytest.mark.parametrize("bad", [-1.0, math.inf, math.nan, True, "1000"])
+def test_area_cell_side_must_be_zero_or_a_positive_distance(bad):
+    with pytest.raises(ValueError, match="area_cell_m"):
+        PeerLink(ZenohSettings(), SWARM, 1, area_cell_m=bad)

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from sim_bridge.launcher import GUIDED, NotReady, SwarmOptions, SwarmRun
+from sim_bridge.launcher import GUIDED, NotReady, SwarmOptions, SwarmRun, sitl_groups, sitl_name
 from sim_bridge.recorder import compute_metrics
 from swarm_agent.scenario import load_scenario
 from tests.conftest import CONFIG, ROOT
@@ -54,6 +54,41 @@ def test_short_swarm_run_gets_ready_stays_separated_and_writes_the_run_output(tm
     for name in ("timeseries.csv", "trajectories.png", "separation.png", "tracking_error.png",
                  "logs/agent-1.log", "logs/agent-2.json", "logs/sitl-1.log", "logs/sitl-2.tlog"):
         assert (out / name).stat().st_size > 0, name
+
+
+def test_sitl_processes_group_aircraft_of_one_speed_in_id_order():
+    scenario = load_scenario(CONFIG / "paper8.toml")  # four fast aircraft, four slow ones
+    speed = {v.id: v.params.speed_m_s for v in scenario.vehicles}
+    groups = sitl_groups(scenario, 3)
+    assert sorted(vid for g in groups for vid in g) == sorted(speed)
+    assert all(len(g) <= 3 and len({speed[v] for v in g}) == 1 and g == sorted(g) for g in groups)
+    assert len(groups) == 4  # 3 + 1 of each speed
+    assert sorted(sitl_groups(scenario, 1)) == [[vid] for vid in sorted(speed)]
+
+
+def test_sitl_process_names_say_which_aircraft_they_fly():
+    assert [sitl_name(ids) for ids in ([4], [3, 4, 5], [1, 5])] == ["sitl-4", "sitl-3-5", "sitl-1_5"]
+
+
+def test_shared_sitl_process_and_area_cells_fly_the_head_on_conflict_clear(tmp_path):
+    """Both aircraft in one SITL process; peers keyed by 1.6 km area cells, so that the agents,
+    4 km apart (cells -2 and 1), hear each other only from when their cells touch."""
+    out = tmp_path / "run"
+    config = headon_variant(tmp_path, start_m=2000.0, duration_s=360.0)
+    proc = subprocess.run(
+        [sys.executable, "-m", "sim_bridge.cli", "run", str(config), "--out", str(out), "--speedup", "20",
+         "--no-progress", "--aircraft-per-sitl", "2", "--set", "agent.peer_area_cell_m=1600"],
+        cwd=ROOT, capture_output=True, text=True, timeout=240,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["separation_violations"] == 0
+    assert metrics["min_vehicle_distance_m"] < 1545.0  # they did meet within radio range
+    assert (out / "logs" / "sitl-1-2.log").exists() and not (out / "logs" / "sitl-1.log").exists()
+    assert all((out / "logs" / f"sitl-{vid}.tlog").stat().st_size > 0 for vid in (1, 2))
+    one, two = (json.loads((out / "logs" / f"agent-{vid}.json").read_text()) for vid in (1, 2))
+    assert 0 < one["peers"]["received"] < two["peers"]["published"] - 100  # over 5 s not delivered
+    assert one["neighbours"]["accepted"] > 0
 
 
 def test_the_local_mesh_runs_on_unix_sockets_that_are_removed_after_the_run(tmp_path):

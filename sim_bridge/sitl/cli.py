@@ -56,7 +56,8 @@ def build_parser() -> argparse.ArgumentParser:
                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("--instance", type=int, default=0, help="instance I: sysid I+1, TCP 5760+10*I")
     p.add_argument("--count", type=int, default=1, help="aircraft in this process (instances I..I+N-1)")
-    p.add_argument("--sysid", type=int, help="system id of the first aircraft (default I+1)")
+    p.add_argument("--sysid", type=int, action="append", default=[],
+                   help="system id of the first aircraft (default I+1; the others follow), or once per aircraft")
     p.add_argument("--endpoint", action="append", default=[],
                    help="MAVLink endpoint, once per aircraft (tcpin:/udpin:/udpout:HOST:PORT; port 0 = any)")
     p.add_argument("--home", type=_geo, default=VehicleConfig.home, help="home LAT,LON[,ALT_AMSL]")
@@ -122,10 +123,14 @@ def vehicle_configs(args) -> list[VehicleConfig]:
     if len(args.endpoint) > args.count or len(args.start) > args.count:
         raise SystemExit("more --endpoint/--start options than aircraft")
     key = _signing_key(args)
-    first_sysid = args.sysid if args.sysid is not None else args.instance + 1
+    if len(args.sysid) > 1 and len(args.sysid) != args.count:
+        raise SystemExit(f"--sysid given {len(args.sysid)} times for {args.count} aircraft: once, or once per aircraft")
+    if len(set(args.sysid)) != len(args.sysid):
+        raise SystemExit(f"--sysid values repeat: {args.sysid}")
+    first_sysid = args.sysid[0] if args.sysid else args.instance + 1
     configs = []
     for k in range(args.count):
-        sysid = first_sysid + k
+        sysid = args.sysid[k] if len(args.sysid) > 1 else first_sysid + k
         if not 1 <= sysid <= 255:
             raise SystemExit(f"system id {sysid} outside 1..255")
         start = args.start[k] if k < len(args.start) else [0.0, 0.0]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from sitl_harness import PLANE_MODES, heading_diff_deg
@@ -285,6 +286,24 @@ def test_several_aircraft_in_one_process(sitl_factory):
         sitl_factory.clients.append(c)
         assert c.hb.get_srcSystem() == sysid
         assert c.set_mode("GUIDED") == ACCEPTED
+
+
+def test_aircraft_in_one_process_take_a_system_id_each_when_given_one_each(sitl_factory):
+    proc = sitl_factory("--speedup", "5", "--count", "2", "--sysid", "7", "--sysid", "3", "--start", "0,0",
+                        "--start", "500,0", count=2)
+    assert set(proc.endpoints) == {7, 3}
+    c = proc.connect(3)
+    sitl_factory.clients.append(c)
+    assert c.hb.get_srcSystem() == 3
+
+
+@pytest.mark.parametrize("sysids, message", [(("1", "2"), "once per aircraft"), (("4", "4", "4"), "repeat")])
+def test_system_ids_that_do_not_fit_the_aircraft_are_refused(sysids, message):
+    from sim_bridge.sitl.cli import build_parser, vehicle_configs
+
+    argv = ["--count", "3"] + [arg for sysid in sysids for arg in ("--sysid", sysid)]
+    with pytest.raises(SystemExit, match=message):
+        vehicle_configs(build_parser().parse_args(argv))
 
 
 def test_mode_names_as_pymavlink_reads_them(sitl):
