@@ -110,6 +110,7 @@ class Agent:
         self.seq = 0
         self._last_publish_s = -math.inf
         self._silent_publish_wall_s = -math.inf  # last publication while link lost or telemetry stale
+        self._streams_wanted = False  # reconnected: request the streams when the heartbeat is back
         self._started_wall_s = wall_clock()
 
     # --- phases ------------------------------------------------------------------------
@@ -166,6 +167,12 @@ class Agent:
             return
         if self.phase is Phase.LINK_LOST:  # until positions flow again the state is stale
             self._enter(Phase.TELEMETRY_STALE if self.aux is not None else Phase.WAITING, "heartbeat back")
+            if self._streams_wanted:
+                # after a reconnection: the streams again, but never the mode. A pilot may have
+                # taken the aircraft out of GUIDED during the outage; the agent re-engages only
+                # if it is in GUIDED
+                self._streams_wanted = False
+                self.autopilot.request_streams()
         stale_for = None if self.telemetry_wall_s is None else self.wall() - self.telemetry_wall_s
         if stale_for is not None and stale_for > self.settings.telemetry_timeout_s and self.phase is Phase.ENGAGED:
             self._enter(Phase.TELEMETRY_STALE, f"no position for {stale_for:.2f} s")
@@ -293,11 +300,6 @@ class Agent:
             self.autopilot.arm()
         self.autopilot.hold_speed_and_altitude(float(self.gains.speed_m_s[0]), self.settings.altitude_m)
 
-    def restart_streams(self, heartbeat_timeout_s: float) -> None:
-        """After a reconnection: the streams again, but never the mode. A pilot may have taken
-        the aircraft out of GUIDED during the outage; the agent re-engages only if it is in GUIDED."""
-        self.autopilot.wait_heartbeat(heartbeat_timeout_s)
-        self.autopilot.request_streams()
 
     def run_once(self, timeout_s: float = 0.05) -> None:
         """Wait up to ``timeout_s`` for telemetry; tick on the newest sample; run the failsafes.
@@ -323,8 +325,12 @@ class Agent:
             self.publish_state()
 
     def reconnect(self) -> None:
+        """A new connection (one attempt, bounded by the autopilot's connect timeout). The loop
+        does not wait here for a heartbeat: it goes on publishing and checking its failsafes,
+        and asks for the streams again when a heartbeat comes back."""
         log.warning("vehicle %d: reconnecting to %s", self.vehicle_id, self.autopilot.settings.url)
         self.counters["reconnects"] += 1
+        self._streams_wanted = True
         self.autopilot.close()
         self.autopilot.open()
 

@@ -11,9 +11,11 @@ rates and angles give the Euler yaw rate psi-dot (positive turning right), and o
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import os
+import socket
 import time
 from collections import Counter
 from dataclasses import dataclass
@@ -61,6 +63,18 @@ class AutopilotSettings:
     command_timeout_s: float = 1.5
     command_retries: int = 3
     signing_key_hex: str | None = None  # 64 hex digits = 32-byte MAVLink 2 signing key
+    connect_timeout_s: float = 0.25  # one TCP connection attempt; the control loop waits this at most
+
+
+@contextlib.contextmanager
+def _socket_timeout(seconds: float):
+    """Sockets created inside get this timeout: pymavlink's TCP connect has none of its own."""
+    previous = socket.getdefaulttimeout()
+    socket.setdefaulttimeout(seconds)
+    try:
+        yield
+    finally:
+        socket.setdefaulttimeout(previous)
 
 
 def _result_name(result: int) -> str:
@@ -85,14 +99,42 @@ class AutopilotLink:
 
     # --- connection --------------------------------------------------------------------
 
-    def open(self) -> None:
+    def open(self, wait_s: float = 0.0) -> None:
+        """Connect: one attempt within ``connect_timeout_s``, repeated every half second for up
+        to ``wait_s`` (at start-up, for an autopilot that is not listening yet).
+
+        Reconnections (``wait_s = 0``) and those pymavlink makes by itself (``autoreconnect``, on
+        a reset or EOF) run in the control loop's thread: each is a single attempt bounded in
+        time, never pymavlink's default of retries a second apart, nor a connect to a frozen or
+        unreachable host that blocks for minutes."""
+        deadline = time.monotonic() + wait_s
+        while True:
+            try:
+                return self._open_once()
+            except AutopilotError:
+                if time.monotonic() + 0.5 > deadline:
+                    raise
+                time.sleep(0.5)
+
+    def _open_once(self) -> None:
         s = self.settings
         try:
-            self.conn = mavutil.mavlink_connection(
-                s.url, source_system=s.system_id, source_component=s.component_id, autoreconnect=True
-            )
+            with _socket_timeout(s.connect_timeout_s):
+                conn = mavutil.mavlink_connection(
+                    s.url, source_system=s.system_id, source_component=s.component_id, autoreconnect=True,
+                    retries=0,
+                )
         except OSError as exc:  # e.g. TCP connection refused: no autopilot listening (yet)
             raise AutopilotError(f"cannot open {s.url}: {exc}") from exc
+        if hasattr(conn, "do_connect"):  # TCP: the reconnections pymavlink makes on its own
+            connect = conn.do_connect
+
+            def bounded_connect():
+                with _socket_timeout(s.connect_timeout_s):
+                    connect()
+
+            conn.do_connect = bounded_connect
+        self.conn = conn
         if s.signing_key_hex:
             key = bytes.fromhex(s.signing_key_hex)
             if len(key) != 32:

@@ -100,7 +100,7 @@ def main(argv: list[str] | None = None, peer_filter_factory=None, parser=None) -
     agent = None
     try:
         peers.open()
-        autopilot.open()
+        autopilot.open(wait_s=STARTUP_WAIT_S)
         peer_filter = peer_filter_factory(scenario, args.vehicle, args) if peer_filter_factory else None
         agent = Agent(scenario, args.vehicle, settings, autopilot, peers, peer_filter)
         # Everything built so far (modules, configuration) lives for the whole flight: keep it
@@ -132,27 +132,33 @@ def main(argv: list[str] | None = None, peer_filter_factory=None, parser=None) -
     return code
 
 
+STARTUP_WAIT_S = 30.0  # wall seconds for the autopilot to listen and heartbeat at start-up
+
+
 def run(agent, stop: threading.Event) -> None:
     """The loop, with reconnection after a lost link (backing off up to 5 s)."""
     from swarm_agent.agent import Phase
     from swarm_agent.autopilot import AutopilotError
 
     backoff = 0.5
-    lost_since = None
+    next_attempt = None
     while not stop.is_set():
         agent.run_once()
-        if agent.phase is Phase.LINK_LOST:
-            lost_since = lost_since or time.monotonic()
-            if time.monotonic() - lost_since > backoff:
-                try:
-                    agent.reconnect()  # raises AutopilotError while nothing listens (TCP refused)
-                    agent.restart_streams(heartbeat_timeout_s=backoff)
-                    backoff, lost_since = 0.5, None
-                except AutopilotError as exc:
-                    log.warning("vehicle %d: %s", agent.vehicle_id, exc)
-                    backoff, lost_since = min(2 * backoff, 5.0), time.monotonic()
-        else:
-            lost_since = None
+        if agent.phase is not Phase.LINK_LOST:
+            backoff, next_attempt = 0.5, None
+            continue
+        now = time.monotonic()
+        if next_attempt is None:
+            next_attempt = now + backoff
+        elif now >= next_attempt:
+            # a new connection; if no heartbeat comes back on it before the next attempt, the
+            # one after waits twice as long (an autopilot heartbeats at 1 Hz)
+            try:
+                agent.reconnect()
+            except AutopilotError as exc:  # nothing listens (TCP refused), or the connect timed out
+                log.warning("vehicle %d: %s", agent.vehicle_id, exc)
+            backoff = min(2 * backoff, 5.0)
+            next_attempt = now + backoff
 
 
 if __name__ == "__main__":

@@ -1,16 +1,64 @@
-"""AutopilotLink without a socket: polling while the link is down, and what it makes of messages."""
+"""AutopilotLink on its own: connecting, polling while the link is down, and what it makes of messages."""
 
 from __future__ import annotations
 
 import math
+import socket
+import threading
 import time
 
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from swarm_agent.autopilot import AutopilotLink, AutopilotSettings, mavlink
+from swarm_agent.autopilot import AutopilotError, AutopilotLink, AutopilotSettings, mavlink
 from swarm_agent.frames import GeoOrigin
+
+
+def _closed_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_a_refused_connection_is_one_attempt_not_pymavlinks_retries(capfd):
+    link = AutopilotLink(AutopilotSettings(url=f"tcp:127.0.0.1:{_closed_port()}", system_id=1), GeoOrigin(47.0, 8.0))
+    with pytest.raises(AutopilotError, match="refused"):
+        link.open()
+    assert "sleeping" not in capfd.readouterr().out  # pymavlink's retry loop, a second per retry
+    assert link.conn is None
+
+
+def test_a_connection_that_hangs_is_given_up_after_the_connect_timeout():
+    """A listener that never accepts, its queue full (a frozen autopilot, or SYNs into the void):
+    without a timeout the connect would block the control loop for minutes."""
+    with socket.socket() as server:
+        server.bind(("127.0.0.1", 0))
+        server.listen(0)
+        port = server.getsockname()[1]
+        queued = []
+        for _ in range(8):
+            c = socket.socket()
+            c.setblocking(False)
+            c.connect_ex(("127.0.0.1", port))
+            queued.append(c)
+        link = AutopilotLink(AutopilotSettings(url=f"tcp:127.0.0.1:{port}", system_id=1, connect_timeout_s=0.2),
+                             GeoOrigin(47.0, 8.0))
+        outcome = []
+
+        def attempt():
+            try:
+                link.open()
+                outcome.append("open")
+            except AutopilotError as exc:
+                outcome.append(str(exc))
+
+        t = threading.Thread(target=attempt, daemon=True)
+        t.start()
+        t.join(timeout=20.0)
+        for c in queued:
+            c.close()
+    assert outcome and "timed out" in outcome[0]
 
 
 def test_polling_without_a_link_waits_its_timeout_instead_of_spinning():
