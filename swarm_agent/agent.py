@@ -281,7 +281,7 @@ class Agent:
         tel = self.telemetry
         if tel is None:
             return
-        aux = tuple(float(x) for x in self.aux[0]) if (self.aux is not None and self.commanding) else tel.position_m
+        aux = tuple(self.aux[0].tolist()) if (self.aux is not None and self.commanding) else tel.position_m
         self.seq += 1
         self.peers.publish(PeerState(
             self.vehicle_id, self.seq, tel.time_s, tel.position_m, aux,
@@ -299,7 +299,6 @@ class Agent:
         if self.settings.arm and not self.autopilot.armed:
             self.autopilot.arm()
         self.autopilot.hold_speed_and_altitude(float(self.gains.speed_m_s[0]), self.settings.altitude_m)
-
 
     def run_once(self, timeout_s: float = 0.05) -> None:
         """Wait up to ``timeout_s`` for telemetry; tick on the newest sample; run the failsafes.

@@ -137,12 +137,12 @@ def phi_to_heading_cw_from_north(phi_rad):
 
 def yaw_rate_to_turn_rate(psi_dot_rad_s):
     """Yaw rate (positive turning right) to controller turn rate omega (positive CCW)."""
-    return -np.asarray(psi_dot_rad_s, dtype=float)
+    return -_number_or_array(psi_dot_rad_s)
 
 
 def turn_rate_to_yaw_rate(omega_rad_s):
     """Controller turn rate omega (positive CCW) to yaw rate (positive turning right)."""
-    return -np.asarray(omega_rad_s, dtype=float)
+    return -_number_or_array(omega_rad_s)
 
 
 def yaw_rate_for_bank(bank_rad, airspeed_m_s):

@@ -51,6 +51,7 @@ DEFAULT_INBOX_SIZE = 1024  # states between two polls; the oldest go first when 
 _SWARM_ID = re.compile(r"^[A-Za-z0-9_.-]+$")  # one key chunk, no wildcards or separators
 _VEHICLE_ID = re.compile(r"^[1-9][0-9]{0,9}$")  # canonical decimal, as published
 _MAX_VEHICLE_ID = 0xFFFFFFFF  # uint32 on the wire
+_MAX_CACHED_KEYS = 4096  # bounds the key cache against a sender cycling through keys
 
 # Reasons a received payload is dropped (decode_peer_state reasons first).
 DROP_REASONS = (
@@ -164,6 +165,7 @@ class PeerLink:
         # the neighbour table are taken on the swarm time base, not from this stamp.
         self._inbox_size = inbox_size
         self._last_seq: dict[int, int] = {}
+        self._key_ids: dict[str, int | None] = {}  # received key -> its vehicle id (None: not an id)
         self._missed = 0  # sequence numbers never received (transport loss or a full ring)
         self._events: deque[tuple[str, int]] = deque(maxlen=inbox_size)
         self._alive: set[int] = set()
@@ -340,7 +342,12 @@ class PeerLink:
         if not key.startswith(self._state_prefix):
             return self._drop("swarm")
         # the id is the last chunk: state/<id>, or state/<cell>/<id> with area cells
-        key_id = _parse_vehicle_id(key.rpartition("/")[2])
+        try:
+            key_id = self._key_ids[key]
+        except KeyError:  # a new key: parsed once (a few per peer), then looked up
+            key_id = _parse_vehicle_id(key.rpartition("/")[2])
+            if len(self._key_ids) < _MAX_CACHED_KEYS:
+                self._key_ids[key] = key_id
         if key_id is None:
             return self._drop("key")
         if isinstance(data, int):
