@@ -9,7 +9,8 @@
 speed-up and reports the factor reached, the agents' deadline misses and telemetry-to-setpoint
 latency, and each process's memory. ``realtime`` flies N small fixed-wings (12 m/s, 45 deg bank,
 on a 1.5 km grid) at speed-up 1 for 30 s and reports the share of missed control deadlines: the
-largest N below 1 % is the largest swarm this machine runs in real time.
+largest N below 1 % is the largest swarm this machine runs in real time. Both print the CPU the
+run's processes used (100 % = one core) and the share the hypervisor stole from this VM meanwhile.
 """
 
 from __future__ import annotations
@@ -50,6 +51,12 @@ def cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+def steal_ticks() -> tuple[int, int]:
+    """(stolen, total) CPU ticks of the machine so far: the hypervisor's share on a shared VM."""
+    fields = [int(v) for v in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
+    return fields[7], sum(fields[:8])
+
+
 def fly(config: Path, speedup: float, duration_s: float, out: Path, overrides=(), aircraft_per_sitl: int = 1) -> dict:
     scenario = load_scenario(config, list(overrides))
     options = SwarmOptions(out_dir=out, speedup=speedup, duration_s=duration_s, progress=False,
@@ -72,8 +79,10 @@ def fly(config: Path, speedup: float, duration_s: float, out: Path, overrides=()
         sampler = threading.Thread(target=sample_memory, daemon=True)
         sampler.start()
         cpu0, launcher0, wall0 = {c.name: cpu_s(c.proc.pid) for c in run.children}, time.process_time(), time.monotonic()
+        steal0 = steal_ticks()
         run.fly()
         cpu1, launcher1, wall1 = {c.name: cpu_s(c.proc.pid) for c in run.children}, time.process_time(), time.monotonic()
+        steal1 = steal_ticks()
         stop.set()
     cpu_share = (sum(cpu1[k] - cpu0[k] for k in cpu1) + launcher1 - launcher0) / (wall1 - wall0)
     stats = [json.loads(p.read_text()) for p in sorted((out / "logs").glob("agent-*.json"))]
@@ -87,6 +96,7 @@ def fly(config: Path, speedup: float, duration_s: float, out: Path, overrides=()
         "speedup": speedup,
         "rtf": duration_s / run.wall_time_s,
         "cpu_percent": 100.0 * cpu_share,
+        "steal_percent": 100.0 * (steal1[0] - steal0[0]) / max(steal1[1] - steal0[1], 1),
         "ticks": ticks,
         "missed_share": (misses + skipped) / max(expected, 1),
         "latency_ms_p50": statistics.median(t["latency_ms_p50"] for t in timing),
@@ -117,10 +127,10 @@ def grid_scenario(n: int, path: Path) -> Path:
 def row(r: dict) -> str:
     return (f"{r['n']:>4} {r['speedup']:>7.1f} {r['rtf']:>6.2f} {100 * r['missed_share']:>8.2f}% "
             f"{r['latency_ms_p50']:>9.2f} {r['latency_ms_p99']:>9.2f} {r['sitl_rss_mb']:>8.0f} {r['agent_rss_mb']:>9.0f} "
-            f"{r['cpu_percent']:>6.0f}%")
+            f"{r['cpu_percent']:>6.0f}% {r['steal_percent']:>6.1f}%")
 
 
-HEADER = f"{'N':>4} {'speedup':>7} {'RTF':>6} {'missed':>9} {'lat p50ms':>9} {'lat p99ms':>9} {'SITL MB':>8} {'agent MB':>9} {'CPU':>7}"
+HEADER = f"{'N':>4} {'speedup':>7} {'RTF':>6} {'missed':>9} {'lat p50ms':>9} {'lat p99ms':>9} {'SITL MB':>8} {'agent MB':>9} {'CPU':>7} {'stolen':>7}"
 
 
 def main() -> None:

@@ -99,24 +99,13 @@ class AutopilotLink:
 
     # --- connection --------------------------------------------------------------------
 
-    def open(self, wait_s: float = 0.0) -> None:
-        """Connect: one attempt within ``connect_timeout_s``, repeated every half second for up
-        to ``wait_s`` (at start-up, for an autopilot that is not listening yet).
+    def open(self) -> None:
+        """Connect: one attempt, within ``connect_timeout_s``.
 
-        Reconnections (``wait_s = 0``) and those pymavlink makes by itself (``autoreconnect``, on
-        a reset or EOF) run in the control loop's thread: each is a single attempt bounded in
+        The open and every reconnection pymavlink makes by itself (``autoreconnect``, on a
+        reset or EOF) run in the control loop's thread: each is a single attempt bounded in
         time, never pymavlink's default of retries a second apart, nor a connect to a frozen or
         unreachable host that blocks for minutes."""
-        deadline = time.monotonic() + wait_s
-        while True:
-            try:
-                return self._open_once()
-            except AutopilotError:
-                if time.monotonic() + 0.5 > deadline:
-                    raise
-                time.sleep(0.5)
-
-    def _open_once(self) -> None:
         s = self.settings
         try:
             with _socket_timeout(s.connect_timeout_s):

@@ -100,7 +100,7 @@ def main(argv: list[str] | None = None, peer_filter_factory=None, parser=None) -
     agent = None
     try:
         peers.open()
-        autopilot.open(wait_s=STARTUP_WAIT_S)
+        open_autopilot(autopilot, stop)
         peer_filter = peer_filter_factory(scenario, args.vehicle, args) if peer_filter_factory else None
         agent = Agent(scenario, args.vehicle, settings, autopilot, peers, peer_filter)
         # Everything built so far (modules, configuration) lives for the whole flight: keep it
@@ -132,7 +132,22 @@ def main(argv: list[str] | None = None, peer_filter_factory=None, parser=None) -
     return code
 
 
-STARTUP_WAIT_S = 30.0  # wall seconds for the autopilot to listen and heartbeat at start-up
+STARTUP_WAIT_S = 30.0  # wall seconds for the autopilot to listen at start-up
+
+
+def open_autopilot(autopilot, stop: threading.Event) -> None:
+    """Connect at start-up, trying every half second for up to STARTUP_WAIT_S (an autopilot
+    started with us may not listen yet) unless asked to stop."""
+    from swarm_agent.autopilot import AutopilotError
+
+    deadline = time.monotonic() + STARTUP_WAIT_S
+    while True:
+        try:
+            return autopilot.open()
+        except AutopilotError:
+            if stop.is_set() or time.monotonic() > deadline:
+                raise
+            stop.wait(0.5)
 
 
 def run(agent, stop: threading.Event) -> None:

@@ -99,3 +99,34 @@ def test_an_attitude_with_non_finite_angles_is_counted_and_changes_nothing():
     link._handle(_received(enc.attitude_encode(0, math.inf, 0.0, 0.0, 0.0, 0.1, 0.3)))
     link._handle(_received(enc.attitude_encode(0, 0.2, math.nan, 0.0, 0.0, 0.1, 0.3)))
     assert link._yaw_rate_rad_s == before and link.counters["bad_attitude"] == 2
+
+
+def test_at_start_up_the_agent_waits_for_an_autopilot_that_is_not_listening_yet():
+    from swarm_agent.cli import open_autopilot
+
+    port = _closed_port()
+    server = socket.socket()
+
+    def start_listening_later():
+        time.sleep(1.2)  # two refused attempts first
+        server.bind(("127.0.0.1", port))
+        server.listen(1)
+
+    threading.Thread(target=start_listening_later, daemon=True).start()
+    link = AutopilotLink(AutopilotSettings(url=f"tcp:127.0.0.1:{port}", system_id=1), GeoOrigin(47.0, 8.0))
+    try:
+        open_autopilot(link, threading.Event())
+        assert link.conn is not None
+    finally:
+        link.close()
+        server.close()
+
+
+def test_a_stop_request_ends_the_start_up_wait():
+    from swarm_agent.cli import open_autopilot
+
+    stop = threading.Event()
+    stop.set()
+    link = AutopilotLink(AutopilotSettings(url=f"tcp:127.0.0.1:{_closed_port()}", system_id=1), GeoOrigin(47.0, 8.0))
+    with pytest.raises(AutopilotError, match="refused"):
+        open_autopilot(link, stop)

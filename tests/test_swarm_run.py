@@ -12,6 +12,7 @@ import pytest
 
 from sim_bridge.launcher import GUIDED, NotReady, SwarmOptions, SwarmRun, sitl_groups, sitl_name
 from sim_bridge.recorder import compute_metrics
+from swarm_agent.params import ConfigError
 from swarm_agent.scenario import load_scenario
 from tests.conftest import CONFIG, ROOT
 
@@ -89,6 +90,14 @@ def test_shared_sitl_process_and_area_cells_fly_the_head_on_conflict_clear(tmp_p
     one, two = (json.loads((out / "logs" / f"agent-{vid}.json").read_text()) for vid in (1, 2))
     assert 0 < one["peers"]["received"] < two["peers"]["published"] - 100  # over 5 s not delivered
     assert one["neighbours"]["accepted"] > 0
+
+
+def test_area_cells_too_small_for_the_radio_range_are_refused_before_anything_starts(tmp_path):
+    overrides = ["agent.peer_area_cell_m=1000"]  # R = 1545 m
+    scenario = load_scenario(CONFIG / "sitl_headon.toml", overrides)
+    with pytest.raises(ConfigError, match=r"agent\.peer_area_cell_m: 1000 m would miss peers in range"):
+        SwarmRun(CONFIG / "sitl_headon.toml", scenario, SwarmOptions(out_dir=tmp_path / "run"), overrides=overrides)
+    assert not (tmp_path / "run").exists()
 
 
 def test_the_local_mesh_runs_on_unix_sockets_that_are_removed_after_the_run(tmp_path):
