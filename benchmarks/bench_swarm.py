@@ -126,11 +126,13 @@ def grid_scenario(n: int, path: Path) -> Path:
 
 def row(r: dict) -> str:
     return (f"{r['n']:>4} {r['speedup']:>7.1f} {r['rtf']:>6.2f} {100 * r['missed_share']:>8.2f}% "
-            f"{r['latency_ms_p50']:>9.2f} {r['latency_ms_p99']:>9.2f} {r['sitl_rss_mb']:>8.0f} {r['agent_rss_mb']:>9.0f} "
+            f"{r['latency_ms_p50']:>9.2f} {r['latency_ms_p99']:>9.2f} {r['sitl_rss_mb']:>8.0f} "
+            f"{r['agent_rss_mb']:>9.0f} "
             f"{r['cpu_percent']:>6.0f}% {r['steal_percent']:>6.1f}%")
 
 
-HEADER = f"{'N':>4} {'speedup':>7} {'RTF':>6} {'missed':>9} {'lat p50ms':>9} {'lat p99ms':>9} {'SITL MB':>8} {'agent MB':>9} {'CPU':>7} {'stolen':>7}"
+HEADER = (f"{'N':>4} {'speedup':>7} {'RTF':>6} {'missed':>9} {'lat p50ms':>9} {'lat p99ms':>9} {'SITL MB':>8} "
+          f"{'agent MB':>9} {'CPU':>7} {'stolen':>7}")
 
 
 def main() -> None:

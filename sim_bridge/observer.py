@@ -1,9 +1,9 @@
 """The launcher's view of a simulated swarm over Zenoh: ground truth, shared states, liveliness.
 
 One session, three subscribers: ``swarm/<id>/truth/*`` (the SITLs' true states),
-``swarm/<id>/state/**`` (what the agents share, with or without area cells) and the agents' liveliness tokens. Every sample
-is kept. Callbacks only append the payload (in a 50-aircraft swarm that is 2,000 a second);
-readers decode what is new under a lock, once, and return copies.
+``swarm/<id>/state/**`` (what the agents share, with or without area cells) and the agents'
+liveliness tokens. Every sample is kept. Callbacks only append the payload (in a 50-aircraft
+swarm that is 2,000 a second); readers decode what is new under a lock, once, and return copies.
 """
 
 from __future__ import annotations
