@@ -62,24 +62,26 @@ def check_turn_rate_reachable(scenario: Scenario, vehicle_id: int, settings: Age
         )], "agent start-up")
 
 
-# Peers close in on each other between two cell updates; one second of it at both speeds is
-# far more than the 1/publish_rate_hz an update can lag.
+# Two peers close in on each other between cell updates (one per publication, on each side):
+# the margin is what both close at top speed in this long, or in two publication periods if
+# that is longer.
 PEER_AREA_MARGIN_S = 1.0
 
 
 def check_peer_area_cells(scenario: Scenario, settings: AgentSettings, range_m: float | None = None) -> None:
-    """Area cells must not cut what the radio hears: side >= range + two top speeds for 1 s."""
+    """Area cells must not cut what the radio hears: side >= range + two top speeds x margin."""
     cell_m = settings.peer_area_cell_m
     if not cell_m:
         return
     range_m = scenario.geometry.comm_range_m if range_m is None else range_m
     fastest = max(v.params.speed_m_s for v in scenario.vehicles)
-    needed = range_m + 2.0 * fastest * PEER_AREA_MARGIN_S
+    margin_s = max(PEER_AREA_MARGIN_S, 2.0 / settings.publish_rate_hz)
+    needed = range_m + 2.0 * fastest * margin_s
     if cell_m < needed:
         raise ConfigError([Violation(
             "peer_area_cell",
             f"agent.peer_area_cell_m: {cell_m:g} m would miss peers in range: needs at least the range "
-            f"{range_m:g} m + 2 x {fastest:g} m/s x {PEER_AREA_MARGIN_S:g} s = {needed:g} m",
+            f"{range_m:g} m + 2 x {fastest:g} m/s x {margin_s:g} s = {needed:g} m",
         )], "agent start-up")
 
 

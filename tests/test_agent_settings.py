@@ -70,3 +70,9 @@ def test_peer_area_cells_smaller_than_the_range_plus_margin_are_refused():
 def test_peer_area_cells_are_checked_against_a_longer_simulated_radio_range():
     with pytest.raises(ConfigError, match=r"the range 2000 m"):
         check_peer_area_cells(_headon(), AgentSettings(peer_area_cell_m=1600.0), range_m=2000.0)
+
+
+def test_slow_publication_widens_the_margin_the_area_cells_need():
+    slow = AgentSettings(peer_area_cell_m=1600.0, publish_rate_hz=0.5)  # cells follow every 2 s
+    with pytest.raises(ConfigError, match=r"2 x 12 m/s x 4 s = 1641 m"):
+        check_peer_area_cells(_headon(), slow)
