@@ -140,10 +140,12 @@ class Flight:
     # --- simulated time and truth ---------------------------------------------------------
 
     def truth(self):
-        return self.observer.latest_truth(self.vehicle_id)
+        """The SITL's latest true state, waiting for the first: the agent can engage before the
+        observer has heard a truth sample."""
+        return wait_until(lambda: self.observer.latest_truth(self.vehicle_id), "a truth sample from the SITL")
 
     def sim_s(self) -> float:
-        t = self.truth()
+        t = self.observer.latest_truth(self.vehicle_id)
         return -math.inf if t is None else t.sim_time_s
 
     def wait_sim(self, sim_s: float, wall_timeout_s: float = WALL_CAP_S) -> None:
