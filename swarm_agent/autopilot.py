@@ -68,7 +68,10 @@ class AutopilotSettings:
 
 @contextlib.contextmanager
 def _socket_timeout(seconds: float):
-    """Sockets created inside get this timeout: pymavlink's TCP connect has none of its own."""
+    """Sockets created inside get this timeout: pymavlink's TCP connect has none of its own.
+
+    The default is process-wide while it lasts (at most one connect); the agent's other threads
+    (Zenoh's) open no Python sockets. pymavlink makes its sockets non-blocking after connecting."""
     previous = socket.getdefaulttimeout()
     socket.setdefaulttimeout(seconds)
     try:
