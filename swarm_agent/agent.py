@@ -28,7 +28,7 @@ from collections import Counter
 import numpy as np
 
 from swarm_agent.agent_config import AgentSettings
-from swarm_agent.autopilot import AutopilotLink, heading_setpoint_rad
+from swarm_agent.autopilot import AutopilotError, AutopilotLink, heading_setpoint_rad
 from swarm_agent.control import control_step, initial_aux_position
 from swarm_agent.frames import bank_for_turn_rate, max_turn_rate_for_bank_limit
 from swarm_agent.messages import PeerState, PeerStatus, Setpoint, Telemetry
@@ -169,15 +169,24 @@ class Agent:
             return
         if self.phase is Phase.LINK_LOST:  # until positions flow again the state is stale
             self._enter(Phase.TELEMETRY_STALE if self.aux is not None else Phase.WAITING, "heartbeat back")
-            if self._streams_wanted:
-                # after a reconnection: the streams again, but never the mode. A pilot may have
-                # taken the aircraft out of GUIDED during the outage; the agent re-engages only
-                # if it is in GUIDED
-                self._streams_wanted = False
-                self.autopilot.request_streams()
+        if self._streams_wanted:
+            self._request_streams_again()
         stale_for = None if self.telemetry_wall_s is None else self.wall() - self.telemetry_wall_s
         if stale_for is not None and stale_for > self.settings.telemetry_timeout_s and self.phase is Phase.ENGAGED:
             self._enter(Phase.TELEMETRY_STALE, f"no position for {stale_for:.2f} s")
+
+    def _request_streams_again(self) -> None:
+        """After a reconnection, once the heartbeat is back: the streams again, but never the
+        mode. A pilot may have taken the aircraft out of GUIDED during the outage; the agent
+        re-engages only if it is in GUIDED. Unanswered or refused: counted, asked again at the
+        next check, and the agent goes on (its link is alive, its streams are what is missing)."""
+        try:
+            self.autopilot.request_streams()
+        except AutopilotError as exc:
+            self.counters["stream_requests_failed"] += 1
+            log.warning("vehicle %d: asking for the streams again failed: %s", self.vehicle_id, exc)
+            return
+        self._streams_wanted = False
 
     # --- one tick ----------------------------------------------------------------------
 

@@ -130,3 +130,37 @@ def test_a_stop_request_ends_the_start_up_wait():
     link = AutopilotLink(AutopilotSettings(url=f"tcp:127.0.0.1:{_closed_port()}", system_id=1), GeoOrigin(47.0, 8.0))
     with pytest.raises(AutopilotError, match="refused"):
         open_autopilot(link, stop)
+
+
+def test_streams_unanswered_after_a_reconnection_are_asked_again_and_the_agent_goes_on():
+    from swarm_agent.agent import Agent
+    from swarm_agent.agent_config import AgentSettings
+    from swarm_agent.scenario import load_scenario
+    from tests.conftest import CONFIG
+
+    class Reconnected:
+        """An autopilot link back up (heartbeats) whose first stream request goes unanswered."""
+
+        settings = AutopilotSettings(url="tcp:127.0.0.1:9", system_id=1)
+        link_alive = True
+        requests = 0
+
+        def close(self):
+            pass
+
+        def open(self):
+            pass
+
+        def request_streams(self):
+            self.requests += 1
+            if self.requests == 1:
+                raise AutopilotError("no COMMAND_ACK for command 511 after 3 tries")
+
+    autopilot = Reconnected()
+    agent = Agent(load_scenario(CONFIG / "sitl_headon.toml"), 1, AgentSettings(), autopilot=autopilot, peers=None)
+    agent.reconnect()
+    agent.check_failsafes()  # refused: counted, not raised
+    assert (autopilot.requests, agent.counters["stream_requests_failed"]) == (1, 1)
+    agent.check_failsafes()
+    agent.check_failsafes()
+    assert autopilot.requests == 2  # asked again once, then no more
