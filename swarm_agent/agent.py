@@ -28,7 +28,7 @@ from collections import Counter
 import numpy as np
 
 from swarm_agent.agent_config import AgentSettings
-from swarm_agent.autopilot import AutopilotError, AutopilotLink, heading_setpoint_rad
+from swarm_agent.autopilot import AutopilotError, AutopilotLink, heading_setpoint_rad, mavlink, result_name
 from swarm_agent.control import control_step, initial_aux_position
 from swarm_agent.frames import bank_for_turn_rate, max_turn_rate_for_bank_limit
 from swarm_agent.messages import PeerState, PeerStatus, Setpoint, Telemetry
@@ -113,6 +113,7 @@ class Agent:
         self._last_publish_s = -math.inf
         self._silent_publish_wall_s = -math.inf  # last publication while link lost or telemetry stale
         self._streams_wanted = False  # reconnected: request the streams when the heartbeat is back
+        self._streams_asked_wall_s: float | None = None  # when the pending stream requests went out
         self._started_wall_s = wall_clock()
 
     # --- phases ------------------------------------------------------------------------
@@ -178,15 +179,32 @@ class Agent:
     def _request_streams_again(self) -> None:
         """After a reconnection, once the heartbeat is back: the streams again, but never the
         mode. A pilot may have taken the aircraft out of GUIDED during the outage; the agent
-        re-engages only if it is in GUIDED. Unanswered or refused: counted, asked again at the
-        next check, and the agent goes on (its link is alive, its streams are what is missing)."""
-        try:
-            self.autopilot.request_streams()
-        except AutopilotError as exc:
+        re-engages only if it is in GUIDED.
+
+        The requests go out without waiting, so the loop goes on flying, publishing and checking
+        its failsafes meanwhile. Every request accepted ends it; a refusal, or requests still
+        unanswered after the command timeout, are counted and asked again."""
+        now = self.wall()
+        asked = self._streams_asked_wall_s
+        if asked is not None:
+            answers = self.autopilot.stream_answers
+            refused = [a for a in answers if a != mavlink.MAV_RESULT_ACCEPTED]
+            if not refused and len(answers) >= self.autopilot.stream_count:
+                self._streams_wanted, self._streams_asked_wall_s = False, None
+                return
+            if not refused and now - asked < self.autopilot.settings.command_timeout_s:
+                return
             self.counters["stream_requests_failed"] += 1
-            log.warning("vehicle %d: asking for the streams again failed: %s", self.vehicle_id, exc)
+            why = (f"autopilot answered {', '.join(result_name(a) for a in refused)}" if refused
+                   else f"{len(answers)} of {self.autopilot.stream_count} answered")
+            log.warning("vehicle %d: asking for the streams again failed (%s); asking again", self.vehicle_id, why)
+        try:
+            self.autopilot.send_stream_requests()
+        except AutopilotError as exc:  # the connection dropped meanwhile: the loop reconnects
+            self.counters["stream_requests_failed"] += 1
+            log.warning("vehicle %d: %s", self.vehicle_id, exc)
             return
-        self._streams_wanted = False
+        self._streams_asked_wall_s = now
 
     # --- one tick ----------------------------------------------------------------------
 
@@ -340,7 +358,7 @@ class Agent:
         and asks for the streams again when a heartbeat comes back."""
         log.warning("vehicle %d: reconnecting to %s", self.vehicle_id, self.autopilot.settings.url)
         self.counters["reconnects"] += 1
-        self._streams_wanted = True
+        self._streams_wanted, self._streams_asked_wall_s = True, None
         self.autopilot.close()
         self.autopilot.open()
 

@@ -80,7 +80,7 @@ def _socket_timeout(seconds: float):
         socket.setdefaulttimeout(previous)
 
 
-def _result_name(result: int) -> str:
+def result_name(result: int) -> str:
     entry = mavlink.enums["MAV_RESULT"].get(result)
     return entry.name if entry else str(result)
 
@@ -99,6 +99,7 @@ class AutopilotLink:
         self._boot_to_swarm_s: float | None = None  # SYSTEM_TIME: unix - boot
         self._yaw_rate_rad_s = 0.0
         self._acks: dict[int, int] = {}
+        self.stream_answers: list[int] = []  # MAV_RESULTs to SET_MESSAGE_INTERVAL since send_stream_requests
 
     # --- connection --------------------------------------------------------------------
 
@@ -204,6 +205,8 @@ class AutopilotLink:
                 self.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
         elif kind == "COMMAND_ACK":
             self._acks[msg.command] = msg.result
+            if msg.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
+                self.stream_answers.append(msg.result)
         elif kind == "SYSTEM_TIME":
             if msg.time_unix_usec:
                 self._boot_to_swarm_s = msg.time_unix_usec / 1e6 - msg.time_boot_ms / 1e3
@@ -282,19 +285,40 @@ class AutopilotLink:
 
     def _require(self, what: str, result: int) -> None:
         if result != mavlink.MAV_RESULT_ACCEPTED:
-            raise AutopilotError(f"{what}: autopilot answered {_result_name(result)}")
+            raise AutopilotError(f"{what}: autopilot answered {result_name(result)}")
 
-    def request_streams(self) -> None:
+    def _stream_intervals_us(self) -> tuple[tuple[int, float], ...]:
         """Position and attitude at the control rate, the clock at 1 Hz."""
         interval_us = 1e6 / self.settings.telemetry_rate_hz
-        for msg_id, interval in (
+        return (
             (mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, interval_us),
             (mavlink.MAVLINK_MSG_ID_ATTITUDE, interval_us),
             (mavlink.MAVLINK_MSG_ID_SYSTEM_TIME, 1e6),
-        ):
+        )
+
+    @property
+    def stream_count(self) -> int:
+        return len(self._stream_intervals_us())
+
+    def request_streams(self) -> None:
+        """Ask for the streams, one SET_MESSAGE_INTERVAL at a time, each until it is accepted."""
+        for msg_id, interval in self._stream_intervals_us():
             self._require(
                 f"SET_MESSAGE_INTERVAL {msg_id}",
                 self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval),
+            )
+
+    def send_stream_requests(self) -> None:
+        """The requests of ``request_streams`` sent at once, without waiting: for the control
+        loop, which must not stop for an answer. The answers collect in ``stream_answers`` as
+        ``poll`` reads them (a late answer to an earlier, identical request counts too)."""
+        if self.conn is None:
+            raise AutopilotError(f"stream requests: no connection to {self.settings.url}")
+        self.stream_answers = []
+        for msg_id, interval in self._stream_intervals_us():
+            self.conn.mav.command_long_send(
+                self.settings.system_id, mavlink.MAV_COMP_ID_AUTOPILOT1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+                0, msg_id, interval, 0, 0, 0, 0, 0,
             )
 
     def set_mode(self, name: str) -> None:

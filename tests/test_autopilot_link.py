@@ -132,35 +132,112 @@ def test_a_stop_request_ends_the_start_up_wait():
         open_autopilot(link, stop)
 
 
-def test_streams_unanswered_after_a_reconnection_are_asked_again_and_the_agent_goes_on():
+class _Autopilot:
+    """The autopilot's end of a real TCP link, in pymavlink, driven step by step by the test."""
+
+    def __init__(self):
+        from pymavlink import mavutil
+
+        self.port = _closed_port()
+        self.conn = mavutil.mavlink_connection(f"tcpin:127.0.0.1:{self.port}", source_system=1,
+                                               source_component=mavlink.MAV_COMP_ID_AUTOPILOT1)
+        self.requests: list[int] = []  # message ids asked for by SET_MESSAGE_INTERVAL
+
+    def heartbeat(self):
+        self.conn.recv_msg()  # accepts the agent's connection first
+        self.conn.mav.heartbeat_send(mavlink.MAV_TYPE_FIXED_WING, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 15, 4)
+
+    def read_requests(self, count: int, timeout_s: float = 10.0) -> None:
+        deadline = time.monotonic() + timeout_s
+        while len(self.requests) < count and time.monotonic() < deadline:
+            msg = self.conn.recv_match(type="COMMAND_LONG", blocking=True, timeout=0.1)
+            if msg is not None and msg.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
+                self.requests.append(int(msg.param1))
+
+    def answer(self, result: int, count: int = 3):
+        for _ in range(count):
+            self.conn.mav.command_ack_send(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, result)
+
+
+class _Clock:
+    def __init__(self):
+        self.now_s = 100.0
+
+    def __call__(self):
+        return self.now_s
+
+
+@pytest.fixture
+def reconnected():
+    """An agent that has just reconnected to a live autopilot, heartbeat back, streams wanted."""
     from swarm_agent.agent import Agent
     from swarm_agent.agent_config import AgentSettings
     from swarm_agent.scenario import load_scenario
     from tests.conftest import CONFIG
 
-    class Reconnected:
-        """An autopilot link back up (heartbeats) whose first stream request goes unanswered."""
-
-        settings = AutopilotSettings(url="tcp:127.0.0.1:9", system_id=1)
-        link_alive = True
-        requests = 0
-
-        def close(self):
-            pass
-
-        def open(self):
-            pass
-
-        def request_streams(self):
-            self.requests += 1
-            if self.requests == 1:
-                raise AutopilotError("no COMMAND_ACK for command 511 after 3 tries")
-
-    autopilot = Reconnected()
-    agent = Agent(load_scenario(CONFIG / "sitl_headon.toml"), 1, AgentSettings(), autopilot=autopilot, peers=None)
+    autopilot = _Autopilot()
+    link = AutopilotLink(AutopilotSettings(url=f"tcp:127.0.0.1:{autopilot.port}", system_id=1), GeoOrigin(47.0, 8.0))
+    clock = _Clock()
+    agent = Agent(load_scenario(CONFIG / "sitl_headon.toml"), 1, AgentSettings(), autopilot=link, peers=None,
+                  wall_clock=clock)
     agent.reconnect()
-    agent.check_failsafes()  # refused: counted, not raised
-    assert (autopilot.requests, agent.counters["stream_requests_failed"]) == (1, 1)
+    deadline = time.monotonic() + 10.0
+    while not link.link_alive and time.monotonic() < deadline:
+        autopilot.heartbeat()
+        link.poll(timeout_s=0.05)
+    assert link.link_alive
+    yield agent, autopilot, clock
+    link.close()
+    autopilot.conn.close()
+
+
+def _answers_read(agent, count: int) -> None:
+    deadline = time.monotonic() + 10.0
+    while len(agent.autopilot.stream_answers) < count and time.monotonic() < deadline:
+        agent.autopilot.poll(timeout_s=0.05)
+
+
+def test_the_stream_requests_after_a_reconnection_do_not_wait_for_their_answers(reconnected):
+    agent, autopilot, _ = reconnected
+    agent.check_failsafes()  # a request that waited would come back only after 3 x 1.5 s, failed
+    autopilot.read_requests(3)
+    assert sorted(autopilot.requests) == sorted(
+        [mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, mavlink.MAVLINK_MSG_ID_ATTITUDE, mavlink.MAVLINK_MSG_ID_SYSTEM_TIME]
+    )
+    assert agent.counters["stream_requests_failed"] == 0
+
+
+def test_stream_requests_all_accepted_are_not_asked_again(reconnected):
+    agent, autopilot, clock = reconnected
     agent.check_failsafes()
+    autopilot.read_requests(3)
+    autopilot.answer(mavlink.MAV_RESULT_ACCEPTED)
+    _answers_read(agent, 3)
+    for _ in range(3):
+        clock.now_s += 5.0
+        agent.check_failsafes()
+    autopilot.read_requests(4, timeout_s=0.5)
+    assert len(autopilot.requests) == 3 and agent.counters["stream_requests_failed"] == 0
+
+
+def test_a_refused_stream_request_is_counted_and_asked_again(reconnected):
+    agent, autopilot, _ = reconnected
     agent.check_failsafes()
-    assert autopilot.requests == 2  # asked again once, then no more
+    autopilot.read_requests(3)
+    autopilot.answer(mavlink.MAV_RESULT_DENIED, count=1)
+    _answers_read(agent, 1)
+    agent.check_failsafes()
+    autopilot.read_requests(6)
+    assert len(autopilot.requests) == 6 and agent.counters["stream_requests_failed"] == 1
+
+
+def test_unanswered_stream_requests_are_asked_again_after_the_command_timeout(reconnected):
+    agent, autopilot, clock = reconnected
+    agent.check_failsafes()
+    autopilot.read_requests(3)
+    clock.now_s += 0.5 * agent.autopilot.settings.command_timeout_s
+    agent.check_failsafes()  # still waiting: not asked again yet
+    clock.now_s += agent.autopilot.settings.command_timeout_s
+    agent.check_failsafes()
+    autopilot.read_requests(6)
+    assert len(autopilot.requests) == 6 and agent.counters["stream_requests_failed"] == 1
