@@ -133,10 +133,12 @@ def _summary(m: dict, out: Path) -> str:
 
 
 def cmd_check(args) -> int:
+    from sim_bridge.launcher import swarm_sections
     from swarm_agent.scenario import initial_state, load_scenario
 
     scenario = load_scenario(args.config, args.set)
     initial_state(scenario)
+    swarm_sections(scenario)
     print(f"{args.config}: {scenario.name}, {len(scenario.vehicles)} vehicles, accepted")
     _print_warnings(scenario.warnings, sys.stdout, every=True)
     return EXIT_OK

@@ -28,11 +28,11 @@ import numpy as np
 from sim_bridge.observer import SwarmObserver
 from sim_bridge.radio import RadioParams
 from sim_bridge.recorder import RunRecord, RunRecorder
-from swarm_agent.agent import check_peer_area_cells
+from swarm_agent.agent import check_peer_area_cells, check_turn_rate_reachable
 from swarm_agent.agent_config import AgentSettings
 from swarm_agent.frames import phi_to_heading_cw_from_north
 from swarm_agent.messages import PeerStatus
-from swarm_agent.params import Violation, settings_from_dict
+from swarm_agent.params import ConfigError, Violation, settings_from_dict
 from swarm_agent.scenario import Scenario
 from swarm_agent.zenoh_config import ZenohSettings
 
@@ -65,11 +65,60 @@ class SitlSettings:
         return settings_from_dict(cls, raw, "sitl")
 
     def check(self, where: str = "sitl") -> list[Violation]:
-        return [
-            Violation("number", f"{where}.{k}: must be a finite number, got {v!r}")
-            for k, v in vars(self).items()
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v)
-        ]
+        out = []
+        for k, v in vars(self).items():
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                out.append(Violation("number", f"{where}.{k}: must be a finite number, got {v!r}"))
+            elif k in _SITL_POSITIVE and v <= 0:
+                out.append(Violation("positive", f"{where}.{k}: must be > 0, got {v!r}"))
+            elif k == "wind_speed_m_s" and v < 0:
+                out.append(Violation("non_negative", f"{where}.{k}: must be >= 0, got {v!r}"))
+        return out
+
+
+_SITL_POSITIVE = ("roll_tc_s", "guided_timeout_s", "loiter_radius_m", "truth_rate_hz")
+
+
+@dataclass(frozen=True)
+class SwarmSections:
+    """The tables of a scenario that a swarm run reads besides the swarm itself."""
+
+    agent: AgentSettings
+    radio: RadioParams
+    sitl: SitlSettings
+
+
+def swarm_sections(scenario: Scenario) -> SwarmSections:
+    """``[agent]``, ``[radio]`` and ``[sitl]``, each validated, and what they must agree on with
+    the swarm: every vehicle's turn-rate limit within the bank limit, area cells wider than the
+    radio hears. Everything wrong is refused together, before any process starts; this is also
+    what ``swarm-sim check`` checks."""
+    problems: list[Violation] = []
+
+    def table(cls, name: str):
+        try:
+            return cls.from_dict(dict(scenario.sections.get(name, {})))
+        except ConfigError as exc:
+            problems.extend(exc.violations)
+            return None
+
+    agent, radio, sitl = table(AgentSettings, "agent"), table(RadioParams, "radio"), table(SitlSettings, "sitl")
+    if agent is not None:
+        for v in scenario.vehicles:
+            problems += _refusals(check_turn_rate_reachable, scenario, v.id, agent)
+        if radio is not None:
+            problems += _refusals(check_peer_area_cells, scenario, agent, radio.range_m)
+    if problems:
+        raise ConfigError(problems, "swarm run")
+    return SwarmSections(agent, radio, sitl)
+
+
+def _refusals(check, *args) -> list[Violation]:
+    try:
+        check(*args)
+    except ConfigError as exc:
+        return exc.violations
+    return []
 
 
 @dataclass(frozen=True)
@@ -140,10 +189,8 @@ class SwarmRun:
         self.scenario = scenario
         self.options = options
         self.overrides = list(overrides)
-        self.agent_settings = AgentSettings.from_dict(dict(scenario.sections.get("agent", {})))
-        radio = RadioParams.from_dict(dict(scenario.sections.get("radio", {})))
-        check_peer_area_cells(scenario, self.agent_settings, radio.range_m)  # here, not in every agent's log
-        self.sitl_settings = SitlSettings.from_dict(dict(scenario.sections.get("sitl", {})))
+        sections = swarm_sections(scenario)  # here, not in every agent's log
+        self.agent_settings, self.sitl_settings = sections.agent, sections.sitl
         self.swarm_id = self.agent_settings.swarm_id
         self.duration_s = options.duration_s if options.duration_s is not None else scenario.duration_s
         self.children: list[Child] = []

@@ -163,3 +163,27 @@ def test_batch_cli_refuses_a_bad_override_with_exit_2(tmp_path, capsys):
     code = main(["batch", str(CONFIG / "paper8.toml"), "--out", str(tmp_path), "--set", "swarm.h_alpha_m=50"])
     assert code == 2
     assert "radius_order" in capsys.readouterr().err
+
+
+def test_check_accepts_a_good_scenario(capsys):
+    assert main(["check", str(CONFIG / "sitl_headon.toml")]) == 0
+    assert "accepted" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("override, names", [
+    ("agent.control_rate_hz=0", "agent.control_rate_hz"),
+    ("agent.bank_limit_deg=10", "vehicles[id=1]: omega_bar"),
+    ("agent.peer_area_cell_m=1000", "agent.peer_area_cell_m: 1000 m would miss peers"),
+    ("radio.loss_probability=2", "radio.loss_probability"),
+    ("sitl.roll_tc_s=-0.5", "sitl.roll_tc_s: must be > 0"),
+])
+def test_check_refuses_what_a_swarm_run_would_refuse_naming_the_field(override, names, capsys):
+    assert main(["check", str(CONFIG / "sitl_headon.toml"), "--set", override]) == 2
+    assert names in capsys.readouterr().err
+
+
+def test_check_lists_the_problems_of_every_table_together(capsys):
+    code = main(["check", str(CONFIG / "sitl_headon.toml"), "--set", "agent.control_rate_hz=-1",
+                 "--set", "sitl.truth_rate_hz=0"])
+    err = capsys.readouterr().err
+    assert code == 2 and "agent.control_rate_hz" in err and "sitl.truth_rate_hz" in err

@@ -151,15 +151,44 @@ def test_not_ready_in_time_names_what_is_missing(tmp_path):
     assert "vehicle 2" in str(info.value)
 
 
-def test_agent_refusing_to_start_fails_the_run_with_its_log(tmp_path):
+def test_a_bank_limit_the_agents_would_refuse_is_refused_before_anything_starts(tmp_path):
     out = tmp_path / "run"
     proc = subprocess.run(
         [sys.executable, "-m", "sim_bridge.cli", "run", str(CONFIG / "sitl_headon.toml"), "--out", str(out),
-         "--speedup", "5", "--duration", "20", "--no-progress", "--set", "agent.bank_limit_deg=10"],
-        cwd=ROOT, capture_output=True, text=True, timeout=240,
+         "--no-progress", "--set", "agent.bank_limit_deg=10"],
+        cwd=ROOT, capture_output=True, text=True, timeout=120,
     )
-    assert proc.returncode == 4, proc.stderr[-2000:]
-    assert "turn_rate_reachable" in proc.stderr
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    assert "vehicles[id=1]: omega_bar" in proc.stderr and "vehicles[id=2]: omega_bar" in proc.stderr
+    assert not out.exists()
+
+
+def _child_pids(pid: int) -> list[int]:
+    return [int(c) for c in Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
+
+
+def test_an_agent_dying_mid_run_ends_swarm_sim_with_status_4_and_its_log(tmp_path):
+    out = tmp_path / "run"
+    launcher = subprocess.Popen(
+        [sys.executable, "-m", "sim_bridge.cli", "run", str(CONFIG / "sitl_headon.toml"), "--out", str(out),
+         "--speedup", "5", "--duration", "20", "--no-progress"],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    try:
+        for line in launcher.stderr:
+            if line.startswith("swarm ready"):
+                break
+        agent_2 = [pid for pid in _child_pids(launcher.pid)
+                   if "sim_bridge.sim_agent" in (cmd := Path(f"/proc/{pid}/cmdline").read_text().split("\0"))
+                   and cmd[cmd.index("--vehicle") + 1] == "2"]
+        assert len(agent_2) == 1
+        os.killpg(agent_2[0], signal.SIGKILL)
+        stderr = launcher.stderr.read()
+        assert launcher.wait(timeout=120) == 4, stderr[-2000:]
+    finally:
+        launcher.kill()
+    assert "agent-2 exited with status" in stderr and "its log ends" in stderr
+    assert (out / "metrics.json").exists()  # what was recorded is still written
 
 
 def test_ctrl_c_on_the_launcher_leaves_no_process_behind(tmp_path):
