@@ -90,7 +90,7 @@ def fly(config: Path, speedup: float, duration_s: float, out: Path, overrides=()
     ticks = sum(t["ticks"] for t in timing)
     misses = sum(t["deadline_misses"] for t in timing)
     skipped = sum(s["counters"].get("samples_skipped", 0) for s in stats)
-    expected = duration_s * len(scenario.vehicles) * 20.0
+    expected = duration_s * len(scenario.vehicles) * run.agent_settings.control_rate_hz
     return {
         "n": len(scenario.vehicles),
         "speedup": speedup,
