@@ -188,15 +188,16 @@ class Agent:
         asked = self._streams_asked_wall_s
         if asked is not None:
             answers = self.autopilot.stream_answers
-            refused = [a for a in answers if a != mavlink.MAV_RESULT_ACCEPTED]
-            if not refused and len(answers) >= self.autopilot.stream_count:
+            accepted = answers.count(mavlink.MAV_RESULT_ACCEPTED)
+            refused = [a for a in answers if a not in (mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_IN_PROGRESS)]
+            if not refused and accepted >= self.autopilot.stream_count:
                 self._streams_wanted, self._streams_asked_wall_s = False, None
                 return
             if not refused and now - asked < self.autopilot.settings.command_timeout_s:
                 return
             self.counters["stream_requests_failed"] += 1
             why = (f"autopilot answered {', '.join(result_name(a) for a in refused)}" if refused
-                   else f"{len(answers)} of {self.autopilot.stream_count} answered")
+                   else f"{accepted} of {self.autopilot.stream_count} accepted")
             log.warning("vehicle %d: asking for the streams again failed (%s); asking again", self.vehicle_id, why)
         try:
             self.autopilot.send_stream_requests()

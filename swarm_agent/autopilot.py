@@ -204,6 +204,9 @@ class AutopilotLink:
                 self.mode = PLANE_MODE_NAMES.get(msg.custom_mode, f"MODE{msg.custom_mode}")
                 self.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
         elif kind == "COMMAND_ACK":
+            if msg.target_component not in (0, self.settings.component_id):  # a GCS's, on a shared link
+                self.counters["acks_for_others"] += 1
+                return None
             self._acks[msg.command] = msg.result
             if msg.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
                 self.stream_answers.append(msg.result)

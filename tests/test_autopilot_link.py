@@ -101,6 +101,19 @@ def test_an_attitude_with_non_finite_angles_is_counted_and_changes_nothing():
     assert link._yaw_rate_rad_s == before and link.counters["bad_attitude"] == 2
 
 
+def test_a_command_ack_addressed_to_another_component_is_not_taken_for_ours():
+    """On a link shared with a ground station, the autopilot's answers to it pass by too."""
+    link = _link()
+    enc = mavlink.MAVLink(None, 1, mavlink.MAV_COMP_ID_AUTOPILOT1)
+    interval = mavlink.MAV_CMD_SET_MESSAGE_INTERVAL
+    link._handle(_received(enc.command_ack_encode(interval, mavlink.MAV_RESULT_DENIED, 0, 0, 255,
+                                                  mavlink.MAV_COMP_ID_MISSIONPLANNER)))
+    assert (link._acks, link.stream_answers, link.counters["acks_for_others"]) == ({}, [], 1)
+    link._handle(_received(enc.command_ack_encode(interval, mavlink.MAV_RESULT_ACCEPTED, 0, 0, 1,
+                                                  mavlink.MAV_COMP_ID_ONBOARD_COMPUTER)))
+    assert link.stream_answers == [mavlink.MAV_RESULT_ACCEPTED]
+
+
 def test_at_start_up_the_agent_waits_for_an_autopilot_that_is_not_listening_yet():
     from swarm_agent.cli import open_autopilot
 
