@@ -13,7 +13,8 @@ Failsafes (each logged once per transition, counted in ``stats()``):
 * operator leaves GUIDED: stop commanding, keep publishing with NOT_COMMANDING and our *vehicle*
   position as the auxiliary, so that peers avoid where the aircraft really is; on return to
   GUIDED the auxiliary is placed anew (Remark 4.1), unless that would put it within r^alpha of a
-  neighbour's, in which case the agent waits;
+  neighbour's, in which case the agent waits; speed and altitude are asked for again at every
+  engagement, since the autopilot forgets them at each mode change;
 * silent peers become ghosts in the neighbour table (``swarm_agent.neighbours``), never dropped.
 """
 
@@ -24,11 +25,12 @@ import logging
 import math
 import time
 from collections import Counter
+from dataclasses import dataclass
 
 import numpy as np
 
 from swarm_agent.agent_config import AgentSettings
-from swarm_agent.autopilot import AutopilotError, AutopilotLink, heading_setpoint_rad, mavlink, result_name
+from swarm_agent.autopilot import AutopilotError, AutopilotLink, CommandRequest, heading_setpoint_rad, result_name
 from swarm_agent.control import control_step, initial_aux_position
 from swarm_agent.frames import bank_for_turn_rate, max_turn_rate_for_bank_limit
 from swarm_agent.messages import PeerState, PeerStatus, Setpoint, Telemetry
@@ -85,6 +87,14 @@ def check_peer_area_cells(scenario: Scenario, settings: AgentSettings, range_m: 
         )], "agent start-up")
 
 
+@dataclass
+class _Requests:
+    """Commands the loop wants accepted, sent without waiting (``Agent._follow_up``)."""
+
+    requests: tuple[CommandRequest, ...]
+    sent_wall_s: float | None = None
+
+
 class Agent:
     def __init__(self, scenario: Scenario, vehicle_id: int, settings: AgentSettings,
                  autopilot: AutopilotLink, peers, peer_filter: PeerFilter | None = None,
@@ -112,8 +122,7 @@ class Agent:
         self.seq = 0
         self._last_publish_s = -math.inf
         self._silent_publish_wall_s = -math.inf  # last publication while link lost or telemetry stale
-        self._streams_wanted = False  # reconnected: request the streams when the heartbeat is back
-        self._streams_asked_wall_s: float | None = None  # when the pending stream requests went out
+        self._requests: dict[str, _Requests] = {}  # commands sent without waiting, until accepted
         self._started_wall_s = wall_clock()
 
     # --- phases ------------------------------------------------------------------------
@@ -123,6 +132,11 @@ class Agent:
             log.warning("vehicle %d: %s -> %s (%s)", self.vehicle_id, self.phase.value, phase.value, why)
             self.counters[f"phase_{phase.name.lower()}"] += 1
             self.phase = phase
+            if phase is Phase.ENGAGED:
+                self._want("speed_altitude", self.autopilot.speed_and_altitude_requests(
+                    float(self.gains.speed_m_s[0]), self.settings.altitude_m))
+            elif "speed_altitude" in self._requests:  # asked again at the next engagement
+                self.autopilot.forget(self._requests.pop("speed_altitude").requests)
 
     @property
     def commanding(self) -> bool:
@@ -170,42 +184,38 @@ class Agent:
             return
         if self.phase is Phase.LINK_LOST:  # until positions flow again the state is stale
             self._enter(Phase.TELEMETRY_STALE if self.aux is not None else Phase.WAITING, "heartbeat back")
-        if self._streams_wanted:
-            self._request_streams_again()
+        for name in list(self._requests):
+            self._follow_up(name)
         stale_for = None if self.telemetry_wall_s is None else self.wall() - self.telemetry_wall_s
         if stale_for is not None and stale_for > self.settings.telemetry_timeout_s and self.phase is Phase.ENGAGED:
             self._enter(Phase.TELEMETRY_STALE, f"no position for {stale_for:.2f} s")
 
-    def _request_streams_again(self) -> None:
-        """After a reconnection, once the heartbeat is back: the streams again, but never the
-        mode. A pilot may have taken the aircraft out of GUIDED during the outage; the agent
-        re-engages only if it is in GUIDED.
+    def _want(self, name: str, requests: tuple[CommandRequest, ...]) -> None:
+        self._requests[name] = _Requests(requests)
 
-        The requests go out without waiting, so the loop goes on flying, publishing and checking
-        its failsafes meanwhile. Every request accepted ends it; a refusal, or requests still
-        unanswered after the command timeout, are counted and asked again."""
+    def _follow_up(self, name: str) -> None:
+        """Send a wanted set of commands, without waiting, so the loop goes on flying,
+        publishing and checking its failsafes meanwhile. All accepted ends it; a refusal, or
+        answers still missing after the command timeout, are counted and it is sent again."""
+        wanted = self._requests[name]
         now = self.wall()
-        asked = self._streams_asked_wall_s
-        if asked is not None:
-            answers = self.autopilot.stream_answers
-            accepted = answers.count(mavlink.MAV_RESULT_ACCEPTED)
-            refused = [a for a in answers if a not in (mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_IN_PROGRESS)]
-            if not refused and accepted >= self.autopilot.stream_count:
-                self._streams_wanted, self._streams_asked_wall_s = False, None
+        if wanted.sent_wall_s is not None:
+            done, refused = self.autopilot.outcome(wanted.requests)
+            if done:
+                self.autopilot.forget(self._requests.pop(name).requests)
                 return
-            if not refused and now - asked < self.autopilot.settings.command_timeout_s:
+            if not refused and now - wanted.sent_wall_s < self.autopilot.settings.command_timeout_s:
                 return
-            self.counters["stream_requests_failed"] += 1
-            why = (f"autopilot answered {', '.join(result_name(a) for a in refused)}" if refused
-                   else f"{accepted} of {self.autopilot.stream_count} accepted")
-            log.warning("vehicle %d: asking for the streams again failed (%s); asking again", self.vehicle_id, why)
+            self.counters[f"{name}_requests_failed"] += 1
+            why = f"autopilot answered {', '.join(map(result_name, refused))}" if refused else "not all answered"
+            log.warning("vehicle %d: %s requests failed (%s); asking again", self.vehicle_id, name, why)
         try:
-            self.autopilot.send_stream_requests()
+            self.autopilot.send_requests(wanted.requests)
         except AutopilotError as exc:  # the connection dropped meanwhile: the loop reconnects
-            self.counters["stream_requests_failed"] += 1
+            self.counters[f"{name}_requests_failed"] += 1
             log.warning("vehicle %d: %s", self.vehicle_id, exc)
             return
-        self._streams_asked_wall_s = now
+        wanted.sent_wall_s = now
 
     # --- one tick ----------------------------------------------------------------------
 
@@ -324,11 +334,15 @@ class Agent:
         """Connect, ask for the streams the loop needs, and engage the way the settings say."""
         self.autopilot.wait_heartbeat(heartbeat_timeout_s)
         self.autopilot.request_streams()
-        if self.settings.engage == "switch":
+        switch = self.settings.engage == "switch"
+        if switch:
             self.autopilot.set_mode("GUIDED")
         if self.settings.arm and not self.autopilot.armed:
             self.autopilot.arm()
-        self.autopilot.hold_speed_and_altitude(float(self.gains.speed_m_s[0]), self.settings.altitude_m)
+        if switch:
+            # refused here, the agent does not start; every engagement asks again (ArduPlane
+            # forgets them at each mode change and takes them only in GUIDED)
+            self.autopilot.hold_speed_and_altitude(float(self.gains.speed_m_s[0]), self.settings.altitude_m)
 
     def run_once(self, timeout_s: float = 0.05) -> None:
         """Wait up to ``timeout_s`` for telemetry; tick on the newest sample; run the failsafes.
@@ -359,7 +373,9 @@ class Agent:
         and asks for the streams again when a heartbeat comes back."""
         log.warning("vehicle %d: reconnecting to %s", self.vehicle_id, self.autopilot.settings.url)
         self.counters["reconnects"] += 1
-        self._streams_wanted, self._streams_asked_wall_s = True, None
+        # the streams again once the heartbeat is back, but never the mode: a pilot may have taken
+        # the aircraft out of GUIDED meanwhile; the agent re-engages only if it is in GUIDED
+        self._want("stream", self.autopilot.stream_requests())
         self.autopilot.close()
         self.autopilot.open()
 

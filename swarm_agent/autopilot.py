@@ -54,6 +54,15 @@ class AutopilotError(RuntimeError):
 
 
 @dataclass(frozen=True)
+class CommandRequest:
+    """One COMMAND_LONG (or COMMAND_INT with ``use_int``) to send without waiting for its answer."""
+
+    command: int
+    params: tuple[float, ...]
+    use_int: bool = False
+
+
+@dataclass(frozen=True)
 class AutopilotSettings:
     url: str  # pymavlink URL, e.g. tcp:127.0.0.1:5760 or udpin:0.0.0.0:14551
     system_id: int  # the autopilot's MAVLink system id
@@ -80,6 +89,11 @@ def _socket_timeout(seconds: float):
         socket.setdefaulttimeout(previous)
 
 
+def command_name(command: int) -> str:
+    entry = mavlink.enums["MAV_CMD"].get(command)
+    return entry.name.removeprefix("MAV_CMD_") if entry else str(command)
+
+
 def result_name(result: int) -> str:
     entry = mavlink.enums["MAV_RESULT"].get(result)
     return entry.name if entry else str(result)
@@ -99,7 +113,7 @@ class AutopilotLink:
         self._boot_to_swarm_s: float | None = None  # SYSTEM_TIME: unix - boot
         self._yaw_rate_rad_s = 0.0
         self._acks: dict[int, int] = {}
-        self.stream_answers: list[int] = []  # MAV_RESULTs to SET_MESSAGE_INTERVAL since send_stream_requests
+        self.answers: dict[int, list[int]] = {}  # MAV_RESULTs per command sent by send_requests
 
     # --- connection --------------------------------------------------------------------
 
@@ -208,8 +222,9 @@ class AutopilotLink:
                 self.counters["acks_for_others"] += 1
                 return None
             self._acks[msg.command] = msg.result
-            if msg.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
-                self.stream_answers.append(msg.result)
+            answers = self.answers.get(msg.command)
+            if answers is not None:
+                answers.append(msg.result)
         elif kind == "SYSTEM_TIME":
             if msg.time_unix_usec:
                 self._boot_to_swarm_s = msg.time_unix_usec / 1e6 - msg.time_boot_ms / 1e3
@@ -270,15 +285,7 @@ class AutopilotLink:
             if self.conn is None:  # dropped by poll() while waiting for an ACK
                 raise AutopilotError(f"command {command}: no connection to {s.url}")
             self._acks.pop(command, None)
-            if use_int:
-                self.conn.mav.command_int_send(
-                    s.system_id, mavlink.MAV_COMP_ID_AUTOPILOT1, mavlink.MAV_FRAME_GLOBAL, command,
-                    0, 0, p[0], p[1], p[2], p[3], int(p[4]), int(p[5]), p[6],
-                )
-            else:
-                self.conn.mav.command_long_send(
-                    s.system_id, mavlink.MAV_COMP_ID_AUTOPILOT1, command, attempt, *p
-                )
+            self._send_command(command, p, use_int, attempt)
             deadline = time.monotonic() + s.command_timeout_s
             while time.monotonic() < deadline:
                 self.poll(timeout_s=0.05)
@@ -286,43 +293,67 @@ class AutopilotLink:
                     return self._acks.pop(command)
         raise AutopilotError(f"no COMMAND_ACK for command {command} after {s.command_retries} tries")
 
+    def _send_command(self, command: int, params, use_int: bool, confirmation: int = 0) -> None:
+        s = self.settings
+        p = list(params) + [0.0] * (7 - len(params))
+        if use_int:
+            self.conn.mav.command_int_send(
+                s.system_id, mavlink.MAV_COMP_ID_AUTOPILOT1, mavlink.MAV_FRAME_GLOBAL, command,
+                0, 0, p[0], p[1], p[2], p[3], int(p[4]), int(p[5]), p[6],
+            )
+        else:
+            self.conn.mav.command_long_send(s.system_id, mavlink.MAV_COMP_ID_AUTOPILOT1, command, confirmation, *p)
+
+    def send_requests(self, requests: tuple[CommandRequest, ...]) -> None:
+        """Send each request once, without waiting: for the control loop, which must not stop
+        for an answer. Their answers collect in ``answers`` as ``poll`` reads them; the answers
+        of an earlier, identical send still count."""
+        if self.conn is None:
+            raise AutopilotError(f"commands: no connection to {self.settings.url}")
+        for r in requests:
+            self.answers[r.command] = []
+        for r in requests:
+            self._send_command(r.command, r.params, r.use_int)
+
+    def outcome(self, requests: tuple[CommandRequest, ...]) -> tuple[bool, list[int]]:
+        """(every request accepted, the refusals heard) since ``send_requests``."""
+        refused, complete = [], True
+        for command in {r.command for r in requests}:
+            answers = self.answers.get(command, [])
+            refused += [a for a in answers if a not in (mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_IN_PROGRESS)]
+            wanted = sum(r.command == command for r in requests)
+            complete = complete and answers.count(mavlink.MAV_RESULT_ACCEPTED) >= wanted
+        return complete and not refused, refused
+
+    def forget(self, requests: tuple[CommandRequest, ...]) -> None:
+        """Stop collecting the answers to these requests."""
+        for r in requests:
+            self.answers.pop(r.command, None)
+
     def _require(self, what: str, result: int) -> None:
         if result != mavlink.MAV_RESULT_ACCEPTED:
             raise AutopilotError(f"{what}: autopilot answered {result_name(result)}")
 
-    def _stream_intervals_us(self) -> tuple[tuple[int, float], ...]:
-        """Position and attitude at the control rate, the clock at 1 Hz."""
+    def stream_requests(self) -> tuple[CommandRequest, ...]:
+        """SET_MESSAGE_INTERVAL: position and attitude at the control rate, the clock at 1 Hz."""
         interval_us = 1e6 / self.settings.telemetry_rate_hz
-        return (
-            (mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, interval_us),
-            (mavlink.MAVLINK_MSG_ID_ATTITUDE, interval_us),
-            (mavlink.MAVLINK_MSG_ID_SYSTEM_TIME, 1e6),
+        return tuple(
+            CommandRequest(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, (msg_id, interval))
+            for msg_id, interval in (
+                (mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, interval_us),
+                (mavlink.MAVLINK_MSG_ID_ATTITUDE, interval_us),
+                (mavlink.MAVLINK_MSG_ID_SYSTEM_TIME, 1e6),
+            )
         )
 
-    @property
-    def stream_count(self) -> int:
-        return len(self._stream_intervals_us())
-
     def request_streams(self) -> None:
-        """Ask for the streams, one SET_MESSAGE_INTERVAL at a time, each until it is accepted."""
-        for msg_id, interval in self._stream_intervals_us():
-            self._require(
-                f"SET_MESSAGE_INTERVAL {msg_id}",
-                self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval),
-            )
+        """Ask for the streams, one request at a time, each until it is accepted."""
+        self._require_each(self.stream_requests())
 
-    def send_stream_requests(self) -> None:
-        """The requests of ``request_streams`` sent at once, without waiting: for the control
-        loop, which must not stop for an answer. The answers collect in ``stream_answers`` as
-        ``poll`` reads them (a late answer to an earlier, identical request counts too)."""
-        if self.conn is None:
-            raise AutopilotError(f"stream requests: no connection to {self.settings.url}")
-        self.stream_answers = []
-        for msg_id, interval in self._stream_intervals_us():
-            self.conn.mav.command_long_send(
-                self.settings.system_id, mavlink.MAV_COMP_ID_AUTOPILOT1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
-                0, msg_id, interval, 0, 0, 0, 0, 0,
-            )
+    def _require_each(self, requests: tuple[CommandRequest, ...]) -> None:
+        for r in requests:
+            self._require(f"{command_name(r.command)} (param1 {r.params[0]:g})",
+                          self.command(r.command, *r.params, use_int=r.use_int))
 
     def set_mode(self, name: str) -> None:
         number = PLANE_MODES[name]
@@ -335,16 +366,19 @@ class AutopilotLink:
     def arm(self) -> None:
         self._require("ARM", self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1))
 
+    def speed_and_altitude_requests(self, airspeed_m_s: float, altitude_m: float) -> tuple[CommandRequest, ...]:
+        """GUIDED_CHANGE_SPEED (airspeed) and GUIDED_CHANGE_ALTITUDE (above the origin), as COMMAND_INT.
+
+        ArduPlane forgets both at every mode change (its guided targets are reset on entering
+        any mode), so they are asked for at every engagement, not once."""
+        return (
+            CommandRequest(mavlink.MAV_CMD_GUIDED_CHANGE_SPEED, (0, airspeed_m_s, 0), use_int=True),
+            CommandRequest(mavlink.MAV_CMD_GUIDED_CHANGE_ALTITUDE, (0, 0, 0, 0, 0, 0, self.origin.alt_m + altitude_m),
+                           use_int=True),
+        )
+
     def hold_speed_and_altitude(self, airspeed_m_s: float, altitude_m: float) -> None:
-        """GUIDED_CHANGE_SPEED (airspeed) and GUIDED_CHANGE_ALTITUDE, as COMMAND_INT."""
-        self._require(
-            "GUIDED_CHANGE_SPEED",
-            self.command(mavlink.MAV_CMD_GUIDED_CHANGE_SPEED, 0, airspeed_m_s, 0, use_int=True),
-        )
-        self._require(
-            "GUIDED_CHANGE_ALTITUDE",
-            self.command(mavlink.MAV_CMD_GUIDED_CHANGE_ALTITUDE, 0, 0, 0, 0, 0, 0, self.origin.alt_m + altitude_m, use_int=True),
-        )
+        self._require_each(self.speed_and_altitude_requests(airspeed_m_s, altitude_m))
 
     def send_setpoint(self, setpoint: Setpoint, mode: str, time_boot_ms: int, lateral_accel_limit_m_s2: float) -> None:
         """Stream one setpoint: a bank (SET_ATTITUDE_TARGET) or a heading (GUIDED_CHANGE_HEADING)."""

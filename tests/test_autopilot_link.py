@@ -104,14 +104,52 @@ def test_an_attitude_with_non_finite_angles_is_counted_and_changes_nothing():
 def test_a_command_ack_addressed_to_another_component_is_not_taken_for_ours():
     """On a link shared with a ground station, the autopilot's answers to it pass by too."""
     link = _link()
+    link.conn = _NullConnection()
+    requests = link.stream_requests()
+    link.send_requests(requests)
     enc = mavlink.MAVLink(None, 1, mavlink.MAV_COMP_ID_AUTOPILOT1)
     interval = mavlink.MAV_CMD_SET_MESSAGE_INTERVAL
     link._handle(_received(enc.command_ack_encode(interval, mavlink.MAV_RESULT_DENIED, 0, 0, 255,
                                                   mavlink.MAV_COMP_ID_MISSIONPLANNER)))
-    assert (link._acks, link.stream_answers, link.counters["acks_for_others"]) == ({}, [], 1)
-    link._handle(_received(enc.command_ack_encode(interval, mavlink.MAV_RESULT_ACCEPTED, 0, 0, 1,
-                                                  mavlink.MAV_COMP_ID_ONBOARD_COMPUTER)))
-    assert link.stream_answers == [mavlink.MAV_RESULT_ACCEPTED]
+    assert link.outcome(requests) == (False, []) and link.counters["acks_for_others"] == 1
+    for _ in requests:
+        link._handle(_received(enc.command_ack_encode(interval, mavlink.MAV_RESULT_ACCEPTED, 0, 0, 1,
+                                                      mavlink.MAV_COMP_ID_ONBOARD_COMPUTER)))
+    assert link.outcome(requests) == (True, [])
+
+
+def test_requests_are_accepted_only_when_every_one_is_and_in_progress_is_no_refusal():
+    link = _link()
+    link.conn = _NullConnection()
+    requests = link.stream_requests()  # three of one command
+    link.send_requests(requests)
+    enc = mavlink.MAVLink(None, 1, mavlink.MAV_COMP_ID_AUTOPILOT1)
+    for result in (mavlink.MAV_RESULT_IN_PROGRESS, mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_ACCEPTED):
+        link._handle(_received(enc.command_ack_encode(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, result)))
+    assert link.outcome(requests) == (False, [])
+    link._handle(_received(enc.command_ack_encode(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAV_RESULT_ACCEPTED)))
+    assert link.outcome(requests) == (True, [])
+    link._handle(_received(enc.command_ack_encode(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAV_RESULT_DENIED)))
+    assert link.outcome(requests) == (False, [mavlink.MAV_RESULT_DENIED])
+
+
+def test_answers_to_commands_not_requested_are_not_collected():
+    """GUIDED_CHANGE_HEADING setpoints are answered at the control rate: nothing may pile up."""
+    link = _link()
+    enc = mavlink.MAVLink(None, 1, mavlink.MAV_COMP_ID_AUTOPILOT1)
+    for _ in range(100):
+        link._handle(_received(enc.command_ack_encode(mavlink.MAV_CMD_GUIDED_CHANGE_HEADING, 0)))
+    assert link.answers == {}
+
+
+class _NullConnection:
+    """A pymavlink connection that sends nowhere, for the answers' bookkeeping alone."""
+
+    def __init__(self):
+        self.mav = mavlink.MAVLink(self, 1, mavlink.MAV_COMP_ID_ONBOARD_COMPUTER)
+
+    def write(self, buf):
+        pass
 
 
 def test_at_start_up_the_agent_waits_for_an_autopilot_that_is_not_listening_yet():
@@ -206,7 +244,8 @@ def reconnected():
 
 def _answers_read(agent, count: int) -> None:
     deadline = time.monotonic() + 10.0
-    while len(agent.autopilot.stream_answers) < count and time.monotonic() < deadline:
+    answers = agent.autopilot.answers
+    while len(answers.get(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, [])) < count and time.monotonic() < deadline:
         agent.autopilot.poll(timeout_s=0.05)
 
 

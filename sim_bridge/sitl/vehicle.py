@@ -142,6 +142,10 @@ class Vehicle:
         log.info("sysid %d: mode %s -> %s (%s)", self.sysid, _mode_name(self.mode), _mode_name(mode), reason)
         self.mode = mode
         self._enter_mode_guidance()
+        # ArduPlane forgets the guided speed and altitude targets on entering any mode: cruise
+        # airspeed, and the altitude it is at
+        self.set_target_airspeed(self.params.value("AIRSPEED_CRUISE"))
+        self.set_target_alt(self.state.alt_m)
         return True
 
     def _enter_mode_guidance(self) -> None:

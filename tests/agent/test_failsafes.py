@@ -83,6 +83,38 @@ def test_operator_mode_stops_commanding_and_shares_vehicle_position(flight, mode
     assert counters["phase_not_commanding"] == 1 and counters["phase_engaged"] == 2
 
 
+def _wait_airspeed(f, airspeed_m_s: float, what: str) -> None:
+    wait_until(lambda: abs(f.truth().airspeed_m_s - airspeed_m_s) < 0.2, what, detail=f.describe)
+
+
+CRUISE_M_S = 10.0  # the SITL's AIRSPEED_CRUISE in these tests; the scenario's speed is 12 m/s
+
+
+def test_back_in_guided_the_agent_asks_again_for_the_speed_the_autopilot_forgot(flight):
+    """ArduPlane resets its guided speed and altitude at every mode change: flown at its cruise
+    airspeed, the aircraft would break the controller's constant speed V."""
+    f = flight(speedup=5.0, sitl_extra=("--airspeed", str(CRUISE_M_S)))
+    f.wait_phase("ENGAGED")
+    _wait_airspeed(f, 12.0, "the scenario's airspeed after start-up")
+    gcs = f.gcs()
+    assert gcs.set_mode("LOITER") == ACCEPTED
+    f.wait_phase("NOT_COMMANDING")
+    _wait_airspeed(f, CRUISE_M_S, "the autopilot's cruise airspeed in LOITER")
+    assert gcs.set_mode("GUIDED") == ACCEPTED
+    f.wait_phase("ENGAGED")
+    _wait_airspeed(f, 12.0, "the scenario's airspeed again")
+    assert f.inspect(lambda a: a.counters["speed_altitude_requests_failed"]) == 0
+
+
+def test_an_agent_left_to_wait_for_guided_starts_and_engages_when_an_operator_selects_it(flight):
+    f = flight(speedup=5.0, agent={"engage": "wait"}, sitl_extra=("--airspeed", str(CRUISE_M_S)))
+    f.sleep_sim(2.0)
+    assert f.inspect(lambda a: a.phase.name) != "ENGAGED"
+    assert f.gcs().set_mode("GUIDED") == ACCEPTED
+    f.wait_phase("ENGAGED")
+    _wait_airspeed(f, 12.0, "the scenario's airspeed once engaged")
+
+
 # --- own telemetry stale -------------------------------------------------------------------
 
 

@@ -137,6 +137,16 @@ def test_change_heading_bad_values_denied(sitl):
     c.wait(lambda m: m.get_type() == "GLOBAL_POSITION_INT" and abs(m.relative_alt - 150000) < 500, 40, "alt 150")
 
 
+def test_a_mode_change_forgets_the_guided_speed_and_altitude_as_arduplane_does(sitl):
+    _, c = sitl
+    fast_streams(c)
+    assert c.set_mode("GUIDED") == ACCEPTED
+    assert c.command_int(mavlink.MAV_CMD_GUIDED_CHANGE_SPEED, 0, 26) == ACCEPTED
+    c.wait(lambda m: m.get_type() == "VFR_HUD" and abs(m.airspeed - 26) < 0.1, 20, "airspeed 26")
+    assert c.set_mode("LOITER") == ACCEPTED and c.set_mode("GUIDED") == ACCEPTED
+    c.wait(lambda m: m.get_type() == "VFR_HUD" and abs(m.airspeed - 20) < 0.1, 20, "cruise airspeed 20 again")
+
+
 def test_bank_setpoint_gives_coordinated_turn(sitl_factory):
     proc = sitl_factory("--speedup", "5", "--airspeed", "20")
     c = proc.connect()
