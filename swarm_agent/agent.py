@@ -87,6 +87,11 @@ def check_peer_area_cells(scenario: Scenario, settings: AgentSettings, range_m: 
         )], "agent start-up")
 
 
+HEARTBEAT_PERIOD_S = 1.0  # wall clock
+_COMPANION_STATE = {Phase.WAITING: "standby", Phase.NOT_COMMANDING: "standby", Phase.ENGAGED: "active",
+                    Phase.TELEMETRY_STALE: "critical", Phase.LINK_LOST: "critical"}
+
+
 @dataclass
 class _Requests:
     """Commands the loop wants accepted, sent without waiting (``Agent._follow_up``)."""
@@ -123,6 +128,7 @@ class Agent:
         self._last_publish_s = -math.inf
         self._silent_publish_wall_s = -math.inf  # last publication while link lost or telemetry stale
         self._requests: dict[str, _Requests] = {}  # commands sent without waiting, until accepted
+        self._heartbeat_wall_s = -math.inf
         self._started_wall_s = wall_clock()
 
     # --- phases ------------------------------------------------------------------------
@@ -358,6 +364,14 @@ class Agent:
         self.check_failsafes()
         if self.phase in (Phase.LINK_LOST, Phase.TELEMETRY_STALE):
             self._publish_while_silent()
+        self._heartbeat()
+
+    def _heartbeat(self) -> None:
+        """Our own HEARTBEAT to the autopilot, once a wall-clock second."""
+        now = self.wall()
+        if now - self._heartbeat_wall_s >= HEARTBEAT_PERIOD_S:
+            self._heartbeat_wall_s = now
+            self.autopilot.send_heartbeat(_COMPANION_STATE[self.phase])
 
     def _publish_while_silent(self) -> None:
         """Keep our last known state on the air at the publish rate, in wall time."""

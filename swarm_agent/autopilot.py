@@ -46,6 +46,9 @@ ATTITUDE_TYPE_MASK = (
     | mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE
     | mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE
 )
+# The agent's HEARTBEAT system_status: commanding, not commanding, in a failsafe.
+COMPANION_STATES = {"active": mavlink.MAV_STATE_ACTIVE, "standby": mavlink.MAV_STATE_STANDBY,
+                    "critical": mavlink.MAV_STATE_CRITICAL}
 _SLOW_GROUND_SPEED_M_S = 1.0  # below this the course is noise: use the heading instead
 
 
@@ -379,6 +382,16 @@ class AutopilotLink:
 
     def hold_speed_and_altitude(self, airspeed_m_s: float, altitude_m: float) -> None:
         self._require_each(self.speed_and_altitude_requests(airspeed_m_s, altitude_m))
+
+    def send_heartbeat(self, status: str) -> None:
+        """HEARTBEAT as the aircraft's companion computer, ``status`` one of ``COMPANION_STATES``
+        (MAVLink's heartbeat protocol: every component, 1 Hz; ground stations and routers see
+        the agent by it)."""
+        if self.conn is None:
+            return
+        self.conn.mav.heartbeat_send(mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
+                                     COMPANION_STATES[status])
+        self.counters["heartbeats_sent"] += 1
 
     def send_setpoint(self, setpoint: Setpoint, mode: str, time_boot_ms: int, lateral_accel_limit_m_s2: float) -> None:
         """Stream one setpoint: a bank (SET_ATTITUDE_TARGET) or a heading (GUIDED_CHANGE_HEADING)."""

@@ -226,10 +226,15 @@ def reconnected():
     from swarm_agent.scenario import load_scenario
     from tests.conftest import CONFIG
 
+    from swarm_agent.peers import PeerLink
+    from swarm_agent.zenoh_config import ZenohSettings
+
     autopilot = _Autopilot()
     link = AutopilotLink(AutopilotSettings(url=f"tcp:127.0.0.1:{autopilot.port}", system_id=1), GeoOrigin(47.0, 8.0))
     clock = _Clock()
-    agent = Agent(load_scenario(CONFIG / "sitl_headon.toml"), 1, AgentSettings(), autopilot=link, peers=None,
+    peers = PeerLink(ZenohSettings(mode="peer", listen=(f"tcp/127.0.0.1:{_closed_port()}",)), "headon", 1)
+    peers.open()
+    agent = Agent(load_scenario(CONFIG / "sitl_headon.toml"), 1, AgentSettings(), autopilot=link, peers=peers,
                   wall_clock=clock)
     agent.reconnect()
     deadline = time.monotonic() + 10.0
@@ -240,6 +245,7 @@ def reconnected():
     yield agent, autopilot, clock
     link.close()
     autopilot.conn.close()
+    peers.close()
 
 
 def _answers_read(agent, count: int) -> None:
@@ -293,3 +299,21 @@ def test_unanswered_stream_requests_are_asked_again_after_the_command_timeout(re
     agent.check_failsafes()
     autopilot.read_requests(6)
     assert len(autopilot.requests) == 6 and agent.counters["stream_requests_failed"] == 1
+
+
+def test_the_agent_sends_its_own_heartbeat_as_a_companion_computer_once_a_second(reconnected):
+    agent, autopilot, clock = reconnected
+    for _ in range(3):
+        agent.run_once(timeout_s=0.01)
+        clock.now_s += 0.5  # at 0, 0.5 and 1 s of the agent's clock: two heartbeats
+    beats = []
+    deadline = time.monotonic() + 10.0
+    while len(beats) < 2 and time.monotonic() < deadline:
+        msg = autopilot.conn.recv_match(type="HEARTBEAT", blocking=True, timeout=0.1)
+        if msg is not None:
+            beats.append(msg)
+    assert len(beats) == 2 and agent.autopilot.counters["heartbeats_sent"] == 2
+    for msg in beats:
+        assert msg.get_srcSystem() == 1 and msg.get_srcComponent() == mavlink.MAV_COMP_ID_ONBOARD_COMPUTER
+        assert (msg.type, msg.autopilot) == (mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID)
+        assert msg.system_status == mavlink.MAV_STATE_STANDBY  # not commanding yet
