@@ -38,6 +38,7 @@ from swarm_agent.neighbours import NeighbourTable
 from swarm_agent.params import ConfigError, ControlGains, Violation
 from swarm_agent.peer_filter import DirectDelivery, PeerFilter
 from swarm_agent.scenario import Scenario
+from swarm_agent.stream_rate import StreamRateWatch
 from swarm_agent.timing import TickTimer
 from swarm_agent.trajectories import DesiredTracks
 
@@ -129,6 +130,8 @@ class Agent:
         self._silent_publish_wall_s = -math.inf  # last publication while link lost or telemetry stale
         self._requests: dict[str, _Requests] = {}  # commands sent without waiting, until accepted
         self._heartbeat_wall_s = -math.inf
+        self._position_rate = StreamRateWatch(settings.control_rate_hz)
+        self._stream_slow = False
         self._started_wall_s = wall_clock()
 
     # --- phases ------------------------------------------------------------------------
@@ -361,10 +364,26 @@ class Agent:
         if samples:
             self.counters["samples_skipped"] += len(samples) - 1  # only the newest is flown
             self.on_telemetry(samples[-1], received)
+            self._watch_stream_rate(len(samples), samples[-1].time_s)
         self.check_failsafes()
         if self.phase in (Phase.LINK_LOST, Phase.TELEMETRY_STALE):
             self._publish_while_silent()
         self._heartbeat()
+
+    def _watch_stream_rate(self, count: int, time_s: float) -> None:
+        """Positions at under half the control rate: someone sharing the link set the streams
+        lower after us (a ground station, a router); ask for ours again."""
+        slow = self._position_rate.observe(count, time_s)
+        if slow is None:
+            return
+        if slow:
+            self.counters["streams_slow"] += 1
+            if not self._stream_slow:
+                log.warning("vehicle %d: positions at under half the control rate: asking for the streams again",
+                            self.vehicle_id)
+            if "stream" not in self._requests:
+                self._want("stream", self.autopilot.stream_requests())
+        self._stream_slow = slow
 
     def _heartbeat(self) -> None:
         """Our own HEARTBEAT to the autopilot, once a wall-clock second."""

@@ -443,3 +443,20 @@ def test_non_finite_mission_start_exits_2(tmp_path):
     proc = run_cli("--config", str(path), "--vehicle", "1", "--mission-start", "nan")
     assert proc.returncode == 2, proc.stderr
     assert "mission_start" in proc.stderr and "Traceback" not in proc.stderr
+
+
+# --- streams set lower by someone else -----------------------------------------------------
+
+
+def test_positions_slowed_by_a_ground_station_are_asked_for_again_at_the_control_rate(flight):
+    f = flight(speedup=5.0)
+    f.wait_phase("ENGAGED")
+    gcs = f.gcs()
+    gcs.set_interval(mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 4)  # the link's stream, shared
+    f.wait_agent(lambda a: a.counters["streams_slow"] >= 1, "the slow stream noticed")
+    f.sleep_sim(2.0)  # the agent's requests answered
+    gcs.drain()  # what queued up meanwhile
+    positions = gcs.collect(3.0, "GLOBAL_POSITION_INT")
+    assert len(positions) >= 0.8 * 20.0 * 3.0  # the link's stream back at the control rate
+    counters = f.inspect(lambda a: dict(a.counters))
+    assert counters.get("stream_requests_failed", 0) == 0 and f.inspect(lambda a: a.phase.name) == "ENGAGED"
