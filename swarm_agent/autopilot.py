@@ -283,12 +283,11 @@ class AutopilotLink:
     def command(self, command: int, *params: float, use_int: bool = False) -> int:
         """COMMAND_LONG (or COMMAND_INT) with retries until COMMAND_ACK; returns MAV_RESULT."""
         s = self.settings
-        p = list(params) + [0.0] * (7 - len(params))
         for attempt in range(s.command_retries):
             if self.conn is None:  # dropped by poll() while waiting for an ACK
                 raise AutopilotError(f"command {command}: no connection to {s.url}")
             self._acks.pop(command, None)
-            self._send_command(command, p, use_int, attempt)
+            self._send_command(command, params, use_int, attempt)
             deadline = time.monotonic() + s.command_timeout_s
             while time.monotonic() < deadline:
                 self.poll(timeout_s=0.05)
@@ -355,8 +354,8 @@ class AutopilotLink:
 
     def _require_each(self, requests: tuple[CommandRequest, ...]) -> None:
         for r in requests:
-            self._require(f"{command_name(r.command)} (param1 {r.params[0]:g})",
-                          self.command(r.command, *r.params, use_int=r.use_int))
+            what = f"{command_name(r.command)} ({', '.join(f'{x:g}' for x in r.params)})"
+            self._require(what, self.command(r.command, *r.params, use_int=r.use_int))
 
     def set_mode(self, name: str) -> None:
         number = PLANE_MODES[name]
