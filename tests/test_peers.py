@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 import zenoh
-from hypothesis import given
+from hypothesis import example, given
 from hypothesis import strategies as st
 
 from swarm_agent.messages import PeerState, encode_peer_state
@@ -329,7 +329,11 @@ def _at(vid: int, seq: int, east_m: float, north_m: float) -> PeerState:
 _coordinate = st.floats(-1e5, 1e5, allow_nan=False)
 
 
-@given(_coordinate, _coordinate, st.floats(0, 1), st.floats(-math.pi, math.pi), st.floats(10.0, 5000.0))
+# Closer than one side by more than rounding: a point just below a cell boundary plus exactly one
+# side can round onto the next boundary but one (-2.2e-309 + 10.0 == 10.0). The cells' margin
+# over the radio range is metres (check_peer_area_cells), so that edge is never in range.
+@given(_coordinate, _coordinate, st.floats(0, 1 - 1e-9), st.floats(-math.pi, math.pi), st.floats(10.0, 5000.0))
+@example(-2.225073858507203e-309, 0.0, 1 - 1e-9, 0.0, 10.0)
 def test_a_point_within_one_side_lies_in_the_nine_cells_around_ours(east, north, fraction, bearing, side):
     distance = fraction * side
     other = (east + distance * math.cos(bearing), north + distance * math.sin(bearing))
