@@ -7,6 +7,9 @@ does nothing else: no control, no policy. The agent speaks as the aircraft's com
 Frames: GLOBAL_POSITION_INT gives lat/lon and a NED velocity; the agent's heading phi is the
 course over ground counter-clockwise from east, ``atan2(v_north, v_east)``; ATTITUDE's body
 rates and angles give the Euler yaw rate psi-dot (positive turning right), and omega = -psi-dot.
+
+Time: every Telemetry is stamped on the swarm time base (UTC), boot time plus SYSTEM_TIME's
+offset; positions are dropped until the connection has had a SYSTEM_TIME with UTC in it.
 """
 
 from __future__ import annotations
@@ -145,6 +148,7 @@ class AutopilotLink:
 
             conn.do_connect = bounded_connect
         self.conn = conn
+        self._boot_to_swarm_s = None  # the autopilot behind a new connection may have rebooted
         if s.signing_key_hex:
             key = bytes.fromhex(s.signing_key_hex)
             if len(key) != 32:
@@ -245,14 +249,20 @@ class AutopilotLink:
         return None
 
     def swarm_time_s(self, time_boot_ms: int) -> float:
-        """Autopilot boot time on the swarm time base (UTC, or the SITLs' shared clock)."""
-        return time_boot_ms / 1e3 + (self._boot_to_swarm_s or 0.0)
+        """Autopilot boot time on the swarm time base (UTC, or the SITLs' shared clock); only
+        once ``has_swarm_time``."""
+        return time_boot_ms / 1e3 + self._boot_to_swarm_s
 
     @property
     def has_swarm_time(self) -> bool:
         return self._boot_to_swarm_s is not None
 
     def _telemetry(self, msg) -> Telemetry | None:
+        if self._boot_to_swarm_s is None:
+            # no swarm time yet (ArduPilot's SYSTEM_TIME carries UTC once it has GPS time): a
+            # position stamped with boot time would be judged against peers' UTC stamps
+            self.counters["no_swarm_time"] += 1
+            return None
         if msg.lat == 0 and msg.lon == 0:
             self.counters["no_position"] += 1
             return None

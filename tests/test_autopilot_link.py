@@ -152,6 +152,41 @@ class _NullConnection:
         pass
 
 
+def _position(enc, time_boot_ms: int):
+    return _received(enc.global_position_int_encode(time_boot_ms, 470000000, 80000000, 100000, 100000,
+                                                     1200, 0, 0, 9000))
+
+
+def test_positions_wait_for_the_autopilots_utc_time():
+    """ArduPilot's SYSTEM_TIME has no UTC until GPS time: boot-time stamps would be judged
+    against the peers' UTC ones, so there is no telemetry until then."""
+    link = _link()
+    enc = mavlink.MAVLink(None, 1, mavlink.MAV_COMP_ID_AUTOPILOT1)
+    assert link._handle(_position(enc, 5000)) is None
+    link._handle(_received(enc.system_time_encode(0, 5500)))  # no GPS time yet
+    assert link._handle(_position(enc, 6000)) is None
+    assert link.counters["no_swarm_time"] == 2
+    link._handle(_received(enc.system_time_encode(1_700_000_000_000_000, 7000)))
+    telemetry = link._handle(_position(enc, 7050))
+    assert telemetry.time_s == pytest.approx(1_700_000_000.05)
+
+
+def test_a_new_connection_forgets_the_time_base_of_the_old_one():
+    with socket.socket() as server:
+        server.bind(("127.0.0.1", 0))
+        server.listen(1)
+        link = AutopilotLink(AutopilotSettings(url=f"tcp:127.0.0.1:{server.getsockname()[1]}", system_id=1),
+                             GeoOrigin(47.0, 8.0))
+        enc = mavlink.MAVLink(None, 1, mavlink.MAV_COMP_ID_AUTOPILOT1)
+        link._handle(_received(enc.system_time_encode(1_700_000_000_000_000, 7000)))
+        assert link.has_swarm_time
+        link.open()  # perhaps to a rebooted autopilot: its boot clock started again
+        try:
+            assert not link.has_swarm_time
+        finally:
+            link.close()
+
+
 def test_at_start_up_the_agent_waits_for_an_autopilot_that_is_not_listening_yet():
     from swarm_agent.cli import open_autopilot
 
