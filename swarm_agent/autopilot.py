@@ -145,6 +145,7 @@ class AutopilotLink:
             def bounded_connect():
                 with _socket_timeout(s.connect_timeout_s):
                     connect()
+                self._boot_to_swarm_s = None  # as below: perhaps a rebooted autopilot
 
             conn.do_connect = bounded_connect
         self.conn = conn

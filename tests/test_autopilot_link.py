@@ -183,6 +183,9 @@ def test_a_new_connection_forgets_the_time_base_of_the_old_one():
         link.open()  # perhaps to a rebooted autopilot: its boot clock started again
         try:
             assert not link.has_swarm_time
+            link._handle(_received(enc.system_time_encode(1_700_000_000_000_000, 7000)))
+            link.conn.reconnect()  # pymavlink's own, after a reset or EOF: a new connection too
+            assert not link.has_swarm_time
         finally:
             link.close()
 
