@@ -2,7 +2,7 @@
 
     taskset -c 0 .venv/bin/python -m benchmarks.bench_controller
 
-Times ``swarm_agent.control.control_step`` for one aircraft with 0, 8 and 32 neighbours whose
+Times ``swarm_agent.core.control.control_step`` for one aircraft with 0, 8 and 32 neighbours whose
 auxiliaries lie inside h_alpha (every avoidance term active), and the batch form per aircraft.
 Prints the median of repeated runs.
 """
@@ -15,8 +15,8 @@ import timeit
 
 import numpy as np
 
-from swarm_agent.control import control_step
-from swarm_agent.params import ControlGains, SwarmGeometry, VehicleParams
+from swarm_agent.core.control import control_step
+from swarm_agent.core.params import ControlGains, SwarmGeometry, VehicleParams
 
 VEHICLE = VehicleParams(1.5, math.pi, 1.0, 10.0, 6.75, 0.35, 0.15, 2.39, 0.02)
 GEOMETRY = SwarmGeometry(40.0, 4.0, 19.14, 24.86, 22.0, 0.1)

@@ -11,7 +11,7 @@ from pathlib import Path
 
 from sim_bridge.batch import simulate
 from sim_bridge.recorder import write_run_output
-from swarm_agent.scenario import load_scenario
+from swarm_agent.config.scenario import load_scenario
 
 CONFIG = Path(__file__).resolve().parent.parent / "config" / "paper8.toml"
 

@@ -19,8 +19,8 @@ import time
 import numpy as np
 
 from swarm_agent.messages import PeerState
-from swarm_agent.peers import PeerLink
-from swarm_agent.zenoh_config import ZenohSettings
+from swarm_agent.transport.peers import PeerLink
+from swarm_agent.config.zenoh_settings import ZenohSettings
 
 SWARM = "bench"
 

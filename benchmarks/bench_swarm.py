@@ -26,7 +26,7 @@ import time
 from pathlib import Path
 
 from sim_bridge.launcher import SwarmOptions, SwarmRun
-from swarm_agent.scenario import load_scenario
+from swarm_agent.config.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 UAV_TYPES = (ROOT / "config" / "sitl_headon.toml").read_text().split("[swarm]", 1)[1].split("[[vehicles]]", 1)[0]

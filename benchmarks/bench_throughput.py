@@ -24,7 +24,7 @@ import numpy as np
 
 from benchmarks.swarms import COMM_RANGE_M, SAFE_DISTANCE_M, TABLE_I_SLOW, dense_swarm
 from sim_bridge.batch import simulate
-from swarm_agent.scenario import initial_state
+from swarm_agent.config.scenario import initial_state
 
 DT_S = 0.01
 

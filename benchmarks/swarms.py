@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from swarm_agent.scenario import Scenario, scenario_from_dict
+from swarm_agent.config.scenario import Scenario, scenario_from_dict
 
 # Table I's slower aircraft; R = 40 m, r = 4 m as in paper8.
 TABLE_I_SLOW = {

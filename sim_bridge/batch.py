@@ -1,4 +1,4 @@
-"""In-process N-aircraft simulator on swarm_agent.control: fixed step, deterministic.
+"""In-process N-aircraft simulator on swarm_agent.core.control: fixed step, deterministic.
 
 Each step: desired tracks -> neighbour links (k-d tree on the true positions, range R) ->
 radio (loss, delay) -> controller for all rows at once -> integrate. The vehicles follow eq. 1
@@ -17,9 +17,9 @@ from scipy.spatial import cKDTree
 
 from sim_bridge.radio import DelayedNeighbourView, LinkModel, RadioParams
 from sim_bridge.recorder import RunRecord, RunRecorder
-from swarm_agent.control import control_step
-from swarm_agent.frames import wrap_pi
-from swarm_agent.scenario import Scenario, initial_state
+from swarm_agent.core.control import control_step
+from swarm_agent.core.frames import wrap_pi
+from swarm_agent.config.scenario import Scenario, initial_state
 
 _OMEGA_EPS = 1e-9
 

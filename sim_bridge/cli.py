@@ -15,7 +15,7 @@ from sim_bridge.exit_codes import (
     EXIT_INTERRUPTED,
     EXIT_SEPARATION_VIOLATION,
 )
-from swarm_agent.params import ConfigError
+from swarm_agent.config.errors import ConfigError
 
 
 def _radio_from(args, scenario):
@@ -36,7 +36,7 @@ def _radio_from(args, scenario):
 def cmd_batch(args) -> int:
     from sim_bridge.batch import simulate
     from sim_bridge.recorder import write_run_output
-    from swarm_agent.scenario import load_scenario
+    from swarm_agent.config.scenario import load_scenario
 
     scenario = load_scenario(args.config, args.set)
     _print_warnings(scenario.warnings, sys.stderr)
@@ -68,7 +68,7 @@ def _positive_int(text: str) -> int:
 def cmd_run(args) -> int:
     from sim_bridge.launcher import NotReady, ProcessFailed, SwarmOptions, SwarmRun
     from sim_bridge.recorder import write_run_output
-    from swarm_agent.scenario import initial_state, load_scenario
+    from swarm_agent.config.scenario import initial_state, load_scenario
 
     scenario = load_scenario(args.config, args.set)
     initial_state(scenario)  # refuse before starting anything
@@ -134,7 +134,7 @@ def _summary(m: dict, out: Path) -> str:
 
 def cmd_check(args) -> int:
     from sim_bridge.launcher import swarm_sections
-    from swarm_agent.scenario import initial_state, load_scenario
+    from swarm_agent.config.scenario import initial_state, load_scenario
 
     scenario = load_scenario(args.config, args.set)
     initial_state(scenario)
@@ -157,7 +157,7 @@ def _print_warnings(warnings, stream, every: bool = False) -> None:
 
 
 def cmd_design(args) -> int:
-    from swarm_agent.design import AircraftLimits, DesignError, design_swarm
+    from swarm_agent.core.design import AircraftLimits, DesignError, design_swarm
 
     try:
         aircraft = [AircraftLimits.parse(spec) for spec in args.aircraft]

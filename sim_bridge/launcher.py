@@ -29,12 +29,12 @@ from sim_bridge.observer import SwarmObserver
 from sim_bridge.radio import RadioParams
 from sim_bridge.recorder import RunRecord, RunRecorder
 from swarm_agent.agent import check_peer_area_cells, check_turn_rate_reachable
-from swarm_agent.agent_config import AgentSettings
-from swarm_agent.frames import phi_to_heading_cw_from_north
+from swarm_agent.config.agent_settings import AgentSettings
+from swarm_agent.core.frames import phi_to_heading_cw_from_north
 from swarm_agent.messages import PeerStatus
-from swarm_agent.params import ConfigError, Violation, settings_from_dict
-from swarm_agent.scenario import Scenario
-from swarm_agent.zenoh_config import ZenohSettings
+from swarm_agent.config.errors import ConfigError, Violation, settings_from_dict
+from swarm_agent.config.scenario import Scenario
+from swarm_agent.config.zenoh_settings import ZenohSettings
 
 log = logging.getLogger(__name__)
 

@@ -13,7 +13,7 @@ from collections import Counter, defaultdict
 
 from sim_bridge.sitl.truth import TruthState
 from swarm_agent.messages import PeerState, PeerStateError, decode_peer_state
-from swarm_agent.zenoh_config import ZenohSettings, build_zenoh_config
+from swarm_agent.config.zenoh_settings import ZenohSettings, build_zenoh_config
 
 
 class SwarmObserver:

@@ -14,7 +14,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from swarm_agent.params import Violation, settings_from_dict
+from swarm_agent.config.errors import Violation, settings_from_dict
 
 _MASK64 = np.uint64(0xFFFFFFFFFFFFFFFF)
 

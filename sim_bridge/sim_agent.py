@@ -13,7 +13,7 @@ import sys
 from sim_bridge.radio import LiveRadio, RadioParams
 from swarm_agent import cli
 from swarm_agent.agent import check_peer_area_cells
-from swarm_agent.agent_config import AgentSettings
+from swarm_agent.config.agent_settings import AgentSettings
 
 
 def build_parser():

@@ -15,7 +15,7 @@ Failsafes (each logged once per transition, counted in ``stats()``):
   GUIDED the auxiliary is placed anew (Remark 4.1), unless that would put it within r^alpha of a
   neighbour's, in which case the agent waits; speed and altitude are asked for again at every
   engagement, since the autopilot forgets them at each mode change;
-* silent peers become ghosts in the neighbour table (``swarm_agent.neighbours``), never dropped.
+* silent peers become ghosts in the neighbour table (``swarm_agent.core.neighbours``), never dropped.
 """
 
 from __future__ import annotations
@@ -29,18 +29,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from swarm_agent.agent_config import AgentSettings
-from swarm_agent.autopilot import AutopilotError, AutopilotLink, CommandRequest, heading_setpoint_rad, result_name
-from swarm_agent.control import control_step, initial_aux_position
-from swarm_agent.frames import bank_for_turn_rate, max_turn_rate_for_bank_limit
+from swarm_agent.config.agent_settings import AgentSettings
+from swarm_agent.transport.mavlink_link import AutopilotError, AutopilotLink, CommandRequest, heading_setpoint_rad, result_name
+from swarm_agent.core.control import control_step, initial_aux_position
+from swarm_agent.core.frames import bank_for_turn_rate, max_turn_rate_for_bank_limit
 from swarm_agent.messages import PeerState, PeerStatus, Setpoint, Telemetry
-from swarm_agent.neighbours import NeighbourTable
-from swarm_agent.params import ConfigError, ControlGains, Violation
+from swarm_agent.core.neighbours import NeighbourTable
+from swarm_agent.config.errors import ConfigError, Violation
+from swarm_agent.core.params import ControlGains
 from swarm_agent.peer_filter import DirectDelivery, PeerFilter
-from swarm_agent.scenario import Scenario
-from swarm_agent.stream_rate import StreamRateWatch
+from swarm_agent.config.scenario import Scenario
+from swarm_agent.core.stream_rate import StreamRateWatch
 from swarm_agent.timing import TickTimer
-from swarm_agent.trajectories import DesiredTracks
+from swarm_agent.core.trajectories import DesiredTracks
 
 log = logging.getLogger(__name__)
 

@@ -12,7 +12,7 @@ import threading
 import time
 from pathlib import Path
 
-from swarm_agent.params import ConfigError
+from swarm_agent.config.errors import ConfigError
 
 log = logging.getLogger("swarm_agent")
 
@@ -29,7 +29,7 @@ def default_mavlink_url(vehicle_id: int) -> str:
 
 def default_zenoh(scenario, vehicle_id: int):
     """Peer mode on loopback: listen on base + id, connect to every other vehicle of the scenario."""
-    from swarm_agent.zenoh_config import ZenohSettings
+    from swarm_agent.config.zenoh_settings import ZenohSettings
 
     return ZenohSettings(
         mode="peer",
@@ -57,13 +57,13 @@ def main(argv: list[str] | None = None, peer_filter_factory=None, parser=None) -
     args = (parser or build_parser()).parse_args(argv)
     logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s")
     from swarm_agent.agent import Agent, check_peer_area_cells, check_turn_rate_reachable
-    from swarm_agent.agent_config import AgentSettings
-    from swarm_agent.autopilot import AutopilotError, AutopilotLink, AutopilotSettings
-    from swarm_agent.frames import GeoOrigin
-    from swarm_agent.peers import PeerLink
-    from swarm_agent.scenario import load_scenario
+    from swarm_agent.config.agent_settings import AgentSettings
+    from swarm_agent.transport.mavlink_link import AutopilotError, AutopilotLink, AutopilotSettings
+    from swarm_agent.core.frames import GeoOrigin
+    from swarm_agent.transport.peers import PeerLink
+    from swarm_agent.config.scenario import load_scenario
     from swarm_agent.timing import use_realtime_priority
-    from swarm_agent.zenoh_config import load_zenoh_settings
+    from swarm_agent.config.zenoh_settings import load_zenoh_settings
 
     try:
         scenario = load_scenario(args.config, args.set)
@@ -138,7 +138,7 @@ STARTUP_WAIT_S = 30.0  # wall seconds for the autopilot to listen at start-up
 def open_autopilot(autopilot, stop: threading.Event) -> None:
     """Connect at start-up, trying every half second for up to STARTUP_WAIT_S (an autopilot
     started with us may not listen yet) unless asked to stop."""
-    from swarm_agent.autopilot import AutopilotError
+    from swarm_agent.transport.mavlink_link import AutopilotError
 
     deadline = time.monotonic() + STARTUP_WAIT_S
     while True:
@@ -153,7 +153,7 @@ def open_autopilot(autopilot, stop: threading.Event) -> None:
 def run(agent, stop: threading.Event) -> None:
     """The loop, with reconnection after a lost link (backing off up to 5 s)."""
     from swarm_agent.agent import Phase
-    from swarm_agent.autopilot import AutopilotError
+    from swarm_agent.transport.mavlink_link import AutopilotError
 
     backoff = 0.5
     next_attempt = None

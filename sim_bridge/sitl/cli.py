@@ -19,7 +19,7 @@ from sim_bridge.sitl.clock import SimClock  # noqa: E402
 from sim_bridge.sitl.config import VehicleConfig, default_endpoint  # noqa: E402
 from sim_bridge.sitl.runner import SitlRunner  # noqa: E402
 from sim_bridge.sitl.transport import mavlink  # noqa: E402
-from swarm_agent.frames import GeoOrigin  # noqa: E402
+from swarm_agent.core.frames import GeoOrigin  # noqa: E402
 
 
 def _floats(text: str, n_min: int, n_max: int) -> list[float]:

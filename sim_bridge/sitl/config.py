@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from swarm_agent.frames import GeoOrigin
+from swarm_agent.core.frames import GeoOrigin
 
 
 def default_endpoint(instance: int) -> str:

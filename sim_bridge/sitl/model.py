@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 
-from swarm_agent.frames import GRAVITY_M_S2, bank_for_yaw_rate, wrap_2pi, wrap_pi
+from swarm_agent.core.frames import GRAVITY_M_S2, bank_for_yaw_rate, wrap_2pi, wrap_pi
 
 PHYSICS_RATE_HZ = 100
 PHYSICS_DT_S = 1.0 / PHYSICS_RATE_HZ

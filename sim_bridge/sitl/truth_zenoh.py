@@ -10,7 +10,7 @@ import logging
 from dataclasses import dataclass, field
 
 from sim_bridge.sitl.truth import TruthState, truth_key
-from swarm_agent.zenoh_config import ZenohSettings, build_zenoh_config
+from swarm_agent.config.zenoh_settings import ZenohSettings, build_zenoh_config
 
 log = logging.getLogger("sitl.truth")
 

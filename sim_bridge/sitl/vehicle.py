@@ -20,7 +20,7 @@ from sim_bridge.sitl.tlog import Tlog
 from sim_bridge.sitl.transport import (Endpoint, RxStats, SigningConfig, StatsLog, mavlink,
                                       signing_timestamp_now)
 from sim_bridge.sitl.truth import TruthState
-from swarm_agent.frames import enu_to_geodetic, geodetic_to_enu, heading_cw_from_north_to_phi
+from swarm_agent.core.frames import enu_to_geodetic, geodetic_to_enu, heading_cw_from_north_to_phi
 
 log = logging.getLogger("sitl.vehicle")
 

@@ -1,0 +1,1 @@
+"""Configuration: scenario files, the [agent] table, Zenoh settings, and how refusals are reported."""

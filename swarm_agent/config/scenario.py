@@ -1,0 +1,325 @@
+"""Scenario files (TOML): the swarm, its aircraft, their desired tracks; validated on load.
+
+A scenario is refused with every problem listed, each naming its field and the rule it breaks
+(``ConfigError``). Sections other programs own (``radio`` for the simulators, ``agent`` for
+the daemon) are kept raw in ``Scenario.sections`` and parsed by their owners.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from swarm_agent.config.errors import ConfigError, Violation, split
+from swarm_agent.core.params import (
+    VEHICLE_FIELDS,
+    ControlGains,
+    SwarmGeometry,
+    VehicleParams,
+    check_geometry,
+    check_vehicle,
+)
+from swarm_agent.core.trajectories import DesiredTracks, Trajectory, TrajectoryError, trajectory_from_dict
+
+LAWS = ("eq23", "eq9")
+OWNED_SECTIONS = ("radio", "agent", "sitl")
+_TOP_KEYS = {"scenario", "swarm", "origin", "vehicle_types", "vehicles", *OWNED_SECTIONS}
+_SCENARIO_KEYS = {"name", "description", "duration_s", "step_s", "law"}
+_SWARM_KEYS = {"comm_range_m", "safe_distance_m", "r_alpha_m", "R_alpha_m", "h_alpha_m", "sigma"}
+_VEHICLE_KEYS = {"id", "type", "trajectory", "initial_position_m", "initial_heading_rad", *VEHICLE_FIELDS}
+
+# Ids travel in the peer-state message as uint32; flying vehicles also need a MAVLink system id
+# (1..255), which the agent takes from its own configuration.
+MAX_VEHICLE_ID = 2**32 - 1
+
+# ArduPilot SITL's default home (Canberra Model Aircraft Club), used when a scenario has no origin.
+DEFAULT_ORIGIN = (-35.363261, 149.165230, 584.0)
+
+
+@dataclass(frozen=True)
+class Origin:
+    """Swarm frame origin: East-North metres are measured from here."""
+
+    lat_deg: float
+    lon_deg: float
+    alt_m: float
+
+
+@dataclass(frozen=True)
+class VehicleSpec:
+    id: int
+    params: VehicleParams
+    trajectory: Trajectory
+    initial_position_m: tuple[float, float]
+    initial_heading_rad: float  # phi, counter-clockwise from east
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    description: str
+    duration_s: float
+    step_s: float
+    law: str
+    geometry: SwarmGeometry
+    vehicles: tuple[VehicleSpec, ...]
+    origin: Origin
+    sections: Mapping[str, Any] = field(default_factory=dict)
+    warnings: tuple[Violation, ...] = ()
+
+    @property
+    def ids(self) -> np.ndarray:
+        return np.array([v.id for v in self.vehicles], dtype=int)
+
+    def gains(self) -> ControlGains:
+        return ControlGains.of([v.params for v in self.vehicles])
+
+    def tracks(self) -> DesiredTracks:
+        return DesiredTracks([v.trajectory for v in self.vehicles])
+
+    def vehicle(self, vehicle_id: int) -> VehicleSpec:
+        for v in self.vehicles:
+            if v.id == vehicle_id:
+                return v
+        raise KeyError(f"scenario {self.name!r} has no vehicle {vehicle_id}")
+
+    def metrics_params(self) -> dict:
+        g = self.geometry
+        return {
+            "R_m": g.comm_range_m, "r_m": g.safe_distance_m, "r_alpha_m": g.r_alpha_m,
+            "R_alpha_m": g.R_alpha_m, "h_alpha_m": g.h_alpha_m, "sigma": g.sigma, "law": self.law,
+        }
+
+
+# --- Loading -------------------------------------------------------------------------------
+
+
+def load_scenario(path: str | Path, overrides: Sequence[str] = ()) -> Scenario:
+    """Read, override (``KEY=VALUE``, TOML values) and validate a scenario file."""
+    raw = read_scenario_toml(path)
+    apply_overrides(raw, overrides)
+    return scenario_from_dict(raw, source=str(path))
+
+
+def read_scenario_toml(path: str | Path, _depth: int = 0) -> dict:
+    """The file's tables, with ``scenario.extends = "base.toml"`` merged underneath.
+
+    A variant names its base (relative to itself) and states only what differs: tables merge
+    key by key, anything else (numbers, arrays, the vehicle list) replaces the base's value.
+    """
+    path = Path(path)
+    try:
+        raw = tomllib.loads(path.read_text())
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise ConfigError([Violation("toml", f"{path}: {exc}")], str(path)) from None
+    meta = raw.get("scenario", {})
+    base_name = meta.pop("extends", None) if isinstance(meta, dict) else None
+    if base_name is None:
+        return raw
+    if _depth > 8:
+        raise ConfigError([Violation("extends", f"{path}: scenario.extends nests too deep (a cycle?)")], str(path))
+    base = read_scenario_toml(path.parent / str(base_name), _depth + 1)
+    return _merge(base, raw)
+
+
+def _merge(base: dict, over: Mapping) -> dict:
+    out = dict(base)
+    for key, value in over.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def apply_overrides(raw: dict, overrides: Sequence[str]) -> None:
+    """``swarm.h_alpha_m=21``, ``vehicle_types.slow.gamma_m_s=0.05``, ``vehicles.3.kappa_o_m_s=0.1``.
+
+    ``vehicles.<id>`` selects the vehicle with that id. Values are TOML (numbers, strings, arrays).
+    """
+    for item in overrides:
+        key, sep, text = item.partition("=")
+        if not sep or not key:
+            raise ConfigError([Violation("override", f"{item!r}: expected KEY=VALUE")], "--set")
+        try:
+            value = tomllib.loads(f"v = {text}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = text  # a bare word is a string
+        parts = key.strip().split(".")
+        node: Any = raw
+        for depth, part in enumerate(parts[:-1]):
+            if isinstance(node, list):
+                matches = [v for v in node if isinstance(v, dict) and str(v.get("id")) == part]
+                if not matches:
+                    raise ConfigError([Violation("override", f"{key}: no vehicle with id {part}")], "--set")
+                node = matches[0]
+            else:
+                node = node.setdefault(part, {})
+        if not isinstance(node, dict):
+            raise ConfigError([Violation("override", f"{key}: does not name a table field")], "--set")
+        node[parts[-1]] = value
+
+
+def _num(table: Mapping, key: str, where: str, problems: list[Violation], default=None, positive=True):
+    value = table.get(key, default)
+    if value is None:
+        problems.append(Violation("missing", f"{where}.{key}: required"))
+        return math.nan
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        problems.append(Violation("number", f"{where}.{key}: must be a finite number, got {value!r}"))
+        return math.nan
+    if positive and value <= 0:
+        problems.append(Violation("positive", f"{where}.{key}: must be > 0, got {value!r}"))
+    return float(value)
+
+
+def _unknown(table: Mapping, allowed: set, where: str, problems: list[Violation]) -> None:
+    for key in sorted(set(table) - allowed):
+        problems.append(Violation("unknown_key", f"{where}.{key}: unknown key (allowed: {', '.join(sorted(allowed))})"))
+
+
+def _table(raw: Mapping, key: str, problems: list[Violation], required: bool = True) -> dict:
+    value = raw.get(key, None)
+    if value is None:
+        if required:
+            problems.append(Violation("missing", f"[{key}]: required section"))
+        return {}
+    if not isinstance(value, dict):
+        problems.append(Violation("type", f"[{key}]: must be a table"))
+        return {}
+    return value
+
+
+def scenario_from_dict(raw: Mapping[str, Any], source: str = "scenario") -> Scenario:
+    """Build and validate; raise ConfigError listing every refusal."""
+    raw = copy.deepcopy(dict(raw))
+    problems: list[Violation] = []
+    _unknown(raw, _TOP_KEYS, "", problems)
+
+    meta = _table(raw, "scenario", problems)
+    _unknown(meta, _SCENARIO_KEYS, "scenario", problems)
+    name = str(meta.get("name", Path(source).stem))
+    duration = _num(meta, "duration_s", "scenario", problems, default=600.0)
+    step = _num(meta, "step_s", "scenario", problems, default=0.01)
+    law = meta.get("law", "eq23")
+    if law not in LAWS:
+        problems.append(Violation("law", f"scenario.law: must be one of {LAWS}, got {law!r}"))
+
+    vehicles = _vehicles(raw, problems)
+    max_r_b = max((v.params.r_b_m for v in vehicles if math.isfinite(v.params.r_b_m)), default=0.0)
+
+    swarm = _table(raw, "swarm", problems)
+    _unknown(swarm, _SWARM_KEYS, "swarm", problems)
+    optional = {k: _num(swarm, k, "swarm", problems) for k in ("r_alpha_m", "R_alpha_m", "h_alpha_m") if k in swarm}
+    geometry = SwarmGeometry.with_defaults(
+        _num(swarm, "comm_range_m", "swarm", problems),
+        _num(swarm, "safe_distance_m", "swarm", problems),
+        max_r_b,
+        sigma=_num(swarm, "sigma", "swarm", problems, default=0.1),
+        **optional,
+    )
+    problems += check_geometry(geometry, max_r_b)
+    for v in vehicles:
+        problems += check_vehicle(f"vehicles[id={v.id}]", v.params, v.trajectory.max_speed_m_s())
+
+    origin_raw = _table(raw, "origin", problems, required=False)
+    _unknown(origin_raw, {"lat_deg", "lon_deg", "alt_m"}, "origin", problems)
+    lat, lon, alt = (origin_raw.get(k, d) for k, d in zip(("lat_deg", "lon_deg", "alt_m"), DEFAULT_ORIGIN))
+    if not (isinstance(lat, (int, float)) and -90 <= lat <= 90 and isinstance(lon, (int, float)) and -180 <= lon <= 180):
+        problems.append(Violation("origin", f"origin: lat_deg in [-90, 90], lon_deg in [-180, 180], got {lat!r}, {lon!r}"))
+
+    refusals, warnings = split(problems)
+    if refusals:
+        raise ConfigError(refusals, source)
+    return Scenario(
+        name=name,
+        description=str(meta.get("description", "")),
+        duration_s=duration,
+        step_s=step,
+        law=law,
+        geometry=geometry,
+        vehicles=tuple(vehicles),
+        origin=Origin(float(lat), float(lon), float(alt)),
+        sections={k: raw[k] for k in OWNED_SECTIONS if k in raw},
+        warnings=tuple(warnings),
+    )
+
+
+def _vehicles(raw: Mapping, problems: list[Violation]) -> list[VehicleSpec]:
+    types = _table(raw, "vehicle_types", problems, required=False)
+    entries = raw.get("vehicles")
+    if not isinstance(entries, list) or not entries:
+        problems.append(Violation("missing", "[[vehicles]]: at least one vehicle is required"))
+        return []
+    out: list[VehicleSpec] = []
+    seen: set[int] = set()
+    for k, entry in enumerate(entries):
+        where = f"vehicles[{k}]"
+        if not isinstance(entry, dict):
+            problems.append(Violation("type", f"{where}: must be a table"))
+            continue
+        _unknown(entry, _VEHICLE_KEYS, where, problems)
+        vid = entry.get("id")
+        if isinstance(vid, bool) or not isinstance(vid, int) or not 1 <= vid <= MAX_VEHICLE_ID:
+            problems.append(Violation("vehicle_id", f"{where}.id: must be an integer in 1..{MAX_VEHICLE_ID}, got {vid!r}"))
+            continue
+        if vid in seen:
+            problems.append(Violation("vehicle_id", f"{where}.id: {vid} is used twice"))
+        seen.add(vid)
+        where = f"vehicles[id={vid}]"
+        merged: dict = {}
+        type_name = entry.get("type")
+        if type_name is not None:
+            if type_name not in types or not isinstance(types[type_name], dict):
+                problems.append(Violation("vehicle_type", f"{where}.type: no [vehicle_types.{type_name}]"))
+            else:
+                _unknown(types[type_name], set(VEHICLE_FIELDS), f"vehicle_types.{type_name}", problems)
+                merged.update(types[type_name])
+        merged.update({f: entry[f] for f in VEHICLE_FIELDS if f in entry})
+        params = VehicleParams(**{f: _num(merged, f, where, problems) for f in VEHICLE_FIELDS})
+        try:
+            trajectory = trajectory_from_dict(entry.get("trajectory"), f"{where}.trajectory")
+        except TrajectoryError as exc:
+            problems.append(Violation("trajectory", str(exc)))
+            continue
+        start = entry.get("initial_position_m")
+        if start is None:
+            start = tuple(float(x) for x in trajectory.position(0.0))
+        elif not (isinstance(start, list) and len(start) == 2 and all(isinstance(x, (int, float)) for x in start)):
+            problems.append(Violation("type", f"{where}.initial_position_m: must be [east, north] metres"))
+            continue
+        heading = _num(entry, "initial_heading_rad", where, problems, default=None, positive=False)
+        out.append(VehicleSpec(vid, params, trajectory, (float(start[0]), float(start[1])), heading))
+    return out
+
+
+# --- Initial state (Remark 4.1, Theorem 5.1) -------------------------------------------------
+
+
+@dataclass(frozen=True)
+class InitialState:
+    position_m: np.ndarray  # z_i(0), (N, 2)
+    heading_rad: np.ndarray  # phi_i(0), (N,)
+    aux_position_m: np.ndarray  # z^alpha_i(0), (N, 2)
+    target_m: np.ndarray  # z^o_i(0) = z^alpha_i(0)
+    heading_matched: np.ndarray  # (N,) bool: phi^alpha(0) = phi(0) was reachable
+
+
+def initial_state(scenario: Scenario) -> InitialState:
+    """Place the auxiliaries per Remark 4.1; refuse (ConfigError) if two start within r^alpha."""
+    from swarm_agent.core.control import initial_aux_position
+    from swarm_agent.core.params import check_initial_aux
+
+    position = np.array([v.initial_position_m for v in scenario.vehicles], dtype=float)
+    heading = np.array([v.initial_heading_rad for v in scenario.vehicles], dtype=float)
+    aux, matched = initial_aux_position(position, heading, scenario.gains())
+    problems = check_initial_aux(scenario.ids, aux, scenario.geometry)
+    if problems:
+        raise ConfigError(problems, f"scenario {scenario.name!r} initial state")
+    return InitialState(position, heading, aux, aux.copy(), matched)

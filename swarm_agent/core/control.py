@@ -1,0 +1,271 @@
+"""The paper's controller: potentials, auxiliary system and heading control (pure, no I/O).
+
+Every function is vectorised over vehicles. One aircraft (the agent daemon) is the N = 1 case
+with its neighbour list; the batch simulator passes all N aircraft at once. Neighbour
+information arrives as *directed links*: ``receiver[m]`` is the row of the vehicle that hears
+link ``m`` and ``neighbour_aux[m]`` the auxiliary position ``z^alpha_j`` it heard.
+
+Frame: local East-North metres, heading ``phi`` counter-clockwise from east, turn rate
+``omega`` counter-clockwise positive (CONTROLLER.md section 1).
+
+Equation numbers refer to the paper; CONTROLLER.md restates them.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from swarm_agent.core.frames import wrap_pi
+from swarm_agent.core.params import ControlGains, SwarmGeometry
+
+TRACKING_LAWS = ("eq23", "eq9")
+
+# Inside the avoidance radius the printed formula gives A = 0 and no gradient, which would
+# switch repulsion off exactly where it is needed most. The auxiliaries never get there
+# (Theorem 5.1) in continuous time; should discrete time or stale peer data ever put them
+# there, distances are clamped just outside ``a`` so that repulsion stays at its maximum.
+_INSIDE_A_CLAMP = 1.0 + 1e-9
+_D_EPS_M = 1e-9
+
+
+# --- Potentials (eqs. 2-5) -------------------------------------------------------------
+
+
+def attraction(v: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """T(v, w) = 1/2 |v - w|^2 (eq. 2), over the last axis."""
+    d = np.asarray(v) - np.asarray(w)
+    return 0.5 * np.einsum("...i,...i->...", d, d)
+
+
+def _clamped_d2(d2: np.ndarray, a: float) -> np.ndarray:
+    return np.maximum(d2, a * a * _INSIDE_A_CLAMP)
+
+
+def avoidance_from_d2(d2: np.ndarray, a: float, b: float) -> np.ndarray:
+    """A as a function of the squared distance (eq. 3): 0 beyond b, -> inf as d -> a+."""
+    d2 = _clamped_d2(np.asarray(d2, dtype=float), a)
+    ratio = np.minimum(0.0, (d2 - b * b) / (d2 - a * a))
+    return ratio * ratio
+
+
+def avoidance(v: np.ndarray, w: np.ndarray, a: float, b: float) -> np.ndarray:
+    """A(v, w, a, b) of eq. 3, over the last axis."""
+    d = np.asarray(v) - np.asarray(w)
+    return avoidance_from_d2(np.einsum("...i,...i->...", d, d), a, b)
+
+
+def avoidance_gradient_coeff(d2: np.ndarray, a: float, b: float) -> np.ndarray:
+    """Scalar c(d^2) with dA/dv = c * (v - w) (eq. 5); c <= 0 for a < d < b, 0 beyond b."""
+    a2, b2 = a * a, b * b
+    delta = np.maximum(d2, a2 * _INSIDE_A_CLAMP) - a2
+    return (4.0 * (b2 - a2)) * np.minimum(d2 - b2, 0.0) / (delta * delta * delta)
+
+
+def avoidance_gradient(v: np.ndarray, w: np.ndarray, a: float, b: float) -> np.ndarray:
+    """dA(v, w, a, b)/dv of eq. 5 (points from v toward w inside b)."""
+    d = np.asarray(v, dtype=float) - np.asarray(w, dtype=float)
+    d2 = np.einsum("...i,...i->...", d, d)
+    return avoidance_gradient_coeff(d2, a, b)[..., None] * d
+
+
+def sigma_h(geometry: SwarmGeometry) -> float:
+    """sigma_h of eq. 9: the value of A(., ., r^alpha, R^alpha) at distance h^alpha."""
+    h2, big2, small2 = geometry.h_alpha_m**2, geometry.R_alpha_m**2, geometry.r_alpha_m**2
+    return (h2 - big2) ** 2 / (h2 - small2) ** 2
+
+
+# --- Auxiliary system (eqs. 8-13, 23) ----------------------------------------------------
+#
+# The per-step code below works on x and y columns separately and avoids np.where/np.stack:
+# for the one-aircraft case each NumPy call costs about a microsecond, and the agent's control
+# tick must stay well inside its budget.
+
+
+def _pairs(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    out = np.empty((x.shape[0], 2))
+    out[:, 0] = x
+    out[:, 1] = y
+    return out
+
+
+def _normalise(x: np.ndarray, y: np.ndarray, sigma: float) -> tuple[np.ndarray, np.ndarray]:
+    """(x, y) / (|(x, y)| + sigma), row-wise: the saturating normalisation of eqs. 9 and 12."""
+    scale = 1.0 / (np.hypot(x, y) + sigma)
+    return x * scale, y * scale
+
+
+class AuxiliaryCommand(NamedTuple):
+    """Velocities of the target z^o and the auxiliary z^alpha, and what drove them."""
+
+    target_velocity: np.ndarray  # u^o_i, (N, 2) m/s
+    aux_velocity: np.ndarray  # u^alpha_i, (N, 2) m/s
+    threat_gradient: np.ndarray  # c_i = sum_j dA(z^a_i, z^a_j, r^a, h^a)/dz^a_i, (N, 2)
+    avoiding: np.ndarray  # (N,) bool: eq. 23's rotation active, or eq. 9's tracking faded
+
+
+def auxiliary_command(
+    target: np.ndarray,
+    aux_position: np.ndarray,
+    desired_position: np.ndarray,
+    desired_velocity: np.ndarray,
+    receiver: np.ndarray,
+    neighbour_aux: np.ndarray,
+    gains: ControlGains,
+    geometry: SwarmGeometry,
+    law: str = "eq23",
+) -> AuxiliaryCommand:
+    """u^o_i (eq. 9 or 23) and u^alpha_i (eqs. 12-13) for every row.
+
+    ``target`` z^o, ``aux_position`` z^alpha, ``desired_*`` z^d and z^d-dot, all (N, 2).
+    ``receiver`` (M,) int rows and ``neighbour_aux`` (M, 2): the links heard this step.
+    """
+    if law not in TRACKING_LAWS:
+        raise ValueError(f"law must be one of {TRACKING_LAWS}, got {law!r}")
+    n = aux_position.shape[0]
+    sigma = geometry.sigma
+    ax, ay = aux_position[:, 0], aux_position[:, 1]
+    ox = ax[receiver] - neighbour_aux[:, 0]  # z^a_i - z^a_j per link
+    oy = ay[receiver] - neighbour_aux[:, 1]
+    d2 = ox * ox + oy * oy
+
+    # Tracking candidate, first factor of eq. 9: z^d-dot - kappa^o (z^o - z^d) / (|.| + sigma).
+    ex, ey = _normalise(target[:, 0] - desired_position[:, 0], target[:, 1] - desired_position[:, 1], sigma)
+    track_x = desired_velocity[:, 0] - gains.kappa_o_m_s * ex
+    track_y = desired_velocity[:, 1] - gains.kappa_o_m_s * ey
+
+    coeff_h = avoidance_gradient_coeff(d2, geometry.r_alpha_m, geometry.h_alpha_m)
+    cx = np.bincount(receiver, weights=coeff_h * ox, minlength=n)
+    cy = np.bincount(receiver, weights=coeff_h * oy, minlength=n)
+
+    if law == "eq23":
+        c_norm = np.hypot(cx, cy)
+        avoiding = (c_norm > 0.0) & (cx * track_x + cy * track_y >= 0.0)
+        # gamma [-c_2, c_1] / |c| where avoiding, the tracking candidate elsewhere.
+        rotate_scale = avoiding * (gains.gamma_m_s / (c_norm + (c_norm == 0.0)))
+        keep = 1.0 - avoiding
+        uo_x = keep * track_x - rotate_scale * cy
+        uo_y = keep * track_y + rotate_scale * cx
+    else:
+        a_big = avoidance_from_d2(d2, geometry.r_alpha_m, geometry.R_alpha_m)
+        fade = np.maximum(0.0, 1.0 - np.bincount(receiver, weights=a_big, minlength=n) / sigma_h(geometry))
+        uo_x, uo_y = track_x * fade, track_y * fade
+        avoiding = fade < 1.0
+
+    # dV_i/dz^alpha_i of eq. 13, then eq. 12.
+    gx, gy = _normalise(ax - target[:, 0] + cx, ay - target[:, 1] + cy, sigma)
+    ua_x = uo_x - gains.kappa_alpha_m_s * gx
+    ua_y = uo_y - gains.kappa_alpha_m_s * gy
+    return AuxiliaryCommand(_pairs(uo_x, uo_y), _pairs(ua_x, ua_y), _pairs(cx, cy), avoiding)
+
+
+# --- Heading control (eqs. 14-17) --------------------------------------------------------
+
+
+def _shape(distance_m: np.ndarray, r_phi_m: np.ndarray) -> np.ndarray:
+    """s(D) = min{r^3, (D - r)^3 + r^3} / r^3 of eq. 15."""
+    u = np.minimum(distance_m - r_phi_m, 0.0)
+    return 1.0 + u * u * u / r_phi_m**3
+
+
+def aux_heading(position: np.ndarray, aux_position: np.ndarray, r_phi_m: np.ndarray) -> np.ndarray:
+    """phi^alpha_i of eq. 15."""
+    rx = aux_position[:, 0] - position[:, 0]
+    ry = aux_position[:, 1] - position[:, 1]
+    return np.arctan2(ry, rx) * _shape(np.hypot(rx, ry), r_phi_m)
+
+
+class HeadingCommand(NamedTuple):
+    turn_rate_rad_s: np.ndarray  # omega_i after saturation, CCW positive, (N,)
+    unsaturated_turn_rate_rad_s: np.ndarray  # omega_i of eq. 14 before saturation
+    aux_heading_rad: np.ndarray  # phi^alpha_i of eq. 15
+    heading_error_rad: np.ndarray  # wrap(phi^alpha_i - phi_i)
+
+
+def heading_command(
+    position: np.ndarray,
+    heading_rad: np.ndarray,
+    aux_position: np.ndarray,
+    aux_velocity: np.ndarray,
+    gains: ControlGains,
+) -> HeadingCommand:
+    """omega_i of eq. 14 with the exact phi^alpha-dot of eqs. 16-17, saturated to +-omega-bar."""
+    v = gains.speed_m_s
+    r_phi = gains.r_phi_m
+    rx = aux_position[:, 0] - position[:, 0]
+    ry = aux_position[:, 1] - position[:, 1]
+    rdx = aux_velocity[:, 0] - v * np.cos(heading_rad)  # x-tilde-dot
+    rdy = aux_velocity[:, 1] - v * np.sin(heading_rad)
+    distance = np.hypot(rx, ry)
+    safe_d = np.maximum(distance, _D_EPS_M)  # at D = 0: theta = 0 and both rates vanish
+
+    theta = np.arctan2(ry, rx)
+    theta_dot = (rx * rdy - ry * rdx) / (safe_d * safe_d)  # eq. 16
+    d_dot = (rx * rdx + ry * rdy) / safe_d
+    u = np.minimum(distance - r_phi, 0.0)  # only inside r_phi does s(D) vary
+    r3 = r_phi**3
+    shape = 1.0 + u * u * u / r3
+    shape_dot = 3.0 * u * u * d_dot / r3
+
+    phi_alpha = theta * shape  # eq. 15
+    phi_alpha_dot = theta_dot * shape + theta * shape_dot  # eq. 17 (eq. 16 where u = 0)
+    error = wrap_pi(phi_alpha - heading_rad)
+    omega = gains.k_heading_rad_s * error / (1.0 + np.abs(error)) + phi_alpha_dot  # eq. 14
+    limit = gains.turn_rate_limit_rad_s
+    return HeadingCommand(np.minimum(np.maximum(omega, -limit), limit), omega, phi_alpha, error)
+
+
+# --- Initialisation (Remark 4.1) ---------------------------------------------------------
+
+
+def initial_aux_position(
+    position: np.ndarray, heading_rad: np.ndarray, gains: ControlGains
+) -> tuple[np.ndarray, np.ndarray]:
+    """z^alpha_i(0) per Remark 4.1, so that phi^alpha_i(0) = phi_i(0).
+
+    Placed at D0 = min(r_B, r_phi) in direction theta0 = phi(0) / s(D0). Returns the positions
+    and a boolean per row telling whether phi^alpha(0) = phi(0) was reachable (|theta0| <= pi);
+    where it is not, theta0 is clipped to +-pi and the heading loop absorbs the rest.
+    """
+    d0 = np.minimum(gains.r_b_m, gains.r_phi_m)
+    theta0 = wrap_pi(heading_rad) / _shape(d0, gains.r_phi_m)
+    exact = np.abs(theta0) <= np.pi
+    theta0 = np.clip(theta0, -np.pi, np.pi)
+    aux = position + d0[:, None] * np.stack((np.cos(theta0), np.sin(theta0)), axis=1)
+    return aux, exact
+
+
+# --- One controller step -----------------------------------------------------------------
+
+
+class ControlOutput(NamedTuple):
+    turn_rate_rad_s: np.ndarray  # saturated omega, (N,)
+    target_velocity: np.ndarray  # u^o, (N, 2)
+    aux_velocity: np.ndarray  # u^alpha, (N, 2)
+    avoiding: np.ndarray  # (N,) bool
+    heading: HeadingCommand
+
+
+def control_step(
+    position: np.ndarray,
+    heading_rad: np.ndarray,
+    target: np.ndarray,
+    aux_position: np.ndarray,
+    desired_position: np.ndarray,
+    desired_velocity: np.ndarray,
+    receiver: np.ndarray,
+    neighbour_aux: np.ndarray,
+    gains: ControlGains,
+    geometry: SwarmGeometry,
+    law: str = "eq23",
+) -> ControlOutput:
+    """Auxiliary command then heading command: everything a vehicle computes in one tick."""
+    aux = auxiliary_command(
+        target, aux_position, desired_position, desired_velocity,
+        receiver, neighbour_aux, gains, geometry, law,
+    )
+    heading = heading_command(position, heading_rad, aux_position, aux.aux_velocity, gains)
+    return ControlOutput(
+        heading.turn_rate_rad_s, aux.target_velocity, aux.aux_velocity, aux.avoiding, heading
+    )

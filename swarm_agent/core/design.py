@@ -1,0 +1,228 @@
+"""Controller parameters from an aircraft's limits, satisfying every rule of section 5.
+
+Start from what a fixed-wing user knows: airspeed, bank limit, the speed the mission needs,
+radio range and the separation to keep. The turn-rate limit is the coordinated-turn rate at
+the bank limit, omega-bar = g tan(bank) / V. Then:
+
+* ``k = f * omega-bar`` and ``r_phi`` the smallest radius with eq. 18 satisfied:
+  ``k + 3 (1 + pi)(v + v_d) / r_phi <= omega-bar``, so omega is never saturated;
+* ``r_B = r_phi``, the bound Theorem 4.1 proves for the vehicle-auxiliary distance;
+* ``kappa^o = 0.5 (v - v_d)``, ``kappa^alpha = 0.4 (v - v_d)``: eqs. 9 and 12 with 10 % of the
+  speed margin kept back for wind and model error; ``gamma = (v_d + kappa^o) / 2``;
+* ``r^alpha = r + 2 max r_B``, ``R^alpha = R - 2 max r_B`` (Theorem 5.1), ``h^alpha`` midway.
+  Without a given range, R is the smallest that leaves ``R^alpha - r^alpha = 0.2 r^alpha``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+from swarm_agent.core.frames import max_turn_rate_for_bank_limit
+from swarm_agent.config.errors import split
+from swarm_agent.core.params import (
+    SwarmGeometry,
+    VehicleParams,
+    check_geometry,
+    check_vehicle,
+    heading_rate_budget,
+)
+
+DEFAULT_DESIRED_SPEED_FRACTION = 0.8
+_R_PHI_MARGIN = 1.01  # stay 1 % inside eq. 18 so that round-off cannot tip it over
+_AUX_BAND_FRACTION = 0.2
+
+
+class DesignError(ValueError):
+    """No parameter set exists for these limits; the message names the limit."""
+
+
+@dataclass(frozen=True)
+class AircraftLimits:
+    name: str
+    speed_m_s: float  # cruise airspeed held by the autopilot
+    bank_limit_deg: float  # ROLL_LIMIT_DEG (ArduPlane) / FW_R_LIM (PX4)
+    desired_speed_m_s: float | None = None  # v_d; default 0.8 v
+
+    @property
+    def turn_rate_limit_rad_s(self) -> float:
+        return float(max_turn_rate_for_bank_limit(math.radians(self.bank_limit_deg), self.speed_m_s))
+
+    @property
+    def v_d(self) -> float:
+        if self.desired_speed_m_s is None:
+            return DEFAULT_DESIRED_SPEED_FRACTION * self.speed_m_s
+        return self.desired_speed_m_s
+
+    @classmethod
+    def parse(cls, spec: str) -> "AircraftLimits":
+        """``NAME:speed=20,bank=45[,desired=16]``."""
+        name, sep, rest = spec.partition(":")
+        if not sep or not name:
+            raise DesignError(f"aircraft {spec!r}: expected NAME:speed=V,bank=DEG[,desired=VD]")
+        values: dict[str, float] = {}
+        for item in rest.split(","):
+            key, eq, text = item.partition("=")
+            try:
+                values[key.strip()] = float(text)
+            except ValueError:
+                raise DesignError(f"aircraft {name}: {item!r} is not KEY=NUMBER") from None
+        unknown = set(values) - {"speed", "bank", "desired"}
+        if unknown or not {"speed", "bank"} <= set(values):
+            raise DesignError(f"aircraft {name}: needs speed= and bank= (and optionally desired=), got {sorted(values)}")
+        limits = cls(name, values["speed"], values["bank"], values.get("desired"))
+        limits.check()
+        return limits
+
+    def check(self) -> None:
+        if not (math.isfinite(self.speed_m_s) and self.speed_m_s > 0):
+            raise DesignError(f"aircraft {self.name}: speed must be > 0 m/s, got {self.speed_m_s}")
+        if not 0 < self.bank_limit_deg < 90:
+            raise DesignError(f"aircraft {self.name}: bank limit must be in (0, 90) degrees, got {self.bank_limit_deg}")
+        if not 0 < self.v_d < self.speed_m_s:
+            raise DesignError(
+                f"aircraft {self.name}: desired speed v_d={self.v_d} must be in (0, v={self.speed_m_s}) m/s; "
+                "a constant-speed aircraft can only track a track slower than itself"
+            )
+
+
+@dataclass(frozen=True)
+class SwarmDesign:
+    aircraft: tuple[AircraftLimits, ...]
+    vehicle_types: dict[str, VehicleParams]
+    geometry: SwarmGeometry
+
+    def margins(self) -> list[tuple[str, str, float, float]]:
+        """(rule, aircraft or 'swarm', value, limit) with value <= limit required."""
+        g = self.geometry
+        max_r_b = max(p.r_b_m for p in self.vehicle_types.values())
+        rows = [
+            ("r_alpha >= r + 2 max r_B (Thm 5.1)", "swarm", g.safe_distance_m + 2 * max_r_b, g.r_alpha_m),
+            ("R_alpha <= R - 2 max r_B (Thm 5.1)", "swarm", g.R_alpha_m, g.comm_range_m - 2 * max_r_b),
+            ("R - r > 4 max r_B (sec. II-B)", "swarm", 4 * max_r_b, g.comm_range_m - g.safe_distance_m),
+            ("r_alpha < h_alpha < R_alpha", "swarm", g.r_alpha_m, g.h_alpha_m),
+        ]
+        for name, p in self.vehicle_types.items():
+            v, vd = p.speed_m_s, p.desired_speed_m_s
+            rows += [
+                ("v_d < v", name, vd, v),
+                ("kappa_o < v - v_d (eq. 9)", name, p.kappa_o_m_s, v - vd),
+                ("kappa_alpha <= v - v_d - kappa_o (eq. 12)", name, p.kappa_alpha_m_s, v - vd - p.kappa_o_m_s),
+                ("gamma <= v_d + kappa_o (sec. 3)", name, p.gamma_m_s, vd + p.kappa_o_m_s),
+                ("k + 3(1+pi)(v+v_d)/r_phi <= omega_bar (eq. 18)", name, heading_rate_budget(p), p.turn_rate_limit_rad_s),
+            ]
+        return rows
+
+    def report(self) -> str:
+        g = self.geometry
+        lines = ["Aircraft:"]
+        for a in self.aircraft:
+            p = self.vehicle_types[a.name]
+            lines.append(
+                f"  {a.name}: v = {a.speed_m_s:g} m/s, bank <= {a.bank_limit_deg:g} deg -> "
+                f"omega_bar = {a.turn_rate_limit_rad_s:.4f} rad/s (turn radius {a.speed_m_s / a.turn_rate_limit_rad_s:.1f} m), "
+                f"v_d = {p.desired_speed_m_s:g} m/s"
+            )
+            lines.append(
+                f"    r_phi = r_B = {p.r_phi_m:.1f} m, k = {p.k_heading_rad_s:.4f} rad/s, "
+                f"kappa_o = {p.kappa_o_m_s:.4f}, kappa_alpha = {p.kappa_alpha_m_s:.4f}, gamma = {p.gamma_m_s:.4f} m/s"
+            )
+        lines.append(
+            f"Swarm: r = {g.safe_distance_m:g} m, r_alpha = {g.r_alpha_m:.1f} m, h_alpha = {g.h_alpha_m:.1f} m, "
+            f"R_alpha = {g.R_alpha_m:.1f} m, R = {g.comm_range_m:.1f} m, sigma = {g.sigma:g}"
+        )
+        lines.append("Rule margins (value <= limit):")
+        for rule, who, value, limit in self.margins():
+            lines.append(f"  {'ok ' if value <= limit + 1e-9 else 'BAD'} {who:>8}  {rule:<48} {value:12.4f} <= {limit:12.4f}  margin {limit - value:.4f}")
+        return "\n".join(lines)
+
+    def to_toml(self) -> str:
+        g = self.geometry
+        out = [
+            "# Generated by swarm-sim design from: "
+            + "; ".join(f"{a.name} v={a.speed_m_s:g} m/s bank={a.bank_limit_deg:g} deg" for a in self.aircraft),
+            "",
+            "[swarm]",
+            f"comm_range_m = {g.comm_range_m:.2f}",
+            f"safe_distance_m = {g.safe_distance_m:.2f}",
+            f"r_alpha_m = {g.r_alpha_m:.2f}",
+            f"R_alpha_m = {g.R_alpha_m:.2f}",
+            f"h_alpha_m = {g.h_alpha_m:.2f}",
+            f"sigma = {g.sigma:g}",
+        ]
+        for name, p in self.vehicle_types.items():
+            out += ["", f"[vehicle_types.{name}]"]
+            out += [f"{key} = {value!r}" for key, value in asdict(p).items()]
+        return "\n".join(out) + "\n"
+
+    def as_dict(self) -> dict:
+        return {
+            "geometry": asdict(self.geometry),
+            "vehicle_types": {k: asdict(v) for k, v in self.vehicle_types.items()},
+        }
+
+
+def _round_up(x: float, step: float = 0.1) -> float:
+    return math.ceil(x / step - 1e-9) * step
+
+
+def design_vehicle(a: AircraftLimits, heading_gain_fraction: float = 0.2) -> VehicleParams:
+    if not 0 < heading_gain_fraction < 1:
+        raise DesignError(f"heading gain fraction must be in (0, 1), got {heading_gain_fraction}")
+    a.check()
+    v, vd, w_bar = a.speed_m_s, a.v_d, a.turn_rate_limit_rad_s
+    k = heading_gain_fraction * w_bar
+    r_phi = _round_up(_R_PHI_MARGIN * 3.0 * (1.0 + math.pi) * (v + vd) / (w_bar - k))
+    spare = v - vd
+    kappa_o = 0.5 * spare
+    return VehicleParams(
+        speed_m_s=v,
+        turn_rate_limit_rad_s=w_bar,
+        desired_speed_m_s=vd,
+        r_phi_m=r_phi,
+        r_b_m=r_phi,
+        kappa_o_m_s=kappa_o,
+        kappa_alpha_m_s=0.4 * spare,
+        k_heading_rad_s=k,
+        gamma_m_s=0.5 * (vd + kappa_o),
+    )
+
+
+def design_swarm(
+    aircraft: list[AircraftLimits],
+    *,
+    safe_distance_m: float,
+    comm_range_m: float | None = None,
+    heading_gain_fraction: float = 0.2,
+) -> SwarmDesign:
+    """Propose a parameter set, or raise DesignError naming the limit that makes it impossible."""
+    if not aircraft:
+        raise DesignError("no aircraft given")
+    names = [a.name for a in aircraft]
+    if len(set(names)) != len(names):
+        raise DesignError(f"aircraft names must be unique, got {names}")
+    if not (math.isfinite(safe_distance_m) and safe_distance_m > 0):
+        raise DesignError(f"safe distance r must be > 0 m, got {safe_distance_m}")
+    types = {a.name: design_vehicle(a, heading_gain_fraction) for a in aircraft}
+    widest = max(types, key=lambda n: types[n].r_b_m)
+    max_r_b = types[widest].r_b_m
+    r_alpha = safe_distance_m + 2 * max_r_b
+    if comm_range_m is None:
+        comm_range_m = _round_up(r_alpha * (1 + _AUX_BAND_FRACTION) + 2 * max_r_b, 1.0)
+    elif not comm_range_m - safe_distance_m > 4 * max_r_b:
+        a = next(x for x in aircraft if x.name == widest)
+        raise DesignError(
+            f"communication range R = {comm_range_m:g} m is too short: it must exceed r + 4 max r_B = "
+            f"{safe_distance_m + 4 * max_r_b:.1f} m. r_B = r_phi = {max_r_b:.1f} m is set by eq. 18 for aircraft "
+            f"{widest!r} (v = {a.speed_m_s:g} m/s, bank {a.bank_limit_deg:g} deg, v_d = {a.v_d:g} m/s): "
+            "a longer range, a higher bank limit or a lower desired speed would make it possible"
+        )
+    geometry = SwarmGeometry.with_defaults(comm_range_m, safe_distance_m, max_r_b)
+    refusals, warnings = split(
+        check_geometry(geometry, max_r_b)
+        + [x for n, p in types.items() for x in check_vehicle(n, p, p.desired_speed_m_s)]
+    )
+    problems = refusals + warnings
+    if problems:  # the construction above should make this unreachable
+        raise DesignError("; ".join(map(str, problems)))
+    return SwarmDesign(tuple(aircraft), types, geometry)

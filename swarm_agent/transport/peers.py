@@ -1,0 +1,412 @@
+"""The Zenoh edge of peer sharing: publish our ``PeerState``, receive the others', liveliness.
+
+Keys (``<swarm>`` is the swarm id, ``<id>`` the vehicle id in decimal)::
+
+    swarm/<swarm>/state/<id>            PeerState, 48-byte wire encoding (messages.py)
+    swarm/<swarm>/state/<i>_<j>/<id>    the same, with area cells on (below)
+    swarm/<swarm>/alive/<id>            liveliness token, held while the agent runs
+
+Area cells (``area_cell_m > 0``): the swarm frame is cut into squares of that side; a vehicle
+publishes under the cell its reported position is in (``i = floor(east / side)``, ``j =
+floor(north / side)``) and subscribes to its own cell and the eight around it, following itself
+as it moves. Zenoh routes a state only to sessions subscribed to its cell, so a peer more than
+one cell away costs a receiver nothing, where without cells every agent receives every state of
+the swarm. A peer closer than one side always lies in those nine cells: with the side at least
+the radio range, the cells only drop what the range limit would drop. The keys per vehicle stay
+few (one per cell it flies through).
+
+``PeerLink`` converts between the wire and ``PeerState`` and does nothing else: ordering,
+staleness, range and the silent-peer failsafe live in ``neighbours.NeighbourTable``. Every
+payload that cannot be trusted is dropped and counted by reason in ``stats()["dropped"]``,
+never raised. ``accept`` (the simulated radio in SITL runs) is called on each decoded state;
+states it refuses are counted as ``"radio"``.
+
+Sessions: multicast scouting is off and endpoints are explicit (zenoh_config.py). Always
+close the link (``with PeerLink(...) as link`` or ``try/finally``); as a safety net, links
+still open when the interpreter shuts down are closed before Python waits for the callback
+threads, which would otherwise keep it alive. Do not fork after ``open()``; start other
+processes with ``subprocess`` or the ``spawn`` method.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import re
+import threading
+import time
+from collections import deque
+from typing import Callable, Iterable
+
+import zenoh
+
+from swarm_agent.messages import PeerState, PeerStateError, decode_peer_state, encode_peer_state
+from swarm_agent.config.zenoh_settings import ZenohSettings, build_zenoh_config
+
+log = logging.getLogger("swarm_agent.transport.peers")
+
+MAX_PAYLOAD_BYTES = 4096  # larger payloads are not even copied out of Zenoh: dropped as "size"
+DEFAULT_INBOX_SIZE = 1024  # states between two polls; the oldest go first when it overflows
+
+_SWARM_ID = re.compile(r"^[A-Za-z0-9_.-]+$")  # one key chunk, no wildcards or separators
+_VEHICLE_ID = re.compile(r"^[1-9][0-9]{0,9}$")  # canonical decimal, as published
+_MAX_VEHICLE_ID = 0xFFFFFFFF  # uint32 on the wire
+_MAX_CACHED_KEYS = 4096  # bounds the key cache against a sender cycling through keys
+
+# Reasons a received payload is dropped (decode_peer_state reasons first).
+DROP_REASONS = (
+    "size", "magic", "version", "status", "non_finite", "range", "vehicle_id",  # decoding
+    "swarm",  # key outside swarm/<our swarm>/state/
+    "key",  # the key's id chunk is not a vehicle id
+    "id_mismatch",  # payload id differs from the key's id
+    "own_id",  # another sender publishing under our vehicle id
+    "radio",  # refused by ``accept``
+)
+
+
+def state_key(swarm_id: str, vehicle_id: int) -> str:
+    return f"swarm/{swarm_id}/state/{vehicle_id}"
+
+
+def alive_key(swarm_id: str, vehicle_id: int) -> str:
+    return f"swarm/{swarm_id}/alive/{vehicle_id}"
+
+
+def area_cell(position_m: tuple[float, float], cell_m: float) -> tuple[int, int]:
+    """The area cell (i, j) of an East-North position: ``floor(east / cell_m), floor(north / cell_m)``."""
+    return math.floor(position_m[0] / cell_m), math.floor(position_m[1] / cell_m)
+
+
+def area_state_key(swarm_id: str, cell: tuple[int, int], vehicle_id: int) -> str:
+    return f"swarm/{swarm_id}/state/{cell[0]}_{cell[1]}/{vehicle_id}"
+
+
+def cells_around(cell: tuple[int, int]) -> frozenset[tuple[int, int]]:
+    """A cell and its eight neighbours: every cell within one side of a point in ``cell``."""
+    i, j = cell
+    return frozenset((i + di, j + dj) for di in (-1, 0, 1) for dj in (-1, 0, 1))
+
+
+def _parse_vehicle_id(chunk: str) -> int | None:
+    if not _VEHICLE_ID.match(chunk):
+        return None
+    vid = int(chunk)
+    return vid if vid <= _MAX_VEHICLE_ID else None
+
+
+# Links still open at interpreter shutdown, closed by the hook below. A strong set: a link
+# whose last reference was dropped without close() must still be closed.
+_OPEN_LINKS: set["PeerLink"] = set()
+_OPEN_LINKS_LOCK = threading.Lock()
+_EXIT_HOOK_REGISTERED = False
+
+
+def _close_open_links() -> None:
+    with _OPEN_LINKS_LOCK:
+        links = list(_OPEN_LINKS)
+    for link in links:
+        link.close()
+
+
+def _register_exit_hook() -> None:
+    # threading._register_atexit runs before the interpreter joins non-daemon threads (the
+    # Zenoh callback threads); atexit runs after, too late. Private but stable since 3.9 (it
+    # serves concurrent.futures); without it, closing stays the caller's job as documented.
+    global _EXIT_HOOK_REGISTERED
+    if _EXIT_HOOK_REGISTERED:
+        return
+    register = getattr(threading, "_register_atexit", None)
+    if register is None:
+        return
+    try:
+        register(_close_open_links)
+        _EXIT_HOOK_REGISTERED = True
+    except RuntimeError:  # already shutting down
+        pass
+
+
+class PeerLink:
+    """One vehicle's Zenoh session for peer states and liveliness."""
+
+    def __init__(
+        self,
+        settings: ZenohSettings,
+        swarm_id: str,
+        vehicle_id: int,
+        *,
+        accept: Callable[[PeerState], bool] | None = None,
+        inbox_size: int = DEFAULT_INBOX_SIZE,
+        area_cell_m: float = 0.0,
+    ) -> None:
+        if not isinstance(settings, ZenohSettings):
+            raise TypeError(f"settings must be ZenohSettings, got {type(settings).__name__}")
+        if not isinstance(swarm_id, str) or not _SWARM_ID.match(swarm_id):
+            raise ValueError(f"swarm_id {swarm_id!r}: use letters, digits, '_', '.', '-'")
+        if isinstance(vehicle_id, bool) or not isinstance(vehicle_id, int) or not 1 <= vehicle_id <= _MAX_VEHICLE_ID:
+            raise ValueError(f"vehicle_id {vehicle_id!r}: expected an integer in 1..{_MAX_VEHICLE_ID}")
+        if inbox_size < 1:
+            raise ValueError(f"inbox_size must be >= 1, got {inbox_size}")
+        if isinstance(area_cell_m, bool) or not isinstance(area_cell_m, (int, float)) \
+                or not (area_cell_m == 0 or 0 < area_cell_m < math.inf):
+            raise ValueError(f"area_cell_m {area_cell_m!r}: 0 (off) or a finite side in metres > 0")
+        self.settings = settings
+        self.swarm_id = swarm_id
+        self.vehicle_id = vehicle_id
+        self.accept = accept
+        self.area_cell_m = float(area_cell_m)
+        self._state_prefix = f"swarm/{swarm_id}/state/"
+        self._alive_prefix = f"swarm/{swarm_id}/alive/"
+
+        # Inbox: a RingChannel drained by the agent's own thread in poll(). A Python callback
+        # would run on a Zenoh thread and contend for the GIL with the control loop on every
+        # sample of every peer (measured: ~20 % of an agent's CPU in a 16-aircraft swarm); the
+        # ring costs nothing until polled and, like "latest state" wants, drops the oldest when
+        # full. Arrival is stamped when drained: the agent drains once per tick, and ages in
+        # the neighbour table are taken on the swarm time base, not from this stamp.
+        self._inbox_size = inbox_size
+        self._last_seq: dict[int, int] = {}
+        self._key_ids: dict[str, int | None] = {}  # received key -> its vehicle id (None: not an id)
+        self._missed = 0  # sequence numbers never received (transport loss or a full ring)
+        self._events: deque[tuple[str, int]] = deque(maxlen=inbox_size)
+        self._alive: set[int] = set()
+        self._alive_cond = threading.Condition()
+
+        self._counts = {"published": 0, "received": 0, "delivered": 0, "joined": 0, "departed": 0}
+        self._alive_bad_key = 0  # written only by the liveliness callback thread
+        self._dropped = dict.fromkeys(DROP_REASONS, 0)
+
+        self._session = None
+        self._publisher = None
+        self._state_subs: dict[tuple[int, int] | None, object] = {}  # cell (None: no cells) -> subscriber
+        self._cell: tuple[int, int] | None = None  # the cell we publish in (area cells on)
+        self._alive_sub = None
+        self._token = None
+        self._close_lock = threading.Lock()
+        self._put_kind = zenoh.SampleKind.PUT
+
+    # -- lifecycle ---------------------------------------------------------------------------
+
+    @property
+    def is_open(self) -> bool:
+        return self._session is not None
+
+    def open(self) -> "PeerLink":
+        if self._session is not None:
+            return self
+        zenoh.init_log_from_env_or("error")
+        session = zenoh.open(build_zenoh_config(self.settings))
+        try:
+            # Subscriber before the token: a peer that sees our token can count on delivery.
+            # With area cells both wait for our first position (publish()).
+            if not self.area_cell_m:
+                self._state_subs[None] = self._declare_subscriber(session, self._state_prefix + "*")
+                self._publisher = self._declare_publisher(session, state_key(self.swarm_id, self.vehicle_id))
+            liveliness = session.liveliness()
+            self._alive_sub = liveliness.declare_subscriber(self._alive_prefix + "*", self._on_alive, history=True)
+            self._token = liveliness.declare_token(alive_key(self.swarm_id, self.vehicle_id))
+        except BaseException:
+            self._session = session
+            self.close()
+            raise
+        self._session = session
+        with _OPEN_LINKS_LOCK:
+            _OPEN_LINKS.add(self)
+        _register_exit_hook()
+        log.info("peer link open: vehicle %d on %s* (%s%s)", self.vehicle_id, self._state_prefix, self.settings.mode,
+                 f", area cells of {self.area_cell_m:g} m" if self.area_cell_m else "")
+        return self
+
+    def _declare_subscriber(self, session, key_expr: str):
+        return session.declare_subscriber(key_expr, zenoh.handlers.RingChannel(self._inbox_size),
+                                          allowed_origin=zenoh.Locality.REMOTE)
+
+    def _declare_publisher(self, session, key: str):
+        return session.declare_publisher(key, congestion_control=zenoh.CongestionControl.DROP, express=True,
+                                         allowed_destination=zenoh.Locality.REMOTE)
+
+    def _enter_cell(self, session, cell: tuple[int, int]) -> None:
+        """Publish under ``cell`` and listen to the nine cells around it. New subscriptions come
+        first, so no cell near us goes unheard during the change; the cells left behind are at
+        least one side (more than the radio range) away from anywhere in ``cell``."""
+        wanted = cells_around(cell)
+        for c in wanted - self._state_subs.keys():
+            self._state_subs[c] = self._declare_subscriber(session, f"{self._state_prefix}{c[0]}_{c[1]}/*")
+        for c in [c for c in self._state_subs if c not in wanted]:
+            self._undeclare(self._state_subs.pop(c))
+        old, self._publisher = self._publisher, self._declare_publisher(
+            session, area_state_key(self.swarm_id, cell, self.vehicle_id))
+        if old is not None:
+            self._undeclare(old)
+        self._cell = cell
+
+    @staticmethod
+    def _undeclare(entity) -> None:
+        try:
+            entity.undeclare()
+        except Exception as exc:  # already gone with a failed session: nothing to undo
+            log.debug("undeclare failed: %s", exc)
+
+    def close(self) -> None:
+        """Undeclare everything and close the session; idempotent, never raises."""
+        with self._close_lock:
+            session, self._session = self._session, None
+            if session is None:
+                return
+            entities = (self._token, self._alive_sub, *self._state_subs.values(), self._publisher)
+            self._token = self._alive_sub = self._publisher = self._cell = None
+            self._state_subs = {}
+            for entity in entities:
+                if entity is not None:
+                    self._undeclare(entity)
+            try:
+                session.close()  # not ``with``: see the Zenoh notes, 'Already borrowed'
+            except Exception as exc:
+                log.warning("closing the Zenoh session failed: %s", exc)
+            with _OPEN_LINKS_LOCK:
+                _OPEN_LINKS.discard(self)
+        with self._alive_cond:
+            self._alive.clear()
+            self._alive_cond.notify_all()
+
+    def __enter__(self) -> "PeerLink":
+        return self.open()
+
+    def __exit__(self, *exc_info) -> None:
+        self.close()
+
+    # -- Zenoh callback (Zenoh's thread: short, no Zenoh calls) -------------------------------
+
+    def _on_alive(self, sample) -> None:
+        key = str(sample.key_expr)
+        vid = _parse_vehicle_id(key[len(self._alive_prefix):]) if key.startswith(self._alive_prefix) else None
+        if vid is None:
+            self._alive_bad_key += 1
+            return
+        if vid == self.vehicle_id:
+            return  # our own token
+        joined = sample.kind == self._put_kind
+        with self._alive_cond:
+            if joined:
+                self._alive.add(vid)
+            else:
+                self._alive.discard(vid)
+            self._events.append(("joined" if joined else "departed", vid))
+            self._alive_cond.notify_all()
+
+    # -- agent side --------------------------------------------------------------------------
+
+    def publish(self, state: PeerState) -> None:
+        """Send our state (best effort: dropped rather than queued under congestion)."""
+        if state.vehicle_id != self.vehicle_id:
+            raise ValueError(f"state of vehicle {state.vehicle_id} published by vehicle {self.vehicle_id}")
+        session = self._session
+        if session is None:
+            raise RuntimeError("PeerLink is not open")
+        if self.area_cell_m:
+            cell = area_cell(state.position_m, self.area_cell_m)
+            if cell != self._cell:
+                self._enter_cell(session, cell)
+        self._publisher.put(encode_peer_state(state))
+        self._counts["published"] += 1
+
+    def poll(self) -> list[tuple[PeerState, float]]:
+        """Drain the inbox: valid states from other vehicles, each with the monotonic time it was drained.
+
+        Exceptions raised by ``accept`` propagate (a bug in the caller's filter).
+        """
+        out: list[tuple[PeerState, float]] = []
+        t = time.monotonic()
+        for sub in tuple(self._state_subs.values()):
+            self._drain(sub, t, out)
+        return out
+
+    def _drain(self, sub, t: float, out: list[tuple[PeerState, float]]) -> None:
+        while (sample := sub.try_recv()) is not None:
+            self._counts["received"] += 1
+            payload = sample.payload
+            n = len(payload)
+            state = self._check(str(sample.key_expr), payload.to_bytes() if n <= MAX_PAYLOAD_BYTES else n)
+            if state is None:
+                continue
+            last = self._last_seq.get(state.vehicle_id)
+            if last is not None and state.seq > last + 1:
+                self._missed += state.seq - last - 1
+            self._last_seq[state.vehicle_id] = state.seq
+            if self.accept is not None and not self.accept(state):
+                self._drop("radio")
+                continue
+            self._counts["delivered"] += 1
+            out.append((state, t))
+
+    def _check(self, key: str, data: bytes | int) -> PeerState | None:
+        if not key.startswith(self._state_prefix):
+            return self._drop("swarm")
+        # the id is the last chunk: state/<id>, or state/<cell>/<id> with area cells
+        try:
+            key_id = self._key_ids[key]
+        except KeyError:  # a new key: parsed once (a few per peer), then looked up
+            key_id = _parse_vehicle_id(key.rpartition("/")[2])
+            if len(self._key_ids) < _MAX_CACHED_KEYS:
+                self._key_ids[key] = key_id
+        if key_id is None:
+            return self._drop("key")
+        if isinstance(data, int):
+            return self._drop("size")
+        try:
+            state = decode_peer_state(data)
+        except PeerStateError as exc:
+            return self._drop(exc.reason if exc.reason in self._dropped else "size")
+        if key_id == self.vehicle_id or state.vehicle_id == self.vehicle_id:
+            return self._drop("own_id")
+        if state.vehicle_id != key_id:
+            return self._drop("id_mismatch")
+        return state
+
+    def _drop(self, reason: str) -> None:
+        if self._dropped[reason] == 0:
+            log.warning("dropping peer states: %s (counted in stats)", reason)
+        self._dropped[reason] += 1
+        return None
+
+    def events(self) -> list[tuple[str, int]]:
+        """Drain liveliness events: ("joined" | "departed", vehicle_id), in arrival order."""
+        out = []
+        while True:
+            try:
+                kind, vid = self._events.popleft()
+            except IndexError:
+                break
+            self._counts[kind] += 1
+            out.append((kind, vid))
+        return out
+
+    def alive_peers(self) -> frozenset[int]:
+        """Vehicle ids whose liveliness token is currently present (ours excluded)."""
+        with self._alive_cond:
+            return frozenset(self._alive)
+
+    def wait_for_peers(self, ids: Iterable[int], timeout_s: float) -> bool:
+        """Block until every vehicle in ``ids`` holds a liveliness token; False on timeout."""
+        wanted = set(ids) - {self.vehicle_id}
+        deadline = time.monotonic() + timeout_s
+        with self._alive_cond:
+            while not wanted <= self._alive:
+                remaining = deadline - time.monotonic()
+                if remaining <= 0.0 or self._session is None:
+                    return False
+                self._alive_cond.wait(remaining)
+            return True
+
+    def stats(self) -> dict:
+        """Counters: published, received (drained), delivered, joined/departed (drained
+        events), missed (sequence numbers never received), alive_bad_key, and ``dropped`` by
+        reason."""
+        out = dict(self._counts)
+        out["missed"] = self._missed
+        out["alive_bad_key"] = self._alive_bad_key
+        out["dropped"] = dict(self._dropped)
+        return out
+
+
+__all__ = ["PeerLink", "DROP_REASONS", "MAX_PAYLOAD_BYTES", "state_key", "alive_key", "area_cell", "area_state_key",
+           "cells_around"]

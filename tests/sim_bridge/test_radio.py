@@ -1,0 +1,97 @@
+"""Simulated radio: seeded loss and jitter, the same fate for a message however it is asked."""
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from sim_bridge.radio import DelayedNeighbourView, LinkModel, RadioParams
+from swarm_agent.config.errors import ConfigError
+
+
+def test_loss_rate_matches_the_probability():
+    link = LinkModel(RadioParams(loss_probability=0.3, seed=4))
+    seq = np.arange(200_000)
+    delivered = link.delivered(1, 2, seq)
+    assert delivered.mean() == pytest.approx(0.7, abs=0.01)
+
+
+def test_a_message_fate_does_not_depend_on_how_it_is_queried():
+    link = LinkModel(RadioParams(loss_probability=0.5, jitter_s=0.02, seed=9))
+    receivers, senders, seq = np.array([1, 2, 3, 1]), np.array([2, 1, 1, 3]), np.array([10, 10, 11, 12])
+    together = link.delivered(receivers, senders, seq)
+    alone = [bool(link.delivered(r, s, q)) for r, s, q in zip(receivers, senders, seq)]
+    assert together.tolist() == alone
+    assert link.latency_s(receivers, senders, seq) == pytest.approx(
+        [float(link.latency_s(r, s, q)) for r, s, q in zip(receivers, senders, seq)]
+    )
+
+
+def test_different_seeds_lose_different_messages():
+    seq = np.arange(1000)
+    a = LinkModel(RadioParams(loss_probability=0.5, seed=1)).delivered(1, 2, seq)
+    b = LinkModel(RadioParams(loss_probability=0.5, seed=2)).delivered(1, 2, seq)
+    assert (a != b).mean() > 0.3
+
+
+def test_the_two_directions_of_a_link_fail_independently():
+    link = LinkModel(RadioParams(loss_probability=0.5, seed=3))
+    seq = np.arange(1000)
+    assert (link.delivered(1, 2, seq) != link.delivered(2, 1, seq)).mean() > 0.3
+
+
+def test_latency_lies_within_latency_plus_jitter():
+    link = LinkModel(RadioParams(latency_s=0.05, jitter_s=0.02, seed=1))
+    lat = link.latency_s(1, 2, np.arange(10_000))
+    assert lat.min() >= 0.05 and lat.max() < 0.07
+    assert lat.std() > 0.004
+
+
+def test_range_limit_applies_to_true_distance():
+    link = LinkModel(RadioParams(range_m=100.0))
+    assert link.in_range(np.array([99.9, 100.0, 100.1]), default_range_m=40.0).tolist() == [True, True, False]
+
+
+def test_delayed_view_holds_the_newest_message_that_has_arrived():
+    dt = 0.01
+    link = LinkModel(RadioParams(latency_s=0.03))
+    view = DelayedNeighbourView(link, n=2, dt_s=dt, ids=np.array([1, 2]))
+    for step in range(10):
+        view.publish(step, np.array([[step, 0.0], [step, 1.0]], dtype=float))
+    mask, aux, ages = view.heard(9, np.array([0]), np.array([1]))
+    assert mask.tolist() == [True]
+    assert aux[0].tolist() == [6.0, 1.0]  # sent at step 6, arrived at step 9
+    assert ages.tolist() == [3]
+
+
+def test_delayed_view_skips_lost_messages_to_the_last_delivered():
+    link = LinkModel(RadioParams(loss_probability=0.6, seed=5))
+    view = DelayedNeighbourView(link, n=2, dt_s=0.01, ids=np.array([1, 2]))
+    for step in range(50):
+        view.publish(step, np.full((2, 2), float(step)))
+    mask, aux, ages = view.heard(49, np.array([0]), np.array([1]))
+    expected_age = next(a for a in range(50) if link.delivered(1, 2, 49 - a))
+    assert ages.tolist() == [expected_age] and aux[0, 0] == 49 - expected_age
+
+
+@pytest.mark.parametrize(
+    "raw, field",
+    [
+        ({"loss_probability": 1.0}, "loss_probability"),
+        ({"latency_s": -0.1}, "latency_s"),
+        ({"range_m": 0}, "range_m"),
+        ({"latency_s": 2.0}, "max_age_s"),
+        ({"los": 0.1}, "los"),
+    ],
+)
+def test_bad_radio_settings_are_refused_by_field(raw, field):
+    with pytest.raises(ConfigError, match=f"radio.{field}"):
+        RadioParams.from_dict(raw)
+
+
+@given(st.integers(1, 65535), st.integers(1, 65535), st.integers(0, 2**32 - 1), st.integers(0, 2**32 - 1))
+def test_one_message_fate_equals_the_vectorised_fate_bit_for_bit(receiver, sender, seq, seed):
+    link = LinkModel(RadioParams(loss_probability=0.4, latency_s=0.02, jitter_s=0.03, seed=seed))
+    assert link.uniform_one(receiver, sender, seq, 1) == float(link._uniform(receiver, sender, seq, 1))
+    assert link.delivered_one(receiver, sender, seq) == bool(link.delivered(receiver, sender, seq))
+    assert link.latency_one_s(receiver, sender, seq) == float(link.latency_s(receiver, sender, seq))

@@ -1,0 +1,70 @@
+"""swarm-sim design: aircraft limits in, a parameter set passing every section-5 rule out."""
+
+import math
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from sim_bridge.cli import main
+from swarm_agent.core.design import AircraftLimits, DesignError, design_swarm
+from swarm_agent.core.params import check_geometry, check_vehicle
+
+aircraft = st.builds(
+    lambda name, v, bank, frac: AircraftLimits(name, v, bank, frac * v),
+    st.sampled_from(["a"]), st.floats(8.0, 40.0), st.floats(20.0, 60.0), st.floats(0.3, 0.9),
+)
+
+
+@settings(max_examples=100)
+@given(st.lists(aircraft, min_size=1, max_size=3), st.floats(5.0, 100.0))
+def test_design_passes_every_rule_including_eq18(fleet, safe_distance):
+    fleet = [AircraftLimits(f"type{k}", a.speed_m_s, a.bank_limit_deg, a.desired_speed_m_s) for k, a in enumerate(fleet)]
+    design = design_swarm(fleet, safe_distance_m=safe_distance)
+    max_r_b = max(p.r_b_m for p in design.vehicle_types.values())
+    problems = check_geometry(design.geometry, max_r_b)
+    for name, p in design.vehicle_types.items():
+        problems += check_vehicle(name, p, p.desired_speed_m_s)
+    assert problems == []
+
+
+def test_turn_rate_limit_is_the_coordinated_turn_at_the_bank_limit():
+    a = AircraftLimits("x", 20.0, 45.0)
+    assert a.turn_rate_limit_rad_s == pytest.approx(9.80665 / 20.0)
+
+
+def test_too_short_a_range_names_the_limiting_aircraft():
+    with pytest.raises(DesignError, match="'large'.*25") as info:
+        design_swarm([AircraftLimits("small", 18, 45), AircraftLimits("large", 25, 45)], safe_distance_m=30, comm_range_m=2000)
+    assert "R = 2000" in str(info.value)
+
+
+def test_desired_speed_not_below_airspeed_is_impossible():
+    with pytest.raises(DesignError, match="desired speed"):
+        design_swarm([AircraftLimits("x", 20, 45, 20)], safe_distance_m=30)
+
+
+def test_spec_parsing_rejects_unknown_keys():
+    with pytest.raises(DesignError, match="speed= and bank="):
+        AircraftLimits.parse("x:speed=20,roll=45")
+
+
+def test_design_cli_writes_toml_that_a_scenario_can_use(tmp_path, capsys):
+    out = tmp_path / "types.toml"
+    code = main(["design", "--aircraft", "small:speed=18,bank=45", "--safe-distance", "30", "--toml", str(out)])
+    assert code == 0
+    text = out.read_text()
+    assert "[vehicle_types.small]" in text and "[swarm]" in text
+    assert "eq. 18" in capsys.readouterr().out
+
+
+def test_design_cli_exits_2_naming_the_impossible_limit(capsys):
+    code = main(["design", "--aircraft", "big:speed=25,bank=45", "--safe-distance", "30", "--range", "500"])
+    assert code == 2
+    assert "too short" in capsys.readouterr().err
+
+
+def test_higher_bank_limit_gives_smaller_radii():
+    r45 = design_swarm([AircraftLimits("x", 20, 45)], safe_distance_m=30).vehicle_types["x"].r_b_m
+    r60 = design_swarm([AircraftLimits("x", 20, 60)], safe_distance_m=30).vehicle_types["x"].r_b_m
+    assert r60 < r45 * math.tan(math.radians(45)) / math.tan(math.radians(60)) * 1.01

@@ -1,0 +1,357 @@
+"""AutopilotLink on its own: connecting, polling while the link is down, and what it makes of messages."""
+
+from __future__ import annotations
+
+import math
+import socket
+import threading
+import time
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from swarm_agent.transport.mavlink_link import AutopilotError, AutopilotLink, AutopilotSettings, mavlink
+from swarm_agent.core.frames import GeoOrigin
+
+
+def _closed_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_a_refused_connection_is_one_attempt_not_pymavlinks_retries(capfd):
+    link = AutopilotLink(AutopilotSettings(url=f"tcp:127.0.0.1:{_closed_port()}", system_id=1), GeoOrigin(47.0, 8.0))
+    with pytest.raises(AutopilotError, match="refused"):
+        link.open()
+    assert "sleeping" not in capfd.readouterr().out  # pymavlink's retry loop, a second per retry
+    assert link.conn is None
+
+
+def test_a_connection_that_hangs_is_given_up_after_the_connect_timeout():
+    """A listener that never accepts, its queue full (a frozen autopilot, or SYNs into the void):
+    without a timeout the connect would block the control loop for minutes."""
+    with socket.socket() as server:
+        server.bind(("127.0.0.1", 0))
+        server.listen(0)
+        port = server.getsockname()[1]
+        queued = []
+        for _ in range(8):
+            c = socket.socket()
+            c.setblocking(False)
+            c.connect_ex(("127.0.0.1", port))
+            queued.append(c)
+        link = AutopilotLink(AutopilotSettings(url=f"tcp:127.0.0.1:{port}", system_id=1, connect_timeout_s=0.2),
+                             GeoOrigin(47.0, 8.0))
+        outcome = []
+
+        def attempt():
+            try:
+                link.open()
+                outcome.append("open")
+            except AutopilotError as exc:
+                outcome.append(str(exc))
+
+        t = threading.Thread(target=attempt, daemon=True)
+        t.start()
+        t.join(timeout=20.0)
+        for c in queued:
+            c.close()
+    assert outcome and "timed out" in outcome[0]
+
+
+def test_polling_without_a_link_waits_its_timeout_instead_of_spinning():
+    link = _link()
+    started = time.monotonic()
+    for _ in range(10):
+        assert link.poll(timeout_s=0.02) == []
+    assert time.monotonic() - started >= 10 * 0.02  # a loop retrying the link keeps its pace
+
+
+
+def _received(msg):
+    """``msg`` as the link receives it: packed by system 1's autopilot, then decoded."""
+    sender = mavlink.MAVLink(None, 1, mavlink.MAV_COMP_ID_AUTOPILOT1)
+    return mavlink.MAVLink(None).decode(bytearray(msg.pack(sender)))
+
+
+def _link() -> AutopilotLink:
+    return AutopilotLink(AutopilotSettings(url="tcp:127.0.0.1:9", system_id=1), GeoOrigin(47.0, 8.0))
+
+
+@given(st.floats(-1.2, 1.2), st.floats(-0.5, 0.5), st.floats(-1.0, 1.0))
+def test_attitude_body_rates_give_the_euler_yaw_rate(bank_rad, pitch_rad, psi_dot_rad_s):
+    # body rates of an aircraft turning at psi_dot with constant roll and pitch
+    q = psi_dot_rad_s * math.sin(bank_rad) * math.cos(pitch_rad)
+    r = psi_dot_rad_s * math.cos(bank_rad) * math.cos(pitch_rad)
+    link = _link()
+    enc = mavlink.MAVLink(None, 1, mavlink.MAV_COMP_ID_AUTOPILOT1)
+    link._handle(_received(enc.attitude_encode(0, bank_rad, pitch_rad, 0.0, 0.0, q, r)))
+    assert link._yaw_rate_rad_s == pytest.approx(psi_dot_rad_s, abs=1e-5)  # float32 on the wire
+
+
+def test_an_attitude_with_non_finite_angles_is_counted_and_changes_nothing():
+    link = _link()
+    enc = mavlink.MAVLink(None, 1, mavlink.MAV_COMP_ID_AUTOPILOT1)
+    link._handle(_received(enc.attitude_encode(0, 0.2, 0.0, 0.0, 0.0, 0.0, 0.3)))
+    before = link._yaw_rate_rad_s
+    link._handle(_received(enc.attitude_encode(0, math.inf, 0.0, 0.0, 0.0, 0.1, 0.3)))
+    link._handle(_received(enc.attitude_encode(0, 0.2, math.nan, 0.0, 0.0, 0.1, 0.3)))
+    assert link._yaw_rate_rad_s == before and link.counters["bad_attitude"] == 2
+
+
+def test_a_command_ack_addressed_to_another_component_is_not_taken_for_ours():
+    """On a link shared with a ground station, the autopilot's answers to it pass by too."""
+    link = _link()
+    link.conn = _NullConnection()
+    requests = link.stream_requests()
+    link.send_requests(requests)
+    enc = mavlink.MAVLink(None, 1, mavlink.MAV_COMP_ID_AUTOPILOT1)
+    interval = mavlink.MAV_CMD_SET_MESSAGE_INTERVAL
+    link._handle(_received(enc.command_ack_encode(interval, mavlink.MAV_RESULT_DENIED, 0, 0, 255,
+                                                  mavlink.MAV_COMP_ID_MISSIONPLANNER)))
+    assert link.outcome(requests) == (False, []) and link.counters["acks_for_others"] == 1
+    for _ in requests:
+        link._handle(_received(enc.command_ack_encode(interval, mavlink.MAV_RESULT_ACCEPTED, 0, 0, 1,
+                                                      mavlink.MAV_COMP_ID_ONBOARD_COMPUTER)))
+    assert link.outcome(requests) == (True, [])
+
+
+def test_requests_are_accepted_only_when_every_one_is_and_in_progress_is_no_refusal():
+    link = _link()
+    link.conn = _NullConnection()
+    requests = link.stream_requests()  # three of one command
+    link.send_requests(requests)
+    enc = mavlink.MAVLink(None, 1, mavlink.MAV_COMP_ID_AUTOPILOT1)
+    for result in (mavlink.MAV_RESULT_IN_PROGRESS, mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_ACCEPTED):
+        link._handle(_received(enc.command_ack_encode(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, result)))
+    assert link.outcome(requests) == (False, [])
+    link._handle(_received(enc.command_ack_encode(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAV_RESULT_ACCEPTED)))
+    assert link.outcome(requests) == (True, [])
+    link._handle(_received(enc.command_ack_encode(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAV_RESULT_DENIED)))
+    assert link.outcome(requests) == (False, [mavlink.MAV_RESULT_DENIED])
+
+
+def test_answers_to_commands_not_requested_are_not_collected():
+    """GUIDED_CHANGE_HEADING setpoints are answered at the control rate: nothing may pile up."""
+    link = _link()
+    enc = mavlink.MAVLink(None, 1, mavlink.MAV_COMP_ID_AUTOPILOT1)
+    for _ in range(100):
+        link._handle(_received(enc.command_ack_encode(mavlink.MAV_CMD_GUIDED_CHANGE_HEADING, 0)))
+    assert link.answers == {}
+
+
+class _NullConnection:
+    """A pymavlink connection that sends nowhere, for the answers' bookkeeping alone."""
+
+    def __init__(self):
+        self.mav = mavlink.MAVLink(self, 1, mavlink.MAV_COMP_ID_ONBOARD_COMPUTER)
+
+    def write(self, buf):
+        pass
+
+
+def _position(enc, time_boot_ms: int):
+    return _received(enc.global_position_int_encode(time_boot_ms, 470000000, 80000000, 100000, 100000,
+                                                     1200, 0, 0, 9000))
+
+
+def test_positions_wait_for_the_autopilots_utc_time():
+    """ArduPilot's SYSTEM_TIME has no UTC until GPS time: boot-time stamps would be judged
+    against the peers' UTC ones, so there is no telemetry until then."""
+    link = _link()
+    enc = mavlink.MAVLink(None, 1, mavlink.MAV_COMP_ID_AUTOPILOT1)
+    assert link._handle(_position(enc, 5000)) is None
+    link._handle(_received(enc.system_time_encode(0, 5500)))  # no GPS time yet
+    assert link._handle(_position(enc, 6000)) is None
+    assert link.counters["no_swarm_time"] == 2
+    link._handle(_received(enc.system_time_encode(1_700_000_000_000_000, 7000)))
+    telemetry = link._handle(_position(enc, 7050))
+    assert telemetry.time_s == pytest.approx(1_700_000_000.05)
+
+
+def test_a_new_connection_forgets_the_time_base_of_the_old_one():
+    with socket.socket() as server:
+        server.bind(("127.0.0.1", 0))
+        server.listen(1)
+        link = AutopilotLink(AutopilotSettings(url=f"tcp:127.0.0.1:{server.getsockname()[1]}", system_id=1),
+                             GeoOrigin(47.0, 8.0))
+        enc = mavlink.MAVLink(None, 1, mavlink.MAV_COMP_ID_AUTOPILOT1)
+        link._handle(_received(enc.system_time_encode(1_700_000_000_000_000, 7000)))
+        assert link.has_swarm_time
+        link.open()  # perhaps to a rebooted autopilot: its boot clock started again
+        try:
+            assert not link.has_swarm_time
+            link._handle(_received(enc.system_time_encode(1_700_000_000_000_000, 7000)))
+            link.conn.reconnect()  # pymavlink's own, after a reset or EOF: a new connection too
+            assert not link.has_swarm_time
+        finally:
+            link.close()
+
+
+def test_at_start_up_the_agent_waits_for_an_autopilot_that_is_not_listening_yet():
+    from swarm_agent.cli import open_autopilot
+
+    port = _closed_port()
+    server = socket.socket()
+
+    def start_listening_later():
+        time.sleep(1.2)  # two refused attempts first
+        server.bind(("127.0.0.1", port))
+        server.listen(1)
+
+    threading.Thread(target=start_listening_later, daemon=True).start()
+    link = AutopilotLink(AutopilotSettings(url=f"tcp:127.0.0.1:{port}", system_id=1), GeoOrigin(47.0, 8.0))
+    try:
+        open_autopilot(link, threading.Event())
+        assert link.conn is not None
+    finally:
+        link.close()
+        server.close()
+
+
+def test_a_stop_request_ends_the_start_up_wait():
+    from swarm_agent.cli import open_autopilot
+
+    stop = threading.Event()
+    stop.set()
+    link = AutopilotLink(AutopilotSettings(url=f"tcp:127.0.0.1:{_closed_port()}", system_id=1), GeoOrigin(47.0, 8.0))
+    with pytest.raises(AutopilotError, match="refused"):
+        open_autopilot(link, stop)
+
+
+class _Autopilot:
+    """The autopilot's end of a real TCP link, in pymavlink, driven step by step by the test."""
+
+    def __init__(self):
+        from pymavlink import mavutil
+
+        self.port = _closed_port()
+        self.conn = mavutil.mavlink_connection(f"tcpin:127.0.0.1:{self.port}", source_system=1,
+                                               source_component=mavlink.MAV_COMP_ID_AUTOPILOT1)
+        self.requests: list[int] = []  # message ids asked for by SET_MESSAGE_INTERVAL
+
+    def heartbeat(self):
+        self.conn.recv_msg()  # accepts the agent's connection first
+        self.conn.mav.heartbeat_send(mavlink.MAV_TYPE_FIXED_WING, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 15, 4)
+
+    def read_requests(self, count: int, timeout_s: float = 10.0) -> None:
+        deadline = time.monotonic() + timeout_s
+        while len(self.requests) < count and time.monotonic() < deadline:
+            msg = self.conn.recv_match(type="COMMAND_LONG", blocking=True, timeout=0.1)
+            if msg is not None and msg.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
+                self.requests.append(int(msg.param1))
+
+    def answer(self, result: int, count: int = 3):
+        for _ in range(count):
+            self.conn.mav.command_ack_send(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, result)
+
+
+class _Clock:
+    def __init__(self):
+        self.now_s = 100.0
+
+    def __call__(self):
+        return self.now_s
+
+
+@pytest.fixture
+def reconnected():
+    """An agent that has just reconnected to a live autopilot, heartbeat back, streams wanted."""
+    from swarm_agent.agent import Agent
+    from swarm_agent.config.agent_settings import AgentSettings
+    from swarm_agent.config.scenario import load_scenario
+    from tests.conftest import CONFIG
+
+    from swarm_agent.transport.peers import PeerLink
+    from swarm_agent.config.zenoh_settings import ZenohSettings
+
+    autopilot = _Autopilot()
+    link = AutopilotLink(AutopilotSettings(url=f"tcp:127.0.0.1:{autopilot.port}", system_id=1), GeoOrigin(47.0, 8.0))
+    clock = _Clock()
+    peers = PeerLink(ZenohSettings(mode="peer", listen=(f"tcp/127.0.0.1:{_closed_port()}",)), "headon", 1)
+    peers.open()
+    agent = Agent(load_scenario(CONFIG / "sitl_headon.toml"), 1, AgentSettings(), autopilot=link, peers=peers,
+                  wall_clock=clock)
+    agent.reconnect()
+    deadline = time.monotonic() + 10.0
+    while not link.link_alive and time.monotonic() < deadline:
+        autopilot.heartbeat()
+        link.poll(timeout_s=0.05)
+    assert link.link_alive
+    yield agent, autopilot, clock
+    link.close()
+    autopilot.conn.close()
+    peers.close()
+
+
+def _answers_read(agent, count: int) -> None:
+    deadline = time.monotonic() + 10.0
+    answers = agent.autopilot.answers
+    while len(answers.get(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, [])) < count and time.monotonic() < deadline:
+        agent.autopilot.poll(timeout_s=0.05)
+
+
+def test_the_stream_requests_after_a_reconnection_do_not_wait_for_their_answers(reconnected):
+    agent, autopilot, _ = reconnected
+    agent.check_failsafes()  # a request that waited would come back only after 3 x 1.5 s, failed
+    autopilot.read_requests(3)
+    assert sorted(autopilot.requests) == sorted(
+        [mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, mavlink.MAVLINK_MSG_ID_ATTITUDE, mavlink.MAVLINK_MSG_ID_SYSTEM_TIME]
+    )
+    assert agent.counters["stream_requests_failed"] == 0
+
+
+def test_stream_requests_all_accepted_are_not_asked_again(reconnected):
+    agent, autopilot, clock = reconnected
+    agent.check_failsafes()
+    autopilot.read_requests(3)
+    autopilot.answer(mavlink.MAV_RESULT_ACCEPTED)
+    _answers_read(agent, 3)
+    for _ in range(3):
+        clock.now_s += 5.0
+        agent.check_failsafes()
+    autopilot.read_requests(4, timeout_s=0.5)
+    assert len(autopilot.requests) == 3 and agent.counters["stream_requests_failed"] == 0
+
+
+def test_a_refused_stream_request_is_counted_and_asked_again(reconnected):
+    agent, autopilot, _ = reconnected
+    agent.check_failsafes()
+    autopilot.read_requests(3)
+    autopilot.answer(mavlink.MAV_RESULT_DENIED, count=1)
+    _answers_read(agent, 1)
+    agent.check_failsafes()
+    autopilot.read_requests(6)
+    assert len(autopilot.requests) == 6 and agent.counters["stream_requests_failed"] == 1
+
+
+def test_unanswered_stream_requests_are_asked_again_after_the_command_timeout(reconnected):
+    agent, autopilot, clock = reconnected
+    agent.check_failsafes()
+    autopilot.read_requests(3)
+    clock.now_s += 0.5 * agent.autopilot.settings.command_timeout_s
+    agent.check_failsafes()  # still waiting: not asked again yet
+    clock.now_s += agent.autopilot.settings.command_timeout_s
+    agent.check_failsafes()
+    autopilot.read_requests(6)
+    assert len(autopilot.requests) == 6 and agent.counters["stream_requests_failed"] == 1
+
+
+def test_the_agent_sends_its_own_heartbeat_as_a_companion_computer_once_a_second(reconnected):
+    agent, autopilot, clock = reconnected
+    for _ in range(3):
+        agent.run_once(timeout_s=0.01)
+        clock.now_s += 0.5  # at 0, 0.5 and 1 s of the agent's clock: two heartbeats
+    beats = []
+    deadline = time.monotonic() + 10.0
+    while len(beats) < 2 and time.monotonic() < deadline:
+        msg = autopilot.conn.recv_match(type="HEARTBEAT", blocking=True, timeout=0.1)
+        if msg is not None:
+            beats.append(msg)
+    assert len(beats) == 2 and agent.autopilot.counters["heartbeats_sent"] == 2
+    for msg in beats:
+        assert msg.get_srcSystem() == 1 and msg.get_srcComponent() == mavlink.MAV_COMP_ID_ONBOARD_COMPUTER
+        assert (msg.type, msg.autopilot) == (mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID)
+        assert msg.system_status == mavlink.MAV_STATE_STANDBY  # not commanding yet
