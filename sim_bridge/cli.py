@@ -7,7 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from sim_bridge.exit_codes import (
+from swarm_agent.exit_codes import (
     EXIT_CONFIG,
     EXIT_NOT_READY,
     EXIT_OK,

@@ -28,6 +28,7 @@ import numpy as np
 from sim_bridge.observer import SwarmObserver
 from sim_bridge.radio import RadioParams
 from sim_bridge.recorder import RunRecord, RunRecorder
+from swarm_agent.autopilots import arduplane
 from swarm_agent.agent import check_peer_area_cells, check_turn_rate_reachable
 from swarm_agent.config.agent_settings import AgentSettings
 from swarm_agent.core.frames import phi_to_heading_cw_from_north
@@ -37,8 +38,6 @@ from swarm_agent.config.scenario import Scenario
 from swarm_agent.config.zenoh_settings import ZenohSettings
 
 log = logging.getLogger(__name__)
-
-GUIDED = 15  # ArduPlane custom_mode
 
 
 class NotReady(RuntimeError):
@@ -335,7 +334,7 @@ class SwarmRun:
             truth, state = self.observer.latest_truth(v.id), self.observer.latest_state(v.id)
             if truth is None:
                 out.append(f"vehicle {v.id}: no ground truth from its SITL")
-            elif truth.mode != GUIDED:
+            elif truth.mode != arduplane.GUIDED:
                 out.append(f"vehicle {v.id}: SITL in mode {truth.mode}, not GUIDED")
             if v.id not in alive:
                 out.append(f"vehicle {v.id}: agent not seen on Zenoh (no liveliness token)")

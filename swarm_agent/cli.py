@@ -13,12 +13,9 @@ import time
 from pathlib import Path
 
 from swarm_agent.config.errors import ConfigError
+from swarm_agent.exit_codes import EXIT_AUTOPILOT, EXIT_CONFIG, EXIT_OK
 
 log = logging.getLogger("swarm_agent")
-
-EXIT_OK = 0
-EXIT_CONFIG = 2
-EXIT_AUTOPILOT = 4
 DEFAULT_ZENOH_BASE_PORT = 17447  # vehicle i listens on base + i in the default loopback mesh
 
 

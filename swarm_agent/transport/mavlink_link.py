@@ -28,6 +28,7 @@ os.environ.setdefault("MAVLINK20", "1")  # before pymavlink: MAVLink 2 framing f
 from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
+from swarm_agent.autopilots import arduplane  # noqa: E402
 from swarm_agent.core.frames import (  # noqa: E402
     GeoOrigin,
     geodetic_to_enu,
@@ -40,15 +41,6 @@ from swarm_agent.messages import Setpoint, Telemetry  # noqa: E402
 log = logging.getLogger(__name__)
 
 SETPOINT_MODES = ("attitude", "heading")
-PLANE_MODE_NAMES = dict(mavutil.mode_mapping_apm)  # ArduPlane custom_mode -> name
-PLANE_MODES = {name: number for number, name in PLANE_MODE_NAMES.items()}
-# SET_ATTITUDE_TARGET: ignore attitude, throttle, body pitch and yaw rate -> ArduPlane takes the roll.
-ATTITUDE_TYPE_MASK = (
-    mavlink.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE
-    | mavlink.ATTITUDE_TARGET_TYPEMASK_THROTTLE_IGNORE
-    | mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE
-    | mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE
-)
 # The agent's HEARTBEAT system_status: commanding, not commanding, in a failsafe.
 COMPANION_STATES = {"active": mavlink.MAV_STATE_ACTIVE, "standby": mavlink.MAV_STATE_STANDBY,
                     "critical": mavlink.MAV_STATE_CRITICAL}
@@ -223,7 +215,7 @@ class AutopilotLink:
         if kind == "HEARTBEAT":
             if msg.get_srcComponent() == mavlink.MAV_COMP_ID_AUTOPILOT1 and msg.type != mavlink.MAV_TYPE_GCS:
                 self.last_heartbeat_wall_s = time.monotonic()
-                self.mode = PLANE_MODE_NAMES.get(msg.custom_mode, f"MODE{msg.custom_mode}")
+                self.mode = arduplane.mode_name(msg.custom_mode)
                 self.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
         elif kind == "COMMAND_ACK":
             if msg.target_component not in (0, self.settings.component_id):  # a GCS's, on a shared link
@@ -369,7 +361,7 @@ class AutopilotLink:
             self._require(what, self.command(r.command, *r.params, use_int=r.use_int))
 
     def set_mode(self, name: str) -> None:
-        number = PLANE_MODES[name]
+        number = arduplane.MODE_NUMBERS[name]
         self._require(
             f"DO_SET_MODE {name}",
             self.command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, number),
@@ -412,7 +404,7 @@ class AutopilotLink:
         if mode == "attitude":
             half = 0.5 * setpoint.bank_rad
             self.conn.mav.set_attitude_target_send(
-                time_boot_ms & 0xFFFFFFFF, s.system_id, mavlink.MAV_COMP_ID_AUTOPILOT1, ATTITUDE_TYPE_MASK,
+                time_boot_ms & 0xFFFFFFFF, s.system_id, mavlink.MAV_COMP_ID_AUTOPILOT1, arduplane.ATTITUDE_TYPE_MASK,
                 [math.cos(half), math.sin(half), 0.0, 0.0], 0.0, 0.0, 0.0, 0.0,
             )
         elif mode == "heading":

@@ -10,13 +10,12 @@ from pathlib import Path
 
 import pytest
 
-from sim_bridge.launcher import GUIDED, NotReady, SwarmOptions, SwarmRun, sitl_groups, sitl_name
+from sim_bridge.launcher import NotReady, SwarmOptions, SwarmRun, sitl_groups, sitl_name
 from sim_bridge.recorder import compute_metrics
+from swarm_agent.autopilots import arduplane
 from swarm_agent.config.errors import ConfigError
 from swarm_agent.config.scenario import load_scenario
 from tests.conftest import CONFIG, ROOT
-
-LOITER = 12
 
 
 def headon_variant(tmp_path, start_m: float, duration_s: float):
@@ -130,8 +129,8 @@ def test_killed_agent_is_reported_its_aircraft_loiters_and_the_other_keeps_clear
         record = run.record()
         truth_2 = run.observer.truth()[2]
     assert "agent-2" in run.failures and "exited" in run.failures["agent-2"]
-    assert truth_2[-1].mode == LOITER  # the autopilot's own GUIDED timeout took over
-    assert any(t.mode == GUIDED for t in truth_2)
+    assert truth_2[-1].mode == arduplane.MODE_NUMBERS["LOITER"]  # the autopilot's own GUIDED timeout took over
+    assert any(t.mode == arduplane.GUIDED for t in truth_2)
     metrics = compute_metrics(record)
     assert metrics["separation_violations"] == 0
     assert metrics["min_vehicle_distance_m"] > scenario.geometry.safe_distance_m

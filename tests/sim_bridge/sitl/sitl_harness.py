@@ -20,11 +20,12 @@ os.environ["MAVLINK20"] = "1"
 from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
+from swarm_agent.autopilots import arduplane  # noqa: E402
+
 REPO = Path(__file__).resolve().parents[3]
 WALL_CAP_S = 60.0
 GCS_SYSID = 255
 GCS_COMPID = mavlink.MAV_COMP_ID_MISSIONPLANNER
-PLANE_MODES = {name: number for number, name in mavutil.mode_mapping_apm.items()}
 
 
 class SitlProcess:
@@ -179,11 +180,11 @@ class Client:
         return self._ack(command, sim_timeout_s)
 
     def set_mode(self, name: str) -> int:
-        mode = PLANE_MODES[name]
+        mode = arduplane.MODE_NUMBERS[name]
         return self.command_long(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, mode)
 
     def wait_mode(self, name: str, sim_timeout_s: float = 10.0):
-        mode = PLANE_MODES[name]
+        mode = arduplane.MODE_NUMBERS[name]
         return self.wait(lambda m: m.get_type() == "HEARTBEAT" and m.custom_mode == mode, sim_timeout_s,
                          f"mode {name}")
 

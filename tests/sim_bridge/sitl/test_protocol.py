@@ -7,7 +7,9 @@ import math
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from sitl_harness import PLANE_MODES, heading_diff_deg
+from sitl_harness import heading_diff_deg
+
+from swarm_agent.autopilots.arduplane import MODE_NUMBERS
 
 G = 9.80665
 ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
@@ -323,7 +325,7 @@ def test_mode_names_as_pymavlink_reads_them(sitl):
         c.wait_mode(name)
         c.recv_type("HEARTBEAT")
         assert c.conn.flightmode == name
-    assert PLANE_MODES["GUIDED"] == mavlink.PLANE_MODE_GUIDED
+    assert MODE_NUMBERS["GUIDED"] == mavlink.PLANE_MODE_GUIDED
 
 
 def test_reposition_switches_to_guided_and_flies_to_the_point(sitl):

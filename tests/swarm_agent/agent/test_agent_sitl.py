@@ -15,9 +15,10 @@ import pytest
 from swarm_agent.messages import PeerStatus, Setpoint
 from swarm_agent.config.errors import ConfigError
 from tests.swarm_agent.agent.conftest import PYTHON, R_B_M, REPO, VEHICLE_1, write_scenario
-from tests.sim_bridge.sitl.sitl_harness import PLANE_MODES, mavlink
+from swarm_agent.autopilots import arduplane
+from tests.sim_bridge.sitl.sitl_harness import mavlink
 
-GUIDED = PLANE_MODES["GUIDED"]
+GUIDED = arduplane.GUIDED
 
 
 def tracking_errors(f, t_from: float):

@@ -32,7 +32,8 @@ from swarm_agent.messages import PeerState, PeerStatus, encode_peer_state
 from swarm_agent.transport.peers import PeerLink, state_key
 from swarm_agent.config.zenoh_settings import ZenohSettings
 from tests.swarm_agent.agent.conftest import GUIDED_TIMEOUT_S, PYTHON, R_B_M, REPO, SWARM_ID, VEHICLE_1, free_port, wait_until, write_scenario
-from tests.sim_bridge.sitl.sitl_harness import PLANE_MODES, SitlProcess, mavlink
+from swarm_agent.autopilots import arduplane
+from tests.sim_bridge.sitl.sitl_harness import SitlProcess, mavlink
 
 ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
 FLAGS = PeerStatus.NOT_COMMANDING | PeerStatus.TELEMETRY_STALE | PeerStatus.AUTOPILOT_LINK_LOST
@@ -60,7 +61,7 @@ def test_operator_mode_stops_commanding_and_shares_vehicle_position(flight, mode
     t_off, n_off = f.sim_s(), f.setpoints()
     f.sleep_sim(5.0)
     assert f.setpoints() == n_off, "setpoints sent outside GUIDED"
-    assert all(s.mode == PLANE_MODES[mode] for s in f.observer.truth()[1] if s.sim_time_s > t_off)
+    assert all(s.mode == arduplane.MODE_NUMBERS[mode] for s in f.observer.truth()[1] if s.sim_time_s > t_off)
     shared = states_after(f, t_off + 0.5)
     assert len(shared) >= 20  # still publishing (20 Hz, less samples a loaded loop skips)
     for s in shared:
@@ -183,12 +184,12 @@ def test_frozen_autopilot_link_lost_then_recovered(flight):
     f.wait_agent(lambda a: a.counters["reconnects"] >= 1 and a.phase.name in ("ENGAGED", "NOT_COMMANDING"),
                  "reconnected", 60)
     if f.inspect(lambda a: a.phase.name) == "NOT_COMMANDING":
-        assert f.truth().mode != PLANE_MODES["GUIDED"]
+        assert f.truth().mode != arduplane.GUIDED
         assert f.gcs().set_mode("GUIDED") == ACCEPTED  # the operator gives it back
     f.wait_phase("ENGAGED")
     n_back = f.setpoints()
     f.wait_agent(lambda a: a.autopilot.counters["setpoints"] > n_back + 20, "setpoints after recovery")
-    assert f.truth().mode == PLANE_MODES["GUIDED"]
+    assert f.truth().mode == arduplane.GUIDED
     assert not f.states()[-1].status & FLAGS
 
 
@@ -215,7 +216,7 @@ def test_autopilot_restarted_on_same_port_is_reconnected(flight):
     f.wait_agent(lambda a: a.phase.name == "ENGAGED", "engaged on the new SITL", 60)
     n = f.setpoints()
     f.wait_agent(lambda a: a.autopilot.counters["setpoints"] > n + 20, "setpoints to the new SITL")
-    assert f.truth().mode == PLANE_MODES["GUIDED"]
+    assert f.truth().mode == arduplane.GUIDED
 
 
 # --- silent peers --------------------------------------------------------------------------
@@ -396,7 +397,7 @@ def test_bad_peer_payloads_are_dropped_and_counted_while_flying(flight):
     # and the aircraft is still flown
     f.wait_agent(lambda a: a.autopilot.counters["setpoints"] > n0 + 40, "setpoints after the bad payloads")
     assert f.inspect(lambda a: a.phase.name) == "ENGAGED"
-    assert f.truth().mode == PLANE_MODES["GUIDED"]
+    assert f.truth().mode == arduplane.GUIDED
 
 
 # --- invalid configuration -----------------------------------------------------------------

@@ -1,0 +1,9 @@
+"""Exit status of the project's programs, one meaning each (scripts and CI branch on them)."""
+
+EXIT_OK = 0  # done; for swarm-sim: the run completed with no separation violation
+EXIT_CONFIG = 2  # configuration refused (argparse also exits 2 on bad arguments)
+EXIT_SEPARATION_VIOLATION = 3  # swarm-sim: a pair came closer than r, or auxiliaries closer than r_alpha
+EXIT_AUTOPILOT = 4  # swarm-agent: the autopilot refused a start-up command or never answered
+EXIT_PROCESS_FAILED = 4  # swarm-sim: a SITL or agent process died (multi-process runs)
+EXIT_NOT_READY = 5  # swarm-sim: the swarm was not ready in time (multi-process runs)
+EXIT_INTERRUPTED = 130  # stopped by Ctrl-C / SIGINT (the shell convention, 128 + 2)
