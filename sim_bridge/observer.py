@@ -1,8 +1,7 @@
 """The launcher's view of a simulated swarm over Zenoh: ground truth, shared states, liveliness.
 
-One session, three subscribers: ``swarm/<id>/truth/*`` (the SITLs' true states),
-``swarm/<id>/state/**`` (what the agents share, with or without area cells) and the agents'
-liveliness tokens. Every sample is kept. Callbacks only append the payload (in a 50-aircraft
+One session, three subscribers (keys in ``swarm_agent.messages``): the SITLs' true states,
+every state the agents share (with or without area cells) and the agents' liveliness tokens. Every sample is kept. Callbacks only append the payload (in a 50-aircraft
 swarm that is 2,000 a second); readers decode what is new under a lock, once, and return copies.
 """
 
@@ -12,7 +11,15 @@ import threading
 from collections import Counter, defaultdict
 
 from sim_bridge.sitl.truth import TruthState
-from swarm_agent.messages import PeerState, PeerStateError, decode_peer_state
+from swarm_agent.messages import (
+    PeerState,
+    PeerStateError,
+    alive_prefix,
+    all_states_key_expr,
+    all_truth_key_expr,
+    decode_peer_state,
+    vehicle_id_of_key,
+)
 from swarm_agent.config.zenoh_settings import ZenohSettings, build_zenoh_config
 
 
@@ -35,11 +42,11 @@ class SwarmObserver:
 
         zenoh.init_log_from_env_or("error")
         self._session = zenoh.open(build_zenoh_config(self.settings))
-        root = f"swarm/{self.swarm_id}"
         self._handles = [
-            self._session.declare_subscriber(f"{root}/truth/*", self._on_truth),
-            self._session.declare_subscriber(f"{root}/state/**", self._on_state),
-            self._session.liveliness().declare_subscriber(f"{root}/alive/*", self._on_alive, history=True),
+            self._session.declare_subscriber(all_truth_key_expr(self.swarm_id), self._on_truth),
+            self._session.declare_subscriber(all_states_key_expr(self.swarm_id), self._on_state),
+            self._session.liveliness().declare_subscriber(f"{alive_prefix(self.swarm_id)}*", self._on_alive,
+                                                          history=True),
         ]
         return self
 
@@ -92,9 +99,8 @@ class SwarmObserver:
             del raw[:n]
 
     def _on_alive(self, sample) -> None:
-        try:
-            vid = int(str(sample.key_expr).rsplit("/", 1)[1])
-        except ValueError:
+        vid = vehicle_id_of_key(str(sample.key_expr))
+        if vid is None:
             self.dropped["alive_key"] += 1
             return
         import zenoh

@@ -7,13 +7,14 @@ clock in SITL runs).
 
 ``PeerState`` has a versioned little-endian wire encoding (48 bytes); ``decode_peer_state``
 rejects anything malformed with ``PeerStateError`` naming the reason, so that receivers can
-count and drop it.
+count and drop it. The Zenoh keys the swarm's messages travel under are defined at the end.
 """
 
 from __future__ import annotations
 
 import enum
 import math
+import re
 import struct
 from dataclasses import dataclass
 
@@ -130,3 +131,76 @@ def decode_peer_state(payload: bytes | bytearray | memoryview) -> PeerState:
     if vid == 0:
         raise PeerStateError("vehicle_id", "vehicle id 0")
     return PeerState(vid, seq, t, (x, y), (ax, ay), phi, speed, _STATUS_BY_BITS[status])
+
+
+# --- The swarm's Zenoh key space (docs/zenoh.md) ------------------------------------------
+#
+#   swarm/<swarm>/state/<id>            PeerState (above), one key per vehicle
+#   swarm/<swarm>/state/<i>_<j>/<id>    the same with area cells on: (i, j) = area_cell(position)
+#   swarm/<swarm>/alive/<id>            liveliness token, held while the agent runs
+#   swarm/<swarm>/truth/<sysid>         ground truth, published by simulators only
+#                                       (sim_bridge/sitl/truth.py has its encoding)
+#
+# <swarm> is one key chunk (``valid_swarm_id``), <id> a vehicle id in canonical decimal.
+
+MAX_VEHICLE_ID = 0xFFFFFFFF  # uint32 on the wire
+_SWARM_ID_RE = re.compile(r"^[A-Za-z0-9_.-]+$")
+_VEHICLE_ID_RE = re.compile(r"^[1-9][0-9]{0,9}$")
+
+
+def valid_swarm_id(swarm_id: object) -> bool:
+    """One key chunk: letters, digits, '_', '.', '-' (no separator, no wildcard)."""
+    return isinstance(swarm_id, str) and bool(_SWARM_ID_RE.match(swarm_id))
+
+
+def state_prefix(swarm_id: str) -> str:
+    """Every state key of the swarm starts with this."""
+    return f"swarm/{swarm_id}/state/"
+
+
+def state_key(swarm_id: str, vehicle_id: int) -> str:
+    return f"{state_prefix(swarm_id)}{vehicle_id}"
+
+
+def area_cell(position_m: tuple[float, float], cell_m: float) -> tuple[int, int]:
+    """The area cell (i, j) of an East-North position: ``floor(east / cell_m), floor(north / cell_m)``."""
+    return math.floor(position_m[0] / cell_m), math.floor(position_m[1] / cell_m)
+
+
+def area_state_key(swarm_id: str, cell: tuple[int, int], vehicle_id: int) -> str:
+    return f"{state_prefix(swarm_id)}{cell[0]}_{cell[1]}/{vehicle_id}"
+
+
+def states_key_expr(swarm_id: str, cell: tuple[int, int] | None = None) -> str:
+    """Subscription to the states of one cell, or (``None``) to the one-key-per-vehicle form."""
+    return f"{state_prefix(swarm_id)}*" if cell is None else f"{state_prefix(swarm_id)}{cell[0]}_{cell[1]}/*"
+
+
+def all_states_key_expr(swarm_id: str) -> str:
+    """Subscription to every state of the swarm, with or without area cells."""
+    return f"{state_prefix(swarm_id)}**"
+
+
+def alive_prefix(swarm_id: str) -> str:
+    return f"swarm/{swarm_id}/alive/"
+
+
+def alive_key(swarm_id: str, vehicle_id: int) -> str:
+    return f"{alive_prefix(swarm_id)}{vehicle_id}"
+
+
+def truth_key(swarm_id: str, sysid: int) -> str:
+    return f"swarm/{swarm_id}/truth/{sysid}"
+
+
+def all_truth_key_expr(swarm_id: str) -> str:
+    return f"swarm/{swarm_id}/truth/*"
+
+
+def vehicle_id_of_key(key: str) -> int | None:
+    """The vehicle id a state, liveliness or truth key ends in; None if its last chunk is not one."""
+    chunk = key.rpartition("/")[2]
+    if not _VEHICLE_ID_RE.match(chunk):
+        return None
+    vid = int(chunk)
+    return vid if vid <= MAX_VEHICLE_ID else None

@@ -1,6 +1,6 @@
 """Ground-truth state of a simulated aircraft and its versioned binary encoding.
 
-Published by the SITL on ``swarm/<swarm_id>/truth/<sysid>`` (see ``truth_key``) for the run
+Published by the SITL under ``swarm_agent.messages.truth_key`` (``swarm/<swarm_id>/truth/<sysid>``) for the run
 recorder, separately from MAVLink. Positions are East/North metres in the swarm frame (about
 the swarm origin if one is configured, else about the SITL's home).
 
@@ -22,11 +22,6 @@ TRUTH_VERSION = 1
 _FORMAT = struct.Struct("<BBBBdddddfffffffff")
 TRUTH_SIZE = _FORMAT.size
 _FLAG_ARMED = 0x01
-
-
-def truth_key(swarm_id: str, sysid: int) -> str:
-    """Zenoh key expression of one aircraft's ground truth."""
-    return f"swarm/{swarm_id}/truth/{sysid}"
 
 
 @dataclass(frozen=True)

@@ -9,8 +9,9 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass, field
 
-from sim_bridge.sitl.truth import TruthState, truth_key
+from sim_bridge.sitl.truth import TruthState
 from swarm_agent.config.zenoh_settings import ZenohSettings, build_zenoh_config
+from swarm_agent.messages import truth_key
 
 log = logging.getLogger("sitl.truth")
 
@@ -45,7 +46,7 @@ class ZenohTruthPublisher:
         self._zenoh = zenoh
         self.session = zenoh.open(_zenoh_config(cfg))
         self._pubs: dict[int, object] = {}
-        log.info("truth on Zenoh: swarm/%s/truth/<sysid>", cfg.swarm_id)
+        log.info("truth on Zenoh: %s", truth_key(cfg.swarm_id, "<sysid>"))
 
     def publish(self, truth: TruthState) -> None:
         pub = self._pubs.get(truth.sysid)

@@ -8,6 +8,7 @@ from typing import Any, Mapping
 
 from swarm_agent.transport.mavlink_link import SETPOINT_MODES
 from swarm_agent.config.errors import Violation, settings_from_dict
+from swarm_agent.messages import valid_swarm_id
 
 ENGAGE_MODES = ("switch", "wait")
 
@@ -52,8 +53,9 @@ class AgentSettings:
             out.append(Violation("engage", f"{where}.engage: one of {ENGAGE_MODES}, got {self.engage!r}"))
         if not isinstance(self.arm, bool):
             out.append(Violation("type", f"{where}.arm: true or false, got {self.arm!r}"))
-        if not isinstance(self.swarm_id, str) or not self.swarm_id or any(c in self.swarm_id for c in "/*$?#"):
-            out.append(Violation("swarm_id", f"{where}.swarm_id: a non-empty key chunk without / * $ ? #, got {self.swarm_id!r}"))
+        if not valid_swarm_id(self.swarm_id):
+            out.append(Violation("swarm_id", f"{where}.swarm_id: one key chunk of letters, digits, '_', '.', '-', "
+                                             f"got {self.swarm_id!r}"))
         if isinstance(self.bank_limit_deg, (int, float)) and not self.bank_limit_deg < 90:
             out.append(Violation("bank_limit", f"{where}.bank_limit_deg: must be below 90, got {self.bank_limit_deg!r}"))
         start = self.mission_start_s

@@ -26,6 +26,7 @@ from swarm_agent.core.params import (
     check_vehicle,
 )
 from swarm_agent.core.trajectories import DesiredTracks, Trajectory, TrajectoryError, trajectory_from_dict
+from swarm_agent.messages import MAX_VEHICLE_ID
 
 LAWS = ("eq23", "eq9")
 OWNED_SECTIONS = ("radio", "agent", "sitl")
@@ -36,7 +37,6 @@ _VEHICLE_KEYS = {"id", "type", "trajectory", "initial_position_m", "initial_head
 
 # Ids travel in the peer-state message as uint32; flying vehicles also need a MAVLink system id
 # (1..255), which the agent takes from its own configuration.
-MAX_VEHICLE_ID = 2**32 - 1
 
 # ArduPilot SITL's default home (Canberra Model Aircraft Club), used when a scenario has no origin.
 DEFAULT_ORIGIN = (-35.363261, 149.165230, 584.0)

@@ -1,10 +1,6 @@
 """The Zenoh edge of peer sharing: publish our ``PeerState``, receive the others', liveliness.
 
-Keys (``<swarm>`` is the swarm id, ``<id>`` the vehicle id in decimal)::
-
-    swarm/<swarm>/state/<id>            PeerState, 48-byte wire encoding (messages.py)
-    swarm/<swarm>/state/<i>_<j>/<id>    the same, with area cells on (below)
-    swarm/<swarm>/alive/<id>            liveliness token, held while the agent runs
+Keys and payloads are defined once, in ``swarm_agent.messages`` (docs/zenoh.md).
 
 Area cells (``area_cell_m > 0``): the swarm frame is cut into squares of that side; a vehicle
 publishes under the cell its reported position is in (``i = floor(east / side)``, ``j =
@@ -32,7 +28,6 @@ from __future__ import annotations
 
 import logging
 import math
-import re
 import threading
 import time
 from collections import deque
@@ -40,7 +35,22 @@ from typing import Callable, Iterable
 
 import zenoh
 
-from swarm_agent.messages import PeerState, PeerStateError, decode_peer_state, encode_peer_state
+from swarm_agent.messages import (
+    MAX_VEHICLE_ID,
+    PeerState,
+    PeerStateError,
+    alive_key,
+    alive_prefix,
+    area_cell,
+    area_state_key,
+    decode_peer_state,
+    encode_peer_state,
+    state_key,
+    state_prefix,
+    states_key_expr,
+    valid_swarm_id,
+    vehicle_id_of_key,
+)
 from swarm_agent.config.zenoh_settings import ZenohSettings, build_zenoh_config
 
 log = logging.getLogger("swarm_agent.transport.peers")
@@ -48,9 +58,6 @@ log = logging.getLogger("swarm_agent.transport.peers")
 MAX_PAYLOAD_BYTES = 4096  # larger payloads are not even copied out of Zenoh: dropped as "size"
 DEFAULT_INBOX_SIZE = 1024  # states between two polls; the oldest go first when it overflows
 
-_SWARM_ID = re.compile(r"^[A-Za-z0-9_.-]+$")  # one key chunk, no wildcards or separators
-_VEHICLE_ID = re.compile(r"^[1-9][0-9]{0,9}$")  # canonical decimal, as published
-_MAX_VEHICLE_ID = 0xFFFFFFFF  # uint32 on the wire
 _MAX_CACHED_KEYS = 4096  # bounds the key cache against a sender cycling through keys
 
 # Reasons a received payload is dropped (decode_peer_state reasons first).
@@ -64,34 +71,10 @@ DROP_REASONS = (
 )
 
 
-def state_key(swarm_id: str, vehicle_id: int) -> str:
-    return f"swarm/{swarm_id}/state/{vehicle_id}"
-
-
-def alive_key(swarm_id: str, vehicle_id: int) -> str:
-    return f"swarm/{swarm_id}/alive/{vehicle_id}"
-
-
-def area_cell(position_m: tuple[float, float], cell_m: float) -> tuple[int, int]:
-    """The area cell (i, j) of an East-North position: ``floor(east / cell_m), floor(north / cell_m)``."""
-    return math.floor(position_m[0] / cell_m), math.floor(position_m[1] / cell_m)
-
-
-def area_state_key(swarm_id: str, cell: tuple[int, int], vehicle_id: int) -> str:
-    return f"swarm/{swarm_id}/state/{cell[0]}_{cell[1]}/{vehicle_id}"
-
-
 def cells_around(cell: tuple[int, int]) -> frozenset[tuple[int, int]]:
     """A cell and its eight neighbours: every cell within one side of a point in ``cell``."""
     i, j = cell
     return frozenset((i + di, j + dj) for di in (-1, 0, 1) for dj in (-1, 0, 1))
-
-
-def _parse_vehicle_id(chunk: str) -> int | None:
-    if not _VEHICLE_ID.match(chunk):
-        return None
-    vid = int(chunk)
-    return vid if vid <= _MAX_VEHICLE_ID else None
 
 
 # Links still open at interpreter shutdown, closed by the hook below. A strong set: a link
@@ -140,10 +123,10 @@ class PeerLink:
     ) -> None:
         if not isinstance(settings, ZenohSettings):
             raise TypeError(f"settings must be ZenohSettings, got {type(settings).__name__}")
-        if not isinstance(swarm_id, str) or not _SWARM_ID.match(swarm_id):
+        if not valid_swarm_id(swarm_id):
             raise ValueError(f"swarm_id {swarm_id!r}: use letters, digits, '_', '.', '-'")
-        if isinstance(vehicle_id, bool) or not isinstance(vehicle_id, int) or not 1 <= vehicle_id <= _MAX_VEHICLE_ID:
-            raise ValueError(f"vehicle_id {vehicle_id!r}: expected an integer in 1..{_MAX_VEHICLE_ID}")
+        if isinstance(vehicle_id, bool) or not isinstance(vehicle_id, int) or not 1 <= vehicle_id <= MAX_VEHICLE_ID:
+            raise ValueError(f"vehicle_id {vehicle_id!r}: expected an integer in 1..{MAX_VEHICLE_ID}")
         if inbox_size < 1:
             raise ValueError(f"inbox_size must be >= 1, got {inbox_size}")
         if isinstance(area_cell_m, bool) or not isinstance(area_cell_m, (int, float)) \
@@ -154,8 +137,8 @@ class PeerLink:
         self.vehicle_id = vehicle_id
         self.accept = accept
         self.area_cell_m = float(area_cell_m)
-        self._state_prefix = f"swarm/{swarm_id}/state/"
-        self._alive_prefix = f"swarm/{swarm_id}/alive/"
+        self._state_prefix = state_prefix(swarm_id)
+        self._alive_prefix = alive_prefix(swarm_id)
 
         # Inbox: a RingChannel drained by the agent's own thread in poll(). A Python callback
         # would run on a Zenoh thread and contend for the GIL with the control loop on every
@@ -199,10 +182,10 @@ class PeerLink:
             # Subscriber before the token: a peer that sees our token can count on delivery.
             # With area cells both wait for our first position (publish()).
             if not self.area_cell_m:
-                self._state_subs[None] = self._declare_subscriber(session, self._state_prefix + "*")
+                self._state_subs[None] = self._declare_subscriber(session, states_key_expr(self.swarm_id))
                 self._publisher = self._declare_publisher(session, state_key(self.swarm_id, self.vehicle_id))
             liveliness = session.liveliness()
-            self._alive_sub = liveliness.declare_subscriber(self._alive_prefix + "*", self._on_alive, history=True)
+            self._alive_sub = liveliness.declare_subscriber(f"{self._alive_prefix}*", self._on_alive, history=True)
             self._token = liveliness.declare_token(alive_key(self.swarm_id, self.vehicle_id))
         except BaseException:
             self._session = session
@@ -230,7 +213,7 @@ class PeerLink:
         least one side (more than the radio range) away from anywhere in ``cell``."""
         wanted = cells_around(cell)
         for c in wanted - self._state_subs.keys():
-            self._state_subs[c] = self._declare_subscriber(session, f"{self._state_prefix}{c[0]}_{c[1]}/*")
+            self._state_subs[c] = self._declare_subscriber(session, states_key_expr(self.swarm_id, c))
         for c in [c for c in self._state_subs if c not in wanted]:
             self._undeclare(self._state_subs.pop(c))
         old, self._publisher = self._publisher, self._declare_publisher(
@@ -278,7 +261,7 @@ class PeerLink:
 
     def _on_alive(self, sample) -> None:
         key = str(sample.key_expr)
-        vid = _parse_vehicle_id(key[len(self._alive_prefix):]) if key.startswith(self._alive_prefix) else None
+        vid = vehicle_id_of_key(key) if key.startswith(self._alive_prefix) else None
         if vid is None:
             self._alive_bad_key += 1
             return
@@ -345,7 +328,7 @@ class PeerLink:
         try:
             key_id = self._key_ids[key]
         except KeyError:  # a new key: parsed once (a few per peer), then looked up
-            key_id = _parse_vehicle_id(key.rpartition("/")[2])
+            key_id = vehicle_id_of_key(key)
             if len(self._key_ids) < _MAX_CACHED_KEYS:
                 self._key_ids[key] = key_id
         if key_id is None:
@@ -408,5 +391,4 @@ class PeerLink:
         return out
 
 
-__all__ = ["PeerLink", "DROP_REASONS", "MAX_PAYLOAD_BYTES", "state_key", "alive_key", "area_cell", "area_state_key",
-           "cells_around"]
+__all__ = ["PeerLink", "DROP_REASONS", "MAX_PAYLOAD_BYTES", "cells_around"]

@@ -1,4 +1,4 @@
-"""The peer-state wire format: round trip, size, and every malformed payload rejected by reason."""
+"""The wire: the peer-state format (round trip, size, every malformed payload rejected by reason) and the swarm's Zenoh keys."""
 
 import math
 import struct
@@ -12,8 +12,17 @@ from swarm_agent.messages import (
     PeerState,
     PeerStateError,
     PeerStatus,
+    alive_key,
+    all_states_key_expr,
+    all_truth_key_expr,
+    area_state_key,
     decode_peer_state,
     encode_peer_state,
+    state_key,
+    states_key_expr,
+    truth_key,
+    valid_swarm_id,
+    vehicle_id_of_key,
 )
 
 f32 = st.floats(-1e5, 1e5, allow_nan=False, width=32)
@@ -71,3 +80,34 @@ def _patched(offset, fmt, value):
 )
 def test_malformed_payload_is_rejected_by_reason(payload, reason):
     assert _reason(payload) == reason
+
+
+def test_keys_of_the_swarm_key_space():
+    assert state_key("s", 7) == "swarm/s/state/7"
+    assert area_state_key("s", (2, -1), 7) == "swarm/s/state/2_-1/7"
+    assert alive_key("s", 7) == "swarm/s/alive/7"
+    assert truth_key("s", 3) == "swarm/s/truth/3"
+
+
+def test_subscriptions_cover_their_keys():
+    assert states_key_expr("s") == "swarm/s/state/*"
+    assert states_key_expr("s", (2, -1)) == "swarm/s/state/2_-1/*"
+    assert all_states_key_expr("s") == "swarm/s/state/**"
+    assert all_truth_key_expr("s") == "swarm/s/truth/*"
+
+
+@pytest.mark.parametrize("key, vid", [
+    ("swarm/s/state/7", 7), ("swarm/s/state/2_-1/7", 7), ("swarm/s/alive/4294967295", 2**32 - 1),
+    ("swarm/s/state/0", None), ("swarm/s/state/07", None), ("swarm/s/state/4294967296", None),
+    ("swarm/s/state/two", None), ("swarm/s/state/", None), ("swarm/s/state/+7", None),
+])
+def test_vehicle_id_is_the_last_chunk_in_canonical_decimal(key, vid):
+    assert vehicle_id_of_key(key) == vid
+
+
+@pytest.mark.parametrize("swarm_id, ok", [
+    ("paper8", True), ("a.b-c_9", True), ("", False), ("a/b", False), ("a*", False), ("a b", False),
+    ("$x", False), (7, False),
+])
+def test_a_swarm_id_is_one_key_chunk(swarm_id, ok):
+    assert valid_swarm_id(swarm_id) is ok

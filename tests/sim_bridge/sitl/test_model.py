@@ -11,7 +11,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from sim_bridge.sitl import model
-from sim_bridge.sitl.truth import TRUTH_SIZE, TruthState, truth_key
+from sim_bridge.sitl.truth import TRUTH_SIZE, TruthState
 
 G = 9.80665
 
@@ -115,4 +115,3 @@ def test_truth_rejects_wrong_version_and_size():
         TruthState.decode(b"\x02" + data[1:])
     with pytest.raises(ValueError):
         TruthState.decode(data[:-1])
-    assert truth_key("s1", 3) == "swarm/s1/truth/3"

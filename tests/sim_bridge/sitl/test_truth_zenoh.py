@@ -11,6 +11,7 @@ import zenoh
 
 from sim_bridge.sitl.truth import TruthState
 from swarm_agent.core.frames import GeoOrigin, geodetic_to_enu
+from swarm_agent.messages import all_truth_key_expr, truth_key
 
 
 def _free_port() -> int:
@@ -27,7 +28,7 @@ def test_truth_published_on_zenoh(sitl_factory):
     conf.insert_json5("scouting/multicast/enabled", "false")
     session = zenoh.open(conf)
     try:
-        sub = session.declare_subscriber("swarm/t1/truth/*", zenoh.handlers.RingChannel(256))
+        sub = session.declare_subscriber(all_truth_key_expr("t1"), zenoh.handlers.RingChannel(256))
         proc = sitl_factory("--speedup", "5", "--sysid", "3", "--heading-deg", "90", "--swarm-id", "t1",
                             "--truth-zenoh", "--zenoh-connect", f"tcp/127.0.0.1:{port}",
                             "--swarm-origin=-35.363262,149.164237,584", "--start", "100,50")
@@ -38,7 +39,7 @@ def test_truth_published_on_zenoh(sitl_factory):
             if s is None:
                 time.sleep(0.01)
                 continue
-            assert str(s.key_expr) == "swarm/t1/truth/3"
+            assert str(s.key_expr) == truth_key("t1", 3)
             samples.append(TruthState.decode(bytes(s.payload.to_bytes())))
         assert len(samples) >= 20
         first, last = samples[0], samples[-1]

@@ -28,8 +28,8 @@ import time
 import pytest
 import zenoh
 
-from swarm_agent.messages import PeerState, PeerStatus, encode_peer_state
-from swarm_agent.transport.peers import PeerLink, state_key
+from swarm_agent.messages import PeerState, PeerStatus, alive_key, encode_peer_state, state_key, state_prefix
+from swarm_agent.transport.peers import PeerLink
 from swarm_agent.config.zenoh_settings import ZenohSettings
 from tests.swarm_agent.agent.conftest import GUIDED_TIMEOUT_S, PYTHON, R_B_M, REPO, SWARM_ID, VEHICLE_1, free_port, wait_until, write_scenario
 from swarm_agent.autopilots import arduplane
@@ -353,7 +353,7 @@ def test_bad_peer_payloads_are_dropped_and_counted_while_flying(flight):
     unknown_status = good[:5] + bytes([0x80]) + good[6:]
     nan_state = encode_peer_state(PeerState(2, 5, 0.0, (math.nan, 0.0), (0.0, 0.0), 0.0, 12.0))
     zero_id = struct.pack("<4sBBHIId6f", b"SWPS", 1, 0, 0, 0, 1, 0.0, 0, 0, 0, 0, 0, 12.0)
-    prefix = f"swarm/{SWARM_ID}/state/"
+    prefix = state_prefix(SWARM_ID)
     puts = [
         (prefix + "2", b"garbage", "size"),
         (prefix + "2", b"\x00" * 5000, "size"),
@@ -376,7 +376,7 @@ def test_bad_peer_payloads_are_dropped_and_counted_while_flying(flight):
     try:
         seen = threading.Event()
         sub = session.liveliness().declare_subscriber(
-            f"swarm/{SWARM_ID}/alive/1", lambda s: seen.set(), history=True)
+            alive_key(SWARM_ID, 1), lambda s: seen.set(), history=True)
         assert seen.wait(20), "agent's liveliness token never seen"
         for key, payload, _ in puts:
             session.put(key, payload)

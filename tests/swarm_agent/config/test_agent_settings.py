@@ -76,3 +76,9 @@ def test_slow_publication_widens_the_margin_the_area_cells_need():
     slow = AgentSettings(peer_area_cell_m=1600.0, publish_rate_hz=0.5)  # cells follow every 2 s
     with pytest.raises(ConfigError, match=r"2 x 12 m/s x 4 s = 1641 m"):
         check_peer_area_cells(_headon(), slow)
+
+
+@pytest.mark.parametrize("value", ["", "my swarm", "a/b", "s*", 7])
+def test_a_swarm_id_that_is_not_one_key_chunk_is_refused_naming_the_field(value):
+    with pytest.raises(ConfigError, match=r"agent\.swarm_id: one key chunk"):
+        AgentSettings.from_dict({"swarm_id": value})

@@ -16,8 +16,8 @@ import zenoh
 from hypothesis import example, given
 from hypothesis import strategies as st
 
-from swarm_agent.messages import PeerState, encode_peer_state
-from swarm_agent.transport.peers import DROP_REASONS, PeerLink, area_cell, area_state_key, cells_around, state_key
+from swarm_agent.messages import PeerState, area_cell, area_state_key, encode_peer_state, state_key
+from swarm_agent.transport.peers import DROP_REASONS, PeerLink, cells_around
 from swarm_agent.config.zenoh_settings import (ZenohSettings, ZenohSettingsError, build_zenoh_config,
                                       load_zenoh_settings)
 
