@@ -17,7 +17,7 @@ from scipy.spatial import cKDTree
 
 from sim_bridge.radio import DelayedNeighbourView, LinkModel, RadioParams
 from sim_bridge.recorder import RunRecord, RunRecorder
-from swarm_agent.core.control import control_step
+from swarm_agent.core.control import advance_auxiliary, control_step
 from swarm_agent.core.frames import wrap_pi
 from swarm_agent.config.scenario import Scenario, initial_state
 
@@ -174,8 +174,7 @@ def simulate(
             recorder.append(t, position, heading, aux, desired, out.turn_rate_rad_s)
         if step == steps:
             break
-        target = target + out.target_velocity * dt
-        aux = aux + out.aux_velocity * dt
+        target, aux = advance_auxiliary(target, aux, out, dt)
         position, heading = advance_unicycle(position, heading, gains.speed_m_s, out.turn_rate_rad_s, dt)
         if bar is not None and step % 500 == 0:
             bar.update(min(500, steps - bar.n))

@@ -56,7 +56,6 @@ def main(argv: list[str] | None = None, peer_filter_factory=None, parser=None) -
     from swarm_agent.agent import Agent, check_peer_area_cells, check_turn_rate_reachable
     from swarm_agent.config.agent_settings import AgentSettings
     from swarm_agent.transport.mavlink_link import AutopilotError, AutopilotLink, AutopilotSettings
-    from swarm_agent.core.frames import GeoOrigin
     from swarm_agent.transport.peers import PeerLink
     from swarm_agent.config.scenario import load_scenario
     from swarm_agent.timing import use_realtime_priority
@@ -79,14 +78,13 @@ def main(argv: list[str] | None = None, peer_filter_factory=None, parser=None) -
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_CONFIG
 
-    origin = GeoOrigin(scenario.origin.lat_deg, scenario.origin.lon_deg, scenario.origin.alt_m)
     autopilot = AutopilotLink(
         AutopilotSettings(
             url=args.mavlink or default_mavlink_url(args.vehicle), system_id=sysid,
             telemetry_rate_hz=settings.control_rate_hz, heartbeat_timeout_s=settings.heartbeat_timeout_s,
             signing_key_hex=settings.signing_key_hex,
         ),
-        origin,
+        scenario.origin,
     )
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):

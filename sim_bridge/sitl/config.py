@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from swarm_agent.core.frames import GeoOrigin
+from swarm_agent.core.frames import CMAC, GeoOrigin
 
 
 def default_endpoint(instance: int) -> str:
@@ -15,7 +15,7 @@ def default_endpoint(instance: int) -> str:
 @dataclass(frozen=True)
 class VehicleConfig:
     sysid: int = 1
-    home: GeoOrigin = GeoOrigin(-35.363262, 149.165237, 584.0)  # ArduPilot's CMAC default
+    home: GeoOrigin = CMAC
     swarm_origin: GeoOrigin | None = None  # East/North frame origin; home when None
     start_east_m: float = 0.0  # initial position in the East/North frame
     start_north_m: float = 0.0

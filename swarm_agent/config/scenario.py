@@ -17,6 +17,8 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from swarm_agent.config.errors import ConfigError, Violation, split
+from swarm_agent.core.control import TRACKING_LAWS
+from swarm_agent.core.frames import CMAC, GeoOrigin
 from swarm_agent.core.params import (
     VEHICLE_FIELDS,
     ControlGains,
@@ -28,7 +30,6 @@ from swarm_agent.core.params import (
 from swarm_agent.core.trajectories import DesiredTracks, Trajectory, TrajectoryError, trajectory_from_dict
 from swarm_agent.messages import MAX_VEHICLE_ID
 
-LAWS = ("eq23", "eq9")
 OWNED_SECTIONS = ("radio", "agent", "sitl")
 _TOP_KEYS = {"scenario", "swarm", "origin", "vehicle_types", "vehicles", *OWNED_SECTIONS}
 _SCENARIO_KEYS = {"name", "description", "duration_s", "step_s", "law"}
@@ -37,19 +38,6 @@ _VEHICLE_KEYS = {"id", "type", "trajectory", "initial_position_m", "initial_head
 
 # Ids travel in the peer-state message as uint32; flying vehicles also need a MAVLink system id
 # (1..255), which the agent takes from its own configuration.
-
-# ArduPilot SITL's default home (Canberra Model Aircraft Club), used when a scenario has no origin.
-DEFAULT_ORIGIN = (-35.363261, 149.165230, 584.0)
-
-
-@dataclass(frozen=True)
-class Origin:
-    """Swarm frame origin: East-North metres are measured from here."""
-
-    lat_deg: float
-    lon_deg: float
-    alt_m: float
-
 
 @dataclass(frozen=True)
 class VehicleSpec:
@@ -69,7 +57,7 @@ class Scenario:
     law: str
     geometry: SwarmGeometry
     vehicles: tuple[VehicleSpec, ...]
-    origin: Origin
+    origin: GeoOrigin
     sections: Mapping[str, Any] = field(default_factory=dict)
     warnings: tuple[Violation, ...] = ()
 
@@ -208,8 +196,8 @@ def scenario_from_dict(raw: Mapping[str, Any], source: str = "scenario") -> Scen
     duration = _num(meta, "duration_s", "scenario", problems, default=600.0)
     step = _num(meta, "step_s", "scenario", problems, default=0.01)
     law = meta.get("law", "eq23")
-    if law not in LAWS:
-        problems.append(Violation("law", f"scenario.law: must be one of {LAWS}, got {law!r}"))
+    if law not in TRACKING_LAWS:
+        problems.append(Violation("law", f"scenario.law: must be one of {TRACKING_LAWS}, got {law!r}"))
 
     vehicles = _vehicles(raw, problems)
     max_r_b = max((v.params.r_b_m for v in vehicles if math.isfinite(v.params.r_b_m)), default=0.0)
@@ -230,7 +218,7 @@ def scenario_from_dict(raw: Mapping[str, Any], source: str = "scenario") -> Scen
 
     origin_raw = _table(raw, "origin", problems, required=False)
     _unknown(origin_raw, {"lat_deg", "lon_deg", "alt_m"}, "origin", problems)
-    lat, lon, alt = (origin_raw.get(k, d) for k, d in zip(("lat_deg", "lon_deg", "alt_m"), DEFAULT_ORIGIN))
+    lat, lon, alt = (origin_raw.get(k, getattr(CMAC, k)) for k in ("lat_deg", "lon_deg", "alt_m"))
     if not (isinstance(lat, (int, float)) and -90 <= lat <= 90 and isinstance(lon, (int, float)) and -180 <= lon <= 180):
         problems.append(Violation("origin", f"origin: lat_deg in [-90, 90], lon_deg in [-180, 180], got {lat!r}, {lon!r}"))
 
@@ -245,7 +233,7 @@ def scenario_from_dict(raw: Mapping[str, Any], source: str = "scenario") -> Scen
         law=law,
         geometry=geometry,
         vehicles=tuple(vehicles),
-        origin=Origin(float(lat), float(lon), float(alt)),
+        origin=GeoOrigin(float(lat), float(lon), float(alt)),
         sections={k: raw[k] for k in OWNED_SECTIONS if k in raw},
         warnings=tuple(warnings),
     )

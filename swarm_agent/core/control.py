@@ -163,17 +163,18 @@ def auxiliary_command(
 # --- Heading control (eqs. 14-17) --------------------------------------------------------
 
 
-def _shape(distance_m: np.ndarray, r_phi_m: np.ndarray) -> np.ndarray:
-    """s(D) = min{r^3, (D - r)^3 + r^3} / r^3 of eq. 15."""
-    u = np.minimum(distance_m - r_phi_m, 0.0)
-    return 1.0 + u * u * u / r_phi_m**3
+def _shape(distance_m: np.ndarray, r_phi_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """s(D) = min{r^3, (D - r)^3 + r^3} / r^3 of eq. 15 (r = r_phi), and its slope ds/dD."""
+    u = np.minimum(distance_m - r_phi_m, 0.0)  # only inside r_phi does s(D) vary
+    r3 = r_phi_m**3
+    return 1.0 + u * u * u / r3, 3.0 * u * u / r3
 
 
 def aux_heading(position: np.ndarray, aux_position: np.ndarray, r_phi_m: np.ndarray) -> np.ndarray:
     """phi^alpha_i of eq. 15."""
     rx = aux_position[:, 0] - position[:, 0]
     ry = aux_position[:, 1] - position[:, 1]
-    return np.arctan2(ry, rx) * _shape(np.hypot(rx, ry), r_phi_m)
+    return np.arctan2(ry, rx) * _shape(np.hypot(rx, ry), r_phi_m)[0]
 
 
 class HeadingCommand(NamedTuple):
@@ -203,10 +204,8 @@ def heading_command(
     theta = np.arctan2(ry, rx)
     theta_dot = (rx * rdy - ry * rdx) / (safe_d * safe_d)  # eq. 16
     d_dot = (rx * rdx + ry * rdy) / safe_d
-    u = np.minimum(distance - r_phi, 0.0)  # only inside r_phi does s(D) vary
-    r3 = r_phi**3
-    shape = 1.0 + u * u * u / r3
-    shape_dot = 3.0 * u * u * d_dot / r3
+    shape, shape_slope = _shape(distance, r_phi)
+    shape_dot = shape_slope * d_dot
 
     phi_alpha = theta * shape  # eq. 15
     phi_alpha_dot = theta_dot * shape + theta * shape_dot  # eq. 17 (eq. 16 where u = 0)
@@ -229,7 +228,7 @@ def initial_aux_position(
     where it is not, theta0 is clipped to +-pi and the heading loop absorbs the rest.
     """
     d0 = np.minimum(gains.r_b_m, gains.r_phi_m)
-    theta0 = wrap_pi(heading_rad) / _shape(d0, gains.r_phi_m)
+    theta0 = wrap_pi(heading_rad) / _shape(d0, gains.r_phi_m)[0]
     exact = np.abs(theta0) <= np.pi
     theta0 = np.clip(theta0, -np.pi, np.pi)
     aux = position + d0[:, None] * np.stack((np.cos(theta0), np.sin(theta0)), axis=1)
@@ -269,3 +268,11 @@ def control_step(
     return ControlOutput(
         heading.turn_rate_rad_s, aux.target_velocity, aux.aux_velocity, aux.avoiding, heading
     )
+
+
+def advance_auxiliary(
+    target: np.ndarray, aux_position: np.ndarray, output: ControlOutput, dt_s: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """z^o and z^alpha after ``dt_s``: a forward-Euler step of eqs. 9/23 and 12 with this
+    tick's u^o and u^alpha (the agent between its ticks, the batch simulator between steps)."""
+    return target + output.target_velocity * dt_s, aux_position + output.aux_velocity * dt_s

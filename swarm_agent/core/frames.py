@@ -60,6 +60,11 @@ class GeoOrigin:
                 _geodetic_to_ecef(math, lat, lon, self.alt_m))
 
 
+# ArduPilot SITL's default home (Canberra Model Aircraft Club): where a scenario without an
+# origin, and our SITL without --home, are.
+CMAC = GeoOrigin(-35.363261, 149.165230, 584.0)
+
+
 def _geodetic_to_ecef(m, lat_rad, lon_rad, alt_m):
     sin_lat, cos_lat = m.sin(lat_rad), m.cos(lat_rad)
     n = _A_M / m.sqrt(1.0 - _E2 * sin_lat * sin_lat)  # prime-vertical radius of curvature

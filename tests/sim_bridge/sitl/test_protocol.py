@@ -10,6 +10,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from sitl_harness import heading_diff_deg
 
 from swarm_agent.autopilots.arduplane import MODE_NUMBERS
+from swarm_agent.core.frames import CMAC
 
 G = 9.80665
 ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
@@ -49,7 +50,7 @@ def test_autopilot_version_home_and_mission(sitl):
     c.recv_type("AUTOPILOT_VERSION")
     assert c.command_long(mavlink.MAV_CMD_GET_HOME_POSITION) == ACCEPTED
     home = c.recv_type("HOME_POSITION")
-    assert abs(home.latitude / 1e7 - (-35.363262)) < 1e-6
+    assert abs(home.latitude / 1e7 - CMAC.lat_deg) < 1e-6  # ArduPilot SITL's default home
     c.mav.mission_request_list_send(c.sysid, 1)
     assert c.recv_type("MISSION_COUNT").count == 0
     c.mav.timesync_send(0, 123456)

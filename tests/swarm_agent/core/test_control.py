@@ -276,3 +276,10 @@ def test_unknown_law_is_refused():
             np.zeros((1, 2)), np.zeros((1, 2)), np.zeros((1, 2)), np.zeros((1, 2)),
             np.zeros(0, int), np.zeros((0, 2)), gains_of(PAPER_SLOW), GEOMETRY, law="eq99",
         )
+
+
+def test_auxiliary_states_advance_by_one_forward_euler_step():
+    out = control.ControlOutput(np.zeros(1), np.array([[1.0, -2.0]]), np.array([[0.5, 0.25]]), np.zeros(1, bool), None)
+    target, aux = control.advance_auxiliary(np.array([[10.0, 20.0]]), np.array([[3.0, 4.0]]), out, 0.1)
+    np.testing.assert_allclose(target, [[10.1, 19.8]])
+    np.testing.assert_allclose(aux, [[3.05, 4.025]])
