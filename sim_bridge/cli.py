@@ -7,30 +7,16 @@ import json
 import sys
 from pathlib import Path
 
+from sim_bridge.radio import add_radio_overrides, radio_with_overrides
+from swarm_agent.config.errors import ConfigError
 from swarm_agent.exit_codes import (
     EXIT_CONFIG,
+    EXIT_INTERRUPTED,
     EXIT_NOT_READY,
     EXIT_OK,
     EXIT_PROCESS_FAILED,
-    EXIT_INTERRUPTED,
     EXIT_SEPARATION_VIOLATION,
 )
-from swarm_agent.config.errors import ConfigError
-
-
-def _radio_from(args, scenario):
-    from sim_bridge.radio import RadioParams
-
-    raw = dict(scenario.sections.get("radio", {}))
-    if args.loss is not None:
-        raw["loss_probability"] = args.loss
-    if args.latency is not None:
-        raw["latency_s"] = args.latency / 1000.0
-    if args.jitter is not None:
-        raw["jitter_s"] = args.jitter / 1000.0
-    if args.seed is not None:
-        raw["seed"] = args.seed
-    return RadioParams.from_dict(raw)
 
 
 def cmd_batch(args) -> int:
@@ -40,7 +26,7 @@ def cmd_batch(args) -> int:
 
     scenario = load_scenario(args.config, args.set)
     _print_warnings(scenario.warnings, sys.stderr)
-    radio = _radio_from(args, scenario)
+    radio = radio_with_overrides(scenario.sections.get("radio", {}), args)
     result = simulate(
         scenario,
         duration_s=args.duration,
@@ -188,10 +174,7 @@ def build_parser() -> argparse.ArgumentParser:
     batch.add_argument("--dt", type=float, help="integration step in s (default: the scenario's)")
     batch.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                        help="override a scenario value, e.g. swarm.h_alpha_m=21 (repeatable)")
-    batch.add_argument("--loss", type=float, help="peer message loss probability")
-    batch.add_argument("--latency", type=float, help="peer message latency in ms")
-    batch.add_argument("--jitter", type=float, help="extra uniform peer latency in ms")
-    batch.add_argument("--seed", type=int, help="seed of the radio's loss and jitter")
+    add_radio_overrides(batch)
     batch.add_argument("--record-every", type=float, default=0.1, help="sample period of the time series, s")
     batch.add_argument("--no-progress", action="store_true", help="no progress bar")
     batch.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
@@ -203,10 +186,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--speedup", type=float, default=1.0, help="simulated seconds per wall second")
     run.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
     run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
-    run.add_argument("--loss", type=float, help="peer message loss probability")
-    run.add_argument("--latency", type=float, help="peer message latency in ms")
-    run.add_argument("--jitter", type=float, help="extra uniform peer latency in ms")
-    run.add_argument("--seed", type=int, help="seed of the radio's loss and jitter")
+    add_radio_overrides(run)
     run.add_argument("--ready-timeout", type=float, default=60.0, help="wall seconds to get every aircraft ready")
     run.add_argument("--aircraft-per-sitl", type=_positive_int, default=1, metavar="K",
                      help="aircraft of one speed sharing a SITL process, each on its own MAVLink endpoint "

@@ -61,6 +61,25 @@ class RadioParams:
         return out
 
 
+def add_radio_overrides(parser) -> None:
+    """The command line's overrides of the ``[radio]`` table (``swarm-sim batch`` and ``run``, the
+    simulated agent), read back by ``radio_with_overrides``."""
+    parser.add_argument("--loss", type=float, help="peer message loss probability")
+    parser.add_argument("--latency", type=float, help="peer message latency in ms")
+    parser.add_argument("--jitter", type=float, help="extra uniform peer latency in ms")
+    parser.add_argument("--seed", type=int, help="seed of the radio's loss and jitter")
+
+
+def radio_with_overrides(table: Mapping[str, Any], args) -> RadioParams:
+    """The ``[radio]`` table with the overrides ``args`` carries (``add_radio_overrides``), validated."""
+    raw = dict(table)
+    given = {"loss_probability": args.loss, "seed": args.seed,
+             "latency_s": None if args.latency is None else args.latency / 1e3,
+             "jitter_s": None if args.jitter is None else args.jitter / 1e3}
+    raw.update({k: v for k, v in given.items() if v is not None})
+    return RadioParams.from_dict(raw)
+
+
 def _splitmix64(x: np.ndarray) -> np.ndarray:
     x = (x + np.uint64(0x9E3779B97F4A7C15)) & _MASK64
     x = ((x ^ (x >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)) & _MASK64

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import sys
 
-from sim_bridge.radio import LiveRadio, RadioParams
+from sim_bridge.radio import LiveRadio, add_radio_overrides, radio_with_overrides
 from swarm_agent import cli
 from swarm_agent.agent import check_peer_area_cells
 from swarm_agent.config.agent_settings import AgentSettings
@@ -19,20 +19,13 @@ from swarm_agent.config.agent_settings import AgentSettings
 def build_parser():
     parser = cli.build_parser()
     parser.prog = "sim-agent"
-    parser.add_argument("--loss", type=float, help="peer message loss probability")
-    parser.add_argument("--latency", type=float, help="peer message latency, ms")
-    parser.add_argument("--jitter", type=float, help="extra uniform latency, ms")
-    parser.add_argument("--seed", type=int, help="radio seed")
+    add_radio_overrides(parser)
     return parser
 
 
 def radio_for(scenario, vehicle_id, args) -> LiveRadio:
-    raw = dict(scenario.sections.get("radio", {}))
-    given = {"loss_probability": args.loss, "seed": args.seed,
-             "latency_s": None if args.latency is None else args.latency / 1e3,
-             "jitter_s": None if args.jitter is None else args.jitter / 1e3}
-    raw.update({k: v for k, v in given.items() if v is not None})
-    radio = LiveRadio(RadioParams.from_dict(raw), vehicle_id, scenario.geometry.comm_range_m)
+    params = radio_with_overrides(scenario.sections.get("radio", {}), args)
+    radio = LiveRadio(params, vehicle_id, scenario.geometry.comm_range_m)
     check_peer_area_cells(scenario, AgentSettings.from_dict(scenario.sections.get("agent", {})), radio.range_m)
     return radio
 

@@ -1,11 +1,13 @@
 """Simulated radio: seeded loss and jitter, the same fate for a message however it is asked."""
 
+import argparse
+
 import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from sim_bridge.radio import DelayedNeighbourView, LinkModel, RadioParams
+from sim_bridge.radio import DelayedNeighbourView, LinkModel, RadioParams, add_radio_overrides, radio_with_overrides
 from swarm_agent.config.errors import ConfigError
 
 
@@ -95,3 +97,13 @@ def test_one_message_fate_equals_the_vectorised_fate_bit_for_bit(receiver, sende
     assert link.uniform_one(receiver, sender, seq, 1) == float(link._uniform(receiver, sender, seq, 1))
     assert link.delivered_one(receiver, sender, seq) == bool(link.delivered(receiver, sender, seq))
     assert link.latency_one_s(receiver, sender, seq) == float(link.latency_s(receiver, sender, seq))
+
+
+def test_command_line_overrides_replace_the_radio_table_in_its_units():
+    parser = argparse.ArgumentParser()
+    add_radio_overrides(parser)
+    table = {"loss_probability": 0.5, "latency_s": 0.2, "range_m": 800.0}
+    radio = radio_with_overrides(table, parser.parse_args(["--loss", "0.1", "--latency", "50", "--jitter", "20"]))
+    assert (radio.loss_probability, radio.latency_s, radio.jitter_s, radio.range_m) == (0.1, 0.05, 0.02, 800.0)
+    assert radio_with_overrides(table, parser.parse_args([])) == RadioParams(range_m=800.0, loss_probability=0.5,
+                                                                             latency_s=0.2)
