@@ -1,7 +1,7 @@
 """Publishes ground truth on Zenoh (embedded peer, explicit endpoints, no multicast scouting).
 
 The session must be closed (``close`` or ``with``), and the process must not fork after
-opening it (see the Zenoh notes).
+opening it (docs/zenoh.md, Sessions).
 """
 
 from __future__ import annotations

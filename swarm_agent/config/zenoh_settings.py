@@ -1,6 +1,6 @@
 """Zenoh session settings: a small validated dataclass, file loading, and the ``zenoh.Config``.
 
-Two topologies are supported (see the Zenoh notes): *peers* in a mesh, each listening on an
+Two topologies are supported (docs/zenoh.md, Sessions): *peers* in a mesh, each listening on an
 explicit endpoint and connecting to the others (or to one seed with ``gossip`` on), and
 *clients* in a star around a router. Multicast scouting is always off and the scouting delay
 is 0, so a session opens in milliseconds and never scouts off-host.

@@ -6,9 +6,9 @@ information arrives as *directed links*: ``receiver[m]`` is the row of the vehic
 link ``m`` and ``neighbour_aux[m]`` the auxiliary position ``z^alpha_j`` it heard.
 
 Frame: local East-North metres, heading ``phi`` counter-clockwise from east, turn rate
-``omega`` counter-clockwise positive (CONTROLLER.md section 1).
+``omega`` counter-clockwise positive (docs/controller.md, section 8).
 
-Equation numbers refer to the paper; CONTROLLER.md restates them.
+Equation numbers refer to the paper; docs/controller.md restates them and the choices made here.
 """
 
 from __future__ import annotations

@@ -242,7 +242,7 @@ class PeerLink:
                 if entity is not None:
                     self._undeclare(entity)
             try:
-                session.close()  # not ``with``: see the Zenoh notes, 'Already borrowed'
+                session.close()  # not ``with``: 'Already borrowed' (docs/zenoh.md, Sessions)
             except Exception as exc:
                 log.warning("closing the Zenoh session failed: %s", exc)
             with _OPEN_LINKS_LOCK:

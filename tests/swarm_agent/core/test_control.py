@@ -1,4 +1,4 @@
-"""The controller's math (CONTROLLER.md sections 2-4) as properties."""
+"""The controller's math (docs/controller.md, sections 2-5) as properties."""
 
 import math
 

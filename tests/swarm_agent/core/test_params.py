@@ -1,4 +1,4 @@
-"""Section 5 of CONTROLLER.md: every rule refused (or warned) by name, with its values."""
+"""The parameter rules (docs/controller.md, section 7): every rule refused (or warned) by name, with its values."""
 
 import copy
 import math
