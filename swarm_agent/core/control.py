@@ -33,12 +33,6 @@ _D_EPS_M = 1e-9
 # --- Potentials (eqs. 2-5) -------------------------------------------------------------
 
 
-def attraction(v: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """T(v, w) = 1/2 |v - w|^2 (eq. 2), over the last axis."""
-    d = np.asarray(v) - np.asarray(w)
-    return 0.5 * np.einsum("...i,...i->...", d, d)
-
-
 def _clamped_d2(d2: np.ndarray, a: float) -> np.ndarray:
     return np.maximum(d2, a * a * _INSIDE_A_CLAMP)
 

@@ -62,7 +62,7 @@ class AircraftLimits:
             raise DesignError(f"aircraft {spec!r}: expected NAME:speed=V,bank=DEG[,desired=VD]")
         values: dict[str, float] = {}
         for item in rest.split(","):
-            key, eq, text = item.partition("=")
+            key, _, text = item.partition("=")
             try:
                 values[key.strip()] = float(text)
             except ValueError:

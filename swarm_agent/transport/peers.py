@@ -169,10 +169,6 @@ class PeerLink:
 
     # -- lifecycle ---------------------------------------------------------------------------
 
-    @property
-    def is_open(self) -> bool:
-        return self._session is not None
-
     def open(self) -> "PeerLink":
         if self._session is not None:
             return self
