@@ -25,19 +25,19 @@ import logging
 import math
 import time
 from collections import Counter
-from dataclasses import dataclass
 
 import numpy as np
 
+from swarm_agent.autopilots.base import Autopilot, CompanionStatus
 from swarm_agent.config.agent_settings import AgentSettings
-from swarm_agent.transport.mavlink_link import AutopilotError, AutopilotLink, CommandRequest, heading_setpoint_rad, result_name
 from swarm_agent.core.control import control_step, initial_aux_position
-from swarm_agent.core.frames import bank_for_turn_rate, max_turn_rate_for_bank_limit
-from swarm_agent.messages import PeerState, PeerStatus, Setpoint, Telemetry
+from swarm_agent.core.frames import bank_for_turn_rate, heading_setpoint_rad, max_turn_rate_for_bank_limit
+from swarm_agent.messages import PeerState, PeerStatus, Setpoint, SetpointKind, Telemetry
 from swarm_agent.core.neighbours import NeighbourTable
 from swarm_agent.config.errors import ConfigError, Violation
 from swarm_agent.core.params import ControlGains
 from swarm_agent.peer_filter import DirectDelivery, PeerFilter
+from swarm_agent.requests import Requests
 from swarm_agent.config.scenario import Scenario
 from swarm_agent.core.stream_rate import StreamRateWatch
 from swarm_agent.timing import TickTimer
@@ -90,21 +90,14 @@ def check_peer_area_cells(scenario: Scenario, settings: AgentSettings, range_m: 
 
 
 HEARTBEAT_PERIOD_S = 1.0  # wall clock
-_COMPANION_STATE = {Phase.WAITING: "standby", Phase.NOT_COMMANDING: "standby", Phase.ENGAGED: "active",
-                    Phase.TELEMETRY_STALE: "critical", Phase.LINK_LOST: "critical"}
-
-
-@dataclass
-class _Requests:
-    """Commands the loop wants accepted, sent without waiting (``Agent._follow_up``)."""
-
-    requests: tuple[CommandRequest, ...]
-    sent_wall_s: float | None = None
+_COMPANION_STATUS = {Phase.WAITING: CompanionStatus.STANDBY, Phase.NOT_COMMANDING: CompanionStatus.STANDBY,
+                     Phase.ENGAGED: CompanionStatus.ACTIVE, Phase.TELEMETRY_STALE: CompanionStatus.CRITICAL,
+                     Phase.LINK_LOST: CompanionStatus.CRITICAL}
 
 
 class Agent:
     def __init__(self, scenario: Scenario, vehicle_id: int, settings: AgentSettings,
-                 autopilot: AutopilotLink, peers, peer_filter: PeerFilter | None = None,
+                 autopilot: Autopilot, peers, peer_filter: PeerFilter | None = None,
                  wall_clock=time.monotonic):
         check_turn_rate_reachable(scenario, vehicle_id, settings)
         spec = scenario.vehicle(vehicle_id)
@@ -129,7 +122,8 @@ class Agent:
         self.seq = 0
         self._last_publish_s = -math.inf
         self._silent_publish_wall_s = -math.inf  # last publication while link lost or telemetry stale
-        self._requests: dict[str, _Requests] = {}  # commands sent without waiting, until accepted
+        self.requests = Requests(autopilot, self.counters, wall_clock, vehicle_id)  # sent without waiting
+        self.setpoint_kind = SetpointKind(settings.setpoint_mode)
         self._heartbeat_wall_s = -math.inf
         self._position_rate = StreamRateWatch(settings.control_rate_hz)
         self._stream_slow = False
@@ -143,10 +137,10 @@ class Agent:
             self.counters[f"phase_{phase.name.lower()}"] += 1
             self.phase = phase
             if phase is Phase.ENGAGED:
-                self._want("speed_altitude", self.autopilot.speed_and_altitude_requests(
+                self.requests.want("speed_altitude", self.autopilot.speed_and_altitude_requests(
                     float(self.gains.speed_m_s[0]), self.settings.altitude_m))
-            elif "speed_altitude" in self._requests:  # asked again at the next engagement
-                self.autopilot.forget(self._requests.pop("speed_altitude").requests)
+            else:  # asked again at the next engagement
+                self.requests.drop("speed_altitude")
 
     @property
     def commanding(self) -> bool:
@@ -185,7 +179,7 @@ class Agent:
         """Our best estimate of the swarm time now: last sample time plus wall time since."""
         if self.telemetry is None:
             return 0.0
-        return self.telemetry.time_s + (self.wall() - self.telemetry_wall_s) * self.timer.speedup
+        return self.telemetry.swarm_time_s + (self.wall() - self.telemetry_wall_s) * self.timer.speedup
 
     def check_failsafes(self) -> None:
         if not self.autopilot.link_alive:
@@ -194,38 +188,10 @@ class Agent:
             return
         if self.phase is Phase.LINK_LOST:  # until positions flow again the state is stale
             self._enter(Phase.TELEMETRY_STALE if self.aux is not None else Phase.WAITING, "heartbeat back")
-        for name in list(self._requests):
-            self._follow_up(name)
+        self.requests.follow_up()
         stale_for = None if self.telemetry_wall_s is None else self.wall() - self.telemetry_wall_s
         if stale_for is not None and stale_for > self.settings.telemetry_timeout_s and self.phase is Phase.ENGAGED:
             self._enter(Phase.TELEMETRY_STALE, f"no position for {stale_for:.2f} s")
-
-    def _want(self, name: str, requests: tuple[CommandRequest, ...]) -> None:
-        self._requests[name] = _Requests(requests)
-
-    def _follow_up(self, name: str) -> None:
-        """Send a wanted set of commands, without waiting, so the loop goes on flying,
-        publishing and checking its failsafes meanwhile. All accepted ends it; a refusal, or
-        answers still missing after the command timeout, are counted and it is sent again."""
-        wanted = self._requests[name]
-        now = self.wall()
-        if wanted.sent_wall_s is not None:
-            done, refused = self.autopilot.outcome(wanted.requests)
-            if done:
-                self.autopilot.forget(self._requests.pop(name).requests)
-                return
-            if not refused and now - wanted.sent_wall_s < self.autopilot.settings.command_timeout_s:
-                return
-            self.counters[f"{name}_requests_failed"] += 1
-            why = f"autopilot answered {', '.join(map(result_name, refused))}" if refused else "not all answered"
-            log.warning("vehicle %d: %s requests failed (%s); asking again", self.vehicle_id, name, why)
-        try:
-            self.autopilot.send_requests(wanted.requests)
-        except AutopilotError as exc:  # the connection dropped meanwhile: the loop reconnects
-            self.counters[f"{name}_requests_failed"] += 1
-            log.warning("vehicle %d: %s", self.vehicle_id, exc)
-            return
-        wanted.sent_wall_s = now
 
     # --- one tick ----------------------------------------------------------------------
 
@@ -233,13 +199,12 @@ class Agent:
         previous = self.telemetry
         self.telemetry, self.telemetry_wall_s = telemetry, received_wall_s
         if previous is not None:
-            self.timer.observe_clock(telemetry.time_s - previous.time_s, received_wall_s)
-        in_guided = telemetry.mode == "GUIDED"
-        if not in_guided:
+            self.timer.observe_clock(telemetry.swarm_time_s - previous.swarm_time_s, received_wall_s)
+        if not telemetry.guided:
             # fresh telemetry also ends TELEMETRY_STALE: out of GUIDED (e.g. the autopilot's own
             # timeout loiter) that is the operator-mode failsafe, not stale telemetry any more
             if self.phase in (Phase.ENGAGED, Phase.TELEMETRY_STALE):
-                self._enter(Phase.NOT_COMMANDING, f"mode is {telemetry.mode}")
+                self._enter(Phase.NOT_COMMANDING, f"mode is {telemetry.mode_name}")
             self.target = self.aux = None
         elif self.phase is not Phase.ENGAGED and not self._resume(telemetry) and not self._engage(telemetry):
             self._publish(telemetry)
@@ -250,27 +215,24 @@ class Agent:
 
         started = self.wall()
         if previous is not None and self.last_output is not None:
-            dt = telemetry.time_s - previous.time_s
+            dt = telemetry.swarm_time_s - previous.swarm_time_s
             if 0.0 < dt < 10.0 / self.settings.control_rate_hz:
                 self.target = self.target + self.last_output.target_velocity * dt
                 self.aux = self.aux + self.last_output.aux_velocity * dt
             else:
                 self.counters["bad_dt"] += 1
-        t = telemetry.time_s - self.mission_start_s
+        t = telemetry.swarm_time_s - self.mission_start_s
         desired, desired_dot = self.tracks.evaluate(t)
-        view = self.table.neighbours(telemetry.time_s, telemetry.position_m)
+        view = self.table.neighbours(telemetry.swarm_time_s, telemetry.position_m)
         position = np.array([telemetry.position_m])
         out = control_step(
-            position, np.array([telemetry.heading_rad]), self.target, self.aux, desired, desired_dot,
+            position, np.array([telemetry.course_ccw_from_east_rad]), self.target, self.aux, desired, desired_dot,
             np.zeros(len(view.vehicle_ids), dtype=np.intp), view.aux_position_m,
             self.gains, self.scenario.geometry, self.scenario.law,
         )
         self.last_output = out
         setpoint = self._setpoint(telemetry, float(out.turn_rate_rad_s[0]))
-        self.autopilot.send_setpoint(
-            setpoint, self.settings.setpoint_mode, int((self.wall() - self._started_wall_s) * 1e3),
-            lateral_accel_limit_m_s2=float(self.gains.speed_m_s[0] * self.gains.turn_rate_limit_rad_s[0]),
-        )
+        self.autopilot.send_setpoint(setpoint)
         sent = self.wall()  # telemetry-to-setpoint ends here; sharing our state comes after
         self._publish(telemetry)
         self.timer.record(compute_s=sent - started, latency_s=sent - received_wall_s)
@@ -291,8 +253,8 @@ class Agent:
     def _engage(self, telemetry: Telemetry) -> bool:
         """Place z^alpha per Remark 4.1 at the aircraft's current state and start commanding."""
         position = np.array([telemetry.position_m])
-        aux, matched = initial_aux_position(position, np.array([telemetry.heading_rad]), self.gains)
-        view = self.table.neighbours(telemetry.time_s, telemetry.position_m)
+        aux, matched = initial_aux_position(position, np.array([telemetry.course_ccw_from_east_rad]), self.gains)
+        view = self.table.neighbours(telemetry.swarm_time_s, telemetry.position_m)
         if len(view.vehicle_ids):
             d = np.hypot(*(view.aux_position_m - aux[0]).T)
             if d.min() <= self.scenario.geometry.r_alpha_m:
@@ -301,29 +263,32 @@ class Agent:
         self.aux, self.target = aux, aux.copy()
         self.last_output = None
         if self.mission_start_s is None:
-            self.mission_start_s = telemetry.time_s
+            self.mission_start_s = telemetry.swarm_time_s
         if not matched[0]:
             self.counters["initial_heading_unmatched"] += 1
             log.warning("vehicle %d: heading %.3f rad is beyond Remark 4.1's reach at D0 = min(r_B, r_phi); "
-                        "the heading loop absorbs the initial error", self.vehicle_id, telemetry.heading_rad)
+                        "the heading loop absorbs the initial error", self.vehicle_id, telemetry.course_ccw_from_east_rad)
         self._enter(Phase.ENGAGED, "GUIDED, auxiliary placed")
         return True
 
     def _setpoint(self, telemetry: Telemetry, omega: float) -> Setpoint:
         airspeed = float(self.gains.speed_m_s[0])
         return Setpoint(
-            time_s=telemetry.time_s,
+            kind=self.setpoint_kind,
+            agent_time_ms=int((self.wall() - self._started_wall_s) * 1e3),
             turn_rate_rad_s=omega,
             bank_rad=float(bank_for_turn_rate(omega, airspeed)),
-            heading_cw_from_north_rad=heading_setpoint_rad(telemetry.heading_rad, omega, self.settings.heading_lookahead_s),
+            course_cw_from_north_rad=heading_setpoint_rad(telemetry.course_ccw_from_east_rad, omega,
+                                                          self.settings.heading_lookahead_s),
+            lateral_accel_limit_m_s2=float(self.gains.speed_m_s[0] * self.gains.turn_rate_limit_rad_s[0]),
             airspeed_m_s=airspeed,
             altitude_m=self.settings.altitude_m,
         )
 
     def _publish(self, telemetry: Telemetry) -> None:
-        if telemetry.time_s - self._last_publish_s < 0.999 / self.settings.publish_rate_hz:
+        if telemetry.swarm_time_s - self._last_publish_s < 0.999 / self.settings.publish_rate_hz:
             return
-        self._last_publish_s = telemetry.time_s
+        self._last_publish_s = telemetry.swarm_time_s
         self.publish_state()
 
     def publish_state(self) -> None:
@@ -334,8 +299,8 @@ class Agent:
         aux = tuple(self.aux[0].tolist()) if (self.aux is not None and self.commanding) else tel.position_m
         self.seq += 1
         self.peers.publish(PeerState(
-            self.vehicle_id, self.seq, tel.time_s, tel.position_m, aux,
-            tel.heading_rad, tel.ground_speed_m_s, self.status(),
+            self.vehicle_id, self.seq, tel.swarm_time_s, tel.position_m, aux,
+            tel.course_ccw_from_east_rad, tel.ground_speed_m_s, self.status(),
         ))
 
     # --- the loop ----------------------------------------------------------------------
@@ -346,7 +311,7 @@ class Agent:
         self.autopilot.request_streams()
         switch = self.settings.engage == "switch"
         if switch:
-            self.autopilot.set_mode("GUIDED")
+            self.autopilot.engage_guided()
         if self.settings.arm and not self.autopilot.armed:
             self.autopilot.arm()
         if switch:
@@ -365,7 +330,7 @@ class Agent:
         if samples:
             self.counters["samples_skipped"] += len(samples) - 1  # only the newest is flown
             self.on_telemetry(samples[-1], received)
-            self._watch_stream_rate(len(samples), samples[-1].time_s)
+            self._watch_stream_rate(len(samples), samples[-1].swarm_time_s)
         self.check_failsafes()
         if self.phase in (Phase.LINK_LOST, Phase.TELEMETRY_STALE):
             self._publish_while_silent()
@@ -382,8 +347,8 @@ class Agent:
             if not self._stream_slow:
                 log.warning("vehicle %d: positions at under half the control rate: asking for the streams again",
                             self.vehicle_id)
-            if "stream" not in self._requests:
-                self._want("stream", self.autopilot.stream_requests())
+            if "stream" not in self.requests:
+                self.requests.want("stream", self.autopilot.stream_requests())
         self._stream_slow = slow
 
     def _heartbeat(self) -> None:
@@ -391,7 +356,7 @@ class Agent:
         now = self.wall()
         if now - self._heartbeat_wall_s >= HEARTBEAT_PERIOD_S:
             self._heartbeat_wall_s = now
-            self.autopilot.send_heartbeat(_COMPANION_STATE[self.phase])
+            self.autopilot.send_heartbeat(_COMPANION_STATUS[self.phase])
 
     def _publish_while_silent(self) -> None:
         """Keep our last known state on the air at the publish rate, in wall time."""
@@ -405,11 +370,11 @@ class Agent:
         """A new connection (one attempt, bounded by the autopilot's connect timeout). The loop
         does not wait here for a heartbeat: it goes on publishing and checking its failsafes,
         and asks for the streams again when a heartbeat comes back."""
-        log.warning("vehicle %d: reconnecting to %s", self.vehicle_id, self.autopilot.settings.url)
+        log.warning("vehicle %d: reconnecting to %s", self.vehicle_id, self.autopilot.url)
         self.counters["reconnects"] += 1
         # the streams again once the heartbeat is back, but never the mode: a pilot may have taken
         # the aircraft out of GUIDED meanwhile; the agent re-engages only if it is in GUIDED
-        self._want("stream", self.autopilot.stream_requests())
+        self.requests.want("stream", self.autopilot.stream_requests())
         self.autopilot.close()
         self.autopilot.open()
 

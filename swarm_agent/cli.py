@@ -55,7 +55,9 @@ def main(argv: list[str] | None = None, peer_filter_factory=None, parser=None) -
     logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s")
     from swarm_agent.agent import Agent, check_peer_area_cells, check_turn_rate_reachable
     from swarm_agent.config.agent_settings import AgentSettings
-    from swarm_agent.transport.mavlink_link import AutopilotError, AutopilotLink, AutopilotSettings
+    from swarm_agent.autopilots.arduplane import ArduPlane
+    from swarm_agent.autopilots.base import AutopilotError
+    from swarm_agent.transport.mavlink_link import AutopilotSettings
     from swarm_agent.core.frames import GeoOrigin
     from swarm_agent.transport.peers import PeerLink
     from swarm_agent.config.scenario import load_scenario
@@ -80,7 +82,7 @@ def main(argv: list[str] | None = None, peer_filter_factory=None, parser=None) -
         return EXIT_CONFIG
 
     origin = GeoOrigin(scenario.origin.lat_deg, scenario.origin.lon_deg, scenario.origin.alt_m)
-    autopilot = AutopilotLink(
+    autopilot = ArduPlane(
         AutopilotSettings(
             url=args.mavlink or default_mavlink_url(args.vehicle), system_id=sysid,
             telemetry_rate_hz=settings.control_rate_hz, heartbeat_timeout_s=settings.heartbeat_timeout_s,
@@ -135,7 +137,7 @@ STARTUP_WAIT_S = 30.0  # wall seconds for the autopilot to listen at start-up
 def open_autopilot(autopilot, stop: threading.Event) -> None:
     """Connect at start-up, trying every half second for up to STARTUP_WAIT_S (an autopilot
     started with us may not listen yet) unless asked to stop."""
-    from swarm_agent.transport.mavlink_link import AutopilotError
+    from swarm_agent.autopilots.base import AutopilotError
 
     deadline = time.monotonic() + STARTUP_WAIT_S
     while True:
@@ -150,7 +152,7 @@ def open_autopilot(autopilot, stop: threading.Event) -> None:
 def run(agent, stop: threading.Event) -> None:
     """The loop, with reconnection after a lost link (backing off up to 5 s)."""
     from swarm_agent.agent import Phase
-    from swarm_agent.transport.mavlink_link import AutopilotError
+    from swarm_agent.autopilots.base import AutopilotError
 
     backoff = 0.5
     next_attempt = None

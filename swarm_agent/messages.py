@@ -34,29 +34,36 @@ class PeerStatus(enum.IntFlag):
 
 @dataclass(frozen=True)
 class Telemetry:
-    """What the agent knows of its own aircraft after one MAVLink update."""
+    """What the agent knows of its own aircraft from one position sample."""
 
-    time_s: float  # autopilot time of the sample, swarm time base
-    position_m: tuple[float, float]  # East, North
-    altitude_m: float  # above the swarm origin
-    heading_rad: float  # phi: course over ground, counter-clockwise from east
-    turn_rate_rad_s: float  # phi-dot, counter-clockwise positive
+    swarm_time_s: float  # autopilot time of the sample, on the swarm time base
+    position_m: tuple[float, float]  # East, North about the swarm origin
+    course_ccw_from_east_rad: float  # phi: course over ground (heading when nearly still), CCW from east
+    turn_rate_rad_s: float  # omega = -psi-dot (the Euler yaw rate), counter-clockwise positive
     ground_speed_m_s: float
-    airspeed_m_s: float
-    mode: str  # autopilot mode name, e.g. "GUIDED"
-    armed: bool
+    mode_name: str  # the autopilot's mode, e.g. "GUIDED"
+    guided: bool  # in the mode in which the autopilot takes the agent's setpoints
+
+
+class SetpointKind(enum.Enum):
+    """How the turn is asked for (``[agent] setpoint_mode``)."""
+
+    ATTITUDE = "attitude"  # a coordinated-turn bank
+    HEADING = "heading"  # a course a short lookahead ahead, with a lateral-acceleration limit
 
 
 @dataclass(frozen=True)
 class Setpoint:
-    """What the agent asks of the autopilot this tick."""
+    """What the agent asks of the autopilot this tick: everything the link sends."""
 
-    time_s: float
+    kind: SetpointKind
+    agent_time_ms: int  # when it is sent: the agent's wall milliseconds since it started
     turn_rate_rad_s: float  # omega, counter-clockwise positive (saturated to omega-bar)
     bank_rad: float  # coordinated-turn bank for omega at the airspeed; positive = right wing down
-    heading_cw_from_north_rad: float  # for heading-mode setpoints (psi after a short lookahead)
+    course_cw_from_north_rad: float  # psi after the lookahead, for heading setpoints
+    lateral_accel_limit_m_s2: float  # V * omega-bar, for heading setpoints
     airspeed_m_s: float
-    altitude_m: float
+    altitude_m: float  # above the swarm origin
 
 
 @dataclass(frozen=True)

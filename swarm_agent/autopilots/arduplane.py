@@ -1,13 +1,29 @@
 """ArduPlane: what the agent relies on, defined once (docs/mavlink.md, "ArduPlane").
 
+* GUIDED is the mode in which it takes the agent's setpoints: SET_ATTITUDE_TARGET (roll only,
+  with ``ATTITUDE_TYPE_MASK``) and GUIDED_CHANGE_HEADING / SPEED / ALTITUDE, each ignored or
+  refused (FAILED) in every other mode.
+* It forgets the guided airspeed and altitude at every mode change (back to its cruise
+  airspeed), so they are asked for at every engagement, not once.
+* Its HEARTBEAT's ``custom_mode`` is the mode; ``base_mode``'s safety bit says armed.
+* Its bank is limited by ROLL_LIMIT_DEG, which ``[agent] bank_limit_deg`` must not exceed.
+
 Mode numbers are ArduPlane's ``custom_mode`` values, named as ground stations show them
 (pymavlink's ``mode_mapping_apm``, which MAVProxy uses).
 """
 
 from __future__ import annotations
 
-from pymavlink import mavutil
-from pymavlink.dialects.v20 import ardupilotmega as mavlink
+import math
+
+from swarm_agent.transport.mavlink_link import AutopilotLink
+
+from pymavlink import mavutil  # noqa: E402  (after the link, which selects MAVLink 2)
+from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
+
+from swarm_agent.autopilots.base import AutopilotStatus, CommandRequest  # noqa: E402
+from swarm_agent.messages import Setpoint, SetpointKind  # noqa: E402
+from swarm_agent.transport import mavlink_codec as codec  # noqa: E402
 
 MODE_NAMES: dict[int, str] = dict(mavutil.mode_mapping_apm)  # custom_mode -> name
 MODE_NUMBERS: dict[str, int] = {name: number for number, name in MODE_NAMES.items()}  # name -> custom_mode
@@ -20,8 +36,71 @@ ATTITUDE_TYPE_MASK = (
     | mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE
     | mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE
 )
+GUIDED_REQUEST = CommandRequest(mavlink.MAV_CMD_DO_SET_MODE, (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, GUIDED),
+                                label="GUIDED")
+HEADING_TYPE_COURSE_OVER_GROUND = 0  # GUIDED_CHANGE_HEADING param1
+SPEED_TYPE_AIRSPEED = 0  # GUIDED_CHANGE_SPEED param1
 
 
 def mode_name(custom_mode: int) -> str:
     """The mode's name, or ``MODE<n>`` for a number ArduPlane does not define."""
     return MODE_NAMES.get(custom_mode, f"MODE{custom_mode}")
+
+
+def heartbeat_status(heartbeat) -> AutopilotStatus:
+    return AutopilotStatus(mode_name(heartbeat.custom_mode), heartbeat.custom_mode == GUIDED,
+                           bool(heartbeat.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED))
+
+
+def speed_and_altitude_requests(airspeed_m_s: float, altitude_amsl_m: float) -> tuple[CommandRequest, ...]:
+    """GUIDED_CHANGE_SPEED (airspeed) and GUIDED_CHANGE_ALTITUDE (above mean sea level), as
+    COMMAND_INT in a global frame (a non-zero param3 would be a climb rate)."""
+    return (
+        CommandRequest(mavlink.MAV_CMD_GUIDED_CHANGE_SPEED, (SPEED_TYPE_AIRSPEED, airspeed_m_s, 0),
+                       frame=mavlink.MAV_FRAME_GLOBAL),
+        CommandRequest(mavlink.MAV_CMD_GUIDED_CHANGE_ALTITUDE, (0, 0, 0, 0, 0, 0, altitude_amsl_m),
+                       frame=mavlink.MAV_FRAME_GLOBAL),
+    )
+
+
+def attitude_target(setpoint: Setpoint, system_id: int):
+    """SET_ATTITUDE_TARGET: a pure roll of the bank, q = (cos b/2, sin b/2, 0, 0); time_boot_ms
+    is the agent's own milliseconds (mod 2^32)."""
+    half = 0.5 * setpoint.bank_rad
+    return mavlink.MAVLink_set_attitude_target_message(
+        setpoint.agent_time_ms & 0xFFFFFFFF, system_id, mavlink.MAV_COMP_ID_AUTOPILOT1, ATTITUDE_TYPE_MASK,
+        [math.cos(half), math.sin(half), 0.0, 0.0], 0.0, 0.0, 0.0, 0.0,
+    )
+
+
+def heading_request(setpoint: Setpoint) -> CommandRequest:
+    """GUIDED_CHANGE_HEADING: the course in degrees [0, 360) with the lateral-acceleration limit."""
+    heading_deg = math.degrees(setpoint.course_cw_from_north_rad) % 360.0
+    return CommandRequest(mavlink.MAV_CMD_GUIDED_CHANGE_HEADING,
+                          (HEADING_TYPE_COURSE_OVER_GROUND, heading_deg, setpoint.lateral_accel_limit_m_s2),
+                          frame=mavlink.MAV_FRAME_GLOBAL)
+
+
+class ArduPlane(AutopilotLink):
+    """ArduPlane in GUIDED, over one MAVLink connection (the agent's ``Autopilot``)."""
+
+    def heartbeat_status(self, heartbeat) -> AutopilotStatus:
+        return heartbeat_status(heartbeat)
+
+    def setpoint_message(self, setpoint: Setpoint):
+        if setpoint.kind is SetpointKind.ATTITUDE:
+            return attitude_target(setpoint, self.settings.system_id)
+        return codec.command_message(heading_request(setpoint), self.settings.system_id)
+
+    def engage_guided(self) -> None:
+        self.require((GUIDED_REQUEST,))
+        # accepted: in GUIDED now, not only from the next (1 Hz) heartbeat on
+        self.status = AutopilotStatus("GUIDED", True, self.armed)
+
+    def speed_and_altitude_requests(self, airspeed_m_s: float, altitude_m: float) -> tuple[CommandRequest, ...]:
+        """Asked for at every engagement: ArduPlane forgets both at every mode change (its
+        guided targets are reset on entering any mode)."""
+        return speed_and_altitude_requests(airspeed_m_s, self.origin.alt_m + altitude_m)
+
+    def hold_speed_and_altitude(self, airspeed_m_s: float, altitude_m: float) -> None:
+        self.require(self.speed_and_altitude_requests(airspeed_m_s, altitude_m))

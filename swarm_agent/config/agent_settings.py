@@ -6,10 +6,11 @@ import math
 from dataclasses import dataclass
 from typing import Any, Mapping
 
-from swarm_agent.transport.mavlink_link import SETPOINT_MODES
 from swarm_agent.config.errors import Violation, settings_from_dict
+from swarm_agent.messages import SetpointKind
 
 ENGAGE_MODES = ("switch", "wait")
+SETPOINT_MODES = tuple(kind.value for kind in SetpointKind)
 
 
 @dataclass(frozen=True)

@@ -1,63 +1,40 @@
-"""MAVLink link to the autopilot (ArduPlane GUIDED first): connection, streams, modes, setpoints.
+"""The MAVLink session with the autopilot: connection, reading, sending, answers, retries, counters.
 
-This module converts between MAVLink and the typed messages of ``swarm_agent.messages`` and
-does nothing else: no control, no policy. The agent speaks as the aircraft's companion computer
-(same system id as the autopilot, component MAV_COMP_ID_ONBOARD_COMPUTER).
+What each message means is ``mavlink_codec``'s (pure functions); what one autopilot wants said
+(its modes, its setpoints) is its module's in ``swarm_agent/autopilots``, a subclass of
+``AutopilotLink``. The agent speaks as the aircraft's companion computer (same system id as
+the autopilot, component MAV_COMP_ID_ONBOARD_COMPUTER).
 
-Frames: GLOBAL_POSITION_INT gives lat/lon and a NED velocity; the agent's heading phi is the
-course over ground counter-clockwise from east, ``atan2(v_north, v_east)``; ATTITUDE's body
-rates and angles give the Euler yaw rate psi-dot (positive turning right), and omega = -psi-dot.
-
-Time: every Telemetry is stamped on the swarm time base (UTC), boot time plus SYSTEM_TIME's
-offset; positions are dropped until the connection has had a SYSTEM_TIME with UTC in it.
+Every new connection forgets the time base (SYSTEM_TIME's offset): the autopilot behind it may
+have rebooted, so there is no telemetry until its next SYSTEM_TIME with UTC.
 """
 
 from __future__ import annotations
 
+import abc
 import contextlib
 import logging
-import math
-import os
 import socket
 import time
 from collections import Counter
 from dataclasses import dataclass
 
-os.environ.setdefault("MAVLINK20", "1")  # before pymavlink: MAVLink 2 framing from the start
+from swarm_agent.transport import mavlink_codec as codec
 
-from pymavlink import mavutil  # noqa: E402
+from pymavlink import mavutil  # noqa: E402  (after the codec, which selects MAVLink 2)
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
-from swarm_agent.autopilots import arduplane  # noqa: E402
-from swarm_agent.core.frames import (  # noqa: E402
-    GeoOrigin,
-    geodetic_to_enu,
-    heading_cw_from_north_to_phi,
-    phi_to_heading_cw_from_north,
-    yaw_rate_to_turn_rate,
+from swarm_agent.autopilots.base import (  # noqa: E402
+    AutopilotError,
+    AutopilotStatus,
+    CommandRequest,
+    CompanionStatus,
+    ErrorKind,
 )
+from swarm_agent.core.frames import GeoOrigin  # noqa: E402
 from swarm_agent.messages import Setpoint, Telemetry  # noqa: E402
 
 log = logging.getLogger(__name__)
-
-SETPOINT_MODES = ("attitude", "heading")
-# The agent's HEARTBEAT system_status: commanding, not commanding, in a failsafe.
-COMPANION_STATES = {"active": mavlink.MAV_STATE_ACTIVE, "standby": mavlink.MAV_STATE_STANDBY,
-                    "critical": mavlink.MAV_STATE_CRITICAL}
-_SLOW_GROUND_SPEED_M_S = 1.0  # below this the course is noise: use the heading instead
-
-
-class AutopilotError(RuntimeError):
-    """The autopilot refused or did not answer; the message says which command and why."""
-
-
-@dataclass(frozen=True)
-class CommandRequest:
-    """One COMMAND_LONG (or COMMAND_INT with ``use_int``) to send without waiting for its answer."""
-
-    command: int
-    params: tuple[float, ...]
-    use_int: bool = False
 
 
 @dataclass(frozen=True)
@@ -87,31 +64,45 @@ def _socket_timeout(seconds: float):
         socket.setdefaulttimeout(previous)
 
 
-def command_name(command: int) -> str:
-    entry = mavlink.enums["MAV_CMD"].get(command)
-    return entry.name.removeprefix("MAV_CMD_") if entry else str(command)
-
-
-def result_name(result: int) -> str:
-    entry = mavlink.enums["MAV_RESULT"].get(result)
-    return entry.name if entry else str(result)
-
-
-class AutopilotLink:
-    """One autopilot over one MAVLink connection."""
+class AutopilotLink(abc.ABC):
+    """One autopilot over one MAVLink connection; a subclass per autopilot says what its
+    HEARTBEAT means and how it takes a setpoint (``swarm_agent.autopilots``)."""
 
     def __init__(self, settings: AutopilotSettings, origin: GeoOrigin):
         self.settings = settings
         self.origin = origin
         self.conn = None
         self.counters: Counter[str] = Counter()
-        self.mode: str | None = None
-        self.armed = False
+        self.status: AutopilotStatus | None = None  # as the last heartbeat said
         self.last_heartbeat_wall_s: float | None = None
         self._boot_to_swarm_s: float | None = None  # SYSTEM_TIME: unix - boot
         self._yaw_rate_rad_s = 0.0
         self._acks: dict[int, int] = {}
         self.answers: dict[int, list[int]] = {}  # MAV_RESULTs per command sent by send_requests
+
+    @abc.abstractmethod
+    def heartbeat_status(self, heartbeat) -> AutopilotStatus:
+        """What the autopilot's HEARTBEAT says: mode, GUIDED or not, armed."""
+
+    @abc.abstractmethod
+    def setpoint_message(self, setpoint: Setpoint):
+        """The MAVLink message that carries ``setpoint`` to this autopilot."""
+
+    @property
+    def url(self) -> str:
+        return self.settings.url
+
+    @property
+    def command_timeout_s(self) -> float:
+        return self.settings.command_timeout_s
+
+    @property
+    def mode_name(self) -> str | None:
+        return self.status.mode_name if self.status else None
+
+    @property
+    def armed(self) -> bool:
+        return self.status is not None and self.status.armed
 
     # --- connection --------------------------------------------------------------------
 
@@ -130,7 +121,7 @@ class AutopilotLink:
                     retries=0,
                 )
         except OSError as exc:  # e.g. TCP connection refused: no autopilot listening (yet)
-            raise AutopilotError(f"cannot open {s.url}: {exc}") from exc
+            raise AutopilotError(ErrorKind.NO_LINK, f"cannot open {s.url}: {exc}") from exc
         if hasattr(conn, "do_connect"):  # TCP: the reconnections pymavlink makes on its own
             connect = conn.do_connect
 
@@ -175,7 +166,8 @@ class AutopilotLink:
             if self.last_heartbeat_wall_s is not None:
                 return
         raise AutopilotError(
-            f"no heartbeat from system {self.settings.system_id} on {self.settings.url} within {timeout_s:g} s"
+            ErrorKind.NO_LINK,
+            f"no heartbeat from system {self.settings.system_id} on {self.settings.url} within {timeout_s:g} s",
         )
 
     # --- receiving ---------------------------------------------------------------------
@@ -213,12 +205,11 @@ class AutopilotLink:
             self.counters["other_system"] += 1
             return None
         if kind == "HEARTBEAT":
-            if msg.get_srcComponent() == mavlink.MAV_COMP_ID_AUTOPILOT1 and msg.type != mavlink.MAV_TYPE_GCS:
+            if codec.is_autopilot_heartbeat(msg):
                 self.last_heartbeat_wall_s = time.monotonic()
-                self.mode = arduplane.mode_name(msg.custom_mode)
-                self.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+                self.status = self.heartbeat_status(msg)
         elif kind == "COMMAND_ACK":
-            if msg.target_component not in (0, self.settings.component_id):  # a GCS's, on a shared link
+            if not codec.ack_is_for(msg, self.settings.component_id):  # a GCS's, on a shared link
                 self.counters["acks_for_others"] += 1
                 return None
             self._acks[msg.command] = msg.result
@@ -226,199 +217,106 @@ class AutopilotLink:
             if answers is not None:
                 answers.append(msg.result)
         elif kind == "SYSTEM_TIME":
-            if msg.time_unix_usec:
-                self._boot_to_swarm_s = msg.time_unix_usec / 1e6 - msg.time_boot_ms / 1e3
+            offset = codec.boot_to_swarm_s(msg)
+            if offset is not None:
+                self._boot_to_swarm_s = offset
         elif kind == "ATTITUDE":
-            # ATTITUDE's rates are body rates; the heading turns at the Euler yaw rate
-            # psi-dot = (q sin(roll) + r cos(roll)) / cos(pitch), not at r (r = psi-dot cos(bank)
-            # in a level coordinated turn)
-            roll, pitch, q, r = msg.roll, msg.pitch, msg.pitchspeed, msg.yawspeed
-            if all(map(math.isfinite, (roll, pitch, q, r))) and math.cos(pitch) > 1e-6:
-                self._yaw_rate_rad_s = (q * math.sin(roll) + r * math.cos(roll)) / math.cos(pitch)
-            else:
+            yaw_rate = codec.euler_yaw_rate_rad_s(msg)
+            if yaw_rate is None:
                 self.counters["bad_attitude"] += 1
+            else:
+                self._yaw_rate_rad_s = yaw_rate
         elif kind == "GLOBAL_POSITION_INT":
-            return self._telemetry(msg)
+            try:
+                return codec.telemetry(msg, self.origin, self._boot_to_swarm_s, self._yaw_rate_rad_s, self.status)
+            except codec.NoTelemetry as dropped:
+                self.counters[dropped.reason] += 1
         return None
-
-    def swarm_time_s(self, time_boot_ms: int) -> float:
-        """Autopilot boot time on the swarm time base (UTC, or the SITLs' shared clock); only
-        once ``has_swarm_time``."""
-        return time_boot_ms / 1e3 + self._boot_to_swarm_s
 
     @property
     def has_swarm_time(self) -> bool:
         return self._boot_to_swarm_s is not None
 
-    def _telemetry(self, msg) -> Telemetry | None:
-        if self._boot_to_swarm_s is None:
-            # no swarm time yet (ArduPilot's SYSTEM_TIME carries UTC once it has GPS time): a
-            # position stamped with boot time would be judged against peers' UTC stamps
-            self.counters["no_swarm_time"] += 1
-            return None
-        if msg.lat == 0 and msg.lon == 0:
-            self.counters["no_position"] += 1
-            return None
-        east, north, up = geodetic_to_enu(msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1e3, self.origin)
-        v_north, v_east = msg.vx / 100.0, msg.vy / 100.0
-        ground_speed = math.hypot(v_north, v_east)
-        if ground_speed >= _SLOW_GROUND_SPEED_M_S:
-            phi = math.atan2(v_north, v_east)  # course over ground, CCW from east
-        elif msg.hdg != 65535:
-            phi = float(heading_cw_from_north_to_phi(math.radians(msg.hdg / 100.0)))
-        else:
-            self.counters["no_heading"] += 1
-            return None
-        return Telemetry(
-            time_s=self.swarm_time_s(msg.time_boot_ms),
-            position_m=(float(east), float(north)),
-            altitude_m=float(up),
-            heading_rad=phi,
-            turn_rate_rad_s=float(yaw_rate_to_turn_rate(self._yaw_rate_rad_s)),
-            ground_speed_m_s=ground_speed,
-            airspeed_m_s=ground_speed,
-            mode=self.mode or "UNKNOWN",
-            armed=self.armed,
-        )
+    # --- sending -----------------------------------------------------------------------
 
-    # --- commands ----------------------------------------------------------------------
+    def _send(self, message) -> None:
+        self.conn.mav.send(message)
 
-    def command(self, command: int, *params: float, use_int: bool = False) -> int:
-        """COMMAND_LONG (or COMMAND_INT) with retries until COMMAND_ACK; returns MAV_RESULT."""
+    def command(self, request: CommandRequest) -> int:
+        """Send until a COMMAND_ACK answers (``command_retries`` tries); returns its MAV_RESULT."""
         s = self.settings
+        name = codec.command_name(request.command)
         for attempt in range(s.command_retries):
             if self.conn is None:  # dropped by poll() while waiting for an ACK
-                raise AutopilotError(f"command {command}: no connection to {s.url}")
-            self._acks.pop(command, None)
-            self._send_command(command, params, use_int, attempt)
+                raise AutopilotError(ErrorKind.NO_LINK, f"{codec.describe(request)}: no connection to {s.url}",
+                                     request.command, name)
+            self._acks.pop(request.command, None)
+            self._send(codec.command_message(request, s.system_id, confirmation=attempt))
             deadline = time.monotonic() + s.command_timeout_s
             while time.monotonic() < deadline:
                 self.poll(timeout_s=0.05)
-                if command in self._acks:
-                    return self._acks.pop(command)
-        raise AutopilotError(f"no COMMAND_ACK for command {command} after {s.command_retries} tries")
+                if request.command in self._acks:
+                    return self._acks.pop(request.command)
+        raise AutopilotError(ErrorKind.TIMED_OUT,
+                             f"{codec.describe(request)}: no COMMAND_ACK after {s.command_retries} tries",
+                             request.command, name)
 
-    def _send_command(self, command: int, params, use_int: bool, confirmation: int = 0) -> None:
-        s = self.settings
-        p = list(params) + [0.0] * (7 - len(params))
-        if use_int:
-            self.conn.mav.command_int_send(
-                s.system_id, mavlink.MAV_COMP_ID_AUTOPILOT1, mavlink.MAV_FRAME_GLOBAL, command,
-                0, 0, p[0], p[1], p[2], p[3], int(p[4]), int(p[5]), p[6],
-            )
-        else:
-            self.conn.mav.command_long_send(s.system_id, mavlink.MAV_COMP_ID_AUTOPILOT1, command, confirmation, *p)
+    def require(self, requests: tuple[CommandRequest, ...]) -> None:
+        """Send one request at a time, each until it is accepted (AutopilotError otherwise)."""
+        for r in requests:
+            result = self.command(r)
+            if not codec.accepted(result):
+                raise AutopilotError(ErrorKind.REFUSED,
+                                     f"{codec.describe(r)}: autopilot answered {codec.result_name(result)}",
+                                     r.command, codec.command_name(r.command), result)
 
     def send_requests(self, requests: tuple[CommandRequest, ...]) -> None:
         """Send each request once, without waiting: for the control loop, which must not stop
         for an answer. Their answers collect in ``answers`` as ``poll`` reads them; the answers
         of an earlier, identical send still count."""
         if self.conn is None:
-            raise AutopilotError(f"commands: no connection to {self.settings.url}")
+            raise AutopilotError(ErrorKind.NO_LINK,
+                                 f"{', '.join(map(codec.describe, requests))}: no connection to {self.settings.url}")
         for r in requests:
             self.answers[r.command] = []
         for r in requests:
-            self._send_command(r.command, r.params, r.use_int)
+            self._send(codec.command_message(r, self.settings.system_id))
 
-    def outcome(self, requests: tuple[CommandRequest, ...]) -> tuple[bool, list[int]]:
-        """(every request accepted, the refusals heard) since ``send_requests``."""
+    def outcome(self, requests: tuple[CommandRequest, ...]) -> tuple[bool, list[str]]:
+        """(every request accepted, the names of the refusals heard) since ``send_requests``."""
         refused, complete = [], True
         for command in {r.command for r in requests}:
             answers = self.answers.get(command, [])
-            refused += [a for a in answers if a not in (mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_IN_PROGRESS)]
+            refused += codec.refusals(answers)
             wanted = sum(r.command == command for r in requests)
-            complete = complete and answers.count(mavlink.MAV_RESULT_ACCEPTED) >= wanted
-        return complete and not refused, refused
+            complete = complete and sum(map(codec.accepted, answers)) >= wanted
+        return complete and not refused, [codec.result_name(r) for r in refused]
 
     def forget(self, requests: tuple[CommandRequest, ...]) -> None:
         """Stop collecting the answers to these requests."""
         for r in requests:
             self.answers.pop(r.command, None)
 
-    def _require(self, what: str, result: int) -> None:
-        if result != mavlink.MAV_RESULT_ACCEPTED:
-            raise AutopilotError(f"{what}: autopilot answered {result_name(result)}")
-
     def stream_requests(self) -> tuple[CommandRequest, ...]:
-        """SET_MESSAGE_INTERVAL: position and attitude at the control rate, the clock at 1 Hz."""
-        interval_us = 1e6 / self.settings.telemetry_rate_hz
-        return tuple(
-            CommandRequest(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, (msg_id, interval))
-            for msg_id, interval in (
-                (mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, interval_us),
-                (mavlink.MAVLINK_MSG_ID_ATTITUDE, interval_us),
-                (mavlink.MAVLINK_MSG_ID_SYSTEM_TIME, 1e6),
-            )
-        )
+        return codec.stream_requests(self.settings.telemetry_rate_hz)
 
     def request_streams(self) -> None:
         """Ask for the streams, one request at a time, each until it is accepted."""
-        self._require_each(self.stream_requests())
-
-    def _require_each(self, requests: tuple[CommandRequest, ...]) -> None:
-        for r in requests:
-            what = f"{command_name(r.command)} ({', '.join(f'{x:g}' for x in r.params)})"
-            self._require(what, self.command(r.command, *r.params, use_int=r.use_int))
-
-    def set_mode(self, name: str) -> None:
-        number = arduplane.MODE_NUMBERS[name]
-        self._require(
-            f"DO_SET_MODE {name}",
-            self.command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, number),
-        )
-        self.mode = name  # accepted: in that mode now, not only from the next (1 Hz) heartbeat on
+        self.require(self.stream_requests())
 
     def arm(self) -> None:
-        self._require("ARM", self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1))
+        self.require((CommandRequest(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1,)),))
 
-    def speed_and_altitude_requests(self, airspeed_m_s: float, altitude_m: float) -> tuple[CommandRequest, ...]:
-        """GUIDED_CHANGE_SPEED (airspeed) and GUIDED_CHANGE_ALTITUDE (above the origin), as COMMAND_INT.
-
-        ArduPlane forgets both at every mode change (its guided targets are reset on entering
-        any mode), so they are asked for at every engagement, not once."""
-        return (
-            CommandRequest(mavlink.MAV_CMD_GUIDED_CHANGE_SPEED, (0, airspeed_m_s, 0), use_int=True),
-            CommandRequest(mavlink.MAV_CMD_GUIDED_CHANGE_ALTITUDE, (0, 0, 0, 0, 0, 0, self.origin.alt_m + altitude_m),
-                           use_int=True),
-        )
-
-    def hold_speed_and_altitude(self, airspeed_m_s: float, altitude_m: float) -> None:
-        self._require_each(self.speed_and_altitude_requests(airspeed_m_s, altitude_m))
-
-    def send_heartbeat(self, status: str) -> None:
-        """HEARTBEAT as the aircraft's companion computer, ``status`` one of ``COMPANION_STATES``
-        (MAVLink's heartbeat protocol: every component, 1 Hz; ground stations and routers see
-        the agent by it)."""
+    def send_heartbeat(self, status: CompanionStatus) -> None:
         if self.conn is None:
             return
-        self.conn.mav.heartbeat_send(mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
-                                     COMPANION_STATES[status])
+        self._send(codec.companion_heartbeat(status))
         self.counters["heartbeats_sent"] += 1
 
-    def send_setpoint(self, setpoint: Setpoint, mode: str, time_boot_ms: int, lateral_accel_limit_m_s2: float) -> None:
-        """Stream one setpoint: a bank (SET_ATTITUDE_TARGET) or a heading (GUIDED_CHANGE_HEADING)."""
-        s = self.settings
+    def send_setpoint(self, setpoint: Setpoint) -> None:
+        """Stream one setpoint, without waiting for an answer."""
         if self.conn is None:  # dropped by poll() in this very tick: the loop reconnects
             self.counters["setpoints_unsent"] += 1
             return
-        if mode == "attitude":
-            half = 0.5 * setpoint.bank_rad
-            self.conn.mav.set_attitude_target_send(
-                time_boot_ms & 0xFFFFFFFF, s.system_id, mavlink.MAV_COMP_ID_AUTOPILOT1, arduplane.ATTITUDE_TYPE_MASK,
-                [math.cos(half), math.sin(half), 0.0, 0.0], 0.0, 0.0, 0.0, 0.0,
-            )
-        elif mode == "heading":
-            heading_deg = math.degrees(setpoint.heading_cw_from_north_rad) % 360.0
-            self.conn.mav.command_int_send(
-                s.system_id, mavlink.MAV_COMP_ID_AUTOPILOT1, mavlink.MAV_FRAME_GLOBAL,
-                mavlink.MAV_CMD_GUIDED_CHANGE_HEADING, 0, 0,
-                0, heading_deg, lateral_accel_limit_m_s2, 0, 0, 0, 0,
-            )
-        else:
-            raise ValueError(f"setpoint mode must be one of {SETPOINT_MODES}, got {mode!r}")
+        self._send(self.setpoint_message(setpoint))
         self.counters["setpoints"] += 1
-
-
-def heading_setpoint_rad(phi_rad: float, turn_rate_rad_s: float, lookahead_s: float) -> float:
-    """psi to ask for in heading mode: where omega would point the aircraft after the lookahead."""
-    return float(phi_to_heading_cw_from_north(phi_rad + turn_rate_rad_s * lookahead_s))

@@ -233,14 +233,15 @@ class Flight:
 
 def make_agent(scenario, vehicle_id: int, settings, mavlink_url: str, zenoh_settings: ZenohSettings,
                peer_filter=None):
-    """Agent, AutopilotLink and PeerLink wired as swarm_agent.cli.main does (not started)."""
+    """Agent, ArduPlane and PeerLink wired as swarm_agent.cli.main does (not started)."""
     from swarm_agent.agent import Agent
-    from swarm_agent.transport.mavlink_link import AutopilotLink, AutopilotSettings
+    from swarm_agent.autopilots.arduplane import ArduPlane
+    from swarm_agent.transport.mavlink_link import AutopilotSettings
     from swarm_agent.core.frames import GeoOrigin
     from swarm_agent.transport.peers import PeerLink
 
     o = scenario.origin
-    autopilot = AutopilotLink(
+    autopilot = ArduPlane(
         AutopilotSettings(url=mavlink_url, system_id=vehicle_id, telemetry_rate_hz=settings.control_rate_hz,
                           heartbeat_timeout_s=settings.heartbeat_timeout_s),
         GeoOrigin(o.lat_deg, o.lon_deg, o.alt_m),

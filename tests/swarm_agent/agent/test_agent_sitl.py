@@ -12,7 +12,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from swarm_agent.messages import PeerStatus, Setpoint
+from swarm_agent.messages import PeerStatus, Setpoint, SetpointKind
 from swarm_agent.config.errors import ConfigError
 from tests.swarm_agent.agent.conftest import PYTHON, R_B_M, REPO, VEHICLE_1, write_scenario
 from swarm_agent.autopilots import arduplane
@@ -154,18 +154,18 @@ def test_northbound_aircraft_has_phi_half_pi_and_increasing_north(flight):
     samples = []
 
     def take(a):
-        if a.telemetry is not None and (not samples or a.telemetry.time_s > samples[-1].time_s):
+        if a.telemetry is not None and (not samples or a.telemetry.swarm_time_s > samples[-1].swarm_time_s):
             samples.append(a.telemetry)
-        return samples and samples[-1].time_s - f.epoch >= 15.0
+        return samples and samples[-1].swarm_time_s - f.epoch >= 15.0
 
     f.wait_agent(take, "15 s of telemetry")
-    t = np.array([s.time_s - f.epoch for s in samples])
-    phi = np.array([s.heading_rad for s in samples])
+    t = np.array([s.swarm_time_s - f.epoch for s in samples])
+    phi = np.array([s.course_ccw_from_east_rad for s in samples])
     north = np.array([s.position_m[1] for s in samples])
     early = t < 3.0
     assert early.sum() >= 4, t[:5]
     assert np.all(np.abs(phi[early] - math.pi / 2) < math.radians(2)), phi[early]
-    assert np.all(np.abs([s.position_m[0] for s in samples if s.time_s - f.epoch < 3.0]) < 1.0)
+    assert np.all(np.abs([s.position_m[0] for s in samples if s.swarm_time_s - f.epoch < 3.0]) < 1.0)
     assert np.all(np.diff(north) > 0)
     v = (north[early][-1] - north[early][0]) / (t[early][-1] - t[early][0])
     assert v == pytest.approx(12.0, rel=0.05)
@@ -191,7 +191,8 @@ def test_northbound_aircraft_has_phi_half_pi_and_increasing_north(flight):
 
 def test_right_bank_gives_negative_turn_rate(flight, tmp_path):
     """Positive bank (right wing down) through the agent's autopilot link: omega < 0, phi falls."""
-    from swarm_agent.transport.mavlink_link import AutopilotLink, AutopilotSettings
+    from swarm_agent.autopilots.arduplane import ArduPlane
+    from swarm_agent.transport.mavlink_link import AutopilotSettings
     from swarm_agent.core.frames import GeoOrigin, bank_for_turn_rate
     from tests.swarm_agent.agent.conftest import ORIGIN, SitlProcess, sitl_args
     from swarm_agent.config.agent_settings import AgentSettings
@@ -203,28 +204,28 @@ def test_right_bank_gives_negative_turn_rate(flight, tmp_path):
     settings = AgentSettings()
     sitl = SitlProcess(sitl_args(scenario, 1, settings, 5.0, time.time(), None), tmp_path / "sitl.log")
     lat, lon, alt = (float(x) for x in ORIGIN.split(","))
-    link = AutopilotLink(AutopilotSettings(url=f"tcp:127.0.0.1:{sitl.port()}", system_id=1), GeoOrigin(lat, lon, alt))
+    link = ArduPlane(AutopilotSettings(url=f"tcp:127.0.0.1:{sitl.port()}", system_id=1), GeoOrigin(lat, lon, alt))
     try:
         link.open()
         link.wait_heartbeat(30)
         link.request_streams()
-        link.set_mode("GUIDED")
+        link.engage_guided()
         omega = -0.3  # clockwise = right turn
         bank = float(bank_for_turn_rate(omega, 12.0))
         assert bank > 0
         samples = []
         deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and (not samples or samples[-1].time_s - samples[0].time_s < 6.0):
+        while time.monotonic() < deadline and (not samples or samples[-1].swarm_time_s - samples[0].swarm_time_s < 6.0):
             for s in link.poll(timeout_s=0.05):
                 samples.append(s)
-            link.send_setpoint(Setpoint(0.0, omega, bank, 0.0, 12.0, 100.0), "attitude", 0, 0.0)
-        assert samples and samples[-1].time_s - samples[0].time_s >= 6.0
-        late = [s for s in samples if s.time_s - samples[0].time_s > 3.0]  # bank settled (tau 0.5 s)
-        assert late and all(s.mode == "GUIDED" for s in late)
+            link.send_setpoint(Setpoint(SetpointKind.ATTITUDE, 0, omega, bank, 0.0, 0.0, 12.0, 100.0))
+        assert samples and samples[-1].swarm_time_s - samples[0].swarm_time_s >= 6.0
+        late = [s for s in samples if s.swarm_time_s - samples[0].swarm_time_s > 3.0]  # bank settled (tau 0.5 s)
+        assert late and all(s.mode_name == "GUIDED" for s in late)
         rates = np.array([s.turn_rate_rad_s for s in late])
         assert np.all(rates < 0), rates
         assert np.median(rates) == pytest.approx(omega, rel=0.1)
-        phi = np.unwrap([s.heading_rad for s in late])
+        phi = np.unwrap([s.course_ccw_from_east_rad for s in late])
         assert phi[-1] < phi[0] - 0.5
     finally:
         link.close()

@@ -127,7 +127,7 @@ def test_stale_telemetry_stops_commanding_and_sitl_loiters(flight):
     gcs.set_interval(mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 0)  # param2 = -1: off
     f.wait_phase("TELEMETRY_STALE", wall_timeout_s=20)
     n_stale = f.setpoints()
-    last_time = f.inspect(lambda a: a.telemetry.time_s)
+    last_time = f.inspect(lambda a: a.telemetry.swarm_time_s)
     # the agent no longer commands, so the SITL's own GUIDED timeout takes over
     gcs.wait_mode("LOITER", sim_timeout_s=GUIDED_TIMEOUT_S + 10)
     assert any("setpoints lost" in t for t in gcs.statustexts), gcs.statustexts
@@ -177,7 +177,7 @@ def test_frozen_autopilot_link_lost_then_recovered(flight):
         os.kill(pid, signal.SIGCONT)
     lost = [s for s in f.states() if s.status & PeerStatus.AUTOPILOT_LINK_LOST]
     assert len(lost) >= 5
-    assert {s.time_s for s in lost} == {last.time_s}  # the last known state, its old timestamp
+    assert {s.time_s for s in lost} == {last.swarm_time_s}  # the last known state, its old timestamp
     assert all(s.position_m == pytest.approx(last.position_m, abs=0.01) for s in lost)  # float32 on the wire
     # the agent reconnects and asks for its streams again, but never takes the mode back: the
     # autopilot may have left GUIDED on its own timeout (or a pilot may have) during the outage
@@ -208,7 +208,7 @@ def test_autopilot_restarted_on_same_port_is_reconnected(flight):
     f.sitl = SitlProcess(f.sitl_argv, f.tmp / "sitl-restarted.log")
     # the new autopilot comes up outside GUIDED: the agent reconnects and streams, but does not
     # take the aircraft into GUIDED behind the operator's back
-    f.wait_agent(lambda a: a.autopilot.link_alive and a.autopilot.mode not in (None, "GUIDED"), "new SITL heard", 60)
+    f.wait_agent(lambda a: a.autopilot.link_alive and a.autopilot.mode_name not in (None, "GUIDED"), "new SITL heard", 60)
     n_before = f.setpoints()
     f.sleep_sim(3.0)
     assert f.setpoints() == n_before

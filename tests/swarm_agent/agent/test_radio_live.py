@@ -20,7 +20,7 @@ OWN = 1
 
 
 def own_at(x: float, y: float, t: float = 100.0) -> Telemetry:
-    return Telemetry(t, (x, y), 100.0, 0.0, 0.0, 12.0, 12.0, "GUIDED", True)
+    return Telemetry(t, (x, y), 0.0, 0.0, 12.0, "GUIDED", True)
 
 
 def peer(seq: int, pos=(0.0, 0.0), t: float = 100.0, vid: int = 2) -> PeerState:

@@ -1,4 +1,4 @@
-"""AutopilotLink on its own: connecting, polling while the link is down, and what it makes of messages."""
+"""The MAVLink session on its own (an ArduPlane's): connecting, polling while the link is down, and what it makes of messages."""
 
 from __future__ import annotations
 
@@ -11,7 +11,9 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from swarm_agent.transport.mavlink_link import AutopilotError, AutopilotLink, AutopilotSettings, mavlink
+from swarm_agent.autopilots.arduplane import ArduPlane
+from swarm_agent.autopilots.base import AutopilotError
+from swarm_agent.transport.mavlink_link import AutopilotSettings, mavlink
 from swarm_agent.core.frames import GeoOrigin
 
 
@@ -22,7 +24,7 @@ def _closed_port() -> int:
 
 
 def test_a_refused_connection_is_one_attempt_not_pymavlinks_retries(capfd):
-    link = AutopilotLink(AutopilotSettings(url=f"tcp:127.0.0.1:{_closed_port()}", system_id=1), GeoOrigin(47.0, 8.0))
+    link = ArduPlane(AutopilotSettings(url=f"tcp:127.0.0.1:{_closed_port()}", system_id=1), GeoOrigin(47.0, 8.0))
     with pytest.raises(AutopilotError, match="refused"):
         link.open()
     assert "sleeping" not in capfd.readouterr().out  # pymavlink's retry loop, a second per retry
@@ -42,7 +44,7 @@ def test_a_connection_that_hangs_is_given_up_after_the_connect_timeout():
             c.setblocking(False)
             c.connect_ex(("127.0.0.1", port))
             queued.append(c)
-        link = AutopilotLink(AutopilotSettings(url=f"tcp:127.0.0.1:{port}", system_id=1, connect_timeout_s=0.2),
+        link = ArduPlane(AutopilotSettings(url=f"tcp:127.0.0.1:{port}", system_id=1, connect_timeout_s=0.2),
                              GeoOrigin(47.0, 8.0))
         outcome = []
 
@@ -76,8 +78,8 @@ def _received(msg):
     return mavlink.MAVLink(None).decode(bytearray(msg.pack(sender)))
 
 
-def _link() -> AutopilotLink:
-    return AutopilotLink(AutopilotSettings(url="tcp:127.0.0.1:9", system_id=1), GeoOrigin(47.0, 8.0))
+def _link() -> ArduPlane:
+    return ArduPlane(AutopilotSettings(url="tcp:127.0.0.1:9", system_id=1), GeoOrigin(47.0, 8.0))
 
 
 @given(st.floats(-1.2, 1.2), st.floats(-0.5, 0.5), st.floats(-1.0, 1.0))
@@ -130,7 +132,7 @@ def test_requests_are_accepted_only_when_every_one_is_and_in_progress_is_no_refu
     link._handle(_received(enc.command_ack_encode(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAV_RESULT_ACCEPTED)))
     assert link.outcome(requests) == (True, [])
     link._handle(_received(enc.command_ack_encode(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAV_RESULT_DENIED)))
-    assert link.outcome(requests) == (False, [mavlink.MAV_RESULT_DENIED])
+    assert link.outcome(requests) == (False, ["MAV_RESULT_DENIED"])
 
 
 def test_answers_to_commands_not_requested_are_not_collected():
@@ -168,14 +170,14 @@ def test_positions_wait_for_the_autopilots_utc_time():
     assert link.counters["no_swarm_time"] == 2
     link._handle(_received(enc.system_time_encode(1_700_000_000_000_000, 7000)))
     telemetry = link._handle(_position(enc, 7050))
-    assert telemetry.time_s == pytest.approx(1_700_000_000.05)
+    assert telemetry.swarm_time_s == pytest.approx(1_700_000_000.05)
 
 
 def test_a_new_connection_forgets_the_time_base_of_the_old_one():
     with socket.socket() as server:
         server.bind(("127.0.0.1", 0))
         server.listen(1)
-        link = AutopilotLink(AutopilotSettings(url=f"tcp:127.0.0.1:{server.getsockname()[1]}", system_id=1),
+        link = ArduPlane(AutopilotSettings(url=f"tcp:127.0.0.1:{server.getsockname()[1]}", system_id=1),
                              GeoOrigin(47.0, 8.0))
         enc = mavlink.MAVLink(None, 1, mavlink.MAV_COMP_ID_AUTOPILOT1)
         link._handle(_received(enc.system_time_encode(1_700_000_000_000_000, 7000)))
@@ -202,7 +204,7 @@ def test_at_start_up_the_agent_waits_for_an_autopilot_that_is_not_listening_yet(
         server.listen(1)
 
     threading.Thread(target=start_listening_later, daemon=True).start()
-    link = AutopilotLink(AutopilotSettings(url=f"tcp:127.0.0.1:{port}", system_id=1), GeoOrigin(47.0, 8.0))
+    link = ArduPlane(AutopilotSettings(url=f"tcp:127.0.0.1:{port}", system_id=1), GeoOrigin(47.0, 8.0))
     try:
         open_autopilot(link, threading.Event())
         assert link.conn is not None
@@ -216,7 +218,7 @@ def test_a_stop_request_ends_the_start_up_wait():
 
     stop = threading.Event()
     stop.set()
-    link = AutopilotLink(AutopilotSettings(url=f"tcp:127.0.0.1:{_closed_port()}", system_id=1), GeoOrigin(47.0, 8.0))
+    link = ArduPlane(AutopilotSettings(url=f"tcp:127.0.0.1:{_closed_port()}", system_id=1), GeoOrigin(47.0, 8.0))
     with pytest.raises(AutopilotError, match="refused"):
         open_autopilot(link, stop)
 
@@ -268,7 +270,7 @@ def reconnected():
     from swarm_agent.config.zenoh_settings import ZenohSettings
 
     autopilot = _Autopilot()
-    link = AutopilotLink(AutopilotSettings(url=f"tcp:127.0.0.1:{autopilot.port}", system_id=1), GeoOrigin(47.0, 8.0))
+    link = ArduPlane(AutopilotSettings(url=f"tcp:127.0.0.1:{autopilot.port}", system_id=1), GeoOrigin(47.0, 8.0))
     clock = _Clock()
     peers = PeerLink(ZenohSettings(mode="peer", listen=(f"tcp/127.0.0.1:{_closed_port()}",)), "headon", 1)
     peers.open()
@@ -355,3 +357,4 @@ def test_the_agent_sends_its_own_heartbeat_as_a_companion_computer_once_a_second
         assert msg.get_srcSystem() == 1 and msg.get_srcComponent() == mavlink.MAV_COMP_ID_ONBOARD_COMPUTER
         assert (msg.type, msg.autopilot) == (mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID)
         assert msg.system_status == mavlink.MAV_STATE_STANDBY  # not commanding yet
+

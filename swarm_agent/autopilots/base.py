@@ -1,0 +1,135 @@
+"""The interface the agent flies through, whatever the autopilot (``arduplane.py`` is one).
+
+The agent asks an ``Autopilot`` for what it needs in the words of its own loop: engage GUIDED
+(the mode in which the autopilot takes the agent's setpoints), the streams, speed and altitude,
+send this setpoint, our heartbeat with this status, poll telemetry, is the link alive. How each
+is said on the wire, and which mode numbers, messages and parameters that takes, is the
+autopilot module's business; nothing here imports pymavlink.
+"""
+
+from __future__ import annotations
+
+import enum
+from collections import Counter
+from dataclasses import dataclass
+from typing import Protocol
+
+from swarm_agent.messages import Setpoint, Telemetry
+
+
+class ErrorKind(enum.Enum):
+    REFUSED = "refused"  # the autopilot answered, with anything but ACCEPTED
+    TIMED_OUT = "timed out"  # no answer in time
+    NO_LINK = "no link"  # nothing to send through: not connected, or no autopilot heard
+
+
+class AutopilotError(RuntimeError):
+    """The autopilot refused or did not answer; the message says which command and why.
+
+    ``command`` and ``command_name`` name the command (None when no command was sent: a
+    connection, the first heartbeat), ``result`` is its MAV_RESULT when it was answered."""
+
+    def __init__(self, kind: ErrorKind, message: str, command: int | None = None, command_name: str | None = None,
+                 result: int | None = None):
+        super().__init__(message)
+        self.kind = kind
+        self.command = command
+        self.command_name = command_name
+        self.result = result
+
+
+@dataclass(frozen=True)
+class CommandRequest:
+    """One command to the autopilot: a COMMAND_LONG, or a COMMAND_INT in ``frame`` when one is given.
+
+    ``label`` says in words what the parameters ask (e.g. the mode's name), for messages."""
+
+    command: int
+    params: tuple[float, ...]
+    frame: int | None = None
+    label: str = ""
+
+
+@dataclass(frozen=True)
+class AutopilotStatus:
+    """What the autopilot's HEARTBEAT says."""
+
+    mode_name: str  # as ground stations show it, e.g. "GUIDED"
+    guided: bool  # in the mode in which it takes the agent's setpoints
+    armed: bool
+
+
+class CompanionStatus(enum.Enum):
+    """The agent's own HEARTBEAT status: commanding, not commanding, in a failsafe."""
+
+    ACTIVE = "active"
+    STANDBY = "standby"
+    CRITICAL = "critical"
+
+
+class Autopilot(Protocol):
+    """One autopilot over one link. Start-up commands block until accepted (AutopilotError
+    otherwise); the loop's requests are sent without waiting and followed up by the caller."""
+
+    counters: Counter[str]
+
+    @property
+    def url(self) -> str:
+        """Where the link goes, for messages."""
+
+    @property
+    def command_timeout_s(self) -> float:
+        """How long a command waits for its answer (wall seconds)."""
+
+    @property
+    def link_alive(self) -> bool:
+        """A heartbeat from the autopilot within the heartbeat timeout."""
+
+    @property
+    def armed(self) -> bool:
+        """As the last heartbeat said."""
+
+    def open(self) -> None:
+        """Connect: one bounded attempt (AutopilotError of kind NO_LINK if it fails)."""
+
+    def close(self) -> None:
+        """Drop the connection, if any."""
+
+    def wait_heartbeat(self, timeout_s: float) -> None:
+        """Until the autopilot's first heartbeat (AutopilotError after ``timeout_s``)."""
+
+    def poll(self, timeout_s: float = 0.0) -> list[Telemetry]:
+        """Read what arrived, waiting up to ``timeout_s`` for it; the telemetry samples among it."""
+
+    def request_streams(self) -> None:
+        """Ask for the telemetry streams the loop needs, until accepted."""
+
+    def engage_guided(self) -> None:
+        """Select GUIDED, until accepted."""
+
+    def arm(self) -> None:
+        """Arm, until accepted."""
+
+    def hold_speed_and_altitude(self, airspeed_m_s: float, altitude_m: float) -> None:
+        """Ask for the airspeed and the altitude above the swarm origin, until accepted."""
+
+    def stream_requests(self) -> tuple[CommandRequest, ...]:
+        """The requests of ``request_streams``, for the loop to send without waiting."""
+
+    def speed_and_altitude_requests(self, airspeed_m_s: float, altitude_m: float) -> tuple[CommandRequest, ...]:
+        """The requests of ``hold_speed_and_altitude``, for the loop to send at every engagement."""
+
+    def send_requests(self, requests: tuple[CommandRequest, ...]) -> None:
+        """Send each once, without waiting (AutopilotError of kind NO_LINK without a connection)."""
+
+    def outcome(self, requests: tuple[CommandRequest, ...]) -> tuple[bool, list[str]]:
+        """(every request accepted, the names of the refusals heard) since ``send_requests``."""
+
+    def forget(self, requests: tuple[CommandRequest, ...]) -> None:
+        """Stop collecting the answers to these requests."""
+
+    def send_setpoint(self, setpoint: Setpoint) -> None:
+        """Send one setpoint, without waiting."""
+
+    def send_heartbeat(self, status: CompanionStatus) -> None:
+        """The agent's own HEARTBEAT, as the aircraft's companion computer."""

@@ -1,0 +1,169 @@
+"""MAVLink to the agent's messages and back, for any MAVLink autopilot: no sockets, no clock.
+
+Frames: GLOBAL_POSITION_INT gives lat/lon and a NED velocity; the agent's heading phi is the
+course over ground counter-clockwise from east, ``atan2(v_north, v_east)``; ATTITUDE's body
+rates and angles give the Euler yaw rate psi-dot (positive turning right), and omega = -psi-dot.
+
+Time: a sample is stamped on the swarm time base (UTC), boot time plus SYSTEM_TIME's offset;
+without that offset there is no telemetry.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+os.environ.setdefault("MAVLINK20", "1")  # before pymavlink: MAVLink 2 framing from the start
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
+
+from swarm_agent.autopilots.base import AutopilotStatus, CommandRequest, CompanionStatus  # noqa: E402
+from swarm_agent.core.frames import (  # noqa: E402
+    GeoOrigin,
+    geodetic_to_enu,
+    heading_cw_from_north_to_phi,
+    yaw_rate_to_turn_rate,
+)
+from swarm_agent.messages import Telemetry  # noqa: E402
+
+SLOW_GROUND_SPEED_M_S = 1.0  # below this the course is noise: use the heading instead
+UNKNOWN_HEADING_CDEG = 65535  # GLOBAL_POSITION_INT.hdg when the autopilot does not know it
+COMMAND_PARAMS = 7  # param1..param7 of COMMAND_LONG (COMMAND_INT: param1..4, x, y, z)
+COMPANION_STATES = {CompanionStatus.ACTIVE: mavlink.MAV_STATE_ACTIVE, CompanionStatus.STANDBY: mavlink.MAV_STATE_STANDBY,
+                    CompanionStatus.CRITICAL: mavlink.MAV_STATE_CRITICAL}
+_NOT_REFUSALS = (mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_IN_PROGRESS)
+
+
+class NoTelemetry(ValueError):
+    """A position sample that gives no telemetry; ``reason`` is a short counter key."""
+
+    def __init__(self, reason: str):
+        self.reason = reason
+        super().__init__(reason)
+
+
+# --- decoding ------------------------------------------------------------------------------
+
+
+def euler_yaw_rate_rad_s(attitude) -> float | None:
+    """ATTITUDE -> psi-dot, or None for non-finite values or a vertical pitch.
+
+    ATTITUDE's rates are body rates; the heading turns at the Euler yaw rate
+    psi-dot = (q sin(roll) + r cos(roll)) / cos(pitch), not at r (r = psi-dot cos(bank) in a
+    level coordinated turn)."""
+    roll, pitch, q, r = attitude.roll, attitude.pitch, attitude.pitchspeed, attitude.yawspeed
+    if not (all(map(math.isfinite, (roll, pitch, q, r))) and math.cos(pitch) > 1e-6):
+        return None
+    return (q * math.sin(roll) + r * math.cos(roll)) / math.cos(pitch)
+
+
+def boot_to_swarm_s(system_time) -> float | None:
+    """SYSTEM_TIME -> swarm time minus boot time, or None while it carries no UTC (ArduPilot
+    before GPS time)."""
+    if not system_time.time_unix_usec:
+        return None
+    return system_time.time_unix_usec / 1e6 - system_time.time_boot_ms / 1e3
+
+
+def telemetry(position, origin: GeoOrigin, boot_to_swarm: float | None, yaw_rate_rad_s: float,
+              status: AutopilotStatus | None) -> Telemetry:
+    """GLOBAL_POSITION_INT, with the latest yaw rate, time offset and heartbeat -> Telemetry;
+    NoTelemetry(reason) when it gives none."""
+    if boot_to_swarm is None:
+        # a position stamped with boot time would be judged against peers' UTC stamps
+        raise NoTelemetry("no_swarm_time")
+    if position.lat == 0 and position.lon == 0:
+        raise NoTelemetry("no_position")
+    east, north, _ = geodetic_to_enu(position.lat / 1e7, position.lon / 1e7, position.alt / 1e3, origin)
+    v_north, v_east = position.vx / 100.0, position.vy / 100.0
+    ground_speed = math.hypot(v_north, v_east)
+    if ground_speed >= SLOW_GROUND_SPEED_M_S:
+        phi = math.atan2(v_north, v_east)  # course over ground, CCW from east
+    elif position.hdg != UNKNOWN_HEADING_CDEG:
+        phi = float(heading_cw_from_north_to_phi(math.radians(position.hdg / 100.0)))
+    else:
+        raise NoTelemetry("no_heading")
+    return Telemetry(
+        swarm_time_s=position.time_boot_ms / 1e3 + boot_to_swarm,
+        position_m=(float(east), float(north)),
+        course_ccw_from_east_rad=phi,
+        turn_rate_rad_s=float(yaw_rate_to_turn_rate(yaw_rate_rad_s)),
+        ground_speed_m_s=ground_speed,
+        mode_name=status.mode_name if status else "UNKNOWN",
+        guided=status.guided if status else False,
+    )
+
+
+def is_autopilot_heartbeat(heartbeat) -> bool:
+    """The autopilot's own (component 1), not a ground station's relayed with its system id."""
+    return heartbeat.get_srcComponent() == mavlink.MAV_COMP_ID_AUTOPILOT1 and heartbeat.type != mavlink.MAV_TYPE_GCS
+
+
+def ack_is_for(ack, component_id: int) -> bool:
+    """A COMMAND_ACK for us (or broadcast), not for a ground station on a shared link."""
+    return ack.target_component in (0, component_id)
+
+
+def refusals(results: list[int]) -> list[int]:
+    """The answers that refuse: anything but ACCEPTED and IN_PROGRESS."""
+    return [r for r in results if r not in _NOT_REFUSALS]
+
+
+def accepted(result: int) -> bool:
+    return result == mavlink.MAV_RESULT_ACCEPTED
+
+
+def command_name(command: int) -> str:
+    entry = mavlink.enums["MAV_CMD"].get(command)
+    return entry.name.removeprefix("MAV_CMD_") if entry else str(command)
+
+
+def result_name(result: int) -> str:
+    entry = mavlink.enums["MAV_RESULT"].get(result)
+    return entry.name if entry else str(result)
+
+
+def describe(request: CommandRequest) -> str:
+    """The command with all its parameters, e.g. ``SET_MESSAGE_INTERVAL (33, 50000)``."""
+    label = f" {request.label}" if request.label else ""
+    return f"{command_name(request.command)}{label} ({', '.join(f'{x:g}' for x in request.params)})"
+
+
+# --- encoding ------------------------------------------------------------------------------
+
+
+def padded(params: tuple[float, ...]) -> list[float]:
+    """A command's parameters, the ones not given zero."""
+    if len(params) > COMMAND_PARAMS:
+        raise ValueError(f"a command has {COMMAND_PARAMS} parameters, got {len(params)}")
+    return [float(p) for p in params] + [0.0] * (COMMAND_PARAMS - len(params))
+
+
+def command_message(request: CommandRequest, target_system: int, confirmation: int = 0):
+    """COMMAND_LONG (with ``confirmation``, the try number), or COMMAND_INT in the request's frame."""
+    p = padded(request.params)
+    target = (target_system, mavlink.MAV_COMP_ID_AUTOPILOT1)
+    if request.frame is None:
+        return mavlink.MAVLink_command_long_message(*target, request.command, confirmation, *p)
+    return mavlink.MAVLink_command_int_message(*target, request.frame, request.command, 0, 0,
+                                               p[0], p[1], p[2], p[3], int(p[4]), int(p[5]), p[6])
+
+
+def stream_requests(rate_hz: float) -> tuple[CommandRequest, ...]:
+    """SET_MESSAGE_INTERVAL: position and attitude at ``rate_hz``, the clock at 1 Hz."""
+    interval_us = 1e6 / rate_hz
+    return tuple(
+        CommandRequest(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, (msg_id, interval))
+        for msg_id, interval in (
+            (mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, interval_us),
+            (mavlink.MAVLINK_MSG_ID_ATTITUDE, interval_us),
+            (mavlink.MAVLINK_MSG_ID_SYSTEM_TIME, 1e6),
+        )
+    )
+
+
+def companion_heartbeat(status: CompanionStatus):
+    """HEARTBEAT as the aircraft's companion computer (MAVLink's heartbeat protocol: every
+    component, 1 Hz; ground stations and routers see the agent by it)."""
+    return mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
+                                             COMPANION_STATES[status], 3)
