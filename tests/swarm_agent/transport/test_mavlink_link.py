@@ -12,7 +12,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from swarm_agent.autopilots.arduplane import ArduPlane
-from swarm_agent.autopilots.base import AutopilotError
+from swarm_agent.autopilots.base import AutopilotError, ErrorKind
 from swarm_agent.transport.mavlink_link import AutopilotSettings, mavlink
 from swarm_agent.core.frames import GeoOrigin
 
@@ -358,3 +358,113 @@ def test_the_agent_sends_its_own_heartbeat_as_a_companion_computer_once_a_second
         assert (msg.type, msg.autopilot) == (mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID)
         assert msg.system_status == mavlink.MAV_STATE_STANDBY  # not commanding yet
 
+
+# --- typed errors ----------------------------------------------------------------------------
+
+
+class _AnsweringConnection(_NullConnection):
+    """Answers every command with ``result`` (None: never), as the autopilot would over a link."""
+
+    def __init__(self, result: int | None):
+        super().__init__()
+        self.result = result
+        self._parser = mavlink.MAVLink(None)
+        self._autopilot = mavlink.MAVLink(None, 1, mavlink.MAV_COMP_ID_AUTOPILOT1)
+        self._queue = []
+
+    def write(self, buf):
+        msg = self._parser.decode(bytearray(buf))
+        if self.result is not None and msg.get_type() in ("COMMAND_LONG", "COMMAND_INT"):
+            ack = self._autopilot.command_ack_encode(msg.command, self.result, 0, 0, 1,
+                                                     mavlink.MAV_COMP_ID_ONBOARD_COMPUTER)
+            self._queue.append(_received(ack))
+
+    def recv_match(self, blocking=False, timeout=None):
+        return self._queue.pop(0) if self._queue else None
+
+
+def _answering(result: int | None, **settings) -> ArduPlane:
+    link = ArduPlane(AutopilotSettings(url="tcp:127.0.0.1:9", system_id=1, **settings), GeoOrigin(47.0, 8.0, 400.0))
+    link.conn = _AnsweringConnection(result)
+    return link
+
+
+def test_a_refused_stream_request_at_start_up_is_a_refusal_naming_the_command_and_its_parameters():
+    link = _answering(mavlink.MAV_RESULT_DENIED)
+    with pytest.raises(AutopilotError) as raised:
+        link.request_streams()
+    e = raised.value
+    assert (e.kind, e.command, e.command_name, e.result) == (
+        ErrorKind.REFUSED, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, "SET_MESSAGE_INTERVAL", mavlink.MAV_RESULT_DENIED)
+    assert str(e) == "SET_MESSAGE_INTERVAL (33, 50000): autopilot answered MAV_RESULT_DENIED"
+
+
+def test_a_refused_guided_says_the_mode_and_the_autopilots_answer():
+    link = _answering(mavlink.MAV_RESULT_FAILED)
+    with pytest.raises(AutopilotError) as raised:
+        link.engage_guided()
+    assert raised.value.kind is ErrorKind.REFUSED and raised.value.command_name == "DO_SET_MODE"
+    assert str(raised.value) == "DO_SET_MODE GUIDED (1, 15): autopilot answered MAV_RESULT_FAILED"
+
+
+def test_refused_speed_and_altitude_at_start_up_name_every_parameter():
+    link = _answering(mavlink.MAV_RESULT_DENIED)
+    with pytest.raises(AutopilotError) as raised:
+        link.hold_speed_and_altitude(12.0, 100.0)
+    assert raised.value.kind is ErrorKind.REFUSED and raised.value.command == mavlink.MAV_CMD_GUIDED_CHANGE_SPEED
+    assert str(raised.value) == "GUIDED_CHANGE_SPEED (0, 12, 0): autopilot answered MAV_RESULT_DENIED"
+
+
+def test_an_accepted_guided_is_the_mode_at_once():
+    link = _answering(mavlink.MAV_RESULT_ACCEPTED)
+    link.engage_guided()
+    assert link.mode_name == "GUIDED"
+
+
+def test_a_command_never_answered_times_out_after_its_tries():
+    link = _answering(None, command_timeout_s=0.05, command_retries=2)
+    with pytest.raises(AutopilotError) as raised:
+        link.arm()
+    e = raised.value
+    assert (e.kind, e.command, e.command_name, e.result) == (
+        ErrorKind.TIMED_OUT, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, "COMPONENT_ARM_DISARM", None)
+    assert str(e) == "COMPONENT_ARM_DISARM (1): no COMMAND_ACK after 2 tries"
+
+
+def test_a_command_without_a_connection_is_no_link():
+    link = _link()
+    with pytest.raises(AutopilotError) as raised:
+        link.request_streams()
+    assert raised.value.kind is ErrorKind.NO_LINK and raised.value.command_name == "SET_MESSAGE_INTERVAL"
+    with pytest.raises(AutopilotError) as raised:
+        link.send_requests(link.stream_requests())
+    assert raised.value.kind is ErrorKind.NO_LINK and raised.value.result is None
+
+
+def test_a_refused_connection_and_a_silent_autopilot_are_no_link():
+    link = ArduPlane(AutopilotSettings(url=f"tcp:127.0.0.1:{_closed_port()}", system_id=1), GeoOrigin(47.0, 8.0))
+    with pytest.raises(AutopilotError) as raised:
+        link.open()
+    assert raised.value.kind is ErrorKind.NO_LINK and raised.value.command is None
+    link.conn = _AnsweringConnection(None)
+    with pytest.raises(AutopilotError) as raised:
+        link.wait_heartbeat(0.05)
+    assert raised.value.kind is ErrorKind.NO_LINK and "no heartbeat from system 1" in str(raised.value)
+
+
+def test_swarm_agent_exits_4_on_an_autopilot_error(monkeypatch, capsys):
+    from swarm_agent import cli
+    from swarm_agent.exit_codes import EXIT_AUTOPILOT
+    from swarm_agent.transport.peers import PeerLink
+    from tests.conftest import CONFIG
+
+    def refused(self, timeout_s):
+        raise AutopilotError(ErrorKind.REFUSED, "DO_SET_MODE GUIDED (1, 15): autopilot answered MAV_RESULT_DENIED")
+
+    monkeypatch.setattr(cli.signal, "signal", lambda *_: None)  # the test process keeps its own handlers
+    monkeypatch.setattr(PeerLink, "open", lambda self: self)
+    monkeypatch.setattr(PeerLink, "close", lambda self: None)
+    monkeypatch.setattr(ArduPlane, "open", lambda self: None)
+    monkeypatch.setattr(ArduPlane, "wait_heartbeat", refused)
+    assert cli.main(["--config", str(CONFIG / "sitl_headon.toml"), "--vehicle", "1"]) == EXIT_AUTOPILOT
+    assert "autopilot answered MAV_RESULT_DENIED" in capsys.readouterr().err

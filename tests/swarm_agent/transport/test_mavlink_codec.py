@@ -1,0 +1,161 @@
+"""MAVLink encode and decode without a connection: telemetry, yaw rate, time base, commands."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from swarm_agent.autopilots.base import AutopilotStatus, CommandRequest, CompanionStatus
+from swarm_agent.core.frames import GeoOrigin
+from swarm_agent.transport import mavlink_codec as codec
+from swarm_agent.transport.mavlink_codec import NoTelemetry, mavlink
+
+ORIGIN = GeoOrigin(47.0, 8.0, 400.0)
+GUIDED = AutopilotStatus("GUIDED", True, True)
+
+
+def _wire(msg):
+    """``msg`` as it arrives: packed by system 1's autopilot, then decoded (float32 fields)."""
+    sender = mavlink.MAVLink(None, 1, mavlink.MAV_COMP_ID_AUTOPILOT1)
+    return mavlink.MAVLink(None).decode(bytearray(msg.pack(sender)))
+
+
+def _position(time_boot_ms=7050, lat=470000000, lon=80000000, alt_mm=500000, vx=0, vy=1200, hdg=9000):
+    return _wire(mavlink.MAVLink_global_position_int_message(time_boot_ms, lat, lon, alt_mm, 100000,
+                                                             vx, vy, 0, hdg))
+
+
+def _attitude(roll, pitch, q, r):
+    return _wire(mavlink.MAVLink_attitude_message(0, roll, pitch, 0.0, 0.0, q, r))
+
+
+# --- ATTITUDE ------------------------------------------------------------------------------
+
+
+@given(st.floats(-1.2, 1.2), st.floats(-0.5, 0.5), st.floats(-1.0, 1.0))
+def test_body_rates_give_the_euler_yaw_rate(bank_rad, pitch_rad, psi_dot_rad_s):
+    q = psi_dot_rad_s * math.sin(bank_rad) * math.cos(pitch_rad)
+    r = psi_dot_rad_s * math.cos(bank_rad) * math.cos(pitch_rad)
+    assert codec.euler_yaw_rate_rad_s(_attitude(bank_rad, pitch_rad, q, r)) == pytest.approx(psi_dot_rad_s, abs=1e-5)
+
+
+@pytest.mark.parametrize("roll, pitch, q, r", [(math.inf, 0, 0, 0.1), (0, math.nan, 0, 0.1), (0, 0, 0, math.inf),
+                                               (0, math.pi / 2, 0, 0.1)])
+def test_a_non_finite_or_vertical_attitude_gives_no_yaw_rate(roll, pitch, q, r):
+    assert codec.euler_yaw_rate_rad_s(_attitude(roll, pitch, q, r)) is None
+
+
+# --- SYSTEM_TIME ---------------------------------------------------------------------------
+
+
+@given(st.integers(1, 2**63 - 1), st.integers(0, 2**32 - 1))
+def test_system_time_gives_utc_minus_boot_time(unix_us, boot_ms):
+    offset = codec.boot_to_swarm_s(_wire(mavlink.MAVLink_system_time_message(unix_us, boot_ms)))
+    assert offset == unix_us / 1e6 - boot_ms / 1e3
+
+
+def test_system_time_without_utc_gives_no_offset():
+    assert codec.boot_to_swarm_s(_wire(mavlink.MAVLink_system_time_message(0, 5500))) is None
+
+
+# --- GLOBAL_POSITION_INT -------------------------------------------------------------------
+
+
+def test_a_position_at_the_origin_is_stamped_on_the_swarm_time_base():
+    t = codec.telemetry(_position(time_boot_ms=7050, lat=470000000, lon=80000000), ORIGIN, 1_700_000_000 - 7.0,
+                        0.25, GUIDED)
+    assert t.swarm_time_s == pytest.approx(1_700_000_000.05)
+    assert t.position_m == pytest.approx((0.0, 0.0), abs=1e-6)
+    assert t.turn_rate_rad_s == -0.25  # omega = -psi-dot
+    assert (t.mode_name, t.guided) == ("GUIDED", True)
+
+
+@given(st.integers(-3000, 3000), st.integers(-3000, 3000))
+def test_the_course_is_the_velocitys_direction_counter_clockwise_from_east(vx_cm_s, vy_cm_s):
+    v_north, v_east = vx_cm_s / 100.0, vy_cm_s / 100.0
+    speed = math.hypot(v_north, v_east)
+    t = codec.telemetry(_position(vx=vx_cm_s, vy=vy_cm_s, hdg=4500), ORIGIN, 0.0, 0.0, GUIDED)
+    assert t.ground_speed_m_s == pytest.approx(speed)
+    expected = math.atan2(v_north, v_east) if speed >= codec.SLOW_GROUND_SPEED_M_S else math.pi / 4  # hdg 45 deg
+    assert t.course_ccw_from_east_rad == pytest.approx(expected)
+
+
+@pytest.mark.parametrize("offset, position, reason", [
+    (None, _position(), "no_swarm_time"),
+    (0.0, _position(lat=0, lon=0), "no_position"),
+    (0.0, _position(vx=50, vy=0, hdg=codec.UNKNOWN_HEADING_CDEG), "no_heading"),
+])
+def test_a_position_that_gives_no_telemetry_says_why(offset, position, reason):
+    with pytest.raises(NoTelemetry) as raised:
+        codec.telemetry(position, ORIGIN, offset, 0.0, GUIDED)
+    assert raised.value.reason == reason
+
+
+def test_before_any_heartbeat_the_mode_is_unknown_and_not_guided():
+    t = codec.telemetry(_position(), ORIGIN, 0.0, 0.0, None)
+    assert (t.mode_name, t.guided) == ("UNKNOWN", False)
+
+
+# --- commands ------------------------------------------------------------------------------
+
+
+@given(st.lists(st.floats(-1e6, 1e6), max_size=codec.COMMAND_PARAMS))
+def test_command_parameters_are_padded_with_zeros_to_seven(params):
+    p = codec.padded(tuple(params))
+    assert len(p) == codec.COMMAND_PARAMS and p[:len(params)] == params and not any(p[len(params):])
+
+
+def test_more_than_seven_command_parameters_are_refused():
+    with pytest.raises(ValueError):
+        codec.padded((0,) * 8)
+
+
+@given(st.integers(0, 2))
+def test_a_command_long_carries_its_try_number_as_confirmation(attempt):
+    m = _wire(codec.command_message(CommandRequest(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1,)), 7, attempt))
+    assert m.get_type() == "COMMAND_LONG"
+    assert (m.target_system, m.target_component, m.command, m.confirmation) == (
+        7, mavlink.MAV_COMP_ID_AUTOPILOT1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, attempt)
+    assert [m.param1, m.param2, m.param3, m.param4, m.param5, m.param6, m.param7] == [1, 0, 0, 0, 0, 0, 0]
+
+
+def test_a_command_int_goes_in_its_frame_with_x_and_y_as_integers():
+    request = CommandRequest(mavlink.MAV_CMD_GUIDED_CHANGE_ALTITUDE, (0, 0, 0, 0, 12.7, -3.2, 684.0),
+                             frame=mavlink.MAV_FRAME_GLOBAL)
+    m = _wire(codec.command_message(request, 7))
+    assert m.get_type() == "COMMAND_INT" and (m.frame, m.command, m.current, m.autocontinue) == (
+        mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_CMD_GUIDED_CHANGE_ALTITUDE, 0, 0)
+    assert (m.x, m.y, m.z) == (12, -3, 684.0)
+
+
+def test_a_command_is_described_with_its_label_and_every_parameter():
+    assert codec.describe(CommandRequest(176, (1, 15), label="GUIDED")) == "DO_SET_MODE GUIDED (1, 15)"
+    assert codec.describe(CommandRequest(511, (33, 50000.0))) == "SET_MESSAGE_INTERVAL (33, 50000)"
+
+
+@given(st.floats(1.0, 100.0))
+def test_the_streams_are_asked_at_the_control_rate_and_the_clock_at_1_hz(rate_hz):
+    requests = codec.stream_requests(rate_hz)
+    assert {r.command for r in requests} == {mavlink.MAV_CMD_SET_MESSAGE_INTERVAL}
+    assert [r.params for r in requests] == [
+        (mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 1e6 / rate_hz), (mavlink.MAVLINK_MSG_ID_ATTITUDE, 1e6 / rate_hz),
+        (mavlink.MAVLINK_MSG_ID_SYSTEM_TIME, 1e6)]
+
+
+def test_refusals_are_every_answer_but_accepted_and_in_progress():
+    answers = [mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_IN_PROGRESS, mavlink.MAV_RESULT_DENIED,
+               mavlink.MAV_RESULT_FAILED]
+    assert codec.refusals(answers) == [mavlink.MAV_RESULT_DENIED, mavlink.MAV_RESULT_FAILED]
+    assert codec.result_name(mavlink.MAV_RESULT_DENIED) == "MAV_RESULT_DENIED"
+
+
+@pytest.mark.parametrize("status, state", [(CompanionStatus.ACTIVE, mavlink.MAV_STATE_ACTIVE),
+                                           (CompanionStatus.STANDBY, mavlink.MAV_STATE_STANDBY),
+                                           (CompanionStatus.CRITICAL, mavlink.MAV_STATE_CRITICAL)])
+def test_the_companion_heartbeat_is_an_onboard_controller_with_its_status(status, state):
+    m = _wire(codec.companion_heartbeat(status))
+    assert (m.type, m.autopilot, m.base_mode, m.custom_mode, m.system_status, m.mavlink_version) == (
+        mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, state, 3)
