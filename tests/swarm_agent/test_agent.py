@@ -1,0 +1,569 @@
+"""The agent's phases and failsafes, in process: the real controller, scenario, neighbour table
+and messages; fakes only at the edges (the autopilot, the peer link, the wall clock).
+
+Swarm time is the telemetry's (the autopilot's clock), the wall clock only times out; each
+test drives both by hand and runs in milliseconds.
+"""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+import typing
+from collections import Counter
+
+import pytest
+
+from swarm_agent.agent import Agent, Phase
+from swarm_agent.autopilots.base import Autopilot, AutopilotError, CommandRequest, CompanionStatus, ErrorKind
+from swarm_agent.config.agent_settings import AgentSettings
+from swarm_agent.config.scenario import load_scenario
+from swarm_agent.core.frames import GRAVITY_M_S2
+from swarm_agent.messages import PeerState, PeerStatus, Setpoint, SetpointKind, Telemetry
+from tests.conftest import CONFIG
+
+SCENARIO = load_scenario(CONFIG / "sitl_headon.toml")
+SPEED_M_S = 12.0  # vehicle 1 of sitl_headon.toml: eastbound from (-1500, 0), 12 m/s
+R_B_M = 345.6
+R_ALPHA_M = 711.2
+RATE_HZ = 20.0
+DT_S = 1.0 / RATE_HZ
+T0_S = 1_700_000_000.0  # swarm time (UTC) of the first sample
+ACCEPTED = (True, [])
+DENIED = (False, ["MAV_RESULT_DENIED"])
+
+
+class FakeClock:
+    def __init__(self) -> None:
+        self.now_s = 1000.0
+
+    def __call__(self) -> float:
+        return self.now_s
+
+
+class FakeAutopilot:
+    """The ``Autopilot`` interface, recording what the agent asks; answers as the test sets them."""
+
+    def __init__(self) -> None:
+        self.counters: Counter[str] = Counter()
+        self.url = "fake:autopilot"
+        self.command_timeout_s = 1.5
+        self.link_alive = True
+        self.armed = True
+        self.connected = True
+        self.refuse: set[str] = set()  # start-up steps answered DENIED
+        self.samples: list[Telemetry] = []  # what the next poll returns
+        self.asked: list[str] = []  # start-up steps and connection events, in order
+        self.sent: list[tuple[CommandRequest, ...]] = []  # by send_requests
+        self.outcomes: dict[tuple[CommandRequest, ...], tuple[bool, list[str]]] = {}
+        self.forgotten: list[tuple[CommandRequest, ...]] = []
+        self.setpoints: list[Setpoint] = []
+        self.heartbeats: list[CompanionStatus] = []
+
+    def _step(self, name: str, command: int) -> None:
+        self.asked.append(name)
+        if name in self.refuse:
+            raise AutopilotError(ErrorKind.REFUSED, f"{name}: autopilot answered MAV_RESULT_DENIED", command, name, 2)
+
+    def open(self) -> None:
+        self.asked.append("open")
+        self.connected = True
+
+    def close(self) -> None:
+        self.asked.append("close")
+        self.connected = False
+
+    def wait_heartbeat(self, timeout_s: float) -> None:
+        self.asked.append("heartbeat")
+
+    def poll(self, timeout_s: float = 0.0) -> list[Telemetry]:
+        out, self.samples = self.samples, []
+        return out
+
+    def request_streams(self) -> None:
+        self._step("streams", 511)
+
+    def engage_guided(self) -> None:
+        self._step("guided", 176)
+
+    def arm(self) -> None:
+        self._step("arm", 400)
+
+    def hold_speed_and_altitude(self, airspeed_m_s: float, altitude_m: float) -> None:
+        self._step("speed_altitude", 43000)
+
+    def stream_requests(self) -> tuple[CommandRequest, ...]:
+        return tuple(CommandRequest(511, (msg_id, 1e6 / RATE_HZ)) for msg_id in (33, 30, 2))
+
+    def speed_and_altitude_requests(self, airspeed_m_s: float, altitude_m: float) -> tuple[CommandRequest, ...]:
+        return (CommandRequest(43000, (0, airspeed_m_s, 0), frame=0), CommandRequest(43001, (altitude_m,), frame=0))
+
+    def send_requests(self, requests: tuple[CommandRequest, ...]) -> None:
+        if not self.connected:
+            raise AutopilotError(ErrorKind.NO_LINK, "no connection")
+        self.sent.append(requests)
+
+    def outcome(self, requests: tuple[CommandRequest, ...]) -> tuple[bool, list[str]]:
+        return self.outcomes.get(requests, (False, []))
+
+    def forget(self, requests: tuple[CommandRequest, ...]) -> None:
+        self.forgotten.append(requests)
+
+    def send_setpoint(self, setpoint: Setpoint) -> None:
+        self.setpoints.append(setpoint)
+
+    def send_heartbeat(self, status: CompanionStatus) -> None:
+        self.heartbeats.append(status)
+
+    # what the tests look at
+    def sent_count(self, requests) -> int:
+        return sum(r == requests for r in self.sent)
+
+
+class FakePeers:
+    """The peer link's side the agent uses: states in (with their receive time), states out."""
+
+    def __init__(self, clock: FakeClock) -> None:
+        self.clock = clock
+        self.inbox: list[tuple[PeerState, float]] = []
+        self.published: list[PeerState] = []
+        self.published_wall_s: list[float] = []
+
+    def poll(self) -> list[tuple[PeerState, float]]:
+        out, self.inbox = self.inbox, []
+        return out
+
+    def events(self) -> list[tuple[str, int]]:
+        return []
+
+    def publish(self, state: PeerState) -> None:
+        self.published.append(state)
+        self.published_wall_s.append(self.clock())
+
+    def stats(self) -> dict:
+        return {"published": len(self.published)}
+
+
+class Flight:
+    """Vehicle 1 of sitl_headon.toml flying east at its speed; one sample per ``tick``."""
+
+    def __init__(self, **agent: object) -> None:
+        self.clock = FakeClock()
+        self.autopilot = FakeAutopilot()
+        self.peers = FakePeers(self.clock)
+        settings = AgentSettings.from_dict({**SCENARIO.sections["agent"], **agent})
+        self.agent = Agent(SCENARIO, 1, settings, self.autopilot, self.peers, wall_clock=self.clock)
+        self.t_s = T0_S
+        self.east_m = -1500.0
+        self.guided = True
+
+    @property
+    def speed_altitude(self):
+        return self.autopilot.speed_and_altitude_requests(SPEED_M_S, self.agent.settings.altitude_m)
+
+    @property
+    def streams(self):
+        return self.autopilot.stream_requests()
+
+    def sample(self, gap_s: float = DT_S) -> Telemetry:
+        self.t_s += gap_s
+        self.east_m += SPEED_M_S * gap_s
+        return Telemetry(self.t_s, (self.east_m, 0.0), 0.0, 0.0, SPEED_M_S,
+                         "GUIDED" if self.guided else "LOITER", self.guided)
+
+    def tick(self, n: int = 1, gap_s: float = DT_S, wall_s: float | None = None) -> None:
+        """``n`` loop turns, each with one sample ``gap_s`` of swarm time later."""
+        for _ in range(n):
+            self.clock.now_s += gap_s if wall_s is None else wall_s
+            self.autopilot.samples = [self.sample(gap_s)]
+            self.agent.run_once(timeout_s=0.0)
+
+    def silence(self, wall_s: float, step_s: float = DT_S) -> None:
+        """Loop turns without telemetry for ``wall_s`` of wall time."""
+        for _ in range(round(wall_s / step_s)):
+            self.clock.now_s += step_s
+            self.agent.run_once(timeout_s=0.0)
+
+    def peer(self, aux_m: tuple[float, float], position_m: tuple[float, float] = (1500.0, 0.0), vid: int = 2,
+             seq: int = 1) -> None:
+        self.peers.inbox.append((PeerState(vid, seq, self.t_s, position_m, aux_m, math.pi, SPEED_M_S), 0.0))
+
+    def published_since(self, count: int) -> tuple[list[PeerState], list[float]]:
+        """The states published after the first ``count``, and the wall time between them."""
+        walls = self.peers.published_wall_s[count:]
+        return self.peers.published[count:], [b - a for a, b in zip(walls, walls[1:])]
+
+    def assert_at_the_publish_rate(self, gaps: list[float]) -> None:
+        """Each publication one publish period after the last, give or take a loop turn."""
+        period = 1.0 / self.agent.settings.publish_rate_hz
+        assert gaps and all(period - 1e-9 <= g <= period + DT_S + 1e-9 for g in gaps), gaps
+
+    def engaged(self) -> "Flight":
+        self.tick()
+        assert self.agent.phase is Phase.ENGAGED
+        return self
+
+
+# --- the fakes are the interface ----------------------------------------------------------------
+
+
+def _members(protocol) -> set[str]:
+    return {n for n in dir(protocol) if not n.startswith("_")} | set(typing.get_type_hints(protocol))
+
+
+def test_the_fake_autopilot_and_arduplane_provide_every_member_of_the_autopilot_interface():
+    from swarm_agent.autopilots.arduplane import ArduPlane
+
+    wanted = _members(Autopilot)
+    from swarm_agent.core.frames import GeoOrigin
+    from swarm_agent.transport.mavlink_link import AutopilotSettings
+
+    arduplane = ArduPlane(AutopilotSettings(url="tcp:127.0.0.1:9", system_id=1), GeoOrigin(47.0, 8.0))
+    assert wanted <= set(dir(FakeAutopilot())) and wanted <= set(dir(arduplane))
+
+
+def test_the_real_peer_link_provides_every_method_of_the_fake():
+    from swarm_agent.transport.peers import PeerLink
+
+    assert {n for n in dir(FakePeers) if not n.startswith("_")} <= set(dir(PeerLink))
+
+
+def test_the_agent_imports_no_pymavlink():
+    code = "import sys, swarm_agent.agent; sys.exit('pymavlink' in sys.modules)"
+    assert subprocess.run([sys.executable, "-c", code]).returncode == 0
+
+
+# --- start-up -----------------------------------------------------------------------------------
+
+
+def test_start_up_switches_to_guided_and_holds_speed_and_altitude():
+    f = Flight()
+    f.agent.start()
+    assert f.autopilot.asked == ["heartbeat", "streams", "guided", "speed_altitude"]
+
+
+def test_start_up_left_to_wait_selects_no_mode_and_asks_no_speed():
+    f = Flight(engage="wait")
+    f.agent.start()
+    assert f.autopilot.asked == ["heartbeat", "streams"]
+
+
+def test_start_up_arms_only_a_disarmed_aircraft_when_told_to():
+    f = Flight(arm=True)
+    f.autopilot.armed = False
+    f.agent.start()
+    assert f.autopilot.asked == ["heartbeat", "streams", "guided", "arm", "speed_altitude"]
+    g = Flight(arm=True)
+    g.agent.start()
+    assert "arm" not in g.autopilot.asked
+
+
+@pytest.mark.parametrize("step", ["streams", "guided", "speed_altitude"])
+def test_a_refusal_at_start_up_raises_the_typed_error(step):
+    f = Flight()
+    f.autopilot.refuse = {step}
+    with pytest.raises(AutopilotError) as raised:
+        f.agent.start()
+    assert raised.value.kind is ErrorKind.REFUSED and raised.value.command_name == step
+    assert f.autopilot.asked[-1] == step
+
+
+# --- engaging -----------------------------------------------------------------------------------
+
+
+def test_waiting_engages_on_the_first_sample_in_guided_and_asks_for_speed_and_altitude():
+    f = Flight()
+    f.guided = False
+    f.tick(3)
+    assert f.agent.phase is Phase.WAITING and not f.autopilot.setpoints
+    f.guided = True
+    f.tick()
+    assert f.agent.phase is Phase.ENGAGED and len(f.autopilot.setpoints) == 1
+    assert f.autopilot.sent == [f.speed_altitude]
+    assert f.agent.mission_start_s == f.t_s  # the trajectories' t = 0: the first engaged sample
+
+
+def test_the_auxiliary_is_placed_ahead_at_r_b_on_engaging():
+    f = Flight().engaged()
+    assert f.agent.aux[0].tolist() == pytest.approx([f.east_m + R_B_M, 0.0])
+
+
+def test_engagement_is_blocked_while_the_new_auxiliary_would_be_within_r_alpha_of_a_neighbours():
+    f = Flight()
+    f.guided = False
+    f.tick()
+    aux_would_be = f.east_m + SPEED_M_S * DT_S + R_B_M
+    f.peer(aux_m=(aux_would_be + 0.9 * R_ALPHA_M, 0.0), position_m=(aux_would_be + 1000.0, 0.0))
+    f.guided = True
+    f.tick()
+    assert f.agent.phase is Phase.WAITING and f.agent.counters["engage_blocked"] == 1
+    assert not f.autopilot.setpoints and not f.autopilot.sent
+    f.peer(aux_m=(aux_would_be + 1.1 * R_ALPHA_M + 1.0, 0.0), position_m=(aux_would_be + 1000.0, 0.0), seq=2)
+    f.tick()
+    assert f.agent.phase is Phase.ENGAGED and f.agent.counters["engage_blocked"] == 1
+
+
+def test_a_neighbour_within_h_alpha_makes_the_agent_avoid_and_flag_it():
+    f = Flight()
+    f.tick()  # engaged, auxiliary at east + r_B, its target moving east
+    assert not f.peers.published[-1].status & PeerStatus.AVOIDING
+    ahead = float(f.agent.aux[0][0]) + 0.95 * SCENARIO.geometry.h_alpha_m  # beyond r_alpha, within h_alpha
+    f.peer(aux_m=(ahead, 0.0), position_m=(ahead, 0.0))
+    f.tick(2)
+    assert f.agent.phase is Phase.ENGAGED and f.peers.published[-1].status & PeerStatus.AVOIDING
+
+
+# --- operator mode ------------------------------------------------------------------------------
+
+
+def test_leaving_guided_stops_commanding_and_shares_the_vehicle_position_flagged_not_commanding():
+    f = Flight().engaged()
+    f.tick(5)
+    sent = len(f.autopilot.setpoints)
+    f.guided = False
+    f.tick(5)
+    assert f.agent.phase is Phase.NOT_COMMANDING and len(f.autopilot.setpoints) == sent
+    last = f.peers.published[-1]
+    assert last.status == PeerStatus.NOT_COMMANDING and last.aux_position_m == last.position_m
+    assert f.autopilot.forgotten == [f.speed_altitude]  # its answers are not waited for any more
+
+
+def test_back_in_guided_the_agent_re_engages_and_asks_for_speed_and_altitude_again():
+    f = Flight().engaged()
+    f.guided = False
+    f.tick()
+    f.guided = True
+    f.tick()
+    assert f.agent.phase is Phase.ENGAGED and f.agent.counters["phase_engaged"] == 2
+    assert f.autopilot.sent == [f.speed_altitude, f.speed_altitude]
+    assert f.agent.aux[0].tolist() == pytest.approx([f.east_m + R_B_M, 0.0])  # placed anew
+
+
+# --- stale telemetry ----------------------------------------------------------------------------
+
+
+def test_no_position_for_the_telemetry_timeout_is_telemetry_stale():
+    f = Flight().engaged()
+    timeout = f.agent.settings.telemetry_timeout_s
+    f.silence(timeout - DT_S)
+    assert f.agent.phase is Phase.ENGAGED
+    f.silence(2 * DT_S)
+    assert f.agent.phase is Phase.TELEMETRY_STALE
+
+
+def test_while_telemetry_is_stale_the_last_state_is_published_at_the_publish_rate_flagged():
+    f = Flight().engaged()
+    f.silence(0.6)
+    assert f.agent.phase is Phase.TELEMETRY_STALE
+    before, sent = len(f.peers.published), len(f.autopilot.setpoints)
+    f.silence(1.0)
+    stale, gaps = f.published_since(before)
+    f.assert_at_the_publish_rate(gaps)
+    assert {s.status for s in stale} == {PeerStatus.TELEMETRY_STALE} and {s.time_s for s in stale} == {f.t_s}
+    assert len(f.autopilot.setpoints) == sent
+
+
+def test_telemetry_back_within_r_b_resumes_with_the_same_auxiliary():
+    f = Flight().engaged()
+    aux = f.agent.aux.copy()
+    f.silence(0.6)
+    f.tick(gap_s=0.6, wall_s=DT_S)  # the aircraft flew on 7 m, well within r_B of its auxiliary
+    assert f.agent.phase is Phase.ENGAGED and f.agent.counters["phase_engaged"] == 2
+    assert f.agent.aux.tolist() == aux.tolist()
+
+
+def test_telemetry_back_beyond_r_b_engages_with_a_new_auxiliary():
+    f = Flight().engaged()
+    f.silence(0.6)
+    f.tick(gap_s=60.0, wall_s=DT_S)  # 720 m further east: beyond r_B of the old auxiliary
+    assert f.agent.phase is Phase.ENGAGED
+    assert f.agent.aux[0].tolist() == pytest.approx([f.east_m + R_B_M, 0.0])
+
+
+def test_telemetry_back_out_of_guided_is_operator_mode_not_stale():
+    f = Flight().engaged()
+    f.silence(0.6)
+    f.guided = False
+    f.tick()
+    assert f.agent.phase is Phase.NOT_COMMANDING and f.agent.aux is None
+
+
+# --- lost link ----------------------------------------------------------------------------------
+
+
+def test_no_heartbeat_is_link_lost_and_the_last_state_stays_on_the_air_flagged():
+    f = Flight().engaged()
+    f.autopilot.link_alive = False
+    before = len(f.peers.published)
+    f.silence(1.0)
+    assert f.agent.phase is Phase.LINK_LOST
+    lost, gaps = f.published_since(before)
+    f.assert_at_the_publish_rate(gaps)
+    assert {s.status for s in lost} == {PeerStatus.AUTOPILOT_LINK_LOST} and {s.time_s for s in lost} == {f.t_s}
+
+
+def test_before_any_telemetry_a_lost_link_leaves_the_agent_waiting():
+    f = Flight()
+    f.autopilot.link_alive = False
+    f.silence(1.0)
+    assert f.agent.phase is Phase.WAITING and not f.peers.published
+
+
+def test_heartbeat_back_after_engaging_is_telemetry_stale_until_positions_flow():
+    f = Flight().engaged()
+    f.autopilot.link_alive = False
+    f.silence(0.2)
+    f.autopilot.link_alive = True
+    f.silence(DT_S)
+    assert f.agent.phase is Phase.TELEMETRY_STALE
+    f.tick()
+    assert f.agent.phase is Phase.ENGAGED
+
+
+def test_heartbeat_back_without_an_auxiliary_is_waiting():
+    f = Flight().engaged()
+    f.guided = False
+    f.tick()
+    f.autopilot.link_alive = False
+    f.silence(0.2)
+    f.autopilot.link_alive = True
+    f.silence(DT_S)
+    assert f.agent.phase is Phase.WAITING
+
+
+def test_a_reconnection_asks_for_the_streams_again_once_the_heartbeat_is_back_but_never_the_mode():
+    f = Flight()
+    f.agent.start()
+    f.engaged()
+    f.autopilot.link_alive = False
+    f.silence(0.2)
+    f.agent.reconnect()
+    assert f.autopilot.asked[-2:] == ["close", "open"] and f.agent.counters["reconnects"] == 1
+    f.silence(DT_S)
+    assert f.streams not in f.autopilot.sent  # no heartbeat yet: nothing to ask
+    f.autopilot.link_alive = True
+    f.silence(DT_S)
+    assert f.autopilot.sent_count(f.streams) == 1
+    assert f.autopilot.asked.count("guided") == 1  # the start-up's
+
+
+# --- requests sent without waiting --------------------------------------------------------------
+
+
+def test_accepted_requests_are_not_asked_again():
+    f = Flight().engaged()
+    f.autopilot.outcomes[f.speed_altitude] = ACCEPTED
+    f.tick(round(3 * f.autopilot.command_timeout_s / DT_S))
+    assert f.autopilot.sent_count(f.speed_altitude) == 1 and f.autopilot.forgotten == [f.speed_altitude]
+    assert f.agent.counters["speed_altitude_requests_failed"] == 0
+
+
+def test_refused_speed_and_altitude_are_counted_and_asked_again():
+    f = Flight().engaged()
+    f.autopilot.outcomes[f.speed_altitude] = DENIED
+    f.tick()
+    assert f.autopilot.sent_count(f.speed_altitude) == 2
+    assert f.agent.counters["speed_altitude_requests_failed"] == 1
+
+
+def test_unanswered_speed_and_altitude_are_asked_again_after_the_command_timeout():
+    f = Flight().engaged()
+    f.tick(round(f.autopilot.command_timeout_s / DT_S) - 2)
+    assert f.autopilot.sent_count(f.speed_altitude) == 1
+    f.tick(3)
+    assert f.autopilot.sent_count(f.speed_altitude) == 2
+    assert f.agent.counters["speed_altitude_requests_failed"] == 1
+
+
+def test_refused_or_unanswered_stream_requests_are_counted_and_asked_again():
+    f = Flight().engaged()
+    f.agent.reconnect()
+    f.silence(DT_S)
+    f.autopilot.outcomes[f.streams] = DENIED
+    f.silence(DT_S)
+    assert f.autopilot.sent_count(f.streams) == 2 and f.agent.counters["stream_requests_failed"] == 1
+    del f.autopilot.outcomes[f.streams]
+    f.silence(f.autopilot.command_timeout_s + DT_S)
+    assert f.autopilot.sent_count(f.streams) == 3 and f.agent.counters["stream_requests_failed"] == 2
+
+
+def test_requests_that_cannot_be_sent_are_counted_and_sent_at_the_next_check():
+    f = Flight()
+    f.autopilot.connected = False
+    f.tick()
+    assert f.agent.counters["speed_altitude_requests_failed"] == 1 and not f.autopilot.sent
+    f.autopilot.connected = True
+    f.silence(DT_S)
+    assert f.autopilot.sent == [f.speed_altitude]
+
+
+def test_positions_at_under_half_the_control_rate_ask_for_the_streams_again():
+    f = Flight().engaged()
+    f.tick(15, gap_s=0.2, wall_s=DT_S)  # 5 Hz of the autopilot's clock for 3 s
+    assert f.agent.counters["streams_slow"] >= 1
+    assert f.autopilot.sent_count(f.streams) == 1
+
+
+def test_positions_at_the_control_rate_are_not_slow():
+    f = Flight().engaged()
+    f.tick(100)
+    assert f.agent.counters["streams_slow"] == 0 and f.streams not in f.autopilot.sent
+
+
+# --- peers, ticks, heartbeats -------------------------------------------------------------------
+
+
+def test_peer_states_before_the_agents_own_first_telemetry_are_counted_and_dropped():
+    f = Flight()
+    f.peer(aux_m=(0.0, 0.0))
+    f.peer(aux_m=(0.0, 0.0), vid=3)
+    f.tick()  # peers are read before the sample is: no time of our own yet to judge their age by
+    assert f.agent.counters["peer_states_before_own_time"] == 2 and f.agent.table.known_ids() == []
+    f.peer(aux_m=(0.0, 0.0), seq=2)
+    f.tick()
+    assert f.agent.table.known_ids() == [2]
+
+
+def test_a_sample_too_far_from_the_last_is_a_bad_dt_and_not_integrated():
+    f = Flight().engaged()
+    f.tick()
+    aux = f.agent.aux.tolist()
+    f.tick(gap_s=1.0, wall_s=DT_S)  # 1 s of autopilot time between two ticks: 10 periods and more
+    assert f.agent.counters["bad_dt"] == 1 and f.agent.aux.tolist() == aux
+    f.tick()
+    assert f.agent.counters["bad_dt"] == 1 and f.agent.aux.tolist() != aux
+
+
+def test_every_setpoint_carries_what_the_link_sends():
+    f = Flight(setpoint_mode="heading").engaged()
+    f.clock.now_s = 1000.25  # the agent started at 1000 s
+    f.tick(wall_s=0.25)
+    s = f.autopilot.setpoints[-1]
+    omega_bar = SCENARIO.vehicle(1).params.turn_rate_limit_rad_s
+    assert s.kind is SetpointKind.HEADING and s.agent_time_ms == 500  # wall ms since the agent started
+    assert s.lateral_accel_limit_m_s2 == pytest.approx(SPEED_M_S * omega_bar)
+    assert (s.airspeed_m_s, s.altitude_m) == (SPEED_M_S, f.agent.settings.altitude_m)
+    assert s.bank_rad == pytest.approx(math.atan(-s.turn_rate_rad_s * SPEED_M_S / GRAVITY_M_S2))
+    lookahead = f.agent.settings.heading_lookahead_s
+    assert s.course_cw_from_north_rad == pytest.approx((math.pi / 2 - s.turn_rate_rad_s * lookahead) % (2 * math.pi))
+
+
+@pytest.mark.parametrize("phase, status", [
+    (lambda f: f.silence(1.1), CompanionStatus.STANDBY),
+    (lambda f: f.tick(22), CompanionStatus.ACTIVE),
+    (lambda f: (f.tick(), setattr(f, "guided", False), f.tick(22)), CompanionStatus.STANDBY),
+    (lambda f: (f.tick(), f.silence(1.7)), CompanionStatus.CRITICAL),
+    (lambda f: (f.tick(), setattr(f.autopilot, "link_alive", False), f.silence(1.1)), CompanionStatus.CRITICAL),
+], ids=["waiting", "engaged", "not_commanding", "telemetry_stale", "link_lost"])
+def test_the_companion_heartbeat_says_the_phase(phase, status):
+    """Each case stays over a wall second in its phase, so a heartbeat went in it."""
+    f = Flight()
+    phase(f)
+    assert f.autopilot.heartbeats[-1] is status
+
+
+def test_the_companion_heartbeat_goes_once_a_wall_second():
+    f = Flight()
+    f.silence(2.5)  # at 0, 1 and 2 s of the agent's clock
+    assert len(f.autopilot.heartbeats) == 3
