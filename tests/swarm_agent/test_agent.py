@@ -45,11 +45,14 @@ class FakeClock:
 class FakeAutopilot:
     """The ``Autopilot`` interface, recording what the agent asks; answers as the test sets them."""
 
-    def __init__(self) -> None:
+    def __init__(self, clock: FakeClock, heartbeat_timeout_s: float) -> None:
+        self.clock = clock
+        self.heartbeat_timeout_s = heartbeat_timeout_s
+        self.heard = True  # the autopilot's heartbeats arrive with every poll
+        self._heartbeat_wall_s: float | None = None
         self.counters: Counter[str] = Counter()
         self.url = "fake:autopilot"
         self.command_timeout_s = 1.5
-        self.link_alive = True
         self.armed = True
         self.connected = True
         self.refuse: set[str] = set()  # start-up steps answered DENIED
@@ -66,6 +69,11 @@ class FakeAutopilot:
         if name in self.refuse:
             raise AutopilotError(ErrorKind.REFUSED, f"{name}: autopilot answered MAV_RESULT_DENIED", command, name, 2)
 
+    @property
+    def link_alive(self) -> bool:
+        last = self._heartbeat_wall_s
+        return last is not None and self.clock() - last < self.heartbeat_timeout_s
+
     def open(self) -> None:
         self.asked.append("open")
         self.connected = True
@@ -78,6 +86,8 @@ class FakeAutopilot:
         self.asked.append("heartbeat")
 
     def poll(self, timeout_s: float = 0.0) -> list[Telemetry]:
+        if self.heard:
+            self._heartbeat_wall_s = self.clock()
         out, self.samples = self.samples, []
         return out
 
@@ -150,9 +160,9 @@ class Flight:
 
     def __init__(self, **agent: object) -> None:
         self.clock = FakeClock()
-        self.autopilot = FakeAutopilot()
-        self.peers = FakePeers(self.clock)
         settings = AgentSettings.from_dict({**SCENARIO.sections["agent"], **agent})
+        self.autopilot = FakeAutopilot(self.clock, settings.heartbeat_timeout_s)
+        self.peers = FakePeers(self.clock)
         self.agent = Agent(SCENARIO, 1, settings, self.autopilot, self.peers, wall_clock=self.clock)
         self.t_s = T0_S
         self.east_m = -1500.0
@@ -220,7 +230,7 @@ def test_the_fake_autopilot_and_arduplane_provide_every_member_of_the_autopilot_
     from swarm_agent.transport.mavlink_link import AutopilotSettings
 
     arduplane = ArduPlane(AutopilotSettings(url="tcp:127.0.0.1:9", system_id=1), GeoOrigin(47.0, 8.0))
-    assert wanted <= set(dir(FakeAutopilot())) and wanted <= set(dir(arduplane))
+    assert wanted <= set(dir(FakeAutopilot(FakeClock(), 3.0))) and wanted <= set(dir(arduplane))
 
 
 def test_the_real_peer_link_provides_every_method_of_the_fake():
@@ -392,12 +402,23 @@ def test_telemetry_back_out_of_guided_is_operator_mode_not_stale():
 # --- lost link ----------------------------------------------------------------------------------
 
 
-def test_no_heartbeat_is_link_lost_and_the_last_state_stays_on_the_air_flagged():
+def test_no_heartbeat_for_the_heartbeat_timeout_is_link_lost():
     f = Flight().engaged()
-    f.autopilot.link_alive = False
+    f.autopilot.heard = False
+    timeout = f.agent.settings.heartbeat_timeout_s
+    f.silence(timeout - 2 * DT_S)
+    assert f.agent.phase is Phase.TELEMETRY_STALE  # no positions either, meanwhile
+    f.silence(3 * DT_S)
+    assert f.agent.phase is Phase.LINK_LOST
+
+
+def test_while_the_link_is_lost_the_last_state_stays_on_the_air_at_the_publish_rate_flagged():
+    f = Flight().engaged()
+    f.autopilot.heard = False
+    f.silence(f.agent.settings.heartbeat_timeout_s + DT_S)
+    assert f.agent.phase is Phase.LINK_LOST
     before = len(f.peers.published)
     f.silence(1.0)
-    assert f.agent.phase is Phase.LINK_LOST
     lost, gaps = f.published_since(before)
     f.assert_at_the_publish_rate(gaps)
     assert {s.status for s in lost} == {PeerStatus.AUTOPILOT_LINK_LOST} and {s.time_s for s in lost} == {f.t_s}
@@ -405,29 +426,31 @@ def test_no_heartbeat_is_link_lost_and_the_last_state_stays_on_the_air_flagged()
 
 def test_before_any_telemetry_a_lost_link_leaves_the_agent_waiting():
     f = Flight()
-    f.autopilot.link_alive = False
-    f.silence(1.0)
+    f.autopilot.heard = False
+    f.silence(f.agent.settings.heartbeat_timeout_s + 1.0)
     assert f.agent.phase is Phase.WAITING and not f.peers.published
 
 
 def test_heartbeat_back_after_engaging_is_telemetry_stale_until_positions_flow():
     f = Flight().engaged()
-    f.autopilot.link_alive = False
-    f.silence(0.2)
-    f.autopilot.link_alive = True
+    f.autopilot.heard = False
+    f.silence(f.agent.settings.heartbeat_timeout_s + DT_S)
+    assert f.agent.phase is Phase.LINK_LOST
+    f.autopilot.heard = True
     f.silence(DT_S)
     assert f.agent.phase is Phase.TELEMETRY_STALE
-    f.tick()
-    assert f.agent.phase is Phase.ENGAGED
+    f.tick()  # within r_B of its auxiliary still: resumed
+    assert f.agent.phase is Phase.ENGAGED and f.agent.counters["phase_engaged"] == 2
 
 
 def test_heartbeat_back_without_an_auxiliary_is_waiting():
     f = Flight().engaged()
     f.guided = False
     f.tick()
-    f.autopilot.link_alive = False
-    f.silence(0.2)
-    f.autopilot.link_alive = True
+    f.autopilot.heard = False
+    f.silence(f.agent.settings.heartbeat_timeout_s + DT_S)
+    assert f.agent.phase is Phase.LINK_LOST
+    f.autopilot.heard = True
     f.silence(DT_S)
     assert f.agent.phase is Phase.WAITING
 
@@ -436,13 +459,13 @@ def test_a_reconnection_asks_for_the_streams_again_once_the_heartbeat_is_back_bu
     f = Flight()
     f.agent.start()
     f.engaged()
-    f.autopilot.link_alive = False
-    f.silence(0.2)
+    f.autopilot.heard = False
+    f.silence(f.agent.settings.heartbeat_timeout_s + DT_S)
     f.agent.reconnect()
     assert f.autopilot.asked[-2:] == ["close", "open"] and f.agent.counters["reconnects"] == 1
     f.silence(DT_S)
     assert f.streams not in f.autopilot.sent  # no heartbeat yet: nothing to ask
-    f.autopilot.link_alive = True
+    f.autopilot.heard = True
     f.silence(DT_S)
     assert f.autopilot.sent_count(f.streams) == 1
     assert f.autopilot.asked.count("guided") == 1  # the start-up's
@@ -554,7 +577,7 @@ def test_every_setpoint_carries_what_the_link_sends():
     (lambda f: f.tick(22), CompanionStatus.ACTIVE),
     (lambda f: (f.tick(), setattr(f, "guided", False), f.tick(22)), CompanionStatus.STANDBY),
     (lambda f: (f.tick(), f.silence(1.7)), CompanionStatus.CRITICAL),
-    (lambda f: (f.tick(), setattr(f.autopilot, "link_alive", False), f.silence(1.1)), CompanionStatus.CRITICAL),
+    (lambda f: (f.tick(), setattr(f.autopilot, "heard", False), f.silence(4.2)), CompanionStatus.CRITICAL),
 ], ids=["waiting", "engaged", "not_commanding", "telemetry_stale", "link_lost"])
 def test_the_companion_heartbeat_says_the_phase(phase, status):
     """Each case stays over a wall second in its phase, so a heartbeat went in it."""
