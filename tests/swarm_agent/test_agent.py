@@ -209,6 +209,15 @@ class Flight:
         period = 1.0 / self.agent.settings.publish_rate_hz
         assert gaps and all(period - 1e-9 <= g <= period + DT_S + 1e-9 for g in gaps), gaps
 
+    def lose_link(self) -> None:
+        """No heartbeat from the autopilot (nor anything else) for the heartbeat timeout."""
+        self.autopilot.heard = False
+        self.silence(self.agent.settings.heartbeat_timeout_s + DT_S)
+
+    def heartbeat_back(self) -> None:
+        self.autopilot.heard = True
+        self.silence(DT_S)
+
     def engaged(self) -> "Flight":
         self.tick()
         assert self.agent.phase is Phase.ENGAGED
@@ -414,8 +423,7 @@ def test_no_heartbeat_for_the_heartbeat_timeout_is_link_lost():
 
 def test_while_the_link_is_lost_the_last_state_stays_on_the_air_at_the_publish_rate_flagged():
     f = Flight().engaged()
-    f.autopilot.heard = False
-    f.silence(f.agent.settings.heartbeat_timeout_s + DT_S)
+    f.lose_link()
     assert f.agent.phase is Phase.LINK_LOST
     before = len(f.peers.published)
     f.silence(1.0)
@@ -433,11 +441,9 @@ def test_before_any_telemetry_a_lost_link_leaves_the_agent_waiting():
 
 def test_heartbeat_back_after_engaging_is_telemetry_stale_until_positions_flow():
     f = Flight().engaged()
-    f.autopilot.heard = False
-    f.silence(f.agent.settings.heartbeat_timeout_s + DT_S)
+    f.lose_link()
     assert f.agent.phase is Phase.LINK_LOST
-    f.autopilot.heard = True
-    f.silence(DT_S)
+    f.heartbeat_back()
     assert f.agent.phase is Phase.TELEMETRY_STALE
     f.tick()  # within r_B of its auxiliary still: resumed
     assert f.agent.phase is Phase.ENGAGED and f.agent.counters["phase_engaged"] == 2
@@ -447,11 +453,9 @@ def test_heartbeat_back_without_an_auxiliary_is_waiting():
     f = Flight().engaged()
     f.guided = False
     f.tick()
-    f.autopilot.heard = False
-    f.silence(f.agent.settings.heartbeat_timeout_s + DT_S)
+    f.lose_link()
     assert f.agent.phase is Phase.LINK_LOST
-    f.autopilot.heard = True
-    f.silence(DT_S)
+    f.heartbeat_back()
     assert f.agent.phase is Phase.WAITING
 
 
@@ -459,14 +463,12 @@ def test_a_reconnection_asks_for_the_streams_again_once_the_heartbeat_is_back_bu
     f = Flight()
     f.agent.start()
     f.engaged()
-    f.autopilot.heard = False
-    f.silence(f.agent.settings.heartbeat_timeout_s + DT_S)
+    f.lose_link()
     f.agent.reconnect()
     assert f.autopilot.asked[-2:] == ["close", "open"] and f.agent.counters["reconnects"] == 1
     f.silence(DT_S)
     assert f.streams not in f.autopilot.sent  # no heartbeat yet: nothing to ask
-    f.autopilot.heard = True
-    f.silence(DT_S)
+    f.heartbeat_back()
     assert f.autopilot.sent_count(f.streams) == 1
     assert f.autopilot.asked.count("guided") == 1  # the start-up's
 
