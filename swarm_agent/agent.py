@@ -30,18 +30,18 @@ import numpy as np
 
 from swarm_agent.autopilots.base import Autopilot, CompanionStatus
 from swarm_agent.config.agent_settings import AgentSettings
-from swarm_agent.core.control import control_step, initial_aux_position
-from swarm_agent.core.frames import bank_for_turn_rate, heading_setpoint_rad, max_turn_rate_for_bank_limit
-from swarm_agent.messages import PeerState, PeerStatus, Setpoint, SetpointKind, Telemetry
-from swarm_agent.core.neighbours import NeighbourTable
 from swarm_agent.config.errors import ConfigError, Violation
+from swarm_agent.config.scenario import Scenario
+from swarm_agent.core.control import advance_auxiliary, control_step, initial_aux_position
+from swarm_agent.core.frames import bank_for_turn_rate, heading_setpoint_rad, max_turn_rate_for_bank_limit
+from swarm_agent.core.neighbours import NeighbourTable
 from swarm_agent.core.params import ControlGains
+from swarm_agent.core.stream_rate import StreamRateWatch
+from swarm_agent.core.trajectories import DesiredTracks
+from swarm_agent.messages import PeerState, PeerStatus, Setpoint, SetpointKind, Telemetry
 from swarm_agent.peer_filter import DirectDelivery, PeerFilter
 from swarm_agent.requests import Requests
-from swarm_agent.config.scenario import Scenario
-from swarm_agent.core.stream_rate import StreamRateWatch
 from swarm_agent.timing import TickTimer
-from swarm_agent.core.trajectories import DesiredTracks
 
 log = logging.getLogger(__name__)
 
@@ -217,8 +217,7 @@ class Agent:
         if previous is not None and self.last_output is not None:
             dt = telemetry.swarm_time_s - previous.swarm_time_s
             if 0.0 < dt < 10.0 / self.settings.control_rate_hz:
-                self.target = self.target + self.last_output.target_velocity * dt
-                self.aux = self.aux + self.last_output.aux_velocity * dt
+                self.target, self.aux = advance_auxiliary(self.target, self.aux, self.last_output, dt)
             else:
                 self.counters["bad_dt"] += 1
         t = telemetry.swarm_time_s - self.mission_start_s
