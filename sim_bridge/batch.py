@@ -16,7 +16,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from sim_bridge.radio import DelayedNeighbourView, LinkModel, RadioParams
-from sim_bridge.recorder import RunRecord, RunRecorder
+from sim_bridge.recording import RunRecord, RunRecorder
 from swarm_agent.core.control import control_step
 from swarm_agent.core.frames import wrap_pi
 from swarm_agent.config.scenario import Scenario, initial_state

@@ -35,7 +35,7 @@ def _radio_from(args, scenario):
 
 def cmd_batch(args) -> int:
     from sim_bridge.batch import simulate
-    from sim_bridge.recorder import write_run_output
+    from sim_bridge.run_files import write_run_output
     from swarm_agent.config.scenario import load_scenario
 
     scenario = load_scenario(args.config, args.set)
@@ -67,7 +67,7 @@ def _positive_int(text: str) -> int:
 
 def cmd_run(args) -> int:
     from sim_bridge.launcher import NotReady, ProcessFailed, SwarmOptions, SwarmRun
-    from sim_bridge.recorder import write_run_output
+    from sim_bridge.run_files import write_run_output
     from swarm_agent.config.scenario import initial_state, load_scenario
 
     scenario = load_scenario(args.config, args.set)

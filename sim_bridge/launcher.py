@@ -27,7 +27,7 @@ import numpy as np
 
 from sim_bridge.observer import SwarmObserver
 from sim_bridge.radio import RadioParams
-from sim_bridge.recorder import RunRecord, RunRecorder
+from sim_bridge.recording import RunRecord, RunRecorder
 from swarm_agent.autopilots import arduplane
 from swarm_agent.agent import check_peer_area_cells, check_turn_rate_reachable
 from swarm_agent.config.agent_settings import AgentSettings

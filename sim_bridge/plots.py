@@ -28,12 +28,8 @@ from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Circle, Patch  # noqa: E402
 
-from sim_bridge.recorder import (  # noqa: E402
-    RunRecord,
-    SafetySeries,
-    conflict_intervals,
-    safety_series,
-)
+from sim_bridge.metrics import SafetySeries, conflict_intervals, safety_series  # noqa: E402
+from sim_bridge.recording import RunRecord  # noqa: E402
 
 __all__ = [
     "vehicle_colors",

@@ -9,7 +9,7 @@ import pytest
 from sim_bridge.batch import NeighbourSearch, advance_unicycle, neighbour_links, simulate
 from sim_bridge.cli import main
 from sim_bridge.radio import RadioParams
-from sim_bridge.recorder import compute_metrics
+from sim_bridge.metrics import compute_metrics
 from swarm_agent.config.scenario import load_scenario
 from tests.conftest import CONFIG
 

@@ -8,7 +8,9 @@ import numpy as np
 import pytest
 
 from sim_bridge import plots
-from sim_bridge.recorder import RunRecord, compute_metrics, write_run_output
+from sim_bridge.metrics import compute_metrics
+from sim_bridge.recording import RunRecord
+from sim_bridge.run_files import write_run_output
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 FIGURES = ("trajectories.png", "separation.png", "tracking_error.png")
