@@ -66,7 +66,9 @@ def _positive_int(text: str) -> int:
 
 
 def cmd_run(args) -> int:
-    from sim_bridge.launcher import NotReady, ProcessFailed, SwarmOptions, SwarmRun
+    from sim_bridge.launcher import NotReady, SwarmRun
+    from sim_bridge.processes import ProcessFailed
+    from sim_bridge.swarm_config import SwarmOptions
     from sim_bridge.run_files import write_run_output
     from swarm_agent.config.scenario import initial_state, load_scenario
 
@@ -133,7 +135,7 @@ def _summary(m: dict, out: Path) -> str:
 
 
 def cmd_check(args) -> int:
-    from sim_bridge.launcher import swarm_sections
+    from sim_bridge.swarm_config import swarm_sections
     from swarm_agent.config.scenario import initial_state, load_scenario
 
     scenario = load_scenario(args.config, args.set)

@@ -1,7 +1,6 @@
 """swarm-sitl: simulated ArduPlane-like fixed-wing aircraft behind MAVLink endpoints.
 
-Prints one line per aircraft on stdout when its endpoint is ready:
-``SITL ready sysid=<id> endpoint=<url>`` (with the real port when port 0 was asked for).
+Prints one line per aircraft on stdout when its endpoint is ready (``sim_bridge.sitl.launch``).
 """
 
 from __future__ import annotations
@@ -17,6 +16,7 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from sim_bridge.sitl.clock import SimClock  # noqa: E402
 from sim_bridge.sitl.config import VehicleConfig, default_endpoint  # noqa: E402
+from sim_bridge.sitl.launch import ready_line  # noqa: E402
 from sim_bridge.sitl.runner import SitlRunner  # noqa: E402
 from sim_bridge.sitl.transport import mavlink  # noqa: E402
 from swarm_agent.core.frames import GeoOrigin  # noqa: E402
@@ -168,7 +168,7 @@ def main(argv: list[str] | None = None) -> int:
         signal.signal(signal.SIGTERM, lambda *_: runner.stop_event.set())
         signal.signal(signal.SIGINT, lambda *_: runner.stop_event.set())
         for v in runner.vehicles:
-            print(f"SITL ready sysid={v.sysid} endpoint={v.endpoint.bound_url}", flush=True)
+            print(ready_line(v.sysid, v.endpoint.bound_url), flush=True)
         runner.run()
     finally:
         if publisher is not None:

@@ -10,8 +10,10 @@ from pathlib import Path
 
 import pytest
 
-from sim_bridge.launcher import NotReady, SwarmOptions, SwarmRun, sitl_groups, sitl_name
+from sim_bridge.launcher import NotReady, SwarmRun
 from sim_bridge.metrics import compute_metrics
+from sim_bridge.sitl_command import sitl_groups, sitl_name
+from sim_bridge.swarm_config import SwarmOptions
 from swarm_agent.autopilots import arduplane
 from swarm_agent.config.errors import ConfigError
 from swarm_agent.config.scenario import load_scenario

@@ -5,6 +5,8 @@ from __future__ import annotations
 import pytest
 from sitl_harness import Client, SitlProcess
 
+from sim_bridge.sitl.launch import command
+
 
 @pytest.fixture
 def sitl_factory(tmp_path):
@@ -12,7 +14,7 @@ def sitl_factory(tmp_path):
     clients: list[Client] = []
 
     def start(*args: str, count: int = 1) -> SitlProcess:
-        s = SitlProcess(list(args), tmp_path / f"sitl{len(started)}.log", count=count)
+        s = SitlProcess(command(args), tmp_path / f"sitl{len(started)}.log", count=count)
         started.append(s)
         return s
 

@@ -11,7 +11,6 @@ import math
 import os
 import queue
 import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
@@ -20,6 +19,7 @@ os.environ["MAVLINK20"] = "1"
 from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
+from sim_bridge.sitl.launch import FREE_LOOPBACK_ENDPOINT, read_ready_lines  # noqa: E402
 from swarm_agent.autopilots import arduplane  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[3]
@@ -29,32 +29,22 @@ GCS_COMPID = mavlink.MAV_COMP_ID_MISSIONPLANNER
 
 
 class SitlProcess:
-    """`python -m sim_bridge.sitl.cli` on a free loopback port (port 0, read back from stdout)."""
+    """A SITL command (``sim_bridge.sitl.launch.command``), each of its ``count`` aircraft on a free
+    loopback port unless the command names endpoints (port 0, read back from stdout)."""
 
-    def __init__(self, args: list[str], log_path: Path, count: int = 1) -> None:
-        cmd = [sys.executable, "-m", "sim_bridge.sitl.cli", *args]
-        if not any(a == "--endpoint" for a in args):
-            for _ in range(count):
-                cmd += ["--endpoint", "tcpin:127.0.0.1:0"]
+    def __init__(self, cmd: list[str], log_path: Path, count: int = 1) -> None:
+        if not any(a == "--endpoint" for a in cmd):
+            cmd = cmd + ["--endpoint", FREE_LOOPBACK_ENDPOINT] * count
         self.log_path = log_path
         self._log = open(log_path, "w")
         self.proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=self._log, text=True,
                                      env={**os.environ, "PYTHONUNBUFFERED": "1"})
         self.lines: queue.Queue[str] = queue.Queue()
         threading.Thread(target=self._drain, daemon=True).start()
-        self.endpoints: dict[int, str] = {}
-        deadline = time.monotonic() + 30.0
-        while len(self.endpoints) < count:
-            try:
-                line = self.lines.get(timeout=0.2)
-            except queue.Empty:
-                if self.proc.poll() is None and time.monotonic() < deadline:
-                    continue
-                self.stop()
-                raise RuntimeError(f"SITL did not start: {log_path.read_text()}") from None
-            if line.startswith("SITL ready"):
-                fields = dict(kv.split("=", 1) for kv in line.split()[2:])
-                self.endpoints[int(fields["sysid"])] = fields["endpoint"]
+        self.endpoints = read_ready_lines(self.lines, self.proc, count)
+        if len(self.endpoints) < count:
+            self.stop()
+            raise RuntimeError(f"SITL did not start: {log_path.read_text()}")
 
     def _drain(self) -> None:
         for line in self.proc.stdout:

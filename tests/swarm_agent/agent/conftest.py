@@ -31,7 +31,8 @@ import pytest
 os.environ.setdefault("MAVLINK20", "1")
 
 from sim_bridge.observer import SwarmObserver  # noqa: E402
-from swarm_agent.core.frames import phi_to_heading_cw_from_north  # noqa: E402
+from sim_bridge.sitl_command import sitl_command  # noqa: E402
+from sim_bridge.swarm_config import SitlSettings  # noqa: E402
 from swarm_agent.config.zenoh_settings import ZenohSettings  # noqa: E402
 from tests.sim_bridge.sitl.sitl_harness import Client, SitlProcess  # noqa: E402
 
@@ -83,25 +84,14 @@ def write_scenario(path: Path, vehicles: list[dict], name: str = "agent_test", *
 
 def sitl_args(scenario, vehicle_id: int, settings, speedup: float, epoch: float, observer_endpoint: str | None,
               extra=()) -> list[str]:
-    """The launcher's SITL command line for one vehicle of a scenario (sim_bridge.launcher)."""
-    spec = scenario.vehicle(vehicle_id)
-    psi_deg = math.degrees(float(phi_to_heading_cw_from_north(spec.initial_heading_rad))) % 360.0
-    v = spec.params.speed_m_s
-    args = [
-        "--sysid", str(vehicle_id), f"--home={ORIGIN}", f"--swarm-origin={ORIGIN}",
-        f"--start={spec.initial_position_m[0]},{spec.initial_position_m[1]},{psi_deg}",
-        "--alt", str(settings.altitude_m), "--airspeed", str(v),
-        "--airspeed-min", str(0.5 * v), "--airspeed-max", str(1.5 * v),
-        "--bank-limit-deg", str(settings.bank_limit_deg), "--armed",
-        "--speedup", str(speedup), "--start-epoch", repr(epoch),
-        # 10 s, not ArduPlane's 3 s: at speed-up 10 on a loaded machine a SITL that falls behind its
-        # clock catches up in a burst faster than any agent can answer (0.3 s wall is too tight);
-        # still within the ghost margin: 12 m/s * 10 s + 60 m loiter <= r_B = 345.6 m
-        "--guided-timeout", str(GUIDED_TIMEOUT_S),
-    ]
-    if observer_endpoint is not None:
-        args += ["--truth-zenoh", "--zenoh-connect", observer_endpoint, "--swarm-id", settings.swarm_id]
-    return args + list(extra)
+    """The launcher's SITL command for one vehicle of a scenario (sim_bridge.sitl_command), with
+    ``extra`` arguments after it; its endpoint is left to SitlProcess (or to ``extra``)."""
+    # 10 s, not ArduPlane's 3 s: at speed-up 10 on a loaded machine a SITL that falls behind its
+    # clock catches up in a burst faster than any agent can answer (0.3 s wall is too tight);
+    # still within the ghost margin: 12 m/s * 10 s + 60 m loiter <= r_B = 345.6 m
+    sitl = SitlSettings(guided_timeout_s=GUIDED_TIMEOUT_S)
+    return sitl_command(scenario, [vehicle_id], settings, sitl, speedup=speedup, epoch_unix_s=epoch,
+                        observer_endpoint=observer_endpoint, endpoint=None, python=PYTHON) + list(extra)
 
 
 def wait_until(pred, what: str, wall_timeout_s: float = WALL_CAP_S, period_s: float = 0.05, detail=lambda: ""):

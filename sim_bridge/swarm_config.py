@@ -1,0 +1,107 @@
+"""How a swarm run is configured: the ``[sitl]`` table, the run's options, and the checks a run
+applies to a scenario's ``[agent]``, ``[radio]`` and ``[sitl]`` tables before it starts anything
+(``swarm-sim check`` applies the same)."""
+
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+from sim_bridge.radio import RadioParams
+from swarm_agent.agent import check_peer_area_cells, check_turn_rate_reachable
+from swarm_agent.config.agent_settings import AgentSettings
+from swarm_agent.config.errors import ConfigError, Violation, settings_from_dict
+from swarm_agent.config.scenario import Scenario
+
+
+@dataclass(frozen=True)
+class SitlSettings:
+    """The ``[sitl]`` section: how the simulated aircraft behave in swarm runs."""
+
+    roll_tc_s: float = 0.5
+    guided_timeout_s: float = 3.0
+    loiter_radius_m: float = 60.0
+    wind_speed_m_s: float = 0.0
+    wind_from_deg: float = 0.0
+    truth_rate_hz: float = 20.0
+
+    @classmethod
+    def from_dict(cls, raw: dict) -> "SitlSettings":
+        return settings_from_dict(cls, raw, "sitl")
+
+    def check(self, where: str = "sitl") -> list[Violation]:
+        out = []
+        for k, v in vars(self).items():
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                out.append(Violation("number", f"{where}.{k}: must be a finite number, got {v!r}"))
+            elif k in _SITL_POSITIVE and v <= 0:
+                out.append(Violation("positive", f"{where}.{k}: must be > 0, got {v!r}"))
+            elif k == "wind_speed_m_s" and v < 0:
+                out.append(Violation("non_negative", f"{where}.{k}: must be >= 0, got {v!r}"))
+        return out
+
+
+_SITL_POSITIVE = ("roll_tc_s", "guided_timeout_s", "loiter_radius_m", "truth_rate_hz")
+
+
+@dataclass(frozen=True)
+class SwarmSections:
+    """The tables of a scenario that a swarm run reads besides the swarm itself."""
+
+    agent: AgentSettings
+    radio: RadioParams
+    sitl: SitlSettings
+
+
+def swarm_sections(scenario: Scenario) -> SwarmSections:
+    """``[agent]``, ``[radio]`` and ``[sitl]``, each validated, and what they must agree on with
+    the swarm: every vehicle's turn-rate limit within the bank limit, area cells wider than the
+    radio hears. Everything wrong is refused together, before any process starts; this is also
+    what ``swarm-sim check`` checks."""
+    problems: list[Violation] = []
+
+    def table(cls, name: str):
+        try:
+            return cls.from_dict(dict(scenario.sections.get(name, {})))
+        except ConfigError as exc:
+            problems.extend(exc.violations)
+            return None
+
+    agent, radio, sitl = table(AgentSettings, "agent"), table(RadioParams, "radio"), table(SitlSettings, "sitl")
+    if agent is not None:
+        for v in scenario.vehicles:
+            problems += _refusals(check_turn_rate_reachable, scenario, v.id, agent)
+        if radio is not None:
+            problems += _refusals(check_peer_area_cells, scenario, agent, radio.range_m)
+    if problems:
+        raise ConfigError(problems, "swarm run")
+    return SwarmSections(agent, radio, sitl)
+
+
+def _refusals(check, *args) -> list[Violation]:
+    try:
+        check(*args)
+    except ConfigError as exc:
+        return exc.violations
+    return []
+
+
+@dataclass(frozen=True)
+class SwarmOptions:
+    """What ``swarm-sim run`` asks of a run besides the scenario."""
+
+    out_dir: Path
+    speedup: float = 1.0
+    duration_s: float | None = None  # default: the scenario's
+    loss: float | None = None
+    latency_ms: float | None = None
+    jitter_ms: float | None = None
+    seed: int | None = None
+    ready_timeout_s: float = 60.0  # wall seconds for every aircraft to be ready
+    lead_s: float = 4.0  # wall seconds between launch and simulated time 0
+    progress: bool = True
+    python: str = sys.executable
+    aircraft_per_sitl: int = 1  # > 1: aircraft of one speed share a SITL process (each keeps its endpoint)
+
