@@ -13,7 +13,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+from sim_bridge.sitl import telemetry
 from sim_bridge.sitl.transport import mavlink
+from swarm_agent.autopilots import arduplane
 
 if TYPE_CHECKING:
     from sim_bridge.sitl.vehicle import Vehicle
@@ -65,10 +67,10 @@ def _arm_disarm(v: "Vehicle", c: Command) -> int:
     if not _finite(c.param1, c.param2):
         return DENIED
     if c.param1 == 1.0:
-        v.set_armed(True)
+        v.flight.set_armed(True)
         return ACCEPTED
     if c.param1 == 0.0:
-        v.set_armed(False)
+        v.flight.set_armed(False)
         return ACCEPTED
     return DENIED
 
@@ -78,7 +80,7 @@ def _do_set_mode(v: "Vehicle", c: Command) -> int:
         return DENIED
     if not int(c.param1) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED or not 0 <= c.param2 < 2**32:
         return DENIED  # a custom_mode is a uint32; a valid but unknown mode number is FAILED
-    return ACCEPTED if v.set_mode(int(c.param2), "GCS command") else FAILED
+    return ACCEPTED if v.flight.set_mode(int(c.param2), "GCS command") else FAILED
 
 
 def _guided_change_heading(v: "Vehicle", c: Command) -> int:
@@ -88,10 +90,10 @@ def _guided_change_heading(v: "Vehicle", c: Command) -> int:
         return DENIED
     if not 0.0 <= c.param2 < 360.0:
         return DENIED
-    if not v.in_guided():
+    if not v.flight.in_guided():
         return FAILED
-    v.guided_heading(math.radians(c.param2), max(c.param3, 0.05),
-                     use_course=c.param1 == mavlink.HEADING_TYPE_COURSE_OVER_GROUND)
+    v.flight.guided_heading(math.radians(c.param2), max(c.param3, 0.05),
+                            use_course=c.param1 == mavlink.HEADING_TYPE_COURSE_OVER_GROUND)
     return ACCEPTED
 
 
@@ -100,12 +102,12 @@ def _guided_change_speed(v: "Vehicle", c: Command) -> int:
         return DENIED
     if c.param1 != mavlink.SPEED_TYPE_AIRSPEED:
         return DENIED
-    lo, hi = v.airspeed_range()
+    lo, hi = v.flight.airspeed_range()
     if not lo <= c.param2 <= hi:
         return DENIED
-    if not v.in_guided():
+    if not v.flight.in_guided():
         return FAILED
-    v.set_target_airspeed(c.param2)
+    v.flight.set_target_airspeed(c.param2)
     return ACCEPTED
 
 
@@ -123,9 +125,9 @@ def _guided_change_altitude(v: "Vehicle", c: Command) -> int:
     alt = _alt_amsl(v, c.frame, c.z)
     if alt is None:
         return DENIED
-    if not v.in_guided():
+    if not v.flight.in_guided():
         return FAILED
-    v.set_target_alt(alt, climb_rate_m_s=c.param3)
+    v.flight.set_target_alt(alt, climb_rate_m_s=c.param3)
     return ACCEPTED
 
 
@@ -136,12 +138,12 @@ def _do_change_speed(v: "Vehicle", c: Command) -> int:
         return DENIED
     if c.param2 in (-1.0, -2.0):  # "no change" / "default"
         if c.param2 == -2.0:
-            v.set_target_airspeed(v.params.value("AIRSPEED_CRUISE"))
+            v.flight.set_target_airspeed(v.params.value("AIRSPEED_CRUISE"))
         return ACCEPTED
-    lo, hi = v.airspeed_range()
+    lo, hi = v.flight.airspeed_range()
     if not lo <= c.param2 <= hi:
         return DENIED
-    v.set_target_airspeed(c.param2)
+    v.flight.set_target_airspeed(c.param2)
     return ACCEPTED
 
 
@@ -158,29 +160,29 @@ def _do_reposition(v: "Vehicle", c: Command) -> int:
         if alt is None:
             return DENIED
     change_mode = _is_integer(c.param2) and int(c.param2) & mavlink.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
-    if not change_mode and not v.in_guided():
+    if not change_mode and not v.flight.in_guided():
         return FAILED
-    v.reposition(lat, lon, alt, radius)
+    v.flight.reposition(lat, lon, alt, radius)
     return ACCEPTED
 
 
 def _rtl(v: "Vehicle", c: Command) -> int:
-    return ACCEPTED if v.set_mode(mavlink.PLANE_MODE_RTL, "GCS command") else FAILED
+    return ACCEPTED if v.flight.set_mode(arduplane.MODE_NUMBERS["RTL"], "GCS command") else FAILED
 
 
 def _loiter_unlim(v: "Vehicle", c: Command) -> int:
-    return ACCEPTED if v.set_mode(mavlink.PLANE_MODE_LOITER, "GCS command") else FAILED
+    return ACCEPTED if v.flight.set_mode(arduplane.MODE_NUMBERS["LOITER"], "GCS command") else FAILED
 
 
 def _get_home_position(v: "Vehicle", c: Command) -> int:
-    v.after_ack(v.send_home_position)
+    v.after_ack(lambda: v.send_message_by_id(mavlink.MAVLINK_MSG_ID_HOME_POSITION))
     return ACCEPTED
 
 
 def _request_autopilot_capabilities(v: "Vehicle", c: Command) -> int:
     if c.param1 != 1.0:
         return DENIED if not math.isfinite(c.param1) else ACCEPTED
-    v.after_ack(v.send_autopilot_version)
+    v.after_ack(lambda: v.send_message_by_id(mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION))
     return ACCEPTED
 
 
@@ -192,7 +194,7 @@ def _msg_id(value: float) -> int | None:
 
 def _request_message(v: "Vehicle", c: Command) -> int:
     msg_id = _msg_id(c.param1)
-    if msg_id is None or not v.can_send(msg_id):
+    if msg_id is None or not telemetry.can_build(msg_id):
         return DENIED
     v.after_ack(lambda: v.send_message_by_id(msg_id))
     return ACCEPTED
@@ -200,7 +202,7 @@ def _request_message(v: "Vehicle", c: Command) -> int:
 
 def _set_message_interval(v: "Vehicle", c: Command) -> int:
     msg_id = _msg_id(c.param1)
-    if msg_id is None or not v.can_send(msg_id) or not math.isfinite(c.param2):
+    if msg_id is None or not telemetry.can_build(msg_id) or not math.isfinite(c.param2):
         return DENIED
     interval_us = c.param2
     if interval_us == -1.0:

@@ -1,4 +1,4 @@
-"""The SITL's parameter table (ArduPlane names where ArduPlane has one).
+"""The SITL's parameter table (ArduPlane names where ArduPlane has one), and what one aircraft has in it.
 
 Values are floats on the wire (MAVLink's C-cast encoding). A parameter is either writable
 within a range, or read-only (its value comes from a getter, e.g. the receive counters).
@@ -10,7 +10,9 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from sim_bridge.sitl.transport import mavlink
+from sim_bridge.sitl.clock import SimClock
+from sim_bridge.sitl.config import VehicleConfig
+from sim_bridge.sitl.transport import RxStats, mavlink
 
 
 @dataclass
@@ -82,3 +84,35 @@ class ParamTable:
         if self.on_change is not None:
             self.on_change(name, param.value)
         return None
+
+
+#: The kinematic model also flies the paper's 1.5-2 m/s vehicles: speeds down to 0.5 m/s.
+MIN_AIRSPEED_M_S = 0.5
+
+STAT_PARAMS = {  # parameter name -> RxStats field
+    "STAT_RX_OK": "frames_ok", "STAT_RX_GARBAGE": "garbage_bytes", "STAT_RX_BADCRC": "bad_crc",
+    "STAT_RX_BADSIG": "bad_signature", "STAT_RX_MALFORM": "malformed", "STAT_RX_TRUNC": "truncated",
+    "STAT_RX_UNKNOWN": "unknown_msg", "STAT_RX_OTHERTGT": "other_target",
+    "STAT_CMD_BAD": "bad_command", "STAT_CMD_UNSUP": "unsupported_command",
+    "STAT_SP_BAD": "bad_setpoint", "STAT_PARAM_BAD": "bad_param",
+}
+
+
+def vehicle_params(c: VehicleConfig, speedup: float, stats: RxStats, clock: SimClock) -> ParamTable:
+    """One aircraft's table: its settings (writable) and its receive counters (read-only)."""
+    t = ParamTable()
+    t.add(Param("SYSID_THISMAV", c.sysid, is_int=True, getter=lambda: c.sysid))
+    t.add(Param("ROLL_LIMIT_DEG", c.bank_limit_deg, 5.0, 85.0))
+    t.add(Param("AIRSPEED_CRUISE", c.airspeed_m_s, MIN_AIRSPEED_M_S, 100.0))
+    t.add(Param("AIRSPEED_MIN", c.airspeed_min_m_s, MIN_AIRSPEED_M_S, 100.0))
+    t.add(Param("AIRSPEED_MAX", c.airspeed_max_m_s, MIN_AIRSPEED_M_S, 100.0))
+    t.add(Param("WP_LOITER_RAD", c.loiter_radius_m, -5000.0, 5000.0))
+    t.add(Param("SIM_ROLL_TC", c.roll_tc_s, 0.0, 5.0))
+    t.add(Param("SIM_WIND_SPD", c.wind_speed_m_s, 0.0, 50.0))
+    t.add(Param("SIM_WIND_DIR", c.wind_from_deg, -360.0, 360.0))
+    t.add(Param("SIM_GUIDED_TMO", c.guided_timeout_s, 0.0, 600.0))
+    t.add(Param("SIM_SPEEDUP", speedup, getter=lambda: clock.speedup))
+    for name, fld in STAT_PARAMS.items():
+        t.add(Param(name, 0, is_int=True, getter=lambda f=fld: getattr(stats, f)))
+    t.add(Param("STAT_RX_DROPPED", 0, is_int=True, getter=stats.total_dropped))
+    return t

@@ -1,13 +1,10 @@
-"""Telemetry streams: which messages are sent, how often (in simulated time), and their content.
+"""Telemetry streams: which messages are sent and how often (in simulated time).
 
 Rates follow ArduPilot: REQUEST_DATA_STREAM sets a group's rate, SET_MESSAGE_INTERVAL one
 message's interval. Every default stream runs at 1 Hz.
 """
 
 from __future__ import annotations
-
-import math
-from dataclasses import dataclass
 
 from sim_bridge.sitl.transport import mavlink
 
@@ -39,34 +36,6 @@ STREAM_GROUPS = {
 # HOME_POSITION and HEARTBEAT belong to no group: only SET_MESSAGE_INTERVAL changes them, so a
 # REQUEST_DATA_STREAM(ALL, 0) does not make ground stations lose them.
 ALL_GROUP_MESSAGES = tuple(m for ids in STREAM_GROUPS.values() for m in ids)
-
-
-@dataclass(frozen=True)
-class Nav:
-    """Everything the telemetry builders need, at one simulated instant."""
-
-    boot_ms: int
-    unix_us: int
-    lat_deg: float
-    lon_deg: float
-    alt_amsl_m: float
-    alt_rel_m: float
-    x_north_m: float  # relative to home (LOCAL_POSITION_NED)
-    y_east_m: float
-    vel_north_m_s: float
-    vel_east_m_s: float
-    vel_down_m_s: float
-    heading_rad: float  # CW from north, [0, 2pi)
-    course_rad: float
-    bank_rad: float
-    roll_rate_rad_s: float
-    yaw_rate_rad_s: float  # heading rate, positive turning right
-    airspeed_m_s: float
-    groundspeed_m_s: float
-    home_lat_deg: float
-    home_lon_deg: float
-    home_alt_m: float
-    armed: bool
 
 
 class StreamScheduler:
@@ -132,89 +101,3 @@ class StreamScheduler:
 def phase_for_sysid(sysid: int) -> float:
     """Golden-ratio spacing: any number of consecutive ids lands spread evenly over [0, 1)."""
     return (sysid * 0.6180339887498949) % 1.0
-
-
-def _cdeg(angle_rad: float) -> int:
-    return int(round(math.degrees(angle_rad) * 100.0)) % 36000
-
-
-def build(mav: mavlink.MAVLink, msg_id: int, nav: Nav):
-    """The telemetry message ``msg_id`` for ``nav``; None for one this vehicle does not make."""
-    builder = _BUILDERS.get(msg_id)
-    return None if builder is None else builder(mav, nav)
-
-
-def _global_position_int(mav, n: Nav):
-    return mav.global_position_int_encode(
-        n.boot_ms, int(round(n.lat_deg * 1e7)), int(round(n.lon_deg * 1e7)),
-        int(round(n.alt_amsl_m * 1000)), int(round(n.alt_rel_m * 1000)),
-        int(round(n.vel_north_m_s * 100)), int(round(n.vel_east_m_s * 100)),
-        int(round(n.vel_down_m_s * 100)), _cdeg(n.heading_rad))
-
-
-def _local_position_ned(mav, n: Nav):
-    return mav.local_position_ned_encode(n.boot_ms, n.x_north_m, n.y_east_m, -n.alt_rel_m,
-                                         n.vel_north_m_s, n.vel_east_m_s, n.vel_down_m_s)
-
-
-def _attitude(mav, n: Nav):
-    yaw = n.heading_rad if n.heading_rad < math.pi else n.heading_rad - 2.0 * math.pi
-    # body rates of a level coordinated turn
-    return mav.attitude_encode(n.boot_ms, n.bank_rad, 0.0, yaw, n.roll_rate_rad_s,
-                               n.yaw_rate_rad_s * math.sin(n.bank_rad),
-                               n.yaw_rate_rad_s * math.cos(n.bank_rad))
-
-
-def _vfr_hud(mav, n: Nav):
-    return mav.vfr_hud_encode(n.airspeed_m_s, n.groundspeed_m_s,
-                              int(round(math.degrees(n.heading_rad))) % 360,
-                              50 if n.armed else 0, n.alt_amsl_m, -n.vel_down_m_s)
-
-
-def _gps_raw_int(mav, n: Nav):
-    return mav.gps_raw_int_encode(
-        n.unix_us, mavlink.GPS_FIX_TYPE_3D_FIX, int(round(n.lat_deg * 1e7)),
-        int(round(n.lon_deg * 1e7)), int(round(n.alt_amsl_m * 1000)), 80, 120,
-        int(round(n.groundspeed_m_s * 100)), _cdeg(n.course_rad), 12)
-
-
-_SENSORS = (mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
-            | mavlink.MAV_SYS_STATUS_SENSOR_GPS | mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
-            | mavlink.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
-            | mavlink.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
-            | mavlink.MAV_SYS_STATUS_SENSOR_YAW_POSITION | mavlink.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
-            | mavlink.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL | mavlink.MAV_SYS_STATUS_SENSOR_BATTERY
-            | mavlink.MAV_SYS_STATUS_AHRS)
-
-
-def _sys_status(mav, n: Nav):
-    return mav.sys_status_encode(_SENSORS, _SENSORS, _SENSORS, 100, 12600, 1000, 90, 0, 0, 0, 0, 0, 0)
-
-
-def _battery_status(mav, n: Nav):
-    cells = [4200, 4200, 4200] + [65535] * 7
-    return mav.battery_status_encode(0, mavlink.MAV_BATTERY_FUNCTION_ALL, mavlink.MAV_BATTERY_TYPE_LIPO,
-                                     2500, cells, 1000, -1, -1, 90)
-
-
-def _system_time(mav, n: Nav):
-    return mav.system_time_encode(n.unix_us, n.boot_ms)
-
-
-def home_position(mav, n: Nav):
-    return mav.home_position_encode(
-        int(round(n.home_lat_deg * 1e7)), int(round(n.home_lon_deg * 1e7)),
-        int(round(n.home_alt_m * 1000)), 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, n.unix_us)
-
-
-_BUILDERS = {
-    mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: _global_position_int,
-    mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: _local_position_ned,
-    mavlink.MAVLINK_MSG_ID_ATTITUDE: _attitude,
-    mavlink.MAVLINK_MSG_ID_VFR_HUD: _vfr_hud,
-    mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: _gps_raw_int,
-    mavlink.MAVLINK_MSG_ID_SYS_STATUS: _sys_status,
-    mavlink.MAVLINK_MSG_ID_BATTERY_STATUS: _battery_status,
-    mavlink.MAVLINK_MSG_ID_SYSTEM_TIME: _system_time,
-    mavlink.MAVLINK_MSG_ID_HOME_POSITION: home_position,
-}

@@ -1,0 +1,168 @@
+"""Flight modes and guidance: the mode, arming, what each mode flies, GUIDED setpoints and their timeout.
+
+The mode chooses the flight model's guidance: GUIDED, LOITER and CIRCLE orbit where the aircraft
+is, RTL and AUTO (no mission) orbit home, the other modes fly wings level. In GUIDED a bank or
+heading setpoint replaces the orbit; when setpoints stop for ``SIM_GUIDED_TMO`` simulated
+seconds the aircraft loiters where it is and says so. As ArduPlane, every mode change forgets
+the guided speed and altitude (cruise airspeed, the altitude it is at). Mode numbers are
+ArduPlane's (``swarm_agent.autopilots.arduplane``).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable
+from dataclasses import replace
+
+from sim_bridge.sitl import model
+from sim_bridge.sitl.clock import SimClock
+from sim_bridge.sitl.config import VehicleConfig
+from sim_bridge.sitl.parameters import ParamTable
+from sim_bridge.sitl.transport import mavlink
+from swarm_agent.autopilots import arduplane
+from swarm_agent.core.frames import geodetic_to_enu
+
+log = logging.getLogger("sitl.vehicle")
+
+_MODE = arduplane.MODE_NUMBERS
+MANUAL, LOITER = _MODE["MANUAL"], _MODE["LOITER"]
+SUPPORTED_MODES = {_MODE[name] for name in ("MANUAL", "CIRCLE", "STABILIZE", "FBWA", "FBWB", "CRUISE",
+                                            "AUTO", "RTL", "LOITER", "TAKEOFF", "GUIDED")}
+#: Modes in which HEARTBEAT says GUIDED_ENABLED; and the one without STABILIZE_ENABLED.
+GUIDED_LIKE = {_MODE[name] for name in ("AUTO", "RTL", "LOITER", "GUIDED", "CIRCLE", "TAKEOFF")}
+MANUAL_LIKE = {MANUAL}
+_ORBIT_HERE = {_MODE[name] for name in ("GUIDED", "LOITER", "CIRCLE")}
+_ORBIT_HOME = {_MODE[name] for name in ("RTL", "AUTO")}
+
+
+class Flight:
+    """The aircraft as its autopilot flies it: true state, mode, arming and guidance.
+
+    ``notify(severity, text)`` tells the ground station (STATUSTEXT) what it did of its own accord.
+    """
+
+    def __init__(self, config: VehicleConfig, params: ParamTable, clock: SimClock,
+                 notify: Callable[[int, str], None]) -> None:
+        self.config = config
+        self.params = params
+        self.clock = clock
+        self.sysid = config.sysid
+        self._notify = notify
+        self.mparams = self._model_params()
+        self.mode = config.initial_mode if config.initial_mode in SUPPORTED_MODES else MANUAL
+        self.armed = config.armed
+        self.failsafe = False
+        self.setpoint_time_s: float | None = None
+        self.state = model.AircraftState(
+            t_s=clock.sim_s, east_m=config.start_east_m, north_m=config.start_north_m,
+            alt_m=config.home.alt_m + config.start_alt_rel_m,
+            heading_rad=math.radians(config.start_heading_deg) % (2 * math.pi),
+            airspeed_m_s=config.airspeed_m_s, target_airspeed_m_s=config.airspeed_m_s,
+            target_alt_m=config.home.alt_m + config.start_alt_rel_m)
+        self._home_en = self.en_of(config.home.lat_deg, config.home.lon_deg, config.home.alt_m)
+        self._enter_mode_guidance()
+
+    # ----------------------------------------------------------------- parameters
+    def _model_params(self) -> model.ModelParams:
+        p = self.params
+        spd, frm = p.value("SIM_WIND_SPD"), math.radians(p.value("SIM_WIND_DIR"))
+        return model.ModelParams(roll_limit_rad=math.radians(p.value("ROLL_LIMIT_DEG")),
+                                 roll_tc_s=p.value("SIM_ROLL_TC"),
+                                 wind_east_m_s=-spd * math.sin(frm), wind_north_m_s=-spd * math.cos(frm))
+
+    def param_changed(self, name: str, value: float) -> None:
+        self.mparams = self._model_params()
+        if name == "AIRSPEED_CRUISE":
+            self.set_target_airspeed(value)
+
+    def airspeed_range(self) -> tuple[float, float]:
+        return self.params.value("AIRSPEED_MIN"), self.params.value("AIRSPEED_MAX")
+
+    # ----------------------------------------------------------------- modes
+    def in_guided(self) -> bool:
+        return self.mode == arduplane.GUIDED
+
+    def set_mode(self, mode: int, reason: str) -> bool:
+        if mode not in SUPPORTED_MODES:
+            return False
+        self.failsafe = False
+        if mode == self.mode:
+            return True
+        log.info("sysid %d: mode %s -> %s (%s)", self.sysid, arduplane.mode_name(self.mode),
+                 arduplane.mode_name(mode), reason)
+        self.mode = mode
+        self._enter_mode_guidance()
+        # ArduPlane forgets the guided speed and altitude targets on entering any mode: cruise
+        # airspeed, and the altitude it is at
+        self.set_target_airspeed(self.params.value("AIRSPEED_CRUISE"))
+        self.set_target_alt(self.state.alt_m)
+        return True
+
+    def set_armed(self, armed: bool) -> None:
+        if armed != self.armed:
+            log.info("sysid %d: %s", self.sysid, "armed" if armed else "disarmed")
+            self._notify(mavlink.MAV_SEVERITY_INFO, "Throttle armed" if armed else "Throttle disarmed")
+        self.armed = armed
+
+    def _enter_mode_guidance(self) -> None:
+        self.setpoint_time_s = None
+        s = self.state
+        if self.mode in _ORBIT_HERE:
+            guidance = self._orbit(s.east_m, s.north_m)  # ArduPlane loiters where it is
+        elif self.mode in _ORBIT_HOME:
+            guidance = self._orbit(*self._home_en)  # no mission: circle home
+        else:
+            guidance = model.WingsLevel()
+        self.state = replace(s, guidance=guidance)
+
+    def _orbit(self, east_m: float, north_m: float, radius_m: float | None = None) -> model.Orbit:
+        r = self.params.value("WP_LOITER_RAD") if radius_m is None else radius_m
+        tightest = 1.1 * model.min_turn_radius_m(self.mparams, max(self.state.airspeed_m_s,
+                                                                   self.state.target_airspeed_m_s))
+        return model.Orbit(east_m, north_m, max(abs(r), tightest), clockwise=r >= 0)
+
+    # ----------------------------------------------------------------- guidance
+    def guided_heading(self, heading_rad: float, lat_accel_m_s2: float, use_course: bool) -> None:
+        self._guided_setpoint(model.HeadingHold(heading_rad, lat_accel_m_s2, use_course))
+
+    def guided_bank(self, bank_rad: float) -> None:
+        self._guided_setpoint(model.BankHold(bank_rad))
+
+    def _guided_setpoint(self, guidance) -> None:
+        self.state = replace(self.state, guidance=guidance)
+        self.setpoint_time_s = self.clock.sim_s
+
+    def reposition(self, lat_deg: float, lon_deg: float, alt_m: float | None, radius_m: float | None) -> None:
+        self.set_mode(arduplane.GUIDED, "reposition")
+        e, n = self.en_of(lat_deg, lon_deg, self.state.alt_m)
+        self.state = replace(self.state, guidance=self._orbit(e, n, radius_m))
+        self.setpoint_time_s = None  # a guided point holds until replaced
+        if alt_m is not None:
+            self.set_target_alt(alt_m)
+
+    def set_target_airspeed(self, airspeed_m_s: float) -> None:
+        self.state = replace(self.state, target_airspeed_m_s=airspeed_m_s)
+
+    def set_target_alt(self, alt_amsl_m: float, climb_rate_m_s: float = 0.0) -> None:
+        self.state = replace(self.state, target_alt_m=alt_amsl_m, climb_limit_m_s=climb_rate_m_s)
+
+    def en_of(self, lat_deg: float, lon_deg: float, alt_m: float) -> tuple[float, float]:
+        e, n, _ = geodetic_to_enu(lat_deg, lon_deg, alt_m, self.config.frame_origin)
+        return float(e), float(n)
+
+    # ----------------------------------------------------------------- simulation
+    def step(self) -> None:
+        """One physics step at the clock's current time, after the GUIDED setpoint timeout."""
+        tmo = self.params.value("SIM_GUIDED_TMO")
+        if (self.in_guided() and self.setpoint_time_s is not None and tmo > 0.0
+                and self.clock.sim_s - self.setpoint_time_s > tmo):
+            self._setpoint_timeout(tmo)
+        self.state = model.step(self.state, self.mparams, self.clock.dt_s)
+
+    def _setpoint_timeout(self, tmo: float) -> None:
+        self.set_mode(LOITER, "guided setpoint timeout")
+        self.failsafe = True
+        text = f"GUIDED setpoints lost {tmo:g}s: LOITER"
+        log.warning("sysid %d: %s", self.sysid, text)
+        self._notify(mavlink.MAV_SEVERITY_WARNING, text)

@@ -1,0 +1,108 @@
+"""The parameter, mission and file-transfer (MAVFTP) services, and TIMESYNC: one handler per
+message, in ``HANDLERS`` (message id -> function of the vehicle and the message).
+
+Parameters are read, listed and set as ArduPilot does: the PARAM_VALUE is the acknowledgement,
+with the old value when a set is refused. The mission is always empty, and MAVFTP answers every
+request with a NAK (no file system), so that ground stations fall back to the plain protocols.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import TYPE_CHECKING
+
+from sim_bridge.sitl.transport import mavlink
+
+if TYPE_CHECKING:
+    from sim_bridge.sitl.vehicle import Vehicle
+
+_FTP_NAK = 129
+_FTP_OPEN_FILE_RO = 4
+_FTP_ERR_FILE_NOT_FOUND = 10
+_FTP_ERR_UNKNOWN_COMMAND = 7
+
+
+def _param_name(raw) -> str:
+    if isinstance(raw, bytes):
+        raw = raw.decode("ascii", "replace")
+    return raw.split("\0", 1)[0]
+
+
+def _send_param(v: "Vehicle", idx: int) -> None:
+    p = v.params.at(idx)
+    v.send(v.enc.param_value_encode(p.name.encode(), p.current(), p.mav_type, len(v.params), idx))
+
+
+def _param_request_list(v: "Vehicle", msg) -> None:
+    for i in range(len(v.params)):
+        _send_param(v, i)
+
+
+def _param_request_read(v: "Vehicle", msg) -> None:
+    idx = msg.param_index if msg.param_index >= 0 else v.params.index_of(_param_name(msg.param_id))
+    if idx is None or v.params.at(idx) is None:
+        v.counter.count("bad_param", f"PARAM_REQUEST_READ {msg.param_id!r}/{msg.param_index}")
+        return
+    _send_param(v, idx)
+
+
+def _param_set(v: "Vehicle", msg) -> None:
+    name = _param_name(msg.param_id)
+    reason = v.params.set(name, float(msg.param_value))
+    if reason is not None:
+        v.counter.count("bad_param", f"PARAM_SET {name}={msg.param_value}: {reason}")
+        v.statustext(mavlink.MAV_SEVERITY_WARNING, f"PARAM_SET {name}: {reason}")
+    idx = v.params.index_of(name)
+    if idx is not None:
+        _send_param(v, idx)  # the PARAM_VALUE is the acknowledgement (old value if refused)
+
+
+def _mission_request_list(v: "Vehicle", msg) -> None:
+    v.send(v.enc.mission_count_encode(msg.get_srcSystem(), msg.get_srcComponent(), 0, msg.mission_type))
+
+
+def _mission_ack(v: "Vehicle", msg, result: int) -> None:
+    v.send(v.enc.mission_ack_encode(msg.get_srcSystem(), msg.get_srcComponent(), result,
+                                    getattr(msg, "mission_type", 0)))
+
+
+def _mission_count(v: "Vehicle", msg) -> None:
+    _mission_ack(v, msg, mavlink.MAV_MISSION_ACCEPTED if msg.count == 0 else mavlink.MAV_MISSION_NO_SPACE)
+
+
+def _mission_clear_all(v: "Vehicle", msg) -> None:
+    _mission_ack(v, msg, mavlink.MAV_MISSION_ACCEPTED)
+
+
+def _mission_request(v: "Vehicle", msg) -> None:
+    _mission_ack(v, msg, mavlink.MAV_MISSION_INVALID_SEQUENCE)
+
+
+def _timesync(v: "Vehicle", msg) -> None:
+    if msg.tc1 == 0:
+        v.send(v.enc.timesync_encode(int(v.clock.sim_s * 1e9), msg.ts1))
+
+
+def _file_transfer_protocol(v: "Vehicle", msg) -> None:
+    p = bytes(msg.payload)
+    seq = (p[0] | (p[1] << 8)) if len(p) >= 2 else 0
+    session, opcode = (p[2], p[3]) if len(p) >= 4 else (0, 0)
+    error = _FTP_ERR_FILE_NOT_FOUND if opcode == _FTP_OPEN_FILE_RO else _FTP_ERR_UNKNOWN_COMMAND
+    reply = bytes([(seq + 1) & 0xFF, ((seq + 1) >> 8) & 0xFF, session, _FTP_NAK, 1, opcode, 0, 0,
+                   0, 0, 0, 0, error])
+    v.send(v.enc.file_transfer_protocol_encode(0, msg.get_srcSystem(), msg.get_srcComponent(),
+                                               list(reply.ljust(251, b"\0"))))
+
+
+HANDLERS: dict[int, Callable[["Vehicle", object], None]] = {
+    mavlink.MAVLINK_MSG_ID_PARAM_REQUEST_LIST: _param_request_list,
+    mavlink.MAVLINK_MSG_ID_PARAM_REQUEST_READ: _param_request_read,
+    mavlink.MAVLINK_MSG_ID_PARAM_SET: _param_set,
+    mavlink.MAVLINK_MSG_ID_MISSION_REQUEST_LIST: _mission_request_list,
+    mavlink.MAVLINK_MSG_ID_MISSION_COUNT: _mission_count,
+    mavlink.MAVLINK_MSG_ID_MISSION_CLEAR_ALL: _mission_clear_all,
+    mavlink.MAVLINK_MSG_ID_MISSION_REQUEST: _mission_request,
+    mavlink.MAVLINK_MSG_ID_MISSION_REQUEST_INT: _mission_request,
+    mavlink.MAVLINK_MSG_ID_TIMESYNC: _timesync,
+    mavlink.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL: _file_transfer_protocol,
+}
