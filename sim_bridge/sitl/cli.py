@@ -18,7 +18,7 @@ from sim_bridge.sitl.clock import SimClock  # noqa: E402
 from sim_bridge.sitl.config import VehicleConfig, default_endpoint  # noqa: E402
 from sim_bridge.sitl.launch import ready_line  # noqa: E402
 from sim_bridge.sitl.runner import SitlRunner  # noqa: E402
-from sim_bridge.sitl.transport import mavlink  # noqa: E402
+from swarm_agent.autopilots import arduplane  # noqa: E402
 from swarm_agent.core.frames import GeoOrigin  # noqa: E402
 
 
@@ -41,14 +41,10 @@ def _start(text: str) -> list[float]:
 
 
 def _mode(text: str) -> int:
-    value = mavlink.enums["PLANE_MODE"]
-    for number, entry in value.items():
-        if entry.name in (text.upper(), "PLANE_MODE_" + text.upper()):
-            return number
-    aliases = {"FBWA": mavlink.PLANE_MODE_FLY_BY_WIRE_A, "FBWB": mavlink.PLANE_MODE_FLY_BY_WIRE_B}
-    if text.upper() in aliases:
-        return aliases[text.upper()]
-    raise argparse.ArgumentTypeError(f"unknown Plane mode {text!r}")
+    try:
+        return arduplane.MODE_NUMBERS[text.upper()]
+    except KeyError:
+        raise argparse.ArgumentTypeError(f"unknown Plane mode {text!r}") from None
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -76,7 +72,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--loiter-radius", type=float, default=60.0, help="WP_LOITER_RAD, m (negative = CCW)")
     p.add_argument("--guided-timeout", type=float, default=3.0,
                    help="GUIDED setpoint timeout in simulated s before LOITER (0 = never)")
-    p.add_argument("--mode", type=_mode, default=mavlink.PLANE_MODE_MANUAL, help="initial Plane mode")
+    p.add_argument("--mode", type=_mode, default=arduplane.MODE_NUMBERS["MANUAL"], help="initial Plane mode")
     p.add_argument("--armed", action="store_true", help="start armed")
     p.add_argument("--speedup", type=float, default=1.0, help="simulated seconds per wall second")
     p.add_argument("--start-epoch", type=float,
