@@ -10,6 +10,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from sim_bridge.radio import RadioParams
+from sim_bridge.sitl.config import VehicleConfig
+from sim_bridge.sitl.truth import TRUTH_RATE_HZ
 from swarm_agent.agent import check_peer_area_cells, check_turn_rate_reachable
 from swarm_agent.config.agent_settings import AgentSettings
 from swarm_agent.config.errors import ConfigError, Violation, settings_from_dict
@@ -20,12 +22,12 @@ from swarm_agent.config.scenario import Scenario
 class SitlSettings:
     """The ``[sitl]`` section: how the simulated aircraft behave in swarm runs."""
 
-    roll_tc_s: float = 0.5
-    guided_timeout_s: float = 3.0
-    loiter_radius_m: float = 60.0
-    wind_speed_m_s: float = 0.0
-    wind_from_deg: float = 0.0
-    truth_rate_hz: float = 20.0
+    roll_tc_s: float = VehicleConfig.roll_tc_s
+    guided_timeout_s: float = VehicleConfig.guided_timeout_s
+    loiter_radius_m: float = VehicleConfig.loiter_radius_m
+    wind_speed_m_s: float = VehicleConfig.wind_speed_m_s
+    wind_from_deg: float = VehicleConfig.wind_from_deg
+    truth_rate_hz: float = TRUTH_RATE_HZ
 
     @classmethod
     def from_dict(cls, raw: dict) -> "SitlSettings":

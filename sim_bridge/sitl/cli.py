@@ -18,6 +18,7 @@ from sim_bridge.sitl.clock import SimClock  # noqa: E402
 from sim_bridge.sitl.config import VehicleConfig, default_endpoint  # noqa: E402
 from sim_bridge.sitl.launch import ready_line  # noqa: E402
 from sim_bridge.sitl.runner import SitlRunner  # noqa: E402
+from sim_bridge.sitl.truth import TRUTH_RATE_HZ  # noqa: E402
 from swarm_agent.autopilots import arduplane  # noqa: E402
 from swarm_agent.core.frames import GeoOrigin  # noqa: E402
 
@@ -48,6 +49,7 @@ def _mode(text: str) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    d = VehicleConfig  # its defaults are the command line's
     p = argparse.ArgumentParser(prog="swarm-sitl", description=__doc__,
                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("--instance", type=int, default=0, help="instance I: sysid I+1, TCP 5760+10*I")
@@ -56,23 +58,23 @@ def build_parser() -> argparse.ArgumentParser:
                    help="system id of the first aircraft (default I+1; the others follow), or once per aircraft")
     p.add_argument("--endpoint", action="append", default=[],
                    help="MAVLink endpoint, once per aircraft (tcpin:/udpin:/udpout:HOST:PORT; port 0 = any)")
-    p.add_argument("--home", type=_geo, default=VehicleConfig.home, help="home LAT,LON[,ALT_AMSL]")
+    p.add_argument("--home", type=_geo, default=d.home, help="home LAT,LON[,ALT_AMSL]")
     p.add_argument("--swarm-origin", type=_geo, help="origin LAT,LON[,ALT] of the East/North frame (default home)")
     p.add_argument("--start", type=_start, action="append", default=[],
                    help="initial EAST,NORTH[,HEADING_DEG] in the frame, once per aircraft")
-    p.add_argument("--heading-deg", type=float, default=0.0, help="initial heading, clockwise from north")
-    p.add_argument("--alt", type=float, default=100.0, help="initial altitude above home, m")
-    p.add_argument("--airspeed", type=float, default=20.0, help="cruise airspeed, m/s")
-    p.add_argument("--airspeed-min", type=float, default=12.0)
-    p.add_argument("--airspeed-max", type=float, default=30.0)
-    p.add_argument("--bank-limit-deg", type=float, default=45.0, help="ROLL_LIMIT_DEG")
-    p.add_argument("--roll-tc", type=float, default=0.5, help="bank time constant, s (0 = ideal)")
-    p.add_argument("--wind", type=lambda t: _floats(t, 2, 2), default=[0.0, 0.0],
+    p.add_argument("--heading-deg", type=float, default=d.start_heading_deg, help="initial heading, clockwise from north")
+    p.add_argument("--alt", type=float, default=d.start_alt_rel_m, help="initial altitude above home, m")
+    p.add_argument("--airspeed", type=float, default=d.airspeed_m_s, help="cruise airspeed, m/s")
+    p.add_argument("--airspeed-min", type=float, default=d.airspeed_min_m_s)
+    p.add_argument("--airspeed-max", type=float, default=d.airspeed_max_m_s)
+    p.add_argument("--bank-limit-deg", type=float, default=d.bank_limit_deg, help="ROLL_LIMIT_DEG")
+    p.add_argument("--roll-tc", type=float, default=d.roll_tc_s, help="bank time constant, s (0 = ideal)")
+    p.add_argument("--wind", type=lambda t: _floats(t, 2, 2), default=[d.wind_speed_m_s, d.wind_from_deg],
                    help="constant wind SPEED_M_S,FROM_DEG")
-    p.add_argument("--loiter-radius", type=float, default=60.0, help="WP_LOITER_RAD, m (negative = CCW)")
-    p.add_argument("--guided-timeout", type=float, default=3.0,
+    p.add_argument("--loiter-radius", type=float, default=d.loiter_radius_m, help="WP_LOITER_RAD, m (negative = CCW)")
+    p.add_argument("--guided-timeout", type=float, default=d.guided_timeout_s,
                    help="GUIDED setpoint timeout in simulated s before LOITER (0 = never)")
-    p.add_argument("--mode", type=_mode, default=arduplane.MODE_NUMBERS["MANUAL"], help="initial Plane mode")
+    p.add_argument("--mode", type=_mode, default=d.initial_mode, help="initial Plane mode")
     p.add_argument("--armed", action="store_true", help="start armed")
     p.add_argument("--speedup", type=float, default=1.0, help="simulated seconds per wall second")
     p.add_argument("--start-epoch", type=float,
@@ -86,7 +88,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--zenoh-connect", action="append", default=[], help="Zenoh endpoint to connect to")
     p.add_argument("--zenoh-listen", action="append", default=[], help="Zenoh endpoint to listen on")
     p.add_argument("--swarm-id", default="default", help="swarm id in swarm/<swarm_id>/truth/<sysid>")
-    p.add_argument("--truth-rate-hz", type=float, default=20.0, help="truth samples per simulated second")
+    p.add_argument("--truth-rate-hz", type=float, default=TRUTH_RATE_HZ, help="truth samples per simulated second")
     p.add_argument("--log-level", default="INFO")
     return p
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from swarm_agent.autopilots import arduplane
 from swarm_agent.core.frames import GeoOrigin
 
 
@@ -30,7 +31,7 @@ class VehicleConfig:
     wind_from_deg: float = 0.0  # direction the wind blows from, clockwise from north
     loiter_radius_m: float = 60.0  # ArduPlane WP_LOITER_RAD; negative = counter-clockwise
     guided_timeout_s: float = 3.0  # 0 = never time out
-    initial_mode: int = 0  # Plane custom_mode (MANUAL)
+    initial_mode: int = arduplane.MODE_NUMBERS["MANUAL"]  # ArduPlane custom_mode
     armed: bool = False
     endpoint: str = default_endpoint(0)
     signing_key: bytes | None = None

@@ -13,7 +13,7 @@ from collections.abc import Callable, Sequence
 from sim_bridge.sitl import transport
 from sim_bridge.sitl.clock import SimClock
 from sim_bridge.sitl.config import VehicleConfig
-from sim_bridge.sitl.truth import TruthState
+from sim_bridge.sitl.truth import TRUTH_RATE_HZ, TruthState
 from sim_bridge.sitl.vehicle import Vehicle
 
 log = logging.getLogger("sitl")
@@ -24,7 +24,7 @@ _HOUSEKEEPING_PERIOD = 50
 
 class SitlRunner:
     def __init__(self, configs: Sequence[VehicleConfig], clock: SimClock,
-                 truth_sink: Callable[[TruthState], None] | None = None, truth_rate_hz: float = 20.0) -> None:
+                 truth_sink: Callable[[TruthState], None] | None = None, truth_rate_hz: float = TRUTH_RATE_HZ) -> None:
         self.clock = clock
         self.vehicles = [Vehicle(c, clock, clock.speedup) for c in configs]
         self.truth_sink = truth_sink

@@ -19,6 +19,7 @@ import struct
 from dataclasses import dataclass
 
 TRUTH_VERSION = 1
+TRUTH_RATE_HZ = 20.0  # samples per simulated second, unless asked otherwise
 _FORMAT = struct.Struct("<BBBBdddddfffffffff")
 TRUTH_SIZE = _FORMAT.size
 _FLAG_ARMED = 0x01
