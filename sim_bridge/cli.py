@@ -22,10 +22,10 @@ from swarm_agent.exit_codes import (
 def cmd_batch(args) -> int:
     from sim_bridge.batch import simulate
     from sim_bridge.run_files import write_run_output
-    from swarm_agent.config.scenario import load_scenario
+    from swarm_agent.config.scenario import initial_state, load_scenario
 
     scenario = load_scenario(args.config, args.set)
-    _print_warnings(scenario.warnings, sys.stderr)
+    _print_warnings([*scenario.warnings, *initial_state(scenario).warnings], sys.stderr)
     radio = radio_with_overrides(scenario.sections.get("radio", {}), args)
     result = simulate(
         scenario,
@@ -59,14 +59,14 @@ def cmd_run(args) -> int:
     from swarm_agent.config.scenario import initial_state, load_scenario
 
     scenario = load_scenario(args.config, args.set)
-    initial_state(scenario)  # refuse before starting anything
-    _print_warnings(scenario.warnings, sys.stderr)
+    initial = initial_state(scenario)  # refuse before starting anything
     options = SwarmOptions(
         out_dir=Path(args.out), speedup=args.speedup, duration_s=args.duration, loss=args.loss,
         latency_ms=args.latency, jitter_ms=args.jitter, seed=args.seed,
         ready_timeout_s=args.ready_timeout, progress=not args.no_progress, aircraft_per_sitl=args.aircraft_per_sitl,
     )
     with SwarmRun(Path(args.config), scenario, options, overrides=args.set) as run:
+        _print_warnings([*scenario.warnings, *initial.warnings, *run.warnings], sys.stderr)
         try:
             run.start()
             run.wait_ready()
@@ -125,10 +125,10 @@ def cmd_check(args) -> int:
     from swarm_agent.config.scenario import initial_state, load_scenario
 
     scenario = load_scenario(args.config, args.set)
-    initial_state(scenario)
-    swarm_sections(scenario)
+    initial = initial_state(scenario)
+    sections = swarm_sections(scenario)
     print(f"{args.config}: {scenario.name}, {len(scenario.vehicles)} vehicles, accepted")
-    _print_warnings(scenario.warnings, sys.stdout, every=True)
+    _print_warnings([*scenario.warnings, *initial.warnings, *sections.warnings], sys.stdout, every=True)
     return EXIT_OK
 
 

@@ -53,6 +53,7 @@ class SwarmRun:
         self.overrides = list(overrides)
         sections = swarm_sections(scenario)  # here, not in every agent's log
         self.agent_settings, self.sitl_settings = sections.agent, sections.sitl
+        self.warnings = sections.warnings
         self.swarm_id = self.agent_settings.swarm_id
         self.duration_s = options.duration_s if options.duration_s is not None else scenario.duration_s
         self.out = Path(options.out_dir)

@@ -16,6 +16,7 @@ from swarm_agent.agent import check_peer_area_cells, check_turn_rate_reachable
 from swarm_agent.config.agent_settings import AgentSettings
 from swarm_agent.config.errors import ConfigError, Violation, settings_from_dict
 from swarm_agent.config.scenario import Scenario
+from swarm_agent.core.neighbours import check_ghost_margin
 
 
 @dataclass(frozen=True)
@@ -55,13 +56,16 @@ class SwarmSections:
     agent: AgentSettings
     radio: RadioParams
     sitl: SitlSettings
+    warnings: tuple[Violation, ...]  # what the run would fly with but should know (ghost margins)
 
 
 def swarm_sections(scenario: Scenario) -> SwarmSections:
     """``[agent]``, ``[radio]`` and ``[sitl]``, each validated, and what they must agree on with
     the swarm: every vehicle's turn-rate limit within the bank limit, area cells wider than the
     radio hears. Everything wrong is refused together, before any process starts; this is also
-    what ``swarm-sim check`` checks."""
+    what ``swarm-sim check`` checks. Warned of: an aircraft that, once its agent is silent, could
+    stray from its ghost point by more than the margin (the SITL's GUIDED timeout and loiter
+    radius, ``core.neighbours.check_ghost_margin``)."""
     problems: list[Violation] = []
 
     def table(cls, name: str):
@@ -79,7 +83,11 @@ def swarm_sections(scenario: Scenario) -> SwarmSections:
             problems += _refusals(check_peer_area_cells, scenario, agent, radio.range_m)
     if problems:
         raise ConfigError(problems, "swarm run")
-    return SwarmSections(agent, radio, sitl)
+    max_r_b_m = float(scenario.gains().r_b_m.max())
+    warnings = tuple(w for v in scenario.vehicles for w in check_ghost_margin(
+        scenario.geometry, max_r_b_m, f"vehicles[id={v.id}]", v.params.speed_m_s, sitl.guided_timeout_s,
+        sitl.loiter_radius_m))
+    return SwarmSections(agent, radio, sitl, warnings)
 
 
 def _refusals(check, *args) -> list[Violation]:

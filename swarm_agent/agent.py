@@ -34,7 +34,7 @@ from swarm_agent.config.errors import ConfigError, Violation
 from swarm_agent.config.scenario import Scenario
 from swarm_agent.core.control import advance_auxiliary, control_step, initial_aux_position
 from swarm_agent.core.frames import bank_for_turn_rate, heading_setpoint_rad, max_turn_rate_for_bank_limit
-from swarm_agent.core.neighbours import NeighbourTable
+from swarm_agent.core.neighbours import NeighbourTable, check_ghost_margin
 from swarm_agent.core.params import ControlGains
 from swarm_agent.core.stream_rate import StreamRateWatch
 from swarm_agent.core.trajectories import DesiredTracks
@@ -305,9 +305,11 @@ class Agent:
     # --- the loop ----------------------------------------------------------------------
 
     def start(self, heartbeat_timeout_s: float = 30.0) -> None:
-        """Connect, ask for the streams the loop needs, and engage the way the settings say."""
+        """Connect, ask for the streams the loop needs, check what the aircraft would do should
+        the agent fall silent, and engage the way the settings say."""
         self.autopilot.wait_heartbeat(heartbeat_timeout_s)
         self.autopilot.request_streams()
+        self._check_ghost_margin()
         switch = self.settings.engage == "switch"
         if switch:
             self.autopilot.engage_guided()
@@ -317,6 +319,16 @@ class Agent:
             # refused here, the agent does not start; every engagement asks again (ArduPlane
             # forgets them at each mode change and takes them only in GUIDED)
             self.autopilot.hold_speed_and_altitude(float(self.gains.speed_m_s[0]), self.settings.altitude_m)
+
+    def _check_ghost_margin(self) -> None:
+        """Once silent, our aircraft flies on and then loiters (the autopilot says how); our
+        peers keep clear of its ghost with the swarm's margin (``check_ghost_margin``)."""
+        loss = self.autopilot.setpoint_loss()
+        for w in check_ghost_margin(self.scenario.geometry, float(self.scenario.gains().r_b_m.max()),
+                                    f"vehicle {self.vehicle_id}", float(self.gains.speed_m_s[0]), loss.lapse_s,
+                                    loss.loiter_radius_m):
+            self.counters["ghost_margin_short"] += 1
+            log.warning("%s", w)
 
     def run_once(self, timeout_s: float = 0.05) -> None:
         """Wait up to ``timeout_s`` for telemetry; tick on the newest sample; run the failsafes.

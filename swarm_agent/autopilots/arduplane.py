@@ -7,6 +7,8 @@
   airspeed), so they are asked for at every engagement, not once.
 * Its HEARTBEAT's ``custom_mode`` is the mode; ``base_mode``'s safety bit says armed.
 * Its bank is limited by ROLL_LIMIT_DEG, which ``[agent] bank_limit_deg`` must not exceed.
+* When SET_ATTITUDE_TARGET stops it lets the last one lapse after ``SETPOINT_LAPSE_S`` of its
+  own time and loiters with radius WP_LOITER_RAD (negative: counter-clockwise).
 
 Mode numbers are ArduPlane's ``custom_mode`` values, named as ground stations show them
 (pymavlink's ``mode_mapping_apm``, which MAVProxy uses).
@@ -21,7 +23,7 @@ from swarm_agent.transport.mavlink_link import AutopilotLink
 from pymavlink import mavutil  # noqa: E402  (after the link, which selects MAVLink 2)
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
-from swarm_agent.autopilots.base import AutopilotStatus, CommandRequest  # noqa: E402
+from swarm_agent.autopilots.base import AutopilotStatus, CommandRequest, SetpointLoss  # noqa: E402
 from swarm_agent.messages import Setpoint, SetpointKind  # noqa: E402
 from swarm_agent.transport import mavlink_codec as codec  # noqa: E402
 
@@ -38,6 +40,8 @@ ATTITUDE_TYPE_MASK = (
 )
 GUIDED_REQUEST = CommandRequest(mavlink.MAV_CMD_DO_SET_MODE, (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, GUIDED),
                                 label="GUIDED")
+SETPOINT_LAPSE_S = 3.0  # SET_ATTITUDE_TARGET's override lapses this long after the last one
+LOITER_RADIUS_PARAM = "WP_LOITER_RAD"
 HEADING_TYPE_COURSE_OVER_GROUND = 0  # GUIDED_CHANGE_HEADING param1
 SPEED_TYPE_AIRSPEED = 0  # GUIDED_CHANGE_SPEED param1
 
@@ -96,6 +100,9 @@ class ArduPlane(AutopilotLink):
         self.require((GUIDED_REQUEST,))
         # accepted: in GUIDED now, not only from the next (1 Hz) heartbeat on
         self.status = AutopilotStatus("GUIDED", True, self.armed)
+
+    def setpoint_loss(self) -> SetpointLoss:
+        return SetpointLoss(SETPOINT_LAPSE_S, abs(self.read_parameter(LOITER_RADIUS_PARAM)))
 
     def speed_and_altitude_requests(self, airspeed_m_s: float, altitude_m: float) -> tuple[CommandRequest, ...]:
         """Asked for at every engagement: ArduPlane forgets both at every mode change (its

@@ -59,6 +59,15 @@ class AutopilotStatus:
     armed: bool
 
 
+@dataclass(frozen=True)
+class SetpointLoss:
+    """What the aircraft does when the agent's setpoints stop: it flies on for ``lapse_s`` of
+    autopilot time, then loiters at ``loiter_radius_m`` (the ghost its peers keep clear of)."""
+
+    lapse_s: float
+    loiter_radius_m: float
+
+
 class CompanionStatus(enum.Enum):
     """The agent's own HEARTBEAT status: commanding, not commanding, in a failsafe."""
 
@@ -112,6 +121,9 @@ class Autopilot(Protocol):
 
     def hold_speed_and_altitude(self, airspeed_m_s: float, altitude_m: float) -> None:
         """Ask for the airspeed and the altitude above the swarm origin, until accepted."""
+
+    def setpoint_loss(self) -> SetpointLoss:
+        """What the aircraft does when setpoints stop, from the autopilot's own parameters."""
 
     def stream_requests(self) -> tuple[CommandRequest, ...]:
         """The requests of ``request_streams``, for the loop to send without waiting."""

@@ -297,6 +297,7 @@ class InitialState:
     aux_position_m: np.ndarray  # z^alpha_i(0), (N, 2)
     target_m: np.ndarray  # z^o_i(0) = z^alpha_i(0)
     heading_matched: np.ndarray  # (N,) bool: phi^alpha(0) = phi(0) was reachable
+    warnings: tuple[Violation, ...]  # one per vehicle whose phi^alpha(0) = phi(0) was not
 
 
 def initial_state(scenario: Scenario) -> InitialState:
@@ -310,4 +311,10 @@ def initial_state(scenario: Scenario) -> InitialState:
     problems = check_initial_aux(scenario.ids, aux, scenario.geometry)
     if problems:
         raise ConfigError(problems, f"scenario {scenario.name!r} initial state")
-    return InitialState(position, heading, aux, aux.copy(), matched)
+    warnings = tuple(
+        Violation("initial_heading", f"vehicles[id={vid}]: initial heading {phi:.4g} rad is beyond Remark 4.1's "
+                                     f"reach (theta0 = phi(0) / s(D0) would exceed pi): theta0 is clipped to +-pi "
+                                     f"and the heading loop absorbs the rest", severity="warn")
+        for vid, phi, ok in zip(scenario.ids.tolist(), heading.tolist(), matched.tolist()) if not ok
+    )
+    return InitialState(position, heading, aux, aux.copy(), matched, warnings)

@@ -42,11 +42,13 @@ Silent-peer failsafe
 
     Why this keeps separation: the controller keeps our auxiliary at least r_alpha from every
     neighbour auxiliary, here the ghost point, and our aircraft stays within r_B of our
-    auxiliary, so our aircraft stays at least r_alpha - r_B >= r + r_B from the ghost point
-    (the parameter rule r_alpha >= r + 2 r_B). The ghost aircraft stays within
-    v * t_timeout + loiter radius of that point (it flies at most v * t_timeout on its last
-    setpoint, then circles there). Separation r is therefore kept as long as
-    v * t_timeout + loiter radius <= r_B; ``ghost_margin_ok`` implements that check.
+    auxiliary, so our aircraft stays at least r_alpha - r_B from the ghost point. The ghost
+    aircraft stays within v * t_lapse + loiter radius of that point (it flies at most
+    v * t_lapse on its last setpoint, then circles there). Separation r is therefore kept as
+    long as v * t_lapse + loiter radius <= r_alpha - r - max r_B (at least max r_B, by the
+    parameter rule r_alpha >= r + 2 max r_B); ``check_ghost_margin`` checks it, for
+    ``swarm-sim check`` with the simulated autopilot's timeout and loiter radius, and at agent
+    start-up with what the real autopilot says (docs/zenoh.md, "Neighbour table").
 
     Limits of the argument, for whoever sets the parameters: (1) during the first
     ``stale_after_s`` after the last message the frozen auxiliary is still used, and the silent
@@ -65,23 +67,40 @@ from typing import Sequence
 
 import numpy as np
 
+from swarm_agent.config.errors import Violation
+from swarm_agent.core.params import RULE_TOLERANCE, SwarmGeometry
 from swarm_agent.messages import PeerState, PeerStatus
 
 # Status flags with which the sender tells that its aircraft does not follow its auxiliary.
 GHOST_STATUS = PeerStatus.TELEMETRY_STALE | PeerStatus.AUTOPILOT_LINK_LOST
 
 
-def ghost_margin_ok(r_b_m: float, peer_speed_m_s: float, guided_timeout_s: float, loiter_radius_m: float) -> bool:
-    """True if a silent peer stays within r_B of its ghost point: v * t_timeout + loiter <= r_B.
+def ghost_margin_m(geometry: SwarmGeometry, max_r_b_m: float) -> float:
+    """How far a silent aircraft may stray from its ghost point with separation r still kept:
+    r^alpha - r - max r_B (every other aircraft keeps r^alpha - r_B from that point)."""
+    return geometry.r_alpha_m - geometry.safe_distance_m - max_r_b_m
 
-    Raises ValueError for negative or non-finite arguments.
-    """
-    values = {"r_b_m": r_b_m, "peer_speed_m_s": peer_speed_m_s,
-              "guided_timeout_s": guided_timeout_s, "loiter_radius_m": loiter_radius_m}
+
+def check_ghost_margin(geometry: SwarmGeometry, max_r_b_m: float, who: str, speed_m_s: float,
+                       lapse_s: float, loiter_radius_m: float) -> list[Violation]:
+    """A warning when ``who``, once silent, could stray further from its ghost point than
+    ``ghost_margin_m``: it flies on for ``lapse_s`` after its last setpoint, at ``speed_m_s``,
+    then loiters at ``loiter_radius_m``. Raises ValueError for negative or non-finite values."""
+    values = {"speed_m_s": speed_m_s, "lapse_s": lapse_s, "loiter_radius_m": loiter_radius_m}
     for name, value in values.items():
         if not math.isfinite(value) or value < 0.0:
             raise ValueError(f"{name} must be finite and >= 0, got {value}")
-    return peer_speed_m_s * guided_timeout_s + loiter_radius_m <= r_b_m
+    stray = speed_m_s * lapse_s + loiter_radius_m
+    margin = ghost_margin_m(geometry, max_r_b_m)
+    if stray <= margin * (1.0 + RULE_TOLERANCE):
+        return []
+    return [Violation(
+        "ghost_margin",
+        f"{who}: once silent it may stray v t + loiter radius = {speed_m_s:g} m/s x {lapse_s:g} s + "
+        f"{loiter_radius_m:g} m = {stray:.4g} m from its ghost point, more than r_alpha - r - max r_B = "
+        f"{margin:.4g} m: separation from it is not guaranteed while its agent is silent",
+        severity="warn",
+    )]
 
 
 @dataclass(frozen=True)

@@ -149,6 +149,18 @@ def command_message(request: CommandRequest, target_system: int, confirmation: i
                                                p[0], p[1], p[2], p[3], int(p[4]), int(p[5]), p[6])
 
 
+def param_request_read(name: str, target_system: int):
+    """PARAM_REQUEST_READ of one parameter by name (index -1) from the autopilot."""
+    return mavlink.MAVLink_param_request_read_message(target_system, mavlink.MAV_COMP_ID_AUTOPILOT1,
+                                                      name.encode("ascii"), -1)
+
+
+def param_name(param_value) -> str:
+    """A PARAM_VALUE's name (pymavlink gives str or bytes, NUL-padded to 16)."""
+    raw = param_value.param_id
+    return (raw.decode("ascii", "replace") if isinstance(raw, bytes) else raw).rstrip("\x00")
+
+
 def stream_requests(rate_hz: float) -> tuple[CommandRequest, ...]:
     """SET_MESSAGE_INTERVAL: position and attitude at ``rate_hz``, the clock at 1 Hz."""
     interval_us = 1e6 / rate_hz

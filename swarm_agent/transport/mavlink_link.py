@@ -78,6 +78,7 @@ class AutopilotLink(abc.ABC):
         self._boot_to_swarm_s: float | None = None  # SYSTEM_TIME: unix - boot
         self._yaw_rate_rad_s = 0.0
         self._acks: dict[int, int] = {}
+        self._params: dict[str, float] = {}  # PARAM_VALUEs heard, by name
         self.answers: dict[int, list[int]] = {}  # MAV_RESULTs per command sent by send_requests
 
     @abc.abstractmethod
@@ -216,6 +217,8 @@ class AutopilotLink(abc.ABC):
             answers = self.answers.get(msg.command)
             if answers is not None:
                 answers.append(msg.result)
+        elif kind == "PARAM_VALUE":
+            self._params[codec.param_name(msg)] = msg.param_value
         elif kind == "SYSTEM_TIME":
             offset = codec.boot_to_swarm_s(msg)
             if offset is not None:
@@ -260,6 +263,21 @@ class AutopilotLink(abc.ABC):
         raise AutopilotError(ErrorKind.TIMED_OUT,
                              f"{codec.describe(request)}: no COMMAND_ACK after {s.command_retries} tries",
                              request.command, name)
+
+    def read_parameter(self, name: str) -> float:
+        """PARAM_REQUEST_READ until its PARAM_VALUE comes (``command_retries`` tries)."""
+        s = self.settings
+        for _ in range(s.command_retries):
+            if self.conn is None:
+                raise AutopilotError(ErrorKind.NO_LINK, f"parameter {name}: no connection to {s.url}")
+            self._params.pop(name, None)
+            self._send(codec.param_request_read(name, s.system_id))
+            deadline = time.monotonic() + s.command_timeout_s
+            while time.monotonic() < deadline:
+                self.poll(timeout_s=0.05)
+                if name in self._params:
+                    return self._params.pop(name)
+        raise AutopilotError(ErrorKind.TIMED_OUT, f"parameter {name}: no PARAM_VALUE after {s.command_retries} tries")
 
     def require(self, requests: tuple[CommandRequest, ...]) -> None:
         """Send one request at a time, each until it is accepted (AutopilotError otherwise)."""

@@ -170,6 +170,18 @@ def test_check_accepts_a_good_scenario(capsys):
     assert "accepted" in capsys.readouterr().out
 
 
+def test_check_warns_of_a_silent_aircraft_that_could_stray_beyond_the_ghost_margin(capsys):
+    # 12 m/s x 3 s + 400 m loiter > r_alpha - r - max r_B = 345.6 m
+    assert main(["check", str(CONFIG / "sitl_headon.toml"), "--set", "sitl.loiter_radius_m=400"]) == 0
+    out = capsys.readouterr().out
+    assert out.count("warning: [ghost_margin]") == 2 and "vehicles[id=1]: once silent" in out
+
+
+def test_check_warns_of_an_initial_heading_beyond_remark_4_1(capsys):
+    assert main(["check", str(CONFIG / "headon2.toml")]) == 0
+    assert "warning: [initial_heading] vehicles[id=2]" in capsys.readouterr().out
+
+
 @pytest.mark.parametrize("override, names", [
     ("agent.control_rate_hz=0", "agent.control_rate_hz"),
     ("agent.bank_limit_deg=10", "vehicles[id=1]: omega_bar"),

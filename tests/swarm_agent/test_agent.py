@@ -16,7 +16,14 @@ from collections import Counter
 import pytest
 
 from swarm_agent.agent import Agent, Phase
-from swarm_agent.autopilots.base import Autopilot, AutopilotError, CommandRequest, CompanionStatus, ErrorKind
+from swarm_agent.autopilots.base import (
+    Autopilot,
+    AutopilotError,
+    CommandRequest,
+    CompanionStatus,
+    ErrorKind,
+    SetpointLoss,
+)
 from swarm_agent.config.agent_settings import AgentSettings
 from swarm_agent.config.scenario import load_scenario
 from swarm_agent.core.frames import GRAVITY_M_S2
@@ -63,6 +70,7 @@ class FakeAutopilot:
         self.forgotten: list[tuple[CommandRequest, ...]] = []
         self.setpoints: list[Setpoint] = []
         self.heartbeats: list[CompanionStatus] = []
+        self.loss = SetpointLoss(lapse_s=3.0, loiter_radius_m=60.0)
 
     def _step(self, name: str, command: int) -> None:
         self.asked.append(name)
@@ -102,6 +110,10 @@ class FakeAutopilot:
 
     def hold_speed_and_altitude(self, airspeed_m_s: float, altitude_m: float) -> None:
         self._step("speed_altitude", 43000)
+
+    def setpoint_loss(self) -> SetpointLoss:
+        self.asked.append("setpoint_loss")
+        return self.loss
 
     def stream_requests(self) -> tuple[CommandRequest, ...]:
         return tuple(CommandRequest(511, (msg_id, 1e6 / RATE_HZ)) for msg_id in (33, 30, 2))
@@ -259,23 +271,38 @@ def test_the_agent_imports_no_pymavlink():
 def test_start_up_switches_to_guided_and_holds_speed_and_altitude():
     f = Flight()
     f.agent.start()
-    assert f.autopilot.asked == ["heartbeat", "streams", "guided", "speed_altitude"]
+    assert f.autopilot.asked == ["heartbeat", "streams", "setpoint_loss", "guided", "speed_altitude"]
 
 
 def test_start_up_left_to_wait_selects_no_mode_and_asks_no_speed():
     f = Flight(engage="wait")
     f.agent.start()
-    assert f.autopilot.asked == ["heartbeat", "streams"]
+    assert f.autopilot.asked == ["heartbeat", "streams", "setpoint_loss"]
 
 
 def test_start_up_arms_only_a_disarmed_aircraft_when_told_to():
     f = Flight(arm=True)
     f.autopilot.armed = False
     f.agent.start()
-    assert f.autopilot.asked == ["heartbeat", "streams", "guided", "arm", "speed_altitude"]
+    assert f.autopilot.asked == ["heartbeat", "streams", "setpoint_loss", "guided", "arm", "speed_altitude"]
     g = Flight(arm=True)
     g.agent.start()
     assert "arm" not in g.autopilot.asked
+
+
+def test_start_up_warns_when_a_silent_aircraft_could_stray_beyond_the_ghost_margin(caplog):
+    f = Flight()
+    f.autopilot.loss = SetpointLoss(lapse_s=3.0, loiter_radius_m=400.0)  # 12 x 3 + 400 m > 345.6 m
+    f.agent.start()
+    assert f.agent.counters["ghost_margin_short"] == 1
+    assert "[ghost_margin] vehicle 1: once silent it may stray" in caplog.text
+    assert f.agent.phase is Phase.WAITING  # a warning: the agent still starts
+
+
+def test_start_up_within_the_ghost_margin_warns_of_nothing():
+    f = Flight()
+    f.agent.start()
+    assert "ghost_margin_short" not in f.agent.counters
 
 
 @pytest.mark.parametrize("step", ["streams", "guided", "speed_altitude"])

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import subprocess
+import time
 
 import numpy as np
 import pytest
@@ -230,3 +231,25 @@ def test_right_bank_gives_negative_turn_rate(flight, tmp_path):
     finally:
         link.close()
         sitl.stop()
+
+
+def test_the_aircraft_says_what_it_does_when_setpoints_stop(tmp_path):
+    """ArduPlane lets setpoints lapse after 3 s and loiters at |WP_LOITER_RAD|, read from the SITL."""
+    from swarm_agent.autopilots.arduplane import SETPOINT_LAPSE_S, ArduPlane
+    from swarm_agent.config.agent_settings import AgentSettings
+    from swarm_agent.config.scenario import load_scenario
+    from swarm_agent.transport.mavlink_link import AutopilotSettings
+    from tests.swarm_agent.agent.conftest import SitlProcess, sitl_args
+
+    scenario = load_scenario(write_scenario(tmp_path / "north.toml", [NORTHBOUND]))
+    args = sitl_args(scenario, 1, AgentSettings(), 5.0, time.time(), None, extra=("--loiter-radius=-75",))
+    sitl = SitlProcess(args, tmp_path / "sitl.log")
+    link = ArduPlane(AutopilotSettings(url=f"tcp:127.0.0.1:{sitl.port()}", system_id=1), scenario.origin)
+    try:
+        link.open()
+        link.wait_heartbeat(30)
+        loss = link.setpoint_loss()
+    finally:
+        link.close()
+        sitl.stop()
+    assert (loss.lapse_s, loss.loiter_radius_m) == (SETPOINT_LAPSE_S, 75.0)

@@ -10,7 +10,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from swarm_agent.messages import PeerState, PeerStatus
-from swarm_agent.core.neighbours import NeighbourTable, ghost_margin_ok
+from swarm_agent.core.neighbours import NeighbourTable, check_ghost_margin, ghost_margin_m
+from swarm_agent.core.params import SwarmGeometry
 
 OWN = 1
 R = 500.0
@@ -158,16 +159,32 @@ def test_departed_peer_restarting_with_low_seq_is_accepted():
     assert tab.stats()["restarts"] == 1
 
 
-def test_ghost_margin_ok():
-    # v * t + loiter <= r_B
-    assert ghost_margin_ok(r_b_m=200.0, peer_speed_m_s=20.0, guided_timeout_s=3.0, loiter_radius_m=100.0)
-    assert ghost_margin_ok(r_b_m=160.0, peer_speed_m_s=20.0, guided_timeout_s=3.0, loiter_radius_m=100.0)  # equal
-    assert not ghost_margin_ok(r_b_m=150.0, peer_speed_m_s=20.0, guided_timeout_s=3.0, loiter_radius_m=100.0)
-    assert not ghost_margin_ok(r_b_m=50.0, peer_speed_m_s=0.0, guided_timeout_s=0.0, loiter_radius_m=60.0)
-    with pytest.raises(ValueError, match="guided_timeout_s"):
-        ghost_margin_ok(100.0, 20.0, -1.0, 10.0)
-    with pytest.raises(ValueError, match="r_b_m"):
-        ghost_margin_ok(math.nan, 20.0, 1.0, 10.0)
+GEOMETRY = SwarmGeometry.with_defaults(comm_range_m=1000.0, safe_distance_m=20.0, max_r_b_m=100.0)  # r_alpha = 220
+
+
+def test_the_ghost_margin_is_what_r_alpha_leaves_beyond_r_and_the_largest_r_b():
+    assert ghost_margin_m(GEOMETRY, 100.0) == pytest.approx(220.0 - 20.0 - 100.0)
+
+
+@pytest.mark.parametrize("speed, lapse, loiter, warned", [
+    (20.0, 3.0, 40.0, False),  # 100 m: on the margin
+    (20.0, 3.0, 39.0, False),
+    (20.0, 3.0, 41.0, True),
+    (0.0, 0.0, 101.0, True),  # the loiter alone
+])
+def test_a_silent_aircraft_that_could_stray_beyond_the_margin_is_warned_of(speed, lapse, loiter, warned):
+    out = check_ghost_margin(GEOMETRY, 100.0, "vehicles[id=3]", speed, lapse, loiter)
+    assert bool(out) is warned
+    if warned:
+        assert out[0].rule == "ghost_margin" and out[0].severity == "warn"
+        assert out[0].message.startswith("vehicles[id=3]: ")
+
+
+@pytest.mark.parametrize("bad", [{"lapse_s": -1.0}, {"speed_m_s": math.nan}, {"loiter_radius_m": math.inf}])
+def test_the_ghost_margin_refuses_what_is_not_a_distance_speed_or_time(bad):
+    args = {"speed_m_s": 20.0, "lapse_s": 3.0, "loiter_radius_m": 40.0, **bad}
+    with pytest.raises(ValueError, match=next(iter(bad))):
+        check_ghost_margin(GEOMETRY, 100.0, "v", **args)
 
 
 coord = st.floats(-2000.0, 2000.0, allow_nan=False)

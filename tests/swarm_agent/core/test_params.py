@@ -157,6 +157,8 @@ def test_a_westbound_start_inside_r_phi_is_flagged_unmatched():
     # phi = pi needs theta0 = pi / s(D0) > pi when D0 = r_B < r_phi: the cut of eq. 15.
     state = initial_state(load_scenario(CONFIG / "headon2.toml"))
     assert state.heading_matched.tolist() == [True, False]
+    assert [(w.rule, w.severity) for w in state.warnings] == [("initial_heading", "warn")]
+    assert state.warnings[0].message.startswith("vehicles[id=2]: initial heading 3.142 rad")
 
 
 def test_fixedwing_turn_rate_limits_follow_a_45_degree_bank():

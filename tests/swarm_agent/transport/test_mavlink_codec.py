@@ -159,3 +159,11 @@ def test_the_companion_heartbeat_is_an_onboard_controller_with_its_status(status
     m = _wire(codec.companion_heartbeat(status))
     assert (m.type, m.autopilot, m.base_mode, m.custom_mode, m.system_status, m.mavlink_version) == (
         mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, state, 3)
+
+
+def test_a_parameter_is_asked_for_by_name_and_its_value_named_back():
+    ask = _wire(codec.param_request_read("WP_LOITER_RAD", 7))
+    assert (ask.target_system, ask.target_component, ask.param_id, ask.param_index) == (
+        7, mavlink.MAV_COMP_ID_AUTOPILOT1, "WP_LOITER_RAD", -1)
+    value = _wire(mavlink.MAVLink_param_value_message(b"WP_LOITER_RAD", -80.0, mavlink.MAV_PARAM_TYPE_REAL32, 900, 3))
+    assert codec.param_name(value) == "WP_LOITER_RAD"

@@ -468,3 +468,11 @@ def test_swarm_agent_exits_4_on_an_autopilot_error(monkeypatch, capsys):
     monkeypatch.setattr(ArduPlane, "wait_heartbeat", refused)
     assert cli.main(["--config", str(CONFIG / "sitl_headon.toml"), "--vehicle", "1"]) == EXIT_AUTOPILOT
     assert "autopilot answered MAV_RESULT_DENIED" in capsys.readouterr().err
+
+
+def test_a_parameter_never_answered_times_out_after_its_tries():
+    link = _answering(None, command_timeout_s=0.05, command_retries=2)
+    with pytest.raises(AutopilotError) as raised:
+        link.setpoint_loss()
+    assert raised.value.kind is ErrorKind.TIMED_OUT
+    assert str(raised.value) == "parameter WP_LOITER_RAD: no PARAM_VALUE after 2 tries"
