@@ -8,9 +8,7 @@ from __future__ import annotations
 
 import json
 import os
-from dataclasses import replace
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -21,7 +19,6 @@ from sim_bridge.recording import RunRecord
 __all__ = [
     "write_run_output",
     "write_timeseries",
-    "with_extra",
     "load_timeseries",
     "load_run",
     "TIMESERIES_COLUMNS",
@@ -186,8 +183,3 @@ def load_run(out_dir: str | os.PathLike) -> tuple[RunRecord, dict]:
     with open(out / "metrics.json") as fh:
         metrics = json.load(fh)
     return load_timeseries(out / "timeseries.csv", metrics), metrics
-
-
-def with_extra(record: RunRecord, **extra: Any) -> RunRecord:
-    """A copy of ``record`` with more ``extra`` keys."""
-    return replace(record, extra={**record.extra, **extra})

@@ -1,4 +1,4 @@
-"""The three figures of a run (RUN_OUTPUT.md; after the paper's Figs. 5-7)."""
+"""The three figures of a run (docs/run-output.md; after the paper's Figs. 5-7)."""
 
 from __future__ import annotations
 
