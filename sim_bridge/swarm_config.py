@@ -11,6 +11,7 @@ from pathlib import Path
 
 from sim_bridge.radio import RadioParams
 from sim_bridge.sitl.config import VehicleConfig
+from sim_bridge.sitl.model import orbit_radius_m
 from sim_bridge.sitl.truth import TRUTH_RATE_HZ
 from swarm_agent.agent import check_peer_area_cells, check_turn_rate_reachable
 from swarm_agent.config.agent_settings import AgentSettings
@@ -84,9 +85,10 @@ def swarm_sections(scenario: Scenario) -> SwarmSections:
     if problems:
         raise ConfigError(problems, "swarm run")
     max_r_b_m = float(scenario.gains().r_b_m.max())
+    bank_limit_rad = math.radians(agent.bank_limit_deg)  # the SITLs' roll limit (sitl_command)
     warnings = tuple(w for v in scenario.vehicles for w in check_ghost_margin(
         scenario.geometry, max_r_b_m, f"vehicles[id={v.id}]", v.params.speed_m_s, sitl.guided_timeout_s,
-        sitl.loiter_radius_m))
+        orbit_radius_m(sitl.loiter_radius_m, v.params.speed_m_s, bank_limit_rad)))
     return SwarmSections(agent, radio, sitl, warnings)
 
 

@@ -33,7 +33,12 @@ from swarm_agent.config.agent_settings import AgentSettings
 from swarm_agent.config.errors import ConfigError, Violation
 from swarm_agent.config.scenario import Scenario
 from swarm_agent.core.control import advance_auxiliary, control_step, initial_aux_position
-from swarm_agent.core.frames import bank_for_turn_rate, heading_setpoint_rad, max_turn_rate_for_bank_limit
+from swarm_agent.core.frames import (
+    bank_for_turn_rate,
+    heading_setpoint_rad,
+    max_turn_rate_for_bank_limit,
+    turn_radius_for_bank,
+)
 from swarm_agent.core.neighbours import NeighbourTable, check_ghost_margin
 from swarm_agent.core.params import ControlGains
 from swarm_agent.core.stream_rate import StreamRateWatch
@@ -321,12 +326,14 @@ class Agent:
             self.autopilot.hold_speed_and_altitude(float(self.gains.speed_m_s[0]), self.settings.altitude_m)
 
     def _check_ghost_margin(self) -> None:
-        """Once silent, our aircraft flies on and then loiters (the autopilot says how); our
-        peers keep clear of its ghost with the swarm's margin (``check_ghost_margin``)."""
-        loss = self.autopilot.setpoint_loss()
+        """Once silent, our aircraft flies on and then loiters, as its autopilot says, never
+        tighter than its bank limit allows; our peers keep clear of its ghost with the swarm's
+        margin (``check_ghost_margin``)."""
+        loss = self.autopilot.setpoint_loss(self.setpoint_kind)
+        speed = float(self.gains.speed_m_s[0])
+        loiter_m = max(loss.loiter_radius_m, turn_radius_for_bank(math.radians(self.settings.bank_limit_deg), speed))
         for w in check_ghost_margin(self.scenario.geometry, float(self.scenario.gains().r_b_m.max()),
-                                    f"vehicle {self.vehicle_id}", float(self.gains.speed_m_s[0]), loss.lapse_s,
-                                    loss.loiter_radius_m):
+                                    f"vehicle {self.vehicle_id}", speed, loss.lapse_s, loiter_m):
             self.counters["ghost_margin_short"] += 1
             log.warning("%s", w)
 

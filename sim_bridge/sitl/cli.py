@@ -20,7 +20,9 @@ from sim_bridge.sitl.launch import ready_line  # noqa: E402
 from sim_bridge.sitl.runner import SitlRunner  # noqa: E402
 from sim_bridge.sitl.truth import TRUTH_RATE_HZ  # noqa: E402
 from swarm_agent.autopilots import arduplane  # noqa: E402
+from swarm_agent.config.agent_settings import AgentSettings  # noqa: E402
 from swarm_agent.core.frames import GeoOrigin  # noqa: E402
+from swarm_agent.messages import valid_swarm_id  # noqa: E402
 
 
 def _floats(text: str, n_min: int, n_max: int) -> list[float]:
@@ -46,6 +48,12 @@ def _mode(text: str) -> int:
         return arduplane.MODE_NUMBERS[text.upper()]
     except KeyError:
         raise argparse.ArgumentTypeError(f"unknown Plane mode {text!r}") from None
+
+
+def _swarm_id(text: str) -> str:
+    if not valid_swarm_id(text):
+        raise argparse.ArgumentTypeError(f"one key chunk of letters, digits, '_', '.', '-', got {text!r}")
+    return text
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -87,7 +95,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--zenoh-mode", default="peer", choices=["peer", "client"])
     p.add_argument("--zenoh-connect", action="append", default=[], help="Zenoh endpoint to connect to")
     p.add_argument("--zenoh-listen", action="append", default=[], help="Zenoh endpoint to listen on")
-    p.add_argument("--swarm-id", default="default", help="swarm id in swarm/<swarm_id>/truth/<sysid>")
+    p.add_argument("--swarm-id", type=_swarm_id, default=AgentSettings.swarm_id, help="swarm id in swarm/<swarm_id>/truth/<sysid>")
     p.add_argument("--truth-rate-hz", type=float, default=TRUTH_RATE_HZ, help="truth samples per simulated second")
     p.add_argument("--log-level", default="INFO")
     return p

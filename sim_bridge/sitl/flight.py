@@ -118,9 +118,9 @@ class Flight:
 
     def _orbit(self, east_m: float, north_m: float, radius_m: float | None = None) -> model.Orbit:
         r = self.params.value("WP_LOITER_RAD") if radius_m is None else radius_m
-        tightest = 1.1 * model.min_turn_radius_m(self.mparams, max(self.state.airspeed_m_s,
-                                                                   self.state.target_airspeed_m_s))
-        return model.Orbit(east_m, north_m, max(abs(r), tightest), clockwise=r >= 0)
+        airspeed = max(self.state.airspeed_m_s, self.state.target_airspeed_m_s)
+        return model.Orbit(east_m, north_m, model.orbit_radius_m(r, airspeed, self.mparams.roll_limit_rad),
+                           clockwise=r >= 0)
 
     # ----------------------------------------------------------------- guidance
     def guided_heading(self, heading_rad: float, lat_accel_m_s2: float, use_course: bool) -> None:

@@ -18,7 +18,16 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 
-from swarm_agent.core.frames import GRAVITY_M_S2, bank_for_yaw_rate, wrap_2pi, wrap_pi
+from swarm_agent.core.frames import (
+    GRAVITY_M_S2,
+    bank_for_yaw_rate,
+    course_cw_from_north,
+    turn_radius_for_bank,
+    velocity_en_from_heading,
+    wrap_2pi,
+    wrap_pi,
+    yaw_rate_for_bank,
+)
 
 PHYSICS_RATE_HZ = 100
 PHYSICS_DT_S = 1.0 / PHYSICS_RATE_HZ
@@ -97,10 +106,8 @@ class AircraftState:
 
     def ground_velocity_en(self, params: ModelParams) -> tuple[float, float]:
         """Ground velocity (east, north) in m/s."""
-        return (
-            self.airspeed_m_s * math.sin(self.heading_rad) + params.wind_east_m_s,
-            self.airspeed_m_s * math.cos(self.heading_rad) + params.wind_north_m_s,
-        )
+        ve, vn = velocity_en_from_heading(self.heading_rad, self.airspeed_m_s)
+        return ve + params.wind_east_m_s, vn + params.wind_north_m_s
 
     def groundspeed_m_s(self, params: ModelParams) -> float:
         ve, vn = self.ground_velocity_en(params)
@@ -111,12 +118,13 @@ class AircraftState:
         ve, vn = self.ground_velocity_en(params)
         if math.hypot(ve, vn) < 1e-6:
             return self.heading_rad
-        return float(wrap_2pi(math.atan2(ve, vn)))
+        return course_cw_from_north(ve, vn)
 
 
-def min_turn_radius_m(params: ModelParams, airspeed_m_s: float) -> float:
-    """Tightest coordinated-turn radius allowed by the roll limit."""
-    return airspeed_m_s**2 / (GRAVITY_M_S2 * math.tan(params.roll_limit_rad))
+def orbit_radius_m(loiter_radius_m: float, airspeed_m_s: float, roll_limit_rad: float) -> float:
+    """The radius an orbit is flown at: |WP_LOITER_RAD|, but never under 1.1 times the tightest
+    coordinated turn the roll limit allows at the airspeed."""
+    return max(abs(loiter_radius_m), 1.1 * turn_radius_for_bank(roll_limit_rad, airspeed_m_s))
 
 
 def _clamp(x: float, lo: float, hi: float) -> float:
@@ -177,15 +185,15 @@ def step(state: AircraftState, params: ModelParams, dt_s: float = PHYSICS_DT_S) 
     dv = _clamp(state.target_airspeed_m_s - state.airspeed_m_s, -params.max_accel_m_s2 * dt_s,
                 params.max_accel_m_s2 * dt_s)
     airspeed = max(state.airspeed_m_s + dv, 1.0)
-    yaw_rate = GRAVITY_M_S2 * math.tan(bank) / airspeed
+    yaw_rate = yaw_rate_for_bank(bank, airspeed)
     heading = float(wrap_2pi(state.heading_rad + yaw_rate * dt_s))
 
     climb_lim = state.climb_limit_m_s if state.climb_limit_m_s > 0.0 else params.max_climb_m_s
     dz = _clamp(state.target_alt_m - state.alt_m, -climb_lim * dt_s, climb_lim * dt_s)
 
     mid_heading = state.heading_rad + 0.5 * yaw_rate * dt_s
-    ve = airspeed * math.sin(mid_heading) + params.wind_east_m_s
-    vn = airspeed * math.cos(mid_heading) + params.wind_north_m_s
+    ve, vn = velocity_en_from_heading(mid_heading, airspeed)
+    ve, vn = ve + params.wind_east_m_s, vn + params.wind_north_m_s
     return replace(
         state,
         t_s=state.t_s + dt_s,

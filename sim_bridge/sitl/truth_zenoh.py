@@ -10,6 +10,7 @@ import logging
 from dataclasses import dataclass, field
 
 from sim_bridge.sitl.truth import TruthState
+from swarm_agent.config.agent_settings import AgentSettings
 from swarm_agent.config.zenoh_settings import ZenohSettings, build_zenoh_config
 from swarm_agent.messages import truth_key
 
@@ -18,7 +19,7 @@ log = logging.getLogger("sitl.truth")
 
 @dataclass(frozen=True)
 class ZenohTruthConfig:
-    swarm_id: str = "default"
+    swarm_id: str = AgentSettings.swarm_id
     config_path: str | None = None  # a Zenoh JSON5 configuration file; overrides mode/endpoints
     mode: str = "peer"
     connect: tuple[str, ...] = field(default_factory=tuple)

@@ -8,7 +8,8 @@
 * Its HEARTBEAT's ``custom_mode`` is the mode; ``base_mode``'s safety bit says armed.
 * Its bank is limited by ROLL_LIMIT_DEG, which ``[agent] bank_limit_deg`` must not exceed.
 * When SET_ATTITUDE_TARGET stops it lets the last one lapse after ``SETPOINT_LAPSE_S`` of its
-  own time and loiters with radius WP_LOITER_RAD (negative: counter-clockwise).
+  own time and loiters with radius WP_LOITER_RAD (negative: counter-clockwise); a
+  GUIDED_CHANGE_HEADING never lapses (docs/mavlink.md).
 
 Mode numbers are ArduPlane's ``custom_mode`` values, named as ground stations show them
 (pymavlink's ``mode_mapping_apm``, which MAVProxy uses).
@@ -101,8 +102,9 @@ class ArduPlane(AutopilotLink):
         # accepted: in GUIDED now, not only from the next (1 Hz) heartbeat on
         self.status = AutopilotStatus("GUIDED", True, self.armed)
 
-    def setpoint_loss(self) -> SetpointLoss:
-        return SetpointLoss(SETPOINT_LAPSE_S, abs(self.read_parameter(LOITER_RADIUS_PARAM)))
+    def setpoint_loss(self, kind: SetpointKind) -> SetpointLoss:
+        lapse_s = SETPOINT_LAPSE_S if kind is SetpointKind.ATTITUDE else math.inf
+        return SetpointLoss(lapse_s, abs(self.read_parameter(LOITER_RADIUS_PARAM)))
 
     def speed_and_altitude_requests(self, airspeed_m_s: float, altitude_m: float) -> tuple[CommandRequest, ...]:
         """Asked for at every engagement: ArduPlane forgets both at every mode change (its

@@ -14,7 +14,7 @@ from collections import Counter
 from dataclasses import dataclass
 from typing import Protocol
 
-from swarm_agent.messages import Setpoint, Telemetry
+from swarm_agent.messages import Setpoint, SetpointKind, Telemetry
 
 
 class ErrorKind(enum.Enum):
@@ -122,8 +122,9 @@ class Autopilot(Protocol):
     def hold_speed_and_altitude(self, airspeed_m_s: float, altitude_m: float) -> None:
         """Ask for the airspeed and the altitude above the swarm origin, until accepted."""
 
-    def setpoint_loss(self) -> SetpointLoss:
-        """What the aircraft does when setpoints stop, from the autopilot's own parameters."""
+    def setpoint_loss(self, kind: SetpointKind) -> SetpointLoss:
+        """What the aircraft does when setpoints of this kind stop, from the autopilot's own
+        parameters (``lapse_s`` is ``inf`` for a hold that never lapses)."""
 
     def stream_requests(self) -> tuple[CommandRequest, ...]:
         """The requests of ``request_streams``, for the loop to send without waiting."""

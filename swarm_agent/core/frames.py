@@ -32,8 +32,8 @@ _F = 1.0 / 298.257223563
 _B_M = _A_M * (1.0 - _F)
 _E2 = _F * (2.0 - _F)  # first eccentricity squared
 _EP2 = _E2 / (1.0 - _E2)  # second eccentricity squared
-_NP = SimpleNamespace(sin=np.sin, cos=np.cos, sqrt=np.sqrt, atan2=np.arctan2, hypot=np.hypot,
-                      radians=np.radians, degrees=np.degrees)
+_NP = SimpleNamespace(sin=np.sin, cos=np.cos, tan=np.tan, atan=np.arctan, sqrt=np.sqrt, atan2=np.arctan2,
+                      hypot=np.hypot, radians=np.radians, degrees=np.degrees)
 
 
 def _is_number(value) -> bool:
@@ -157,7 +157,8 @@ def turn_rate_to_yaw_rate(omega_rad_s):
 
 def yaw_rate_for_bank(bank_rad, airspeed_m_s):
     """Coordinated-turn yaw rate g*tan(bank)/V (positive bank = right turn)."""
-    return GRAVITY_M_S2 * np.tan(bank_rad) / np.asarray(airspeed_m_s, dtype=float)
+    m = _maths(bank_rad, airspeed_m_s)
+    return GRAVITY_M_S2 * m.tan(bank_rad) / _number_or_array(airspeed_m_s)
 
 
 def turn_rate_for_bank(bank_rad, airspeed_m_s):
@@ -165,31 +166,33 @@ def turn_rate_for_bank(bank_rad, airspeed_m_s):
     return -yaw_rate_for_bank(bank_rad, airspeed_m_s)
 
 
-def bank_for_turn_rate(turn_rate_rad_s, airspeed_m_s):
-    """Bank angle for a coordinated turn at controller turn rate omega: atan(-omega*V/g)."""
-    return np.arctan(-np.asarray(turn_rate_rad_s, dtype=float) * airspeed_m_s / GRAVITY_M_S2)
-
-
 def bank_for_yaw_rate(psi_dot_rad_s, airspeed_m_s):
     """Bank angle for a coordinated turn at yaw rate psi_dot: atan(psi_dot*V/g)."""
-    return np.arctan(np.asarray(psi_dot_rad_s, dtype=float) * airspeed_m_s / GRAVITY_M_S2)
+    m = _maths(psi_dot_rad_s, airspeed_m_s)
+    return m.atan(_number_or_array(psi_dot_rad_s) * airspeed_m_s / GRAVITY_M_S2)
+
+
+def bank_for_turn_rate(turn_rate_rad_s, airspeed_m_s):
+    """Bank angle for a coordinated turn at controller turn rate omega: atan(-omega*V/g)."""
+    return bank_for_yaw_rate(-_number_or_array(turn_rate_rad_s), airspeed_m_s)
 
 
 def max_turn_rate_for_bank_limit(bank_limit_rad, airspeed_m_s):
     """Largest |omega| a bank limit allows at an airspeed."""
-    return GRAVITY_M_S2 * np.tan(bank_limit_rad) / np.asarray(airspeed_m_s, dtype=float)
+    return yaw_rate_for_bank(bank_limit_rad, airspeed_m_s)
 
 
 def turn_radius_for_bank(bank_rad, airspeed_m_s):
     """Coordinated-turn radius V^2/(g*tan|bank|) in metres."""
-    return np.asarray(airspeed_m_s, dtype=float) ** 2 / (GRAVITY_M_S2 * np.tan(np.abs(bank_rad)))
+    return _number_or_array(airspeed_m_s) ** 2 / abs(yaw_rate_for_bank(bank_rad, 1.0))
 
 
 def velocity_en_from_heading(psi_rad, speed_m_s):
     """East and north velocity components of motion along heading psi (CW from north)."""
-    return speed_m_s * np.sin(psi_rad), speed_m_s * np.cos(psi_rad)
+    m = _maths(psi_rad, speed_m_s)
+    return speed_m_s * m.sin(psi_rad), speed_m_s * m.cos(psi_rad)
 
 
 def course_cw_from_north(vel_east_m_s, vel_north_m_s):
     """Course over ground (CW from north) in [0, 2*pi) from East/North velocity."""
-    return wrap_2pi(np.arctan2(vel_east_m_s, vel_north_m_s))
+    return wrap_2pi(_maths(vel_east_m_s, vel_north_m_s).atan2(vel_east_m_s, vel_north_m_s))

@@ -2,7 +2,7 @@
 
 Pure bookkeeping, no I/O. ``PeerLink`` (peers.py) hands received ``PeerState`` messages to
 ``NeighbourTable.update`` and liveliness departures to ``NeighbourTable.departed``; each
-control tick asks ``NeighbourTable.neighbours`` for the arrays ``control.step`` consumes.
+control tick asks ``NeighbourTable.neighbours`` for the arrays ``control_step`` consumes.
 
 Times given to the table (``received_time_s``, ``time_s``, ``now_s``) must all be on one
 clock of the *receiver* (local monotonic time, or the receiver's own estimate of swarm time at
@@ -84,14 +84,17 @@ def ghost_margin_m(geometry: SwarmGeometry, max_r_b_m: float) -> float:
 def check_ghost_margin(geometry: SwarmGeometry, max_r_b_m: float, who: str, speed_m_s: float,
                        lapse_s: float, loiter_radius_m: float) -> list[Violation]:
     """A warning when ``who``, once silent, could stray further from its ghost point than
-    ``ghost_margin_m``: it flies on for ``lapse_s`` after its last setpoint, at ``speed_m_s``,
-    then loiters at ``loiter_radius_m``. Raises ValueError for negative or non-finite values."""
-    values = {"speed_m_s": speed_m_s, "lapse_s": lapse_s, "loiter_radius_m": loiter_radius_m}
-    for name, value in values.items():
-        if not math.isfinite(value) or value < 0.0:
-            raise ValueError(f"{name} must be finite and >= 0, got {value}")
-    stray = speed_m_s * lapse_s + loiter_radius_m
+    ``ghost_margin_m``: it flies on for ``lapse_s`` after its last setpoint (``inf``: a hold
+    that never lapses), at ``speed_m_s``, then loiters at ``loiter_radius_m``. A value that is
+    not a number >= 0 (an autopilot's parameter can be anything) is warned of too: the margin
+    cannot be checked."""
     margin = ghost_margin_m(geometry, max_r_b_m)
+    values = {"speed_m_s": speed_m_s, "lapse_s": lapse_s, "loiter_radius_m": loiter_radius_m}
+    bad = [f"{name} = {value!r}" for name, value in values.items() if math.isnan(value) or value < 0.0]
+    if bad:
+        text = f"{who}: {', '.join(bad)}: the ghost margin ({margin:.4g} m) cannot be checked"
+        return [Violation("ghost_margin", text, severity="warn")]
+    stray = speed_m_s * lapse_s + loiter_radius_m
     if stray <= margin * (1.0 + RULE_TOLERANCE):
         return []
     return [Violation(
@@ -249,4 +252,4 @@ class NeighbourTable:
         peer.ghost = ghost
 
 
-__all__ = ["GHOST_STATUS", "NeighbourTable", "NeighbourView", "ghost_margin_ok"]
+__all__ = ["GHOST_STATUS", "NeighbourTable", "NeighbourView", "check_ghost_margin", "ghost_margin_m"]

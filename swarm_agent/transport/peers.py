@@ -17,7 +17,7 @@ payload that cannot be trusted is dropped and counted by reason in ``stats()["dr
 never raised. ``accept`` (the simulated radio in SITL runs) is called on each decoded state;
 states it refuses are counted as ``"radio"``.
 
-Sessions: multicast scouting is off and endpoints are explicit (zenoh_config.py). Always
+Sessions: multicast scouting is off and endpoints are explicit (``config/zenoh_settings.py``). Always
 close the link (``with PeerLink(...) as link`` or ``try/finally``); as a safety net, links
 still open when the interpreter shuts down are closed before Python waits for the callback
 threads, which would otherwise keep it alive. Do not fork after ``open()``; start other

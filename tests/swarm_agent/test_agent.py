@@ -70,7 +70,8 @@ class FakeAutopilot:
         self.forgotten: list[tuple[CommandRequest, ...]] = []
         self.setpoints: list[Setpoint] = []
         self.heartbeats: list[CompanionStatus] = []
-        self.loss = SetpointLoss(lapse_s=3.0, loiter_radius_m=60.0)
+        self.loss = {SetpointKind.ATTITUDE: SetpointLoss(lapse_s=3.0, loiter_radius_m=60.0),
+                     SetpointKind.HEADING: SetpointLoss(lapse_s=math.inf, loiter_radius_m=60.0)}
 
     def _step(self, name: str, command: int) -> None:
         self.asked.append(name)
@@ -111,9 +112,9 @@ class FakeAutopilot:
     def hold_speed_and_altitude(self, airspeed_m_s: float, altitude_m: float) -> None:
         self._step("speed_altitude", 43000)
 
-    def setpoint_loss(self) -> SetpointLoss:
+    def setpoint_loss(self, kind: SetpointKind) -> SetpointLoss:
         self.asked.append("setpoint_loss")
-        return self.loss
+        return self.loss[kind]
 
     def stream_requests(self) -> tuple[CommandRequest, ...]:
         return tuple(CommandRequest(511, (msg_id, 1e6 / RATE_HZ)) for msg_id in (33, 30, 2))
@@ -292,11 +293,25 @@ def test_start_up_arms_only_a_disarmed_aircraft_when_told_to():
 
 def test_start_up_warns_when_a_silent_aircraft_could_stray_beyond_the_ghost_margin(caplog):
     f = Flight()
-    f.autopilot.loss = SetpointLoss(lapse_s=3.0, loiter_radius_m=400.0)  # 12 x 3 + 400 m > 345.6 m
+    f.autopilot.loss[SetpointKind.ATTITUDE] = SetpointLoss(lapse_s=3.0, loiter_radius_m=400.0)  # 12 x 3 + 400 > 345.6 m
     f.agent.start()
     assert f.agent.counters["ghost_margin_short"] == 1
     assert "[ghost_margin] vehicle 1: once silent it may stray" in caplog.text
     assert f.agent.phase is Phase.WAITING  # a warning: the agent still starts
+
+
+def test_start_up_in_heading_mode_warns_that_a_heading_hold_that_never_lapses_strays_without_bound(caplog):
+    f = Flight(setpoint_mode="heading")
+    f.agent.start()
+    assert f.agent.counters["ghost_margin_short"] == 1
+    assert "x inf s" in caplog.text
+
+
+def test_the_loiter_is_never_tighter_than_the_bank_limit_allows(caplog):
+    f = Flight()  # 12 m/s at 45 deg: a 14.68 m turn radius
+    f.autopilot.loss[SetpointKind.ATTITUDE] = SetpointLoss(lapse_s=30.0, loiter_radius_m=0.0)
+    f.agent.start()
+    assert "12 m/s x 30 s + 14.6839 m =" in caplog.text
 
 
 def test_start_up_within_the_ghost_margin_warns_of_nothing():

@@ -115,3 +115,9 @@ def test_truth_rejects_wrong_version_and_size():
         TruthState.decode(b"\x02" + data[1:])
     with pytest.raises(ValueError):
         TruthState.decode(data[:-1])
+
+
+def test_an_orbit_is_flown_at_the_loiter_radius_but_never_tighter_than_the_roll_limit_allows():
+    tightest = 12.0**2 / 9.80665  # 45 deg at 12 m/s
+    assert model.orbit_radius_m(-80.0, 12.0, math.radians(45)) == 80.0
+    assert model.orbit_radius_m(2.0, 12.0, math.radians(45)) == pytest.approx(1.1 * tightest)

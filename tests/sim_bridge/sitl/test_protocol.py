@@ -319,6 +319,15 @@ def test_system_ids_that_do_not_fit_the_aircraft_are_refused(sysids, message):
         vehicle_configs(build_parser().parse_args(argv))
 
 
+@pytest.mark.parametrize("swarm_id", ["a b", "a/b", "s*", ""])
+def test_a_swarm_id_that_is_not_one_key_chunk_is_refused(swarm_id, capsys):
+    from sim_bridge.sitl.cli import build_parser
+
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["--swarm-id", swarm_id])
+    assert "--swarm-id: one key chunk" in capsys.readouterr().err
+
+
 def test_mode_names_as_pymavlink_reads_them(sitl):
     _, c = sitl
     for name in ("GUIDED", "LOITER", "RTL", "FBWA", "AUTO", "MANUAL"):

@@ -234,7 +234,8 @@ def test_right_bank_gives_negative_turn_rate(flight, tmp_path):
 
 
 def test_the_aircraft_says_what_it_does_when_setpoints_stop(tmp_path):
-    """ArduPlane lets setpoints lapse after 3 s and loiters at |WP_LOITER_RAD|, read from the SITL."""
+    """ArduPlane lets a bank setpoint lapse after 3 s, never a heading hold, and loiters at
+    |WP_LOITER_RAD|, read from the SITL."""
     from swarm_agent.autopilots.arduplane import SETPOINT_LAPSE_S, ArduPlane
     from swarm_agent.config.agent_settings import AgentSettings
     from swarm_agent.config.scenario import load_scenario
@@ -248,8 +249,9 @@ def test_the_aircraft_says_what_it_does_when_setpoints_stop(tmp_path):
     try:
         link.open()
         link.wait_heartbeat(30)
-        loss = link.setpoint_loss()
+        bank, heading = link.setpoint_loss(SetpointKind.ATTITUDE), link.setpoint_loss(SetpointKind.HEADING)
     finally:
         link.close()
         sitl.stop()
-    assert (loss.lapse_s, loss.loiter_radius_m) == (SETPOINT_LAPSE_S, 75.0)
+    assert (bank.lapse_s, bank.loiter_radius_m) == (SETPOINT_LAPSE_S, 75.0)
+    assert (heading.lapse_s, heading.loiter_radius_m) == (math.inf, 75.0)

@@ -180,11 +180,16 @@ def test_a_silent_aircraft_that_could_stray_beyond_the_margin_is_warned_of(speed
         assert out[0].message.startswith("vehicles[id=3]: ")
 
 
-@pytest.mark.parametrize("bad", [{"lapse_s": -1.0}, {"speed_m_s": math.nan}, {"loiter_radius_m": math.inf}])
-def test_the_ghost_margin_refuses_what_is_not_a_distance_speed_or_time(bad):
+@pytest.mark.parametrize("bad", [{"lapse_s": -1.0}, {"speed_m_s": math.nan}, {"loiter_radius_m": math.nan}])
+def test_a_ghost_margin_that_cannot_be_checked_is_warned_of_naming_the_value(bad):
     args = {"speed_m_s": 20.0, "lapse_s": 3.0, "loiter_radius_m": 40.0, **bad}
-    with pytest.raises(ValueError, match=next(iter(bad))):
-        check_ghost_margin(GEOMETRY, 100.0, "v", **args)
+    (out,) = check_ghost_margin(GEOMETRY, 100.0, "v", **args)
+    assert out.severity == "warn" and f"{next(iter(bad))} = " in out.message and "cannot be checked" in out.message
+
+
+def test_a_hold_that_never_lapses_strays_without_bound():
+    (out,) = check_ghost_margin(GEOMETRY, 100.0, "v", 20.0, math.inf, 40.0)
+    assert "= inf m from its ghost point" in out.message
 
 
 coord = st.floats(-2000.0, 2000.0, allow_nan=False)

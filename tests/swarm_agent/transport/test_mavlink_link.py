@@ -15,6 +15,7 @@ from swarm_agent.autopilots.arduplane import ArduPlane
 from swarm_agent.autopilots.base import AutopilotError, ErrorKind
 from swarm_agent.transport.mavlink_link import AutopilotSettings, mavlink
 from swarm_agent.core.frames import GeoOrigin
+from swarm_agent.messages import SetpointKind
 
 
 def _closed_port() -> int:
@@ -473,6 +474,6 @@ def test_swarm_agent_exits_4_on_an_autopilot_error(monkeypatch, capsys):
 def test_a_parameter_never_answered_times_out_after_its_tries():
     link = _answering(None, command_timeout_s=0.05, command_retries=2)
     with pytest.raises(AutopilotError) as raised:
-        link.setpoint_loss()
+        link.setpoint_loss(SetpointKind.ATTITUDE)
     assert raised.value.kind is ErrorKind.TIMED_OUT
     assert str(raised.value) == "parameter WP_LOITER_RAD: no PARAM_VALUE after 2 tries"
