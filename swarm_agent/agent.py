@@ -404,5 +404,6 @@ class Agent:
             "autopilot": dict(self.autopilot.counters),
             "neighbours": self.table.stats(),
             "peers": self.peers.stats(),
+            "peer_filter": self.peer_filter.stats(),
             "timing": self.timer.summary(),
         }

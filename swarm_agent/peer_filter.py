@@ -19,14 +19,22 @@ class PeerFilter(Protocol):
     def release(self, now_s: float) -> list[PeerState]:
         """The states that reach the neighbour table by ``now_s``, oldest first."""
 
+    def stats(self) -> dict[str, int]:
+        """Counters for the agent's statistics: ``delivered`` and what was held back, by reason."""
+
 
 class DirectDelivery:
     def __init__(self) -> None:
         self._pending: list[PeerState] = []
+        self._delivered = 0
 
     def offer(self, state: PeerState, own: Telemetry | None, now_s: float) -> None:
         self._pending.append(state)
 
     def release(self, now_s: float) -> list[PeerState]:
         out, self._pending = self._pending, []
+        self._delivered += len(out)
         return out
+
+    def stats(self) -> dict[str, int]:
+        return {"delivered": self._delivered}

@@ -21,3 +21,11 @@ def test_direct_delivery_releases_a_state_once():
     f.offer(_state(2, 1), None, 10.0)
     f.release(10.0)
     assert f.release(11.0) == []
+
+
+def test_direct_delivery_counts_what_it_delivered():
+    f = DirectDelivery()
+    for seq in (1, 2):
+        f.offer(_state(2, seq), None, 10.0)
+    f.release(10.0)
+    assert f.stats() == {"delivered": 2}
