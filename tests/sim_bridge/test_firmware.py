@@ -1,0 +1,170 @@
+"""The real ArduPlane SITL firmware: started, brought up to GUIDED in the air, stopped.
+
+One aircraft is brought up once for the module at --speedup 10 (about 3 s of wall time); the
+others only boot. Bounds are on the autopilot's own time; wall clocks only cap the waits.
+"""
+
+from __future__ import annotations
+
+import os
+import stat
+import time
+from pathlib import Path
+
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from sim_bridge.arduplane_firmware import (
+    GUIDED,
+    BringUpTimeout,
+    FirmwareExited,
+    FirmwareNotFound,
+    FirmwareOptions,
+    FirmwareSitl,
+    StepBounds,
+    bring_up,
+    free_instance,
+)
+from tests.firmware import FIRMWARE, firmware_binary
+
+SPEEDUP = 10.0
+SYSID = 7
+
+
+def test_a_missing_binary_is_named_with_how_to_get_one(tmp_path):
+    missing = tmp_path / "no" / "arduplane"
+    with pytest.raises(FirmwareNotFound) as err:
+        FirmwareSitl(FirmwareOptions(missing)).start()
+    assert str(missing) in str(err.value)
+    assert "./waf configure --board sitl && ./waf plane" in str(err.value)
+    assert err.value.path == missing
+
+
+def test_a_binary_that_cannot_be_executed_is_refused(tmp_path):
+    plain = tmp_path / "arduplane"
+    plain.write_text("")
+    plain.chmod(stat.S_IRUSR | stat.S_IWUSR)
+    with pytest.raises(FirmwareNotFound, match="not executable"):
+        FirmwareSitl(FirmwareOptions(plain)).start()
+
+
+def test_the_firmware_is_where_the_tests_look():
+    assert firmware_binary() == FIRMWARE.resolve()  # FirmwareNotFound (a failure) if it is not there
+
+
+def test_the_command_line():
+    binary = Path("/opt/ap/arduplane")
+    cmd = FirmwareOptions(binary, instance=3, speedup=5, sysid=9, params={"SIM_WIND_SPD": 4.5}).command()
+    assert cmd[0] == str(binary)
+    assert cmd[cmd.index("--model") + 1] == "plane"
+    assert cmd[cmd.index("--speedup") + 1] == "5"
+    assert cmd[cmd.index("--defaults") + 1] == "/opt/ap/plane.parm"
+    assert "-I3" in cmd and "-w" in cmd
+    assert cmd[cmd.index("--home") + 1] == "51.5,-0.1,50.0,0.0"
+    assert cmd[cmd.index("--sysid") + 1] == "9"
+    assert cmd[cmd.index("-P") + 1] == "SIM_WIND_SPD=4.5"
+    assert FirmwareOptions(binary, instance=3).port == 5790
+
+
+def test_a_firmware_that_exits_is_reported_with_its_log(tmp_path):
+    sitl = FirmwareSitl(FirmwareOptions(Path("/bin/false"), defaults=FIRMWARE.parent / "plane.parm"),
+                        log_path=tmp_path / "false.log").start()
+    try:
+        with pytest.raises(FirmwareExited, match="exited with status 1"):
+            sitl.connect(timeout_s=30)
+    finally:
+        sitl.stop()
+    assert not sitl.workdir.exists()
+
+
+def _processes_in_group(pgid: int) -> list[int]:
+    out = []
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                fields = Path(f"/proc/{entry}/stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[2]) == pgid:
+                out.append(int(entry))
+    return out
+
+
+def test_a_step_that_overruns_names_itself_and_stop_leaves_nothing(tmp_path):
+    sitl = FirmwareSitl(FirmwareOptions(firmware_binary(), instance=free_instance(20), speedup=SPEEDUP),
+                        log_path=tmp_path / "arduplane.log").start()
+    try:
+        conn = sitl.connect()
+        with pytest.raises(BringUpTimeout) as err:  # ready to arm takes ~23 s of autopilot time
+            bring_up(conn, process=sitl, bounds=StepBounds(ready_sim_s=2.0))
+        assert err.value.step == "ready to arm"
+        assert "SYS_STATUS" in err.value.last_seen and "autopilot time" in err.value.last_seen
+        assert sitl.alive()
+        assert (sitl.workdir / "eeprom.bin").exists()
+        conn.close()
+    finally:
+        sitl.stop()
+    pgid = sitl.proc.pid
+    assert sitl.proc.returncode is not None
+    assert _processes_in_group(pgid) == []
+    assert not sitl.workdir.exists()
+    assert sitl.log_path.stat().st_size > 0
+
+
+@pytest.fixture(scope="module")
+def airborne(tmp_path_factory):
+    """One aircraft brought up to GUIDED at TKOFF_ALT: (process, connection, BringUp)."""
+    log = tmp_path_factory.mktemp("firmware") / "arduplane.log"
+    sitl = FirmwareSitl(FirmwareOptions(firmware_binary(), instance=free_instance(20), speedup=SPEEDUP,
+                                        sysid=SYSID), log_path=log).start()
+    try:
+        conn = sitl.connect()
+        up = bring_up(conn, sysid=SYSID, process=sitl)
+        yield sitl, conn, up
+        conn.close()
+    finally:
+        sitl.stop()
+
+
+def test_brought_up_to_guided_in_the_air(airborne):
+    _, _, up = airborne
+    assert [p.name for p in up.phases] == ["heartbeat", "streams", "ready", "takeoff", "arm", "climb", "guided"]
+    hb = up.last["HEARTBEAT"]
+    assert hb.custom_mode == GUIDED
+    assert hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+    assert up.takeoff_alt_m == 50.0  # the firmware's default: plane.parm does not set TKOFF_ALT
+    assert up.last["GLOBAL_POSITION_INT"].relative_alt >= 0.95 * up.takeoff_alt_m * 1000
+    # ready to arm after the GPS fix and the EKF, about 23 s of autopilot time after boot
+    assert up.first_ms["gps_3d_fix"] <= up.first_ms["ekf"] <= up.first_ms["prearm"]
+    assert 10_000 <= up.first_ms["prearm"] <= 60_000
+
+
+def test_heartbeat_identity(airborne):
+    _, _, up = airborne
+    hb = up.last["HEARTBEAT"]
+    assert hb.get_srcSystem() == SYSID
+    assert hb.get_srcComponent() == mavlink.MAV_COMP_ID_AUTOPILOT1
+    assert hb.type == mavlink.MAV_TYPE_FIXED_WING
+    assert hb.autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+
+
+def test_system_time_carries_utc_once_the_gps_has_time(airborne):
+    _, _, up = airborne
+    assert up.first_ms["utc"] >= up.first_ms["gps_3d_fix"] > 0  # no UTC before the GPS has time
+    st = up.last["SYSTEM_TIME"]
+    boot_utc_s = st.time_unix_usec / 1e6 - st.time_boot_ms / 1e3
+    assert abs(boot_utc_s - time.time()) < 86400.0  # the firmware's clock is UTC, not a count from zero
+
+
+def test_it_stays_guided_and_streams_positions(airborne):
+    sitl, conn, up = airborne
+    positions, deadline = [], time.monotonic() + 30.0
+    while len(positions) < 20 and time.monotonic() < deadline:
+        m = conn.recv_match(type=["GLOBAL_POSITION_INT", "HEARTBEAT"], blocking=True, timeout=0.5)
+        if m is not None and m.get_srcSystem() == SYSID:
+            if m.get_type() == "HEARTBEAT" and m.get_srcComponent() == mavlink.MAV_COMP_ID_AUTOPILOT1:
+                assert m.custom_mode == GUIDED
+            elif m.get_type() == "GLOBAL_POSITION_INT":
+                positions.append(m)
+    assert len(positions) == 20 and sitl.alive()
+    assert all(p.relative_alt > 0.5 * up.takeoff_alt_m * 1000 for p in positions)
