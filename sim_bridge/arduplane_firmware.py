@@ -350,18 +350,20 @@ class _Watch:
         """The first message for which ``done`` holds, within ``sim_s`` of autopilot time (None:
         no bound but the wall) and ``wall_s`` of wall time."""
         wall_end = time.monotonic() + wall_s
-        sim_start = self.state.sim_ms
+        sim_start = self.state.sim_ms or None  # unknown until the first timestamped message
         while True:
             if self.proc is not None and not self.proc.alive():
                 raise self.proc._exited()
             m = self._recv()
             if m is not None and done(m):
                 return m
-            if sim_s is not None and (self.state.sim_ms - sim_start) / 1000.0 > sim_s:
+            if sim_start is None:
+                sim_start = self.state.sim_ms or None
+            elif sim_s is not None and (self.state.sim_ms - sim_start) / 1000.0 > sim_s:
                 raise BringUpTimeout(step, f"{sim_s:g} s of autopilot time", seen())
             if time.monotonic() > wall_end:
-                raise BringUpTimeout(step, f"{wall_s:g} s of wall time "
-                                     f"({(self.state.sim_ms - sim_start) / 1000.0:.1f} s of autopilot time)", seen())
+                waited = (self.state.sim_ms - (sim_start or self.state.sim_ms)) / 1000.0
+                raise BringUpTimeout(step, f"{wall_s:g} s of wall time ({waited:.1f} s of autopilot time)", seen())
 
 
 def _describe(state: BringUp, *types: str) -> str:
