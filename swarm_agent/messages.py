@@ -23,8 +23,8 @@ class PeerStatus(enum.IntFlag):
     """Flags a vehicle sets on the state it shares."""
 
     NOMINAL = 0
-    TELEMETRY_STALE = 1  # own telemetry old: position is a prediction, agent not commanding
-    AUTOPILOT_LINK_LOST = 2  # no heartbeat from the autopilot: last known state, extrapolated
+    TELEMETRY_STALE = 1  # own telemetry old: the last known position, repeated; agent not commanding
+    AUTOPILOT_LINK_LOST = 2  # no heartbeat from the autopilot: the last known state, repeated
     NOT_COMMANDING = 4  # operator took the aircraft out of GUIDED; agent only publishes
     AVOIDING = 8  # eq. 23 rotation (or eq. 9 fade) active
 

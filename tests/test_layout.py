@@ -53,7 +53,11 @@ def test_every_design_note_cited_exists():
     assert not [f"{p.relative_to(ROOT)} cites {m}" for p, m in cited if not (ROOT / m).is_file()]
 
 
-def test_nothing_points_outside_the_repository():
+# The one pointer outside: where the tests find the reference ArduPlane firmware beside the checkout.
+FIRMWARE_LOCATION = ROOT / "tests" / "firmware.py"
+
+
+def test_nothing_points_outside_the_repository_but_the_firmware_location():
     outside = re.compile(r"\.\./shared|\b(CONTROLLER|ZENOH|MAVLINK|RUN_OUTPUT|ARCHITECTURE|ARDUPLANE_AUDIT)\.md")
-    assert not [str(p.relative_to(ROOT)) for p in _sources() if p != ROOT / "tests" / "test_layout.py"
-                and outside.search(p.read_text())]
+    assert not [str(p.relative_to(ROOT)) for p in _sources()
+                if p not in (ROOT / "tests" / "test_layout.py", FIRMWARE_LOCATION) and outside.search(p.read_text())]
