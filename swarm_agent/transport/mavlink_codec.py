@@ -3,6 +3,8 @@
 Frames: GLOBAL_POSITION_INT gives lat/lon and a NED velocity; the agent's heading phi is the
 course over ground counter-clockwise from east, ``atan2(v_north, v_east)``; ATTITUDE's body
 rates and angles give the Euler yaw rate psi-dot (positive turning right), and omega = -psi-dot.
+A position is paired with the ATTITUDE of its own instant by ``time_boot_ms`` (``yaw_rate_at``),
+not with whichever came last: an autopilot may send a step's position before its attitude.
 
 Time: a sample is stamped on the swarm time base (UTC), boot time plus SYSTEM_TIME's offset;
 without that offset there is no telemetry.
@@ -12,6 +14,7 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Sequence
 
 os.environ.setdefault("MAVLINK20", "1")  # before pymavlink: MAVLink 2 framing from the start
 
@@ -55,6 +58,30 @@ def euler_yaw_rate_rad_s(attitude) -> float | None:
     if not (all(map(math.isfinite, (roll, pitch, q, r))) and math.cos(pitch) > 1e-6):
         return None
     return (q * math.sin(roll) + r * math.cos(roll)) / math.cos(pitch)
+
+
+def yaw_rate_at(attitudes: Sequence[tuple[int, float]], time_boot_ms: int) -> tuple[float, int] | None:
+    """(psi-dot at ``time_boot_ms``, ms from there to the nearest ATTITUDE), from ``attitudes``:
+    (time_boot_ms, psi-dot) in increasing time. None without any.
+
+    An ATTITUDE of the same instant gives its rate; between two, the rate is interpolated
+    linearly in time; before the first or after the last, the nearest one's rate is taken."""
+    if not attitudes:
+        return None
+    before = after = None
+    for t, rate in attitudes:
+        if t <= time_boot_ms:
+            before = (t, rate)
+        else:
+            after = (t, rate)
+            break
+    if before is not None and (before[0] == time_boot_ms or after is None):
+        return before[1], time_boot_ms - before[0]
+    if before is None:
+        return after[1], after[0] - time_boot_ms
+    (t0, r0), (t1, r1) = before, after
+    rate = r0 + (r1 - r0) * (time_boot_ms - t0) / (t1 - t0)
+    return rate, min(time_boot_ms - t0, t1 - time_boot_ms)
 
 
 def boot_to_swarm_s(system_time) -> float | None:

@@ -7,6 +7,10 @@ the autopilot, component MAV_COMP_ID_ONBOARD_COMPUTER).
 
 Every new connection forgets the time base (SYSTEM_TIME's offset): the autopilot behind it may
 have rebooted, so there is no telemetry until its next SYSTEM_TIME with UTC.
+
+A position's yaw rate is the ATTITUDE's of the same instant (by ``time_boot_ms``), not the last
+ATTITUDE read: a step's position may come before its attitude (our SITL sends it so), and one
+poll may read several steps. Positions are paired once everything waiting has been read.
 """
 
 from __future__ import annotations
@@ -16,7 +20,7 @@ import contextlib
 import logging
 import socket
 import time
-from collections import Counter
+from collections import Counter, deque
 from dataclasses import dataclass
 
 from swarm_agent.transport import mavlink_codec as codec
@@ -35,6 +39,8 @@ from swarm_agent.core.frames import GeoOrigin  # noqa: E402
 from swarm_agent.messages import Setpoint, Telemetry  # noqa: E402
 
 log = logging.getLogger(__name__)
+
+ATTITUDE_HISTORY = 32  # the ATTITUDEs kept to pair positions with (1.6 s at 20 Hz)
 
 
 @dataclass(frozen=True)
@@ -76,7 +82,7 @@ class AutopilotLink(abc.ABC):
         self.status: AutopilotStatus | None = None  # as the last heartbeat said
         self.last_heartbeat_wall_s: float | None = None
         self._boot_to_swarm_s: float | None = None  # SYSTEM_TIME: unix - boot
-        self._yaw_rate_rad_s = 0.0
+        self._attitudes: deque[tuple[int, float]] = deque(maxlen=ATTITUDE_HISTORY)  # (time_boot_ms, psi-dot)
         self._acks: dict[int, int] = {}
         self._params: dict[str, float] = {}  # PARAM_VALUEs heard, by name
         self.answers: dict[int, list[int]] = {}  # MAV_RESULTs per command sent by send_requests
@@ -129,16 +135,21 @@ class AutopilotLink(abc.ABC):
             def bounded_connect():
                 with _socket_timeout(s.connect_timeout_s):
                     connect()
-                self._boot_to_swarm_s = None  # as below: perhaps a rebooted autopilot
+                self._forget_boot_time()  # as below: perhaps a rebooted autopilot
 
             conn.do_connect = bounded_connect
         self.conn = conn
-        self._boot_to_swarm_s = None  # the autopilot behind a new connection may have rebooted
+        self._forget_boot_time()  # the autopilot behind a new connection may have rebooted
         if s.signing_key_hex:
             key = bytes.fromhex(s.signing_key_hex)
             if len(key) != 32:
                 raise ValueError("signing key must be 32 bytes (64 hex digits)")
             self.conn.setup_signing(key, sign_outgoing=True)
+
+    def _forget_boot_time(self) -> None:
+        """Forget what is stamped with the autopilot's boot time: its offset and its attitudes."""
+        self._boot_to_swarm_s = None
+        self._attitudes.clear()
 
     def close(self) -> None:
         conn, self.conn = self.conn, None
@@ -174,20 +185,21 @@ class AutopilotLink(abc.ABC):
     # --- receiving ---------------------------------------------------------------------
 
     def poll(self, timeout_s: float = 0.0) -> list[Telemetry]:
-        """Read everything waiting (blocking up to ``timeout_s`` for the first message)."""
-        out: list[Telemetry] = []
+        """Read everything waiting (blocking up to ``timeout_s`` for the first message), then
+        make each position read into telemetry, with the yaw rate of its own instant."""
+        positions = []
         if self.conn is None:
             # no link: wait as if nothing arrived, so that the loop keeps its pace instead of
             # spinning (under SCHED_FIFO a spinning loop would starve its core) while it retries
             if timeout_s > 0:
                 time.sleep(timeout_s)
-            return out
+            return []
         try:
             msg = self.conn.recv_match(blocking=timeout_s > 0, timeout=timeout_s or None)
             while msg is not None:
-                telemetry = self._handle(msg)
-                if telemetry is not None:
-                    out.append(telemetry)
+                position = self._handle(msg)
+                if position is not None:
+                    positions.append(position)
                 msg = self.conn.recv_match(blocking=False)
         except OSError as exc:
             # the autopilot went away and pymavlink's own reconnection was refused: drop the
@@ -195,9 +207,29 @@ class AutopilotLink(abc.ABC):
             log.warning("autopilot link %s failed: %s", self.settings.url, exc)
             self.counters["link_errors"] += 1
             self.close()
-        return out
+        out = (self._telemetry(*p) for p in positions)
+        return [t for t in out if t is not None]
 
-    def _handle(self, msg) -> Telemetry | None:
+    def _telemetry(self, position, boot_to_swarm: float | None, status: AutopilotStatus | None) -> Telemetry | None:
+        """A GLOBAL_POSITION_INT, with the time base and heartbeat of when it was read and the
+        yaw rate at its ``time_boot_ms`` -> Telemetry (None, counted, when it gives none)."""
+        paired = codec.yaw_rate_at(self._attitudes, position.time_boot_ms)
+        if paired is None:
+            self.counters["no_attitude"] += 1
+            yaw_rate = 0.0
+        else:
+            yaw_rate, distance_ms = paired
+            if distance_ms > 500.0 / self.settings.telemetry_rate_hz:  # no ATTITUDE within half a period
+                self.counters["attitude_far_from_position"] += 1
+        try:
+            return codec.telemetry(position, self.origin, boot_to_swarm, yaw_rate, status)
+        except codec.NoTelemetry as dropped:
+            self.counters[dropped.reason] += 1
+            return None
+
+    def _handle(self, msg):
+        """Take in one message; a GLOBAL_POSITION_INT comes back (with the time base and status
+        of now) for ``_telemetry``, once the ATTITUDE of its instant may have been read too."""
         kind = msg.get_type()
         if kind == "BAD_DATA":
             self.counters["bad_data"] += 1
@@ -228,13 +260,19 @@ class AutopilotLink(abc.ABC):
             if yaw_rate is None:
                 self.counters["bad_attitude"] += 1
             else:
-                self._yaw_rate_rad_s = yaw_rate
+                self._add_attitude(msg.time_boot_ms, yaw_rate)
         elif kind == "GLOBAL_POSITION_INT":
-            try:
-                return codec.telemetry(msg, self.origin, self._boot_to_swarm_s, self._yaw_rate_rad_s, self.status)
-            except codec.NoTelemetry as dropped:
-                self.counters[dropped.reason] += 1
+            return msg, self._boot_to_swarm_s, self.status
         return None
+
+    def _add_attitude(self, time_boot_ms: int, yaw_rate_rad_s: float) -> None:
+        attitudes = self._attitudes
+        if attitudes and time_boot_ms <= attitudes[-1][0]:
+            if time_boot_ms == attitudes[-1][0]:
+                attitudes.pop()  # the same instant again: the newer message wins
+            else:  # boot time went back: the autopilot rebooted, its older times mean nothing
+                attitudes.clear()
+        attitudes.append((time_boot_ms, yaw_rate_rad_s))
 
     @property
     def has_swarm_time(self) -> bool:

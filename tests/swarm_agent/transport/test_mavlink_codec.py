@@ -48,6 +48,24 @@ def test_a_non_finite_or_vertical_attitude_gives_no_yaw_rate(roll, pitch, q, r):
     assert codec.euler_yaw_rate_rad_s(_attitude(roll, pitch, q, r)) is None
 
 
+ATTITUDES = [(7000, 0.10), (7050, 0.20), (7100, 0.40)]
+
+
+@pytest.mark.parametrize("time_boot_ms, expected", [
+    (7050, (0.20, 0)),  # the ATTITUDE of the position's own instant, not the last one (0.40)
+    (7075, (pytest.approx(0.30), 25)),  # between two: interpolated in time
+    (7060, (pytest.approx(0.24), 10)),
+    (6900, (0.10, 100)),  # before the first or after the last: the nearest
+    (7180, (0.40, 80)),
+])
+def test_a_position_takes_the_yaw_rate_at_its_own_time(time_boot_ms, expected):
+    assert codec.yaw_rate_at(ATTITUDES, time_boot_ms) == expected
+
+
+def test_without_attitudes_there_is_no_yaw_rate():
+    assert codec.yaw_rate_at([], 7000) is None
+
+
 # --- SYSTEM_TIME ---------------------------------------------------------------------------
 
 

@@ -87,20 +87,66 @@ def test_attitude_body_rates_give_the_euler_yaw_rate(bank_rad, pitch_rad, psi_do
     # body rates of an aircraft turning at psi_dot with constant roll and pitch
     q = psi_dot_rad_s * math.sin(bank_rad) * math.cos(pitch_rad)
     r = psi_dot_rad_s * math.cos(bank_rad) * math.cos(pitch_rad)
-    link = _link()
-    enc = mavlink.MAVLink(None, 1, mavlink.MAV_COMP_ID_AUTOPILOT1)
-    link._handle(_received(enc.attitude_encode(0, bank_rad, pitch_rad, 0.0, 0.0, q, r)))
-    assert link._yaw_rate_rad_s == pytest.approx(psi_dot_rad_s, abs=1e-5)  # float32 on the wire
+    enc = _autopilot()
+    link = _feeding(enc.attitude_encode(7050, bank_rad, pitch_rad, 0.0, 0.0, q, r), _gpi(enc, 7050))
+    [telemetry] = link.poll()
+    assert telemetry.turn_rate_rad_s == pytest.approx(-psi_dot_rad_s, abs=1e-5)  # float32 on the wire
 
 
 def test_an_attitude_with_non_finite_angles_is_counted_and_changes_nothing():
-    link = _link()
-    enc = mavlink.MAVLink(None, 1, mavlink.MAV_COMP_ID_AUTOPILOT1)
-    link._handle(_received(enc.attitude_encode(0, 0.2, 0.0, 0.0, 0.0, 0.0, 0.3)))
-    before = link._yaw_rate_rad_s
-    link._handle(_received(enc.attitude_encode(0, math.inf, 0.0, 0.0, 0.0, 0.1, 0.3)))
-    link._handle(_received(enc.attitude_encode(0, 0.2, math.nan, 0.0, 0.0, 0.1, 0.3)))
-    assert link._yaw_rate_rad_s == before and link.counters["bad_attitude"] == 2
+    enc = _autopilot()
+    link = _feeding(enc.attitude_encode(7000, 0.2, 0.0, 0.0, 0.0, 0.0, 0.3),
+                    enc.attitude_encode(7050, math.inf, 0.0, 0.0, 0.0, 0.1, 0.3),
+                    enc.attitude_encode(7050, 0.2, math.nan, 0.0, 0.0, 0.1, 0.3),
+                    _gpi(enc, 7050))
+    [telemetry] = link.poll()
+    assert telemetry.turn_rate_rad_s == pytest.approx(-0.3 * math.cos(0.2), abs=1e-5)
+    assert link.counters["bad_attitude"] == 2
+
+
+def _yaw_rate_attitude(enc, time_boot_ms: int, psi_dot_rad_s: float):
+    """ATTITUDE of a level, unbanked turn at psi_dot."""
+    return enc.attitude_encode(time_boot_ms, 0.0, 0.0, 0.0, 0.0, 0.0, psi_dot_rad_s)
+
+
+def test_a_position_takes_the_yaw_rate_of_its_instant_when_its_attitude_comes_after_it():
+    """A step's messages as the SITL writes them, position first: the ATTITUDE read before the
+    position is 50 ms older (the yaw rate of the aircraft a step earlier)."""
+    enc = _autopilot()
+    link = _feeding(_yaw_rate_attitude(enc, 7000, 0.00), _gpi(enc, 7000),
+                    _gpi(enc, 7050), _yaw_rate_attitude(enc, 7050, 0.02))
+    assert [t.turn_rate_rad_s for t in link.poll()] == [0.0, pytest.approx(-0.02, abs=1e-6)]
+    assert link.counters["attitude_far_from_position"] == 0
+
+
+def test_positions_of_several_steps_read_in_one_poll_each_take_their_own_yaw_rate():
+    """A SITL catching up writes several steps at once: each position its own step's attitude,
+    not the newest one read."""
+    enc = _autopilot()
+    steps = [(7000 + 50 * k, 0.01 * k) for k in range(4)]
+    link = _feeding(*(m for t, rate in steps for m in (_gpi(enc, t), _yaw_rate_attitude(enc, t, rate))))
+    rates = [t.turn_rate_rad_s for t in link.poll()]
+    assert rates == [pytest.approx(-rate, abs=1e-6) for _, rate in steps]
+
+
+def test_between_attitudes_the_yaw_rate_is_interpolated_and_a_far_attitude_is_counted():
+    """ArduPilot stamps each message when it sends it: a position between two attitudes gets the
+    rate in between; one whose nearest ATTITUDE is over half a period away is counted."""
+    enc = _autopilot()
+    link = _feeding(_yaw_rate_attitude(enc, 7000, 0.0), _gpi(enc, 7010), _yaw_rate_attitude(enc, 7050, 0.05),
+                    _gpi(enc, 7100))
+    near, far = link.poll()
+    assert near.turn_rate_rad_s == pytest.approx(-0.01, abs=1e-6)
+    assert far.turn_rate_rad_s == pytest.approx(-0.05, abs=1e-6)
+    assert link.counters["attitude_far_from_position"] == 1
+
+
+def test_attitudes_from_before_a_reboot_are_forgotten():
+    """Boot time going back: the older attitudes' times are of another boot."""
+    enc = _autopilot()
+    link = _feeding(_yaw_rate_attitude(enc, 9000, 0.3), _yaw_rate_attitude(enc, 20, 0.1), _gpi(enc, 9000))
+    [telemetry] = link.poll()
+    assert telemetry.turn_rate_rad_s == pytest.approx(-0.1, abs=1e-6)
 
 
 def test_a_command_ack_addressed_to_another_component_is_not_taken_for_ours():
@@ -154,9 +200,36 @@ class _NullConnection:
         pass
 
 
+def _gpi(enc, time_boot_ms: int):
+    return enc.global_position_int_encode(time_boot_ms, 470000000, 80000000, 100000, 100000, 1200, 0, 0, 9000)
+
+
 def _position(enc, time_boot_ms: int):
-    return _received(enc.global_position_int_encode(time_boot_ms, 470000000, 80000000, 100000, 100000,
-                                                     1200, 0, 0, 9000))
+    return _received(_gpi(enc, time_boot_ms))
+
+
+def _autopilot():
+    return mavlink.MAVLink(None, 1, mavlink.MAV_COMP_ID_AUTOPILOT1)
+
+
+class _Feed(_NullConnection):
+    """A connection from which ``poll`` reads the given messages, as if they were all waiting."""
+
+    def __init__(self, messages):
+        super().__init__()
+        self._queue = list(messages)
+
+    def recv_match(self, blocking=False, timeout=None):
+        return self._queue.pop(0) if self._queue else None
+
+
+def _feeding(*messages) -> ArduPlane:
+    """A link with a time base (SYSTEM_TIME with UTC) that reads ``messages`` (as the autopilot
+    sends them) at its next poll."""
+    link = _link()
+    link._handle(_received(_autopilot().system_time_encode(1_700_000_000_000_000, 5000)))
+    link.conn = _Feed(map(_received, messages))
+    return link
 
 
 def test_positions_wait_for_the_autopilots_utc_time():
@@ -164,12 +237,12 @@ def test_positions_wait_for_the_autopilots_utc_time():
     against the peers' UTC ones, so there is no telemetry until then."""
     link = _link()
     enc = mavlink.MAVLink(None, 1, mavlink.MAV_COMP_ID_AUTOPILOT1)
-    assert link._handle(_position(enc, 5000)) is None
-    link._handle(_received(enc.system_time_encode(0, 5500)))  # no GPS time yet
-    assert link._handle(_position(enc, 6000)) is None
+    link.conn = _Feed([_position(enc, 5000), _received(enc.system_time_encode(0, 5500)),  # no GPS time yet
+                       _position(enc, 6000)])
+    assert link.poll() == []
     assert link.counters["no_swarm_time"] == 2
-    link._handle(_received(enc.system_time_encode(1_700_000_000_000_000, 7000)))
-    telemetry = link._handle(_position(enc, 7050))
+    link.conn = _Feed([_received(enc.system_time_encode(1_700_000_000_000_000, 7000)), _position(enc, 7050)])
+    [telemetry] = link.poll()
     assert telemetry.swarm_time_s == pytest.approx(1_700_000_000.05)
 
 
