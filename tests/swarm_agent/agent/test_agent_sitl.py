@@ -173,7 +173,14 @@ def test_northbound_aircraft_has_phi_half_pi_and_increasing_north(flight):
     # sample by sample the agent's frame is the truth's: position, phi, omega = -yaw rate
     tr = f.observer.truth()[1]
     tt = np.array([s.sim_time_s for s in tr])
-    inside = (t >= tt[0]) & (t <= tt[-1])
+    # the truth is what the SITL published and the observer heard: on a loaded machine samples
+    # are lost on the way (the publisher drops under congestion; gaps of 0.1-0.2 s seen), and a
+    # straight line across a gap is no truth for a rate that is changing (an engagement's roll-in
+    # changes omega by 0.02 rad/s per 50 ms): compare where the truth brackets a sample within a
+    # period
+    k = np.clip(np.searchsorted(tt, t), 1, len(tt) - 1)
+    period = np.median(np.diff(tt))
+    inside = (t >= tt[0]) & (t <= tt[-1]) & (tt[k] - tt[k - 1] < 1.5 * period)
     assert inside.sum() >= 50
     t_in = t[inside]
     east_tr = np.interp(t_in, tt, [s.east_m for s in tr])
