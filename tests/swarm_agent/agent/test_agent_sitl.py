@@ -163,10 +163,12 @@ def test_northbound_aircraft_has_phi_half_pi_and_increasing_north(flight):
     t = np.array([s.swarm_time_s - f.epoch for s in samples])
     phi = np.array([s.course_ccw_from_east_rad for s in samples])
     north = np.array([s.position_m[1] for s in samples])
-    early = t < 3.0
+    # the first 3 s of the agent's telemetry, however late a loaded machine starts it: before
+    # the slow turn develops
+    early = t < t[0] + 3.0
     assert early.sum() >= 4, t[:5]
     assert np.all(np.abs(phi[early] - math.pi / 2) < math.radians(2)), phi[early]
-    assert np.all(np.abs([s.position_m[0] for s in samples if s.swarm_time_s - f.epoch < 3.0]) < 1.0)
+    assert np.all(np.abs([s.position_m[0] for s, e in zip(samples, early) if e]) < 1.0)
     assert np.all(np.diff(north) > 0)
     v = (north[early][-1] - north[early][0]) / (t[early][-1] - t[early][0])
     assert v == pytest.approx(12.0, rel=0.05)
