@@ -27,8 +27,8 @@ class AutopilotClient:
     def sim_s(self) -> float:
         return self.sim_ms / 1000.0
 
-    def _recv(self):
-        m = self.conn.recv_match(blocking=True, timeout=0.2)
+    def _take(self, m):
+        """Keep the autopilot's message (its time advances the clock); None for anything else."""
         if m is None or m.get_type() == "BAD_DATA" or m.get_srcSystem() != self.sysid:
             return None
         t = getattr(m, "time_boot_ms", None)
@@ -37,16 +37,12 @@ class AutopilotClient:
         self.last[m.get_type()] = m
         return m
 
+    def _recv(self):
+        return self._take(self.conn.recv_match(blocking=True, timeout=0.2))
+
     def drain(self) -> None:
-        while True:
-            m = self.conn.recv_match(blocking=False)
-            if m is None:
-                return
-            if m.get_type() != "BAD_DATA" and m.get_srcSystem() == self.sysid:
-                t = getattr(m, "time_boot_ms", None)
-                if t is not None:
-                    self.sim_ms = max(self.sim_ms, t)
-                self.last[m.get_type()] = m
+        while (m := self.conn.recv_match(blocking=False)) is not None:
+            self._take(m)
 
     def _clock(self) -> int:
         """The autopilot's time now (reading, and dropping, messages until its first timestamped one)."""
