@@ -13,7 +13,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from sim_bridge.sitl import telemetry
+from sim_bridge.sitl import streams, telemetry
 from sim_bridge.sitl.transport import mavlink
 from swarm_agent.autopilots import arduplane
 
@@ -201,18 +201,29 @@ def _request_message(v: "Vehicle", c: Command) -> int:
 
 
 def _set_message_interval(v: "Vehicle", c: Command) -> int:
+    """As ArduPilot's GCS_MAVLINK::set_message_interval: param2 truncated to whole microseconds
+    (−1 off, 0 default, other negatives DENIED), then to whole milliseconds (at least 1, at most
+    60 s); an interval under streams.MIN_INTERVAL_MS (faster than 40 Hz) is DENIED and the rate
+    it had is kept; a non-zero param3 is DENIED."""
     msg_id = _msg_id(c.param1)
-    if msg_id is None or not telemetry.can_build(msg_id) or not math.isfinite(c.param2):
+    if (msg_id is None or not telemetry.can_build(msg_id) or not _finite(c.param2, c.param3)
+            or c.param3 != 0.0):
         return DENIED
-    interval_us = c.param2
-    if interval_us == -1.0:
+    interval_us = int(max(min(c.param2, 2**31 - 1), -2**31))
+    if interval_us == -1:
         v.streams.set_interval(msg_id, None, v.clock.sim_s)
-    elif interval_us == 0.0:
+        return ACCEPTED
+    if interval_us == 0:
         v.streams.set_default(msg_id, v.clock.sim_s)
-    elif interval_us > 0.0:
-        v.streams.set_interval(msg_id, interval_us * 1e-6, v.clock.sim_s)
-    else:
+        return ACCEPTED
+    if interval_us < 0:
         return DENIED
+    interval_ms = min(max(interval_us // 1000, 1), 60000)
+    if interval_ms < streams.MIN_INTERVAL_MS:
+        v.statustext(mavlink.MAV_SEVERITY_INFO,
+                     f"Requested rate for message ID {msg_id} too fast. Increase SCHED_LOOP_RATE")
+        return DENIED
+    v.streams.set_interval(msg_id, interval_ms * 1e-3, v.clock.sim_s)
     return ACCEPTED
 
 

@@ -1,14 +1,17 @@
 """Telemetry streams: which messages are sent and how often (in simulated time).
 
 Rates follow ArduPilot: REQUEST_DATA_STREAM sets a group's rate, SET_MESSAGE_INTERVAL one
-message's interval. Every default stream runs at 1 Hz.
+message's interval. Every default stream runs at 1 Hz. As in ArduPilot no message is sent faster
+than 0.8 × the main loop rate (SCHED_LOOP_RATE, 50 Hz in ArduPlane): 40 Hz.
 """
 
 from __future__ import annotations
 
 from sim_bridge.sitl.transport import mavlink
 
-MAX_RATE_HZ = 50.0
+LOOP_RATE_HZ = 50  # ArduPlane's SCHED_LOOP_RATE default
+MAX_RATE_HZ = 0.8 * LOOP_RATE_HZ  # 40 Hz
+MIN_INTERVAL_MS = 25  # 1 / MAX_RATE_HZ
 
 DEFAULT_STREAMS = (
     mavlink.MAVLINK_MSG_ID_HEARTBEAT,

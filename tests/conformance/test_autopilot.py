@@ -53,9 +53,9 @@ def test_set_message_interval_gives_that_rate(autopilot, msg_id, name, hz):
     assert 0.75 * hz <= autopilot.rate_hz(msgs) <= 1.25 * hz
 
 
-# Not over our SITL: it accepts any interval down to 20 000 us (50 Hz) and caps faster ones at
-# 50 Hz, ACCEPTED; the firmware (SCHED_LOOP_RATE 50) gives 40 Hz and DENIES 49 Hz and faster.
-@pytest.mark.parametrize("autopilot", ["arduplane"], indirect=True)
+# SCHED_LOOP_RATE 50: at most 0.8 x 50 = 40 Hz, an interval of 25 000 us; 24 999 us is already
+# too fast (whole milliseconds: 24). A non-zero param3 is DENIED too.
+@pytest.mark.parametrize("autopilot", BOTH, indirect=True)
 def test_set_message_interval_faster_than_40_hz_is_denied(autopilot):
     name, msg_id = "ATTITUDE", mavlink.MAVLINK_MSG_ID_ATTITUDE
     assert autopilot.command_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / 40.0) == ACCEPTED
@@ -63,6 +63,8 @@ def test_set_message_interval_faster_than_40_hz_is_denied(autopilot):
     assert 0.75 * 40.0 <= autopilot.rate_hz(autopilot.collect(3.0, name)) <= 1.25 * 40.0
     for hz in (49.0, 50.0, 100.0):
         assert autopilot.command_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / hz) == DENIED
+    assert autopilot.command_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 24999.0) == DENIED
+    assert autopilot.command_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / 20.0, 1.0) == DENIED
     assert 0.75 * 40.0 <= autopilot.rate_hz(autopilot.collect(3.0, name)) <= 1.25 * 40.0  # the rate it had
 
 
