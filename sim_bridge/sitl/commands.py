@@ -84,29 +84,31 @@ def _do_set_mode(v: "Vehicle", c: Command) -> int:
 
 
 def _guided_change_heading(v: "Vehicle", c: Command) -> int:
+    # ArduPlane's order: the mode (FAILED), the heading range, the heading type (as an integer)
+    if not v.flight.in_guided():
+        return FAILED
     if not _finite(c.param1, c.param2, c.param3):
-        return DENIED
-    if c.param1 not in (mavlink.HEADING_TYPE_COURSE_OVER_GROUND, mavlink.HEADING_TYPE_HEADING):
         return DENIED
     if not 0.0 <= c.param2 < 360.0:
         return DENIED
-    if not v.flight.in_guided():
-        return FAILED
+    if int(c.param1) not in (mavlink.HEADING_TYPE_COURSE_OVER_GROUND, mavlink.HEADING_TYPE_HEADING):
+        return DENIED
     v.flight.guided_heading(math.radians(c.param2), max(c.param3, 0.05),
-                            use_course=c.param1 == mavlink.HEADING_TYPE_COURSE_OVER_GROUND)
+                            use_course=int(c.param1) == mavlink.HEADING_TYPE_COURSE_OVER_GROUND)
     return ACCEPTED
 
 
 def _guided_change_speed(v: "Vehicle", c: Command) -> int:
+    # ArduPlane's order: the mode (FAILED), the speed type (as an integer), the airspeed range
+    if not v.flight.in_guided():
+        return FAILED
     if not _finite(c.param1, c.param2):
         return DENIED
-    if c.param1 != mavlink.SPEED_TYPE_AIRSPEED:
+    if int(c.param1) != mavlink.SPEED_TYPE_AIRSPEED:
         return DENIED
     lo, hi = v.flight.airspeed_range()
     if not lo <= c.param2 <= hi:
         return DENIED
-    if not v.flight.in_guided():
-        return FAILED
     v.flight.set_target_airspeed(c.param2)
     return ACCEPTED
 
@@ -120,14 +122,16 @@ def _alt_amsl(v: "Vehicle", frame: int, z: float) -> float | None:
 
 
 def _guided_change_altitude(v: "Vehicle", c: Command) -> int:
-    if not _finite(c.param3, c.z) or c.z in (0.0, -1.0) or c.param3 < 0.0:
+    # ArduPlane's order: the mode (FAILED), z (0 and -1 refused), the frame; param3's magnitude
+    # is the climb rate (0: as fast as it can)
+    if not v.flight.in_guided():
+        return FAILED
+    if not _finite(c.param3, c.z) or c.z in (0.0, -1.0):
         return DENIED
     alt = _alt_amsl(v, c.frame, c.z)
     if alt is None:
         return DENIED
-    if not v.flight.in_guided():
-        return FAILED
-    v.flight.set_target_alt(alt, climb_rate_m_s=c.param3)
+    v.flight.set_target_alt(alt, climb_rate_m_s=abs(c.param3))
     return ACCEPTED
 
 

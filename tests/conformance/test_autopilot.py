@@ -108,16 +108,22 @@ def test_guided_change_speed_and_altitude_fail_outside_guided(autopilot):
     autopilot.enter(GUIDED)
 
 
-# Not over our SITL: it checks the parameters first and answers DENIED to an airspeed outside
-# AIRSPEED_MIN..MAX (or a speed type other than airspeed) whatever the mode; the firmware checks
-# the mode first and answers FAILED outside GUIDED.
-@pytest.mark.parametrize("autopilot", ["arduplane"], indirect=True)
-def test_guided_change_speed_outside_guided_is_failed_before_its_parameters_are_checked(autopilot):
+# The mode is checked first: outside GUIDED each GUIDED_CHANGE_* is FAILED whatever its parameters.
+@pytest.mark.parametrize("autopilot", BOTH, indirect=True)
+def test_guided_change_commands_outside_guided_fail_before_their_parameters_are_checked(autopilot):
     autopilot.enter(LOITER)
     hi = autopilot.param("AIRSPEED_MAX").param_value
     assert _speed(autopilot, hi + 5.0) == FAILED
     assert autopilot.command_int(mavlink.MAV_CMD_GUIDED_CHANGE_SPEED, mavlink.SPEED_TYPE_GROUNDSPEED, 15.0) == FAILED
+    assert autopilot.command_int(mavlink.MAV_CMD_GUIDED_CHANGE_ALTITUDE, z=0.0) == FAILED
+    assert autopilot.command_int(mavlink.MAV_CMD_GUIDED_CHANGE_ALTITUDE, z=100.0, frame=mavlink.MAV_FRAME_LOCAL_NED) == FAILED
+    assert autopilot.command_int(mavlink.MAV_CMD_GUIDED_CHANGE_HEADING, mavlink.HEADING_TYPE_COURSE_OVER_GROUND,
+                                 400.0, 1.0) == FAILED
+    assert autopilot.command_int(mavlink.MAV_CMD_GUIDED_CHANGE_HEADING, 7, 90.0, 1.0) == FAILED
     autopilot.enter(GUIDED)
+    assert autopilot.command_int(mavlink.MAV_CMD_GUIDED_CHANGE_HEADING, mavlink.HEADING_TYPE_COURSE_OVER_GROUND,
+                                 400.0, 1.0) == DENIED
+    assert autopilot.command_int(mavlink.MAV_CMD_GUIDED_CHANGE_HEADING, 7, 90.0, 1.0) == DENIED
 
 
 UNKNOWN_COMMAND = 59999  # no MAV_CMD has this number
