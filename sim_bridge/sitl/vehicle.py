@@ -193,10 +193,19 @@ class Vehicle:
         if not self.flight.in_guided():
             log.debug("sysid %d: SET_ATTITUDE_TARGET ignored outside GUIDED", self.sysid)
             return
+        if not takes_roll(msg.type_mask):
+            return
         w, x, y, z = (v / norm for v in msg.q)
-        # ArduPlane takes only the roll of q (whatever the ignore bits say) and holds it
         roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
         self.flight.guided_bank(roll)
+
+
+def takes_roll(type_mask: int) -> bool:
+    """ArduPlane takes the roll of SET_ATTITUDE_TARGET's q (and holds it) unless the mask says to
+    ignore both the body roll rate and the attitude (198, the agent's mask, is roll only). Pitch,
+    yaw and throttle, which it may take too, are not modelled."""
+    ignored = mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE | mavlink.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE
+    return type_mask & ignored != ignored
 
 
 _HANDLERS: dict[int, Callable[[Vehicle, object], None]] = {

@@ -82,6 +82,27 @@ class AutopilotClient:
                 out.append(m)
         return out
 
+    def collect_sending(self, sim_s: float, msg_type: str, send, every_s: float) -> list:
+        """As collect, calling ``send()`` every ``every_s`` of the autopilot's time (first at once)."""
+        out, end = [], self._clock() + sim_s * 1000.0
+        next_ms = self.sim_ms
+        wall_end = time.monotonic() + WALL_CAP_S
+        while self.sim_ms < end and time.monotonic() < wall_end:
+            if self.sim_ms >= next_ms:
+                send()
+                next_ms = self.sim_ms + every_s * 1000.0
+            m = self._recv()
+            if m is not None and m.get_type() == msg_type:
+                out.append(m)
+        return out
+
+    def attitude_target(self, type_mask: int, roll_deg: float) -> None:
+        """SET_ATTITUDE_TARGET of a pure roll, q = (cos r/2, sin r/2, 0, 0), rates and thrust 0."""
+        half = math.radians(roll_deg) / 2
+        self.conn.mav.set_attitude_target_send(self.sim_ms & 0xFFFFFFFF, self.sysid, mavlink.MAV_COMP_ID_AUTOPILOT1,
+                                               type_mask, [math.cos(half), math.sin(half), 0.0, 0.0],
+                                               0.0, 0.0, 0.0, 0.0)
+
     def heartbeat(self):
         return self.wait(lambda m: m.get_type() == "HEARTBEAT"
                          and m.get_srcComponent() == mavlink.MAV_COMP_ID_AUTOPILOT1, what="HEARTBEAT")

@@ -126,6 +126,29 @@ def test_guided_change_commands_outside_guided_fail_before_their_parameters_are_
     assert autopilot.command_int(mavlink.MAV_CMD_GUIDED_CHANGE_HEADING, 7, 90.0, 1.0) == DENIED
 
 
+ROLL_ONLY = 198  # ignore attitude, throttle, body pitch and yaw rate: the agent's mask
+IGNORE_ALL = ROLL_ONLY | mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE  # attitude and every rate
+
+
+@pytest.mark.parametrize("autopilot", BOTH, indirect=True)
+def test_set_attitude_target_takes_the_roll_unless_told_to_ignore_the_attitude_and_the_roll_rate(autopilot):
+    autopilot.enter(LOITER)
+    autopilot.enter(GUIDED)
+    assert autopilot.command_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_ATTITUDE,
+                                  1e6 / 20.0) == ACCEPTED
+    # roll only, at 10 Hz: it banks to 20 degrees and holds them
+    held = autopilot.collect_sending(5.0, "ATTITUDE", lambda: autopilot.attitude_target(ROLL_ONLY, 20.0), 0.1)
+    rolls = [math.degrees(m.roll) for m in held if m.time_boot_ms >= held[-1].time_boot_ms - 1500]
+    assert len(rolls) >= 10 and all(abs(r - 20.0) < 5.0 for r in rolls), rolls
+    # then -20 degrees with the attitude and the roll rate ignored, for less than the 3 s after
+    # which the last roll lapses: the bank stays at 20
+    ignored = autopilot.collect_sending(2.0, "ATTITUDE", lambda: autopilot.attitude_target(IGNORE_ALL, -20.0), 0.1)
+    rolls = [math.degrees(m.roll) for m in ignored]
+    assert len(rolls) >= 10 and all(abs(r - 20.0) < 7.0 for r in rolls), rolls
+    autopilot.enter(LOITER)
+    autopilot.enter(GUIDED)
+
+
 UNKNOWN_COMMAND = 59999  # no MAV_CMD has this number
 
 
