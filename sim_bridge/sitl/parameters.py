@@ -23,6 +23,7 @@ class Param:
     hi: float = math.inf
     is_int: bool = False
     getter: Callable[[], float] | None = None  # read-only when set
+    int_type: int = mavlink.MAV_PARAM_TYPE_INT32  # the MAV_PARAM_TYPE of an integer parameter
 
     @property
     def read_only(self) -> bool:
@@ -30,7 +31,7 @@ class Param:
 
     @property
     def mav_type(self) -> int:
-        return mavlink.MAV_PARAM_TYPE_INT32 if self.is_int else mavlink.MAV_PARAM_TYPE_REAL32
+        return self.int_type if self.is_int else mavlink.MAV_PARAM_TYPE_REAL32
 
     def current(self) -> float:
         return float(self.getter()) if self.getter is not None else float(self.value)
@@ -86,6 +87,9 @@ class ParamTable:
         return None
 
 
+#: ArduPlane's parameter format version (k_format_version), its parameter index 0, an INT16.
+FORMAT_VERSION = 13
+
 #: The kinematic model also flies the paper's 1.5-2 m/s vehicles: speeds down to 0.5 m/s.
 MIN_AIRSPEED_M_S = 0.5
 
@@ -99,8 +103,11 @@ STAT_PARAMS = {  # parameter name -> RxStats field
 
 
 def vehicle_params(c: VehicleConfig, speedup: float, stats: RxStats, clock: SimClock) -> ParamTable:
-    """One aircraft's table: its settings (writable) and its receive counters (read-only)."""
+    """One aircraft's table: FORMAT_VERSION first (index 0, as in ArduPlane), its settings
+    (writable) and its receive counters (read-only)."""
     t = ParamTable()
+    t.add(Param("FORMAT_VERSION", FORMAT_VERSION, is_int=True, getter=lambda: FORMAT_VERSION,
+                int_type=mavlink.MAV_PARAM_TYPE_INT16))
     t.add(Param("SYSID_THISMAV", c.sysid, is_int=True, getter=lambda: c.sysid))
     t.add(Param("ROLL_LIMIT_DEG", c.bank_limit_deg, 5.0, 85.0))
     t.add(Param("AIRSPEED_CRUISE", c.airspeed_m_s, MIN_AIRSPEED_M_S, 100.0))

@@ -164,3 +164,13 @@ def test_param_request_read_of_the_loiter_radius(autopilot):
     assert value.param_id == "WP_LOITER_RAD"
     assert math.isfinite(value.param_value) and value.param_value != 0
     assert value.param_count > 0
+
+
+@pytest.mark.parametrize("autopilot", BOTH, indirect=True)
+def test_parameter_index_0_is_format_version(autopilot):
+    autopilot.drain()
+    autopilot.conn.mav.param_request_read_send(autopilot.sysid, mavlink.MAV_COMP_ID_AUTOPILOT1, b"", 0)
+    value = autopilot.wait(lambda m: m.get_type() == "PARAM_VALUE" and m.param_index == 0, what="PARAM_VALUE 0")
+    assert value.param_id == "FORMAT_VERSION"
+    assert value.param_value == 13 and value.param_type == mavlink.MAV_PARAM_TYPE_INT16
+    assert value.param_count > 1
