@@ -13,7 +13,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from sim_bridge.sitl import telemetry
+from sim_bridge.sitl import streams, telemetry
 from sim_bridge.sitl.transport import mavlink
 from swarm_agent.autopilots import arduplane
 
@@ -84,29 +84,31 @@ def _do_set_mode(v: "Vehicle", c: Command) -> int:
 
 
 def _guided_change_heading(v: "Vehicle", c: Command) -> int:
+    # ArduPlane's order: the mode (FAILED), the heading range, the heading type (as an integer)
+    if not v.flight.in_guided():
+        return FAILED
     if not _finite(c.param1, c.param2, c.param3):
-        return DENIED
-    if c.param1 not in (mavlink.HEADING_TYPE_COURSE_OVER_GROUND, mavlink.HEADING_TYPE_HEADING):
         return DENIED
     if not 0.0 <= c.param2 < 360.0:
         return DENIED
-    if not v.flight.in_guided():
-        return FAILED
+    if int(c.param1) not in (mavlink.HEADING_TYPE_COURSE_OVER_GROUND, mavlink.HEADING_TYPE_HEADING):
+        return DENIED
     v.flight.guided_heading(math.radians(c.param2), max(c.param3, 0.05),
-                            use_course=c.param1 == mavlink.HEADING_TYPE_COURSE_OVER_GROUND)
+                            use_course=int(c.param1) == mavlink.HEADING_TYPE_COURSE_OVER_GROUND)
     return ACCEPTED
 
 
 def _guided_change_speed(v: "Vehicle", c: Command) -> int:
+    # ArduPlane's order: the mode (FAILED), the speed type (as an integer), the airspeed range
+    if not v.flight.in_guided():
+        return FAILED
     if not _finite(c.param1, c.param2):
         return DENIED
-    if c.param1 != mavlink.SPEED_TYPE_AIRSPEED:
+    if int(c.param1) != mavlink.SPEED_TYPE_AIRSPEED:
         return DENIED
     lo, hi = v.flight.airspeed_range()
     if not lo <= c.param2 <= hi:
         return DENIED
-    if not v.flight.in_guided():
-        return FAILED
     v.flight.set_target_airspeed(c.param2)
     return ACCEPTED
 
@@ -120,14 +122,16 @@ def _alt_amsl(v: "Vehicle", frame: int, z: float) -> float | None:
 
 
 def _guided_change_altitude(v: "Vehicle", c: Command) -> int:
-    if not _finite(c.param3, c.z) or c.z in (0.0, -1.0) or c.param3 < 0.0:
+    # ArduPlane's order: the mode (FAILED), z (0 and -1 refused), the frame; param3's magnitude
+    # is the climb rate (0: as fast as it can)
+    if not v.flight.in_guided():
+        return FAILED
+    if not _finite(c.param3, c.z) or c.z in (0.0, -1.0):
         return DENIED
     alt = _alt_amsl(v, c.frame, c.z)
     if alt is None:
         return DENIED
-    if not v.flight.in_guided():
-        return FAILED
-    v.flight.set_target_alt(alt, climb_rate_m_s=c.param3)
+    v.flight.set_target_alt(alt, climb_rate_m_s=abs(c.param3))
     return ACCEPTED
 
 
@@ -201,18 +205,29 @@ def _request_message(v: "Vehicle", c: Command) -> int:
 
 
 def _set_message_interval(v: "Vehicle", c: Command) -> int:
+    """As ArduPilot's GCS_MAVLINK::set_message_interval: param2 truncated to whole microseconds
+    (−1 off, 0 default, other negatives DENIED), then to whole milliseconds (at least 1, at most
+    60 s); an interval under streams.MIN_INTERVAL_MS (faster than 40 Hz) is DENIED and the rate
+    it had is kept; a non-zero param3 is DENIED."""
     msg_id = _msg_id(c.param1)
-    if msg_id is None or not telemetry.can_build(msg_id) or not math.isfinite(c.param2):
+    if (msg_id is None or not telemetry.can_build(msg_id) or not _finite(c.param2, c.param3)
+            or c.param3 != 0.0):
         return DENIED
-    interval_us = c.param2
-    if interval_us == -1.0:
+    interval_us = int(max(min(c.param2, 2**31 - 1), -2**31))
+    if interval_us == -1:
         v.streams.set_interval(msg_id, None, v.clock.sim_s)
-    elif interval_us == 0.0:
+        return ACCEPTED
+    if interval_us == 0:
         v.streams.set_default(msg_id, v.clock.sim_s)
-    elif interval_us > 0.0:
-        v.streams.set_interval(msg_id, interval_us * 1e-6, v.clock.sim_s)
-    else:
+        return ACCEPTED
+    if interval_us < 0:
         return DENIED
+    interval_ms = min(max(interval_us // 1000, 1), 60000)
+    if interval_ms < streams.MIN_INTERVAL_MS:
+        v.statustext(mavlink.MAV_SEVERITY_INFO,
+                     f"Requested rate for message ID {msg_id} too fast. Increase SCHED_LOOP_RATE")
+        return DENIED
+    v.streams.set_interval(msg_id, interval_ms * 1e-3, v.clock.sim_s)
     return ACCEPTED
 
 

@@ -53,9 +53,9 @@ def test_set_message_interval_gives_that_rate(autopilot, msg_id, name, hz):
     assert 0.75 * hz <= autopilot.rate_hz(msgs) <= 1.25 * hz
 
 
-# Not over our SITL: it accepts any interval down to 20 000 us (50 Hz) and caps faster ones at
-# 50 Hz, ACCEPTED; the firmware (SCHED_LOOP_RATE 50) gives 40 Hz and DENIES 49 Hz and faster.
-@pytest.mark.parametrize("autopilot", ["arduplane"], indirect=True)
+# SCHED_LOOP_RATE 50: at most 0.8 x 50 = 40 Hz, an interval of 25 000 us; 24 999 us is already
+# too fast (whole milliseconds: 24). A non-zero param3 is DENIED too.
+@pytest.mark.parametrize("autopilot", BOTH, indirect=True)
 def test_set_message_interval_faster_than_40_hz_is_denied(autopilot):
     name, msg_id = "ATTITUDE", mavlink.MAVLINK_MSG_ID_ATTITUDE
     assert autopilot.command_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / 40.0) == ACCEPTED
@@ -63,6 +63,8 @@ def test_set_message_interval_faster_than_40_hz_is_denied(autopilot):
     assert 0.75 * 40.0 <= autopilot.rate_hz(autopilot.collect(3.0, name)) <= 1.25 * 40.0
     for hz in (49.0, 50.0, 100.0):
         assert autopilot.command_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / hz) == DENIED
+    assert autopilot.command_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 24999.0) == DENIED
+    assert autopilot.command_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / 20.0, 1.0) == DENIED
     assert 0.75 * 40.0 <= autopilot.rate_hz(autopilot.collect(3.0, name)) <= 1.25 * 40.0  # the rate it had
 
 
@@ -106,15 +108,44 @@ def test_guided_change_speed_and_altitude_fail_outside_guided(autopilot):
     autopilot.enter(GUIDED)
 
 
-# Not over our SITL: it checks the parameters first and answers DENIED to an airspeed outside
-# AIRSPEED_MIN..MAX (or a speed type other than airspeed) whatever the mode; the firmware checks
-# the mode first and answers FAILED outside GUIDED.
-@pytest.mark.parametrize("autopilot", ["arduplane"], indirect=True)
-def test_guided_change_speed_outside_guided_is_failed_before_its_parameters_are_checked(autopilot):
+# The mode is checked first: outside GUIDED each GUIDED_CHANGE_* is FAILED whatever its parameters.
+@pytest.mark.parametrize("autopilot", BOTH, indirect=True)
+def test_guided_change_commands_outside_guided_fail_before_their_parameters_are_checked(autopilot):
     autopilot.enter(LOITER)
     hi = autopilot.param("AIRSPEED_MAX").param_value
     assert _speed(autopilot, hi + 5.0) == FAILED
     assert autopilot.command_int(mavlink.MAV_CMD_GUIDED_CHANGE_SPEED, mavlink.SPEED_TYPE_GROUNDSPEED, 15.0) == FAILED
+    assert autopilot.command_int(mavlink.MAV_CMD_GUIDED_CHANGE_ALTITUDE, z=0.0) == FAILED
+    assert autopilot.command_int(mavlink.MAV_CMD_GUIDED_CHANGE_ALTITUDE, z=100.0, frame=mavlink.MAV_FRAME_LOCAL_NED) == FAILED
+    assert autopilot.command_int(mavlink.MAV_CMD_GUIDED_CHANGE_HEADING, mavlink.HEADING_TYPE_COURSE_OVER_GROUND,
+                                 400.0, 1.0) == FAILED
+    assert autopilot.command_int(mavlink.MAV_CMD_GUIDED_CHANGE_HEADING, 7, 90.0, 1.0) == FAILED
+    autopilot.enter(GUIDED)
+    assert autopilot.command_int(mavlink.MAV_CMD_GUIDED_CHANGE_HEADING, mavlink.HEADING_TYPE_COURSE_OVER_GROUND,
+                                 400.0, 1.0) == DENIED
+    assert autopilot.command_int(mavlink.MAV_CMD_GUIDED_CHANGE_HEADING, 7, 90.0, 1.0) == DENIED
+
+
+ROLL_ONLY = 198  # ignore attitude, throttle, body pitch and yaw rate: the agent's mask
+IGNORE_ALL = ROLL_ONLY | mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE  # attitude and every rate
+
+
+@pytest.mark.parametrize("autopilot", BOTH, indirect=True)
+def test_set_attitude_target_takes_the_roll_unless_told_to_ignore_the_attitude_and_the_roll_rate(autopilot):
+    autopilot.enter(LOITER)
+    autopilot.enter(GUIDED)
+    assert autopilot.command_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_ATTITUDE,
+                                  1e6 / 20.0) == ACCEPTED
+    # roll only, at 10 Hz: it banks to 20 degrees and holds them
+    held = autopilot.collect_sending(5.0, "ATTITUDE", lambda: autopilot.attitude_target(ROLL_ONLY, 20.0), 0.1)
+    rolls = [math.degrees(m.roll) for m in held if m.time_boot_ms >= held[-1].time_boot_ms - 1500]
+    assert len(rolls) >= 10 and all(abs(r - 20.0) < 5.0 for r in rolls), rolls
+    # then -20 degrees with the attitude and the roll rate ignored, for less than the 3 s after
+    # which the last roll lapses: the bank stays at 20
+    ignored = autopilot.collect_sending(2.0, "ATTITUDE", lambda: autopilot.attitude_target(IGNORE_ALL, -20.0), 0.1)
+    rolls = [math.degrees(m.roll) for m in ignored]
+    assert len(rolls) >= 10 and all(abs(r - 20.0) < 7.0 for r in rolls), rolls
+    autopilot.enter(LOITER)
     autopilot.enter(GUIDED)
 
 
@@ -133,3 +164,13 @@ def test_param_request_read_of_the_loiter_radius(autopilot):
     assert value.param_id == "WP_LOITER_RAD"
     assert math.isfinite(value.param_value) and value.param_value != 0
     assert value.param_count > 0
+
+
+@pytest.mark.parametrize("autopilot", BOTH, indirect=True)
+def test_parameter_index_0_is_format_version(autopilot):
+    autopilot.drain()
+    autopilot.conn.mav.param_request_read_send(autopilot.sysid, mavlink.MAV_COMP_ID_AUTOPILOT1, b"", 0)
+    value = autopilot.wait(lambda m: m.get_type() == "PARAM_VALUE" and m.param_index == 0, what="PARAM_VALUE 0")
+    assert value.param_id == "FORMAT_VERSION"
+    assert value.param_value == 13 and value.param_type == mavlink.MAV_PARAM_TYPE_INT16
+    assert value.param_count > 1
