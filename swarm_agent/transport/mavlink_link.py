@@ -283,39 +283,36 @@ class AutopilotLink(abc.ABC):
     def _send(self, message) -> None:
         self.conn.mav.send(message)
 
-    def command(self, request: CommandRequest) -> int:
-        """Send until a COMMAND_ACK answers (``command_retries`` tries); returns its MAV_RESULT."""
+    def _ask(self, what: str, message, answers: dict, key, answer_name: str, command: int | None = None,
+             command_name: str | None = None):
+        """Send ``message(try number)`` until ``answers`` holds ``key`` (``command_retries`` tries,
+        ``command_timeout_s`` each, reading as it waits); the answer, taken out of ``answers``."""
         s = self.settings
-        name = codec.command_name(request.command)
         for attempt in range(s.command_retries):
-            if self.conn is None:  # dropped by poll() while waiting for an ACK
-                raise AutopilotError(ErrorKind.NO_LINK, f"{codec.describe(request)}: no connection to {s.url}",
-                                     request.command, name)
-            self._acks.pop(request.command, None)
-            self._send(codec.command_message(request, s.system_id, confirmation=attempt))
+            if self.conn is None:  # dropped by poll() while waiting for an answer
+                raise AutopilotError(ErrorKind.NO_LINK, f"{what}: no connection to {s.url}", command, command_name)
+            answers.pop(key, None)
+            self._send(message(attempt))
             deadline = time.monotonic() + s.command_timeout_s
             while time.monotonic() < deadline:
                 self.poll(timeout_s=0.05)
-                if request.command in self._acks:
-                    return self._acks.pop(request.command)
-        raise AutopilotError(ErrorKind.TIMED_OUT,
-                             f"{codec.describe(request)}: no COMMAND_ACK after {s.command_retries} tries",
-                             request.command, name)
+                if key in answers:
+                    return answers.pop(key)
+        raise AutopilotError(ErrorKind.TIMED_OUT, f"{what}: no {answer_name} after {s.command_retries} tries",
+                             command, command_name)
+
+    def command(self, request: CommandRequest) -> int:
+        """Send until a COMMAND_ACK answers (COMMAND_LONG's confirmation counts the tries); its MAV_RESULT."""
+        system_id = self.settings.system_id
+        return self._ask(codec.describe(request),
+                         lambda attempt: codec.command_message(request, system_id, confirmation=attempt),
+                         self._acks, request.command, "COMMAND_ACK", request.command,
+                         codec.command_name(request.command))
 
     def read_parameter(self, name: str) -> float:
-        """PARAM_REQUEST_READ until its PARAM_VALUE comes (``command_retries`` tries)."""
-        s = self.settings
-        for _ in range(s.command_retries):
-            if self.conn is None:
-                raise AutopilotError(ErrorKind.NO_LINK, f"parameter {name}: no connection to {s.url}")
-            self._params.pop(name, None)
-            self._send(codec.param_request_read(name, s.system_id))
-            deadline = time.monotonic() + s.command_timeout_s
-            while time.monotonic() < deadline:
-                self.poll(timeout_s=0.05)
-                if name in self._params:
-                    return self._params.pop(name)
-        raise AutopilotError(ErrorKind.TIMED_OUT, f"parameter {name}: no PARAM_VALUE after {s.command_retries} tries")
+        """PARAM_REQUEST_READ until its PARAM_VALUE comes."""
+        message = codec.param_request_read(name, self.settings.system_id)
+        return self._ask(f"parameter {name}", lambda _: message, self._params, name, "PARAM_VALUE")
 
     def require(self, requests: tuple[CommandRequest, ...]) -> None:
         """Send one request at a time, each until it is accepted (AutopilotError otherwise)."""
