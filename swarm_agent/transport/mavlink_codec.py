@@ -94,7 +94,7 @@ def boot_to_swarm_s(system_time) -> float | None:
 
 def telemetry(position, origin: GeoOrigin, boot_to_swarm: float | None, yaw_rate_rad_s: float,
               status: AutopilotStatus | None) -> Telemetry:
-    """GLOBAL_POSITION_INT, with the latest yaw rate, time offset and heartbeat -> Telemetry;
+    """GLOBAL_POSITION_INT, with the yaw rate of its instant, the time offset and the heartbeat -> Telemetry;
     NoTelemetry(reason) when it gives none."""
     if boot_to_swarm is None:
         # a position stamped with boot time would be judged against peers' UTC stamps
