@@ -140,10 +140,17 @@ class FirmwareOptions:
     wipe: bool = True  # -w: start from the defaults, not from a stored eeprom
     params: Mapping[str, float] = field(default_factory=dict)  # -P NAME=VALUE
     model: str = "plane"
+    start_time_unix_s: int | None = None  # --start-time: UTC at boot (None: the wall clock at boot)
 
     @property
     def port(self) -> int:
+        """SERIAL0: the ground station's link (and the one the firmware waits for at start)."""
         return BASE_PORT + 10 * self.instance
+
+    @property
+    def companion_port(self) -> int:
+        """SERIAL1: the companion computer's link (MAVLink 2 with SERIAL1_PROTOCOL = 2)."""
+        return BASE_PORT + 2 + 10 * self.instance
 
     def defaults_path(self) -> Path:
         return Path(self.defaults) if self.defaults is not None else Path(self.binary).parent / DEFAULTS_NAME
@@ -154,6 +161,8 @@ class FirmwareOptions:
                "--home", self.home.arg()]
         if self.sysid is not None:
             cmd += ["--sysid", str(self.sysid)]
+        if self.start_time_unix_s is not None:
+            cmd += ["--start-time", str(int(self.start_time_unix_s))]
         if self.wipe:
             cmd.append("-w")
         for name, value in self.params.items():

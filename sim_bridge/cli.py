@@ -4,10 +4,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
+from sim_bridge.arduplane_firmware import FirmwareError
 from sim_bridge.radio import add_radio_overrides, radio_with_overrides
+from sim_bridge.swarm_config import AUTOPILOTS
 from swarm_agent.config.errors import ConfigError
 from swarm_agent.exit_codes import (
     EXIT_CONFIG,
@@ -17,6 +20,9 @@ from swarm_agent.exit_codes import (
     EXIT_PROCESS_FAILED,
     EXIT_SEPARATION_VIOLATION,
 )
+
+
+ARDUPLANE_ENV = "ARDUPLANE_SITL"  # where swarm-sim run finds the firmware without --arduplane
 
 
 def cmd_batch(args) -> int:
@@ -52,6 +58,7 @@ def _positive_int(text: str) -> int:
 
 
 def cmd_run(args) -> int:
+    from sim_bridge.arduplane_firmware import BringUpRefused, BringUpTimeout, FirmwareNotFound, check_binary
     from sim_bridge.launcher import NotReady, SwarmRun
     from sim_bridge.processes import ProcessFailed
     from sim_bridge.swarm_config import SwarmOptions
@@ -64,8 +71,17 @@ def cmd_run(args) -> int:
         out_dir=Path(args.out), speedup=args.speedup, duration_s=args.duration, loss=args.loss,
         latency_ms=args.latency, jitter_ms=args.jitter, seed=args.seed,
         ready_timeout_s=args.ready_timeout, progress=not args.no_progress, aircraft_per_sitl=args.aircraft_per_sitl,
+        autopilot=args.autopilot, arduplane=Path(args.arduplane) if args.arduplane else None,
     )
     with SwarmRun(Path(args.config), scenario, options, overrides=args.set) as run:
+        if run.autopilot == "arduplane":
+            if options.arduplane is None:
+                raise ConfigError(["--arduplane: the ArduPlane SITL binary is needed for autopilot 'arduplane' "
+                                   f"(or set {ARDUPLANE_ENV})"], "swarm run")
+            try:
+                check_binary(options.arduplane)
+            except FirmwareNotFound as exc:
+                raise ConfigError([f"--arduplane: {exc}"], "swarm run") from None
         _print_warnings([*scenario.warnings, *initial.warnings, *run.warnings], sys.stderr)
         try:
             run.start()
@@ -73,9 +89,10 @@ def cmd_run(args) -> int:
         except KeyboardInterrupt:
             print("interrupted before the swarm was ready: stopping every process", file=sys.stderr)
             return EXIT_INTERRUPTED
-        except (NotReady, ProcessFailed) as exc:
+        except (NotReady, ProcessFailed, FirmwareError) as exc:
             print(f"error: {exc}\n(process logs in {Path(args.out) / 'logs'})", file=sys.stderr)
-            return EXIT_NOT_READY if isinstance(exc, NotReady) else EXIT_PROCESS_FAILED
+            not_ready = isinstance(exc, NotReady) or isinstance(getattr(exc, "cause", exc), (BringUpTimeout, BringUpRefused))
+            return EXIT_NOT_READY if not_ready else EXIT_PROCESS_FAILED
         print(f"swarm ready: {len(scenario.vehicles)} aircraft, flying {run.duration_s:g} s at x{args.speedup:g}",
               file=sys.stderr, flush=True)
         try:
@@ -193,6 +210,12 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--aircraft-per-sitl", type=_positive_int, default=1, metavar="K",
                      help="aircraft of one speed sharing a SITL process, each on its own MAVLink endpoint "
                           "(default 1: a SITL process per aircraft, as with ArduPilot's SITL)")
+    run.add_argument("--autopilot", choices=AUTOPILOTS,
+                     help="who flies the aircraft: our SITL or the real ArduPlane SITL firmware (default: the "
+                          "scenario's [sitl] autopilot, else ours)")
+    run.add_argument("--arduplane", default=os.environ.get(ARDUPLANE_ENV), metavar="PATH",
+                     help=f"the ArduPlane SITL binary, with its model's defaults (plane.parm) beside it "
+                          f"(default: ${ARDUPLANE_ENV})")
     run.add_argument("--no-progress", action="store_true")
     run.add_argument("--no-plots", action="store_true")
     run.set_defaults(func=cmd_run)

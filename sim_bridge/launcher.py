@@ -5,6 +5,12 @@ session), gives all SITLs one start epoch so that they share a simulated clock, 
 agents' Zenoh sessions on loopback and adds its own observer session, through which it records
 the SITLs' ground truth and the agents' shared states. Readiness, failures and the end of the
 run are all judged from what it observes, on simulated time.
+
+Two autopilots can fly the aircraft (``[sitl] autopilot``, ``swarm-sim run --autopilot``): our
+SITL, which starts each aircraft airborne at its initial state at the epoch, and the real
+ArduPlane firmware (:mod:`sim_bridge.firmware_fleet`), one process per aircraft, which takes off
+from its initial position; the epoch (the trajectories' t = 0) is then set once every aircraft
+is in GUIDED in the air, and ground truth comes from the firmware's SIM_STATE.
 """
 
 from __future__ import annotations
@@ -19,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sim_bridge.firmware_fleet import FirmwareFleet
 from sim_bridge.observer import SwarmObserver
 from sim_bridge.processes import Child, ProcessFailed, Supervisor
 from sim_bridge.recording import RunRecord, RunRecorder
@@ -59,9 +66,12 @@ class SwarmRun:
         self.out = Path(options.out_dir)
         self.out_logs = self.out / "logs"
         self.processes = Supervisor(self.out_logs)
+        self.autopilot = options.autopilot or self.sitl_settings.autopilot
         self.observer: SwarmObserver | None = None
-        self.epoch_unix_s: float | None = None
+        self.fleet: FirmwareFleet | None = None
+        self.epoch_unix_s: float | None = None  # swarm time (UTC) of simulated time 0
         self.wall_time_s = 0.0
+        self._wall_at_epoch: float | None = None
         self._socket_dir: Path | None = None
 
     @property
@@ -91,10 +101,13 @@ class SwarmRun:
         observer_endpoint = local_endpoint(self._socket_dir, "observer")
         agent_endpoints = {v.id: local_endpoint(self._socket_dir, f"agent-{v.id}") for v in self.scenario.vehicles}
         self.observer = SwarmObserver(ZenohSettings(mode="peer", listen=(observer_endpoint,)), self.swarm_id).open()
-        self.epoch_unix_s = time.time() + self.options.lead_s
-        endpoints: dict[int, str] = {}
-        for group in sitl_groups(self.scenario, self.options.aircraft_per_sitl):
-            endpoints.update(self._start_sitl(group, observer_endpoint))
+        if self.autopilot == "arduplane":
+            endpoints = self._start_firmware()
+        else:
+            self.epoch_unix_s = self._wall_at_epoch = time.time() + self.options.lead_s
+            endpoints = {}
+            for group in sitl_groups(self.scenario, self.options.aircraft_per_sitl):
+                endpoints.update(self._start_sitl(group, observer_endpoint))
         for vid, listen in agent_endpoints.items():
             others = [e for other, e in agent_endpoints.items() if other != vid]
             zenoh_file = self.out_logs / f"zenoh-{vid}.toml"
@@ -117,6 +130,21 @@ class SwarmRun:
             raise ProcessFailed(f"{child.name} did not report ready:\n{child.tail()}")
         return {sysid: "tcp:" + url.split(":", 1)[1] for sysid, url in endpoints.items()}
 
+    def _start_firmware(self) -> dict[int, str]:
+        """One real ArduPlane per aircraft, brought up to GUIDED in the air: their companion links
+        by id. The epoch is ``lead_s`` of wall time (at the speed-up) after the last reached GUIDED."""
+        o = self.options
+        if o.arduplane is None:
+            raise ProcessFailed("autopilot 'arduplane' needs the firmware's path (--arduplane PATH)")
+        self.fleet = FirmwareFleet(self.scenario, Path(o.arduplane), self.out_logs, speedup=o.speedup,
+                                   start_time_unix_s=int(time.time()), altitude_m=self.agent_settings.altitude_m,
+                                   loiter_radius_m=self.sitl_settings.loiter_radius_m)
+        self.fleet.start()
+        self.epoch_unix_s = self.fleet.guided_swarm_time_s() + o.lead_s * o.speedup
+        self._wall_at_epoch = time.time() + o.lead_s
+        self.fleet.start_truth(self.observer.add_truth, self.epoch_unix_s, self.sitl_settings.truth_rate_hz)
+        return {vid: a.companion_url for vid, a in self.fleet.aircraft.items()}
+
     def _start_agent(self, vid: int, mavlink_url: str, zenoh_file: Path) -> None:
         o = self.options
         cmd = [
@@ -137,6 +165,8 @@ class SwarmRun:
         """A dead SITL ends the run (its aircraft no longer exists); a dead agent is reported and
         the run goes on: its aircraft is still in the air, loitering, and the others must keep
         clear of it."""
+        if self.fleet is not None and (exited := self.fleet.exited()):
+            raise ProcessFailed("\n".join(exited))
         for child, report in self.processes.exits():
             if child.name.startswith("sitl"):
                 raise ProcessFailed(report)
@@ -199,13 +229,16 @@ class SwarmRun:
         finally:
             # the simulated span starts at the epoch (simulated time 0), not when this call did:
             # the swarm was already flying while the launcher waited for readiness
-            self.wall_time_s = max(0.0, time.time() - self.epoch_unix_s)
+            self.wall_time_s = max(0.0, time.time() - self._wall_at_epoch)
             if bar is not None:
                 bar.close()
 
     def stop(self) -> None:
         """Stop the agents, then the SITLs (so that no SITL loiters for a live agent)."""
-        self.processes.stop(("agent", "sitl"))
+        self.processes.stop(("agent",))
+        if self.fleet is not None:
+            self.fleet.stop()
+        self.processes.stop(("sitl",))
         if self.observer is not None:
             self.observer.close()
             self.observer = None
@@ -214,6 +247,14 @@ class SwarmRun:
             self._socket_dir = None
 
     # --- record ------------------------------------------------------------------------
+
+    def autopilot_description(self) -> dict:
+        """Which autopilot flew, and its version."""
+        if self.fleet is not None:
+            return self.fleet.description()
+        from importlib.metadata import version
+
+        return {"name": "ours", "version": version("swarm-adapter")}
 
     def record(self, sample_rate_hz: float | None = None) -> RunRecord:
         """Ground truth (and the agents' auxiliaries) resampled on one simulated-time grid."""
@@ -258,6 +299,6 @@ class SwarmRun:
             recorder.append(t, pos[j], heading[j], aux[j], desired, omega[j])
         return recorder.finish(
             wall_time_s=self.wall_time_s,
-            extra={"speedup": self.options.speedup, "processes": len(self.children),
-                   "observer_dropped": dict(self.observer.dropped)},
+            extra={"speedup": self.options.speedup, "processes": len(self.children) + len(self.fleet.aircraft if self.fleet else ()),
+                   "observer_dropped": dict(self.observer.dropped), "autopilot": self.autopilot_description()},
         )

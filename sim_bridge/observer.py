@@ -111,6 +111,11 @@ class SwarmObserver:
             else:
                 self._alive.add(vid)
 
+    def add_truth(self, truth: TruthState) -> None:
+        """Ground truth that comes another way than Zenoh (the real firmware's SIM_STATE)."""
+        with self._lock:
+            self._truth[truth.sysid].append(truth)
+
     # --- readers -----------------------------------------------------------------------
 
     def truth(self) -> dict[int, list[TruthState]]:

@@ -20,10 +20,15 @@ from swarm_agent.config.scenario import Scenario
 from swarm_agent.core.neighbours import check_ghost_margin
 
 
+AUTOPILOTS = ("ours", "arduplane")  # our SITL (sim_bridge.sitl), the real firmware (sim_bridge.firmware_fleet)
+
+
 @dataclass(frozen=True)
 class SitlSettings:
-    """The ``[sitl]`` section: how the simulated aircraft behave in swarm runs."""
+    """The ``[sitl]`` section: which autopilot flies the aircraft in swarm runs, and how they behave
+    (``roll_tc_s``, ``guided_timeout_s`` and the wind are our SITL's; the firmware has its own)."""
 
+    autopilot: str = "ours"
     roll_tc_s: float = VehicleConfig.roll_tc_s
     guided_timeout_s: float = VehicleConfig.guided_timeout_s
     loiter_radius_m: float = VehicleConfig.loiter_radius_m
@@ -37,7 +42,11 @@ class SitlSettings:
 
     def check(self, where: str = "sitl") -> list[Violation]:
         out = []
+        if self.autopilot not in AUTOPILOTS:
+            out.append(Violation("autopilot", f"{where}.autopilot: one of {AUTOPILOTS}, got {self.autopilot!r}"))
         for k, v in vars(self).items():
+            if k == "autopilot":
+                continue
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 out.append(Violation("number", f"{where}.{k}: must be a finite number, got {v!r}"))
             elif k in _SITL_POSITIVE and v <= 0:
@@ -116,4 +125,6 @@ class SwarmOptions:
     progress: bool = True
     python: str = sys.executable
     aircraft_per_sitl: int = 1  # > 1: aircraft of one speed share a SITL process (each keeps its endpoint)
+    autopilot: str | None = None  # one of AUTOPILOTS; None: the scenario's [sitl] autopilot
+    arduplane: Path | None = None  # the ArduPlane SITL binary, for autopilot "arduplane"
 
