@@ -228,7 +228,8 @@ def build_parser() -> argparse.ArgumentParser:
     design = sub.add_parser("design", help="propose parameters from aircraft limits")
     design.add_argument(
         "--aircraft", action="append", required=True, metavar="SPEC",
-        help="NAME:speed=V,bank=DEG[,desired=VD] (m/s, degrees); repeat for each aircraft type",
+        help="NAME:speed=V,bank=DEG[,desired=VD][,efficiency=ETA] (m/s, degrees; ETA: the turn rate at a bank "
+             "over g tan(bank)/V, 1 by default); repeat for each aircraft type",
     )
     design.add_argument("--range", type=float, help="communication range R in m (default: the smallest that works)")
     design.add_argument("--safe-distance", type=float, required=True, help="minimum separation r in m")

@@ -30,6 +30,8 @@ class SitlSettings:
 
     autopilot: str = "ours"
     roll_tc_s: float = VehicleConfig.roll_tc_s
+    roll_delay_s: float = VehicleConfig.roll_delay_s
+    turn_efficiency: float = VehicleConfig.turn_efficiency
     guided_timeout_s: float = VehicleConfig.guided_timeout_s
     loiter_radius_m: float = VehicleConfig.loiter_radius_m
     wind_speed_m_s: float = VehicleConfig.wind_speed_m_s
@@ -51,12 +53,12 @@ class SitlSettings:
                 out.append(Violation("number", f"{where}.{k}: must be a finite number, got {v!r}"))
             elif k in _SITL_POSITIVE and v <= 0:
                 out.append(Violation("positive", f"{where}.{k}: must be > 0, got {v!r}"))
-            elif k == "wind_speed_m_s" and v < 0:
+            elif k in ("wind_speed_m_s", "roll_delay_s") and v < 0:
                 out.append(Violation("non_negative", f"{where}.{k}: must be >= 0, got {v!r}"))
         return out
 
 
-_SITL_POSITIVE = ("roll_tc_s", "guided_timeout_s", "loiter_radius_m", "truth_rate_hz")
+_SITL_POSITIVE = ("roll_tc_s", "turn_efficiency", "guided_timeout_s", "loiter_radius_m", "truth_rate_hz")
 
 
 @dataclass(frozen=True)
@@ -97,7 +99,7 @@ def swarm_sections(scenario: Scenario) -> SwarmSections:
     bank_limit_rad = math.radians(agent.bank_limit_deg)  # the SITLs' roll limit (sitl_command)
     warnings = tuple(w for v in scenario.vehicles for w in check_ghost_margin(
         scenario.geometry, max_r_b_m, f"vehicles[id={v.id}]", v.params.speed_m_s, sitl.guided_timeout_s,
-        orbit_radius_m(sitl.loiter_radius_m, v.params.speed_m_s, bank_limit_rad)))
+        orbit_radius_m(sitl.loiter_radius_m, v.params.speed_m_s, bank_limit_rad, sitl.turn_efficiency)))
     return SwarmSections(agent, radio, sitl, warnings)
 
 

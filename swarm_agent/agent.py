@@ -60,14 +60,16 @@ class Phase(enum.Enum):
 
 
 def check_turn_rate_reachable(scenario: Scenario, vehicle_id: int, settings: AgentSettings) -> None:
-    """omega-bar must be flyable: g tan(bank limit) / V >= omega-bar, else refuse to start."""
+    """omega-bar must be flyable: eta g tan(bank limit) / V >= omega-bar, else refuse to start."""
     p = scenario.vehicle(vehicle_id).params
-    reachable = float(max_turn_rate_for_bank_limit(math.radians(settings.bank_limit_deg), p.speed_m_s))
+    reachable = float(max_turn_rate_for_bank_limit(math.radians(settings.bank_limit_deg), p.speed_m_s,
+                                                   settings.turn_efficiency))
     if p.turn_rate_limit_rad_s > reachable * (1 + 1e-9):
         raise ConfigError([Violation(
             "turn_rate_reachable",
             f"vehicles[id={vehicle_id}]: omega_bar={p.turn_rate_limit_rad_s:.4g} rad/s needs more than the "
-            f"bank limit allows at v={p.speed_m_s:g} m/s: g tan({settings.bank_limit_deg:g} deg)/v = {reachable:.4g} rad/s",
+            f"bank limit allows at v={p.speed_m_s:g} m/s: {settings.turn_efficiency:g} g tan({settings.bank_limit_deg:g} deg)/v "
+            f"= {reachable:.4g} rad/s",
         )], "agent start-up")
 
 
@@ -281,7 +283,7 @@ class Agent:
             kind=self.setpoint_kind,
             agent_time_ms=int((self.wall() - self._started_wall_s) * 1e3),
             turn_rate_rad_s=omega,
-            bank_rad=float(bank_for_turn_rate(omega, airspeed)),
+            bank_rad=float(bank_for_turn_rate(omega, airspeed, self.settings.turn_efficiency)),
             course_cw_from_north_rad=heading_setpoint_rad(telemetry.course_ccw_from_east_rad, omega,
                                                           self.settings.heading_lookahead_s),
             lateral_accel_limit_m_s2=float(self.gains.speed_m_s[0] * self.gains.turn_rate_limit_rad_s[0]),

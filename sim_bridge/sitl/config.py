@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from sim_bridge.sitl.model import ModelParams
 from swarm_agent.autopilots import arduplane
 from swarm_agent.core.frames import CMAC, GeoOrigin
 
@@ -26,7 +27,9 @@ class VehicleConfig:
     airspeed_min_m_s: float = 12.0
     airspeed_max_m_s: float = 30.0
     bank_limit_deg: float = 45.0
-    roll_tc_s: float = 0.5
+    roll_tc_s: float = ModelParams.roll_tc_s
+    roll_delay_s: float = ModelParams.roll_delay_s
+    turn_efficiency: float = ModelParams.turn_efficiency
     wind_speed_m_s: float = 0.0
     wind_from_deg: float = 0.0  # direction the wind blows from, clockwise from north
     loiter_radius_m: float = 60.0  # ArduPlane WP_LOITER_RAD; negative = counter-clockwise

@@ -68,7 +68,8 @@ class Flight:
         p = self.params
         spd, frm = p.value("SIM_WIND_SPD"), math.radians(p.value("SIM_WIND_DIR"))
         return model.ModelParams(roll_limit_rad=math.radians(p.value("ROLL_LIMIT_DEG")),
-                                 roll_tc_s=p.value("SIM_ROLL_TC"),
+                                 roll_tc_s=p.value("SIM_ROLL_TC"), roll_delay_s=p.value("SIM_ROLL_DELAY"),
+                                 turn_efficiency=p.value("SIM_TURN_EFF"),
                                  wind_east_m_s=-spd * math.sin(frm), wind_north_m_s=-spd * math.cos(frm))
 
     def param_changed(self, name: str, value: float) -> None:
@@ -119,7 +120,8 @@ class Flight:
     def _orbit(self, east_m: float, north_m: float, radius_m: float | None = None) -> model.Orbit:
         r = self.params.value("WP_LOITER_RAD") if radius_m is None else radius_m
         airspeed = max(self.state.airspeed_m_s, self.state.target_airspeed_m_s)
-        return model.Orbit(east_m, north_m, model.orbit_radius_m(r, airspeed, self.mparams.roll_limit_rad),
+        return model.Orbit(east_m, north_m, model.orbit_radius_m(r, airspeed, self.mparams.roll_limit_rad,
+                                                                     self.mparams.turn_efficiency),
                            clockwise=r >= 0)
 
     # ----------------------------------------------------------------- guidance

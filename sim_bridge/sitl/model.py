@@ -2,10 +2,13 @@
 
 Constant-airspeed coordinated-turn kinematics in the local East-North frame:
 
-* bank follows the commanded bank through a first-order lag (time constant ``roll_tc_s``,
-  0 = ideal) and never exceeds ``roll_limit_rad``;
-* yaw rate ``psi_dot = g*tan(bank)/V`` (positive bank = right wing down = heading increasing
-  clockwise);
+* bank follows the commanded bank after a dead time (``roll_delay_s``) through a first-order
+  lag (time constant ``roll_tc_s``, 0 = ideal) and never exceeds ``roll_limit_rad``;
+* yaw rate ``psi_dot = eta*g*tan(bank)/V`` (positive bank = right wing down = heading increasing
+  clockwise; ``turn_efficiency`` eta = 1 is the coordinated turn);
+
+The defaults are fitted to ArduPilot's own SITL ``plane`` model flown by ArduPlane 4.6.3
+(benchmarks/calibrate_flight_model.py; the fit and its residuals are in the README).
 * ground velocity = airspeed along the heading + constant wind;
 * airspeed and altitude move towards their targets at bounded rates and are then held.
 
@@ -76,11 +79,13 @@ class ModelParams:
     """Aircraft model parameters."""
 
     roll_limit_rad: float = math.radians(45.0)
-    roll_tc_s: float = 0.5
+    roll_tc_s: float = 0.29
+    roll_delay_s: float = 0.3
+    turn_efficiency: float = 0.72
     wind_east_m_s: float = 0.0
     wind_north_m_s: float = 0.0
     max_accel_m_s2: float = 1.5
-    max_climb_m_s: float = 3.0
+    max_climb_m_s: float = 4.3
     heading_gain_per_s: float = 1.0
     orbit_gain: float = 2.0
 
@@ -99,6 +104,7 @@ class AircraftState:
     climb_m_s: float = 0.0
     yaw_rate_rad_s: float = 0.0
     roll_rate_rad_s: float = 0.0
+    bank_cmd_queue: tuple[float, ...] = ()  # commanded banks of the last roll_delay_s, oldest first
     target_airspeed_m_s: float = 20.0
     target_alt_m: float = 100.0
     climb_limit_m_s: float = 0.0  # 0 = use ModelParams.max_climb_m_s
@@ -121,10 +127,11 @@ class AircraftState:
         return course_cw_from_north(ve, vn)
 
 
-def orbit_radius_m(loiter_radius_m: float, airspeed_m_s: float, roll_limit_rad: float) -> float:
+def orbit_radius_m(loiter_radius_m: float, airspeed_m_s: float, roll_limit_rad: float,
+                   turn_efficiency: float = ModelParams.turn_efficiency) -> float:
     """The radius an orbit is flown at: |WP_LOITER_RAD|, but never under 1.1 times the tightest
-    coordinated turn the roll limit allows at the airspeed."""
-    return max(abs(loiter_radius_m), 1.1 * turn_radius_for_bank(roll_limit_rad, airspeed_m_s))
+    turn the roll limit allows at the airspeed."""
+    return max(abs(loiter_radius_m), 1.1 * turn_radius_for_bank(roll_limit_rad, airspeed_m_s, turn_efficiency))
 
 
 def _clamp(x: float, lo: float, hi: float) -> float:
@@ -137,7 +144,7 @@ def _bank_to_track(err_rad: float, ff_yaw_rate: float, state: AircraftState, par
     if params.roll_tc_s > 0.0:
         gain = min(gain, 0.25 / params.roll_tc_s)  # keeps the lagged loop overdamped
     yaw_rate_cmd = ff_yaw_rate + gain * err_rad
-    bank = float(bank_for_yaw_rate(yaw_rate_cmd, state.airspeed_m_s))
+    bank = float(bank_for_yaw_rate(yaw_rate_cmd, state.airspeed_m_s, params.turn_efficiency))
     return _clamp(bank, -bank_limit, bank_limit)
 
 
@@ -175,6 +182,14 @@ def _orbit_bank(g: Orbit, state: AircraftState, params: ModelParams) -> float:
 def step(state: AircraftState, params: ModelParams, dt_s: float = PHYSICS_DT_S) -> AircraftState:
     """Advance the aircraft by one fixed physics step; returns a new state."""
     bank_cmd = commanded_bank(state, params)
+    queue = state.bank_cmd_queue
+    delay_steps = round(params.roll_delay_s / dt_s)
+    if delay_steps > 0:
+        queue = queue + (bank_cmd,)
+        if len(queue) <= delay_steps:  # at the start: what was commanded before is the bank it had
+            queue = (state.bank_rad,) * (delay_steps + 1 - len(queue)) + queue
+        queue = queue[-delay_steps - 1:]
+        bank_cmd = queue[0]
     if params.roll_tc_s > 0.0:
         alpha = 1.0 - math.exp(-dt_s / params.roll_tc_s)
         bank = state.bank_rad + (bank_cmd - state.bank_rad) * alpha
@@ -185,7 +200,7 @@ def step(state: AircraftState, params: ModelParams, dt_s: float = PHYSICS_DT_S) 
     dv = _clamp(state.target_airspeed_m_s - state.airspeed_m_s, -params.max_accel_m_s2 * dt_s,
                 params.max_accel_m_s2 * dt_s)
     airspeed = max(state.airspeed_m_s + dv, 1.0)
-    yaw_rate = yaw_rate_for_bank(bank, airspeed)
+    yaw_rate = yaw_rate_for_bank(bank, airspeed, params.turn_efficiency)
     heading = float(wrap_2pi(state.heading_rad + yaw_rate * dt_s))
 
     climb_lim = state.climb_limit_m_s if state.climb_limit_m_s > 0.0 else params.max_climb_m_s
@@ -206,4 +221,5 @@ def step(state: AircraftState, params: ModelParams, dt_s: float = PHYSICS_DT_S) 
         climb_m_s=dz / dt_s,
         yaw_rate_rad_s=yaw_rate,
         roll_rate_rad_s=(bank - state.bank_rad) / dt_s,
+        bank_cmd_queue=queue,
     )

@@ -115,6 +115,8 @@ def vehicle_params(c: VehicleConfig, speedup: float, stats: RxStats, clock: SimC
     t.add(Param("AIRSPEED_MAX", c.airspeed_max_m_s, MIN_AIRSPEED_M_S, 100.0))
     t.add(Param("WP_LOITER_RAD", c.loiter_radius_m, -5000.0, 5000.0))
     t.add(Param("SIM_ROLL_TC", c.roll_tc_s, 0.0, 5.0))
+    t.add(Param("SIM_ROLL_DELAY", c.roll_delay_s, 0.0, 2.0))
+    t.add(Param("SIM_TURN_EFF", c.turn_efficiency, 0.1, 1.5))
     t.add(Param("SIM_WIND_SPD", c.wind_speed_m_s, 0.0, 50.0))
     t.add(Param("SIM_WIND_DIR", c.wind_from_deg, -360.0, 360.0))
     t.add(Param("SIM_GUIDED_TMO", c.guided_timeout_s, 0.0, 600.0))

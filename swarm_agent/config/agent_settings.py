@@ -23,6 +23,7 @@ class AgentSettings:
     arm: bool = False
     altitude_m: float = 100.0  # held above the swarm origin with GUIDED_CHANGE_ALTITUDE
     bank_limit_deg: float = 45.0  # the autopilot's ROLL_LIMIT_DEG: omega-bar must be reachable
+    turn_efficiency: float = 1.0  # the airframe's turn rate at a bank over g*tan(bank)/V (core/frames.py)
     heartbeat_timeout_s: float = 3.0  # wall seconds without a heartbeat: link lost
     telemetry_timeout_s: float = 0.5  # wall seconds without a position: stop commanding
     peer_stale_after_s: float = 0.5  # swarm seconds without a peer state: ghost (neighbours.py)
@@ -45,7 +46,7 @@ class AgentSettings:
                 out.append(Violation("positive", f"{where}.{name}: must be a number > 0, got {value!r}"))
 
         for name in ("control_rate_hz", "heading_lookahead_s", "heartbeat_timeout_s", "telemetry_timeout_s",
-                     "peer_stale_after_s", "publish_rate_hz", "bank_limit_deg", "altitude_m"):
+                     "peer_stale_after_s", "publish_rate_hz", "bank_limit_deg", "altitude_m", "turn_efficiency"):
             positive(name)
         if self.setpoint_mode not in SETPOINT_MODES:
             out.append(Violation("setpoint_mode", f"{where}.setpoint_mode: one of {SETPOINT_MODES}, got {self.setpoint_mode!r}"))

@@ -43,10 +43,12 @@ class AircraftLimits:
     speed_m_s: float  # cruise airspeed held by the autopilot
     bank_limit_deg: float  # ROLL_LIMIT_DEG (ArduPlane) / FW_R_LIM (PX4)
     desired_speed_m_s: float | None = None  # v_d; default 0.8 v
+    turn_efficiency: float = 1.0  # the airframe's turn rate at a bank over g tan(bank)/V (core/frames.py)
 
     @property
     def turn_rate_limit_rad_s(self) -> float:
-        return float(max_turn_rate_for_bank_limit(math.radians(self.bank_limit_deg), self.speed_m_s))
+        return float(max_turn_rate_for_bank_limit(math.radians(self.bank_limit_deg), self.speed_m_s,
+                                                  self.turn_efficiency))
 
     @property
     def v_d(self) -> float:
@@ -56,10 +58,10 @@ class AircraftLimits:
 
     @classmethod
     def parse(cls, spec: str) -> "AircraftLimits":
-        """``NAME:speed=20,bank=45[,desired=16]``."""
+        """``NAME:speed=20,bank=45[,desired=16][,efficiency=0.72]``."""
         name, sep, rest = spec.partition(":")
         if not sep or not name:
-            raise DesignError(f"aircraft {spec!r}: expected NAME:speed=V,bank=DEG[,desired=VD]")
+            raise DesignError(f"aircraft {spec!r}: expected NAME:speed=V,bank=DEG[,desired=VD][,efficiency=ETA]")
         values: dict[str, float] = {}
         for item in rest.split(","):
             key, _, text = item.partition("=")
@@ -67,10 +69,11 @@ class AircraftLimits:
                 values[key.strip()] = float(text)
             except ValueError:
                 raise DesignError(f"aircraft {name}: {item!r} is not KEY=NUMBER") from None
-        unknown = set(values) - {"speed", "bank", "desired"}
+        unknown = set(values) - {"speed", "bank", "desired", "efficiency"}
         if unknown or not {"speed", "bank"} <= set(values):
-            raise DesignError(f"aircraft {name}: needs speed= and bank= (and optionally desired=), got {sorted(values)}")
-        limits = cls(name, values["speed"], values["bank"], values.get("desired"))
+            raise DesignError(f"aircraft {name}: needs speed= and bank= (and optionally desired=, efficiency=), "
+                              f"got {sorted(values)}")
+        limits = cls(name, values["speed"], values["bank"], values.get("desired"), values.get("efficiency", 1.0))
         limits.check()
         return limits
 
@@ -79,6 +82,8 @@ class AircraftLimits:
             raise DesignError(f"aircraft {self.name}: speed must be > 0 m/s, got {self.speed_m_s}")
         if not 0 < self.bank_limit_deg < 90:
             raise DesignError(f"aircraft {self.name}: bank limit must be in (0, 90) degrees, got {self.bank_limit_deg}")
+        if not (math.isfinite(self.turn_efficiency) and 0 < self.turn_efficiency <= 1.5):
+            raise DesignError(f"aircraft {self.name}: turn efficiency must be in (0, 1.5], got {self.turn_efficiency}")
         if not 0 < self.v_d < self.speed_m_s:
             raise DesignError(
                 f"aircraft {self.name}: desired speed v_d={self.v_d} must be in (0, v={self.speed_m_s}) m/s; "

@@ -155,36 +155,40 @@ def turn_rate_to_yaw_rate(omega_rad_s):
     return -_number_or_array(omega_rad_s)
 
 
-def yaw_rate_for_bank(bank_rad, airspeed_m_s):
-    """Coordinated-turn yaw rate g*tan(bank)/V (positive bank = right turn)."""
+# ``turn_efficiency`` (eta) below: the airframe's turn rate at a bank over the coordinated turn's,
+# g*tan(bank)/V. 1 is the ideal coordinated turn; ArduPlane's SITL 'plane' model turns at 0.72
+# of it (benchmarks/calibrate_flight_model.py measures an airframe's).
+
+def yaw_rate_for_bank(bank_rad, airspeed_m_s, turn_efficiency=1.0):
+    """Yaw rate eta*g*tan(bank)/V (positive bank = right turn)."""
     m = _maths(bank_rad, airspeed_m_s)
-    return GRAVITY_M_S2 * m.tan(bank_rad) / _number_or_array(airspeed_m_s)
+    return turn_efficiency * GRAVITY_M_S2 * m.tan(bank_rad) / _number_or_array(airspeed_m_s)
 
 
-def turn_rate_for_bank(bank_rad, airspeed_m_s):
-    """Controller turn rate omega = -g*tan(bank)/V for a coordinated turn."""
-    return -yaw_rate_for_bank(bank_rad, airspeed_m_s)
+def turn_rate_for_bank(bank_rad, airspeed_m_s, turn_efficiency=1.0):
+    """Controller turn rate omega = -eta*g*tan(bank)/V."""
+    return -yaw_rate_for_bank(bank_rad, airspeed_m_s, turn_efficiency)
 
 
-def bank_for_yaw_rate(psi_dot_rad_s, airspeed_m_s):
-    """Bank angle for a coordinated turn at yaw rate psi_dot: atan(psi_dot*V/g)."""
+def bank_for_yaw_rate(psi_dot_rad_s, airspeed_m_s, turn_efficiency=1.0):
+    """Bank angle for yaw rate psi_dot: atan(psi_dot*V/(eta*g))."""
     m = _maths(psi_dot_rad_s, airspeed_m_s)
-    return m.atan(_number_or_array(psi_dot_rad_s) * airspeed_m_s / GRAVITY_M_S2)
+    return m.atan(_number_or_array(psi_dot_rad_s) * airspeed_m_s / (turn_efficiency * GRAVITY_M_S2))
 
 
-def bank_for_turn_rate(turn_rate_rad_s, airspeed_m_s):
-    """Bank angle for a coordinated turn at controller turn rate omega: atan(-omega*V/g)."""
-    return bank_for_yaw_rate(-_number_or_array(turn_rate_rad_s), airspeed_m_s)
+def bank_for_turn_rate(turn_rate_rad_s, airspeed_m_s, turn_efficiency=1.0):
+    """Bank angle for controller turn rate omega: atan(-omega*V/(eta*g))."""
+    return bank_for_yaw_rate(-_number_or_array(turn_rate_rad_s), airspeed_m_s, turn_efficiency)
 
 
-def max_turn_rate_for_bank_limit(bank_limit_rad, airspeed_m_s):
+def max_turn_rate_for_bank_limit(bank_limit_rad, airspeed_m_s, turn_efficiency=1.0):
     """Largest |omega| a bank limit allows at an airspeed."""
-    return yaw_rate_for_bank(bank_limit_rad, airspeed_m_s)
+    return yaw_rate_for_bank(bank_limit_rad, airspeed_m_s, turn_efficiency)
 
 
-def turn_radius_for_bank(bank_rad, airspeed_m_s):
-    """Coordinated-turn radius V^2/(g*tan|bank|) in metres."""
-    return _number_or_array(airspeed_m_s) ** 2 / abs(yaw_rate_for_bank(bank_rad, 1.0))
+def turn_radius_for_bank(bank_rad, airspeed_m_s, turn_efficiency=1.0):
+    """Turn radius V^2/(eta*g*tan|bank|) in metres."""
+    return _number_or_array(airspeed_m_s) ** 2 / abs(yaw_rate_for_bank(bank_rad, 1.0, turn_efficiency))
 
 
 def velocity_en_from_heading(psi_rad, speed_m_s):

@@ -27,36 +27,45 @@ def test_straight_flight_north_moves_north_at_airspeed():
     assert math.isclose(s.north_m, 200.0, rel_tol=1e-9) and abs(s.east_m) < 1e-9
 
 
-def test_positive_bank_turns_clockwise_at_coordinated_rate():
-    p = model.ModelParams(roll_tc_s=0.0)
+@pytest.mark.parametrize("efficiency", [1.0, 0.72])
+def test_positive_bank_turns_clockwise_at_the_turn_efficiency_of_the_coordinated_rate(efficiency):
+    p = model.ModelParams(roll_tc_s=0.0, roll_delay_s=0.0, turn_efficiency=efficiency)
     s = model.AircraftState(heading_rad=0.0, guidance=model.BankHold(math.radians(30)))
     s = fly(s, p, 1.0)
-    rate = G * math.tan(math.radians(30)) / 20.0
+    rate = efficiency * G * math.tan(math.radians(30)) / 20.0
     assert math.isclose(s.heading_rad, rate * 1.0, rel_tol=1e-6)
     assert s.east_m > 0  # turning right from north goes east
 
 
+def test_the_bank_starts_to_follow_its_command_after_the_dead_time():
+    p = model.ModelParams(roll_tc_s=0.0, roll_delay_s=0.3)
+    s = fly(model.AircraftState(guidance=model.BankHold(0.4)), p, 0.29)
+    assert s.bank_rad == 0.0
+    s = fly(s, p, 0.02)
+    assert s.bank_rad == pytest.approx(0.4)
+
+
 def test_bank_follows_first_order_lag():
-    p = model.ModelParams(roll_tc_s=0.5)
+    p = model.ModelParams(roll_tc_s=0.5, roll_delay_s=0.0)
     s = fly(model.AircraftState(guidance=model.BankHold(0.4)), p, 0.5)
     assert math.isclose(s.bank_rad, 0.4 * (1 - math.exp(-1)), rel_tol=1e-3)
 
 
 def test_bank_never_exceeds_roll_limit():
-    p = model.ModelParams(roll_limit_rad=math.radians(30), roll_tc_s=0.0)
+    p = model.ModelParams(roll_limit_rad=math.radians(30), roll_tc_s=0.0, roll_delay_s=0.0)
     s = fly(model.AircraftState(guidance=model.BankHold(math.radians(80))), p, 2.0)
     assert math.isclose(s.bank_rad, math.radians(30))
 
 
 def test_heading_hold_limits_bank_by_lateral_acceleration():
-    p = model.ModelParams(roll_tc_s=0.0)
+    p = model.ModelParams(roll_tc_s=0.0, roll_delay_s=0.0)
     s = model.AircraftState(guidance=model.HeadingHold(math.radians(180), 3.0))
     s = model.step(s, p)
     assert math.isclose(abs(s.bank_rad), math.atan(3.0 / G))
 
 
 def test_heading_hold_settles_without_overshoot():
-    p = model.ModelParams(roll_tc_s=0.5)
+    p = model.ModelParams(roll_tc_s=0.5, roll_delay_s=0.0)
     s = model.AircraftState(guidance=model.HeadingHold(math.radians(90), 5.0))
     peak = 0.0
     for _ in range(60 * model.PHYSICS_RATE_HZ):
@@ -118,6 +127,6 @@ def test_truth_rejects_wrong_version_and_size():
 
 
 def test_an_orbit_is_flown_at_the_loiter_radius_but_never_tighter_than_the_roll_limit_allows():
-    tightest = 12.0**2 / 9.80665  # 45 deg at 12 m/s
-    assert model.orbit_radius_m(-80.0, 12.0, math.radians(45)) == 80.0
-    assert model.orbit_radius_m(2.0, 12.0, math.radians(45)) == pytest.approx(1.1 * tightest)
+    tightest = 12.0**2 / (0.72 * 9.80665)  # 45 deg at 12 m/s, at 0.72 of the coordinated turn rate
+    assert model.orbit_radius_m(-80.0, 12.0, math.radians(45), 0.72) == 80.0
+    assert model.orbit_radius_m(2.0, 12.0, math.radians(45), 0.72) == pytest.approx(1.1 * tightest)

@@ -9,6 +9,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from sitl_harness import heading_diff_deg
 
+from sim_bridge.sitl.model import ModelParams
 from swarm_agent.autopilots.arduplane import MODE_NUMBERS
 from swarm_agent.core.frames import CMAC
 
@@ -108,7 +109,7 @@ def test_change_heading_turns_short_way_within_limit_and_settles(sitl_factory):
     c.wait_heading(0, tol_deg=1, sim_timeout_s=30)
 
     lat_accel = 4.0
-    max_rate = math.degrees(lat_accel / 20.0)  # psi_dot <= a_lat / V
+    max_rate = math.degrees(ModelParams.turn_efficiency * lat_accel / 20.0)  # psi_dot <= eta a_lat / V
     assert _turn_to(c, 300, lat_accel) == ACCEPTED  # short way: left, through 330
     atts = c.collect(25.0, "ATTITUDE")
     headings = [(a.time_boot_ms / 1000.0, math.degrees(a.yaw) % 360.0) for a in atts]
@@ -150,7 +151,7 @@ def test_a_mode_change_forgets_the_guided_speed_and_altitude_as_arduplane_does(s
     c.wait(lambda m: m.get_type() == "VFR_HUD" and abs(m.airspeed - 20) < 0.1, 20, "cruise airspeed 20 again")
 
 
-def test_bank_setpoint_gives_coordinated_turn(sitl_factory):
+def test_bank_setpoint_gives_the_turn_of_the_fitted_airframe(sitl_factory):
     proc = sitl_factory("--speedup", "5", "--airspeed", "20")
     c = proc.connect()
     sitl_factory.clients.append(c)
@@ -169,7 +170,8 @@ def test_bank_setpoint_gives_coordinated_turn(sitl_factory):
         assert all(abs(a.roll - b) < math.radians(0.5) for a in settled)
         (t1, y1), (t2, y2) = [(a.time_boot_ms / 1000.0, math.degrees(a.yaw)) for a in (settled[0], settled[-1])]
         rate = math.radians(heading_diff_deg(y2, y1)) / (t2 - t1)
-        expected = G * math.tan(b) / 20.0  # positive bank: heading increases (clockwise)
+        # positive bank: heading increases (clockwise), at the turn efficiency fitted to ArduPlane's
+        expected = ModelParams.turn_efficiency * G * math.tan(b) / 20.0
         assert math.copysign(1, rate) == math.copysign(1, bank_deg)
         assert abs(rate - expected) < 0.03 * abs(expected)
         # ATTITUDE reports body rates: yawspeed = psi_dot cos(bank)

@@ -203,6 +203,7 @@ def test_right_bank_gives_negative_turn_rate(flight, tmp_path):
     """Positive bank (right wing down) through the agent's autopilot link: omega < 0, phi falls."""
     from swarm_agent.autopilots.arduplane import ArduPlane
     from swarm_agent.transport.mavlink_link import AutopilotSettings
+    from sim_bridge.sitl.model import ModelParams
     from swarm_agent.core.frames import GeoOrigin, bank_for_turn_rate
     from tests.swarm_agent.agent.conftest import ORIGIN, SitlProcess, sitl_args
     from swarm_agent.config.agent_settings import AgentSettings
@@ -221,7 +222,7 @@ def test_right_bank_gives_negative_turn_rate(flight, tmp_path):
         link.request_streams()
         link.engage_guided()
         omega = -0.3  # clockwise = right turn
-        bank = float(bank_for_turn_rate(omega, 12.0))
+        bank = float(bank_for_turn_rate(omega, 12.0, ModelParams.turn_efficiency))  # the agent knows its airframe
         assert bank > 0
         samples = []
         deadline = time.monotonic() + 60
