@@ -126,6 +126,7 @@ class Agent:
         self.telemetry_wall_s: float | None = None
         self.target = self.aux = None  # z^o, z^alpha: (1, 2) once engaged
         self.last_output = None
+        self._turn_rate_error_sq_sum, self._turn_rate_error_n = 0.0, 0  # measured - commanded, per tick
         self.seq = 0
         self._last_publish_s = -math.inf
         self._silent_publish_wall_s = -math.inf  # last publication while link lost or telemetry stale
@@ -225,6 +226,9 @@ class Agent:
             dt = telemetry.swarm_time_s - previous.swarm_time_s
             if 0.0 < dt < 10.0 / self.settings.control_rate_hz:
                 self.target, self.aux = advance_auxiliary(self.target, self.aux, self.last_output, dt)
+                error = telemetry.turn_rate_rad_s - float(self.last_output.turn_rate_rad_s[0])
+                self._turn_rate_error_sq_sum += error * error
+                self._turn_rate_error_n += 1
             else:
                 self.counters["bad_dt"] += 1
         t = telemetry.swarm_time_s - self.mission_start_s
@@ -408,4 +412,10 @@ class Agent:
             "peers": self.peers.stats(),
             "peer_filter": self.peer_filter.stats(),
             "timing": self.timer.summary(),
+            # how the aircraft follows omega: measured turn rate against the one commanded a tick
+            # before (the autopilot's roll response and the airframe's turn included)
+            "turn_rate_tracking": {
+                "rms_rad_s": (math.sqrt(self._turn_rate_error_sq_sum / self._turn_rate_error_n)
+                              if self._turn_rate_error_n else None),
+                "ticks": self._turn_rate_error_n},
         }

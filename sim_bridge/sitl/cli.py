@@ -87,6 +87,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="GUIDED setpoint timeout in simulated s before LOITER (0 = never)")
     p.add_argument("--mode", type=_mode, default=d.initial_mode, help="initial Plane mode")
     p.add_argument("--armed", action="store_true", help="start armed")
+    p.add_argument("--ground-start", action="store_true",
+                   help="start on the ground at home, disarmed, as the firmware's SITL: GPS fix at 10 s, ready to "
+                        "arm at 23 s; TAKEOFF mode and arming take it to TKOFF_ALT")
     p.add_argument("--speedup", type=float, default=1.0, help="simulated seconds per wall second")
     p.add_argument("--start-epoch", type=float,
                    help="Unix time of simulated time 0, shared by all SITLs of a run (default: now)")
@@ -136,6 +139,8 @@ def vehicle_configs(args) -> list[VehicleConfig]:
         raise SystemExit(f"--sysid given {len(args.sysid)} times for {args.count} aircraft: once, or once per aircraft")
     if len(set(args.sysid)) != len(args.sysid):
         raise SystemExit(f"--sysid values repeat: {args.sysid}")
+    if args.ground_start and (args.armed or args.start):
+        raise SystemExit("--ground-start begins disarmed at home: not with --armed or --start")
     first_sysid = args.sysid[0] if args.sysid else args.instance + 1
     configs = []
     for k in range(args.count):
@@ -152,6 +157,7 @@ def vehicle_configs(args) -> list[VehicleConfig]:
             roll_delay_s=args.roll_delay, turn_efficiency=args.turn_efficiency,
             wind_speed_m_s=args.wind[0], wind_from_deg=args.wind[1], loiter_radius_m=args.loiter_radius,
             guided_timeout_s=args.guided_timeout, initial_mode=args.mode, armed=args.armed,
+            ground_start=args.ground_start,
             endpoint=args.endpoint[k] if k < len(args.endpoint) else default_endpoint(args.instance + k),
             signing_key=key, tlog_path=_tlog_path(args.tlog, sysid, args.count)))
     return configs

@@ -67,8 +67,7 @@ def _arm_disarm(v: "Vehicle", c: Command) -> int:
     if not _finite(c.param1, c.param2):
         return DENIED
     if c.param1 == 1.0:
-        v.flight.set_armed(True)
-        return ACCEPTED
+        return ACCEPTED if v.flight.set_armed(True) else FAILED
     if c.param1 == 0.0:
         v.flight.set_armed(False)
         return ACCEPTED

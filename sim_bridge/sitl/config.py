@@ -36,6 +36,7 @@ class VehicleConfig:
     guided_timeout_s: float = 3.0  # 0 = never time out
     initial_mode: int = arduplane.MODE_NUMBERS["MANUAL"]  # ArduPlane custom_mode
     armed: bool = False
+    ground_start: bool = False  # on the ground at home, disarmed, ready to arm after 23 s (flight.py)
     endpoint: str = default_endpoint(0)
     signing_key: bytes | None = None
     tlog_path: str | None = None

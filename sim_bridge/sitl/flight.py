@@ -6,6 +6,12 @@ heading setpoint replaces the orbit; when setpoints stop for ``SIM_GUIDED_TMO`` 
 seconds the aircraft loiters where it is and says so. As ArduPlane, every mode change forgets
 the guided speed and altitude (cruise airspeed, the altitude it is at). Mode numbers are
 ArduPlane's (``swarm_agent.autopilots.arduplane``).
+
+A ground start (``VehicleConfig.ground_start``) begins as the firmware's SITL does: on the
+ground at home, disarmed, in MANUAL; a GPS fix (and UTC in SYSTEM_TIME) at 10 s, the EKF ready at
+21 s and the pre-arm checks passed at 23 s of simulated time (ArduPlane 4.6.3, measured); arming
+is refused before that. Armed in TAKEOFF it climbs out straight ahead to TKOFF_ALT above home,
+then loiters there.
 """
 
 from __future__ import annotations
@@ -33,6 +39,9 @@ SUPPORTED_MODES = {_MODE[name] for name in ("MANUAL", "CIRCLE", "STABILIZE", "FB
 GUIDED_LIKE = {_MODE[name] for name in ("AUTO", "RTL", "LOITER", "GUIDED", "CIRCLE", "TAKEOFF")}
 MANUAL_LIKE = {MANUAL}
 _ORBIT_HERE = {_MODE[name] for name in ("GUIDED", "LOITER", "CIRCLE")}
+TAKEOFF = _MODE["TAKEOFF"]
+GPS_FIX_S, EKF_READY_S, PREARM_READY_S = 10.0, 21.0, 23.0  # a ground start's, since boot
+TAKEOFF_DONE_FRACTION = 0.95  # of TKOFF_ALT: the climb-out ends, the loiter begins
 _ORBIT_HOME = {_MODE[name] for name in ("RTL", "AUTO")}
 
 
@@ -54,13 +63,15 @@ class Flight:
         self.armed = config.armed
         self.failsafe = False
         self.setpoint_time_s: float | None = None
-        self.state = model.AircraftState(
-            t_s=clock.sim_s, east_m=config.start_east_m, north_m=config.start_north_m,
-            alt_m=config.home.alt_m + config.start_alt_rel_m,
-            heading_rad=math.radians(config.start_heading_deg) % (2 * math.pi),
-            airspeed_m_s=config.airspeed_m_s, target_airspeed_m_s=config.airspeed_m_s,
-            target_alt_m=config.home.alt_m + config.start_alt_rel_m)
+        self.on_ground = config.ground_start
+        alt = config.home.alt_m + (0.0 if config.ground_start else config.start_alt_rel_m)
         self._home_en = self.en_of(config.home.lat_deg, config.home.lon_deg, config.home.alt_m)
+        east, north = self._home_en if config.ground_start else (config.start_east_m, config.start_north_m)
+        self.state = model.AircraftState(
+            t_s=clock.sim_s, east_m=east, north_m=north, alt_m=alt,
+            heading_rad=math.radians(config.start_heading_deg) % (2 * math.pi),
+            airspeed_m_s=0.0 if config.ground_start else config.airspeed_m_s,
+            target_airspeed_m_s=config.airspeed_m_s, target_alt_m=alt)
         self._enter_mode_guidance()
 
     # ----------------------------------------------------------------- parameters
@@ -100,11 +111,28 @@ class Flight:
         self.set_target_alt(self.state.alt_m)
         return True
 
-    def set_armed(self, armed: bool) -> None:
+    def _since_boot_at_least(self, seconds: float) -> bool:
+        return not self.config.ground_start or self.clock.sim_s >= seconds
+
+    def gps_fix(self) -> bool:
+        return self._since_boot_at_least(GPS_FIX_S)
+
+    def ekf_ready(self) -> bool:
+        return self._since_boot_at_least(EKF_READY_S)
+
+    def prearm_ok(self) -> bool:
+        return self._since_boot_at_least(PREARM_READY_S)
+
+    def set_armed(self, armed: bool) -> bool:
+        """Arm or disarm; arming is refused (False) until the pre-arm checks pass."""
+        if armed and not self.armed and not self.prearm_ok():
+            self._notify(mavlink.MAV_SEVERITY_CRITICAL, "PreArm: waiting for GPS and EKF")
+            return False
         if armed != self.armed:
             log.info("sysid %d: %s", self.sysid, "armed" if armed else "disarmed")
             self._notify(mavlink.MAV_SEVERITY_INFO, "Throttle armed" if armed else "Throttle disarmed")
         self.armed = armed
+        return True
 
     def _enter_mode_guidance(self) -> None:
         self.setpoint_time_s = None
@@ -156,11 +184,35 @@ class Flight:
     # ----------------------------------------------------------------- simulation
     def step(self) -> None:
         """One physics step at the clock's current time, after the GUIDED setpoint timeout."""
+        if self.on_ground and not self._take_off():
+            self.state = replace(self.state, t_s=self.state.t_s + self.clock.dt_s)
+            return
+        if self.mode == TAKEOFF and self._climbing_out and self.state.alt_m >= self._takeoff_done_alt_m():
+            self._climbing_out = False
+            self.state = replace(self.state, guidance=self._orbit(self.state.east_m, self.state.north_m))
+            self._notify(mavlink.MAV_SEVERITY_INFO, "Takeoff complete")
         tmo = self.params.value("SIM_GUIDED_TMO")
         if (self.in_guided() and self.setpoint_time_s is not None and tmo > 0.0
                 and self.clock.sim_s - self.setpoint_time_s > tmo):
             self._setpoint_timeout(tmo)
         self.state = model.step(self.state, self.mparams, self.clock.dt_s)
+
+    _climbing_out = False
+
+    def _takeoff_done_alt_m(self) -> float:
+        return self.config.home.alt_m + TAKEOFF_DONE_FRACTION * self.params.value("TKOFF_ALT")
+
+    def _take_off(self) -> bool:
+        """Leave the ground if armed in TAKEOFF: cruise airspeed, straight ahead, up to TKOFF_ALT."""
+        if not (self.armed and self.mode == TAKEOFF):
+            return False
+        self.on_ground = False
+        self._climbing_out = True
+        cruise = self.params.value("AIRSPEED_CRUISE")
+        self.state = replace(self.state, airspeed_m_s=cruise, target_airspeed_m_s=cruise, guidance=model.WingsLevel(),
+                             target_alt_m=self.config.home.alt_m + self.params.value("TKOFF_ALT"))
+        self._notify(mavlink.MAV_SEVERITY_INFO, "Takeoff started")
+        return True
 
     def _setpoint_timeout(self, tmo: float) -> None:
         self.set_mode(LOITER, "guided setpoint timeout")

@@ -102,6 +102,9 @@ STAT_PARAMS = {  # parameter name -> RxStats field
 }
 
 
+TKOFF_ALT_M = 50.0  # ArduPlane's default
+
+
 def vehicle_params(c: VehicleConfig, speedup: float, stats: RxStats, clock: SimClock) -> ParamTable:
     """One aircraft's table: FORMAT_VERSION first (index 0, as in ArduPlane), its settings
     (writable) and its receive counters (read-only)."""
@@ -114,6 +117,7 @@ def vehicle_params(c: VehicleConfig, speedup: float, stats: RxStats, clock: SimC
     t.add(Param("AIRSPEED_MIN", c.airspeed_min_m_s, MIN_AIRSPEED_M_S, 100.0))
     t.add(Param("AIRSPEED_MAX", c.airspeed_max_m_s, MIN_AIRSPEED_M_S, 100.0))
     t.add(Param("WP_LOITER_RAD", c.loiter_radius_m, -5000.0, 5000.0))
+    t.add(Param("TKOFF_ALT", TKOFF_ALT_M, 0.0, 1000.0))
     t.add(Param("SIM_ROLL_TC", c.roll_tc_s, 0.0, 5.0))
     t.add(Param("SIM_ROLL_DELAY", c.roll_delay_s, 0.0, 2.0))
     t.add(Param("SIM_TURN_EFF", c.turn_efficiency, 0.1, 1.5))

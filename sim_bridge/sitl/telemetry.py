@@ -51,6 +51,9 @@ class Nav:
     mode: int  # ArduPlane custom_mode
     armed: bool
     failsafe: bool
+    gps_fix: bool  # a 3D fix, and UTC with it (a ground start waits for it, flight.py)
+    ekf_ready: bool
+    prearm_ok: bool
 
 
 def snapshot(flight: Flight, clock: SimClock) -> Nav:
@@ -72,7 +75,8 @@ def snapshot(flight: Flight, clock: SimClock) -> Nav:
         bank_rad=s.bank_rad, roll_rate_rad_s=s.roll_rate_rad_s, yaw_rate_rad_s=s.yaw_rate_rad_s,
         airspeed_m_s=s.airspeed_m_s, groundspeed_m_s=math.hypot(ve, vn),
         home_lat_deg=c.home.lat_deg, home_lon_deg=c.home.lon_deg, home_alt_m=c.home.alt_m,
-        sysid=flight.sysid, mode=flight.mode, armed=flight.armed, failsafe=flight.failsafe)
+        sysid=flight.sysid, mode=flight.mode, armed=flight.armed, failsafe=flight.failsafe,
+        gps_fix=flight.gps_fix(), ekf_ready=flight.ekf_ready(), prearm_ok=flight.prearm_ok())
 
 
 def _cdeg(angle_rad: float) -> int:
@@ -118,7 +122,7 @@ def _vfr_hud(mav, n: Nav):
 
 def _gps_raw_int(mav, n: Nav):
     return mav.gps_raw_int_encode(
-        n.unix_us, mavlink.GPS_FIX_TYPE_3D_FIX, int(round(n.lat_deg * 1e7)),
+        n.unix_us, mavlink.GPS_FIX_TYPE_3D_FIX if n.gps_fix else mavlink.GPS_FIX_TYPE_NO_FIX, int(round(n.lat_deg * 1e7)),
         int(round(n.lon_deg * 1e7)), int(round(n.alt_amsl_m * 1000)), 80, 120,
         int(round(n.groundspeed_m_s * 100)), _cdeg(n.course_rad), 12)
 
@@ -133,7 +137,19 @@ _SENSORS = (mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSO
 
 
 def _sys_status(mav, n: Nav):
-    return mav.sys_status_encode(_SENSORS, _SENSORS, _SENSORS, 100, 12600, 1000, 90, 0, 0, 0, 0, 0, 0)
+    present = _SENSORS | mavlink.MAV_SYS_STATUS_PREARM_CHECK
+    health = present if n.prearm_ok else _SENSORS & ~mavlink.MAV_SYS_STATUS_SENSOR_GPS
+    return mav.sys_status_encode(present, present, health, 100, 12600, 1000, 90, 0, 0, 0, 0, 0, 0)
+
+
+_EKF_READY = (mavlink.EKF_ATTITUDE | mavlink.EKF_VELOCITY_HORIZ | mavlink.EKF_VELOCITY_VERT
+              | mavlink.EKF_POS_HORIZ_REL | mavlink.EKF_POS_HORIZ_ABS | mavlink.EKF_POS_VERT_ABS
+              | mavlink.EKF_PRED_POS_HORIZ_REL | mavlink.EKF_PRED_POS_HORIZ_ABS)
+
+
+def _ekf_status_report(mav, n: Nav):
+    flags = _EKF_READY if n.ekf_ready else mavlink.EKF_ATTITUDE
+    return mav.ekf_status_report_encode(flags, 0.1, 0.1, 0.1, 0.1, 0.0)
 
 
 def _battery_status(mav, n: Nav):
@@ -143,7 +159,8 @@ def _battery_status(mav, n: Nav):
 
 
 def _system_time(mav, n: Nav):
-    return mav.system_time_encode(n.unix_us, n.boot_ms)
+    # ArduPilot sends UTC only once its GPS has time
+    return mav.system_time_encode(n.unix_us if n.gps_fix else 0, n.boot_ms)
 
 
 def _heartbeat(mav, n: Nav):
@@ -180,6 +197,7 @@ _BUILDERS = {
     mavlink.MAVLINK_MSG_ID_VFR_HUD: _vfr_hud,
     mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: _gps_raw_int,
     mavlink.MAVLINK_MSG_ID_SYS_STATUS: _sys_status,
+    mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT: _ekf_status_report,
     mavlink.MAVLINK_MSG_ID_BATTERY_STATUS: _battery_status,
     mavlink.MAVLINK_MSG_ID_SYSTEM_TIME: _system_time,
     mavlink.MAVLINK_MSG_ID_HOME_POSITION: _home_position,

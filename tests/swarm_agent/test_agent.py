@@ -7,6 +7,7 @@ test drives both by hand and runs in milliseconds.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import subprocess
 import sys
@@ -614,6 +615,24 @@ def test_every_setpoint_carries_what_the_link_sends():
     assert s.bank_rad == pytest.approx(math.atan(-s.turn_rate_rad_s * SPEED_M_S / GRAVITY_M_S2))
     lookahead = f.agent.settings.heading_lookahead_s
     assert s.course_cw_from_north_rad == pytest.approx((math.pi / 2 - s.turn_rate_rad_s * lookahead) % (2 * math.pi))
+
+
+def test_the_bank_is_for_the_turn_rate_at_the_airframes_turn_efficiency():
+    f = Flight(turn_efficiency=0.72, bank_limit_deg=60.0).engaged()
+    f.tick()
+    s = f.autopilot.setpoints[-1]
+    assert s.bank_rad == pytest.approx(math.atan(-s.turn_rate_rad_s * SPEED_M_S / (0.72 * GRAVITY_M_S2)))
+
+
+def test_turn_rate_tracking_compares_the_measured_turn_with_the_last_command():
+    f = Flight().engaged()
+    straight = f.sample
+    f.sample = lambda gap_s=DT_S: dataclasses.replace(straight(gap_s), turn_rate_rad_s=0.1)  # turning, always
+    f.tick(5)
+    commanded = [s.turn_rate_rad_s for s in f.autopilot.setpoints[-6:-1]]
+    tracking = f.agent.stats()["turn_rate_tracking"]
+    assert tracking["ticks"] >= 5
+    assert tracking["rms_rad_s"] == pytest.approx(math.sqrt(sum((0.1 - w) ** 2 for w in commanded) / 5), rel=0.2)
 
 
 @pytest.mark.parametrize("phase, status", [
