@@ -39,7 +39,7 @@ def fly(scenario: str, autopilot: str, speedup: float, out: Path, arduplane: Pat
     tracking = [a["turn_rate_tracking"]["rms_rad_s"] for a in agents if a["turn_rate_tracking"]["rms_rad_s"] is not None]
     return {
         "scenario": scenario, "autopilot": autopilot, "speedup": speedup,
-        "min_vehicle_distance_m": m["min_vehicle_distance_m"], "safe_distance_m": m["params"]["safe_distance_m"],
+        "min_vehicle_distance_m": m["min_vehicle_distance_m"], "safe_distance_m": m["params"]["r_m"],
         "min_aux_distance_m": m["min_aux_distance_m"], "r_alpha_m": m["params"]["r_alpha_m"],
         "max_aux_offset_m": max(v["max_aux_offset_m"] for v in m["vehicles"]), "r_b_m": m["vehicles"][0]["r_b_m"],
         "peak_tracking_error_m": max(v["peak_tracking_error_m"] for v in m["vehicles"]),
@@ -57,7 +57,7 @@ def fly(scenario: str, autopilot: str, speedup: float, out: Path, arduplane: Pat
 ROWS = (
     ("min vehicle distance (r)", lambda r: f"{r['min_vehicle_distance_m']:.0f} m ({r['safe_distance_m']:.0f})"),
     ("min auxiliary distance (r_alpha)", lambda r: f"{r['min_aux_distance_m']:.0f} m ({r['r_alpha_m']:.0f})"),
-    ("largest |z - z_alpha| (r_B)", lambda r: f"{r['max_aux_offset_m']:.0f} m ({r['r_b_m']:.0f})"),
+    ("largest aircraft-to-auxiliary distance (r_B)", lambda r: f"{r['max_aux_offset_m']:.0f} m ({r['r_b_m']:.0f})"),
     ("peak / final tracking error", lambda r: f"{r['peak_tracking_error_m']:.0f} / {r['final_tracking_error_m']:.0f} m"),
     ("back on track", lambda r: r["converged"]),
     ("largest turn rate (omega_bar 0.458)", lambda r: f"{r['max_turn_rate_rad_s']:.3f} rad/s"),

@@ -13,13 +13,14 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import queue
 import subprocess
 import sys
 import tempfile
+import threading
 from pathlib import Path
 
 from pymavlink import mavutil
-from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from sim_bridge.arduplane_firmware import GCS_COMPONENT, GCS_SYSTEM, FirmwareOptions, FirmwareSitl, bring_up, free_instance
 from sim_bridge.calibration import Trace, fit, fly_steps
@@ -50,9 +51,6 @@ def fly_ours(speedup: float, log_dir: Path) -> Trace:
     with open(log_dir / "our_sitl.log", "w") as log:
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=log, text=True)
         try:
-            import queue
-            import threading
-
             lines: queue.Queue[str] = queue.Queue()
             threading.Thread(target=lambda: [lines.put(x.strip()) for x in proc.stdout], daemon=True).start()
             url = launch.read_ready_lines(lines, proc, 1)[SYSID]

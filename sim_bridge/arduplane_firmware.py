@@ -307,8 +307,9 @@ class BringUp:
     statustexts: list[str] = field(default_factory=list)
     takeoff_alt_m: float | None = None
     sim_ms: int = 0
-    #: autopilot time (ms since boot) of the first: ``gps_3d_fix``, ``utc`` (SYSTEM_TIME with
-    #: time_unix_usec), ``ekf`` (EKF_READY flags), ``prearm`` (the PREARM_CHECK health bit)
+    #: autopilot time (ms since boot) of the first: ``system_time`` (SYSTEM_TIME), ``gps_3d_fix``,
+    #: ``utc`` (SYSTEM_TIME with time_unix_usec), ``ekf`` (EKF_READY flags), ``prearm`` (the
+    #: PREARM_CHECK health bit)
     first_ms: dict[str, int] = field(default_factory=dict)
 
     def phase(self, name: str) -> Phase:
@@ -345,6 +346,7 @@ class _Watch:
         self.state.last[kind] = m
         first = self.state.first_ms
         for event, happened in (
+                ("system_time", kind == "SYSTEM_TIME"),
                 ("gps_3d_fix", kind == "GPS_RAW_INT" and m.fix_type >= mavlink.GPS_FIX_TYPE_3D_FIX),
                 ("utc", kind == "SYSTEM_TIME" and m.time_unix_usec != 0),
                 ("ekf", kind == "EKF_STATUS_REPORT" and m.flags & EKF_READY == EKF_READY),

@@ -31,7 +31,7 @@ from sim_bridge.processes import Child, ProcessFailed, Supervisor
 from sim_bridge.recording import RunRecord, RunRecorder
 from sim_bridge.sitl import launch
 from sim_bridge.sitl_command import sitl_command, sitl_groups, sitl_name
-from sim_bridge.swarm_config import SwarmOptions, swarm_sections
+from sim_bridge.swarm_config import SwarmOptions, autopilot_warnings, swarm_sections
 from swarm_agent.autopilots import arduplane
 from swarm_agent.messages import PeerStatus
 from swarm_agent.config.scenario import Scenario
@@ -67,6 +67,7 @@ class SwarmRun:
         self.out_logs = self.out / "logs"
         self.processes = Supervisor(self.out_logs)
         self.autopilot = options.autopilot or self.sitl_settings.autopilot
+        self.warnings = (*self.warnings, *autopilot_warnings(self.autopilot))
         self.observer: SwarmObserver | None = None
         self.fleet: FirmwareFleet | None = None
         self.epoch_unix_s: float | None = None  # swarm time (UTC) of simulated time 0

@@ -103,6 +103,16 @@ def swarm_sections(scenario: Scenario) -> SwarmSections:
     return SwarmSections(agent, radio, sitl, warnings)
 
 
+def autopilot_warnings(autopilot: str) -> tuple[Violation, ...]:
+    """What a run on this autopilot should know before it flies."""
+    if autopilot != "arduplane":
+        return ()
+    return (Violation("ghost_model", (
+        "autopilot arduplane: when its agent stops, a real ArduPlane stays in GUIDED and flies back to its "
+        "GUIDED target point (where GUIDED was entered), not where its peers' ghost of it is (docs/mavlink.md)"),
+        "warn"),)
+
+
 def _refusals(check, *args) -> list[Violation]:
     try:
         check(*args)

@@ -2,8 +2,10 @@
 
 The mode chooses the flight model's guidance: GUIDED, LOITER and CIRCLE orbit where the aircraft
 is, RTL and AUTO (no mission) orbit home, the other modes fly wings level. In GUIDED a bank or
-heading setpoint replaces the orbit; when setpoints stop for ``SIM_GUIDED_TMO`` simulated
-seconds the aircraft loiters where it is and says so. As ArduPlane, every mode change forgets
+heading setpoint replaces the orbit; when bank setpoints stop for ``SIM_GUIDED_TMO`` simulated
+seconds the aircraft loiters where it is and says so. A heading (GUIDED_CHANGE_HEADING) never
+lapses and latches, as the firmware's: lapsed bank setpoints return to it, a reposition is
+accepted but ignored while it holds, and only a change to another mode ends it. As ArduPlane, every mode change forgets
 the guided speed and altitude (cruise airspeed, the altitude it is at). Mode numbers are
 ArduPlane's (``swarm_agent.autopilots.arduplane``).
 
@@ -63,6 +65,7 @@ class Flight:
         self.armed = config.armed
         self.failsafe = False
         self.setpoint_time_s: float | None = None
+        self.heading_hold: model.HeadingHold | None = None  # latched until another mode is entered
         self.on_ground = config.ground_start
         alt = config.home.alt_m + (0.0 if config.ground_start else config.start_alt_rel_m)
         self._home_en = self.en_of(config.home.lat_deg, config.home.lon_deg, config.home.alt_m)
@@ -104,6 +107,7 @@ class Flight:
         log.info("sysid %d: mode %s -> %s (%s)", self.sysid, arduplane.mode_name(self.mode),
                  arduplane.mode_name(mode), reason)
         self.mode = mode
+        self.heading_hold = None
         self._enter_mode_guidance()
         # ArduPlane forgets the guided speed and altitude targets on entering any mode: cruise
         # airspeed, and the altitude it is at
@@ -154,7 +158,9 @@ class Flight:
 
     # ----------------------------------------------------------------- guidance
     def guided_heading(self, heading_rad: float, lat_accel_m_s2: float, use_course: bool) -> None:
-        self._guided_setpoint(model.HeadingHold(heading_rad, lat_accel_m_s2, use_course))
+        self.heading_hold = model.HeadingHold(heading_rad, lat_accel_m_s2, use_course)
+        self.state = replace(self.state, guidance=self.heading_hold)
+        self.setpoint_time_s = None  # never lapses
 
     def guided_bank(self, bank_rad: float) -> None:
         self._guided_setpoint(model.BankHold(bank_rad))
@@ -165,6 +171,8 @@ class Flight:
 
     def reposition(self, lat_deg: float, lon_deg: float, alt_m: float | None, radius_m: float | None) -> None:
         self.set_mode(arduplane.GUIDED, "reposition")
+        if self.heading_hold is not None:
+            return  # accepted, ignored: the latched heading holds
         e, n = self.en_of(lat_deg, lon_deg, self.state.alt_m)
         self.state = replace(self.state, guidance=self._orbit(e, n, radius_m))
         self.setpoint_time_s = None  # a guided point holds until replaced
@@ -215,6 +223,10 @@ class Flight:
         return True
 
     def _setpoint_timeout(self, tmo: float) -> None:
+        if self.heading_hold is not None:  # back to the latched heading, still GUIDED
+            self.state = replace(self.state, guidance=self.heading_hold)
+            self.setpoint_time_s = None
+            return
         self.set_mode(LOITER, "guided setpoint timeout")
         self.failsafe = True
         text = f"GUIDED setpoints lost {tmo:g}s: LOITER"

@@ -1,4 +1,5 @@
-"""The SITL's parameter table (ArduPlane names where ArduPlane has one), and what one aircraft has in it.
+"""The SITL's parameter table (ArduPlane names where ArduPlane has one), and what one aircraft has
+in it: its own parameters first, then every other parameter of ArduPlane 4.6.3 (firmware_params).
 
 Values are floats on the wire (MAVLink's C-cast encoding). A parameter is either writable
 within a range, or read-only (its value comes from a getter, e.g. the receive counters).
@@ -12,6 +13,7 @@ from dataclasses import dataclass
 
 from sim_bridge.sitl.clock import SimClock
 from sim_bridge.sitl.config import VehicleConfig
+from sim_bridge.sitl.firmware_params import firmware_params
 from sim_bridge.sitl.transport import RxStats, mavlink
 
 
@@ -128,4 +130,8 @@ def vehicle_params(c: VehicleConfig, speedup: float, stats: RxStats, clock: SimC
     for name, fld in STAT_PARAMS.items():
         t.add(Param(name, 0, is_int=True, getter=lambda f=fld: getattr(stats, f)))
     t.add(Param("STAT_RX_DROPPED", 0, is_int=True, getter=stats.total_dropped))
+    for name, kind, value in firmware_params():  # the rest of ArduPlane's, stored and reported
+        if t.get(name) is None:
+            is_int = kind != mavlink.MAV_PARAM_TYPE_REAL32
+            t.add(Param(name, value, is_int=is_int, int_type=kind if is_int else mavlink.MAV_PARAM_TYPE_INT32))
     return t

@@ -58,6 +58,7 @@ def _param_set(v: "Vehicle", msg) -> None:
 
 
 def _mission_request_list(v: "Vehicle", msg) -> None:
+    # an empty mission counts 0 items, as ArduPlane's; its home item 0 can still be asked for
     v.send(v.enc.mission_count_encode(msg.get_srcSystem(), msg.get_srcComponent(), 0, msg.mission_type))
 
 
@@ -75,7 +76,19 @@ def _mission_clear_all(v: "Vehicle", msg) -> None:
 
 
 def _mission_request(v: "Vehicle", msg) -> None:
-    _mission_ack(v, msg, mavlink.MAV_MISSION_INVALID_SEQUENCE)
+    """Item 0, home (a NAV_WAYPOINT at home, altitude above mean sea level), as MISSION_ITEM_INT
+    or MISSION_ITEM as asked; anything else is an invalid sequence."""
+    if msg.seq != 0 or msg.mission_type != mavlink.MAV_MISSION_TYPE_MISSION:
+        _mission_ack(v, msg, mavlink.MAV_MISSION_INVALID_SEQUENCE)
+        return
+    home = v.config.home
+    target = (msg.get_srcSystem(), msg.get_srcComponent(), 0, mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_CMD_NAV_WAYPOINT,
+              0, 1, 0.0, 0.0, 0.0, 0.0)
+    if msg.get_msgId() == mavlink.MAVLINK_MSG_ID_MISSION_REQUEST_INT:
+        v.send(v.enc.mission_item_int_encode(*target, int(round(home.lat_deg * 1e7)), int(round(home.lon_deg * 1e7)),
+                                             home.alt_m, mavlink.MAV_MISSION_TYPE_MISSION))
+    else:
+        v.send(v.enc.mission_item_encode(*target, home.lat_deg, home.lon_deg, home.alt_m, mavlink.MAV_MISSION_TYPE_MISSION))
 
 
 def _timesync(v: "Vehicle", msg) -> None:

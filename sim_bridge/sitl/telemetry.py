@@ -15,7 +15,7 @@ from sim_bridge.sitl.flight import GUIDED_LIKE, MANUAL_LIKE, Flight
 from sim_bridge.sitl.transport import mavlink
 from swarm_agent.core.frames import enu_to_geodetic, geodetic_to_enu
 
-_FLIGHT_SW_VERSION = (4 << 24) | (5 << 16) | (7 << 8) | mavlink.FIRMWARE_VERSION_TYPE_OFFICIAL
+_FLIGHT_SW_VERSION = (4 << 24) | (6 << 16) | (3 << 8) | mavlink.FIRMWARE_VERSION_TYPE_OFFICIAL  # what it stands in for
 _CAPABILITIES = (mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
                  | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT
                  | mavlink.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET

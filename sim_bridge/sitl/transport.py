@@ -221,6 +221,15 @@ class Endpoint:
     def _new_framer(self) -> Framer:
         return Framer(make_decoder(self.signing), self.counter)
 
+    def set_signing(self, signing: SigningConfig | None, initial_timestamp: int = 0) -> None:
+        """Require (or, None, stop requiring) signed input from every peer, present and future."""
+        self.signing = signing
+        for peer in self.peers.values():
+            s = peer.framer.decoder.signing
+            s.secret_key = signing.key if signing is not None else None
+            s.timestamp = max(initial_timestamp, signing_timestamp_now()) if signing is not None else 0
+            s.allow_unsigned_callback = _allow_unsigned if signing is not None else None
+
     def _add_udp_peer(self, addr) -> Peer:
         peer = Peer(f"udp {addr[0]}:{addr[1]}", self._new_framer(), None, addr)
         self.peers[addr] = peer

@@ -180,6 +180,18 @@ class Vehicle:
         self.send(self.enc.command_ack_encode(mavlink.MAV_CMD_DO_SET_MODE, result, 0, 0,
                                               msg.get_srcSystem(), msg.get_srcComponent()))
 
+    def _on_setup_signing(self, msg) -> None:
+        """As ArduPilot: a key (all zeros: none) from now on required on input and put on output.
+        Kept for the life of the process (ArduPilot keeps it in its parameter storage)."""
+        key = bytes(msg.secret_key)
+        signing = SigningConfig(key) if any(key) else None
+        self.endpoint.set_signing(signing, msg.initial_timestamp)
+        self.enc.signing.secret_key = key if signing is not None else None
+        self.enc.signing.sign_outgoing = signing is not None
+        if signing is not None:
+            self.enc.signing.timestamp = max(msg.initial_timestamp, signing_timestamp_now())
+        log.info("sysid %d: signing %s by SETUP_SIGNING", self.sysid, "on" if signing is not None else "off")
+
     def _on_request_data_stream(self, msg) -> None:
         rate = float(msg.req_message_rate) if msg.start_stop else 0.0
         self.streams.set_group_rate(msg.req_stream_id, rate, self.clock.sim_s)
@@ -214,5 +226,6 @@ _HANDLERS: dict[int, Callable[[Vehicle, object], None]] = {
     mavlink.MAVLINK_MSG_ID_SET_MODE: Vehicle._on_set_mode,
     mavlink.MAVLINK_MSG_ID_REQUEST_DATA_STREAM: Vehicle._on_request_data_stream,
     mavlink.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET: Vehicle._on_set_attitude_target,
+    mavlink.MAVLINK_MSG_ID_SETUP_SIGNING: Vehicle._on_setup_signing,
     **services.HANDLERS,
 }

@@ -1,6 +1,8 @@
 """The autopilots the conformance tests run against, each brought to GUIDED in the air once per
 test module: ``arduplane``, the real ArduPlane 4.6.3 SITL firmware (sim_bridge.arduplane_firmware),
-and ``our_sitl``, our stand-in (sim_bridge.sitl), both at speed-up 10.
+and ``our_sitl``, our stand-in (sim_bridge.sitl) from its ground start with the firmware's
+``plane.parm`` limits, both at speed-up 10 and both by the same bring-up (ground start, pre-arm,
+TAKEOFF, arm, climb, GUIDED), whose record is the client's ``bring_up``.
 
 A test is parametrised with ``@pytest.mark.parametrize("autopilot", [...], indirect=True)``.
 """
@@ -14,7 +16,6 @@ import threading
 
 import pytest
 from pymavlink import mavutil
-from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from sim_bridge.arduplane_firmware import (
     GCS_COMPONENT,
@@ -31,23 +32,29 @@ from tests.firmware import firmware_binary
 
 SPEEDUP = 10.0
 SYSID = 3
+HOME = "51.5,-0.1,50"  # FirmwareOptions' default home
+PLANE_PARM = ("--airspeed", "22", "--airspeed-min", "10", "--airspeed-max", "30", "--bank-limit-deg", "65",
+              "--loiter-radius", "80")  # the firmware's plane.parm
 
 
-def _arduplane(log_dir):
+def _arduplane(log_dir, up: bool = True):
     sitl = FirmwareSitl(FirmwareOptions(firmware_binary(), instance=free_instance(40), speedup=SPEEDUP, sysid=SYSID),
                         log_path=log_dir / "arduplane.log").start()
     try:
         conn = sitl.connect()
-        bring_up(conn, sysid=SYSID, process=sitl)
+        record = bring_up(conn, sysid=SYSID, process=sitl) if up else None
     except BaseException:
         sitl.stop()
         raise
-    return AutopilotClient(conn, SYSID), sitl.stop
+    client = AutopilotClient(conn, SYSID)
+    client.bring_up = record
+    return client, sitl.stop
 
 
-def _our_sitl(log_dir):
+def _our_sitl(log_dir, up: bool = True):
     log = open(log_dir / "our_sitl.log", "w")
-    cmd = launch.command(["--speedup", f"{SPEEDUP:g}", "--sysid", str(SYSID), "--endpoint", launch.FREE_LOOPBACK_ENDPOINT])
+    cmd = launch.command(["--speedup", f"{SPEEDUP:g}", "--sysid", str(SYSID), "--endpoint", launch.FREE_LOOPBACK_ENDPOINT,
+                          "--home", HOME, "--ground-start", *PLANE_PARM])
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=log, text=True,
                             env={**os.environ, "PYTHONUNBUFFERED": "1"})
     lines: queue.Queue[str] = queue.Queue()
@@ -68,10 +75,13 @@ def _our_sitl(log_dir):
         raise RuntimeError(f"our SITL did not start: {(log_dir / 'our_sitl.log').read_text()}")
     conn = mavutil.mavlink_connection(f"tcp:127.0.0.1:{urls[SYSID].rsplit(':', 1)[1]}", source_system=GCS_SYSTEM,
                                       source_component=GCS_COMPONENT, retries=20)
+    try:
+        record = bring_up(conn, sysid=SYSID) if up else None
+    except BaseException:
+        stop()
+        raise
     client = AutopilotClient(conn, SYSID)
-    client.heartbeat()
-    assert client.command_long(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == mavlink.MAV_RESULT_ACCEPTED
-    client.enter(mavlink.PLANE_MODE_GUIDED)
+    client.bring_up = record
     return client, stop
 
 
@@ -82,6 +92,17 @@ STARTERS = {"arduplane": _arduplane, "our_sitl": _our_sitl}
 def autopilot(request, tmp_path_factory):
     """An AutopilotClient of that autopilot, in GUIDED, armed, in the air."""
     client, stop = STARTERS[request.param](tmp_path_factory.mktemp(request.param))
+    try:
+        yield client
+    finally:
+        client.conn.close()
+        stop()
+
+
+@pytest.fixture(scope="module")
+def booted(request, tmp_path_factory):
+    """An AutopilotClient of that autopilot just after boot, on the ground (not brought up)."""
+    client, stop = STARTERS[request.param](tmp_path_factory.mktemp(request.param + "-boot"), up=False)
     try:
         yield client
     finally:

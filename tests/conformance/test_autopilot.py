@@ -12,6 +12,8 @@ import math
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from tests.conformance.conftest import HOME
+
 BOTH = ["arduplane", "our_sitl"]
 ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
 DENIED = mavlink.MAV_RESULT_DENIED
@@ -174,3 +176,122 @@ def test_parameter_index_0_is_format_version(autopilot):
     assert value.param_id == "FORMAT_VERSION"
     assert value.param_value == 13 and value.param_type == mavlink.MAV_PARAM_TYPE_INT16
     assert value.param_count > 1
+
+
+@pytest.mark.parametrize("autopilot", BOTH, indirect=True)
+def test_it_started_on_the_ground_and_utc_came_with_the_gps_fix(autopilot):
+    first = autopilot.bring_up.first_ms  # autopilot ms since boot
+    assert first["system_time"] < 5_000  # SYSTEM_TIME streamed from the start, without UTC
+    assert 8_000 <= first["gps_3d_fix"] <= 13_000
+    assert first["gps_3d_fix"] - 1_000 <= first["utc"] <= first["gps_3d_fix"] + 1_500
+    assert first["utc"] < first["ekf"] < first["prearm"] <= 27_000
+    assert autopilot.bring_up.takeoff_alt_m == 50.0
+    assert [p.name for p in autopilot.bring_up.phases] == ["heartbeat", "streams", "ready", "takeoff", "arm",
+                                                            "climb", "guided"]
+
+
+@pytest.mark.parametrize("autopilot", BOTH, indirect=True)
+def test_an_empty_mission_counts_0_items_and_holds_home_as_item_0(autopilot):
+    autopilot.drain()
+    autopilot.conn.mav.mission_request_list_send(autopilot.sysid, mavlink.MAV_COMP_ID_AUTOPILOT1)
+    count = autopilot.wait(lambda m: m.get_type() == "MISSION_COUNT", what="MISSION_COUNT")
+    assert count.count == 0
+    autopilot.conn.mav.mission_request_int_send(autopilot.sysid, mavlink.MAV_COMP_ID_AUTOPILOT1, 0)
+    item = autopilot.wait(lambda m: m.get_type() == "MISSION_ITEM_INT", what="MISSION_ITEM_INT 0")
+    autopilot.conn.mav.mission_ack_send(autopilot.sysid, mavlink.MAV_COMP_ID_AUTOPILOT1, mavlink.MAV_MISSION_ACCEPTED)
+    lat, lon, alt = (float(v) for v in HOME.split(","))  # where both autopilots were started
+    assert item.seq == 0 and item.command == mavlink.MAV_CMD_NAV_WAYPOINT and item.frame == mavlink.MAV_FRAME_GLOBAL
+    assert (item.x, item.y) == pytest.approx((lat * 1e7, lon * 1e7), abs=2)
+    assert item.z == pytest.approx(alt, abs=0.5)
+
+
+@pytest.mark.parametrize("autopilot", BOTH, indirect=True)
+def test_an_unknown_mode_number_is_refused_and_the_mode_kept(autopilot):
+    autopilot.enter(GUIDED)
+    assert autopilot.set_mode(99) in (FAILED, DENIED)
+    assert autopilot.heartbeat().custom_mode == GUIDED
+
+
+def _airspeed(autopilot, seconds: float) -> float:
+    huds = autopilot.collect(seconds, "VFR_HUD")
+    return sum(m.airspeed for m in huds[-5:]) / len(huds[-5:])
+
+
+@pytest.mark.parametrize("autopilot", BOTH, indirect=True)
+def test_a_mode_change_forgets_the_guided_airspeed(autopilot):
+    assert autopilot.command_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_VFR_HUD, 1e6 / 4) == ACCEPTED
+    cruise = autopilot.param("AIRSPEED_CRUISE").param_value
+    autopilot.enter(GUIDED)
+    assert _speed(autopilot, cruise + 6.0) == ACCEPTED
+    assert _airspeed(autopilot, 15.0) > cruise + 4.0
+    autopilot.enter(LOITER)
+    autopilot.enter(GUIDED)  # a fresh GUIDED: back to cruise
+    assert _airspeed(autopilot, 20.0) == pytest.approx(cruise, abs=1.5)
+
+
+@pytest.mark.parametrize("autopilot", BOTH, indirect=True)
+def test_a_roll_setpoint_lapses_3_s_after_the_last_one(autopilot):
+    autopilot.enter(LOITER)
+    autopilot.enter(GUIDED)
+    assert autopilot.command_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_ATTITUDE,
+                                  1e6 / 20.0) == ACCEPTED
+    held = autopilot.collect_sending(6.0, "ATTITUDE", lambda: autopilot.attitude_target(ROLL_ONLY, -30.0), 0.1)
+    last_ms = held[-1].time_boot_ms  # (the last setpoint went out within 0.1 s of it)
+    after = autopilot.collect(6.0, "ATTITUDE")
+    released = next(m.time_boot_ms for m in after if abs(math.degrees(m.roll) + 30.0) > 4.0)  # its own bank
+    assert 2_700 <= released - last_ms <= 4_200
+    autopilot.enter(LOITER)
+    autopilot.enter(GUIDED)
+
+
+@pytest.mark.parametrize("autopilot", BOTH, indirect=True)
+def test_a_guided_heading_never_lapses(autopilot):
+    autopilot.enter(LOITER)
+    autopilot.enter(GUIDED)
+    position = autopilot.wait(lambda m: m.get_type() == "GLOBAL_POSITION_INT", what="position")
+    target_deg = (position.hdg / 100.0 + 90.0) % 360.0
+    assert autopilot.command_int(mavlink.MAV_CMD_GUIDED_CHANGE_HEADING, mavlink.HEADING_TYPE_COURSE_OVER_GROUND,
+                                 target_deg, 5.0) == ACCEPTED
+    positions = autopilot.collect(20.0, "GLOBAL_POSITION_INT")  # well past the 3 s of a roll setpoint
+    late = [m for m in positions if m.time_boot_ms > positions[-1].time_boot_ms - 5_000]
+    courses = [math.degrees(math.atan2(m.vy, m.vx)) % 360.0 for m in late]
+    assert all(abs((c - target_deg + 180.0) % 360.0 - 180.0) < 8.0 for c in courses), (target_deg, courses)
+    assert autopilot.heartbeat().custom_mode == GUIDED
+    autopilot.enter(LOITER)
+    autopilot.enter(GUIDED)
+
+
+# Our SITL: LOITER where it is (docs/mavlink.md, "Where our SITL differs"): the agent's end state
+# when it stops is defined with the next change, on both autopilots alike.
+@pytest.mark.parametrize("autopilot", ["arduplane"], indirect=True)
+def test_when_roll_setpoints_stop_it_stays_guided_and_goes_back_towards_its_guided_point(autopilot):
+    autopilot.enter(LOITER)
+    autopilot.enter(GUIDED)
+    entry = autopilot.wait(lambda m: m.get_type() == "GLOBAL_POSITION_INT", what="position")
+    autopilot.collect_sending(25.0, "ATTITUDE", lambda: autopilot.attitude_target(ROLL_ONLY, 0.0), 0.1)  # away
+    away = autopilot.wait(lambda m: m.get_type() == "GLOBAL_POSITION_INT", what="position")
+    later = autopilot.collect(25.0, "GLOBAL_POSITION_INT")[-1]
+    assert autopilot.heartbeat().custom_mode == GUIDED
+
+    def metres(a, b):
+        return math.hypot((a.lat - b.lat) * 0.0111, (a.lon - b.lon) * 0.0111 * math.cos(math.radians(a.lat / 1e7)))
+
+    assert metres(away, entry) > 300.0
+    assert metres(later, entry) < metres(away, entry) - 200.0
+    autopilot.enter(LOITER)
+    autopilot.enter(GUIDED)
+
+
+@pytest.mark.parametrize("autopilot", BOTH, indirect=True)
+def test_the_whole_parameter_list_downloads_with_every_index(autopilot):
+    autopilot.drain()
+    autopilot.conn.mav.param_request_list_send(autopilot.sysid, mavlink.MAV_COMP_ID_AUTOPILOT1)
+    first = autopilot.wait(lambda m: m.get_type() == "PARAM_VALUE", what="PARAM_VALUE")
+    values = {first.param_index: first}
+    while len(values) < first.param_count:
+        m = autopilot.wait(lambda m: m.get_type() == "PARAM_VALUE", sim_s=30.0, what=f"{len(values)} of {first.param_count}")
+        values[m.param_index] = m
+    names = {m.param_id for m in values.values()}
+    assert first.param_count > 1000 and set(values) == set(range(first.param_count))
+    assert {"FORMAT_VERSION", "SYSID_THISMAV", "SYSID_MYGCS", "ROLL_LIMIT_DEG", "AIRSPEED_CRUISE", "AIRSPEED_MIN",
+            "AIRSPEED_MAX", "WP_LOITER_RAD", "TKOFF_ALT", "FS_GCS_ENABL", "FS_LONG_TIMEOUT"} <= names

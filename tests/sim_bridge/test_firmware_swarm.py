@@ -110,3 +110,11 @@ def test_two_real_arduplanes_fly_the_head_on_encounter_and_keep_separation(tmp_p
         stats = json.loads((out / "logs" / f"agent-{vid}.json").read_text())
         assert stats["phase"] == "ENGAGED"
         assert (out / "logs" / f"arduplane-{vid}.log").stat().st_size > 0
+
+
+def test_a_run_on_the_firmware_is_warned_that_its_aircraft_do_not_loiter_where_their_ghosts_are():
+    from sim_bridge.swarm_config import autopilot_warnings
+
+    (warning,) = autopilot_warnings("arduplane")
+    assert warning.rule == "ghost_model" and warning.severity == "warn"
+    assert autopilot_warnings("ours") == ()

@@ -53,7 +53,7 @@ def test_autopilot_version_home_and_mission(sitl):
     home = c.recv_type("HOME_POSITION")
     assert abs(home.latitude / 1e7 - CMAC.lat_deg) < 1e-6  # ArduPilot SITL's default home
     c.mav.mission_request_list_send(c.sysid, 1)
-    assert c.recv_type("MISSION_COUNT").count == 0
+    assert c.recv_type("MISSION_COUNT").count == 0  # an empty mission (home, item 0, is asked for alone)
     c.mav.timesync_send(0, 123456)
     ts = c.recv_type("TIMESYNC", pred=lambda m: m.ts1 == 123456)
     assert ts.tc1 > 0

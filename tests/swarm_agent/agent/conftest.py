@@ -88,7 +88,7 @@ def sitl_args(scenario, vehicle_id: int, settings, speedup: float, epoch: float,
     ``extra`` arguments after it; its endpoint is left to SitlProcess (or to ``extra``)."""
     # 10 s, not ArduPlane's 3 s: at speed-up 10 on a loaded machine a SITL that falls behind its
     # clock catches up in a burst faster than any agent can answer (0.3 s wall is too tight);
-    # still within the ghost margin: 12 m/s * 10 s + 60 m loiter <= r_B = 345.6 m
+    # still within the ghost margin: 12 m/s * 10 s + 80 m loiter <= r_B = 345.6 m
     sitl = SitlSettings(guided_timeout_s=GUIDED_TIMEOUT_S)
     return sitl_command(scenario, [vehicle_id], settings, sitl, speedup=speedup, epoch_unix_s=epoch,
                         observer_endpoint=observer_endpoint, endpoint=None, python=PYTHON) + list(extra)

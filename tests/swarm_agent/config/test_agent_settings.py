@@ -82,3 +82,18 @@ def test_slow_publication_widens_the_margin_the_area_cells_need():
 def test_a_swarm_id_that_is_not_one_key_chunk_is_refused_naming_the_field(value):
     with pytest.raises(ConfigError, match=r"agent\.swarm_id: one key chunk"):
         AgentSettings.from_dict({"swarm_id": value})
+
+
+@pytest.mark.parametrize("value", [0, -0.5, float("nan"), True])
+def test_a_turn_efficiency_that_is_not_a_positive_number_is_refused_naming_the_field(value):
+    problems = AgentSettings(turn_efficiency=value).check()
+    assert [p.rule for p in problems] == ["positive"] and "agent.turn_efficiency" in problems[0].message
+
+
+def test_the_turn_rate_limit_must_be_reachable_at_the_airframes_turn_efficiency():
+    from swarm_agent.agent import check_turn_rate_reachable
+
+    scenario = load_scenario(ROOT / "config" / "arduplane_headon2.toml")
+    check_turn_rate_reachable(scenario, 1, AgentSettings(bank_limit_deg=55.0, turn_efficiency=0.72))
+    with pytest.raises(ConfigError, match="turn_rate_reachable|0.72 g tan"):
+        check_turn_rate_reachable(scenario, 1, AgentSettings(bank_limit_deg=55.0, turn_efficiency=0.6))

@@ -33,6 +33,13 @@ def test_turn_rate_limit_is_the_coordinated_turn_at_the_bank_limit():
     assert a.turn_rate_limit_rad_s == pytest.approx(9.80665 / 20.0)
 
 
+def test_the_turn_rate_limit_scales_with_the_airframes_turn_efficiency():
+    a = AircraftLimits.parse("plane:speed=22,bank=55,efficiency=0.72")
+    assert a.turn_rate_limit_rad_s == pytest.approx(0.72 * 9.80665 * math.tan(math.radians(55)) / 22.0)
+    with pytest.raises(DesignError, match="turn efficiency"):
+        AircraftLimits.parse("plane:speed=22,bank=55,efficiency=0")
+
+
 def test_too_short_a_range_names_the_limiting_aircraft():
     with pytest.raises(DesignError, match="'large'.*25") as info:
         design_swarm([AircraftLimits("small", 18, 45), AircraftLimits("large", 25, 45)], safe_distance_m=30, comm_range_m=2000)

@@ -114,10 +114,18 @@ def test_bank_for_turn_rate_formula():
     assert math.isclose(frames.bank_for_turn_rate(-0.3, 25.0), math.atan(0.3 * 25.0 / 9.80665))
 
 
-@given(st.floats(-1.5, 1.5), st.floats(5.0, 60.0))
-def test_bank_turn_rate_round_trip(bank, airspeed):
-    omega = frames.turn_rate_for_bank(bank, airspeed)
-    assert math.isclose(frames.bank_for_turn_rate(omega, airspeed), bank, abs_tol=1e-9)
+@given(st.floats(-1.5, 1.5), st.floats(5.0, 60.0), st.floats(0.3, 1.2))
+def test_bank_turn_rate_round_trip(bank, airspeed, efficiency):
+    omega = frames.turn_rate_for_bank(bank, airspeed, efficiency)
+    assert math.isclose(frames.bank_for_turn_rate(omega, airspeed, efficiency), bank, abs_tol=1e-9)
+
+
+@given(st.floats(0.01, 1.4), st.floats(5.0, 60.0), st.floats(0.3, 1.2))
+def test_a_less_efficient_airframe_turns_slower_at_a_bank_and_needs_more_bank_for_a_turn(bank, airspeed, efficiency):
+    assert math.isclose(frames.yaw_rate_for_bank(bank, airspeed, efficiency),
+                        efficiency * frames.yaw_rate_for_bank(bank, airspeed), rel_tol=1e-12)
+    assert math.isclose(frames.turn_radius_for_bank(bank, airspeed, efficiency),
+                        frames.turn_radius_for_bank(bank, airspeed) / efficiency, rel_tol=1e-9)
 
 
 @given(angles)
