@@ -51,10 +51,11 @@ def _arduplane(log_dir, up: bool = True):
     return client, sitl.stop
 
 
-def _our_sitl(log_dir, up: bool = True):
+def start_our_sitl(log_dir, args, source_system: int = GCS_SYSTEM, source_component: int = GCS_COMPONENT):
+    """Our SITL (system SYSID, ``args`` added) and a connection to it: (connection, stop)."""
     log = open(log_dir / "our_sitl.log", "w")
     cmd = launch.command(["--speedup", f"{SPEEDUP:g}", "--sysid", str(SYSID), "--endpoint", launch.FREE_LOOPBACK_ENDPOINT,
-                          "--home", HOME, "--ground-start", *PLANE_PARM])
+                          *args])
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=log, text=True,
                             env={**os.environ, "PYTHONUNBUFFERED": "1"})
     lines: queue.Queue[str] = queue.Queue()
@@ -73,8 +74,13 @@ def _our_sitl(log_dir, up: bool = True):
     if SYSID not in urls:
         stop()
         raise RuntimeError(f"our SITL did not start: {(log_dir / 'our_sitl.log').read_text()}")
-    conn = mavutil.mavlink_connection(f"tcp:127.0.0.1:{urls[SYSID].rsplit(':', 1)[1]}", source_system=GCS_SYSTEM,
-                                      source_component=GCS_COMPONENT, retries=20)
+    conn = mavutil.mavlink_connection(f"tcp:127.0.0.1:{urls[SYSID].rsplit(':', 1)[1]}", source_system=source_system,
+                                      source_component=source_component, retries=20)
+    return conn, stop
+
+
+def _our_sitl(log_dir, up: bool = True):
+    conn, stop = start_our_sitl(log_dir, ["--home", HOME, "--ground-start", *PLANE_PARM])
     try:
         record = bring_up(conn, sysid=SYSID) if up else None
     except BaseException:

@@ -132,12 +132,16 @@ ROLL_ONLY = 198  # ignore attitude, throttle, body pitch and yaw rate: the agent
 IGNORE_ALL = ROLL_ONLY | mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE  # attitude and every rate
 
 
-@pytest.mark.parametrize("autopilot", BOTH, indirect=True)
-def test_set_attitude_target_takes_the_roll_unless_told_to_ignore_the_attitude_and_the_roll_rate(autopilot):
+def _fresh_guided_with_attitude_at_20_hz(autopilot) -> None:
     autopilot.enter(LOITER)
     autopilot.enter(GUIDED)
     assert autopilot.command_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_ATTITUDE,
                                   1e6 / 20.0) == ACCEPTED
+
+
+@pytest.mark.parametrize("autopilot", BOTH, indirect=True)
+def test_set_attitude_target_takes_the_roll_unless_told_to_ignore_the_attitude_and_the_roll_rate(autopilot):
+    _fresh_guided_with_attitude_at_20_hz(autopilot)
     # roll only, at 10 Hz: it banks to 20 degrees and holds them
     held = autopilot.collect_sending(5.0, "ATTITUDE", lambda: autopilot.attitude_target(ROLL_ONLY, 20.0), 0.1)
     rolls = [math.degrees(m.roll) for m in held if m.time_boot_ms >= held[-1].time_boot_ms - 1500]
@@ -231,10 +235,7 @@ def test_a_mode_change_forgets_the_guided_airspeed(autopilot):
 
 @pytest.mark.parametrize("autopilot", BOTH, indirect=True)
 def test_a_roll_setpoint_lapses_3_s_after_the_last_one(autopilot):
-    autopilot.enter(LOITER)
-    autopilot.enter(GUIDED)
-    assert autopilot.command_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_ATTITUDE,
-                                  1e6 / 20.0) == ACCEPTED
+    _fresh_guided_with_attitude_at_20_hz(autopilot)
     held = autopilot.collect_sending(6.0, "ATTITUDE", lambda: autopilot.attitude_target(ROLL_ONLY, -30.0), 0.1)
     last_ms = held[-1].time_boot_ms  # (the last setpoint went out within 0.1 s of it)
     after = autopilot.collect(6.0, "ATTITUDE")

@@ -8,22 +8,16 @@ unsigned input on channel 0 (SERIAL0), which it takes to be a private link.
 from __future__ import annotations
 
 import hashlib
-import os
-import queue
-import subprocess
-import threading
 
 import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from sim_bridge.arduplane_firmware import FirmwareOptions, FirmwareSitl, free_instance
-from sim_bridge.sitl import launch
-from tests.conftest import ROOT
 from tests.conformance.autopilot_client import AutopilotClient, Timeout
+from tests.conformance.conftest import SPEEDUP, SYSID, start_our_sitl
 from tests.firmware import firmware_binary
 
-SYSID = 4
 COMPANION = 191  # MAV_COMP_ID_ONBOARD_COMPUTER
 KEY = hashlib.sha256(b"conformance").digest()
 WRONG_KEY = hashlib.sha256(b"not the key").digest()
@@ -31,7 +25,7 @@ SIGNING_EPOCH_US = 1_420_070_400 * 1_000_000  # 2015-01-01
 
 
 def _arduplane(log_dir):
-    sitl = FirmwareSitl(FirmwareOptions(firmware_binary(), instance=free_instance(45), speedup=10.0, sysid=SYSID,
+    sitl = FirmwareSitl(FirmwareOptions(firmware_binary(), instance=free_instance(45), speedup=SPEEDUP, sysid=SYSID,
                                         params={"SERIAL1_PROTOCOL": 2}), log_path=log_dir / "arduplane.log").start()
     try:
         ground = sitl.connect()  # the firmware waits for SERIAL0 before it runs
@@ -49,26 +43,7 @@ def _arduplane(log_dir):
 
 
 def _our_sitl(log_dir):
-    log = open(log_dir / "our_sitl.log", "w")
-    cmd = launch.command(["--speedup", "10", "--sysid", str(SYSID), "--endpoint", launch.FREE_LOOPBACK_ENDPOINT,
-                          "--ground-start"])
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=log, text=True,
-                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
-    lines: queue.Queue[str] = queue.Queue()
-    threading.Thread(target=lambda: [lines.put(x.strip()) for x in proc.stdout], daemon=True).start()
-
-    def stop():
-        proc.terminate()
-        proc.wait(timeout=10)
-        log.close()
-
-    try:
-        url = launch.read_ready_lines(lines, proc, 1)[SYSID]
-    except BaseException:
-        stop()
-        raise
-    return mavutil.mavlink_connection("tcp:" + url.split(":", 1)[1], source_system=SYSID, source_component=COMPANION,
-                                      retries=20), stop
+    return start_our_sitl(log_dir, ["--ground-start"], source_system=SYSID, source_component=COMPANION)
 
 
 @pytest.fixture(params=["arduplane", "our_sitl"])
