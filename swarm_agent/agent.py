@@ -28,7 +28,7 @@ from collections import Counter
 
 import numpy as np
 
-from swarm_agent.autopilots.base import Autopilot, CompanionStatus
+from swarm_agent.autopilots.base import Autopilot, CompanionStatus, Envelope
 from swarm_agent.config.agent_settings import AgentSettings
 from swarm_agent.config.errors import ConfigError, Violation
 from swarm_agent.config.scenario import Scenario
@@ -37,6 +37,7 @@ from swarm_agent.core.frames import (
     bank_for_turn_rate,
     heading_setpoint_rad,
     max_turn_rate_for_bank_limit,
+    stall_prevention_bank_limit_rad,
     turn_radius_for_bank,
 )
 from swarm_agent.core.neighbours import NeighbourTable, check_ghost_margin
@@ -71,6 +72,34 @@ def check_turn_rate_reachable(scenario: Scenario, vehicle_id: int, settings: Age
             f"bank limit allows at v={p.speed_m_s:g} m/s: {settings.turn_efficiency:g} g tan({settings.bank_limit_deg:g} deg)/v "
             f"= {reachable:.4g} rad/s",
         )], "agent start-up")
+
+
+def check_envelope(scenario: Scenario, vehicle_id: int, settings: AgentSettings, envelope: Envelope) -> None:
+    """The autopilot's own limits against what the agent will ask of it: the agent's bank limit
+    within the autopilot's, the airspeed inside its range, and omega-bar reachable at the bank
+    stall prevention leaves at that airspeed. Refuses to start, naming the autopilot's parameter."""
+    p = scenario.vehicle(vehicle_id).params
+    v, where = p.speed_m_s, f"vehicles[id={vehicle_id}]"
+    problems = []
+    if settings.bank_limit_deg > envelope.bank_limit_deg:
+        problems.append(Violation("autopilot_bank_limit", (
+            f"agent.bank_limit_deg = {settings.bank_limit_deg:g} exceeds the autopilot's "
+            f"{envelope.name('bank_limit_deg')} = {envelope.bank_limit_deg:g}")))
+    if not envelope.airspeed_min_m_s <= v <= envelope.airspeed_max_m_s:
+        problems.append(Violation("autopilot_airspeed", (
+            f"{where}: speed {v:g} m/s is outside the autopilot's {envelope.name('airspeed_min_m_s')} = "
+            f"{envelope.airspeed_min_m_s:g} .. {envelope.name('airspeed_max_m_s')} = {envelope.airspeed_max_m_s:g} m/s")))
+    elif envelope.stall_prevention and not problems:  # the agent's own bank limit is reachable
+        allowed_deg = math.degrees(stall_prevention_bank_limit_rad(v, envelope.airspeed_min_m_s))
+        bank_deg = min(settings.bank_limit_deg, allowed_deg)
+        reachable = float(max_turn_rate_for_bank_limit(math.radians(bank_deg), v, settings.turn_efficiency))
+        if p.turn_rate_limit_rad_s > reachable * (1 + 1e-9):
+            problems.append(Violation("autopilot_turn_rate", (
+                f"{where}: omega_bar={p.turn_rate_limit_rad_s:.4g} rad/s needs more bank than the autopilot's "
+                f"{envelope.name('stall_prevention')} leaves at v={v:g} m/s with {envelope.name('airspeed_min_m_s')} = "
+                f"{envelope.airspeed_min_m_s:g}: {allowed_deg:.1f} deg, {reachable:.4g} rad/s")))
+    if problems:
+        raise ConfigError(problems, "agent start-up")
 
 
 # Two peers close in on each other between cell updates (one per publication, on each side):
@@ -316,10 +345,11 @@ class Agent:
     # --- the loop ----------------------------------------------------------------------
 
     def start(self, heartbeat_timeout_s: float = 30.0) -> None:
-        """Connect, ask for the streams the loop needs, check what the aircraft would do should
-        the agent fall silent, and engage the way the settings say."""
+        """Connect, ask for the streams the loop needs, check the autopilot's limits and what the
+        aircraft would do should the agent fall silent, and engage the way the settings say."""
         self.autopilot.wait_heartbeat(heartbeat_timeout_s)
         self.autopilot.request_streams()
+        check_envelope(self.scenario, self.vehicle_id, self.settings, self.autopilot.envelope())
         self._check_ghost_margin()
         switch = self.settings.engage == "switch"
         if switch:

@@ -24,7 +24,7 @@ from swarm_agent.transport.mavlink_link import AutopilotLink
 from pymavlink import mavutil  # noqa: E402  (after the link, which selects MAVLink 2)
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
-from swarm_agent.autopilots.base import AutopilotStatus, CommandRequest, SetpointLoss  # noqa: E402
+from swarm_agent.autopilots.base import AutopilotStatus, CommandRequest, Envelope, SetpointLoss  # noqa: E402
 from swarm_agent.messages import Setpoint, SetpointKind  # noqa: E402
 from swarm_agent.transport import mavlink_codec as codec  # noqa: E402
 
@@ -43,6 +43,8 @@ GUIDED_REQUEST = CommandRequest(mavlink.MAV_CMD_DO_SET_MODE, (mavlink.MAV_MODE_F
                                 label="GUIDED")
 SETPOINT_LAPSE_S = 3.0  # SET_ATTITUDE_TARGET's override lapses this long after the last one
 LOITER_RADIUS_PARAM = "WP_LOITER_RAD"
+ENVELOPE_PARAMS = (("bank_limit_deg", "ROLL_LIMIT_DEG"), ("airspeed_min_m_s", "AIRSPEED_MIN"),
+                   ("airspeed_max_m_s", "AIRSPEED_MAX"), ("stall_prevention", "STALL_PREVENTION"))
 HEADING_TYPE_COURSE_OVER_GROUND = 0  # GUIDED_CHANGE_HEADING param1
 SPEED_TYPE_AIRSPEED = 0  # GUIDED_CHANGE_SPEED param1
 
@@ -105,6 +107,12 @@ class ArduPlane(AutopilotLink):
     def setpoint_loss(self, kind: SetpointKind) -> SetpointLoss:
         lapse_s = SETPOINT_LAPSE_S if kind is SetpointKind.ATTITUDE else math.inf
         return SetpointLoss(lapse_s, abs(self.read_parameter(LOITER_RADIUS_PARAM)))
+
+    def envelope(self) -> Envelope:
+        """ROLL_LIMIT_DEG, AIRSPEED_MIN / MAX and STALL_PREVENTION."""
+        values = {field: self.read_parameter(name) for field, name in ENVELOPE_PARAMS}
+        return Envelope(values["bank_limit_deg"], values["airspeed_min_m_s"], values["airspeed_max_m_s"],
+                        values["stall_prevention"] != 0, ENVELOPE_PARAMS)
 
     def speed_and_altitude_requests(self, airspeed_m_s: float, altitude_m: float) -> tuple[CommandRequest, ...]:
         """Asked for at every engagement: ArduPlane forgets both at every mode change (its

@@ -68,6 +68,21 @@ class SetpointLoss:
     loiter_radius_m: float
 
 
+@dataclass(frozen=True)
+class Envelope:
+    """What the autopilot lets the aircraft do, read from its parameters at start-up; ``names``
+    gives each field's parameter, for the messages that refuse a start."""
+
+    bank_limit_deg: float
+    airspeed_min_m_s: float
+    airspeed_max_m_s: float
+    stall_prevention: bool  # the bank limit is lowered at low airspeed
+    names: tuple[tuple[str, str], ...] = ()  # (field, the autopilot's parameter)
+
+    def name(self, field: str) -> str:
+        return dict(self.names).get(field, field)
+
+
 class CompanionStatus(enum.Enum):
     """The agent's own HEARTBEAT status: commanding, not commanding, in a failsafe."""
 
@@ -125,6 +140,9 @@ class Autopilot(Protocol):
     def setpoint_loss(self, kind: SetpointKind) -> SetpointLoss:
         """What the aircraft does when setpoints of this kind stop, from the autopilot's own
         parameters (``lapse_s`` is ``inf`` for a hold that never lapses)."""
+
+    def envelope(self) -> Envelope:
+        """The bank and airspeed limits, from the autopilot's own parameters."""
 
     def stream_requests(self) -> tuple[CommandRequest, ...]:
         """The requests of ``request_streams``, for the loop to send without waiting."""

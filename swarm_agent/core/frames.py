@@ -186,6 +186,14 @@ def max_turn_rate_for_bank_limit(bank_limit_rad, airspeed_m_s, turn_efficiency=1
     return yaw_rate_for_bank(bank_limit_rad, airspeed_m_s, turn_efficiency)
 
 
+def stall_prevention_bank_limit_rad(airspeed_m_s: float, airspeed_min_m_s: float) -> float:
+    """The bank ArduPlane's stall prevention allows at an airspeed: a turn's load factor
+    1/cos(bank) kept within (V / V_min)^2, the lift the wing has to spare; 0 at or below V_min."""
+    if airspeed_m_s <= airspeed_min_m_s:
+        return 0.0
+    return math.acos((airspeed_min_m_s / airspeed_m_s) ** 2)
+
+
 def turn_radius_for_bank(bank_rad, airspeed_m_s, turn_efficiency=1.0):
     """Turn radius V^2/(eta*g*tan|bank|) in metres."""
     return _number_or_array(airspeed_m_s) ** 2 / abs(yaw_rate_for_bank(bank_rad, 1.0, turn_efficiency))

@@ -22,10 +22,12 @@ from swarm_agent.autopilots.base import (
     AutopilotError,
     CommandRequest,
     CompanionStatus,
+    Envelope,
     ErrorKind,
     SetpointLoss,
 )
 from swarm_agent.config.agent_settings import AgentSettings
+from swarm_agent.config.errors import ConfigError
 from swarm_agent.config.scenario import load_scenario
 from swarm_agent.core.frames import GRAVITY_M_S2
 from swarm_agent.messages import PeerState, PeerStatus, Setpoint, SetpointKind, Telemetry
@@ -73,6 +75,10 @@ class FakeAutopilot:
         self.heartbeats: list[CompanionStatus] = []
         self.loss = {SetpointKind.ATTITUDE: SetpointLoss(lapse_s=3.0, loiter_radius_m=60.0),
                      SetpointKind.HEADING: SetpointLoss(lapse_s=math.inf, loiter_radius_m=60.0)}
+        self.limits = Envelope(45.0, 6.0, 18.0, True, (("bank_limit_deg", "ROLL_LIMIT_DEG"),
+                                                      ("airspeed_min_m_s", "AIRSPEED_MIN"),
+                                                      ("airspeed_max_m_s", "AIRSPEED_MAX"),
+                                                      ("stall_prevention", "STALL_PREVENTION")))
 
     def _step(self, name: str, command: int) -> None:
         self.asked.append(name)
@@ -116,6 +122,10 @@ class FakeAutopilot:
     def setpoint_loss(self, kind: SetpointKind) -> SetpointLoss:
         self.asked.append("setpoint_loss")
         return self.loss[kind]
+
+    def envelope(self) -> Envelope:
+        self.asked.append("envelope")
+        return self.limits
 
     def stream_requests(self) -> tuple[CommandRequest, ...]:
         return tuple(CommandRequest(511, (msg_id, 1e6 / RATE_HZ)) for msg_id in (33, 30, 2))
@@ -273,20 +283,52 @@ def test_the_agent_imports_no_pymavlink():
 def test_start_up_switches_to_guided_and_holds_speed_and_altitude():
     f = Flight()
     f.agent.start()
-    assert f.autopilot.asked == ["heartbeat", "streams", "setpoint_loss", "guided", "speed_altitude"]
+    assert f.autopilot.asked == ["heartbeat", "streams", "envelope", "setpoint_loss", "guided", "speed_altitude"]
+
+
+def _refused_at_start_up(f: "Flight") -> ConfigError:
+    with pytest.raises(ConfigError) as info:
+        f.agent.start()
+    assert "guided" not in f.autopilot.asked  # nothing is asked of the aircraft after the refusal
+    return info.value
+
+
+def test_start_up_refuses_a_bank_limit_beyond_the_autopilots_naming_its_parameter():
+    f = Flight()
+    f.autopilot.limits = dataclasses.replace(f.autopilot.limits, bank_limit_deg=40.0)
+    error = _refused_at_start_up(f)
+    assert [v.rule for v in error.violations] == ["autopilot_bank_limit"] and "ROLL_LIMIT_DEG = 40" in str(error)
+
+
+def test_start_up_refuses_an_airspeed_outside_the_autopilots_range_naming_its_parameters():
+    f = Flight()
+    f.autopilot.limits = dataclasses.replace(f.autopilot.limits, airspeed_min_m_s=14.0, airspeed_max_m_s=30.0)
+    error = _refused_at_start_up(f)
+    assert [v.rule for v in error.violations] == ["autopilot_airspeed"]
+    assert "AIRSPEED_MIN = 14" in str(error) and "AIRSPEED_MAX = 30" in str(error)
+
+
+def test_start_up_refuses_a_turn_rate_that_stall_prevention_would_not_leave():
+    f = Flight()  # 12 m/s at 45 degrees: stall prevention leaves 45 degrees from V_min = 12 cos(45)^0.5
+    f.autopilot.limits = dataclasses.replace(f.autopilot.limits, airspeed_min_m_s=11.0)
+    error = _refused_at_start_up(f)
+    assert [v.rule for v in error.violations] == ["autopilot_turn_rate"] and "STALL_PREVENTION" in str(error)
+    f = Flight()
+    f.autopilot.limits = dataclasses.replace(f.autopilot.limits, airspeed_min_m_s=11.0, stall_prevention=False)
+    f.agent.start()  # without stall prevention the roll limit alone counts
 
 
 def test_start_up_left_to_wait_selects_no_mode_and_asks_no_speed():
     f = Flight(engage="wait")
     f.agent.start()
-    assert f.autopilot.asked == ["heartbeat", "streams", "setpoint_loss"]
+    assert f.autopilot.asked == ["heartbeat", "streams", "envelope", "setpoint_loss"]
 
 
 def test_start_up_arms_only_a_disarmed_aircraft_when_told_to():
     f = Flight(arm=True)
     f.autopilot.armed = False
     f.agent.start()
-    assert f.autopilot.asked == ["heartbeat", "streams", "setpoint_loss", "guided", "arm", "speed_altitude"]
+    assert f.autopilot.asked == ["heartbeat", "streams", "envelope", "setpoint_loss", "guided", "arm", "speed_altitude"]
     g = Flight(arm=True)
     g.agent.start()
     assert "arm" not in g.autopilot.asked

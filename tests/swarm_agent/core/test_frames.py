@@ -174,3 +174,13 @@ def test_turn_limit_from_bank_limit():
     omega_max = frames.max_turn_rate_for_bank_limit(math.radians(45), 20.0)
     assert math.isclose(omega_max, 9.80665 / 20.0)
     assert math.isclose(frames.turn_radius_for_bank(math.radians(45), 20.0), 400 / 9.80665)
+
+
+@given(st.floats(1.0, 60.0), st.floats(1.0, 60.0))
+def test_stall_prevention_keeps_the_load_factor_within_the_lift_to_spare(airspeed, airspeed_min):
+    bank = frames.stall_prevention_bank_limit_rad(airspeed, airspeed_min)
+    if airspeed <= airspeed_min:
+        assert bank == 0.0
+    else:
+        assert 0.0 < bank < math.pi / 2
+        assert 1.0 / math.cos(bank) == pytest.approx((airspeed / airspeed_min) ** 2, rel=1e-9)
