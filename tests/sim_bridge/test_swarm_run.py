@@ -200,6 +200,9 @@ def test_ctrl_c_on_the_launcher_leaves_no_process_behind(tmp_path):
             [sys.executable, "-m", "sim_bridge.cli", "run", str(CONFIG / "sitl_headon.toml"), "--out", str(out),
              "--speedup", "2", "--duration", "600", "--no-progress"],
             cwd=ROOT, stdout=subprocess.PIPE, stderr=stderr, text=True,
+            # as from a terminal, whatever this test runs under: a shell's background job inherits
+            # SIGINT ignored, and Python then never turns it into KeyboardInterrupt
+            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
         )
     try:
         deadline = time.monotonic() + 60
