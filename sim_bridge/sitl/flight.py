@@ -67,6 +67,7 @@ class Flight:
         self.setpoint_time_s: float | None = None
         self.heading_hold: model.HeadingHold | None = None  # latched until another mode is entered
         self.on_ground = config.ground_start
+        self._climbing_out = False  # taken off in TAKEOFF, TKOFF_ALT not reached yet
         alt = config.home.alt_m + (0.0 if config.ground_start else config.start_alt_rel_m)
         self._home_en = self.en_of(config.home.lat_deg, config.home.lon_deg, config.home.alt_m)
         east, north = self._home_en if config.ground_start else (config.start_east_m, config.start_north_m)
@@ -204,8 +205,6 @@ class Flight:
                 and self.clock.sim_s - self.setpoint_time_s > tmo):
             self._setpoint_timeout(tmo)
         self.state = model.step(self.state, self.mparams, self.clock.dt_s)
-
-    _climbing_out = False
 
     def _takeoff_done_alt_m(self) -> float:
         return self.config.home.alt_m + TAKEOFF_DONE_FRACTION * self.params.value("TKOFF_ALT")
