@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 import threading
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -86,8 +86,7 @@ class FirmwareAircraft:
 
 
 def aircraft_options(scenario: Scenario, vehicle_id: int, binary: Path, instance: int, *, speedup: float,
-                     start_time_unix_s: int, altitude_m: float, loiter_radius_m: float,
-                     params: Mapping[str, float] = {}) -> FirmwareOptions:
+                     start_time_unix_s: int, altitude_m: float, loiter_radius_m: float) -> FirmwareOptions:
     """One aircraft's firmware command line: home at its initial position and heading."""
     spec, origin = scenario.vehicle(vehicle_id), scenario.origin
     lat, lon, _ = enu_to_geodetic(*spec.initial_position_m, 0.0, origin)
@@ -95,7 +94,7 @@ def aircraft_options(scenario: Scenario, vehicle_id: int, binary: Path, instance
     return FirmwareOptions(
         binary, instance=instance, speedup=speedup, sysid=vehicle_id,
         home=Home(float(lat), float(lon), origin.alt_m, round(heading_deg, 3)),
-        params={"SERIAL1_PROTOCOL": 2, "TKOFF_ALT": altitude_m, "WP_LOITER_RAD": loiter_radius_m, **params},
+        params={"SERIAL1_PROTOCOL": 2, "TKOFF_ALT": altitude_m, "WP_LOITER_RAD": loiter_radius_m},
         start_time_unix_s=start_time_unix_s,
     )
 
