@@ -3,8 +3,8 @@ the EKF's estimate), read on the launcher's ground-station link and turned into 
 :class:`TruthState` our SITL publishes, so one recorder serves both autopilots.
 
 SIM_STATE carries no timestamp. A sample is stamped with the ``time_boot_ms`` of the latest
-ATTITUDE on the link (asked at the same rate, so sent in the same pass of the autopilot's
-scheduler: one 20 ms loop of ArduPlane at most, 0.4 m at 22 m/s), put on the swarm time base
+ATTITUDE on the link (asked at the same rate, so due in the same pass of the autopilot's
+scheduler: off by about one 20 ms loop of ArduPlane, 0.4 m at 22 m/s), put on the swarm time base
 with SYSTEM_TIME's UTC (as the agent does, ``mavlink_codec.boot_to_swarm_s``), less the run's
 epoch. Until the first SYSTEM_TIME with UTC there is no truth.
 """
