@@ -78,9 +78,7 @@ def test_shared_sitl_process_and_area_cells_fly_the_head_on_conflict_clear(tmp_p
     out = tmp_path / "run"
     config = headon_variant(tmp_path, start_m=2000.0, duration_s=360.0)
     proc = subprocess.run(
-        # x10: at x20 two agents and a two-aircraft SITL saturate 2 cores, the agents fly one
-        # position in seven, and a 0.15 s stall of either is the SITL's 3 s setpoint timeout
-        [sys.executable, "-m", "sim_bridge.cli", "run", str(config), "--out", str(out), "--speedup", "10",
+        [sys.executable, "-m", "sim_bridge.cli", "run", str(config), "--out", str(out), "--speedup", "20",
          "--no-progress", "--aircraft-per-sitl", "2", "--set", "agent.peer_area_cell_m=1600"],
         cwd=ROOT, capture_output=True, text=True, timeout=240,
     )
@@ -217,8 +215,11 @@ def test_ctrl_c_on_the_launcher_leaves_no_process_behind(tmp_path):
         launcher.send_signal(signal.SIGINT)
         launcher.communicate(timeout=60)
     finally:
-        if launcher.poll() is None:
+        if launcher.poll() is None:  # it did not stop: neither must its children outlive the test
             launcher.kill()
+            for pid in children if "children" in locals() else ():
+                if _alive(pid):
+                    os.kill(pid, signal.SIGKILL)
     err = stderr_path.read_text()
     assert launcher.returncode == 130, err[-2000:]
     time.sleep(0.5)
