@@ -204,6 +204,7 @@ def test_ctrl_c_on_the_launcher_leaves_no_process_behind(tmp_path):
             # SIGINT ignored, and Python then never turns it into KeyboardInterrupt
             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
         )
+    children: list[int] = []
     try:
         deadline = time.monotonic() + 60
         while "swarm ready" not in stderr_path.read_text():
@@ -217,7 +218,7 @@ def test_ctrl_c_on_the_launcher_leaves_no_process_behind(tmp_path):
     finally:
         if launcher.poll() is None:  # it did not stop: neither must its children outlive the test
             launcher.kill()
-            for pid in children if "children" in locals() else ():
+            for pid in children:
                 if _alive(pid):
                     os.kill(pid, signal.SIGKILL)
     err = stderr_path.read_text()
