@@ -29,7 +29,7 @@ from swarm_agent.autopilots import arduplane
 from swarm_agent.autopilots.base import CommandRequest
 from swarm_agent.core.frames import GRAVITY_M_S2
 from swarm_agent.messages import Setpoint, SetpointKind
-from swarm_agent.transport.mavlink_codec import command_message
+from swarm_agent.transport.mavlink_codec import command_message, euler_yaw_rate_rad_s
 
 SETPOINT_RATE_HZ = 20.0
 STREAMS_HZ = {mavlink.MAVLINK_MSG_ID_ATTITUDE: 25.0, mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 25.0,
@@ -95,8 +95,8 @@ def fly_steps(conn, sysid: int, cruise_m_s: float, altitude_amsl_m: float, speed
                 trace.t_s.append(t)
                 trace.bank_cmd_rad.append(state["bank_cmd"])
                 trace.bank_rad.append(m.roll)
-                trace.yaw_rate_rad_s.append((m.pitchspeed * math.sin(m.roll) + m.yawspeed * math.cos(m.roll))
-                                            / math.cos(m.pitch))
+                yaw_rate = euler_yaw_rate_rad_s(m)
+                trace.yaw_rate_rad_s.append(math.nan if yaw_rate is None else yaw_rate)
                 if t >= clock["next_setpoint"]:
                     conn.mav.send(arduplane.attitude_target(
                         Setpoint(SetpointKind.ATTITUDE, m.time_boot_ms, 0.0, state["bank_cmd"], 0.0, 0.0,

@@ -19,7 +19,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from sim_bridge.sitl.truth import TRUTH_RATE_HZ, TruthState
 from swarm_agent.core.frames import GeoOrigin, geodetic_to_enu, heading_cw_from_north_to_phi, wrap_pi
-from swarm_agent.transport.mavlink_codec import boot_to_swarm_s
+from swarm_agent.transport.mavlink_codec import boot_to_swarm_s, euler_yaw_rate_of
 
 #: What the truth reader asks on its link, Hz of autopilot time (None: the truth rate).
 TRUTH_STREAMS: dict[int, float | None] = {
@@ -30,11 +30,6 @@ TRUTH_STREAMS: dict[int, float | None] = {
 }
 
 
-def euler_yaw_rate_rad_s(roll_rad: float, pitch_rad: float, q_rad_s: float, r_rad_s: float) -> float:
-    """dpsi/dt (clockwise from north, rad/s) from body rates: (q sin(roll) + r cos(roll)) / cos(pitch)."""
-    return (q_rad_s * math.sin(roll_rad) + r_rad_s * math.cos(roll_rad)) / math.cos(pitch_rad)
-
-
 def truth_from_sim_state(m, *, sysid: int, mode: int, armed: bool, sim_time_s: float, origin: GeoOrigin,
                          airspeed_m_s: float) -> TruthState:
     """One SIM_STATE as a :class:`TruthState` in the swarm's East-North frame about ``origin``.
@@ -42,6 +37,7 @@ def truth_from_sim_state(m, *, sysid: int, mode: int, armed: bool, sim_time_s: f
     the controller; ``heading_cw_from_north_rad`` is the airframe's yaw."""
     lat, lon = m.lat_int * 1e-7, m.lon_int * 1e-7
     east, north, _ = geodetic_to_enu(lat, lon, m.alt, origin)
+    yaw_rate = euler_yaw_rate_of(m.roll, m.pitch, m.ygyro, m.zgyro)
     course_phi = math.atan2(m.vn, m.ve) if math.hypot(m.vn, m.ve) > 0.1 else heading_cw_from_north_to_phi(m.yaw)
     return TruthState(
         sysid=sysid, mode=mode, armed=armed, sim_time_s=sim_time_s, lat_deg=lat, lon_deg=lon,
@@ -49,7 +45,7 @@ def truth_from_sim_state(m, *, sysid: int, mode: int, armed: bool, sim_time_s: f
         heading_cw_from_north_rad=m.yaw % (2.0 * math.pi), phi_ccw_from_east_rad=float(wrap_pi(course_phi)),
         bank_rad=m.roll, airspeed_m_s=airspeed_m_s, groundspeed_m_s=math.hypot(m.vn, m.ve),
         vel_east_m_s=m.ve, vel_north_m_s=m.vn,
-        yaw_rate_rad_s=euler_yaw_rate_rad_s(m.roll, m.pitch, m.ygyro, m.zgyro),
+        yaw_rate_rad_s=math.nan if yaw_rate is None else yaw_rate,
     )
 
 

@@ -54,7 +54,11 @@ def euler_yaw_rate_rad_s(attitude) -> float | None:
     ATTITUDE's rates are body rates; the heading turns at the Euler yaw rate
     psi-dot = (q sin(roll) + r cos(roll)) / cos(pitch), not at r (r = psi-dot cos(bank) in a
     level coordinated turn)."""
-    roll, pitch, q, r = attitude.roll, attitude.pitch, attitude.pitchspeed, attitude.yawspeed
+    return euler_yaw_rate_of(attitude.roll, attitude.pitch, attitude.pitchspeed, attitude.yawspeed)
+
+
+def euler_yaw_rate_of(roll: float, pitch: float, q: float, r: float) -> float | None:
+    """psi-dot from roll, pitch and the body rates q, r (rad, rad/s); None as above."""
     if not (all(map(math.isfinite, (roll, pitch, q, r))) and math.cos(pitch) > 1e-6):
         return None
     return (q * math.sin(roll) + r * math.cos(roll)) / math.cos(pitch)

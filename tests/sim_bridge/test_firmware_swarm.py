@@ -10,7 +10,7 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from sim_bridge.firmware_fleet import FirmwareVersion, aircraft_options
-from sim_bridge.firmware_truth import TruthStamper, euler_yaw_rate_rad_s, truth_from_sim_state
+from sim_bridge.firmware_truth import TruthStamper, truth_from_sim_state
 from sim_bridge.swarm_config import SitlSettings
 from swarm_agent.config.scenario import load_scenario
 from swarm_agent.core.frames import GeoOrigin, enu_to_geodetic, geodetic_to_enu
@@ -37,10 +37,11 @@ def test_a_sim_state_is_placed_in_the_swarm_frame_with_its_course():
     assert (truth.sysid, truth.mode, truth.sim_time_s) == (4, 15, 12.5)
 
 
-def test_the_yaw_rate_is_the_euler_rate_of_the_body_rates():
+def test_the_truths_yaw_rate_is_the_euler_rate_of_the_simulators_body_rates():
     bank = math.radians(30)
-    assert euler_yaw_rate_rad_s(bank, 0.0, 0.1, 0.2) == pytest.approx(0.1 * math.sin(bank) + 0.2 * math.cos(bank))
-    assert euler_yaw_rate_rad_s(0.0, 0.0, 0.0, 0.3) > 0  # clockwise from north is positive
+    truth = truth_from_sim_state(sim_state(51.5, -0.1, roll=bank, q=0.1, r=0.2), sysid=1, mode=15, armed=True,
+                                 sim_time_s=0.0, origin=ORIGIN, airspeed_m_s=22.0)
+    assert truth.yaw_rate_rad_s == pytest.approx(0.1 * math.sin(bank) + 0.2 * math.cos(bank))
 
 
 def test_truth_waits_for_utc_and_is_stamped_on_the_swarm_time_base():
