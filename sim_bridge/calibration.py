@@ -28,7 +28,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from swarm_agent.autopilots import arduplane
 from swarm_agent.autopilots.base import CommandRequest
 from swarm_agent.core.frames import GRAVITY_M_S2
-from swarm_agent.messages import Setpoint, SetpointKind
+from swarm_agent.messages import Setpoint
 from swarm_agent.transport.mavlink_codec import command_message, euler_yaw_rate_rad_s
 
 SETPOINT_RATE_HZ = 20.0
@@ -99,8 +99,7 @@ def fly_steps(conn, sysid: int, cruise_m_s: float, altitude_amsl_m: float, speed
                 trace.yaw_rate_rad_s.append(math.nan if yaw_rate is None else yaw_rate)
                 if t >= clock["next_setpoint"]:
                     conn.mav.send(arduplane.attitude_target(
-                        Setpoint(SetpointKind.ATTITUDE, m.time_boot_ms, 0.0, state["bank_cmd"], 0.0, 0.0,
-                                 cruise_m_s, altitude_amsl_m), sysid))
+                        Setpoint(m.time_boot_ms, 0.0, state["bank_cmd"], cruise_m_s, altitude_amsl_m), sysid))
                     clock["next_setpoint"] = t + 1.0 / SETPOINT_RATE_HZ
             elif kind == "VFR_HUD" and clock["ms"]:
                 trace.airspeed_t_s.append(clock["ms"] / 1e3)

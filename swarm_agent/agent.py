@@ -35,7 +35,6 @@ from swarm_agent.config.scenario import Scenario
 from swarm_agent.core.control import advance_auxiliary, control_step, initial_aux_position
 from swarm_agent.core.frames import (
     bank_for_turn_rate,
-    heading_setpoint_rad,
     max_turn_rate_for_bank_limit,
     stall_prevention_bank_limit_rad,
     turn_radius_for_bank,
@@ -44,7 +43,7 @@ from swarm_agent.core.neighbours import NeighbourTable, check_ghost_margin
 from swarm_agent.core.params import ControlGains
 from swarm_agent.core.stream_rate import StreamRateWatch
 from swarm_agent.core.trajectories import DesiredTracks
-from swarm_agent.messages import PeerState, PeerStatus, Setpoint, SetpointKind, Telemetry
+from swarm_agent.messages import PeerState, PeerStatus, Setpoint, Telemetry
 from swarm_agent.peer_filter import DirectDelivery, PeerFilter
 from swarm_agent.requests import Requests
 from swarm_agent.timing import TickTimer
@@ -160,7 +159,6 @@ class Agent:
         self._last_publish_s = -math.inf
         self._silent_publish_wall_s = -math.inf  # last publication while link lost or telemetry stale
         self.requests = Requests(autopilot, self.counters, wall_clock, vehicle_id)  # sent without waiting
-        self.setpoint_kind = SetpointKind(settings.setpoint_mode)
         self._heartbeat_wall_s = -math.inf
         self._position_rate = StreamRateWatch(settings.control_rate_hz)
         self._stream_slow = False
@@ -313,13 +311,9 @@ class Agent:
     def _setpoint(self, telemetry: Telemetry, omega: float) -> Setpoint:
         airspeed = float(self.gains.speed_m_s[0])
         return Setpoint(
-            kind=self.setpoint_kind,
             agent_time_ms=int((self.wall() - self._started_wall_s) * 1e3),
             turn_rate_rad_s=omega,
             bank_rad=float(bank_for_turn_rate(omega, airspeed, self.settings.turn_efficiency)),
-            course_cw_from_north_rad=heading_setpoint_rad(telemetry.course_ccw_from_east_rad, omega,
-                                                          self.settings.heading_lookahead_s),
-            lateral_accel_limit_m_s2=float(self.gains.speed_m_s[0] * self.gains.turn_rate_limit_rad_s[0]),
             airspeed_m_s=airspeed,
             altitude_m=self.settings.altitude_m,
         )
@@ -365,7 +359,7 @@ class Agent:
         """Once silent, our aircraft flies on and then loiters, as its autopilot says, never
         tighter than its bank limit allows; our peers keep clear of its ghost with the swarm's
         margin (``check_ghost_margin``)."""
-        loss = self.autopilot.setpoint_loss(self.setpoint_kind)
+        loss = self.autopilot.setpoint_loss()
         speed = float(self.gains.speed_m_s[0])
         loiter_m = max(loss.loiter_radius_m, turn_radius_for_bank(math.radians(self.settings.bank_limit_deg), speed))
         for w in check_ghost_margin(self.scenario.geometry, float(self.scenario.gains().r_b_m.max()),

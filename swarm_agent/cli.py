@@ -113,7 +113,7 @@ def main(argv: list[str] | None = None, peer_filter_factory=None, parser=None) -
                 agent.counters["realtime_priority_refused"] += 1
                 log.warning("vehicle %d: SCHED_FIFO priority %d refused (needs CAP_SYS_NICE); running at "
                             "normal priority", args.vehicle, settings.realtime_priority)
-        log.info("vehicle %d: running (%s setpoints)", args.vehicle, settings.setpoint_mode)
+        log.info("vehicle %d: running", args.vehicle)
         run(agent, stop)
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -46,23 +46,13 @@ class Telemetry:
     guided: bool  # in the mode in which the autopilot takes the agent's setpoints
 
 
-class SetpointKind(enum.Enum):
-    """How the turn is asked for (``[agent] setpoint_mode``)."""
-
-    ATTITUDE = "attitude"  # a coordinated-turn bank
-    HEADING = "heading"  # a course a short lookahead ahead, with a lateral-acceleration limit
-
-
 @dataclass(frozen=True)
 class Setpoint:
     """What the agent asks of the autopilot this tick: everything the link sends."""
 
-    kind: SetpointKind
     agent_time_ms: int  # when it is sent: the agent's wall milliseconds since it started
     turn_rate_rad_s: float  # omega, counter-clockwise positive (saturated to omega-bar)
     bank_rad: float  # coordinated-turn bank for omega at the airspeed; positive = right wing down
-    course_cw_from_north_rad: float  # psi after the lookahead, for heading setpoints
-    lateral_accel_limit_m_s2: float  # V * omega-bar, for heading setpoints
     airspeed_m_s: float
     altitude_m: float  # above the swarm origin
 

@@ -1,15 +1,15 @@
 """ArduPlane: what the agent relies on, defined once (docs/mavlink.md, "ArduPlane").
 
 * GUIDED is the mode in which it takes the agent's setpoints: SET_ATTITUDE_TARGET (roll only,
-  with ``ATTITUDE_TYPE_MASK``) and GUIDED_CHANGE_HEADING / SPEED / ALTITUDE, each ignored or
-  refused (FAILED) in every other mode.
+  with ``ATTITUDE_TYPE_MASK``) and GUIDED_CHANGE_SPEED / ALTITUDE, each ignored or refused
+  (FAILED) in every other mode. Its GUIDED_CHANGE_HEADING is not used: it never lapses and
+  latches until another mode is entered (docs/mavlink.md, "Heading holds").
 * It forgets the guided airspeed and altitude at every mode change (back to its cruise
   airspeed), so they are asked for at every engagement, not once.
 * Its HEARTBEAT's ``custom_mode`` is the mode; ``base_mode``'s safety bit says armed.
 * Its bank is limited by ROLL_LIMIT_DEG, which ``[agent] bank_limit_deg`` must not exceed.
 * When SET_ATTITUDE_TARGET stops it lets the last one lapse after ``SETPOINT_LAPSE_S`` of its
-  own time and loiters with radius WP_LOITER_RAD (negative: counter-clockwise); a
-  GUIDED_CHANGE_HEADING never lapses (docs/mavlink.md).
+  own time and loiters with radius WP_LOITER_RAD (negative: counter-clockwise) (docs/mavlink.md).
 
 Mode numbers are ArduPlane's ``custom_mode`` values, named as ground stations show them
 (pymavlink's ``mode_mapping_apm``, which MAVProxy uses).
@@ -25,8 +25,7 @@ from pymavlink import mavutil  # noqa: E402  (after the link, which selects MAVL
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
 from swarm_agent.autopilots.base import AutopilotStatus, CommandRequest, Envelope, SetpointLoss  # noqa: E402
-from swarm_agent.messages import Setpoint, SetpointKind  # noqa: E402
-from swarm_agent.transport import mavlink_codec as codec  # noqa: E402
+from swarm_agent.messages import Setpoint  # noqa: E402
 
 MODE_NAMES: dict[int, str] = dict(mavutil.mode_mapping_apm)  # custom_mode -> name
 MODE_NUMBERS: dict[str, int] = {name: number for number, name in MODE_NAMES.items()}  # name -> custom_mode
@@ -45,7 +44,6 @@ SETPOINT_LAPSE_S = 3.0  # SET_ATTITUDE_TARGET's override lapses this long after 
 LOITER_RADIUS_PARAM = "WP_LOITER_RAD"
 ENVELOPE_PARAMS = (("bank_limit_deg", "ROLL_LIMIT_DEG"), ("airspeed_min_m_s", "AIRSPEED_MIN"),
                    ("airspeed_max_m_s", "AIRSPEED_MAX"), ("stall_prevention", "STALL_PREVENTION"))
-HEADING_TYPE_COURSE_OVER_GROUND = 0  # GUIDED_CHANGE_HEADING param1
 SPEED_TYPE_AIRSPEED = 0  # GUIDED_CHANGE_SPEED param1
 
 
@@ -80,14 +78,6 @@ def attitude_target(setpoint: Setpoint, system_id: int):
     )
 
 
-def heading_request(setpoint: Setpoint) -> CommandRequest:
-    """GUIDED_CHANGE_HEADING: the course in degrees [0, 360) with the lateral-acceleration limit."""
-    heading_deg = math.degrees(setpoint.course_cw_from_north_rad) % 360.0
-    return CommandRequest(mavlink.MAV_CMD_GUIDED_CHANGE_HEADING,
-                          (HEADING_TYPE_COURSE_OVER_GROUND, heading_deg, setpoint.lateral_accel_limit_m_s2),
-                          frame=mavlink.MAV_FRAME_GLOBAL)
-
-
 class ArduPlane(AutopilotLink):
     """ArduPlane in GUIDED, over one MAVLink connection (the agent's ``Autopilot``)."""
 
@@ -95,18 +85,15 @@ class ArduPlane(AutopilotLink):
         return heartbeat_status(heartbeat)
 
     def setpoint_message(self, setpoint: Setpoint):
-        if setpoint.kind is SetpointKind.ATTITUDE:
-            return attitude_target(setpoint, self.settings.system_id)
-        return codec.command_message(heading_request(setpoint), self.settings.system_id)
+        return attitude_target(setpoint, self.settings.system_id)
 
     def engage_guided(self) -> None:
         self.require((GUIDED_REQUEST,))
         # accepted: in GUIDED now, not only from the next (1 Hz) heartbeat on
         self.status = AutopilotStatus("GUIDED", True, self.armed)
 
-    def setpoint_loss(self, kind: SetpointKind) -> SetpointLoss:
-        lapse_s = SETPOINT_LAPSE_S if kind is SetpointKind.ATTITUDE else math.inf
-        return SetpointLoss(lapse_s, abs(self.read_parameter(LOITER_RADIUS_PARAM)))
+    def setpoint_loss(self) -> SetpointLoss:
+        return SetpointLoss(SETPOINT_LAPSE_S, abs(self.read_parameter(LOITER_RADIUS_PARAM)))
 
     def envelope(self) -> Envelope:
         """ROLL_LIMIT_DEG, AIRSPEED_MIN / MAX and STALL_PREVENTION."""

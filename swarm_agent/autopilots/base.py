@@ -14,7 +14,7 @@ from collections import Counter
 from dataclasses import dataclass
 from typing import Protocol
 
-from swarm_agent.messages import Setpoint, SetpointKind, Telemetry
+from swarm_agent.messages import Setpoint, Telemetry
 
 
 class ErrorKind(enum.Enum):
@@ -137,9 +137,8 @@ class Autopilot(Protocol):
     def hold_speed_and_altitude(self, airspeed_m_s: float, altitude_m: float) -> None:
         """Ask for the airspeed and the altitude above the swarm origin, until accepted."""
 
-    def setpoint_loss(self, kind: SetpointKind) -> SetpointLoss:
-        """What the aircraft does when setpoints of this kind stop, from the autopilot's own
-        parameters (``lapse_s`` is ``inf`` for a hold that never lapses)."""
+    def setpoint_loss(self) -> SetpointLoss:
+        """What the aircraft does when the setpoints stop, from the autopilot's own parameters."""
 
     def envelope(self) -> Envelope:
         """The bank and airspeed limits, from the autopilot's own parameters."""

@@ -4,21 +4,18 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any, ClassVar, Mapping
 
 from swarm_agent.config.errors import Violation, settings_from_dict
-from swarm_agent.messages import SetpointKind, valid_swarm_id
+from swarm_agent.messages import valid_swarm_id
 
 ENGAGE_MODES = ("switch", "wait")
-SETPOINT_MODES = tuple(kind.value for kind in SetpointKind)
 
 
 @dataclass(frozen=True)
 class AgentSettings:
     swarm_id: str = "swarm"
     control_rate_hz: float = 20.0  # autopilot telemetry is requested at this rate; one tick per sample
-    setpoint_mode: str = "attitude"  # "attitude": SET_ATTITUDE_TARGET bank; "heading": GUIDED_CHANGE_HEADING
-    heading_lookahead_s: float = 1.0  # heading mode: psi target = where omega points after this
     engage: str = "switch"  # "switch": the agent selects GUIDED; "wait": an operator does
     arm: bool = False
     altitude_m: float = 100.0  # held above the swarm origin with GUIDED_CHANGE_ALTITUDE
@@ -33,6 +30,12 @@ class AgentSettings:
     realtime_priority: int = 0  # 1-99: the control loop's thread runs SCHED_FIFO at this priority (0: normal)
     peer_area_cell_m: float = 0.0  # > 0: peer states keyed by area cells of this side (peers.py); 0: one key each
 
+    _HEADING_RETIRED: ClassVar[str] = (
+        "the turn is asked for as a bank (SET_ATTITUDE_TARGET) only: ArduPlane's GUIDED_CHANGE_HEADING "
+        "never lapses and latches until another mode is entered, so an aircraft whose agent stops "
+        "would fly that heading without end (docs/mavlink.md, \"Heading holds\")")
+    RETIRED: ClassVar[Mapping[str, str]] = {"setpoint_mode": _HEADING_RETIRED, "heading_lookahead_s": _HEADING_RETIRED}
+
     @classmethod
     def from_dict(cls, raw: Mapping[str, Any], where: str = "agent") -> "AgentSettings":
         return settings_from_dict(cls, raw, where)
@@ -45,11 +48,9 @@ class AgentSettings:
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
                 out.append(Violation("positive", f"{where}.{name}: must be a number > 0, got {value!r}"))
 
-        for name in ("control_rate_hz", "heading_lookahead_s", "heartbeat_timeout_s", "telemetry_timeout_s",
+        for name in ("control_rate_hz", "heartbeat_timeout_s", "telemetry_timeout_s",
                      "peer_stale_after_s", "publish_rate_hz", "bank_limit_deg", "altitude_m", "turn_efficiency"):
             positive(name)
-        if self.setpoint_mode not in SETPOINT_MODES:
-            out.append(Violation("setpoint_mode", f"{where}.setpoint_mode: one of {SETPOINT_MODES}, got {self.setpoint_mode!r}"))
         if self.engage not in ENGAGE_MODES:
             out.append(Violation("engage", f"{where}.engage: one of {ENGAGE_MODES}, got {self.engage!r}"))
         if not isinstance(self.arm, bool):

@@ -2,7 +2,8 @@
 
 ``Violation`` is one broken rule (refuse or warn); ``ConfigError`` carries all of a source's
 refusals at once; ``settings_from_dict`` builds a frozen settings dataclass from a TOML table,
-refusing unknown keys together with what the class's own ``check(where)`` finds.
+refusing unknown keys (and the keys a class lists in ``RETIRED``, with why) together with what
+the class's own ``check(where)`` finds.
 """
 
 from __future__ import annotations
@@ -38,7 +39,9 @@ def settings_from_dict(cls, raw: Mapping[str, Any], where: str):
     """A settings dataclass from a config table: unknown keys and the class's own ``check(where)``
     violations are refused together, each naming its field."""
     allowed = {f.name for f in fields(cls)}
+    retired: Mapping[str, str] = getattr(cls, "RETIRED", {})
     problems = [
+        Violation("retired", f"{where}.{k}: retired: {retired[k]}") if k in retired else
         Violation("unknown_key", f"{where}.{k}: unknown key (allowed: {', '.join(sorted(allowed))})")
         for k in sorted(set(raw) - allowed)
     ]

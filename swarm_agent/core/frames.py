@@ -140,11 +140,6 @@ def phi_to_heading_cw_from_north(phi_rad):
     return wrap_2pi(math.pi / 2.0 - _number_or_array(phi_rad))
 
 
-def heading_setpoint_rad(phi_rad: float, turn_rate_rad_s: float, lookahead_s: float) -> float:
-    """psi to ask for in heading mode: where omega would point the aircraft after the lookahead."""
-    return float(phi_to_heading_cw_from_north(phi_rad + turn_rate_rad_s * lookahead_s))
-
-
 def yaw_rate_to_turn_rate(psi_dot_rad_s):
     """Yaw rate (positive turning right) to controller turn rate omega (positive CCW)."""
     return -_number_or_array(psi_dot_rad_s)

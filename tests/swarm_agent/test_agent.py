@@ -30,7 +30,7 @@ from swarm_agent.config.agent_settings import AgentSettings
 from swarm_agent.config.errors import ConfigError
 from swarm_agent.config.scenario import load_scenario
 from swarm_agent.core.frames import GRAVITY_M_S2
-from swarm_agent.messages import PeerState, PeerStatus, Setpoint, SetpointKind, Telemetry
+from swarm_agent.messages import PeerState, PeerStatus, Setpoint, Telemetry
 from tests.conftest import CONFIG
 
 SCENARIO = load_scenario(CONFIG / "sitl_headon.toml")
@@ -73,8 +73,7 @@ class FakeAutopilot:
         self.forgotten: list[tuple[CommandRequest, ...]] = []
         self.setpoints: list[Setpoint] = []
         self.heartbeats: list[CompanionStatus] = []
-        self.loss = {SetpointKind.ATTITUDE: SetpointLoss(lapse_s=3.0, loiter_radius_m=60.0),
-                     SetpointKind.HEADING: SetpointLoss(lapse_s=math.inf, loiter_radius_m=60.0)}
+        self.loss = SetpointLoss(lapse_s=3.0, loiter_radius_m=60.0)
         self.limits = Envelope(45.0, 6.0, 18.0, True, (("bank_limit_deg", "ROLL_LIMIT_DEG"),
                                                       ("airspeed_min_m_s", "AIRSPEED_MIN"),
                                                       ("airspeed_max_m_s", "AIRSPEED_MAX"),
@@ -119,9 +118,9 @@ class FakeAutopilot:
     def hold_speed_and_altitude(self, airspeed_m_s: float, altitude_m: float) -> None:
         self._step("speed_altitude", 43000)
 
-    def setpoint_loss(self, kind: SetpointKind) -> SetpointLoss:
+    def setpoint_loss(self) -> SetpointLoss:
         self.asked.append("setpoint_loss")
-        return self.loss[kind]
+        return self.loss
 
     def envelope(self) -> Envelope:
         self.asked.append("envelope")
@@ -336,23 +335,16 @@ def test_start_up_arms_only_a_disarmed_aircraft_when_told_to():
 
 def test_start_up_warns_when_a_silent_aircraft_could_stray_beyond_the_ghost_margin(caplog):
     f = Flight()
-    f.autopilot.loss[SetpointKind.ATTITUDE] = SetpointLoss(lapse_s=3.0, loiter_radius_m=400.0)  # 12 x 3 + 400 > 345.6 m
+    f.autopilot.loss = SetpointLoss(lapse_s=3.0, loiter_radius_m=400.0)  # 12 x 3 + 400 > 345.6 m
     f.agent.start()
     assert f.agent.counters["ghost_margin_short"] == 1
     assert "[ghost_margin] vehicle 1: once silent it may stray" in caplog.text
     assert f.agent.phase is Phase.WAITING  # a warning: the agent still starts
 
 
-def test_start_up_in_heading_mode_warns_that_a_heading_hold_that_never_lapses_strays_without_bound(caplog):
-    f = Flight(setpoint_mode="heading")
-    f.agent.start()
-    assert f.agent.counters["ghost_margin_short"] == 1
-    assert "x inf s" in caplog.text
-
-
 def test_the_loiter_is_never_tighter_than_the_bank_limit_allows(caplog):
     f = Flight()  # 12 m/s at 45 deg: a 14.68 m turn radius
-    f.autopilot.loss[SetpointKind.ATTITUDE] = SetpointLoss(lapse_s=30.0, loiter_radius_m=0.0)
+    f.autopilot.loss = SetpointLoss(lapse_s=30.0, loiter_radius_m=0.0)
     f.agent.start()
     assert "12 m/s x 30 s + 14.6839 m =" in caplog.text
 
@@ -646,17 +638,13 @@ def test_a_sample_too_far_from_the_last_is_a_bad_dt_and_not_integrated():
 
 
 def test_every_setpoint_carries_what_the_link_sends():
-    f = Flight(setpoint_mode="heading").engaged()
+    f = Flight().engaged()
     f.clock.now_s = 1000.25  # the agent started at 1000 s
     f.tick(wall_s=0.25)
     s = f.autopilot.setpoints[-1]
-    omega_bar = SCENARIO.vehicle(1).params.turn_rate_limit_rad_s
-    assert s.kind is SetpointKind.HEADING and s.agent_time_ms == 500  # wall ms since the agent started
-    assert s.lateral_accel_limit_m_s2 == pytest.approx(SPEED_M_S * omega_bar)
+    assert s.agent_time_ms == 500  # wall ms since the agent started
     assert (s.airspeed_m_s, s.altitude_m) == (SPEED_M_S, f.agent.settings.altitude_m)
     assert s.bank_rad == pytest.approx(math.atan(-s.turn_rate_rad_s * SPEED_M_S / GRAVITY_M_S2))
-    lookahead = f.agent.settings.heading_lookahead_s
-    assert s.course_cw_from_north_rad == pytest.approx((math.pi / 2 - s.turn_rate_rad_s * lookahead) % (2 * math.pi))
 
 
 def test_the_bank_is_for_the_turn_rate_at_the_airframes_turn_efficiency():

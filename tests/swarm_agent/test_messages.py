@@ -1,6 +1,5 @@
 """The wire: the peer-state format (round trip, size, every malformed payload rejected by reason) and the swarm's Zenoh keys."""
 
-import math
 import struct
 
 import pytest

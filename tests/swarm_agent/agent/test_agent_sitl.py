@@ -13,7 +13,7 @@ import time
 import numpy as np
 import pytest
 
-from swarm_agent.messages import PeerStatus, Setpoint, SetpointKind
+from swarm_agent.messages import PeerStatus, Setpoint
 from swarm_agent.config.errors import ConfigError
 from tests.swarm_agent.agent.conftest import PYTHON, R_B_M, REPO, VEHICLE_1, write_scenario
 from swarm_agent.autopilots import arduplane
@@ -83,33 +83,6 @@ def test_single_aircraft_follows_its_straight_track(flight):
     banks = [abs(s.bank_rad) for s in f.observer.truth()[1]]
     assert max(banks) > math.radians(10) and max(banks) <= math.radians(45) + 1e-3
     assert f.inspect(lambda a: a.phase.name) == "ENGAGED"
-
-
-def test_heading_setpoints_keep_the_aircraft_on_its_track(flight):
-    # speed-up 5: heading holds are the more sensitive to a loaded machine (skipped samples)
-    f = flight(agent={"setpoint_mode": "heading"}, speedup=5.0)
-    gcs = f.gcs()
-    ack = gcs.wait(lambda m: m.get_type() == "COMMAND_ACK" and m.command == mavlink.MAV_CMD_GUIDED_CHANGE_HEADING,
-                   sim_timeout_s=10, what="GUIDED_CHANGE_HEADING ack")
-    assert ack.result == mavlink.MAV_RESULT_ACCEPTED
-    assert ack.target_component == mavlink.MAV_COMP_ID_ONBOARD_COMPUTER
-    f.wait_sim(170.0)
-    gcs.drain()
-    acks = [m for m in gcs.collect(2.0, "COMMAND_ACK") if m.command == mavlink.MAV_CMD_GUIDED_CHANGE_HEADING]
-    assert acks and all(m.result == mavlink.MAV_RESULT_ACCEPTED for m in acks)
-    # heading holds turn more gently than banks: the first overshoot lasts longer (measured: the
-    # error last exceeds r_B at ~104 s, ~33 m at 190 s), so the window opens at 130 s
-    errors = tracking_errors(f, 130.0)
-    assert errors and errors[-1][0] >= 169.0
-    worst_t, worst = max(errors, key=lambda e: e[1])
-    assert worst < R_B_M, f"tracking error {worst:.1f} m at t = {worst_t:.1f} s"
-    # a heading hold only approximates the commanded omega (the autopilot's own heading loop and
-    # lateral-acceleration limit), so r_B around the auxiliary is kept approximately: 10 % margin
-    # (seen: <= r_B unloaded, 368 m with the machine at load 12)
-    shared = [s for s in f.states() if not s.status & PeerStatus.NOT_COMMANDING]
-    assert max(math.dist(s.position_m, s.aux_position_m) for s in shared) <= 1.1 * R_B_M
-    assert all(s.mode == GUIDED for s in f.observer.truth()[1] if s.sim_time_s > 10.0)
-    assert f.inspect(lambda a: (a.phase.name, a.autopilot.counters["setpoints"] > 1000)) == ("ENGAGED", True)
 
 
 def test_agent_refuses_turn_rate_beyond_bank_limit(tmp_path):
@@ -229,7 +202,7 @@ def test_right_bank_gives_negative_turn_rate(flight, tmp_path):
         while time.monotonic() < deadline and (not samples or samples[-1].swarm_time_s - samples[0].swarm_time_s < 6.0):
             for s in link.poll(timeout_s=0.05):
                 samples.append(s)
-            link.send_setpoint(Setpoint(SetpointKind.ATTITUDE, 0, omega, bank, 0.0, 0.0, 12.0, 100.0))
+            link.send_setpoint(Setpoint(0, omega, bank, 12.0, 100.0))
         assert samples and samples[-1].swarm_time_s - samples[0].swarm_time_s >= 6.0
         late = [s for s in samples if s.swarm_time_s - samples[0].swarm_time_s > 3.0]  # bank settled (tau 0.5 s)
         assert late and all(s.mode_name == "GUIDED" for s in late)
@@ -244,8 +217,8 @@ def test_right_bank_gives_negative_turn_rate(flight, tmp_path):
 
 
 def test_the_aircraft_says_what_it_does_when_setpoints_stop(tmp_path):
-    """ArduPlane lets a bank setpoint lapse after 3 s, never a heading hold, and loiters at
-    |WP_LOITER_RAD|, read from the SITL."""
+    """ArduPlane lets a bank setpoint lapse after 3 s and loiters at |WP_LOITER_RAD|, read from
+    the SITL."""
     from swarm_agent.autopilots.arduplane import SETPOINT_LAPSE_S, ArduPlane
     from swarm_agent.config.agent_settings import AgentSettings
     from swarm_agent.config.scenario import load_scenario
@@ -259,9 +232,8 @@ def test_the_aircraft_says_what_it_does_when_setpoints_stop(tmp_path):
     try:
         link.open()
         link.wait_heartbeat(30)
-        bank, heading = link.setpoint_loss(SetpointKind.ATTITUDE), link.setpoint_loss(SetpointKind.HEADING)
+        bank = link.setpoint_loss()
     finally:
         link.close()
         sitl.stop()
     assert (bank.lapse_s, bank.loiter_radius_m) == (SETPOINT_LAPSE_S, 75.0)
-    assert (heading.lapse_s, heading.loiter_radius_m) == (math.inf, 75.0)

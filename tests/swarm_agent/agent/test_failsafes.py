@@ -410,10 +410,11 @@ def run_cli(*args: str, timeout: float = 60.0):
 
 def test_invalid_agent_section_exits_2_naming_each_error(tmp_path):
     path = write_scenario(tmp_path / "bad.toml", [VEHICLE_1],
-                          agent={"bogus_key": 1, "setpoint_mode": "sideways", "control_rate_hz": -1.0})
+                          agent={"bogus_key": 1, "setpoint_mode": "heading", "control_rate_hz": -1.0})
     proc = run_cli("--config", str(path), "--vehicle", "1")
     assert proc.returncode == 2, proc.stderr
-    for text in ("agent.bogus_key: unknown key", "agent.setpoint_mode", "agent.control_rate_hz", "3 problem(s)"):
+    for text in ("agent.bogus_key: unknown key", "[retired] agent.setpoint_mode: retired: the turn is asked for as a bank",
+                 "agent.control_rate_hz", "3 problem(s)"):
         assert text in proc.stderr
     assert "Traceback" not in proc.stderr
 

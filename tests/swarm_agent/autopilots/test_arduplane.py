@@ -9,8 +9,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from swarm_agent.autopilots import arduplane
-from swarm_agent.messages import Setpoint, SetpointKind
-from swarm_agent.transport import mavlink_codec as codec
+from swarm_agent.messages import Setpoint
 from swarm_agent.transport.mavlink_codec import mavlink
 
 
@@ -19,8 +18,8 @@ def _wire(msg):
     return mavlink.MAVLink(None).decode(bytearray(msg.pack(sender)))
 
 
-def _setpoint(kind=SetpointKind.ATTITUDE, agent_time_ms=1234, bank_rad=0.3, course_rad=1.0, accel=9.8):
-    return Setpoint(kind, agent_time_ms, -0.5, bank_rad, course_rad, accel, 12.0, 100.0)
+def _setpoint(agent_time_ms=1234, bank_rad=0.3):
+    return Setpoint(agent_time_ms, -0.5, bank_rad, 12.0, 100.0)
 
 
 @given(st.floats(-1.5, 1.5))
@@ -34,17 +33,6 @@ def test_a_bank_is_a_pure_roll_with_mask_198(bank_rad):
 
 def test_the_attitude_time_is_the_agents_milliseconds_modulo_2_32():
     assert _wire(arduplane.attitude_target(_setpoint(agent_time_ms=2**32 + 5), 1)).time_boot_ms == 5
-
-
-@given(st.floats(-10.0, 10.0), st.floats(0.0, 50.0))
-def test_a_heading_is_a_course_over_ground_in_degrees_with_the_acceleration_limit(course_rad, accel):
-    m = _wire(codec.command_message(arduplane.heading_request(_setpoint(SetpointKind.HEADING, course_rad=course_rad,
-                                                                        accel=accel)), 7))
-    assert (m.get_type(), m.command, m.frame) == ("COMMAND_INT", mavlink.MAV_CMD_GUIDED_CHANGE_HEADING,
-                                                  mavlink.MAV_FRAME_GLOBAL)
-    assert m.param1 == arduplane.HEADING_TYPE_COURSE_OVER_GROUND
-    assert 0.0 <= m.param2 <= 360.0 and m.param2 == pytest.approx(math.degrees(course_rad) % 360.0, abs=1e-3)
-    assert m.param3 == pytest.approx(accel, rel=1e-6) and (m.param4, m.x, m.y, m.z) == (0, 0, 0, 0)
 
 
 def test_speed_and_altitude_are_command_ints_in_the_global_frame():

@@ -97,3 +97,12 @@ def test_the_turn_rate_limit_must_be_reachable_at_the_airframes_turn_efficiency(
     check_turn_rate_reachable(scenario, 1, AgentSettings(bank_limit_deg=55.0, turn_efficiency=0.72))
     with pytest.raises(ConfigError, match="turn_rate_reachable|0.72 g tan"):
         check_turn_rate_reachable(scenario, 1, AgentSettings(bank_limit_deg=55.0, turn_efficiency=0.6))
+
+
+@pytest.mark.parametrize("key, value", [("setpoint_mode", "heading"), ("heading_lookahead_s", 1.0)])
+def test_the_retired_heading_mode_is_refused_saying_why(key, value):
+    with pytest.raises(ConfigError) as raised:
+        AgentSettings.from_dict({key: value})
+    (violation,) = raised.value.violations
+    assert violation.rule == "retired"
+    assert f"agent.{key}: retired:" in violation.message and "never lapses" in violation.message

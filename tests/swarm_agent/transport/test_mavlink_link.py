@@ -15,7 +15,6 @@ from swarm_agent.autopilots.arduplane import ArduPlane
 from swarm_agent.autopilots.base import AutopilotError, ErrorKind
 from swarm_agent.transport.mavlink_link import AutopilotSettings, mavlink
 from swarm_agent.core.frames import GeoOrigin
-from swarm_agent.messages import SetpointKind
 
 
 def _closed_port() -> int:
@@ -183,7 +182,7 @@ def test_requests_are_accepted_only_when_every_one_is_and_in_progress_is_no_refu
 
 
 def test_answers_to_commands_not_requested_are_not_collected():
-    """GUIDED_CHANGE_HEADING setpoints are answered at the control rate: nothing may pile up."""
+    """Acks of commands others sent on a shared link arrive all the time: nothing may pile up."""
     link = _link()
     enc = mavlink.MAVLink(None, 1, mavlink.MAV_COMP_ID_AUTOPILOT1)
     for _ in range(100):
@@ -547,6 +546,6 @@ def test_swarm_agent_exits_4_on_an_autopilot_error(monkeypatch, capsys):
 def test_a_parameter_never_answered_times_out_after_its_tries():
     link = _answering(None, command_timeout_s=0.05, command_retries=2)
     with pytest.raises(AutopilotError) as raised:
-        link.setpoint_loss(SetpointKind.ATTITUDE)
+        link.setpoint_loss()
     assert raised.value.kind is ErrorKind.TIMED_OUT
     assert str(raised.value) == "parameter WP_LOITER_RAD: no PARAM_VALUE after 2 tries"
