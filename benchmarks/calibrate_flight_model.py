@@ -34,11 +34,10 @@ SYSID = 1
 
 
 def fly_firmware(binary: Path, speedup: float, log_dir: Path) -> Trace:
-    options = FirmwareOptions(binary, instance=free_instance(60), speedup=speedup, sysid=SYSID,
-                              params={"TKOFF_ALT": ALT_REL_M})
+    options = FirmwareOptions(binary, instance=free_instance(60), speedup=speedup, sysid=SYSID)
     with FirmwareSitl(options, log_dir / "arduplane.log") as sitl:
         conn = sitl.connect()
-        bring_up(conn, sysid=SYSID, process=sitl)
+        bring_up(conn, sysid=SYSID, process=sitl, params={"TKOFF_ALT": ALT_REL_M})
         return fly_steps(conn, SYSID, CRUISE_M_S, HOME[2] + ALT_REL_M)
 
 

@@ -106,6 +106,14 @@ class BringUpTimeout(FirmwareError):
         super().__init__(f"bring-up step {step!r} timed out after {waited}; last seen: {last_seen}")
 
 
+class ParameterNotSet(FirmwareError):
+    """A PARAM_SET the aircraft answered with another value."""
+
+    def __init__(self, name: str, wanted: float, got: float) -> None:
+        self.name, self.wanted, self.got = name, wanted, got
+        super().__init__(f"bring-up: parameter {name} set to {wanted:g}, the aircraft holds {got:g}")
+
+
 class BringUpRefused(FirmwareError):
     """The aircraft answered a bring-up command with something other than ACCEPTED."""
 
@@ -138,7 +146,6 @@ class FirmwareOptions:
     sysid: int | None = None  # SYSID_THISMAV; None: the firmware's (1)
     defaults: Path | None = None  # None: plane.parm beside the binary
     wipe: bool = True  # -w: start from the defaults, not from a stored eeprom
-    params: Mapping[str, float] = field(default_factory=dict)  # -P NAME=VALUE
     model: str = "plane"
     start_time_unix_s: int | None = None  # --start-time: UTC at boot (None: the wall clock at boot)
 
@@ -165,8 +172,8 @@ class FirmwareOptions:
             cmd += ["--start-time", str(int(self.start_time_unix_s))]
         if self.wipe:
             cmd.append("-w")
-        for name, value in self.params.items():
-            cmd += ["-P", f"{name}={value:g}"]
+        # no -P NAME=VALUE: 4.6.3 logs "Set parameter" and then loads the defaults over it
+        # (measured); parameters are set over MAVLink by bring_up
         return cmd
 
 
@@ -405,6 +412,16 @@ def _command(conn, watch: _Watch, state: BringUp, step: str, command: int, param
         raise BringUpRefused(step, command, ack.result)
 
 
+def set_param(conn, watch: _Watch, state: BringUp, name: str, value: float, bounds: StepBounds) -> None:
+    """PARAM_SET, its PARAM_VALUE the answer (ParameterNotSet if it holds another value)."""
+    conn.mav.param_set_send(state.sysid, mavlink.MAV_COMP_ID_AUTOPILOT1, name.encode(), value,
+                            mavlink.MAV_PARAM_TYPE_REAL32)
+    m = watch.until(f"set {name}", lambda m: m.get_type() == "PARAM_VALUE" and m.param_id == name,
+                    bounds.command_sim_s, bounds.wall_cap_s, lambda: _describe(state, "HEARTBEAT"))
+    if abs(m.param_value - value) > 1e-3 * max(1.0, abs(value)):
+        raise ParameterNotSet(name, value, m.param_value)
+
+
 def param_value(conn, watch: _Watch, state: BringUp, name: str, bounds: StepBounds) -> float:
     conn.mav.param_request_read_send(state.sysid, mavlink.MAV_COMP_ID_AUTOPILOT1, name.encode(), -1)
     m = watch.until(f"read {name}", lambda m: m.get_type() == "PARAM_VALUE" and m.param_id == name,
@@ -414,11 +431,12 @@ def param_value(conn, watch: _Watch, state: BringUp, name: str, bounds: StepBoun
 
 def bring_up(conn, *, sysid: int | None = None, process: FirmwareSitl | None = None,
              streams: Mapping[int, float] = BRING_UP_STREAMS, bounds: StepBounds = StepBounds(),
-             climb_fraction: float = 0.95) -> BringUp:
+             climb_fraction: float = 0.95, params: Mapping[str, float] | None = None) -> BringUp:
     """Take the aircraft behind ``conn`` (a ground station's connection) from boot to GUIDED at
     TKOFF_ALT. ``sysid``: the autopilot's (None: the first HEARTBEAT's); ``process``: watched so
-    that its death is reported at once. The climb is done at ``climb_fraction`` of TKOFF_ALT
-    above home. Returns the phases' durations and the last messages seen."""
+    that its death is reported at once; ``params`` are set (PARAM_SET, each read back) before
+    anything flies. The climb is done at ``climb_fraction`` of TKOFF_ALT above home. Returns the
+    phases' durations and the last messages seen."""
     state = BringUp(sysid=sysid if sysid is not None else 0)
     watch = _Watch(conn, state, process)
     wall0 = time.monotonic()
@@ -455,6 +473,8 @@ def bring_up(conn, *, sysid: int | None = None, process: FirmwareSitl | None = N
     for msg_id, hz in streams.items():
         _command(conn, watch, state, f"stream {msg_id}", mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
                  (msg_id, 1e6 / hz), bounds)
+    for name, value in (params or {}).items():
+        set_param(conn, watch, state, name, value, bounds)
     phase("streams")
 
     watch.until("ready to arm", lambda m: ready_to_arm(state), bounds.ready_sim_s, bounds.wall_cap_s,

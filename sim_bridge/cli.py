@@ -138,15 +138,14 @@ def _summary(m: dict, out: Path) -> str:
 
 
 def cmd_check(args) -> int:
-    from sim_bridge.swarm_config import autopilot_warnings, swarm_sections
+    from sim_bridge.swarm_config import swarm_sections
     from swarm_agent.config.scenario import initial_state, load_scenario
 
     scenario = load_scenario(args.config, args.set)
     initial = initial_state(scenario)
     sections = swarm_sections(scenario)
     print(f"{args.config}: {scenario.name}, {len(scenario.vehicles)} vehicles, accepted")
-    _print_warnings([*scenario.warnings, *initial.warnings, *sections.warnings,
-                     *autopilot_warnings(sections.sitl.autopilot)], sys.stdout, every=True)
+    _print_warnings([*scenario.warnings, *initial.warnings, *sections.warnings], sys.stdout, every=True)
     return EXIT_OK
 
 

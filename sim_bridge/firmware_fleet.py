@@ -7,7 +7,11 @@ vehicle id, home at the scenario's initial position facing the initial heading (
 origin's altitude), ``TKOFF_ALT`` = the agent's altitude, ``WP_LOITER_RAD`` from ``[sitl]``, and
 SERIAL1 as the companion computer's MAVLink 2 port, where the agent connects. SERIAL0 is the
 launcher's: bring-up (:func:`sim_bridge.arduplane_firmware.bring_up`), then SIM_STATE truth
-(:mod:`sim_bridge.firmware_truth`).
+(:mod:`sim_bridge.firmware_truth`). The launcher is the aircraft's ground station: its HEARTBEAT
+goes out twice a second of flight from the moment it connects, and the GCS failsafe is on with
+the action operators are told to use in a swarm (FS_GCS_ENABL = 1, FS_LONG_ACTN = 0: continue;
+docs/mavlink.md, "The autopilot's own reaction to a silent companion"). Losing the launcher
+leaves every aircraft where its peers expect it.
 
 Every instance boots with one ``--start-time``: the firmware's UTC is that time plus its own
 simulated time, so that aircraft whose clocks started together share one swarm time base, as
@@ -44,6 +48,35 @@ from swarm_agent.config.scenario import Scenario
 from swarm_agent.core.frames import enu_to_geodetic, phi_to_heading_cw_from_north
 
 VERSION_WAIT_S = 5.0  # wall seconds for AUTOPILOT_VERSION
+GCS_HEARTBEAT_HZ = 2.0  # of flight: well inside FS_LONG_TIMEOUT's 5 s
+GCS_FAILSAFE = {"FS_LONG_ACTN": 0, "FS_GCS_ENABL": 1}  # continue (in GUIDED); then on
+
+
+class GroundStationHeartbeat:
+    """The ground station's HEARTBEAT on one link, ``GCS_HEARTBEAT_HZ`` of flight at the speed-up,
+    from a thread of its own (pymavlink sends while the link's reader reads)."""
+
+    def __init__(self, conn, speedup: float) -> None:
+        self.conn, self.period_s = conn, 1.0 / (GCS_HEARTBEAT_HZ * speedup)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="gcs-heartbeat", daemon=True)
+
+    def start(self) -> "GroundStationHeartbeat":
+        self._thread.start()
+        return self
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            try:
+                self.conn.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+            except OSError:  # the firmware went away: the run sees it from the process
+                return
+            self._stop.wait(self.period_s)
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=2.0)
 
 
 @dataclass(frozen=True)
@@ -79,14 +112,20 @@ class FirmwareAircraft:
     bring_up: BringUp | None = None
     version: FirmwareVersion | None = None
     truth: TruthReader | None = None
+    heartbeat: GroundStationHeartbeat | None = None
 
     @property
     def companion_url(self) -> str:
         return f"tcp:127.0.0.1:{self.sitl.options.companion_port}"
 
+    @property
+    def operator_url(self) -> str:
+        """SERIAL2 (MAVLink 2 by the firmware's default): free for an operator's ground station."""
+        return f"tcp:127.0.0.1:{self.sitl.options.port + 3}"
+
 
 def aircraft_options(scenario: Scenario, vehicle_id: int, binary: Path, instance: int, *, speedup: float,
-                     start_time_unix_s: int, altitude_m: float, loiter_radius_m: float) -> FirmwareOptions:
+                     start_time_unix_s: int) -> FirmwareOptions:
     """One aircraft's firmware command line: home at its initial position and heading."""
     spec, origin = scenario.vehicle(vehicle_id), scenario.origin
     lat, lon, _ = enu_to_geodetic(*spec.initial_position_m, 0.0, origin)
@@ -94,7 +133,6 @@ def aircraft_options(scenario: Scenario, vehicle_id: int, binary: Path, instance
     return FirmwareOptions(
         binary, instance=instance, speedup=speedup, sysid=vehicle_id,
         home=Home(float(lat), float(lon), origin.alt_m, round(heading_deg, 3)),
-        params={"SERIAL1_PROTOCOL": 2, "TKOFF_ALT": altitude_m, "WP_LOITER_RAD": loiter_radius_m},
         start_time_unix_s=start_time_unix_s,
     )
 
@@ -107,13 +145,14 @@ class FirmwareFleet:
                  altitude_m: float, loiter_radius_m: float, first_instance: int = 0) -> None:
         self.scenario = scenario
         self.start_time_unix_s = start_time_unix_s
+        self.speedup = speedup
+        self.params = {"TKOFF_ALT": altitude_m, "WP_LOITER_RAD": loiter_radius_m, **GCS_FAILSAFE}  # at bring-up
         self.aircraft: dict[int, FirmwareAircraft] = {}
         instance = first_instance
         for v in scenario.vehicles:
             instance = free_instance(instance)
             options = aircraft_options(scenario, v.id, binary, instance, speedup=speedup,
-                                       start_time_unix_s=start_time_unix_s, altitude_m=altitude_m,
-                                       loiter_radius_m=loiter_radius_m)
+                                       start_time_unix_s=start_time_unix_s)
             self.aircraft[v.id] = FirmwareAircraft(v.id, FirmwareSitl(options, log_dir / f"arduplane-{v.id}.log"))
             instance += 1
 
@@ -123,6 +162,7 @@ class FirmwareFleet:
                 a.sitl.start()
             for a in self.aircraft.values():  # one after the other at once: their clocks start here
                 a.conn = a.sitl.connect()
+                a.heartbeat = GroundStationHeartbeat(a.conn, self.speedup).start()
             self._bring_up_all()
         except BaseException:
             self.stop()
@@ -134,7 +174,7 @@ class FirmwareFleet:
 
         def one(a: FirmwareAircraft) -> None:
             try:
-                a.bring_up = bring_up(a.conn, sysid=a.vehicle_id, process=a.sitl)
+                a.bring_up = bring_up(a.conn, sysid=a.vehicle_id, process=a.sitl, params=self.params)
                 a.version = _read_version(a.conn, a.vehicle_id)
             except BaseException as exc:  # reported below, with the vehicle's id
                 errors[a.vehicle_id] = exc
@@ -173,12 +213,18 @@ class FirmwareFleet:
             "git_hash": v.git_hash if v else None, "binary": str(next(iter(self.aircraft.values())).sitl.options.binary),
             "bring_up_s": {str(a.vehicle_id): {p.name: round(p.sim_s or 0.0, 2) for p in a.bring_up.phases}
                            for a in self.aircraft.values() if a.bring_up is not None},
+            "parameters": dict(self.params),
+            # what each aircraft said of its own accord while it flew (a failsafe would be here)
+            "statustexts": {str(a.vehicle_id): list(a.truth.statustexts) for a in self.aircraft.values()
+                            if a.truth is not None},
         }
 
     def stop(self) -> None:
         for a in self.aircraft.values():
             if a.truth is not None:
                 a.truth.stop()
+            if a.heartbeat is not None:
+                a.heartbeat.stop()
             if a.conn is not None:
                 try:
                     a.conn.close()

@@ -87,6 +87,7 @@ class TruthReader:
     def __init__(self, conn, stamper: TruthStamper, on_truth: Callable[[TruthState], None],
                  rate_hz: float = TRUTH_RATE_HZ) -> None:
         self.conn, self.stamper, self.on_truth, self.rate_hz = conn, stamper, on_truth, rate_hz
+        self.statustexts: list[str] = []  # what the aircraft said while it was read
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name=f"truth-{stamper.sysid}", daemon=True)
 
@@ -106,6 +107,8 @@ class TruthReader:
                 return
             if m is None or m.get_type() == "BAD_DATA":
                 continue
+            if m.get_type() == "STATUSTEXT":
+                self.statustexts.append(m.text)
             truth = self.stamper.on_message(m)
             if truth is not None:
                 self.on_truth(truth)

@@ -31,7 +31,7 @@ from sim_bridge.processes import Child, ProcessFailed, Supervisor
 from sim_bridge.recording import RunRecord, RunRecorder
 from sim_bridge.sitl import launch
 from sim_bridge.sitl_command import sitl_command, sitl_groups, sitl_name
-from sim_bridge.swarm_config import SwarmOptions, autopilot_warnings, swarm_sections
+from sim_bridge.swarm_config import SwarmOptions, swarm_sections
 from swarm_agent.autopilots import arduplane
 from swarm_agent.messages import PeerStatus
 from swarm_agent.config.scenario import Scenario
@@ -67,9 +67,9 @@ class SwarmRun:
         self.out_logs = self.out / "logs"
         self.processes = Supervisor(self.out_logs)
         self.autopilot = options.autopilot or self.sitl_settings.autopilot
-        self.warnings = (*self.warnings, *autopilot_warnings(self.autopilot))
         self.observer: SwarmObserver | None = None
         self.fleet: FirmwareFleet | None = None
+        self._autopilot_urls: dict[int, str] = {}  # the agents' links, by vehicle id
         self.epoch_unix_s: float | None = None  # swarm time (UTC) of simulated time 0
         self.wall_time_s = 0.0
         self._wall_at_epoch: float | None = None
@@ -118,6 +118,14 @@ class SwarmRun:
                 f"connect = {[observer_endpoint, *others]!r}\n".replace("'", '"')
             )
             self._start_agent(vid, endpoints[vid], zenoh_file)
+        self._autopilot_urls = endpoints
+
+    def ground_station_url(self, vid: int) -> str:
+        """Where an operator's ground station connects to vehicle ``vid``'s autopilot: the
+        firmware's SERIAL2, our SITL's one endpoint (it takes any number of clients)."""
+        if self.fleet is not None:
+            return self.fleet.aircraft[vid].operator_url
+        return self._autopilot_urls[vid]
 
     def _start_sitl(self, vids: list[int], observer_endpoint: str) -> dict[int, str]:
         """One SITL process for ``vids`` (aircraft of one speed): their MAVLink URLs by id."""

@@ -7,7 +7,7 @@ import sys
 from collections.abc import Sequence
 
 from sim_bridge.sitl import launch
-from sim_bridge.swarm_config import SitlSettings
+from sim_bridge.swarm_config import OUR_AIRSPEED_RANGE, SitlSettings
 from swarm_agent.config.agent_settings import AgentSettings
 from swarm_agent.config.scenario import Scenario
 from swarm_agent.core.frames import phi_to_heading_cw_from_north
@@ -52,7 +52,7 @@ def sitl_command(scenario: Scenario, vids: Sequence[int], agent: AgentSettings, 
     args += [
         f"--home={origin}", f"--swarm-origin={origin}",
         "--alt", str(agent.altitude_m), "--airspeed", str(v),
-        "--airspeed-min", str(0.5 * v), "--airspeed-max", str(1.5 * v),
+        "--airspeed-min", str(OUR_AIRSPEED_RANGE[0] * v), "--airspeed-max", str(OUR_AIRSPEED_RANGE[1] * v),
         "--bank-limit-deg", str(agent.bank_limit_deg), "--roll-tc", str(sitl.roll_tc_s),
         "--roll-delay", str(sitl.roll_delay_s), "--turn-efficiency", str(sitl.turn_efficiency),
         f"--wind={sitl.wind_speed_m_s},{sitl.wind_from_deg}", "--loiter-radius", str(sitl.loiter_radius_m),

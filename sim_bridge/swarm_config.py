@@ -11,16 +11,21 @@ from pathlib import Path
 
 from sim_bridge.radio import RadioParams
 from sim_bridge.sitl.config import VehicleConfig
+from sim_bridge.sitl.firmware_params import firmware_params
 from sim_bridge.sitl.model import orbit_radius_m
 from sim_bridge.sitl.truth import TRUTH_RATE_HZ
-from swarm_agent.agent import check_peer_area_cells, check_turn_rate_reachable
+from swarm_agent.agent import check_envelope, check_peer_area_cells, check_turn_rate_reachable
+from swarm_agent.autopilots.base import Envelope
 from swarm_agent.config.agent_settings import AgentSettings
 from swarm_agent.config.errors import ConfigError, Violation, settings_from_dict
 from swarm_agent.config.scenario import Scenario
+from swarm_agent.autopilots import arduplane
+from swarm_agent.core.frames import turn_radius_for_bank
 from swarm_agent.core.neighbours import check_ghost_margin
 
 
-AUTOPILOTS = ("ours", "arduplane")  # our SITL (sim_bridge.sitl), the real firmware (sim_bridge.firmware_fleet)
+AUTOPILOTS = ("ours", "arduplane")
+OUR_AIRSPEED_RANGE = (0.5, 1.5)  # our SITL's AIRSPEED_MIN, AIRSPEED_MAX in swarm runs, times the vehicle's speed  # our SITL (sim_bridge.sitl), the real firmware (sim_bridge.firmware_fleet)
 
 
 @dataclass(frozen=True)
@@ -91,26 +96,43 @@ def swarm_sections(scenario: Scenario) -> SwarmSections:
     if agent is not None:
         for v in scenario.vehicles:
             problems += _refusals(check_turn_rate_reachable, scenario, v.id, agent)
+            if sitl is not None:
+                envelope = simulated_envelope(sitl.autopilot, agent, v.params.speed_m_s)
+                problems += _refusals(check_envelope, scenario, v.id, agent, envelope)
         if radio is not None:
             problems += _refusals(check_peer_area_cells, scenario, agent, radio.range_m)
     if problems:
         raise ConfigError(problems, "swarm run")
     max_r_b_m = float(scenario.gains().r_b_m.max())
     bank_limit_rad = math.radians(agent.bank_limit_deg)  # the SITLs' roll limit (sitl_command)
-    warnings = tuple(w for v in scenario.vehicles for w in check_ghost_margin(
-        scenario.geometry, max_r_b_m, f"vehicles[id={v.id}]", v.params.speed_m_s, sitl.guided_timeout_s,
-        orbit_radius_m(sitl.loiter_radius_m, v.params.speed_m_s, bank_limit_rad, sitl.turn_efficiency)))
-    return SwarmSections(agent, radio, sitl, warnings)
+    firmware = sitl.autopilot == "arduplane"
+    # the firmware's roll setpoints lapse after its fixed 3 s; our SITL's after [sitl] guided_timeout_s
+    lapse_s = arduplane.SETPOINT_LAPSE_S + arduplane.ROLL_RESPONSE_S if firmware else sitl.guided_timeout_s
+    warnings = []
+    for v in scenario.vehicles:
+        speed = v.params.speed_m_s
+        # the airframe's tightest turn, as the agent or the SITL knows it (the wider of the two)
+        turn_m = float(turn_radius_for_bank(bank_limit_rad, speed, min(agent.turn_efficiency, sitl.turn_efficiency)))
+        loiter_m = (abs(sitl.loiter_radius_m) + arduplane.LOITER_RADIUS_EXCESS_M if firmware
+                    else orbit_radius_m(sitl.loiter_radius_m, speed, bank_limit_rad, sitl.turn_efficiency))
+        warnings += check_ghost_margin(
+            scenario.geometry, max_r_b_m, f"vehicles[id={v.id}]", speed, lapse_s, agent.reposition_period_s,
+            loiter_m, turn_m)
+    return SwarmSections(agent, radio, sitl, tuple(warnings))
 
 
-def autopilot_warnings(autopilot: str) -> tuple[Violation, ...]:
-    """What a run on this autopilot should know before it flies."""
-    if autopilot != "arduplane":
-        return ()
-    return (Violation("ghost_model", (
-        "autopilot arduplane: when its agent stops, a real ArduPlane stays in GUIDED and flies back to its "
-        "GUIDED target point (where GUIDED was entered), not where its peers' ghost of it is (docs/mavlink.md)"),
-        "warn"),)
+def simulated_envelope(autopilot: str, agent: AgentSettings, speed_m_s: float) -> Envelope:
+    """The envelope the simulated autopilot will report at the agent's start-up: the firmware's
+    defaults (plane.parm's, ``arduplane_params.csv``), or what ``sitl_command`` gives our SITL
+    (the agent's bank limit, ``OUR_AIRSPEED_RANGE``)."""
+    if autopilot == "arduplane":
+        values = {name: value for name, _, value in firmware_params()}
+        fields = dict(arduplane.ENVELOPE_PARAMS)
+        return Envelope(values[fields["bank_limit_deg"]], values[fields["airspeed_min_m_s"]],
+                        values[fields["airspeed_max_m_s"]], values[fields["stall_prevention"]] != 0,
+                        arduplane.ENVELOPE_PARAMS)
+    low, high = OUR_AIRSPEED_RANGE
+    return Envelope(agent.bank_limit_deg, low * speed_m_s, high * speed_m_s, True, arduplane.ENVELOPE_PARAMS)
 
 
 def _refusals(check, *args) -> list[Violation]:

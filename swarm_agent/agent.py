@@ -10,11 +10,17 @@ Failsafes (each logged once per transition, counted in ``stats()``):
   last position), reconnect;
 * own telemetry stale (no position for ``telemetry_timeout_s``): stop commanding, so the
   autopilot's own GUIDED timeout takes over; publish flagged TELEMETRY_STALE;
-* operator leaves GUIDED: stop commanding, keep publishing with NOT_COMMANDING and our *vehicle*
-  position as the auxiliary, so that peers avoid where the aircraft really is; on return to
-  GUIDED the auxiliary is placed anew (Remark 4.1), unless that would put it within r^alpha of a
-  neighbour's, in which case the agent waits; speed and altitude are asked for again at every
-  engagement, since the autopilot forgets them at each mode change;
+* the agent stops (dies, hangs): while it commands it keeps its autopilot's GUIDED target point
+  under the aircraft (``loiter_point``), so that when the setpoints lapse the aircraft loiters
+  there; its peers' ghost of it is that point;
+* operator handoff: the mode leaves GUIDED, or the GUIDED target point is moved by someone else
+  (a ground station's go-to, GUIDED entered again): stop commanding at once, keep publishing
+  with NOT_COMMANDING and our *vehicle* position as the auxiliary, so that peers avoid where the
+  aircraft really is, and command again only when handed back (``DO_GUIDED_MASTER`` naming the
+  agent, sent to its component; docs/mavlink.md, "Operator handoff"). Then the auxiliary is
+  placed anew (Remark 4.1), unless that would put it within r^alpha of a neighbour's, in which
+  case the agent waits; speed and altitude are asked for again at every engagement, since the
+  autopilot forgets them at each mode change;
 * silent peers become ghosts in the neighbour table (``swarm_agent.core.neighbours``), never dropped.
 """
 
@@ -28,7 +34,7 @@ from collections import Counter
 
 import numpy as np
 
-from swarm_agent.autopilots.base import Autopilot, CompanionStatus, Envelope
+from swarm_agent.autopilots.base import Answer, Autopilot, AutopilotError, CompanionStatus, Envelope, Intent, OperatorCommand
 from swarm_agent.config.agent_settings import AgentSettings
 from swarm_agent.config.errors import ConfigError, Violation
 from swarm_agent.config.scenario import Scenario
@@ -39,10 +45,11 @@ from swarm_agent.core.frames import (
     stall_prevention_bank_limit_rad,
     turn_radius_for_bank,
 )
-from swarm_agent.core.neighbours import NeighbourTable, check_ghost_margin
+from swarm_agent.core.neighbours import NeighbourTable, check_ghost_margin, ghost_stray_m
 from swarm_agent.core.params import ControlGains
 from swarm_agent.core.stream_rate import StreamRateWatch
 from swarm_agent.core.trajectories import DesiredTracks
+from swarm_agent.loiter_point import LoiterPoint
 from swarm_agent.messages import PeerState, PeerStatus, Setpoint, Telemetry
 from swarm_agent.peer_filter import DirectDelivery, PeerFilter
 from swarm_agent.requests import Requests
@@ -125,6 +132,7 @@ def check_peer_area_cells(scenario: Scenario, settings: AgentSettings, range_m: 
 
 
 HEARTBEAT_PERIOD_S = 1.0  # wall clock
+MAX_TICK_PERIODS = 10  # control periods of the autopilot's time between two samples flown, at most
 _COMPANION_STATUS = {Phase.WAITING: CompanionStatus.STANDBY, Phase.NOT_COMMANDING: CompanionStatus.STANDBY,
                      Phase.ENGAGED: CompanionStatus.ACTIVE, Phase.TELEMETRY_STALE: CompanionStatus.CRITICAL,
                      Phase.LINK_LOST: CompanionStatus.CRITICAL}
@@ -163,6 +171,11 @@ class Agent:
         self._position_rate = StreamRateWatch(settings.control_rate_hz)
         self._stream_slow = False
         self._started_wall_s = wall_clock()
+        # GUIDED is ours to command: at start-up (the agent selects it, or waits for it); lost at
+        # an operator handoff until handed back
+        self.authority = True
+        self.loiter = LoiterPoint(settings.reposition_period_s, fresh_s=max(1.5 / settings.control_rate_hz, 0.1))
+        self._loiter_radius_m = 0.0  # how far from its point the aircraft loiters (start-up)
 
     # --- phases ------------------------------------------------------------------------
 
@@ -235,11 +248,17 @@ class Agent:
         self.telemetry, self.telemetry_wall_s = telemetry, received_wall_s
         if previous is not None:
             self.timer.observe_clock(telemetry.swarm_time_s - previous.swarm_time_s, received_wall_s)
+            gap_s = telemetry.swarm_time_s - previous.swarm_time_s
+            if self.phase is Phase.ENGAGED and gap_s >= MAX_TICK_PERIODS / self.settings.control_rate_hz:
+                # the agent was away (frozen, starved) while the autopilot flew on: an outage,
+                # however fresh this sample looks on the wall clock
+                self.counters["telemetry_gaps"] += 1
+                self._enter(Phase.TELEMETRY_STALE, f"{gap_s:.2f} s of the autopilot's time since the last position")
         if not telemetry.guided:
-            # fresh telemetry also ends TELEMETRY_STALE: out of GUIDED (e.g. the autopilot's own
-            # timeout loiter) that is the operator-mode failsafe, not stale telemetry any more
+            # fresh telemetry also ends TELEMETRY_STALE: out of GUIDED that is an operator's
+            # handoff, not stale telemetry any more
             if self.phase in (Phase.ENGAGED, Phase.TELEMETRY_STALE):
-                self._enter(Phase.NOT_COMMANDING, f"mode is {telemetry.mode_name}")
+                self._hand_off(f"mode is {telemetry.mode_name}")
             self.target = self.aux = None
         elif self.phase is not Phase.ENGAGED and not self._resume(telemetry) and not self._engage(telemetry):
             self._publish(telemetry)
@@ -247,11 +266,15 @@ class Agent:
         if self.aux is None:
             self._publish(telemetry)
             return None
+        if not self.loiter.observe(self.autopilot.guided_target):
+            self._hand_off("its GUIDED target point was moved by someone else")
+            self._publish(telemetry)
+            return None
 
         started = self.wall()
         if previous is not None and self.last_output is not None:
             dt = telemetry.swarm_time_s - previous.swarm_time_s
-            if 0.0 < dt < 10.0 / self.settings.control_rate_hz:
+            if 0.0 < dt < MAX_TICK_PERIODS / self.settings.control_rate_hz:
                 self.target, self.aux = advance_auxiliary(self.target, self.aux, self.last_output, dt)
                 error = telemetry.turn_rate_rad_s - float(self.last_output.turn_rate_rad_s[0])
                 self._turn_rate_error_sq_sum += error * error
@@ -271,6 +294,7 @@ class Agent:
         setpoint = self._setpoint(telemetry, float(out.turn_rate_rad_s[0]))
         self.autopilot.send_setpoint(setpoint)
         sent = self.wall()  # telemetry-to-setpoint ends here; sharing our state comes after
+        self._keep_loiter_point(telemetry)
         self._publish(telemetry)
         self.timer.record(compute_s=sent - started, latency_s=sent - received_wall_s)
         return setpoint
@@ -279,6 +303,9 @@ class Agent:
         """After a telemetry or link outage in GUIDED: carry on with the same auxiliary if the
         aircraft is still within r_B of it (Theorem 4.1's invariant holds); otherwise re-engage."""
         if self.aux is None or self.phase not in (Phase.TELEMETRY_STALE, Phase.LINK_LOST):
+            return False
+        if not self.loiter.observe(self.autopilot.guided_target):  # someone took over meanwhile
+            self._hand_off("its GUIDED target point was moved by someone else")
             return False
         offset = float(np.hypot(*(self.aux[0] - np.asarray(telemetry.position_m))))
         if offset > float(self.gains.r_b_m[0]):
@@ -289,6 +316,8 @@ class Agent:
 
     def _engage(self, telemetry: Telemetry) -> bool:
         """Place z^alpha per Remark 4.1 at the aircraft's current state and start commanding."""
+        if not self.authority:
+            return False
         position = np.array([telemetry.position_m])
         aux, matched = initial_aux_position(position, np.array([telemetry.course_ccw_from_east_rad]), self.gains)
         view = self.table.neighbours(telemetry.swarm_time_s, telemetry.position_m)
@@ -299,6 +328,7 @@ class Agent:
                 return False
         self.aux, self.target = aux, aux.copy()
         self.last_output = None
+        self.loiter.restart()
         if self.mission_start_s is None:
             self.mission_start_s = telemetry.swarm_time_s
         if not matched[0]:
@@ -318,6 +348,51 @@ class Agent:
             altitude_m=self.settings.altitude_m,
         )
 
+    def _keep_loiter_point(self, telemetry: Telemetry) -> None:
+        """Move the autopilot's GUIDED target point to where the aircraft is, once a period."""
+        now = telemetry.swarm_time_s
+        if not self.loiter.due(now, self.autopilot.guided_target):
+            return
+        requests = self.autopilot.guided_target_requests(telemetry.position_m, self.settings.altitude_m)
+        try:
+            self.autopilot.send_requests(requests)
+        except AutopilotError as exc:  # the connection dropped in this tick: the loop reconnects
+            self.counters["reposition_unsent"] += 1
+            log.warning("vehicle %d: %s", self.vehicle_id, exc)
+            return
+        self.loiter.sent(telemetry.position_m, now)
+        self.counters["repositions"] += 1
+
+    def _hand_off(self, why: str) -> None:
+        """Someone else commands the aircraft now: stop, and wait to be handed back."""
+        self.authority = False
+        self.counters["handoffs"] += 1
+        self._enter(Phase.NOT_COMMANDING, why)
+        self.target = self.aux = None
+
+    def on_operator_command(self, command: OperatorCommand) -> None:
+        """DO_GUIDED_MASTER to the agent: hand back (in GUIDED only) or take over; answered."""
+        if command.intent is Intent.UNSUPPORTED:
+            self.counters["operator_commands_unsupported"] += 1
+            self.autopilot.answer(command, Answer.UNSUPPORTED)
+            return
+        if command.intent is Intent.TAKE_OVER:
+            if self.authority:
+                self._hand_off(f"taken over by system {command.source_system}")
+            self.authority = False
+            self.autopilot.answer(command, Answer.ACCEPTED)
+            return
+        guided = self.telemetry is not None and self.telemetry.guided
+        if not guided:  # handed back into a mode the agent cannot command: select GUIDED first
+            self.counters["hand_back_rejected"] += 1
+            self.autopilot.answer(command, Answer.REJECTED)
+            return
+        if not self.authority:
+            log.warning("vehicle %d: handed back by system %d", self.vehicle_id, command.source_system)
+            self.counters["handed_back"] += 1
+        self.authority = True
+        self.autopilot.answer(command, Answer.ACCEPTED)
+
     def _publish(self, telemetry: Telemetry) -> None:
         if telemetry.swarm_time_s - self._last_publish_s < 0.999 / self.settings.publish_rate_hz:
             return
@@ -330,10 +405,13 @@ class Agent:
         if tel is None:
             return
         aux = tuple(self.aux[0].tolist()) if (self.aux is not None and self.commanding) else tel.position_m
+        # the point the aircraft loiters at should we fall silent, while it is one we set
+        holding = self.aux is not None and self.loiter.point_m is not None
         self.seq += 1
         self.peers.publish(PeerState(
             self.vehicle_id, self.seq, tel.swarm_time_s, tel.position_m, aux,
             tel.course_ccw_from_east_rad, tel.ground_speed_m_s, self.status(),
+            self.loiter.point_m if holding else None, self._loiter_radius_m if holding else 0.0,
         ))
 
     # --- the loop ----------------------------------------------------------------------
@@ -360,10 +438,17 @@ class Agent:
         tighter than its bank limit allows; our peers keep clear of its ghost with the swarm's
         margin (``check_ghost_margin``)."""
         loss = self.autopilot.setpoint_loss()
+        if loss.elsewhere:
+            self.counters["gcs_failsafe_action"] += 1
+            log.warning("%s", Violation("gcs_failsafe_action", f"vehicle {self.vehicle_id}: {loss.elsewhere}", "warn"))
         speed = float(self.gains.speed_m_s[0])
-        loiter_m = max(loss.loiter_radius_m, turn_radius_for_bank(math.radians(self.settings.bank_limit_deg), speed))
+        turn_m = float(turn_radius_for_bank(math.radians(self.settings.bank_limit_deg), speed,
+                                            self.settings.turn_efficiency))
+        loiter_m = max(loss.loiter_radius_m, turn_m)
+        self._loiter_radius_m = ghost_stray_m(speed, loss.lapse_s, self.settings.reposition_period_s, loiter_m, turn_m)
         for w in check_ghost_margin(self.scenario.geometry, float(self.scenario.gains().r_b_m.max()),
-                                    f"vehicle {self.vehicle_id}", speed, loss.lapse_s, loiter_m):
+                                    f"vehicle {self.vehicle_id}", speed, loss.lapse_s,
+                                    self.settings.reposition_period_s, loiter_m, turn_m):
             self.counters["ghost_margin_short"] += 1
             log.warning("%s", w)
 
@@ -375,6 +460,8 @@ class Agent:
         samples = self.autopilot.poll(timeout_s=timeout_s)
         received = self.wall()
         self.ingest_peers()
+        for command in self.autopilot.operator_commands():
+            self.on_operator_command(command)
         if samples:
             self.counters["samples_skipped"] += len(samples) - 1  # only the newest is flown
             self.on_telemetry(samples[-1], received)

@@ -5,7 +5,7 @@ Positions are East-North metres in the swarm frame (about the configured origin)
 seconds on the swarm time base: the autopilot's clock (UTC in flight, the shared simulated
 clock in SITL runs).
 
-``PeerState`` has a versioned little-endian wire encoding (48 bytes); ``decode_peer_state``
+``PeerState`` has a versioned little-endian wire encoding (60 bytes); ``decode_peer_state``
 rejects anything malformed with ``PeerStateError`` naming the reason, so that receivers can
 count and drop it. The Zenoh keys the swarm's messages travel under are defined at the end.
 """
@@ -69,6 +69,15 @@ class PeerState:
     heading_rad: float  # phi
     speed_m_s: float
     status: PeerStatus = PeerStatus.NOMINAL
+    # a silent peer's ghost: where its aircraft loiters should its agent fall silent (its
+    # autopilot's GUIDED target point) and how far from it it may then be (ghost_stray_m); the
+    # vehicle position and 0 while the agent holds no such point (not commanding)
+    loiter_point_m: tuple[float, float] | None = None  # None: position_m
+    ghost_radius_m: float = 0.0
+
+    @property
+    def ghost_point_m(self) -> tuple[float, float]:
+        return self.position_m if self.loiter_point_m is None else self.loiter_point_m
 
 
 class PeerStateError(ValueError):
@@ -80,19 +89,20 @@ class PeerStateError(ValueError):
 
 
 PEER_STATE_MAGIC = b"SWPS"
-PEER_STATE_VERSION = 1
-_FORMAT = struct.Struct("<4sBBHIId6f")  # magic, version, status, reserved, id, seq, time, 6 floats
-PEER_STATE_SIZE = _FORMAT.size  # 48 bytes
+PEER_STATE_VERSION = 2  # 2: the loiter point and ghost radius
+_FORMAT = struct.Struct("<4sBBHIId9f")  # magic, version, status, reserved, id, seq, time, 9 floats
+PEER_STATE_SIZE = _FORMAT.size  # 60 bytes
 MAX_ABS_COORDINATE_M = 1.0e6  # float32 keeps centimetres out to here
 
 
 def encode_peer_state(state: PeerState) -> bytes:
     x, y = state.position_m
     ax, ay = state.aux_position_m
+    lx, ly = state.ghost_point_m
     return _FORMAT.pack(
         PEER_STATE_MAGIC, PEER_STATE_VERSION, int(state.status), 0,
         state.vehicle_id, state.seq & 0xFFFFFFFF, state.time_s,
-        x, y, ax, ay, state.heading_rad, state.speed_m_s,
+        x, y, ax, ay, state.heading_rad, state.speed_m_s, lx, ly, state.ghost_radius_m,
     )
 
 
@@ -109,7 +119,7 @@ def decode_peer_state(payload: bytes | bytearray | memoryview) -> PeerState:
     """
     if len(payload) != PEER_STATE_SIZE:
         raise PeerStateError("size", f"{len(payload)} bytes, expected {PEER_STATE_SIZE}")
-    magic, version, status, _, vid, seq, t, x, y, ax, ay, phi, speed = _FORMAT.unpack(payload)
+    magic, version, status, _, vid, seq, t, x, y, ax, ay, phi, speed, lx, ly, lr = _FORMAT.unpack(payload)
     if magic != PEER_STATE_MAGIC:
         raise PeerStateError("magic", f"{magic!r}")
     if version != PEER_STATE_VERSION:
@@ -117,17 +127,18 @@ def decode_peer_state(payload: bytes | bytearray | memoryview) -> PeerState:
     if status & ~_KNOWN_STATUS_BITS:
         raise PeerStateError("status", f"unknown status bits {status:#x}")
     # NaN or inf anywhere makes the sum non-finite; only then is each value looked at
-    if not math.isfinite(t + x + y + ax + ay + phi + speed):
-        values = (t, x, y, ax, ay, phi, speed)
+    if not math.isfinite(t + x + y + ax + ay + phi + speed + lx + ly + lr):
+        values = (t, x, y, ax, ay, phi, speed, lx, ly, lr)
         if not all(math.isfinite(v) for v in values):
             raise PeerStateError("non_finite", f"NaN or inf in {values}")
-    if max(abs(x), abs(y), abs(ax), abs(ay)) > MAX_ABS_COORDINATE_M:
+    if max(abs(x), abs(y), abs(ax), abs(ay), abs(lx), abs(ly)) > MAX_ABS_COORDINATE_M:
         raise PeerStateError("range", f"position beyond {MAX_ABS_COORDINATE_M:g} m")
-    if not (-_FOUR_PI <= phi <= _FOUR_PI and 0.0 <= speed < 1000.0):
-        raise PeerStateError("range", f"heading {phi} rad or speed {speed} m/s out of range")
+    if not (-_FOUR_PI <= phi <= _FOUR_PI and 0.0 <= speed < 1000.0 and 0.0 <= lr <= MAX_ABS_COORDINATE_M):
+        raise PeerStateError("range", f"heading {phi} rad, speed {speed} m/s or ghost radius {lr} m out of range")
     if vid == 0:
         raise PeerStateError("vehicle_id", "vehicle id 0")
-    return PeerState(vid, seq, t, (x, y), (ax, ay), phi, speed, _STATUS_BY_BITS[status])
+    loiter = None if lr == 0.0 and (lx, ly) == (x, y) else (lx, ly)  # none held: the vehicle position, 0
+    return PeerState(vid, seq, t, (x, y), (ax, ay), phi, speed, _STATUS_BY_BITS[status], loiter, lr)
 
 
 # --- The swarm's Zenoh key space (docs/zenoh.md) ------------------------------------------

@@ -84,7 +84,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="constant wind SPEED_M_S,FROM_DEG")
     p.add_argument("--loiter-radius", type=float, default=d.loiter_radius_m, help="WP_LOITER_RAD, m (negative = CCW)")
     p.add_argument("--guided-timeout", type=float, default=d.guided_timeout_s,
-                   help="GUIDED setpoint timeout in simulated s before LOITER (0 = never)")
+                   help="simulated s after the last bank setpoint before GUIDED flies back to its target point (0 = never)")
     p.add_argument("--mode", type=_mode, default=d.initial_mode, help="initial Plane mode")
     p.add_argument("--armed", action="store_true", help="start armed")
     p.add_argument("--ground-start", action="store_true",

@@ -112,7 +112,8 @@ def _guided_change_speed(v: "Vehicle", c: Command) -> int:
     return ACCEPTED
 
 
-def _alt_amsl(v: "Vehicle", frame: int, z: float) -> float | None:
+def alt_amsl(v: "Vehicle", frame: int, z: float) -> float | None:
+    """An altitude in a global frame above mean sea level (None: a frame not taken)."""
     if frame in (mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_FRAME_GLOBAL_INT):
         return z
     if frame in (mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
@@ -127,7 +128,7 @@ def _guided_change_altitude(v: "Vehicle", c: Command) -> int:
         return FAILED
     if not _finite(c.param3, c.z) or c.z in (0.0, -1.0):
         return DENIED
-    alt = _alt_amsl(v, c.frame, c.z)
+    alt = alt_amsl(v, c.frame, c.z)
     if alt is None:
         return DENIED
     v.flight.set_target_alt(alt, climb_rate_m_s=abs(c.param3))
@@ -159,7 +160,7 @@ def _do_reposition(v: "Vehicle", c: Command) -> int:
     radius = c.param3 if math.isfinite(c.param3) and c.param3 != 0.0 else None
     alt = None
     if math.isfinite(c.z) and c.z != 0.0:
-        alt = _alt_amsl(v, c.frame, c.z)
+        alt = alt_amsl(v, c.frame, c.z)
         if alt is None:
             return DENIED
     change_mode = _is_integer(c.param2) and int(c.param2) & mavlink.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE

@@ -1,13 +1,16 @@
 """Flight modes and guidance: the mode, arming, what each mode flies, GUIDED setpoints and their timeout.
 
 The mode chooses the flight model's guidance: GUIDED, LOITER and CIRCLE orbit where the aircraft
-is, RTL and AUTO (no mission) orbit home, the other modes fly wings level. In GUIDED a bank or
-heading setpoint replaces the orbit; when bank setpoints stop for ``SIM_GUIDED_TMO`` simulated
-seconds the aircraft loiters where it is and says so. A heading (GUIDED_CHANGE_HEADING) never
-lapses and latches, as the firmware's: lapsed bank setpoints return to it, a reposition is
-accepted but ignored while it holds, and only a change to another mode ends it. As ArduPlane, every mode change forgets
-the guided speed and altitude (cruise airspeed, the altitude it is at). Mode numbers are
-ArduPlane's (``swarm_agent.autopilots.arduplane``).
+is, RTL and AUTO (no mission) orbit home, the other modes fly wings level. As the firmware's,
+GUIDED keeps a target point (``guided_point_en``): where GUIDED was entered, moved by a
+DO_REPOSITION or a ground station's go-to. A bank or heading setpoint replaces the orbit; a
+reposition while bank setpoints stream moves the point and leaves the bank alone; when bank
+setpoints stop for ``SIM_GUIDED_TMO`` simulated seconds the aircraft, still in GUIDED and
+without a word, flies back to the target point and loiters there. A heading
+(GUIDED_CHANGE_HEADING) never lapses and latches: lapsed bank setpoints return to it, a
+reposition is accepted but ignored while it holds, and only a change to another mode ends it.
+As ArduPlane, every mode change forgets the guided speed and altitude (cruise airspeed, the
+altitude it is at). Mode numbers are ArduPlane's (``swarm_agent.autopilots.arduplane``).
 
 A ground start (``VehicleConfig.ground_start``) begins as the firmware's SITL does: on the
 ground at home, disarmed, in MANUAL; a GPS fix (and UTC in SYSTEM_TIME) at 10 s, the EKF ready at
@@ -34,7 +37,7 @@ from swarm_agent.core.frames import geodetic_to_enu
 log = logging.getLogger("sitl.vehicle")
 
 _MODE = arduplane.MODE_NUMBERS
-MANUAL, LOITER = _MODE["MANUAL"], _MODE["LOITER"]
+MANUAL = _MODE["MANUAL"]
 SUPPORTED_MODES = {_MODE[name] for name in ("MANUAL", "CIRCLE", "STABILIZE", "FBWA", "FBWB", "CRUISE",
                                             "AUTO", "RTL", "LOITER", "TAKEOFF", "GUIDED")}
 #: Modes in which HEARTBEAT says GUIDED_ENABLED; and the one without STABILIZE_ENABLED.
@@ -63,7 +66,6 @@ class Flight:
         self.mparams = self._model_params()
         self.mode = config.initial_mode if config.initial_mode in SUPPORTED_MODES else MANUAL
         self.armed = config.armed
-        self.failsafe = False
         self.setpoint_time_s: float | None = None
         self.heading_hold: model.HeadingHold | None = None  # latched until another mode is entered
         self.on_ground = config.ground_start
@@ -102,7 +104,6 @@ class Flight:
     def set_mode(self, mode: int, reason: str) -> bool:
         if mode not in SUPPORTED_MODES:
             return False
-        self.failsafe = False
         if mode == self.mode:
             return True
         log.info("sysid %d: mode %s -> %s (%s)", self.sysid, arduplane.mode_name(self.mode),
@@ -142,6 +143,8 @@ class Flight:
     def _enter_mode_guidance(self) -> None:
         self.setpoint_time_s = None
         s = self.state
+        self.guided_point_en = (s.east_m, s.north_m)
+        self.guided_radius_m: float | None = None  # WP_LOITER_RAD
         if self.mode in _ORBIT_HERE:
             guidance = self._orbit(s.east_m, s.north_m)  # ArduPlane loiters where it is
         elif self.mode in _ORBIT_HOME:
@@ -171,14 +174,23 @@ class Flight:
         self.setpoint_time_s = self.clock.sim_s
 
     def reposition(self, lat_deg: float, lon_deg: float, alt_m: float | None, radius_m: float | None) -> None:
+        """Move the GUIDED target point (entering GUIDED first if need be); a bank stream goes on."""
         self.set_mode(arduplane.GUIDED, "reposition")
         if self.heading_hold is not None:
             return  # accepted, ignored: the latched heading holds
-        e, n = self.en_of(lat_deg, lon_deg, self.state.alt_m)
-        self.state = replace(self.state, guidance=self._orbit(e, n, radius_m))
-        self.setpoint_time_s = None  # a guided point holds until replaced
+        self.guided_point_en = self.en_of(lat_deg, lon_deg, self.state.alt_m)
+        self.guided_radius_m = radius_m
+        if self.setpoint_time_s is None:  # no bank stream to leave alone: off to the point now
+            self.state = replace(self.state, guidance=self._orbit(*self.guided_point_en, radius_m))
         if alt_m is not None:
             self.set_target_alt(alt_m)
+
+    def target_point_en(self) -> tuple[float, float] | None:
+        """What the autopilot flies to (its next_WP_loc): home in RTL and AUTO (no mission), the
+        target point otherwise; None in MANUAL, where ArduPlane reports none."""
+        if self.mode == MANUAL:
+            return None
+        return self._home_en if self.mode in _ORBIT_HOME else self.guided_point_en
 
     def set_target_airspeed(self, airspeed_m_s: float) -> None:
         self.state = replace(self.state, target_airspeed_m_s=airspeed_m_s)
@@ -203,7 +215,7 @@ class Flight:
         tmo = self.params.value("SIM_GUIDED_TMO")
         if (self.in_guided() and self.setpoint_time_s is not None and tmo > 0.0
                 and self.clock.sim_s - self.setpoint_time_s > tmo):
-            self._setpoint_timeout(tmo)
+            self._setpoint_lapsed()
         self.state = model.step(self.state, self.mparams, self.clock.dt_s)
 
     def _takeoff_done_alt_m(self) -> float:
@@ -221,13 +233,11 @@ class Flight:
         self._notify(mavlink.MAV_SEVERITY_INFO, "Takeoff started")
         return True
 
-    def _setpoint_timeout(self, tmo: float) -> None:
-        if self.heading_hold is not None:  # back to the latched heading, still GUIDED
-            self.state = replace(self.state, guidance=self.heading_hold)
-            self.setpoint_time_s = None
-            return
-        self.set_mode(LOITER, "guided setpoint timeout")
-        self.failsafe = True
-        text = f"GUIDED setpoints lost {tmo:g}s: LOITER"
-        log.warning("sysid %d: %s", self.sysid, text)
-        self._notify(mavlink.MAV_SEVERITY_WARNING, text)
+    def _setpoint_lapsed(self) -> None:
+        """Still GUIDED, and silent as the firmware: back to the latched heading if one holds,
+        otherwise back to the target point, to loiter there."""
+        self.setpoint_time_s = None
+        guidance = self.heading_hold or self._orbit(*self.guided_point_en, self.guided_radius_m)
+        self.state = replace(self.state, guidance=guidance)
+        log.info("sysid %d: GUIDED setpoints lapsed: %s", self.sysid,
+                 "heading hold" if self.heading_hold else "to the target point")

@@ -50,8 +50,8 @@ class SitlRunner:
                 if received:  # physics up to now first: a command acts from its arrival on
                     for _ in range(min(self.clock.steps_due(), _MAX_STEPS_PER_ITERATION)):
                         self._step()
-                for ep, _peer, msg in received:
-                    by_endpoint[id(ep)].handle(msg)
+                for ep, peer, msg in received:
+                    by_endpoint[id(ep)].handle(msg, peer)
                 iteration += 1
                 if iteration % _HOUSEKEEPING_PERIOD == 0:
                     for ep in endpoints:

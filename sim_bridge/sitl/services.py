@@ -4,6 +4,8 @@ message, in ``HANDLERS`` (message id -> function of the vehicle and the message)
 Parameters are read, listed and set as ArduPilot does: the PARAM_VALUE is the acknowledgement,
 with the old value when a set is refused. The mission is always empty, and MAVFTP answers every
 request with a NAK (no file system), so that ground stations fall back to the plain protocols.
+A mission item with ``current = 2`` is a ground station's GUIDED go-to (MAVProxy's ``guided``):
+in GUIDED it moves the target point, as a DO_REPOSITION does; elsewhere it is an error.
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
+from sim_bridge.sitl.commands import alt_amsl
 from sim_bridge.sitl.transport import mavlink
 
 if TYPE_CHECKING:
@@ -91,6 +94,22 @@ def _mission_request(v: "Vehicle", msg) -> None:
         v.send(v.enc.mission_item_encode(*target, home.lat_deg, home.lon_deg, home.alt_m, mavlink.MAV_MISSION_TYPE_MISSION))
 
 
+GUIDED_GO_TO = 2  # MISSION_ITEM(_INT).current: "a guided mode waypoint, not for the mission"
+
+
+def _mission_item(v: "Vehicle", msg) -> None:
+    if msg.current != GUIDED_GO_TO:
+        return  # no mission upload is under way: nothing to take it into
+    scale = 1e-7 if msg.get_type() == "MISSION_ITEM_INT" else 1.0
+    lat, lon = msg.x * scale, msg.y * scale
+    alt = alt_amsl(v, msg.frame, msg.z)
+    if not v.flight.in_guided() or alt is None or not (-90 <= lat <= 90 and -180 <= lon <= 180):
+        _mission_ack(v, msg, mavlink.MAV_MISSION_ERROR)
+        return
+    v.flight.reposition(lat, lon, alt, None)
+    _mission_ack(v, msg, mavlink.MAV_MISSION_ACCEPTED)
+
+
 def _timesync(v: "Vehicle", msg) -> None:
     if msg.tc1 == 0:
         v.send(v.enc.timesync_encode(int(v.clock.sim_s * 1e9), msg.ts1))
@@ -116,6 +135,8 @@ HANDLERS: dict[int, Callable[["Vehicle", object], None]] = {
     mavlink.MAVLINK_MSG_ID_MISSION_CLEAR_ALL: _mission_clear_all,
     mavlink.MAVLINK_MSG_ID_MISSION_REQUEST: _mission_request,
     mavlink.MAVLINK_MSG_ID_MISSION_REQUEST_INT: _mission_request,
+    mavlink.MAVLINK_MSG_ID_MISSION_ITEM: _mission_item,
+    mavlink.MAVLINK_MSG_ID_MISSION_ITEM_INT: _mission_item,
     mavlink.MAVLINK_MSG_ID_TIMESYNC: _timesync,
     mavlink.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL: _file_transfer_protocol,
 }

@@ -50,10 +50,10 @@ class Nav:
     sysid: int
     mode: int  # ArduPlane custom_mode
     armed: bool
-    failsafe: bool
     gps_fix: bool  # a 3D fix, and UTC with it (a ground start waits for it, flight.py)
     ekf_ready: bool
     prearm_ok: bool
+    target: tuple[float, float, float] | None  # lat, lon, alt AMSL of what it flies to (None in MANUAL)
 
 
 def snapshot(flight: Flight, clock: SimClock) -> Nav:
@@ -63,6 +63,11 @@ def snapshot(flight: Flight, clock: SimClock) -> Nav:
     origin = c.frame_origin
     lat, lon, _ = enu_to_geodetic(s.east_m, s.north_m, s.alt_m - origin.alt_m, origin)
     ve, vn = s.ground_velocity_en(p)
+    target_en = flight.target_point_en()
+    target = None
+    if target_en is not None:
+        t_lat, t_lon, _ = enu_to_geodetic(target_en[0], target_en[1], s.target_alt_m - origin.alt_m, origin)
+        target = (float(t_lat), float(t_lon), s.target_alt_m)
     if c.swarm_origin is None:
         x_n, y_e = s.north_m, s.east_m
     else:
@@ -75,8 +80,8 @@ def snapshot(flight: Flight, clock: SimClock) -> Nav:
         bank_rad=s.bank_rad, roll_rate_rad_s=s.roll_rate_rad_s, yaw_rate_rad_s=s.yaw_rate_rad_s,
         airspeed_m_s=s.airspeed_m_s, groundspeed_m_s=math.hypot(ve, vn),
         home_lat_deg=c.home.lat_deg, home_lon_deg=c.home.lon_deg, home_alt_m=c.home.alt_m,
-        sysid=flight.sysid, mode=flight.mode, armed=flight.armed, failsafe=flight.failsafe,
-        gps_fix=flight.gps_fix(), ekf_ready=flight.ekf_ready(), prearm_ok=flight.prearm_ok())
+        sysid=flight.sysid, mode=flight.mode, armed=flight.armed,
+        gps_fix=flight.gps_fix(), ekf_ready=flight.ekf_ready(), prearm_ok=flight.prearm_ok(), target=target)
 
 
 def _cdeg(angle_rad: float) -> int:
@@ -118,6 +123,18 @@ def _vfr_hud(mav, n: Nav):
     return mav.vfr_hud_encode(n.airspeed_m_s, n.groundspeed_m_s,
                               int(round(math.degrees(n.heading_rad))) % 360,
                               50 if n.armed else 0, n.alt_amsl_m, -n.vel_down_m_s)
+
+
+_TARGET_POSITION_ONLY = 0xFFF8  # ArduPlane's type mask: every field but x, y, z ignored
+
+
+def _position_target_global_int(mav, n: Nav):
+    if n.target is None:
+        return None
+    lat, lon, alt = n.target
+    return mav.position_target_global_int_encode(n.boot_ms, mavlink.MAV_FRAME_GLOBAL, _TARGET_POSITION_ONLY,
+                                                 int(round(lat * 1e7)), int(round(lon * 1e7)), alt,
+                                                 0, 0, 0, 0, 0, 0, 0, 0)
 
 
 def _gps_raw_int(mav, n: Nav):
@@ -171,8 +188,7 @@ def _heartbeat(mav, n: Nav):
         base |= mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED
     if n.armed:
         base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
-    status = (mavlink.MAV_STATE_CRITICAL if n.failsafe
-              else mavlink.MAV_STATE_ACTIVE if n.armed else mavlink.MAV_STATE_STANDBY)
+    status = mavlink.MAV_STATE_ACTIVE if n.armed else mavlink.MAV_STATE_STANDBY
     return mav.heartbeat_encode(mavlink.MAV_TYPE_FIXED_WING, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
                                 base, n.mode, status)
 
@@ -195,6 +211,7 @@ _BUILDERS = {
     mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: _local_position_ned,
     mavlink.MAVLINK_MSG_ID_ATTITUDE: _attitude,
     mavlink.MAVLINK_MSG_ID_VFR_HUD: _vfr_hud,
+    mavlink.MAVLINK_MSG_ID_POSITION_TARGET_GLOBAL_INT: _position_target_global_int,
     mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: _gps_raw_int,
     mavlink.MAVLINK_MSG_ID_SYS_STATUS: _sys_status,
     mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT: _ekf_status_report,

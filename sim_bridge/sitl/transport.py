@@ -44,7 +44,7 @@ class RxStats:
     malformed: int = 0
     truncated: int = 0
     unknown_msg: int = 0
-    other_target: int = 0
+    other_target: int = 0  # addressed to another system or component: not acted on, passed on
     bad_command: int = 0
     unsupported_command: int = 0
     bad_setpoint: int = 0
@@ -309,6 +309,12 @@ class Endpoint:
             held, self._held = self._held, None
             if held:
                 self.send(held[0] if len(held) == 1 else b"".join(held))
+
+    def forward(self, data: bytes, source: Peer) -> None:
+        """Pass a frame on to every peer but the one it came from (ArduPilot's routing between
+        its links: a ground station reaches the companion computer through the autopilot)."""
+        for peer in [p for p in self.peers.values() if p is not source]:
+            self.send(data, only=peer)
 
     def send(self, data: bytes, only: Peer | None = None) -> None:
         if only is None and self._held is not None:

@@ -131,22 +131,22 @@ class Vehicle:
         self._after_ack.append(fn)
 
     # ----------------------------------------------------------------- receiving
-    def handle(self, msg) -> None:
-        """Process one received, well-formed message."""
+    def handle(self, msg, source=None) -> None:
+        """Process one received, well-formed message (from ``source``, a peer of the endpoint)."""
         try:
-            self._handle(msg)
+            self._handle(msg, source)
         except Exception:  # a message that breaks a handler is bad input, never a crash
             log.exception("sysid %d: error handling %s", self.sysid, msg.get_type())
             self.counter.count("malformed", f"{msg.get_type()} raised in its handler")
 
-    def _handle(self, msg) -> None:
+    def _handle(self, msg, source) -> None:
         ts = getattr(msg, "target_system", None)
-        if ts is not None and ts not in (0, self.sysid):
-            self.counter.count("other_target", f"{msg.get_type()} for system {ts}")
-            return
         tc = getattr(msg, "target_component", None)
-        if tc is not None and tc not in (0, COMPONENT_ID):
-            self.counter.count("other_target", f"{msg.get_type()} for component {tc}")
+        other_system = ts is not None and ts not in (0, self.sysid)
+        if other_system or (tc is not None and tc not in (0, COMPONENT_ID)):
+            self.counter.count("other_target", f"{msg.get_type()} for {ts}/{tc}")
+            if source is not None:
+                self.endpoint.forward(msg.get_msgbuf(), source)
             return
         handler = _HANDLERS.get(msg.get_msgId())
         if handler is not None:

@@ -25,6 +25,7 @@ from pymavlink import mavutil  # noqa: E402  (after the link, which selects MAVL
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
 from swarm_agent.autopilots.base import AutopilotStatus, CommandRequest, Envelope, SetpointLoss  # noqa: E402
+from swarm_agent.core.frames import enu_to_geodetic  # noqa: E402
 from swarm_agent.messages import Setpoint  # noqa: E402
 
 MODE_NAMES: dict[int, str] = dict(mavutil.mode_mapping_apm)  # custom_mode -> name
@@ -41,7 +42,10 @@ ATTITUDE_TYPE_MASK = (
 GUIDED_REQUEST = CommandRequest(mavlink.MAV_CMD_DO_SET_MODE, (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, GUIDED),
                                 label="GUIDED")
 SETPOINT_LAPSE_S = 3.0  # SET_ATTITUDE_TARGET's override lapses this long after the last one
+ROLL_RESPONSE_S = 0.3  # then the roll leaves the setpoint after its dead time (measured 3.14-3.24 s in all)
+LOITER_RADIUS_EXCESS_M = 15.0  # flown beyond |WP_LOITER_RAD|: measured 92.4 m at 80, 158.2 at 150, 306.8 at 300
 LOITER_RADIUS_PARAM = "WP_LOITER_RAD"
+GCS_FAILSAFE_PARAMS = ("FS_GCS_ENABL", "FS_LONG_ACTN")  # on, and its action (0: continue, in GUIDED)
 ENVELOPE_PARAMS = (("bank_limit_deg", "ROLL_LIMIT_DEG"), ("airspeed_min_m_s", "AIRSPEED_MIN"),
                    ("airspeed_max_m_s", "AIRSPEED_MAX"), ("stall_prevention", "STALL_PREVENTION"))
 SPEED_TYPE_AIRSPEED = 0  # GUIDED_CHANGE_SPEED param1
@@ -66,6 +70,16 @@ def speed_and_altitude_requests(airspeed_m_s: float, altitude_amsl_m: float) -> 
         CommandRequest(mavlink.MAV_CMD_GUIDED_CHANGE_ALTITUDE, (0, 0, 0, 0, 0, 0, altitude_amsl_m),
                        frame=mavlink.MAV_FRAME_GLOBAL),
     )
+
+
+def reposition_request(lat_deg: float, lon_deg: float, altitude_amsl_m: float) -> CommandRequest:
+    """DO_REPOSITION as COMMAND_INT in MAV_FRAME_GLOBAL: p1 = -1 (speed unchanged), p2 = 0 (no
+    mode change: refused outside GUIDED), p3 = 0 (WP_LOITER_RAD), p4 = 0 (clockwise unless
+    WP_LOITER_RAD says otherwise). In GUIDED it moves the target point and leaves a roll stream
+    alone (measured on 4.6.3)."""
+    return CommandRequest(mavlink.MAV_CMD_DO_REPOSITION,
+                          (-1, 0, 0, 0, round(lat_deg * 1e7), round(lon_deg * 1e7), altitude_amsl_m),
+                          frame=mavlink.MAV_FRAME_GLOBAL)
 
 
 def attitude_target(setpoint: Setpoint, system_id: int):
@@ -93,7 +107,15 @@ class ArduPlane(AutopilotLink):
         self.status = AutopilotStatus("GUIDED", True, self.armed)
 
     def setpoint_loss(self) -> SetpointLoss:
-        return SetpointLoss(SETPOINT_LAPSE_S, abs(self.read_parameter(LOITER_RADIUS_PARAM)))
+        """The lapse and the loiter ArduPlane 4.6.3 flies, and whether its GCS failsafe would fly
+        it elsewhere (docs/mavlink.md, "When the agent stops", "The autopilot's own reaction")."""
+        enabled, action = (self.read_parameter(name) for name in GCS_FAILSAFE_PARAMS)
+        elsewhere = ""
+        if enabled != 0 and action != 0:
+            elsewhere = (f"FS_GCS_ENABL = {enabled:g} with FS_LONG_ACTN = {action:g}: losing the ground station "
+                         "takes the aircraft out of GUIDED, away from its loiter point (FS_LONG_ACTN = 0 keeps it)")
+        return SetpointLoss(SETPOINT_LAPSE_S + ROLL_RESPONSE_S,
+                            abs(self.read_parameter(LOITER_RADIUS_PARAM)) + LOITER_RADIUS_EXCESS_M, elsewhere)
 
     def envelope(self) -> Envelope:
         """ROLL_LIMIT_DEG, AIRSPEED_MIN / MAX and STALL_PREVENTION."""
@@ -105,6 +127,10 @@ class ArduPlane(AutopilotLink):
         """Asked for at every engagement: ArduPlane forgets both at every mode change (its
         guided targets are reset on entering any mode)."""
         return speed_and_altitude_requests(airspeed_m_s, self.origin.alt_m + altitude_m)
+
+    def guided_target_requests(self, position_m: tuple[float, float], altitude_m: float) -> tuple[CommandRequest, ...]:
+        lat, lon, alt = enu_to_geodetic(position_m[0], position_m[1], altitude_m, self.origin)
+        return (reposition_request(float(lat), float(lon), float(alt)),)
 
     def hold_speed_and_altitude(self, airspeed_m_s: float, altitude_m: float) -> None:
         self.require(self.speed_and_altitude_requests(airspeed_m_s, altitude_m))

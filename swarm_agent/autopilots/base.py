@@ -62,10 +62,13 @@ class AutopilotStatus:
 @dataclass(frozen=True)
 class SetpointLoss:
     """What the aircraft does when the agent's setpoints stop: it flies on for ``lapse_s`` of
-    autopilot time, then loiters at ``loiter_radius_m`` (the ghost its peers keep clear of)."""
+    autopilot time, then loiters at ``loiter_radius_m`` around its GUIDED target point (the
+    ghost its peers keep clear of). ``elsewhere`` names a setting of the autopilot that would
+    take it away from there instead (empty: none)."""
 
     lapse_s: float
     loiter_radius_m: float
+    elsewhere: str = ""
 
 
 @dataclass(frozen=True)
@@ -81,6 +84,39 @@ class Envelope:
 
     def name(self, field: str) -> str:
         return dict(self.names).get(field, field)
+
+
+@dataclass(frozen=True)
+class GuidedTarget:
+    """Where the autopilot says it flies to: its GUIDED target point, the centre of the loiter it
+    returns to when setpoints lapse (East-North metres in the swarm frame, swarm time)."""
+
+    swarm_time_s: float
+    position_m: tuple[float, float]
+
+
+class Intent(enum.Enum):
+    """What an operator's command to the agent asks (docs/mavlink.md, "Operator handoff")."""
+
+    HAND_BACK = "hand back"  # the agent may command again
+    TAKE_OVER = "take over"  # someone else commands: the agent stops
+    UNSUPPORTED = "unsupported"
+
+
+class Answer(enum.Enum):
+    ACCEPTED = "accepted"
+    REJECTED = "temporarily rejected"  # not now (e.g. the aircraft is not in GUIDED)
+    UNSUPPORTED = "unsupported"
+
+
+@dataclass(frozen=True)
+class OperatorCommand:
+    """A command a ground station addressed to the agent itself (its own component)."""
+
+    intent: Intent
+    command: int  # as sent, for the answer
+    source_system: int
+    source_component: int
 
 
 class CompanionStatus(enum.Enum):
@@ -112,6 +148,10 @@ class Autopilot(Protocol):
     @property
     def armed(self) -> bool:
         """As the last heartbeat said."""
+
+    @property
+    def guided_target(self) -> GuidedTarget | None:
+        """The autopilot's last report of its target point (None before the first)."""
 
     def open(self) -> None:
         """Connect: one bounded attempt (AutopilotError of kind NO_LINK if it fails)."""
@@ -148,6 +188,16 @@ class Autopilot(Protocol):
 
     def speed_and_altitude_requests(self, airspeed_m_s: float, altitude_m: float) -> tuple[CommandRequest, ...]:
         """The requests of ``hold_speed_and_altitude``, for the loop to send at every engagement."""
+
+    def guided_target_requests(self, position_m: tuple[float, float], altitude_m: float) -> tuple[CommandRequest, ...]:
+        """Move the GUIDED target point here (swarm frame; altitude above the swarm origin) without
+        touching the setpoints that stream, and never changing the mode."""
+
+    def operator_commands(self) -> list[OperatorCommand]:
+        """The commands addressed to the agent read since the last call."""
+
+    def answer(self, command: OperatorCommand, answer: Answer) -> None:
+        """COMMAND_ACK to the ground station that sent ``command``, from the agent's component."""
 
     def send_requests(self, requests: tuple[CommandRequest, ...]) -> None:
         """Send each once, without waiting (AutopilotError of kind NO_LINK without a connection)."""

@@ -24,6 +24,7 @@ class AgentSettings:
     heartbeat_timeout_s: float = 3.0  # wall seconds without a heartbeat: link lost
     telemetry_timeout_s: float = 0.5  # wall seconds without a position: stop commanding
     peer_stale_after_s: float = 0.5  # swarm seconds without a peer state: ghost (neighbours.py)
+    reposition_period_s: float = 1.0  # swarm seconds between moves of the GUIDED target under the aircraft
     publish_rate_hz: float = 20.0
     mission_start_s: float | None = None  # swarm time of the trajectories' t = 0 (None: first engaged tick)
     signing_key_hex: str | None = None
@@ -49,7 +50,7 @@ class AgentSettings:
                 out.append(Violation("positive", f"{where}.{name}: must be a number > 0, got {value!r}"))
 
         for name in ("control_rate_hz", "heartbeat_timeout_s", "telemetry_timeout_s",
-                     "peer_stale_after_s", "publish_rate_hz", "bank_limit_deg", "altitude_m", "turn_efficiency"):
+                     "peer_stale_after_s", "reposition_period_s", "publish_rate_hz", "bank_limit_deg", "altitude_m", "turn_efficiency"):
             positive(name)
         if self.engage not in ENGAGE_MODES:
             out.append(Violation("engage", f"{where}.engage: one of {ENGAGE_MODES}, got {self.engage!r}"))

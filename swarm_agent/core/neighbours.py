@@ -23,40 +23,39 @@ Range
 
 Silent-peer failsafe
     An aircraft whose agent stopped (crashed, frozen, lost its link) is still in the air. Its
-    autopilot keeps the last setpoint until its GUIDED timeout and then loiters around where it
-    was. Its auxiliary system is no longer maintained, so the last auxiliary position it sent
-    describes nothing any more. Therefore a peer that is *stale* (no accepted state for more
-    than ``stale_after_s``) or *departed* (liveliness token gone) becomes a **ghost**:
+    autopilot keeps the last setpoint until it lapses and then flies to its GUIDED target
+    point and loiters there: the *loiter point* the agent kept under its aircraft and shared
+    (``PeerState.loiter_point_m``). Its auxiliary system is no longer maintained, so the last
+    auxiliary position it sent describes nothing any more. Therefore a peer that is *stale*
+    (no accepted state for more than ``stale_after_s``) or *departed* (liveliness token gone)
+    becomes a **ghost**:
 
-    * its auxiliary in the view is placed at the peer's last reported *vehicle* position, the
-      centre of where it will loiter, and stays there until the peer is heard again;
+    * its auxiliary in the view is placed at the peer's last reported loiter point (its
+      vehicle position if it held none) and stays there until the peer is heard again;
     * it is never dropped by age: an aircraft in the air is never simply forgotten. The view
       marks it (``ghost``), reports its age (``ages_s``), and ``stats()`` counts transitions;
     * a fresh state (accepted by the ordering rule above) makes it a normal neighbour again.
 
     A peer that is still heard but says its aircraft is not following its auxiliary
     (``TELEMETRY_STALE`` or ``AUTOPILOT_LINK_LOST`` in its status: the agent is not commanding,
-    the autopilot is on its last setpoint and its own GUIDED timeout) is in the same physical
-    situation and is treated the same way: a ghost at the vehicle position it reports, until a
-    state without those flags arrives.
+    the autopilot is on its last setpoint until it lapses) is in the same physical situation
+    and is treated the same way, until a state without those flags arrives.
 
     Why this keeps separation: the controller keeps our auxiliary at least r_alpha from every
     neighbour auxiliary, here the ghost point, and our aircraft stays within r_B of our
     auxiliary, so our aircraft stays at least r_alpha - r_B from the ghost point. The ghost
-    aircraft stays within v * t_lapse + loiter radius of that point (it flies at most
-    v * t_lapse on its last setpoint, then circles there). Separation r is therefore kept as
-    long as v * t_lapse + loiter radius <= r_alpha - r - max r_B (at least max r_B, by the
-    parameter rule r_alpha >= r + 2 max r_B); ``check_ghost_margin`` checks it, for
-    ``swarm-sim check`` with the simulated autopilot's timeout and loiter radius, and at agent
-    start-up with what the real autopilot says (docs/zenoh.md, "Neighbour table").
+    aircraft stays within ``ghost_stray_m`` of that point. Separation r is therefore kept as
+    long as that is <= r_alpha - r - max r_B (at least max r_B, by the parameter rule
+    r_alpha >= r + 2 max r_B); ``check_ghost_margin`` checks it, for ``swarm-sim check`` with
+    the simulated autopilot's, and at agent start-up with what the real autopilot says
+    (docs/zenoh.md, "Neighbour table").
 
     Limits of the argument, for whoever sets the parameters: (1) during the first
     ``stale_after_s`` after the last message the frozen auxiliary is still used, and the silent
     aircraft may already be up to r_B + v * stale_after_s from it; (2) when a peer turns into a
-    ghost its auxiliary moves by up to r_B (from its last auxiliary to its last vehicle
-    position), so our auxiliary can momentarily be as close as r_alpha - r_B to the ghost point
-    and the avoidance term has to push it back out. Both windows are short, and the check is
-    only as good as the GUIDED timeout and loiter radius configured on the autopilots.
+    ghost its auxiliary moves by up to r_B + v * t_reposition (from its last auxiliary to its
+    loiter point), so our auxiliary can momentarily be that much closer to the ghost point and
+    the avoidance term has to push it back out. Both windows are short.
 """
 
 from __future__ import annotations
@@ -81,26 +80,40 @@ def ghost_margin_m(geometry: SwarmGeometry, max_r_b_m: float) -> float:
     return geometry.r_alpha_m - geometry.safe_distance_m - max_r_b_m
 
 
+def ghost_stray_m(speed_m_s: float, lapse_s: float, reposition_period_s: float, loiter_radius_m: float,
+                  turn_radius_m: float) -> float:
+    """How far a silent aircraft may get from its ghost point, the GUIDED target point its agent
+    last set under it: that point is up to ``reposition_period_s`` old, the aircraft flies
+    ``lapse_s`` more on its last setpoint at ``speed_m_s``, then turns back (a turn of at least
+    ``turn_radius_m``, the bank limit's, takes it up to two turn radii further out) or joins its
+    loiter of ``loiter_radius_m`` (the radius flown):
+    ``v (t_lapse + t_reposition) + max(loiter radius, 2 turn radii)``. On ArduPlane 4.6.3 the
+    largest distance measured after a lapse was 175 m against this bound's 185 m (22 m/s,
+    loiter 80 m flown at 92 m, 1 s period), 193 m against 254 m with a 150 m loiter."""
+    return speed_m_s * (lapse_s + reposition_period_s) + max(loiter_radius_m, 2.0 * turn_radius_m)
+
+
 def check_ghost_margin(geometry: SwarmGeometry, max_r_b_m: float, who: str, speed_m_s: float,
-                       lapse_s: float, loiter_radius_m: float) -> list[Violation]:
+                       lapse_s: float, reposition_period_s: float, loiter_radius_m: float,
+                       turn_radius_m: float) -> list[Violation]:
     """A warning when ``who``, once silent, could stray further from its ghost point than
-    ``ghost_margin_m``: it flies on for ``lapse_s`` after its last setpoint (``inf``: a hold
-    that never lapses), at ``speed_m_s``, then loiters at ``loiter_radius_m``. A value that is
-    not a number >= 0 (an autopilot's parameter can be anything) is warned of too: the margin
-    cannot be checked."""
+    ``ghost_margin_m`` (``ghost_stray_m``). A value that is not a number >= 0 (an autopilot's
+    parameter can be anything) is warned of too: the margin cannot be checked."""
     margin = ghost_margin_m(geometry, max_r_b_m)
-    values = {"speed_m_s": speed_m_s, "lapse_s": lapse_s, "loiter_radius_m": loiter_radius_m}
+    values = {"speed_m_s": speed_m_s, "lapse_s": lapse_s, "reposition_period_s": reposition_period_s,
+              "loiter_radius_m": loiter_radius_m, "turn_radius_m": turn_radius_m}
     bad = [f"{name} = {value!r}" for name, value in values.items() if math.isnan(value) or value < 0.0]
     if bad:
         text = f"{who}: {', '.join(bad)}: the ghost margin ({margin:.4g} m) cannot be checked"
         return [Violation("ghost_margin", text, severity="warn")]
-    stray = speed_m_s * lapse_s + loiter_radius_m
+    stray = ghost_stray_m(speed_m_s, lapse_s, reposition_period_s, loiter_radius_m, turn_radius_m)
     if stray <= margin * (1.0 + RULE_TOLERANCE):
         return []
     return [Violation(
         "ghost_margin",
-        f"{who}: once silent it may stray v t + loiter radius = {speed_m_s:g} m/s x {lapse_s:g} s + "
-        f"{loiter_radius_m:g} m = {stray:.4g} m from its ghost point, more than r_alpha - r - max r_B = "
+        f"{who}: once silent it may stray v (t_lapse + t_reposition) + max(loiter radius, 2 turn radii) = "
+        f"{speed_m_s:g} m/s x ({lapse_s:g} + {reposition_period_s:g}) s + max({loiter_radius_m:.4g}, "
+        f"2 x {turn_radius_m:.4g}) m = {stray:.4g} m from its ghost point, more than r_alpha - r - max r_B = "
         f"{margin:.4g} m: separation from it is not guaranteed while its agent is silent",
         severity="warn",
     )]
@@ -217,7 +230,7 @@ class NeighbourTable:
                 continue
             ids.append(vid)
             pos.append(p)
-            aux.append(p if is_ghost else peer.state.aux_position_m)
+            aux.append(peer.state.ghost_point_m if is_ghost else peer.state.aux_position_m)
             ages.append(age)
             ghost.append(is_ghost)
             status.append(int(peer.state.status))
@@ -252,4 +265,4 @@ class NeighbourTable:
         peer.ghost = ghost
 
 
-__all__ = ["GHOST_STATUS", "NeighbourTable", "NeighbourView", "check_ghost_margin", "ghost_margin_m"]
+__all__ = ["GHOST_STATUS", "NeighbourTable", "NeighbourView", "check_ghost_margin", "ghost_margin_m", "ghost_stray_m"]

@@ -20,7 +20,15 @@ os.environ.setdefault("MAVLINK20", "1")  # before pymavlink: MAVLink 2 framing f
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
-from swarm_agent.autopilots.base import AutopilotStatus, CommandRequest, CompanionStatus  # noqa: E402
+from swarm_agent.autopilots.base import (  # noqa: E402
+    Answer,
+    AutopilotStatus,
+    CommandRequest,
+    CompanionStatus,
+    GuidedTarget,
+    Intent,
+    OperatorCommand,
+)
 from swarm_agent.core.frames import (  # noqa: E402
     GeoOrigin,
     geodetic_to_enu,
@@ -125,6 +133,31 @@ def telemetry(position, origin: GeoOrigin, boot_to_swarm: float | None, yaw_rate
     )
 
 
+def guided_target(target, origin: GeoOrigin, boot_to_swarm: float | None) -> GuidedTarget | None:
+    """POSITION_TARGET_GLOBAL_INT (ArduPlane: its next_WP_loc, the GUIDED target point in GUIDED)
+    -> GuidedTarget; None without a time base or a point."""
+    if boot_to_swarm is None or (target.lat_int == 0 and target.lon_int == 0):
+        return None
+    east, north, _ = geodetic_to_enu(target.lat_int / 1e7, target.lon_int / 1e7, origin.alt_m, origin)
+    return GuidedTarget(target.time_boot_ms / 1e3 + boot_to_swarm, (float(east), float(north)))
+
+
+def operator_command(msg, system_id: int, component_id: int) -> OperatorCommand | None:
+    """A COMMAND_LONG addressed to the agent (its system and component) -> OperatorCommand.
+
+    DO_GUIDED_MASTER (221) names who commands GUIDED: p1 = system id, p2 = component id. The
+    agent's own ids hand GUIDED back to it; any other ids take it over."""
+    if msg.target_system not in (0, system_id) or msg.target_component != component_id:
+        return None
+    if msg.command != mavlink.MAV_CMD_DO_GUIDED_MASTER:
+        intent = Intent.UNSUPPORTED
+    elif (msg.param1, msg.param2) == (system_id, component_id):
+        intent = Intent.HAND_BACK
+    else:
+        intent = Intent.TAKE_OVER
+    return OperatorCommand(intent, msg.command, msg.get_srcSystem(), msg.get_srcComponent())
+
+
 def is_autopilot_heartbeat(heartbeat) -> bool:
     """The autopilot's own (component 1), not a ground station's relayed with its system id."""
     return heartbeat.get_srcComponent() == mavlink.MAV_COMP_ID_AUTOPILOT1 and heartbeat.type != mavlink.MAV_TYPE_GCS
@@ -193,16 +226,29 @@ def param_name(param_value) -> str:
 
 
 def stream_requests(rate_hz: float) -> tuple[CommandRequest, ...]:
-    """SET_MESSAGE_INTERVAL: position and attitude at ``rate_hz``, the clock at 1 Hz."""
+    """SET_MESSAGE_INTERVAL: position, attitude and the GUIDED target at ``rate_hz`` (the target
+    with every position keeps short the time in which a ground station's go-to could land
+    unseen before the agent's next reposition), the clock at 1 Hz."""
     interval_us = 1e6 / rate_hz
     return tuple(
         CommandRequest(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, (msg_id, interval))
         for msg_id, interval in (
             (mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, interval_us),
             (mavlink.MAVLINK_MSG_ID_ATTITUDE, interval_us),
+            (mavlink.MAVLINK_MSG_ID_POSITION_TARGET_GLOBAL_INT, interval_us),
             (mavlink.MAVLINK_MSG_ID_SYSTEM_TIME, 1e6),
         )
     )
+
+
+_RESULTS = {Answer.ACCEPTED: mavlink.MAV_RESULT_ACCEPTED, Answer.REJECTED: mavlink.MAV_RESULT_TEMPORARILY_REJECTED,
+            Answer.UNSUPPORTED: mavlink.MAV_RESULT_UNSUPPORTED}
+
+
+def command_ack(command: OperatorCommand, answer: Answer):
+    """The agent's COMMAND_ACK to whoever sent ``command``."""
+    return mavlink.MAVLink_command_ack_message(command.command, _RESULTS[answer], 0, 0, command.source_system,
+                                               command.source_component)
 
 
 def companion_heartbeat(status: CompanionStatus):

@@ -29,11 +29,14 @@ from pymavlink import mavutil  # noqa: E402  (after the codec, which selects MAV
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
 from swarm_agent.autopilots.base import (  # noqa: E402
+    Answer,
     AutopilotError,
     AutopilotStatus,
     CommandRequest,
     CompanionStatus,
     ErrorKind,
+    GuidedTarget,
+    OperatorCommand,
 )
 from swarm_agent.core.frames import GeoOrigin  # noqa: E402
 from swarm_agent.messages import Setpoint, Telemetry  # noqa: E402
@@ -86,6 +89,8 @@ class AutopilotLink(abc.ABC):
         self._acks: dict[int, int] = {}
         self._params: dict[str, float] = {}  # PARAM_VALUEs heard, by name
         self.answers: dict[int, list[int]] = {}  # MAV_RESULTs per command sent by send_requests
+        self.guided_target: GuidedTarget | None = None  # the last POSITION_TARGET_GLOBAL_INT
+        self._operator_commands: list[OperatorCommand] = []
 
     @abc.abstractmethod
     def heartbeat_status(self, heartbeat) -> AutopilotStatus:
@@ -234,6 +239,13 @@ class AutopilotLink(abc.ABC):
         if kind == "BAD_DATA":
             self.counters["bad_data"] += 1
             return None
+        if kind == "COMMAND_LONG":  # from a ground station (its own system id), routed to us
+            command = codec.operator_command(msg, self.settings.system_id, self.settings.component_id)
+            if command is None:
+                self.counters["commands_for_others"] += 1
+            else:
+                self._operator_commands.append(command)
+            return None
         if msg.get_srcSystem() != self.settings.system_id:
             self.counters["other_system"] += 1
             return None
@@ -261,9 +273,22 @@ class AutopilotLink(abc.ABC):
                 self.counters["bad_attitude"] += 1
             else:
                 self._add_attitude(msg.time_boot_ms, yaw_rate)
+        elif kind == "POSITION_TARGET_GLOBAL_INT":
+            target = codec.guided_target(msg, self.origin, self._boot_to_swarm_s)
+            if target is not None and (self.guided_target is None
+                                       or target.swarm_time_s >= self.guided_target.swarm_time_s):
+                self.guided_target = target
         elif kind == "GLOBAL_POSITION_INT":
             return msg, self._boot_to_swarm_s, self.status
         return None
+
+    def operator_commands(self) -> list[OperatorCommand]:
+        out, self._operator_commands = self._operator_commands, []
+        return out
+
+    def answer(self, command: OperatorCommand, answer: Answer) -> None:
+        if self.conn is not None:
+            self._send(codec.command_ack(command, answer))
 
     def _add_attitude(self, time_boot_ms: int, yaw_rate_rad_s: float) -> None:
         attitudes = self._attitudes

@@ -48,6 +48,7 @@ def _arduplane(log_dir, up: bool = True):
         raise
     client = AutopilotClient(conn, SYSID)
     client.bring_up = record
+    client.companion_url = f"tcp:127.0.0.1:{sitl.options.companion_port}"  # SERIAL1
     return client, sitl.stop
 
 
@@ -88,6 +89,7 @@ def _our_sitl(log_dir, up: bool = True):
         raise
     client = AutopilotClient(conn, SYSID)
     client.bring_up = record
+    client.companion_url = f"tcp:127.0.0.1:{conn.port.getpeername()[1]}"  # one endpoint for every client
     return client, stop
 
 

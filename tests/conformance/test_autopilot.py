@@ -262,9 +262,7 @@ def test_a_guided_heading_never_lapses(autopilot):
     autopilot.enter(GUIDED)
 
 
-# Our SITL: LOITER where it is (docs/mavlink.md, "Where our SITL differs"): the agent's end state
-# when it stops is defined with the next change, on both autopilots alike.
-@pytest.mark.parametrize("autopilot", ["arduplane"], indirect=True)
+@pytest.mark.parametrize("autopilot", BOTH, indirect=True)
 def test_when_roll_setpoints_stop_it_stays_guided_and_goes_back_towards_its_guided_point(autopilot):
     autopilot.enter(LOITER)
     autopilot.enter(GUIDED)

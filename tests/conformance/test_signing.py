@@ -25,8 +25,9 @@ SIGNING_EPOCH_US = 1_420_070_400 * 1_000_000  # 2015-01-01
 
 
 def _arduplane(log_dir):
-    sitl = FirmwareSitl(FirmwareOptions(firmware_binary(), instance=free_instance(45), speedup=SPEEDUP, sysid=SYSID,
-                                        params={"SERIAL1_PROTOCOL": 2}), log_path=log_dir / "arduplane.log").start()
+    # SERIAL1 speaks MAVLink 2 by the firmware's default (SERIAL1_PROTOCOL 2)
+    sitl = FirmwareSitl(FirmwareOptions(firmware_binary(), instance=free_instance(45), speedup=SPEEDUP, sysid=SYSID),
+                        log_path=log_dir / "arduplane.log").start()
     try:
         ground = sitl.connect()  # the firmware waits for SERIAL0 before it runs
         companion = mavutil.mavlink_connection(f"tcp:127.0.0.1:{sitl.options.companion_port}", source_system=SYSID,

@@ -54,7 +54,7 @@ def test_the_firmware_is_where_the_tests_look():
 
 def test_the_command_line():
     binary = Path("/opt/ap/arduplane")
-    cmd = FirmwareOptions(binary, instance=3, speedup=5, sysid=9, params={"SIM_WIND_SPD": 4.5}).command()
+    cmd = FirmwareOptions(binary, instance=3, speedup=5, sysid=9).command()
     assert cmd[0] == str(binary)
     assert cmd[cmd.index("--model") + 1] == "plane"
     assert cmd[cmd.index("--speedup") + 1] == "5"
@@ -62,7 +62,7 @@ def test_the_command_line():
     assert "-I3" in cmd and "-w" in cmd
     assert cmd[cmd.index("--home") + 1] == "51.5,-0.1,50.0,0.0"
     assert cmd[cmd.index("--sysid") + 1] == "9"
-    assert cmd[cmd.index("-P") + 1] == "SIM_WIND_SPD=4.5"
+    assert "-P" not in cmd  # 4.6.3 loads the defaults over -P: parameters go over MAVLink
     assert FirmwareOptions(binary, instance=3).port == 5790
 
 
@@ -119,7 +119,7 @@ def airborne(tmp_path_factory):
                                         sysid=SYSID), log_path=log).start()
     try:
         conn = sitl.connect()
-        up = bring_up(conn, sysid=SYSID, process=sitl)
+        up = bring_up(conn, sysid=SYSID, process=sitl, params={"TKOFF_ALT": 40.0, "WP_LOITER_RAD": 90.0})
         yield sitl, conn, up
         conn.close()
     finally:
@@ -132,11 +132,20 @@ def test_brought_up_to_guided_in_the_air(airborne):
     hb = up.last["HEARTBEAT"]
     assert hb.custom_mode == GUIDED
     assert hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
-    assert up.takeoff_alt_m == 50.0  # the firmware's default: plane.parm does not set TKOFF_ALT
+    assert up.takeoff_alt_m == 40.0  # set by the bring-up (the firmware's default is 50 m)
     assert up.last["GLOBAL_POSITION_INT"].relative_alt >= 0.95 * up.takeoff_alt_m * 1000
     # ready to arm after the GPS fix and the EKF, about 23 s of autopilot time after boot
     assert up.first_ms["gps_3d_fix"] <= up.first_ms["ekf"] <= up.first_ms["prearm"]
     assert 10_000 <= up.first_ms["prearm"] <= 60_000
+
+
+def test_the_bring_up_sets_its_parameters_over_mavlink(airborne):
+    _, conn, _ = airborne
+    conn.mav.param_request_read_send(SYSID, mavlink.MAV_COMP_ID_AUTOPILOT1, b"WP_LOITER_RAD", -1)
+    m = conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=10)
+    while m is not None and m.param_id != "WP_LOITER_RAD":
+        m = conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=10)
+    assert m is not None and m.param_value == 90.0
 
 
 def test_heartbeat_identity(airborne):

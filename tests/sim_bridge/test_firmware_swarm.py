@@ -70,14 +70,12 @@ def test_the_version_is_read_from_autopilot_version():
 
 def test_each_aircraft_takes_off_from_its_initial_position_facing_its_initial_heading():
     scenario = load_scenario(CONFIG / "arduplane_headon2.toml")
-    options = aircraft_options(scenario, 2, firmware_binary(), 7, speedup=5.0, start_time_unix_s=1_800_000_000,
-                               altitude_m=60.0, loiter_radius_m=80.0)
+    options = aircraft_options(scenario, 2, firmware_binary(), 7, speedup=5.0, start_time_unix_s=1_800_000_000)
     east, north, _ = geodetic_to_enu(options.home.lat_deg, options.home.lon_deg, options.home.alt_m, scenario.origin)
     assert (float(east), float(north)) == pytest.approx(scenario.vehicle(2).initial_position_m, abs=0.01)
     assert options.home.heading_deg == pytest.approx(270.0)  # phi = pi: west
     assert options.sysid == 2 and options.instance == 7 and options.companion_port == 5762 + 70
-    assert options.params["TKOFF_ALT"] == 60.0 and options.params["SERIAL1_PROTOCOL"] == 2
-    assert "--start-time" in options.command()
+    assert "--start-time" in options.command() and "-P" not in options.command()
 
 
 def test_an_unknown_autopilot_is_refused_by_name():
@@ -105,6 +103,10 @@ def test_two_real_arduplanes_fly_the_head_on_encounter_and_keep_separation(tmp_p
     assert proc.returncode == 0, proc.stderr[-3000:]
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["autopilot"]["name"] == "arduplane" and metrics["autopilot"]["version"] == "4.6.3"
+    # the launcher is the ground station: its heartbeats keep the GCS failsafe (on, "continue") off
+    assert metrics["autopilot"]["parameters"]["FS_GCS_ENABL"] == 1 and metrics["autopilot"]["parameters"]["FS_LONG_ACTN"] == 0
+    said = [t for texts in metrics["autopilot"]["statustexts"].values() for t in texts]
+    assert not [t for t in said if "Failsafe" in t], said
     assert metrics["separation_violations"] == 0 and metrics["aux_violations"] == 0
     assert metrics["conflicts"], "the auxiliaries met inside h_alpha: an encounter was flown"
     for vid in (1, 2):
@@ -113,9 +115,9 @@ def test_two_real_arduplanes_fly_the_head_on_encounter_and_keep_separation(tmp_p
         assert (out / "logs" / f"arduplane-{vid}.log").stat().st_size > 0
 
 
-def test_a_run_on_the_firmware_is_warned_that_its_aircraft_do_not_loiter_where_their_ghosts_are():
-    from sim_bridge.swarm_config import autopilot_warnings
-
-    (warning,) = autopilot_warnings("arduplane")
-    assert warning.rule == "ghost_model" and warning.severity == "warn"
-    assert autopilot_warnings("ours") == ()
+def test_check_refuses_a_speed_outside_the_firmwares_airspeed_range_naming_its_parameters():
+    proc = subprocess.run([sys.executable, "-m", "sim_bridge.cli", "check", str(CONFIG / "arduplane_headon2.toml"),
+                           "--set", "sitl.autopilot=arduplane", "--set", "vehicle_types.plane.speed_m_s=35"],
+                          cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2
+    assert "[autopilot_airspeed]" in proc.stderr and "AIRSPEED_MAX = 30" in proc.stderr

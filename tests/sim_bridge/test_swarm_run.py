@@ -11,10 +11,8 @@ from pathlib import Path
 import pytest
 
 from sim_bridge.launcher import NotReady, SwarmRun
-from sim_bridge.metrics import compute_metrics
 from sim_bridge.sitl_command import sitl_groups, sitl_name
 from sim_bridge.swarm_config import SwarmOptions
-from swarm_agent.autopilots import arduplane
 from swarm_agent.config.errors import ConfigError
 from swarm_agent.config.scenario import load_scenario
 from tests.conftest import CONFIG, ROOT
@@ -116,30 +114,6 @@ def test_the_local_mesh_runs_on_unix_sockets_that_are_removed_after_the_run(tmp_
     socket_dir = Path(zenoh["listen"][0].split("/", 1)[1]).parent
     assert len(str(socket_dir)) < 60  # far inside sun_path's 107 bytes whatever --out is
     assert not socket_dir.exists()
-
-
-def test_killed_agent_is_reported_its_aircraft_loiters_and_the_other_keeps_clear(tmp_path):
-    config = headon_variant(tmp_path, start_m=1500.0, duration_s=330.0)
-    scenario = load_scenario(config)
-    options = SwarmOptions(out_dir=tmp_path / "run", speedup=10.0, progress=False)
-    with SwarmRun(config, scenario, options) as run:
-        run.start()
-        run.wait_ready()
-        run.fly(until_s=160.0)  # within radio range (R = 1545 m) from t = 121 s, before the conflict
-        os.killpg(run.child("agent-2").proc.pid, signal.SIGKILL)
-        run.fly()
-        record = run.record()
-        truth_2 = run.observer.truth()[2]
-    assert "agent-2" in run.failures and "exited" in run.failures["agent-2"]
-    assert truth_2[-1].mode == arduplane.MODE_NUMBERS["LOITER"]  # the autopilot's own GUIDED timeout took over
-    assert any(t.mode == arduplane.GUIDED for t in truth_2)
-    metrics = compute_metrics(record)
-    assert metrics["separation_violations"] == 0
-    assert metrics["min_vehicle_distance_m"] > scenario.geometry.safe_distance_m
-    # the survivor came within radio range of the loitering aircraft and kept it as a ghost
-    assert metrics["min_vehicle_distance_m"] < scenario.geometry.comm_range_m
-    survivor = json.loads((tmp_path / "run" / "logs" / "agent-1.json").read_text())
-    assert survivor["neighbours"]["ghosts"] == 1
 
 
 def test_not_ready_in_time_names_what_is_missing(tmp_path):

@@ -18,12 +18,16 @@ import pytest
 
 from swarm_agent.agent import Agent, Phase
 from swarm_agent.autopilots.base import (
+    Answer,
     Autopilot,
     AutopilotError,
     CommandRequest,
     CompanionStatus,
     Envelope,
     ErrorKind,
+    GuidedTarget,
+    Intent,
+    OperatorCommand,
     SetpointLoss,
 )
 from swarm_agent.config.agent_settings import AgentSettings
@@ -42,6 +46,7 @@ DT_S = 1.0 / RATE_HZ
 T0_S = 1_700_000_000.0  # swarm time (UTC) of the first sample
 ACCEPTED = (True, [])
 DENIED = (False, ["MAV_RESULT_DENIED"])
+REPOSITION = 192  # the fake's DO_REPOSITION: params (east, north) in the swarm frame
 
 
 class FakeClock:
@@ -73,6 +78,13 @@ class FakeAutopilot:
         self.forgotten: list[tuple[CommandRequest, ...]] = []
         self.setpoints: list[Setpoint] = []
         self.heartbeats: list[CompanionStatus] = []
+        # the GUIDED target point, reported with every sample as the autopilot's own: where
+        # GUIDED began until a reposition moves it (or a test, as a ground station's go-to)
+        self.target_point_m: tuple[float, float] = (0.0, 0.0)
+        self.guided_target: GuidedTarget | None = None
+        self.repositions: list[tuple[float, float]] = []
+        self.commands_in: list[OperatorCommand] = []
+        self.answers_out: list[tuple[OperatorCommand, Answer]] = []
         self.loss = SetpointLoss(lapse_s=3.0, loiter_radius_m=60.0)
         self.limits = Envelope(45.0, 6.0, 18.0, True, (("bank_limit_deg", "ROLL_LIMIT_DEG"),
                                                       ("airspeed_min_m_s", "AIRSPEED_MIN"),
@@ -132,9 +144,23 @@ class FakeAutopilot:
     def speed_and_altitude_requests(self, airspeed_m_s: float, altitude_m: float) -> tuple[CommandRequest, ...]:
         return (CommandRequest(43000, (0, airspeed_m_s, 0), frame=0), CommandRequest(43001, (altitude_m,), frame=0))
 
+    def guided_target_requests(self, position_m: tuple[float, float], altitude_m: float) -> tuple[CommandRequest, ...]:
+        return (CommandRequest(REPOSITION, position_m),)
+
+    def operator_commands(self) -> list[OperatorCommand]:
+        out, self.commands_in = self.commands_in, []
+        return out
+
+    def answer(self, command: OperatorCommand, answer: Answer) -> None:
+        self.answers_out.append((command, answer))
+
     def send_requests(self, requests: tuple[CommandRequest, ...]) -> None:
         if not self.connected:
             raise AutopilotError(ErrorKind.NO_LINK, "no connection")
+        if requests[0].command == REPOSITION:
+            self.repositions.append(requests[0].params)
+            self.target_point_m = requests[0].params
+            return
         self.sent.append(requests)
 
     def outcome(self, requests: tuple[CommandRequest, ...]) -> tuple[bool, list[str]]:
@@ -210,6 +236,7 @@ class Flight:
         for _ in range(n):
             self.clock.now_s += gap_s if wall_s is None else wall_s
             self.autopilot.samples = [self.sample(gap_s)]
+            self.autopilot.guided_target = GuidedTarget(self.t_s, self.autopilot.target_point_m)
             self.agent.run_once(timeout_s=0.0)
 
     def silence(self, wall_s: float, step_s: float = DT_S) -> None:
@@ -240,6 +267,17 @@ class Flight:
     def heartbeat_back(self) -> None:
         self.autopilot.heard = True
         self.silence(DT_S)
+
+    def operator(self, intent: Intent) -> None:
+        """A ground station's command to the agent, read at the next loop turn."""
+        self.autopilot.commands_in.append(OperatorCommand(intent, 221, 255, 190))
+
+    def tick_without_report(self, n: int) -> None:
+        """Loop turns with a sample each but no new report of the GUIDED target."""
+        for _ in range(n):
+            self.clock.now_s += DT_S
+            self.autopilot.samples = [self.sample()]
+            self.agent.run_once(timeout_s=0.0)
 
     def engaged(self) -> "Flight":
         self.tick()
@@ -346,7 +384,16 @@ def test_the_loiter_is_never_tighter_than_the_bank_limit_allows(caplog):
     f = Flight()  # 12 m/s at 45 deg: a 14.68 m turn radius
     f.autopilot.loss = SetpointLoss(lapse_s=30.0, loiter_radius_m=0.0)
     f.agent.start()
-    assert "12 m/s x 30 s + 14.6839 m =" in caplog.text
+    assert "12 m/s x (30 + 1) s + max(14.68, 2 x 14.68) m = 401.4 m" in caplog.text
+
+
+def test_start_up_warns_of_a_gcs_failsafe_that_would_fly_the_aircraft_away_from_its_loiter_point(caplog):
+    f = Flight()
+    f.autopilot.loss = SetpointLoss(3.0, 60.0, elsewhere="FS_GCS_ENABL = 1 with FS_LONG_ACTN = 1: ...")
+    f.agent.start()
+    assert f.agent.counters["gcs_failsafe_action"] == 1
+    assert "[gcs_failsafe_action] vehicle 1: FS_GCS_ENABL = 1 with FS_LONG_ACTN = 1" in caplog.text
+    assert f.agent.phase is Phase.WAITING  # a warning: the agent still starts
 
 
 def test_start_up_within_the_ghost_margin_warns_of_nothing():
@@ -425,15 +472,110 @@ def test_leaving_guided_stops_commanding_and_shares_the_vehicle_position_flagged
     assert f.autopilot.forgotten == [f.speed_altitude]  # its answers are not waited for any more
 
 
-def test_back_in_guided_the_agent_re_engages_and_asks_for_speed_and_altitude_again():
+def test_back_in_guided_the_agent_waits_to_be_handed_back():
+    f = Flight().engaged()
+    f.guided = False
+    f.tick()
+    f.guided = True  # a pilot's switch, or a fence recovery: not the agent's GUIDED
+    f.tick(20)
+    assert f.agent.phase is Phase.NOT_COMMANDING and not f.agent.authority
+    assert f.peers.published[-1].status == PeerStatus.NOT_COMMANDING
+
+
+def test_handed_back_in_guided_the_agent_re_engages_and_asks_for_speed_and_altitude_again():
     f = Flight().engaged()
     f.guided = False
     f.tick()
     f.guided = True
     f.tick()
+    f.operator(Intent.HAND_BACK)
+    f.tick()
+    assert f.autopilot.answers_out[-1][1] is Answer.ACCEPTED
     assert f.agent.phase is Phase.ENGAGED and f.agent.counters["phase_engaged"] == 2
     assert f.autopilot.sent == [f.speed_altitude, f.speed_altitude]
     assert f.agent.aux[0].tolist() == pytest.approx([f.east_m + R_B_M, 0.0])  # placed anew
+
+
+def test_a_hand_back_outside_guided_is_rejected_and_changes_nothing():
+    f = Flight().engaged()
+    f.guided = False
+    f.tick()
+    f.operator(Intent.HAND_BACK)
+    f.tick()
+    assert f.autopilot.answers_out[-1][1] is Answer.REJECTED and not f.agent.authority
+    f.guided = True
+    f.tick(5)
+    assert f.agent.phase is Phase.NOT_COMMANDING
+
+
+def test_taken_over_by_a_ground_station_the_agent_stops_commanding_at_once():
+    f = Flight().engaged()
+    f.tick(5)
+    sent = len(f.autopilot.setpoints)
+    f.operator(Intent.TAKE_OVER)
+    f.tick(5)
+    assert f.autopilot.answers_out[-1][1] is Answer.ACCEPTED
+    assert f.agent.phase is Phase.NOT_COMMANDING and len(f.autopilot.setpoints) == sent
+
+
+def test_any_other_command_to_the_agent_is_answered_unsupported():
+    f = Flight().engaged()
+    f.operator(Intent.UNSUPPORTED)
+    f.tick()
+    assert f.autopilot.answers_out[-1][1] is Answer.UNSUPPORTED and f.agent.phase is Phase.ENGAGED
+
+
+# --- the end state kept ready: the GUIDED target point under the aircraft ----------------------
+
+
+def test_while_engaged_the_guided_target_moves_to_the_aircraft_once_a_reposition_period():
+    f = Flight().engaged()
+    first = f.east_m
+    f.tick(round(2.0 / DT_S))
+    assert len(f.autopilot.repositions) == 3  # at 0, 1 and 2 s
+    assert [e for e, _ in f.autopilot.repositions] == pytest.approx([first, first + 12.0, first + 24.0], abs=0.7)
+
+
+def test_the_shared_state_carries_the_loiter_point_the_autopilot_reported_and_its_ghost_radius():
+    f = Flight()
+    f.agent.start()
+    f.engaged()
+    assert f.peers.published[-1].loiter_point_m is None  # not yet reported by the autopilot
+    f.tick()
+    shared = f.peers.published[-1]
+    assert shared.loiter_point_m == f.autopilot.repositions[0]
+    # 12 m/s x (3 s lapse + 1 s) + the 60 m loiter (wider than two 14.68 m turns at 45 deg)
+    assert shared.ghost_radius_m == pytest.approx(12.0 * 4.0 + 60.0)
+
+
+def test_a_guided_target_moved_by_someone_else_is_a_handoff():
+    f = Flight().engaged()
+    f.tick(round(1.5 / DT_S))
+    sent, moved = len(f.autopilot.setpoints), len(f.autopilot.repositions)
+    f.autopilot.target_point_m = (5000.0, 5000.0)  # a ground station's go-to
+    f.tick(round(3.0 / DT_S))
+    assert f.agent.phase is Phase.NOT_COMMANDING and f.agent.counters["handoffs"] == 1
+    assert len(f.autopilot.setpoints) == sent and len(f.autopilot.repositions) == moved  # nothing overwritten
+    assert f.peers.published[-1].status == PeerStatus.NOT_COMMANDING
+
+
+def test_the_guided_target_is_moved_only_right_after_a_fresh_report_of_it():
+    f = Flight().engaged()
+    moved = len(f.autopilot.repositions)
+    f.autopilot.samples = [f.sample()]
+    f.autopilot.guided_target = GuidedTarget(f.t_s - 1.0, f.autopilot.target_point_m)  # a second old
+    f.tick_without_report(round(2.0 / DT_S))
+    assert len(f.autopilot.repositions) == moved
+
+
+def test_after_stale_telemetry_in_guided_the_agent_resumes_only_if_the_target_is_still_its_own():
+    f = Flight().engaged()
+    f.tick(round(1.5 / DT_S))
+    f.silence(0.6)
+    assert f.agent.phase is Phase.TELEMETRY_STALE
+    f.autopilot.target_point_m = (5000.0, 5000.0)  # moved meanwhile
+    f.tick()
+    assert f.agent.phase is Phase.NOT_COMMANDING and f.agent.counters["handoffs"] == 1
 
 
 # --- stale telemetry ----------------------------------------------------------------------------
@@ -627,14 +769,15 @@ def test_peer_states_before_the_agents_own_first_telemetry_are_counted_and_dropp
     assert f.agent.table.known_ids() == [2]
 
 
-def test_a_sample_too_far_from_the_last_is_a_bad_dt_and_not_integrated():
+def test_a_sample_too_far_from_the_last_is_an_outage_not_integrated_and_resumed_within_r_b():
     f = Flight().engaged()
     f.tick()
     aux = f.agent.aux.tolist()
-    f.tick(gap_s=1.0, wall_s=DT_S)  # 1 s of autopilot time between two ticks: 10 periods and more
-    assert f.agent.counters["bad_dt"] == 1 and f.agent.aux.tolist() == aux
+    f.tick(gap_s=1.0, wall_s=DT_S)  # 1 s of autopilot time between two ticks: the agent was away
+    assert f.agent.counters["telemetry_gaps"] == 1 and f.agent.counters["phase_telemetry_stale"] == 1
+    assert f.agent.phase is Phase.ENGAGED and f.agent.aux.tolist() == aux  # 12 m from r_B: resumed, same auxiliary
     f.tick()
-    assert f.agent.counters["bad_dt"] == 1 and f.agent.aux.tolist() != aux
+    assert f.agent.counters["telemetry_gaps"] == 1 and f.agent.aux.tolist() != aux
 
 
 def test_every_setpoint_carries_what_the_link_sends():

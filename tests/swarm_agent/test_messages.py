@@ -35,6 +35,8 @@ states = st.builds(
     heading_rad=st.floats(-3.0, 3.0, width=32),
     speed_m_s=st.floats(0, 100, width=32),
     status=st.sampled_from(list(PeerStatus)),
+    loiter_point_m=st.tuples(f32, f32),
+    ghost_radius_m=st.floats(0.5, 5000, width=32),  # 0 with the position is "none held"
 )
 
 GOOD = PeerState(3, 17, 1234.5, (10.0, -20.0), (12.0, -19.0), 0.5, 18.0)
@@ -45,8 +47,14 @@ def test_encoding_round_trips(state):
     assert decode_peer_state(encode_peer_state(state)) == state
 
 
-def test_encoding_is_48_bytes():
-    assert len(encode_peer_state(GOOD)) == PEER_STATE_SIZE == 48
+def test_encoding_is_60_bytes():
+    assert len(encode_peer_state(GOOD)) == PEER_STATE_SIZE == 60
+
+
+def test_a_state_without_a_loiter_point_has_its_ghost_at_its_vehicle_position():
+    decoded = decode_peer_state(encode_peer_state(GOOD))
+    assert decoded == GOOD and decoded.loiter_point_m is None and decoded.ghost_radius_m == 0.0
+    assert decoded.ghost_point_m == GOOD.position_m
 
 
 def _reason(payload):
@@ -68,13 +76,16 @@ def _patched(offset, fmt, value):
         (encode_peer_state(GOOD) + b"\0", "size"),
         (b"", "size"),
         (b"XXXX" + encode_peer_state(GOOD)[4:], "magic"),
-        (_patched(4, "<B", 2), "version"),
+        (_patched(4, "<B", 1), "version"),
         (_patched(5, "<B", 0x80), "status"),
         (_patched(8, "<I", 0), "vehicle_id"),
         (_patched(16, "<d", float("nan")), "non_finite"),
         (_patched(24, "<f", float("inf")), "non_finite"),
         (_patched(32, "<f", 5e6), "range"),
         (_patched(44, "<f", -1.0), "range"),
+        (_patched(52, "<f", float("nan")), "non_finite"),
+        (_patched(48, "<f", 5e6), "range"),
+        (_patched(56, "<f", -1.0), "range"),
     ],
 )
 def test_malformed_payload_is_rejected_by_reason(payload, reason):

@@ -156,12 +156,19 @@ class Client:
         assert ack.target_system == GCS_SYSID and ack.target_component == GCS_COMPID
         return ack.result
 
-    def command_long(self, command: int, *params: float, target: int | None = None,
+    def command_long(self, command: int, *params: float, target: int | None = None, component: int = 1,
                      sim_timeout_s: float = 5.0) -> int:
         p = list(params) + [0.0] * (7 - len(params))
         self.drain()
-        self.mav.command_long_send(self.sysid if target is None else target, 1, command, 0, *p)
+        self.mav.command_long_send(self.sysid if target is None else target, component, command, 0, *p)
         return self._ack(command, sim_timeout_s)
+
+    def hand_back(self, sim_timeout_s: float = 5.0) -> int:
+        """DO_GUIDED_MASTER naming the aircraft's companion computer, sent to it: the agent may
+        command again."""
+        companion = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER
+        return self.command_long(mavlink.MAV_CMD_DO_GUIDED_MASTER, self.sysid, companion, component=companion,
+                                 sim_timeout_s=sim_timeout_s)
 
     def command_int(self, command: int, p1=0.0, p2=0.0, p3=0.0, p4=0.0, x=0, y=0, z=0.0,
                     frame=mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, sim_timeout_s: float = 5.0) -> int:

@@ -110,13 +110,18 @@ def test_nan_inf_and_out_of_range_parameters_are_denied(sitl):
     c.wait_mode("GUIDED")
 
 
-def test_messages_for_other_systems_are_ignored(sitl):
-    _, c = sitl
+def test_messages_for_other_systems_are_not_acted_on_but_passed_on_to_the_other_clients(sitl):
+    proc, c = sitl
+    other = proc.connect()
+    other.mav.heartbeat_send(mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
     c.mav.command_long_send(42, 1, mavlink.MAV_CMD_DO_SET_MODE, 0, 1, mavlink.PLANE_MODE_GUIDED, 0, 0, 0, 0, 0)
     c.mav.param_set_send(42, 1, b"ROLL_LIMIT_DEG", 20, mavlink.MAV_PARAM_TYPE_REAL32)
     c.mav.command_long_send(1, 77, mavlink.MAV_CMD_DO_SET_MODE, 0, 1, mavlink.PLANE_MODE_GUIDED, 0, 0, 0, 0, 0)
     acks = [m for m in c.collect(3.0) if m.get_type() == "COMMAND_ACK"]
     assert acks == []
+    passed_on = [m for m in other.collect(3.0) if m.get_type() in ("COMMAND_LONG", "PARAM_SET")]
+    assert [(m.target_system, m.target_component) for m in passed_on] == [(42, 1), (42, 1), (1, 77)]
+    other.close()
     assert c.recv_type("HEARTBEAT").custom_mode == mavlink.PLANE_MODE_MANUAL
     assert c.param_get("ROLL_LIMIT_DEG") == 45
     assert c.param_get("STAT_RX_OTHERTGT") == 3

@@ -178,28 +178,32 @@ def test_bank_setpoint_gives_the_turn_of_the_fitted_airframe(sitl_factory):
         assert abs(settled[-1].yawspeed - expected * math.cos(b)) < 0.02 * abs(expected)
 
 
-def test_setpoint_timeout_ends_in_loiter(sitl_factory):
+def test_a_lapsed_bank_stream_flies_back_to_the_guided_point_still_guided_and_silently(sitl_factory):
     proc = sitl_factory("--speedup", "10", "--guided-timeout", "2")
     c = proc.connect()
     sitl_factory.clients.append(c)
     fast_streams(c, 5)
     assert c.set_mode("GUIDED") == ACCEPTED
     c.wait_mode("GUIDED")
-    q = [math.cos(0.1), math.sin(0.1), 0, 0]
-    for _ in range(5):
+    entry = c.recv_type("GLOBAL_POSITION_INT")
+    said = list(c.statustexts)
+    q = [math.cos(0.0), math.sin(0.0), 0, 0]  # wings level: away from the entry point
+    for _ in range(100):
         c.mav.set_attitude_target_send(0, c.sysid, 1, 198, q, 0, 0, 0, 0)
         c.sleep_sim(0.2)
-    hb = c.wait_mode("LOITER", sim_timeout_s=6)
-    assert hb.system_status == mavlink.MAV_STATE_CRITICAL
-    if not any("LOITER" in t for t in c.statustexts):  # may have come before the heartbeat
-        c.wait(lambda m: m.get_type() == "STATUSTEXT" and "LOITER" in m.text, 5, "LOITER statustext")
-    # circling within the bank limit around where it was
-    pts = [(m.lat / 1e7, m.lon / 1e7) for m in c.collect(40.0, "GLOBAL_POSITION_INT")]
-    lat0, lon0 = pts[0]
+    pts = [(m.lat / 1e7, m.lon / 1e7) for m in c.collect(110.0, "GLOBAL_POSITION_INT")]
+    lat0, lon0 = entry.lat / 1e7, entry.lon / 1e7
     en = [((lon - lon0) * 111320 * math.cos(math.radians(lat0)), (lat - lat0) * 110540) for lat, lon in pts]
-    assert max(math.hypot(e, n) for e, n in en) < 200.0  # 800 m flown, stays within a loiter circle
+    assert math.hypot(*en[0]) > 300.0  # 20 s at 20 m/s away
+    lap = en[-130:]  # the last 26 s: a lap of an 80 m loiter at 20 m/s
+    centre = (sum(e for e, _ in lap) / len(lap), sum(n for _, n in lap) / len(lap))
+    assert math.hypot(*centre) < 30.0, centre  # back where GUIDED was entered (sampled up to 1 s late)
+    radii = [math.hypot(e - centre[0], n - centre[1]) for e, n in lap]
+    assert 0.8 * 80.0 < min(radii) and max(radii) < 1.2 * 80.0, (min(radii), max(radii))  # WP_LOITER_RAD
+    hb = c.recv_type("HEARTBEAT")
+    assert hb.custom_mode == mavlink.PLANE_MODE_GUIDED and hb.system_status != mavlink.MAV_STATE_CRITICAL
+    assert c.statustexts == said  # as the firmware: not a word
     assert c.last["ATTITUDE"].roll <= math.radians(45.01)
-    assert c.recv_type("HEARTBEAT").custom_mode == mavlink.PLANE_MODE_LOITER
 
 
 def test_stream_rates_follow_requests(sitl):

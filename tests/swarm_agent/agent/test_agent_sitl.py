@@ -219,7 +219,7 @@ def test_right_bank_gives_negative_turn_rate(flight, tmp_path):
 def test_the_aircraft_says_what_it_does_when_setpoints_stop(tmp_path):
     """ArduPlane lets a bank setpoint lapse after 3 s and loiters at |WP_LOITER_RAD|, read from
     the SITL."""
-    from swarm_agent.autopilots.arduplane import SETPOINT_LAPSE_S, ArduPlane
+    from swarm_agent.autopilots.arduplane import LOITER_RADIUS_EXCESS_M, ROLL_RESPONSE_S, SETPOINT_LAPSE_S, ArduPlane
     from swarm_agent.config.agent_settings import AgentSettings
     from swarm_agent.config.scenario import load_scenario
     from swarm_agent.transport.mavlink_link import AutopilotSettings
@@ -233,7 +233,14 @@ def test_the_aircraft_says_what_it_does_when_setpoints_stop(tmp_path):
         link.open()
         link.wait_heartbeat(30)
         bank = link.setpoint_loss()
+        gcs = sitl.connect()
+        gcs.param_set("FS_GCS_ENABL", 1)
+        gcs.param_set("FS_LONG_ACTN", 1)  # RTL
+        gcs.close()
+        rtl = link.setpoint_loss()
     finally:
         link.close()
         sitl.stop()
-    assert (bank.lapse_s, bank.loiter_radius_m) == (SETPOINT_LAPSE_S, 75.0)
+    assert (bank.lapse_s, bank.loiter_radius_m) == (SETPOINT_LAPSE_S + ROLL_RESPONSE_S, 75.0 + LOITER_RADIUS_EXCESS_M)
+    assert bank.elsewhere == ""
+    assert rtl.elsewhere.startswith("FS_GCS_ENABL = 1 with FS_LONG_ACTN = 1: losing the ground station")

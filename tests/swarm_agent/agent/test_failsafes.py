@@ -33,9 +33,11 @@ from swarm_agent.transport.peers import PeerLink
 from swarm_agent.config.zenoh_settings import ZenohSettings
 from tests.swarm_agent.agent.conftest import GUIDED_TIMEOUT_S, PYTHON, R_B_M, REPO, SWARM_ID, VEHICLE_1, free_port, wait_until, write_scenario
 from swarm_agent.autopilots import arduplane
+from swarm_agent.core.neighbours import ghost_stray_m
 from tests.sim_bridge.sitl.sitl_harness import SitlProcess, mavlink
 
 ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
+TURN_RADIUS_M = 12.0**2 / (9.80665 * math.tan(math.radians(45.0)))  # 12 m/s at the 45 deg bank limit
 FLAGS = PeerStatus.NOT_COMMANDING | PeerStatus.TELEMETRY_STALE | PeerStatus.AUTOPILOT_LINK_LOST
 
 
@@ -72,8 +74,12 @@ def test_operator_mode_stops_commanding_and_shares_vehicle_position(flight, mode
     for s in shared[::10]:
         assert math.dist(s.position_m, f.truth_position_at(s.time_s - f.epoch)) < 1.0
 
-    # the operator gives it back: the agent engages again with a freshly placed auxiliary
+    # GUIDED again is not the agent's until the operator hands it back; then the agent engages
+    # again with a freshly placed auxiliary
     assert gcs.set_mode("GUIDED") == ACCEPTED
+    f.sleep_sim(2.0)
+    assert f.inspect(lambda a: a.phase.name) == "NOT_COMMANDING" and f.setpoints() == n_off
+    assert gcs.hand_back() == ACCEPTED
     f.wait_phase("ENGAGED")
     t_on = f.sim_s()
     f.wait_agent(lambda a: a.autopilot.counters["setpoints"] > n_off + 40, "setpoints again")
@@ -81,7 +87,7 @@ def test_operator_mode_stops_commanding_and_shares_vehicle_position(flight, mode
     assert back, "no nominal state after re-engaging"
     assert math.dist(back[0].aux_position_m, back[0].position_m) == pytest.approx(R_B_M, abs=15.0)
     counters = f.inspect(lambda a: dict(a.counters))
-    assert counters["phase_not_commanding"] == 1 and counters["phase_engaged"] == 2
+    assert counters["phase_not_commanding"] == 1 and counters["phase_engaged"] == 2 and counters["handed_back"] == 1
 
 
 def _wait_airspeed(f, airspeed_m_s: float, what: str) -> None:
@@ -102,6 +108,8 @@ def test_back_in_guided_the_agent_asks_again_for_the_speed_the_autopilot_forgot(
     f.wait_phase("NOT_COMMANDING")
     _wait_airspeed(f, CRUISE_M_S, "the autopilot's cruise airspeed in LOITER")
     assert gcs.set_mode("GUIDED") == ACCEPTED
+    f.sleep_sim(2.0)  # the agent knows the mode from the 1 Hz heartbeat: GUIDED first, then the hand-back
+    assert gcs.hand_back() == ACCEPTED
     f.wait_phase("ENGAGED")
     _wait_airspeed(f, 12.0, "the scenario's airspeed again")
     assert f.inspect(lambda a: a.counters["speed_altitude_requests_failed"]) == 0
@@ -119,7 +127,7 @@ def test_an_agent_left_to_wait_for_guided_starts_and_engages_when_an_operator_se
 # --- own telemetry stale -------------------------------------------------------------------
 
 
-def test_stale_telemetry_stops_commanding_and_sitl_loiters(flight):
+def test_stale_telemetry_stops_commanding_and_the_aircraft_loiters_at_the_shared_loiter_point(flight):
     f = flight(speedup=5.0)
     f.wait_phase("ENGAGED")
     gcs = f.gcs()
@@ -128,32 +136,35 @@ def test_stale_telemetry_stops_commanding_and_sitl_loiters(flight):
     f.wait_phase("TELEMETRY_STALE", wall_timeout_s=20)
     n_stale = f.setpoints()
     last_time = f.inspect(lambda a: a.telemetry.swarm_time_s)
-    # the agent no longer commands, so the SITL's own GUIDED timeout takes over
-    gcs.wait_mode("LOITER", sim_timeout_s=GUIDED_TIMEOUT_S + 10)
-    assert any("setpoints lost" in t for t in gcs.statustexts), gcs.statustexts
+    # the agent no longer commands: the setpoints lapse after the SITL's GUIDED timeout and the
+    # aircraft, still in GUIDED, loiters at the point the agent last set under it
+    f.sleep_sim(GUIDED_TIMEOUT_S + 30.0)
     assert f.setpoints() == n_stale
+    assert f.truth().mode == arduplane.GUIDED
     # heartbeats go on: stale telemetry, not a lost link
     assert f.inspect(lambda a: (a.autopilot.link_alive, a.phase.name)) == (True, "TELEMETRY_STALE")
-    # the last state stays on the air, flagged and with its old timestamp
-    p0 = published(f)
-    f.sleep_sim(2.0)
-    assert published(f) > p0 + 5
+    # the last state stays on the air, flagged, with its old timestamp and the loiter point
     stale = [s for s in f.states() if s.status & PeerStatus.TELEMETRY_STALE]
     assert len(stale) >= 5
     assert {s.time_s for s in stale} == {last_time}
     assert all(not s.status & PeerStatus.AUTOPILOT_LINK_LOST for s in stale)
+    loiter_point, ghost_radius = stale[-1].loiter_point_m, stale[-1].ghost_radius_m
+    assert math.dist(loiter_point, stale[-1].position_m) <= 12.0 * 1.0 + 1.0  # set at most a period ago
+    t0 = f.sim_s()
+    f.sleep_sim(10.0)
+    flown = [s for s in f.observer.truth()[1] if s.sim_time_s > t0]
+    # the published ghost radius is the firmware's (its 3 s lapse); this SITL's lapse is longer
+    loss = arduplane.SETPOINT_LAPSE_S + arduplane.ROLL_RESPONSE_S, 80.0 + arduplane.LOITER_RADIUS_EXCESS_M
+    assert ghost_radius == pytest.approx(ghost_stray_m(12.0, loss[0], 1.0, loss[1], TURN_RADIUS_M), abs=0.01)
+    bound = ghost_stray_m(12.0, GUIDED_TIMEOUT_S, 1.0, 80.0, TURN_RADIUS_M)
+    stray = [math.dist(loiter_point, (s.east_m, s.north_m)) for s in flown]
+    assert stray and max(stray) <= bound, (max(stray), bound, loiter_point)
 
-    # telemetry comes back while the SITL loiters: fresh, so no longer flagged stale, and the
-    # agent is not commanding (LOITER is the operator's/autopilot's mode)
+    # telemetry back, still GUIDED and the target still the agent's: no handoff, it commands again
     gcs.set_interval(mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 20)
-    f.wait_phase("NOT_COMMANDING", wall_timeout_s=20)
-    t_back = f.sim_s()
-    f.sleep_sim(1.0)
-    fresh = states_after(f, t_back + 0.2)
-    assert fresh and all(s.status & FLAGS == PeerStatus.NOT_COMMANDING for s in fresh), fresh[-1:]
-    assert f.setpoints() == n_stale
-    assert gcs.set_mode("GUIDED") == ACCEPTED
-    f.wait_phase("ENGAGED")
+    f.wait_phase("ENGAGED", wall_timeout_s=20)
+    assert f.inspect(lambda a: a.counters["handoffs"]) == 0
+    f.wait_agent(lambda a: a.autopilot.counters["setpoints"] > n_stale + 20, "setpoints again")
 
 
 # --- autopilot link lost -------------------------------------------------------------------
@@ -179,14 +190,10 @@ def test_frozen_autopilot_link_lost_then_recovered(flight):
     assert len(lost) >= 5
     assert {s.time_s for s in lost} == {last.swarm_time_s}  # the last known state, its old timestamp
     assert all(s.position_m == pytest.approx(last.position_m, abs=0.01) for s in lost)  # float32 on the wire
-    # the agent reconnects and asks for its streams again, but never takes the mode back: the
-    # autopilot may have left GUIDED on its own timeout (or a pilot may have) during the outage
-    f.wait_agent(lambda a: a.counters["reconnects"] >= 1 and a.phase.name in ("ENGAGED", "NOT_COMMANDING"),
-                 "reconnected", 60)
-    if f.inspect(lambda a: a.phase.name) == "NOT_COMMANDING":
-        assert f.truth().mode != arduplane.GUIDED
-        assert f.gcs().set_mode("GUIDED") == ACCEPTED  # the operator gives it back
-    f.wait_phase("ENGAGED")
+    # the agent reconnects and asks for its streams again; the aircraft is still in GUIDED with
+    # the agent's target point (an autopilot frozen changes nothing), so it commands again
+    f.wait_agent(lambda a: a.counters["reconnects"] >= 1 and a.phase.name == "ENGAGED", "reconnected", 60)
+    assert f.inspect(lambda a: a.counters["handoffs"]) == 0
     n_back = f.setpoints()
     f.wait_agent(lambda a: a.autopilot.counters["setpoints"] > n_back + 20, "setpoints after recovery")
     assert f.truth().mode == arduplane.GUIDED
@@ -212,7 +219,10 @@ def test_autopilot_restarted_on_same_port_is_reconnected(flight):
     n_before = f.setpoints()
     f.sleep_sim(3.0)
     assert f.setpoints() == n_before
-    assert f.gcs().set_mode("GUIDED") == ACCEPTED
+    gcs = f.gcs()
+    assert gcs.set_mode("GUIDED") == ACCEPTED
+    f.wait_agent(lambda a: a.telemetry is not None and a.telemetry.guided, "GUIDED seen on the new SITL", 60)
+    assert gcs.hand_back() == ACCEPTED
     f.wait_agent(lambda a: a.phase.name == "ENGAGED", "engaged on the new SITL", 60)
     n = f.setpoints()
     f.wait_agent(lambda a: a.autopilot.counters["setpoints"] > n + 20, "setpoints to the new SITL")
@@ -349,10 +359,10 @@ def test_bad_peer_payloads_are_dropped_and_counted_while_flying(flight):
     f = flight(speedup=5.0)
     f.wait_phase("ENGAGED")
     good = _good()
-    wrong_version = good[:4] + bytes([2]) + good[5:]
+    wrong_version = good[:4] + bytes([1]) + good[5:]
     unknown_status = good[:5] + bytes([0x80]) + good[6:]
     nan_state = encode_peer_state(PeerState(2, 5, 0.0, (math.nan, 0.0), (0.0, 0.0), 0.0, 12.0))
-    zero_id = struct.pack("<4sBBHIId6f", b"SWPS", 1, 0, 0, 0, 1, 0.0, 0, 0, 0, 0, 0, 12.0)
+    zero_id = struct.pack("<4sBBHIId9f", b"SWPS", 2, 0, 0, 0, 1, 0.0, 0, 0, 0, 0, 0, 12.0, 0, 0, 0)
     prefix = state_prefix(SWARM_ID)
     puts = [
         (prefix + "2", b"garbage", "size"),

@@ -166,29 +166,32 @@ def test_the_ghost_margin_is_what_r_alpha_leaves_beyond_r_and_the_largest_r_b():
     assert ghost_margin_m(GEOMETRY, 100.0) == pytest.approx(220.0 - 20.0 - 100.0)
 
 
-@pytest.mark.parametrize("speed, lapse, loiter, warned", [
-    (20.0, 3.0, 40.0, False),  # 100 m: on the margin
-    (20.0, 3.0, 39.0, False),
-    (20.0, 3.0, 41.0, True),
-    (0.0, 0.0, 101.0, True),  # the loiter alone
+@pytest.mark.parametrize("speed, lapse, period, turn, loiter, warned", [
+    (20.0, 3.0, 1.0, 10.0, 20.0, False),  # 20 x 4 + 20 = 100 m: on the margin
+    (20.0, 3.0, 1.0, 10.0, 21.0, True),  # the loiter
+    (20.0, 3.0, 1.0, 10.5, 20.0, True),  # the turn back: 2 x 10.5 m
+    (20.0, 3.0, 1.1, 10.0, 20.0, True),  # the reposition period
+    (0.0, 0.0, 0.0, 10.0, 101.0, True),  # the loiter alone
 ])
-def test_a_silent_aircraft_that_could_stray_beyond_the_margin_is_warned_of(speed, lapse, loiter, warned):
-    out = check_ghost_margin(GEOMETRY, 100.0, "vehicles[id=3]", speed, lapse, loiter)
+def test_a_silent_aircraft_that_could_stray_beyond_the_margin_is_warned_of(speed, lapse, period, turn, loiter, warned):
+    out = check_ghost_margin(GEOMETRY, 100.0, "vehicles[id=3]", speed, lapse, period, loiter, turn)
     assert bool(out) is warned
     if warned:
         assert out[0].rule == "ghost_margin" and out[0].severity == "warn"
         assert out[0].message.startswith("vehicles[id=3]: ")
 
 
-@pytest.mark.parametrize("bad", [{"lapse_s": -1.0}, {"speed_m_s": math.nan}, {"loiter_radius_m": math.nan}])
+@pytest.mark.parametrize("bad", [{"lapse_s": -1.0}, {"speed_m_s": math.nan}, {"loiter_radius_m": math.nan},
+                                 {"reposition_period_s": -1.0}])
 def test_a_ghost_margin_that_cannot_be_checked_is_warned_of_naming_the_value(bad):
-    args = {"speed_m_s": 20.0, "lapse_s": 3.0, "loiter_radius_m": 40.0, **bad}
+    args = {"speed_m_s": 20.0, "lapse_s": 3.0, "reposition_period_s": 1.0, "loiter_radius_m": 40.0,
+            "turn_radius_m": 10.0, **bad}
     (out,) = check_ghost_margin(GEOMETRY, 100.0, "v", **args)
     assert out.severity == "warn" and f"{next(iter(bad))} = " in out.message and "cannot be checked" in out.message
 
 
 def test_a_hold_that_never_lapses_strays_without_bound():
-    (out,) = check_ghost_margin(GEOMETRY, 100.0, "v", 20.0, math.inf, 40.0)
+    (out,) = check_ghost_margin(GEOMETRY, 100.0, "v", 20.0, math.inf, 1.0, 40.0, 10.0)
     assert "= inf m from its ghost point" in out.message
 
 

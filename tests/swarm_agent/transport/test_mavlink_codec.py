@@ -160,7 +160,7 @@ def test_the_streams_are_asked_at_the_control_rate_and_the_clock_at_1_hz(rate_hz
     assert {r.command for r in requests} == {mavlink.MAV_CMD_SET_MESSAGE_INTERVAL}
     assert [r.params for r in requests] == [
         (mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 1e6 / rate_hz), (mavlink.MAVLINK_MSG_ID_ATTITUDE, 1e6 / rate_hz),
-        (mavlink.MAVLINK_MSG_ID_SYSTEM_TIME, 1e6)]
+        (mavlink.MAVLINK_MSG_ID_POSITION_TARGET_GLOBAL_INT, 1e6 / rate_hz), (mavlink.MAVLINK_MSG_ID_SYSTEM_TIME, 1e6)]
 
 
 def test_refusals_are_every_answer_but_accepted_and_in_progress():

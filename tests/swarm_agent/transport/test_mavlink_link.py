@@ -169,10 +169,11 @@ def test_a_command_ack_addressed_to_another_component_is_not_taken_for_ours():
 def test_requests_are_accepted_only_when_every_one_is_and_in_progress_is_no_refusal():
     link = _link()
     link.conn = _NullConnection()
-    requests = link.stream_requests()  # three of one command
+    requests = link.stream_requests()  # four of one command
     link.send_requests(requests)
     enc = mavlink.MAVLink(None, 1, mavlink.MAV_COMP_ID_AUTOPILOT1)
-    for result in (mavlink.MAV_RESULT_IN_PROGRESS, mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_ACCEPTED):
+    for result in (mavlink.MAV_RESULT_IN_PROGRESS, mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_ACCEPTED,
+                   mavlink.MAV_RESULT_ACCEPTED):
         link._handle(_received(enc.command_ack_encode(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, result)))
     assert link.outcome(requests) == (False, [])
     link._handle(_received(enc.command_ack_encode(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAV_RESULT_ACCEPTED)))
@@ -371,9 +372,10 @@ def _answers_read(agent, count: int) -> None:
 def test_the_stream_requests_after_a_reconnection_do_not_wait_for_their_answers(reconnected):
     agent, autopilot, _ = reconnected
     agent.check_failsafes()  # a request that waited would come back only after 3 x 1.5 s, failed
-    autopilot.read_requests(3)
+    autopilot.read_requests(4)
     assert sorted(autopilot.requests) == sorted(
-        [mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, mavlink.MAVLINK_MSG_ID_ATTITUDE, mavlink.MAVLINK_MSG_ID_SYSTEM_TIME]
+        [mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, mavlink.MAVLINK_MSG_ID_ATTITUDE,
+         mavlink.MAVLINK_MSG_ID_POSITION_TARGET_GLOBAL_INT, mavlink.MAVLINK_MSG_ID_SYSTEM_TIME]
     )
     assert agent.counters["stream_requests_failed"] == 0
 
@@ -381,14 +383,14 @@ def test_the_stream_requests_after_a_reconnection_do_not_wait_for_their_answers(
 def test_stream_requests_all_accepted_are_not_asked_again(reconnected):
     agent, autopilot, clock = reconnected
     agent.check_failsafes()
-    autopilot.read_requests(3)
+    autopilot.read_requests(4)
     autopilot.answer(mavlink.MAV_RESULT_ACCEPTED)
-    _answers_read(agent, 3)
+    _answers_read(agent, 4)
     for _ in range(3):
         clock.now_s += 5.0
         agent.check_failsafes()
-    autopilot.read_requests(4, timeout_s=0.5)
-    assert len(autopilot.requests) == 3 and agent.counters["stream_requests_failed"] == 0
+    autopilot.read_requests(5, timeout_s=0.5)
+    assert len(autopilot.requests) == 4 and agent.counters["stream_requests_failed"] == 0
 
 
 def test_a_refused_stream_request_is_counted_and_asked_again(reconnected):
@@ -548,4 +550,4 @@ def test_a_parameter_never_answered_times_out_after_its_tries():
     with pytest.raises(AutopilotError) as raised:
         link.setpoint_loss()
     assert raised.value.kind is ErrorKind.TIMED_OUT
-    assert str(raised.value) == "parameter WP_LOITER_RAD: no PARAM_VALUE after 2 tries"
+    assert str(raised.value) == "parameter FS_GCS_ENABL: no PARAM_VALUE after 2 tries"

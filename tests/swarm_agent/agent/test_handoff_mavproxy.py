@@ -1,0 +1,83 @@
+"""Operator handoff through MAVProxy, the trusted outside ground station, on the real ArduPlane
+firmware and on our SITL (docs/mavlink.md, "Operator handoff"): MAVProxy's ``guided`` go-to to
+an aircraft its agent commands is never overridden: the agent sees its target point moved,
+stops commanding and says so, the aircraft flies to the operator's point, and the agent waits
+until MAVProxy hands GUIDED back with DO_GUIDED_MASTER."""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+
+import pytest
+
+pytest.importorskip("MAVProxy")
+
+from sim_bridge.launcher import SwarmRun  # noqa: E402
+from sim_bridge.swarm_config import SwarmOptions  # noqa: E402
+from swarm_agent.autopilots import arduplane  # noqa: E402
+from swarm_agent.config.scenario import load_scenario  # noqa: E402
+from swarm_agent.core.frames import enu_to_geodetic  # noqa: E402
+from swarm_agent.messages import PeerStatus  # noqa: E402
+from tests.conftest import CONFIG  # noqa: E402
+from tests.firmware import firmware_binary  # noqa: E402
+from tests.mavproxy import MavProxy  # noqa: E402
+
+SPEEDUP = 5.0
+RUNS = {"ours": (CONFIG / "sitl_headon.toml", 80.0), "arduplane": (CONFIG / "arduplane_headon2.toml", 95.0)}  # loiter flown
+GO_TO_NORTH_M = 600.0
+
+
+def _wait(pred, what: str, wall_s: float = 30.0):
+    deadline = time.monotonic() + wall_s
+    while time.monotonic() < deadline:
+        value = pred()
+        if value:
+            return value
+        time.sleep(0.05)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+def _not_commanding(run) -> bool:
+    state = run.observer.latest_state(1)
+    return state is not None and bool(state.status & PeerStatus.NOT_COMMANDING)
+
+
+@pytest.mark.parametrize("autopilot", ["ours", "arduplane"])
+def test_mavproxys_go_to_is_never_overridden_and_the_agent_commands_again_only_when_handed_back(tmp_path, autopilot):
+    config, loiter_m = RUNS[autopilot]
+    scenario = load_scenario(config)
+    options = SwarmOptions(out_dir=tmp_path / "run", speedup=SPEEDUP, duration_s=400.0, progress=False,
+                           autopilot=autopilot, arduplane=firmware_binary() if autopilot == "arduplane" else None)
+    with SwarmRun(config, scenario, options) as run:
+        run.start()
+        run.wait_ready()
+        mp = MavProxy(int(run.ground_station_url(1).rsplit(":", 1)[1]), tmp_path, extra=("--streamrate=-1",))
+        try:
+            mp.expect(r"Detected vehicle 1:1")
+            run.fly(until_s=30.0)
+            assert not _not_commanding(run)
+            here = run.observer.latest_truth(1)
+            goal = (here.east_m, here.north_m + GO_TO_NORTH_M)
+            lat, lon, _ = enu_to_geodetic(*goal, 0.0, scenario.origin)
+            mp.send(f"guided {float(lat):.7f} {float(lon):.7f} 60")
+            _wait(lambda: _not_commanding(run), "the agent to stop commanding")
+            handed_off_s = run.sim_time_s()
+            run.fly(until_s=handed_off_s + 90.0)  # the lapse, the way there, a lap of the loiter
+            late = [t for t in run.observer.truth()[1] if t.sim_time_s > handed_off_s + 60.0]
+            assert late and all(t.mode == arduplane.GUIDED for t in late)
+            assert max(math.dist(goal, (t.east_m, t.north_m)) for t in late) < 1.3 * loiter_m  # the operator's point
+            assert _not_commanding(run)  # GUIDED, and still the operator's
+
+            mp.send("set target_component 191")
+            mp.send("long DO_GUIDED_MASTER 1 191")
+            mp.expect(r"Got COMMAND_ACK: DO_GUIDED_MASTER: ACCEPTED")
+            mp.send("set target_component 1")
+            _wait(lambda: not _not_commanding(run), "the agent to command again")
+            run.fly(until_s=run.sim_time_s() + 10.0)
+        finally:
+            mp.stop()
+    stats = json.loads((tmp_path / "run" / "logs" / "agent-1.json").read_text())
+    assert stats["phase"] == "ENGAGED"
+    assert (stats["counters"]["handoffs"], stats["counters"]["handed_back"]) == (1, 1)
