@@ -51,3 +51,16 @@ def test_the_heartbeat_gives_the_mode_by_name_guided_and_armed():
     assert arduplane.heartbeat_status(beat) == arduplane.AutopilotStatus("LOITER", False, False)
     beat.custom_mode = 99
     assert arduplane.heartbeat_status(beat).mode_name == "MODE99"
+
+
+def test_the_guided_target_moves_by_a_reposition_in_the_global_frame_that_never_changes_the_mode():
+    from swarm_agent.core.frames import GeoOrigin, geodetic_to_enu
+    from swarm_agent.transport.mavlink_link import AutopilotSettings
+
+    origin = GeoOrigin(47.0, 8.0, 400.0)
+    link = arduplane.ArduPlane(AutopilotSettings(url="tcp:127.0.0.1:9", system_id=1), origin)
+    (request,) = link.guided_target_requests((350.0, -120.0), 60.0)
+    assert (request.command, request.frame) == (mavlink.MAV_CMD_DO_REPOSITION, mavlink.MAV_FRAME_GLOBAL)
+    assert request.params[:4] == (-1, 0, 0, 0)  # speed unchanged, no mode change, WP_LOITER_RAD, clockwise
+    east, north, up = geodetic_to_enu(request.params[4] / 1e7, request.params[5] / 1e7, request.params[6], origin)
+    assert (float(east), float(north), float(up)) == pytest.approx((350.0, -120.0, 60.0), abs=0.02)

@@ -185,3 +185,41 @@ def test_a_parameter_is_asked_for_by_name_and_its_value_named_back():
         7, mavlink.MAV_COMP_ID_AUTOPILOT1, "WP_LOITER_RAD", -1)
     value = _wire(mavlink.MAVLink_param_value_message(b"WP_LOITER_RAD", -80.0, mavlink.MAV_PARAM_TYPE_REAL32, 900, 3))
     assert codec.param_name(value) == "WP_LOITER_RAD"
+
+
+def test_the_guided_target_is_placed_in_the_swarm_frame_on_the_swarm_time_base():
+    from swarm_agent.core.frames import enu_to_geodetic
+
+    lat, lon, _ = enu_to_geodetic(250.0, -80.0, 60.0, ORIGIN)
+    m = mavlink.MAVLink_position_target_global_int_message(42_000, mavlink.MAV_FRAME_GLOBAL, 0xFFF8,
+                                                           round(float(lat) * 1e7), round(float(lon) * 1e7), 460.0,
+                                                           0, 0, 0, 0, 0, 0, 0, 0)
+    target = codec.guided_target(m, ORIGIN, boot_to_swarm=1_700_000_000.0)
+    assert target.swarm_time_s == pytest.approx(1_700_000_042.0)
+    assert target.position_m == pytest.approx((250.0, -80.0), abs=0.02)
+    assert codec.guided_target(m, ORIGIN, boot_to_swarm=None) is None  # no time base yet
+    m.lat_int = m.lon_int = 0
+    assert codec.guided_target(m, ORIGIN, boot_to_swarm=1.0) is None  # no point (MANUAL's next_WP_loc)
+
+
+@pytest.mark.parametrize("command, p1, p2, intent", [
+    (mavlink.MAV_CMD_DO_GUIDED_MASTER, 1, 191, "HAND_BACK"),
+    (mavlink.MAV_CMD_DO_GUIDED_MASTER, 255, 190, "TAKE_OVER"),
+    (mavlink.MAV_CMD_DO_SET_MODE, 1, 15, "UNSUPPORTED"),
+])
+def test_a_command_to_the_agents_component_is_an_operator_command(command, p1, p2, intent):
+    m = mavlink.MAVLink_command_long_message(1, 191, command, 0, p1, p2, 0, 0, 0, 0, 0)
+    m._header.srcSystem, m._header.srcComponent = 255, 190
+    got = codec.operator_command(m, system_id=1, component_id=191)
+    assert (got.intent.name, got.command, got.source_system, got.source_component) == (intent, command, 255, 190)
+    m.target_component = 1  # the autopilot's
+    assert codec.operator_command(m, system_id=1, component_id=191) is None
+
+
+def test_the_agents_answer_goes_to_whoever_asked():
+    from swarm_agent.autopilots.base import Answer, Intent, OperatorCommand
+
+    ack = codec.command_ack(OperatorCommand(Intent.HAND_BACK, mavlink.MAV_CMD_DO_GUIDED_MASTER, 255, 190),
+                            Answer.REJECTED)
+    assert (ack.command, ack.result, ack.target_system, ack.target_component) == (
+        mavlink.MAV_CMD_DO_GUIDED_MASTER, mavlink.MAV_RESULT_TEMPORARILY_REJECTED, 255, 190)

@@ -551,3 +551,14 @@ def test_a_parameter_never_answered_times_out_after_its_tries():
         link.setpoint_loss()
     assert raised.value.kind is ErrorKind.TIMED_OUT
     assert str(raised.value) == "parameter FS_GCS_ENABL: no PARAM_VALUE after 2 tries"
+
+
+def test_a_ground_stations_command_for_the_agent_is_taken_whatever_system_sent_it():
+    link = _link()
+    gcs = mavlink.MAVLink(None, 255, mavlink.MAV_COMP_ID_MISSIONPLANNER)
+    for target_component in (mavlink.MAV_COMP_ID_ONBOARD_COMPUTER, mavlink.MAV_COMP_ID_AUTOPILOT1):
+        msg = gcs.command_long_encode(1, target_component, mavlink.MAV_CMD_DO_GUIDED_MASTER, 0, 1, 191, 0, 0, 0, 0, 0)
+        link._handle(mavlink.MAVLink(None).decode(bytearray(msg.pack(gcs))))
+    (command,) = link.operator_commands()
+    assert (command.source_system, command.intent.name) == (255, "HAND_BACK")
+    assert link.counters["commands_for_others"] == 1 and link.operator_commands() == []
