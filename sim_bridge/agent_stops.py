@@ -118,22 +118,28 @@ def fly_with_an_agent_stopped(config: Path, out_dir: Path, *, autopilot: str, st
 
 
 def plot_agent_stop(ax, run: AgentStop, other_id: int = 1) -> None:
-    """The stopped aircraft's path after the stop, its loiter point and ghost disc, the other's path."""
+    """Around the stopped aircraft's loiter point (two ghost radii each way): its path before and
+    after the stop, its ghost disc, and the other's path where it comes into view; the title
+    says how near the other came."""
     from matplotlib.patches import Circle
 
     point, radius = run.last_heard.ghost_point_m, run.last_heard.ghost_radius_m
     for vid, colour, label in ((run.stopped_id, "tab:red", "stopped"), (other_id, "tab:blue", "the other")):
         before = [t for t in run.truth[vid] if t.sim_time_s <= run.stopped_s]
         after = run.after(vid)
-        ax.plot([t.east_m for t in before], [t.north_m for t in before], color=colour, lw=0.8, alpha=0.35)
+        ax.plot([t.east_m for t in before], [t.north_m for t in before], color=colour, lw=0.8, alpha=0.35,
+                label=f"vehicle {vid} before the stop")
         ax.plot([t.east_m for t in after], [t.north_m for t in after], color=colour, lw=1.2,
-                label=f"vehicle {vid} ({label}) after the stop")
+                label=f"vehicle {vid} ({label}) after it")
     ax.add_patch(Circle(point, radius, fill=True, alpha=0.12, color="tab:red", label=f"ghost disc, d = {radius:.0f} m"))
+    ax.add_patch(Circle(point, radius, fill=False, lw=0.8, ls="--", color="tab:red"))
     ax.plot(*point, "x", color="tab:red", ms=8, label="loiter point shared")
+    ax.set_xlim(point[0] - 2 * radius, point[0] + 2 * radius)
+    ax.set_ylim(point[1] - 2 * radius, point[1] + 2 * radius)
     ax.set_aspect("equal")
     ax.set_xlabel("east (m)")
     ax.set_ylabel("north (m)")
     frozen = f" for {run.freeze_s:g} s" if run.stop == "freeze" else ""
-    ax.set_title(f"{run.autopilot}: agent {run.stopped_id} {STOPS[run.stop]}{frozen}"
-                 f" at t = {run.stopped_s:.0f} s\nmin separation {run.metrics['min_vehicle_distance_m']:.0f} m")
-    ax.legend(loc="best", fontsize=7)
+    ax.set_title(f"{run.autopilot}: agent {run.stopped_id} {STOPS[run.stop]}{frozen} at t = {run.stopped_s:.0f} s\n"
+                 f"vehicle {other_id} never nearer than {run.clearance_m(other_id) + radius:.0f} m to the point; "
+                 f"min separation {run.metrics['min_vehicle_distance_m']:.0f} m", fontsize=9)

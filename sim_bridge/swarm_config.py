@@ -31,7 +31,8 @@ OUR_AIRSPEED_RANGE = (0.5, 1.5)  # our SITL's AIRSPEED_MIN, AIRSPEED_MAX in swar
 @dataclass(frozen=True)
 class SitlSettings:
     """The ``[sitl]`` section: which autopilot flies the aircraft in swarm runs, and how they behave
-    (``roll_tc_s``, ``guided_timeout_s`` and the wind are our SITL's; the firmware has its own)."""
+    (``roll_tc_s`` and ``guided_timeout_s`` are our SITL's; the firmware has its own; the wind and
+    ``loiter_radius_m`` go to both)."""
 
     autopilot: str = "ours"
     roll_tc_s: float = VehicleConfig.roll_tc_s

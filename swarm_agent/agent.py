@@ -40,6 +40,8 @@ from swarm_agent.config.errors import ConfigError, Violation
 from swarm_agent.config.scenario import Scenario
 from swarm_agent.core.control import advance_auxiliary, control_step, initial_aux_position
 from swarm_agent.core.frames import (
+    SLOW_GROUND_SPEED_M_S,
+    bank_for_course_rate,
     bank_for_turn_rate,
     max_turn_rate_for_bank_limit,
     stall_prevention_bank_limit_rad,
@@ -249,9 +251,11 @@ class Agent:
         if previous is not None:
             self.timer.observe_clock(telemetry.swarm_time_s - previous.swarm_time_s, received_wall_s)
             gap_s = telemetry.swarm_time_s - previous.swarm_time_s
-            if self.phase is Phase.ENGAGED and gap_s >= MAX_TICK_PERIODS / self.settings.control_rate_hz:
-                # the agent was away (frozen, starved) while the autopilot flew on: an outage,
-                # however fresh this sample looks on the wall clock
+            outage_s = max(MAX_TICK_PERIODS / self.settings.control_rate_hz,
+                           self.settings.telemetry_timeout_s * self.timer.speedup)
+            if self.phase is Phase.ENGAGED and gap_s > outage_s:
+                # the agent was away (frozen, starved) for longer than its telemetry timeout while
+                # the autopilot flew on: an outage, however fresh this sample looks on the wall clock
                 self.counters["telemetry_gaps"] += 1
                 self._enter(Phase.TELEMETRY_STALE, f"{gap_s:.2f} s of the autopilot's time since the last position")
         if not telemetry.guided:
@@ -339,11 +343,18 @@ class Agent:
         return True
 
     def _setpoint(self, telemetry: Telemetry, omega: float) -> Setpoint:
+        """omega is a course rate: the bank that turns the ground track at it in the wind the
+        autopilot reports (``frames.bank_for_course_rate``); nearly still, the scenario's speed."""
         airspeed = float(self.gains.speed_m_s[0])
+        eta = self.settings.turn_efficiency
+        if telemetry.ground_speed_m_s >= SLOW_GROUND_SPEED_M_S:
+            bank = bank_for_course_rate(omega, telemetry.ground_velocity_en_m_s, telemetry.wind_en_m_s, eta)
+        else:
+            bank = float(bank_for_turn_rate(omega, airspeed, eta))
         return Setpoint(
             agent_time_ms=int((self.wall() - self._started_wall_s) * 1e3),
             turn_rate_rad_s=omega,
-            bank_rad=float(bank_for_turn_rate(omega, airspeed, self.settings.turn_efficiency)),
+            bank_rad=bank,
             airspeed_m_s=airspeed,
             altitude_m=self.settings.altitude_m,
         )

@@ -44,6 +44,12 @@ class Telemetry:
     ground_speed_m_s: float
     mode_name: str  # the autopilot's mode, e.g. "GUIDED"
     guided: bool  # in the mode in which the autopilot takes the agent's setpoints
+    wind_en_m_s: tuple[float, float] = (0.0, 0.0)  # where the air moves to, East-North: the autopilot's estimate
+
+    @property
+    def ground_velocity_en_m_s(self) -> tuple[float, float]:
+        return (self.ground_speed_m_s * math.cos(self.course_ccw_from_east_rad),
+                self.ground_speed_m_s * math.sin(self.course_ccw_from_east_rad))
 
 
 @dataclass(frozen=True)

@@ -54,6 +54,7 @@ class Nav:
     ekf_ready: bool
     prearm_ok: bool
     target: tuple[float, float, float] | None  # lat, lon, alt AMSL of what it flies to (None in MANUAL)
+    wind_en_m_s: tuple[float, float]  # where the air moves to
 
 
 def snapshot(flight: Flight, clock: SimClock) -> Nav:
@@ -81,7 +82,8 @@ def snapshot(flight: Flight, clock: SimClock) -> Nav:
         airspeed_m_s=s.airspeed_m_s, groundspeed_m_s=math.hypot(ve, vn),
         home_lat_deg=c.home.lat_deg, home_lon_deg=c.home.lon_deg, home_alt_m=c.home.alt_m,
         sysid=flight.sysid, mode=flight.mode, armed=flight.armed,
-        gps_fix=flight.gps_fix(), ekf_ready=flight.ekf_ready(), prearm_ok=flight.prearm_ok(), target=target)
+        gps_fix=flight.gps_fix(), ekf_ready=flight.ekf_ready(), prearm_ok=flight.prearm_ok(), target=target,
+        wind_en_m_s=(p.wind_east_m_s, p.wind_north_m_s))
 
 
 def _cdeg(angle_rad: float) -> int:
@@ -135,6 +137,13 @@ def _position_target_global_int(mav, n: Nav):
     return mav.position_target_global_int_encode(n.boot_ms, mavlink.MAV_FRAME_GLOBAL, _TARGET_POSITION_ONLY,
                                                  int(round(lat * 1e7)), int(round(lon * 1e7)), alt,
                                                  0, 0, 0, 0, 0, 0, 0, 0)
+
+
+def _wind(mav, n: Nav):
+    """ArduPilot's WIND: where it comes from (degrees clockwise from north) and its speed; the
+    true wind here, the firmware's is its estimate."""
+    east, north = n.wind_en_m_s
+    return mav.wind_encode(math.degrees(math.atan2(-east, -north)) % 360.0, math.hypot(east, north), 0.0)
 
 
 def _gps_raw_int(mav, n: Nav):
@@ -212,6 +221,7 @@ _BUILDERS = {
     mavlink.MAVLINK_MSG_ID_ATTITUDE: _attitude,
     mavlink.MAVLINK_MSG_ID_VFR_HUD: _vfr_hud,
     mavlink.MAVLINK_MSG_ID_POSITION_TARGET_GLOBAL_INT: _position_target_global_int,
+    mavlink.MAVLINK_MSG_ID_WIND: _wind,
     mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: _gps_raw_int,
     mavlink.MAVLINK_MSG_ID_SYS_STATUS: _sys_status,
     mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT: _ekf_status_report,

@@ -176,6 +176,25 @@ def bank_for_turn_rate(turn_rate_rad_s, airspeed_m_s, turn_efficiency=1.0):
     return bank_for_yaw_rate(-_number_or_array(turn_rate_rad_s), airspeed_m_s, turn_efficiency)
 
 
+SLOW_GROUND_SPEED_M_S = 1.0  # below this the course is noise: the heading says where it points
+MIN_COS_CRAB = 0.5  # a crab beyond 60 deg (a wind of 0.87 of the airspeed): the bank is taken at 60 deg
+
+
+def bank_for_course_rate(course_rate_rad_s: float, ground_velocity_en_m_s: tuple[float, float],
+                         wind_en_m_s: tuple[float, float], turn_efficiency: float = 1.0) -> float:
+    """Bank for a course (ground track) rate omega in a steady wind ``w``. The air velocity
+    a = v_g - w turns at the coordinated rate omega_a = -eta g tan(bank)/|a|; the ground velocity
+    turns with it, so the course turns at omega = omega_a |a| cos(chi - theta_a) / |v_g| (chi the
+    course, theta_a the air velocity's direction), and
+    ``bank = atan(-omega |v_g| / (eta g cos(chi - theta_a)))``: the airspeed cancels. Without
+    wind it is ``bank_for_turn_rate`` at the ground speed."""
+    ge, gn = ground_velocity_en_m_s
+    ae, an = ge - wind_en_m_s[0], gn - wind_en_m_s[1]
+    ground_speed, airspeed = math.hypot(ge, gn), math.hypot(ae, an)
+    cos_crab = (ge * ae + gn * an) / (ground_speed * airspeed)
+    return math.atan(-course_rate_rad_s * ground_speed / (turn_efficiency * GRAVITY_M_S2 * max(cos_crab, MIN_COS_CRAB)))
+
+
 def max_turn_rate_for_bank_limit(bank_limit_rad, airspeed_m_s, turn_efficiency=1.0):
     """Largest |omega| a bank limit allows at an airspeed."""
     return yaw_rate_for_bank(bank_limit_rad, airspeed_m_s, turn_efficiency)

@@ -30,6 +30,7 @@ from swarm_agent.autopilots.base import (  # noqa: E402
     OperatorCommand,
 )
 from swarm_agent.core.frames import (  # noqa: E402
+    SLOW_GROUND_SPEED_M_S,
     GeoOrigin,
     geodetic_to_enu,
     heading_cw_from_north_to_phi,
@@ -37,7 +38,6 @@ from swarm_agent.core.frames import (  # noqa: E402
 )
 from swarm_agent.messages import Telemetry  # noqa: E402
 
-SLOW_GROUND_SPEED_M_S = 1.0  # below this the course is noise: use the heading instead
 UNKNOWN_HEADING_CDEG = 65535  # GLOBAL_POSITION_INT.hdg when the autopilot does not know it
 COMMAND_PARAMS = 7  # param1..param7 of COMMAND_LONG (COMMAND_INT: param1..4, x, y, z)
 COMPANION_STATES = {CompanionStatus.ACTIVE: mavlink.MAV_STATE_ACTIVE, CompanionStatus.STANDBY: mavlink.MAV_STATE_STANDBY,
@@ -104,8 +104,15 @@ def boot_to_swarm_s(system_time) -> float | None:
     return system_time.time_unix_usec / 1e6 - system_time.time_boot_ms / 1e3
 
 
+def wind_en_m_s(wind) -> tuple[float, float]:
+    """ArduPilot's WIND (``direction``: where it comes from, degrees clockwise from north;
+    ``speed`` m/s) -> where the air moves to, East-North m/s."""
+    to = math.radians(wind.direction) + math.pi
+    return wind.speed * math.sin(to), wind.speed * math.cos(to)
+
+
 def telemetry(position, origin: GeoOrigin, boot_to_swarm: float | None, yaw_rate_rad_s: float,
-              status: AutopilotStatus | None) -> Telemetry:
+              status: AutopilotStatus | None, wind: tuple[float, float] = (0.0, 0.0)) -> Telemetry:
     """GLOBAL_POSITION_INT, with the yaw rate of its instant, the time offset and the heartbeat -> Telemetry;
     NoTelemetry(reason) when it gives none."""
     if boot_to_swarm is None:
@@ -130,6 +137,7 @@ def telemetry(position, origin: GeoOrigin, boot_to_swarm: float | None, yaw_rate
         ground_speed_m_s=ground_speed,
         mode_name=status.mode_name if status else "UNKNOWN",
         guided=status.guided if status else False,
+        wind_en_m_s=wind,
     )
 
 
@@ -228,7 +236,7 @@ def param_name(param_value) -> str:
 def stream_requests(rate_hz: float) -> tuple[CommandRequest, ...]:
     """SET_MESSAGE_INTERVAL: position, attitude and the GUIDED target at ``rate_hz`` (the target
     with every position keeps short the time in which a ground station's go-to could land
-    unseen before the agent's next reposition), the clock at 1 Hz."""
+    unseen before the agent's next reposition), the clock and the wind at 1 Hz."""
     interval_us = 1e6 / rate_hz
     return tuple(
         CommandRequest(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, (msg_id, interval))
@@ -237,6 +245,7 @@ def stream_requests(rate_hz: float) -> tuple[CommandRequest, ...]:
             (mavlink.MAVLINK_MSG_ID_ATTITUDE, interval_us),
             (mavlink.MAVLINK_MSG_ID_POSITION_TARGET_GLOBAL_INT, interval_us),
             (mavlink.MAVLINK_MSG_ID_SYSTEM_TIME, 1e6),
+            (mavlink.MAVLINK_MSG_ID_WIND, 1e6),
         )
     )
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 import abc
 import contextlib
 import logging
+import math
 import socket
 import time
 from collections import Counter, deque
@@ -90,6 +91,7 @@ class AutopilotLink(abc.ABC):
         self._params: dict[str, float] = {}  # PARAM_VALUEs heard, by name
         self.answers: dict[int, list[int]] = {}  # MAV_RESULTs per command sent by send_requests
         self.guided_target: GuidedTarget | None = None  # the last POSITION_TARGET_GLOBAL_INT
+        self.wind_en_m_s: tuple[float, float] = (0.0, 0.0)  # the last WIND (none heard: calm)
         self._operator_commands: list[OperatorCommand] = []
 
     @abc.abstractmethod
@@ -227,7 +229,7 @@ class AutopilotLink(abc.ABC):
             if distance_ms > 500.0 / self.settings.telemetry_rate_hz:  # no ATTITUDE within half a period
                 self.counters["attitude_far_from_position"] += 1
         try:
-            return codec.telemetry(position, self.origin, boot_to_swarm, yaw_rate, status)
+            return codec.telemetry(position, self.origin, boot_to_swarm, yaw_rate, status, self.wind_en_m_s)
         except codec.NoTelemetry as dropped:
             self.counters[dropped.reason] += 1
             return None
@@ -273,6 +275,12 @@ class AutopilotLink(abc.ABC):
                 self.counters["bad_attitude"] += 1
             else:
                 self._add_attitude(msg.time_boot_ms, yaw_rate)
+        elif kind == "WIND":
+            wind = codec.wind_en_m_s(msg)
+            if all(map(math.isfinite, wind)):
+                self.wind_en_m_s = wind
+            else:
+                self.counters["bad_wind"] += 1
         elif kind == "POSITION_TARGET_GLOBAL_INT":
             target = codec.guided_target(msg, self.origin, self._boot_to_swarm_s)
             if target is not None and (self.guided_target is None

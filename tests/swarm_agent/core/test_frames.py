@@ -184,3 +184,27 @@ def test_stall_prevention_keeps_the_load_factor_within_the_lift_to_spare(airspee
     else:
         assert 0.0 < bank < math.pi / 2
         assert 1.0 / math.cos(bank) == pytest.approx((airspeed / airspeed_min) ** 2, rel=1e-9)
+
+
+@given(st.floats(10.0, 30.0), st.floats(0.0, 0.6), st.floats(-math.pi, math.pi), st.floats(-math.pi, math.pi),
+       st.floats(-0.9, 0.9))
+def test_the_bank_for_a_course_rate_in_wind_turns_the_ground_track_at_that_rate(
+        airspeed, wind_fraction, wind_to, air_course, bank):
+    """Fly the air velocity round at the coordinated rate of ``bank`` for a short step in a steady
+    wind: the ground track turns at the rate whose bank is ``bank``."""
+    wind = (wind_fraction * airspeed * math.cos(wind_to), wind_fraction * airspeed * math.sin(wind_to))
+    omega_air = frames.turn_rate_for_bank(bank, airspeed)
+    dt = 1e-4
+
+    def ground(theta):
+        return airspeed * math.cos(theta) + wind[0], airspeed * math.sin(theta) + wind[1]
+
+    g0, g1 = ground(air_course), ground(air_course + omega_air * dt)
+    course_rate = math.remainder(math.atan2(g1[1], g1[0]) - math.atan2(g0[1], g0[0]), 2 * math.pi) / dt
+    assert frames.bank_for_course_rate(course_rate, g0, wind) == pytest.approx(bank, abs=1e-3)
+
+
+def test_without_wind_the_bank_for_a_course_rate_is_the_coordinated_turns_at_the_ground_speed():
+    ground = (12.0 * math.cos(0.7), 12.0 * math.sin(0.7))
+    assert frames.bank_for_course_rate(0.2, ground, (0.0, 0.0), 0.72) == pytest.approx(
+        float(frames.bank_for_turn_rate(0.2, 12.0, 0.72)))

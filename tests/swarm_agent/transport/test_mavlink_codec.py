@@ -160,7 +160,8 @@ def test_the_streams_are_asked_at_the_control_rate_and_the_clock_at_1_hz(rate_hz
     assert {r.command for r in requests} == {mavlink.MAV_CMD_SET_MESSAGE_INTERVAL}
     assert [r.params for r in requests] == [
         (mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 1e6 / rate_hz), (mavlink.MAVLINK_MSG_ID_ATTITUDE, 1e6 / rate_hz),
-        (mavlink.MAVLINK_MSG_ID_POSITION_TARGET_GLOBAL_INT, 1e6 / rate_hz), (mavlink.MAVLINK_MSG_ID_SYSTEM_TIME, 1e6)]
+        (mavlink.MAVLINK_MSG_ID_POSITION_TARGET_GLOBAL_INT, 1e6 / rate_hz), (mavlink.MAVLINK_MSG_ID_SYSTEM_TIME, 1e6),
+        (mavlink.MAVLINK_MSG_ID_WIND, 1e6)]
 
 
 def test_refusals_are_every_answer_but_accepted_and_in_progress():
@@ -223,3 +224,9 @@ def test_the_agents_answer_goes_to_whoever_asked():
                             Answer.REJECTED)
     assert (ack.command, ack.result, ack.target_system, ack.target_component) == (
         mavlink.MAV_CMD_DO_GUIDED_MASTER, mavlink.MAV_RESULT_TEMPORARILY_REJECTED, 255, 190)
+
+
+@pytest.mark.parametrize("from_deg, expected", [(0.0, (0.0, -5.0)), (90.0, (-5.0, 0.0)), (225.0, (3.5355, 3.5355))])
+def test_the_wind_from_where_it_comes_is_where_the_air_moves_to(from_deg, expected):
+    wind = mavlink.MAVLink_wind_message(from_deg, 5.0, 0.0)
+    assert codec.wind_en_m_s(wind) == pytest.approx(expected, abs=1e-4)

@@ -169,11 +169,11 @@ def test_a_command_ack_addressed_to_another_component_is_not_taken_for_ours():
 def test_requests_are_accepted_only_when_every_one_is_and_in_progress_is_no_refusal():
     link = _link()
     link.conn = _NullConnection()
-    requests = link.stream_requests()  # four of one command
+    requests = link.stream_requests()  # five of one command
     link.send_requests(requests)
     enc = mavlink.MAVLink(None, 1, mavlink.MAV_COMP_ID_AUTOPILOT1)
     for result in (mavlink.MAV_RESULT_IN_PROGRESS, mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_ACCEPTED,
-                   mavlink.MAV_RESULT_ACCEPTED):
+                   mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_ACCEPTED):
         link._handle(_received(enc.command_ack_encode(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, result)))
     assert link.outcome(requests) == (False, [])
     link._handle(_received(enc.command_ack_encode(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAV_RESULT_ACCEPTED)))
@@ -372,10 +372,11 @@ def _answers_read(agent, count: int) -> None:
 def test_the_stream_requests_after_a_reconnection_do_not_wait_for_their_answers(reconnected):
     agent, autopilot, _ = reconnected
     agent.check_failsafes()  # a request that waited would come back only after 3 x 1.5 s, failed
-    autopilot.read_requests(4)
+    autopilot.read_requests(5)
     assert sorted(autopilot.requests) == sorted(
         [mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, mavlink.MAVLINK_MSG_ID_ATTITUDE,
-         mavlink.MAVLINK_MSG_ID_POSITION_TARGET_GLOBAL_INT, mavlink.MAVLINK_MSG_ID_SYSTEM_TIME]
+         mavlink.MAVLINK_MSG_ID_POSITION_TARGET_GLOBAL_INT, mavlink.MAVLINK_MSG_ID_SYSTEM_TIME,
+         mavlink.MAVLINK_MSG_ID_WIND]
     )
     assert agent.counters["stream_requests_failed"] == 0
 
@@ -383,14 +384,14 @@ def test_the_stream_requests_after_a_reconnection_do_not_wait_for_their_answers(
 def test_stream_requests_all_accepted_are_not_asked_again(reconnected):
     agent, autopilot, clock = reconnected
     agent.check_failsafes()
-    autopilot.read_requests(4)
+    autopilot.read_requests(5)
     autopilot.answer(mavlink.MAV_RESULT_ACCEPTED)
-    _answers_read(agent, 4)
+    _answers_read(agent, 5)
     for _ in range(3):
         clock.now_s += 5.0
         agent.check_failsafes()
-    autopilot.read_requests(5, timeout_s=0.5)
-    assert len(autopilot.requests) == 4 and agent.counters["stream_requests_failed"] == 0
+    autopilot.read_requests(6, timeout_s=0.5)
+    assert len(autopilot.requests) == 5 and agent.counters["stream_requests_failed"] == 0
 
 
 def test_a_refused_stream_request_is_counted_and_asked_again(reconnected):
