@@ -20,7 +20,7 @@ from swarm_agent.config.agent_settings import AgentSettings
 from swarm_agent.config.errors import ConfigError, Violation, settings_from_dict
 from swarm_agent.config.scenario import Scenario
 from swarm_agent.autopilots import arduplane
-from swarm_agent.core.frames import turn_radius_for_bank
+from swarm_agent.core.frames import max_turn_rate_for_bank_limit, turn_radius_for_bank
 from swarm_agent.core.neighbours import check_ghost_margin
 
 
@@ -119,7 +119,25 @@ def swarm_sections(scenario: Scenario) -> SwarmSections:
         warnings += check_ghost_margin(
             scenario.geometry, max_r_b_m, f"vehicles[id={v.id}]", speed, lapse_s, agent.reposition_period_s,
             loiter_m, turn_m)
+        warnings += check_turn_rate_in_wind(v.id, v.params.turn_rate_limit_rad_s, speed, sitl.wind_speed_m_s,
+                                            bank_limit_rad, agent.turn_efficiency)
     return SwarmSections(agent, radio, sitl, tuple(warnings))
+
+
+def check_turn_rate_in_wind(vehicle_id: int, turn_rate_limit_rad_s: float, airspeed_m_s: float, wind_m_s: float,
+                            bank_limit_rad: float, turn_efficiency: float) -> list[Violation]:
+    """omega-bar, a course rate, reachable in the wind: the bank a course rate needs grows with
+    |v_g| / cos(crab) (``frames.bank_for_course_rate``), largest with the wind behind, V + w;
+    so g eta tan(bank limit) / (V + w) >= omega-bar. A warning (docs/mavlink.md, "Wind")."""
+    if wind_m_s <= 0.0:
+        return []
+    reachable = float(max_turn_rate_for_bank_limit(bank_limit_rad, airspeed_m_s + wind_m_s, turn_efficiency))
+    if turn_rate_limit_rad_s <= reachable * (1 + 1e-9):
+        return []
+    return [Violation("wind_turn_rate", (
+        f"vehicles[id={vehicle_id}]: omega_bar={turn_rate_limit_rad_s:.4g} rad/s is not reachable with the "
+        f"{wind_m_s:g} m/s wind behind: {turn_efficiency:g} g tan(bank limit)/(v + w) = {reachable:.4g} rad/s; "
+        "the course-rate commands saturate at the bank limit"), "warn")]
 
 
 def simulated_envelope(autopilot: str, agent: AgentSettings, speed_m_s: float) -> Envelope:

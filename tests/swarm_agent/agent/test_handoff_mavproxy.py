@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import json
 import math
-import time
 
 import pytest
 
@@ -23,20 +22,11 @@ from swarm_agent.messages import PeerStatus  # noqa: E402
 from tests.conftest import CONFIG  # noqa: E402
 from tests.firmware import firmware_binary  # noqa: E402
 from tests.mavproxy import MavProxy  # noqa: E402
+from tests.swarm_agent.agent.conftest import wait_until  # noqa: E402
 
 SPEEDUP = 5.0
 RUNS = {"ours": (CONFIG / "sitl_headon.toml", 80.0), "arduplane": (CONFIG / "arduplane_headon2.toml", 95.0)}  # loiter flown
 GO_TO_NORTH_M = 600.0
-
-
-def _wait(pred, what: str, wall_s: float = 30.0):
-    deadline = time.monotonic() + wall_s
-    while time.monotonic() < deadline:
-        value = pred()
-        if value:
-            return value
-        time.sleep(0.05)
-    raise AssertionError(f"timed out waiting for {what}")
 
 
 def _not_commanding(run) -> bool:
@@ -62,7 +52,7 @@ def test_mavproxys_go_to_is_never_overridden_and_the_agent_commands_again_only_w
             goal = (here.east_m, here.north_m + GO_TO_NORTH_M)
             lat, lon, _ = enu_to_geodetic(*goal, 0.0, scenario.origin)
             mp.send(f"guided {float(lat):.7f} {float(lon):.7f} 60")
-            _wait(lambda: _not_commanding(run), "the agent to stop commanding")
+            wait_until(lambda: _not_commanding(run), "the agent to stop commanding")
             handed_off_s = run.sim_time_s()
             run.fly(until_s=handed_off_s + 90.0)  # the lapse, the way there, a lap of the loiter
             late = [t for t in run.observer.truth()[1] if t.sim_time_s > handed_off_s + 60.0]
@@ -74,7 +64,7 @@ def test_mavproxys_go_to_is_never_overridden_and_the_agent_commands_again_only_w
             mp.send("long DO_GUIDED_MASTER 1 191")
             mp.expect(r"Got COMMAND_ACK: DO_GUIDED_MASTER: ACCEPTED")
             mp.send("set target_component 1")
-            _wait(lambda: not _not_commanding(run), "the agent to command again")
+            wait_until(lambda: not _not_commanding(run), "the agent to command again")
             run.fly(until_s=run.sim_time_s() + 10.0)
         finally:
             mp.stop()
