@@ -177,7 +177,7 @@ class Agent:
         # an operator handoff until handed back
         self.authority = True
         self.loiter = LoiterPoint(settings.reposition_period_s, fresh_s=max(1.5 / settings.control_rate_hz, 0.1))
-        self._loiter_radius_m = 0.0  # how far from its point the aircraft loiters (start-up)
+        self._ghost_radius_m = 0.0  # how far from its loiter point the aircraft may get once silent (start-up)
 
     # --- phases ------------------------------------------------------------------------
 
@@ -390,7 +390,6 @@ class Agent:
         if command.intent is Intent.TAKE_OVER:
             if self.authority:
                 self._hand_off(f"taken over by system {command.source_system}")
-            self.authority = False
             self.autopilot.answer(command, Answer.ACCEPTED)
             return
         guided = self.telemetry is not None and self.telemetry.guided
@@ -422,7 +421,7 @@ class Agent:
         self.peers.publish(PeerState(
             self.vehicle_id, self.seq, tel.swarm_time_s, tel.position_m, aux,
             tel.course_ccw_from_east_rad, tel.ground_speed_m_s, self.status(),
-            self.loiter.point_m if holding else None, self._loiter_radius_m if holding else 0.0,
+            self.loiter.point_m if holding else None, self._ghost_radius_m if holding else 0.0,
         ))
 
     # --- the loop ----------------------------------------------------------------------
@@ -456,7 +455,7 @@ class Agent:
         turn_m = float(turn_radius_for_bank(math.radians(self.settings.bank_limit_deg), speed,
                                             self.settings.turn_efficiency))
         loiter_m = max(loss.loiter_radius_m, turn_m)
-        self._loiter_radius_m = ghost_stray_m(speed, loss.lapse_s, self.settings.reposition_period_s, loiter_m, turn_m)
+        self._ghost_radius_m = ghost_stray_m(speed, loss.lapse_s, self.settings.reposition_period_s, loiter_m, turn_m)
         for w in check_ghost_margin(self.scenario.geometry, float(self.scenario.gains().r_b_m.max()),
                                     f"vehicle {self.vehicle_id}", speed, loss.lapse_s,
                                     self.settings.reposition_period_s, loiter_m, turn_m):
