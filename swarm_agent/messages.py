@@ -25,7 +25,7 @@ class PeerStatus(enum.IntFlag):
     NOMINAL = 0
     TELEMETRY_STALE = 1  # own telemetry old: the last known position, repeated; agent not commanding
     AUTOPILOT_LINK_LOST = 2  # no heartbeat from the autopilot: the last known state, repeated
-    NOT_COMMANDING = 4  # operator took the aircraft out of GUIDED; agent only publishes
+    NOT_COMMANDING = 4  # waiting, or handed off to an operator until handed back; agent only publishes
     AVOIDING = 8  # eq. 23 rotation (or eq. 9 fade) active
 
     @classmethod
