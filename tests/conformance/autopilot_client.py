@@ -12,6 +12,13 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 WALL_CAP_S = 30.0
 
 
+def metres(a, b) -> float:
+    """Between two messages' positions, lat/lon (or lat_int/lon_int) in 1e-7 degrees (flat earth)."""
+    lat_a, lon_a = getattr(a, "lat_int", None) or a.lat, getattr(a, "lon_int", None) or a.lon
+    lat_b, lon_b = getattr(b, "lat_int", None) or b.lat, getattr(b, "lon_int", None) or b.lon
+    return math.hypot((lat_a - lat_b) * 0.0111, (lon_a - lon_b) * 0.0111 * math.cos(math.radians(lat_a / 1e7)))
+
+
 class Timeout(AssertionError):
     pass
 

@@ -12,6 +12,7 @@ import math
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from tests.conformance.autopilot_client import metres
 from tests.conformance.conftest import HOME
 
 BOTH = ["arduplane", "our_sitl"]
@@ -271,10 +272,6 @@ def test_when_roll_setpoints_stop_it_stays_guided_and_goes_back_towards_its_guid
     away = autopilot.wait(lambda m: m.get_type() == "GLOBAL_POSITION_INT", what="position")
     later = autopilot.collect(25.0, "GLOBAL_POSITION_INT")[-1]
     assert autopilot.heartbeat().custom_mode == GUIDED
-
-    def metres(a, b):
-        return math.hypot((a.lat - b.lat) * 0.0111, (a.lon - b.lon) * 0.0111 * math.cos(math.radians(a.lat / 1e7)))
-
     assert metres(away, entry) > 300.0
     assert metres(later, entry) < metres(away, entry) - 200.0
     autopilot.enter(LOITER)

@@ -12,6 +12,7 @@ import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from tests.conformance.autopilot_client import metres
 from tests.conformance.conftest import SYSID
 
 BOTH = ["arduplane", "our_sitl"]
@@ -21,13 +22,6 @@ LOITER = mavlink.PLANE_MODE_LOITER
 ROLL_ONLY = 198
 COMPANION = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER
 LOITER_FLOWN_M = 80.0 + 15.0  # plane.parm's WP_LOITER_RAD and what the firmware flies beyond it
-
-
-def metres(a, b) -> float:
-    """Between two messages with lat/lon (or lat_int/lon_int) in 1e-7 degrees."""
-    lat_a, lon_a = getattr(a, "lat_int", None) or a.lat, getattr(a, "lon_int", None) or a.lon
-    lat_b, lon_b = getattr(b, "lat_int", None) or b.lat, getattr(b, "lon_int", None) or b.lon
-    return math.hypot((lat_a - lat_b) * 0.0111, (lon_a - lon_b) * 0.0111 * math.cos(math.radians(lat_a / 1e7)))
 
 
 def _fresh_guided(autopilot) -> None:

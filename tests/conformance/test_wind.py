@@ -3,8 +3,6 @@ agent turns its course-rate commands into banks with it (docs/mavlink.md, "Wind"
 
 from __future__ import annotations
 
-import math
-
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
