@@ -139,6 +139,12 @@ class AutopilotClient:
         assert self.set_mode(mode) == mavlink.MAV_RESULT_ACCEPTED
         self.wait_mode(mode)
 
+    def fresh_guided(self) -> None:
+        """GUIDED entered anew, through LOITER: a new target point where it is, the cruise
+        airspeed, no heading hold latched."""
+        self.enter(mavlink.PLANE_MODE_LOITER)
+        self.enter(mavlink.PLANE_MODE_GUIDED)
+
     def param(self, name: str):
         self.drain()
         self.conn.mav.param_request_read_send(self.sysid, mavlink.MAV_COMP_ID_AUTOPILOT1, name.encode(), -1)

@@ -134,8 +134,7 @@ IGNORE_ALL = ROLL_ONLY | mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE 
 
 
 def _fresh_guided_with_attitude_at_20_hz(autopilot) -> None:
-    autopilot.enter(LOITER)
-    autopilot.enter(GUIDED)
+    autopilot.fresh_guided()
     assert autopilot.command_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_ATTITUDE,
                                   1e6 / 20.0) == ACCEPTED
 
@@ -152,8 +151,7 @@ def test_set_attitude_target_takes_the_roll_unless_told_to_ignore_the_attitude_a
     ignored = autopilot.collect_sending(2.0, "ATTITUDE", lambda: autopilot.attitude_target(IGNORE_ALL, -20.0), 0.1)
     rolls = [math.degrees(m.roll) for m in ignored]
     assert len(rolls) >= 10 and all(abs(r - 20.0) < 7.0 for r in rolls), rolls
-    autopilot.enter(LOITER)
-    autopilot.enter(GUIDED)
+    autopilot.fresh_guided()
 
 
 UNKNOWN_COMMAND = 59999  # no MAV_CMD has this number
@@ -242,14 +240,12 @@ def test_a_roll_setpoint_lapses_3_s_after_the_last_one(autopilot):
     after = autopilot.collect(6.0, "ATTITUDE")
     released = next(m.time_boot_ms for m in after if abs(math.degrees(m.roll) + 30.0) > 4.0)  # its own bank
     assert 2_700 <= released - last_ms <= 4_200
-    autopilot.enter(LOITER)
-    autopilot.enter(GUIDED)
+    autopilot.fresh_guided()
 
 
 @pytest.mark.parametrize("autopilot", BOTH, indirect=True)
 def test_a_guided_heading_never_lapses(autopilot):
-    autopilot.enter(LOITER)
-    autopilot.enter(GUIDED)
+    autopilot.fresh_guided()
     position = autopilot.wait(lambda m: m.get_type() == "GLOBAL_POSITION_INT", what="position")
     target_deg = (position.hdg / 100.0 + 90.0) % 360.0
     assert autopilot.command_int(mavlink.MAV_CMD_GUIDED_CHANGE_HEADING, mavlink.HEADING_TYPE_COURSE_OVER_GROUND,
@@ -259,14 +255,12 @@ def test_a_guided_heading_never_lapses(autopilot):
     courses = [math.degrees(math.atan2(m.vy, m.vx)) % 360.0 for m in late]
     assert all(abs((c - target_deg + 180.0) % 360.0 - 180.0) < 8.0 for c in courses), (target_deg, courses)
     assert autopilot.heartbeat().custom_mode == GUIDED
-    autopilot.enter(LOITER)
-    autopilot.enter(GUIDED)
+    autopilot.fresh_guided()
 
 
 @pytest.mark.parametrize("autopilot", BOTH, indirect=True)
 def test_when_roll_setpoints_stop_it_stays_guided_and_goes_back_towards_its_guided_point(autopilot):
-    autopilot.enter(LOITER)
-    autopilot.enter(GUIDED)
+    autopilot.fresh_guided()
     entry = autopilot.wait(lambda m: m.get_type() == "GLOBAL_POSITION_INT", what="position")
     autopilot.collect_sending(25.0, "ATTITUDE", lambda: autopilot.attitude_target(ROLL_ONLY, 0.0), 0.1)  # away
     away = autopilot.wait(lambda m: m.get_type() == "GLOBAL_POSITION_INT", what="position")
@@ -274,8 +268,7 @@ def test_when_roll_setpoints_stop_it_stays_guided_and_goes_back_towards_its_guid
     assert autopilot.heartbeat().custom_mode == GUIDED
     assert metres(away, entry) > 300.0
     assert metres(later, entry) < metres(away, entry) - 200.0
-    autopilot.enter(LOITER)
-    autopilot.enter(GUIDED)
+    autopilot.fresh_guided()
 
 
 @pytest.mark.parametrize("autopilot", BOTH, indirect=True)

@@ -28,8 +28,7 @@ def _fresh_guided(autopilot) -> None:
     for msg_id in (mavlink.MAVLINK_MSG_ID_POSITION_TARGET_GLOBAL_INT, mavlink.MAVLINK_MSG_ID_ATTITUDE,
                    mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT):
         assert autopilot.command_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e5) == ACCEPTED  # 10 Hz
-    autopilot.enter(LOITER)
-    autopilot.enter(GUIDED)
+    autopilot.fresh_guided()
 
 
 def _target_after(autopilot, time_boot_ms: int):
