@@ -168,7 +168,7 @@ def cmd_design(args) -> int:
         aircraft = [AircraftLimits.parse(spec) for spec in args.aircraft]
         design = design_swarm(
             aircraft, comm_range_m=args.range, safe_distance_m=args.safe_distance,
-            heading_gain_fraction=args.heading_gain_fraction,
+            heading_gain_fraction=args.heading_gain_fraction, wind_m_s=args.wind,
         )
     except DesignError as exc:
         print(f"design impossible: {exc}", file=sys.stderr)
@@ -235,6 +235,8 @@ def build_parser() -> argparse.ArgumentParser:
     design.add_argument("--safe-distance", type=float, required=True, help="minimum separation r in m")
     design.add_argument("--heading-gain-fraction", type=float, default=0.2,
                         help="share of the turn-rate limit given to the heading gain k (default 0.2)")
+    design.add_argument("--wind", type=float, default=0.0, metavar="M_S",
+                        help="design for a steady wind of this speed (docs/controller.md, \"In wind\"; default 0)")
     design.add_argument("--toml", help="write the vehicle types and swarm tables to this file")
     design.add_argument("--json", action="store_true", help="also print the design as JSON")
     design.set_defaults(func=cmd_design)

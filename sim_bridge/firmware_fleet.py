@@ -142,14 +142,15 @@ class FirmwareFleet:
     readers; :meth:`stop` stops them all (also as a context manager)."""
 
     def __init__(self, scenario: Scenario, binary: Path, log_dir: Path, *, speedup: float, start_time_unix_s: int,
-                 altitude_m: float, loiter_radius_m: float, wind: tuple[float, float] = (0.0, 0.0),
+                 altitude_m: float, loiter_radius_m: float, wind: tuple[float, float, float] = (0.0, 0.0, 0.0),
                  first_instance: int = 0) -> None:
         self.scenario = scenario
         self.start_time_unix_s = start_time_unix_s
         self.speedup = speedup
-        # set at bring-up; the wind is the firmware simulator's (speed m/s, from degrees clockwise from north)
+        # set at bring-up; the wind is the firmware simulator's (speed m/s, from degrees clockwise from
+        # north, turbulence m/s)
         self.params = {"TKOFF_ALT": altitude_m, "WP_LOITER_RAD": loiter_radius_m, "SIM_WIND_SPD": wind[0],
-                       "SIM_WIND_DIR": wind[1], **GCS_FAILSAFE}
+                       "SIM_WIND_DIR": wind[1], "SIM_WIND_TURB": wind[2], **GCS_FAILSAFE}
         self.aircraft: dict[int, FirmwareAircraft] = {}
         instance = first_instance
         for v in scenario.vehicles:

@@ -148,7 +148,8 @@ class SwarmRun:
         self.fleet = FirmwareFleet(self.scenario, Path(o.arduplane), self.out_logs, speedup=o.speedup,
                                    start_time_unix_s=int(time.time()), altitude_m=self.agent_settings.altitude_m,
                                    loiter_radius_m=self.sitl_settings.loiter_radius_m,
-                                   wind=(self.sitl_settings.wind_speed_m_s, self.sitl_settings.wind_from_deg))
+                                   wind=(self.sitl_settings.wind_speed_m_s, self.sitl_settings.wind_from_deg,
+                                         self.sitl_settings.wind_turbulence_m_s))
         self.fleet.start()
         self.epoch_unix_s = self.fleet.guided_swarm_time_s() + o.lead_s * o.speedup
         self._wall_at_epoch = time.time() + o.lead_s

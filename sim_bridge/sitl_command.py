@@ -55,7 +55,7 @@ def sitl_command(scenario: Scenario, vids: Sequence[int], agent: AgentSettings, 
         "--airspeed-min", str(OUR_AIRSPEED_RANGE[0] * v), "--airspeed-max", str(OUR_AIRSPEED_RANGE[1] * v),
         "--bank-limit-deg", str(agent.bank_limit_deg), "--roll-tc", str(sitl.roll_tc_s),
         "--roll-delay", str(sitl.roll_delay_s), "--turn-efficiency", str(sitl.turn_efficiency),
-        f"--wind={sitl.wind_speed_m_s},{sitl.wind_from_deg}", "--loiter-radius", str(sitl.loiter_radius_m),
+        f"--wind={sitl.wind_speed_m_s},{sitl.wind_from_deg},{sitl.wind_turbulence_m_s}", "--loiter-radius", str(sitl.loiter_radius_m),
         "--guided-timeout", str(sitl.guided_timeout_s), "--armed",
         "--speedup", str(speedup), "--start-epoch", repr(epoch_unix_s), "--truth-rate-hz", str(sitl.truth_rate_hz),
     ]

@@ -20,8 +20,9 @@ from swarm_agent.config.agent_settings import AgentSettings
 from swarm_agent.config.errors import ConfigError, Violation, settings_from_dict
 from swarm_agent.config.scenario import Scenario
 from swarm_agent.autopilots import arduplane
-from swarm_agent.core.frames import max_turn_rate_for_bank_limit, turn_radius_for_bank
+from swarm_agent.core.frames import turn_radius_for_bank
 from swarm_agent.core.neighbours import check_ghost_margin
+from swarm_agent.core.wind import check_wind
 
 
 AUTOPILOTS = ("ours", "arduplane")
@@ -42,6 +43,7 @@ class SitlSettings:
     loiter_radius_m: float = VehicleConfig.loiter_radius_m
     wind_speed_m_s: float = VehicleConfig.wind_speed_m_s
     wind_from_deg: float = VehicleConfig.wind_from_deg
+    wind_turbulence_m_s: float = VehicleConfig.wind_turbulence_m_s
     truth_rate_hz: float = TRUTH_RATE_HZ
 
     @classmethod
@@ -59,7 +61,7 @@ class SitlSettings:
                 out.append(Violation("number", f"{where}.{k}: must be a finite number, got {v!r}"))
             elif k in _SITL_POSITIVE and v <= 0:
                 out.append(Violation("positive", f"{where}.{k}: must be > 0, got {v!r}"))
-            elif k in ("wind_speed_m_s", "roll_delay_s") and v < 0:
+            elif k in ("wind_speed_m_s", "wind_turbulence_m_s", "roll_delay_s") and v < 0:
                 out.append(Violation("non_negative", f"{where}.{k}: must be >= 0, got {v!r}"))
         return out
 
@@ -111,33 +113,17 @@ def swarm_sections(scenario: Scenario) -> SwarmSections:
     lapse_s = arduplane.SETPOINT_LAPSE_S + arduplane.ROLL_RESPONSE_S if firmware else sitl.guided_timeout_s
     warnings = []
     for v in scenario.vehicles:
-        speed = v.params.speed_m_s
-        # the airframe's tightest turn, as the agent or the SITL knows it (the wider of the two)
-        turn_m = float(turn_radius_for_bank(bank_limit_rad, speed, min(agent.turn_efficiency, sitl.turn_efficiency)))
+        who = f"vehicles[id={v.id}]"
+        airspeed = v.params.speed_m_s
+        ground_speed = airspeed + sitl.wind_speed_m_s  # the fastest over the ground, wind behind
+        # the airframe's tightest turn over the ground, as the agent or the SITL knows it (the wider)
+        turn_m = float(turn_radius_for_bank(bank_limit_rad, ground_speed, min(agent.turn_efficiency, sitl.turn_efficiency)))
         loiter_m = (abs(sitl.loiter_radius_m) + arduplane.LOITER_RADIUS_EXCESS_M if firmware
-                    else orbit_radius_m(sitl.loiter_radius_m, speed, bank_limit_rad, sitl.turn_efficiency))
-        warnings += check_ghost_margin(
-            scenario.geometry, max_r_b_m, f"vehicles[id={v.id}]", speed, lapse_s, agent.reposition_period_s,
-            loiter_m, turn_m)
-        warnings += check_turn_rate_in_wind(v.id, v.params.turn_rate_limit_rad_s, speed, sitl.wind_speed_m_s,
-                                            bank_limit_rad, agent.turn_efficiency)
+                    else orbit_radius_m(sitl.loiter_radius_m, airspeed, bank_limit_rad, sitl.turn_efficiency))
+        warnings += check_ghost_margin(scenario.geometry, max_r_b_m, who, ground_speed, lapse_s,
+                                       agent.reposition_period_s, loiter_m, turn_m)
+        warnings += check_wind(who, v.params, sitl.wind_speed_m_s, bank_limit_rad, agent.turn_efficiency)
     return SwarmSections(agent, radio, sitl, tuple(warnings))
-
-
-def check_turn_rate_in_wind(vehicle_id: int, turn_rate_limit_rad_s: float, airspeed_m_s: float, wind_m_s: float,
-                            bank_limit_rad: float, turn_efficiency: float) -> list[Violation]:
-    """omega-bar, a course rate, reachable in the wind: the bank a course rate needs grows with
-    |v_g| / cos(crab) (``frames.bank_for_course_rate``), largest with the wind behind, V + w;
-    so g eta tan(bank limit) / (V + w) >= omega-bar. A warning (docs/mavlink.md, "Wind")."""
-    if wind_m_s <= 0.0:
-        return []
-    reachable = float(max_turn_rate_for_bank_limit(bank_limit_rad, airspeed_m_s + wind_m_s, turn_efficiency))
-    if turn_rate_limit_rad_s <= reachable * (1 + 1e-9):
-        return []
-    return [Violation("wind_turn_rate", (
-        f"vehicles[id={vehicle_id}]: omega_bar={turn_rate_limit_rad_s:.4g} rad/s is not reachable with the "
-        f"{wind_m_s:g} m/s wind behind: {turn_efficiency:g} g tan(bank limit)/(v + w) = {reachable:.4g} rad/s; "
-        "the course-rate commands saturate at the bank limit"), "warn")]
 
 
 def simulated_envelope(autopilot: str, agent: AgentSettings, speed_m_s: float) -> Envelope:

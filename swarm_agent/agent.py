@@ -34,7 +34,9 @@ from collections import Counter
 
 import numpy as np
 
-from swarm_agent.autopilots.base import Answer, Autopilot, AutopilotError, CompanionStatus, Envelope, Intent, OperatorCommand
+from swarm_agent.autopilots.base import (
+    Answer, Autopilot, AutopilotError, CompanionStatus, Envelope, Intent, OperatorCommand, SetpointLoss,
+)
 from swarm_agent.config.agent_settings import AgentSettings
 from swarm_agent.config.errors import ConfigError, Violation
 from swarm_agent.config.scenario import Scenario
@@ -51,6 +53,7 @@ from swarm_agent.core.neighbours import NeighbourTable, check_ghost_margin, ghos
 from swarm_agent.core.params import ControlGains
 from swarm_agent.core.stream_rate import StreamRateWatch
 from swarm_agent.core.trajectories import DesiredTracks
+from swarm_agent.core.wind import WindWatch
 from swarm_agent.loiter_point import LoiterPoint
 from swarm_agent.messages import PeerState, PeerStatus, Setpoint, Telemetry
 from swarm_agent.peer_filter import DirectDelivery, PeerFilter
@@ -177,7 +180,8 @@ class Agent:
         # an operator handoff until handed back
         self.authority = True
         self.loiter = LoiterPoint(settings.reposition_period_s, fresh_s=max(1.5 / settings.control_rate_hz, 0.1))
-        self._ghost_radius_m = 0.0  # how far from its loiter point the aircraft may get once silent (start-up)
+        self._setpoint_loss: SetpointLoss | None = None  # what the autopilot does once setpoints stop (start-up)
+        self.wind = WindWatch(f"vehicle {vehicle_id}", spec.params, math.radians(settings.bank_limit_deg), settings.turn_efficiency)
 
     # --- phases ------------------------------------------------------------------------
 
@@ -248,6 +252,9 @@ class Agent:
     def on_telemetry(self, telemetry: Telemetry, received_wall_s: float) -> Setpoint | None:
         previous = self.telemetry
         self.telemetry, self.telemetry_wall_s = telemetry, received_wall_s
+        for w in self.wind.observe(math.hypot(*telemetry.wind_en_m_s)):
+            self.counters["wind_beyond_margin"] += 1
+            log.warning("%s", w)
         if previous is not None:
             self.timer.observe_clock(telemetry.swarm_time_s - previous.swarm_time_s, received_wall_s)
             gap_s = telemetry.swarm_time_s - previous.swarm_time_s
@@ -292,7 +299,7 @@ class Agent:
         out = control_step(
             position, np.array([telemetry.course_ccw_from_east_rad]), self.target, self.aux, desired, desired_dot,
             np.zeros(len(view.vehicle_ids), dtype=np.intp), view.aux_position_m,
-            self.gains, self.scenario.geometry, self.scenario.law,
+            self.gains, self.scenario.geometry, self.scenario.law, np.array([telemetry.ground_speed_m_s]),
         )
         self.last_output = out
         setpoint = self._setpoint(telemetry, float(out.turn_rate_rad_s[0]))
@@ -421,7 +428,7 @@ class Agent:
         self.peers.publish(PeerState(
             self.vehicle_id, self.seq, tel.swarm_time_s, tel.position_m, aux,
             tel.course_ccw_from_east_rad, tel.ground_speed_m_s, self.status(),
-            self.loiter.point_m if holding else None, self._ghost_radius_m if holding else 0.0,
+            self.loiter.point_m if holding else None, self._ghost_radius_m(tel) if holding else 0.0,
         ))
 
     # --- the loop ----------------------------------------------------------------------
@@ -446,21 +453,33 @@ class Agent:
     def _check_ghost_margin(self) -> None:
         """Once silent, our aircraft flies on and then loiters, as its autopilot says, never
         tighter than its bank limit allows; our peers keep clear of its ghost with the swarm's
-        margin (``check_ghost_margin``)."""
-        loss = self.autopilot.setpoint_loss()
+        margin (``check_ghost_margin``), judged here in still air."""
+        loss = self._setpoint_loss = self.autopilot.setpoint_loss()
         if loss.elsewhere:
             self.counters["gcs_failsafe_action"] += 1
             log.warning("%s", Violation("gcs_failsafe_action", f"vehicle {self.vehicle_id}: {loss.elsewhere}", "warn"))
-        speed = float(self.gains.speed_m_s[0])
-        turn_m = float(turn_radius_for_bank(math.radians(self.settings.bank_limit_deg), speed,
-                                            self.settings.turn_efficiency))
-        loiter_m = max(loss.loiter_radius_m, turn_m)
-        self._ghost_radius_m = ghost_stray_m(speed, loss.lapse_s, self.settings.reposition_period_s, loiter_m, turn_m)
+        speed, loiter_m, turn_m = self._silent_flight(0.0)
         for w in check_ghost_margin(self.scenario.geometry, float(self.scenario.gains().r_b_m.max()),
                                     f"vehicle {self.vehicle_id}", speed, loss.lapse_s,
                                     self.settings.reposition_period_s, loiter_m, turn_m):
             self.counters["ghost_margin_short"] += 1
             log.warning("%s", w)
+
+    def _silent_flight(self, wind_m_s: float) -> tuple[float, float, float]:
+        """The fastest ground speed, the loiter radius and the tightest turn over the ground of
+        our aircraft once silent, in a steady wind (``core/wind.py``: the wind behind)."""
+        ground_speed = float(self.gains.speed_m_s[0]) + wind_m_s
+        turn_m = float(turn_radius_for_bank(math.radians(self.settings.bank_limit_deg), ground_speed,
+                                            self.settings.turn_efficiency))
+        return ground_speed, max(self._setpoint_loss.loiter_radius_m, turn_m), turn_m
+
+    def _ghost_radius_m(self, telemetry: Telemetry) -> float:
+        """How far from its loiter point our aircraft may get once silent, in the wind now
+        (0 before start-up has read what its autopilot does)."""
+        if self._setpoint_loss is None:
+            return 0.0
+        speed, loiter_m, turn_m = self._silent_flight(math.hypot(*telemetry.wind_en_m_s))
+        return ghost_stray_m(speed, self._setpoint_loss.lapse_s, self.settings.reposition_period_s, loiter_m, turn_m)
 
     def run_once(self, timeout_s: float = 0.05) -> None:
         """Wait up to ``timeout_s`` for telemetry; tick on the newest sample; run the failsafes.

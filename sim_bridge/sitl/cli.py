@@ -80,8 +80,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--roll-delay", type=float, default=d.roll_delay_s, help="bank dead time, s (0 = none)")
     p.add_argument("--turn-efficiency", type=float, default=d.turn_efficiency,
                    help="turn rate at a bank over g*tan(bank)/V (1 = coordinated turn)")
-    p.add_argument("--wind", type=lambda t: _floats(t, 2, 2), default=[d.wind_speed_m_s, d.wind_from_deg],
-                   help="constant wind SPEED_M_S,FROM_DEG")
+    p.add_argument("--wind", type=lambda t: _floats(t, 2, 3),
+                   default=[d.wind_speed_m_s, d.wind_from_deg, d.wind_turbulence_m_s],
+                   help="wind SPEED_M_S,FROM_DEG[,TURBULENCE_M_S] (SIM_WIND_SPD, SIM_WIND_DIR, SIM_WIND_TURB)")
     p.add_argument("--loiter-radius", type=float, default=d.loiter_radius_m, help="WP_LOITER_RAD, m (negative = CCW)")
     p.add_argument("--guided-timeout", type=float, default=d.guided_timeout_s,
                    help="simulated s after the last bank setpoint before GUIDED flies back to its target point (0 = never)")
@@ -155,7 +156,8 @@ def vehicle_configs(args) -> list[VehicleConfig]:
             start_alt_rel_m=args.alt, airspeed_m_s=args.airspeed, airspeed_min_m_s=args.airspeed_min,
             airspeed_max_m_s=args.airspeed_max, bank_limit_deg=args.bank_limit_deg, roll_tc_s=args.roll_tc,
             roll_delay_s=args.roll_delay, turn_efficiency=args.turn_efficiency,
-            wind_speed_m_s=args.wind[0], wind_from_deg=args.wind[1], loiter_radius_m=args.loiter_radius,
+            wind_speed_m_s=args.wind[0], wind_from_deg=args.wind[1],
+            wind_turbulence_m_s=args.wind[2] if len(args.wind) > 2 else 0.0, loiter_radius_m=args.loiter_radius,
             guided_timeout_s=args.guided_timeout, initial_mode=args.mode, armed=args.armed,
             ground_start=args.ground_start,
             endpoint=args.endpoint[k] if k < len(args.endpoint) else default_endpoint(args.instance + k),

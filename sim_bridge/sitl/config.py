@@ -32,6 +32,7 @@ class VehicleConfig:
     turn_efficiency: float = ModelParams.turn_efficiency
     wind_speed_m_s: float = 0.0
     wind_from_deg: float = 0.0  # direction the wind blows from, clockwise from north
+    wind_turbulence_m_s: float = 0.0  # SIM_WIND_TURB: the gusts' standard deviation (model.Turbulence)
     loiter_radius_m: float = 80.0  # ArduPlane WP_LOITER_RAD (plane.parm's); negative = counter-clockwise
     guided_timeout_s: float = 3.0  # 0 = never time out
     initial_mode: int = arduplane.MODE_NUMBERS["MANUAL"]  # ArduPlane custom_mode

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import logging
 import math
+import random
 from collections.abc import Callable
 from dataclasses import replace
 
@@ -64,6 +65,7 @@ class Flight:
         self.sysid = config.sysid
         self._notify = notify
         self.mparams = self._model_params()
+        self.turbulence = model.Turbulence(random.Random(config.sysid))  # the same gusts run after run
         self.mode = config.initial_mode if config.initial_mode in SUPPORTED_MODES else MANUAL
         self.armed = config.armed
         self.setpoint_time_s: float | None = None
@@ -216,7 +218,8 @@ class Flight:
         if (self.in_guided() and self.setpoint_time_s is not None and tmo > 0.0
                 and self.clock.sim_s - self.setpoint_time_s > tmo):
             self._setpoint_lapsed()
-        self.state = model.step(self.state, self.mparams, self.clock.dt_s)
+        gust = self.turbulence.gust_en_m_s(self.params.value("SIM_WIND_TURB"), self.clock.dt_s)
+        self.state = model.step(self.state, self.mparams, self.clock.dt_s, gust)
 
     def _takeoff_done_alt_m(self) -> float:
         return self.config.home.alt_m + TAKEOFF_DONE_FRACTION * self.params.value("TKOFF_ALT")

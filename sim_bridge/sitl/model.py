@@ -9,7 +9,7 @@ Constant-airspeed coordinated-turn kinematics in the local East-North frame:
 
 The defaults are fitted to ArduPilot's own SITL ``plane`` model flown by ArduPlane 4.6.3
 (benchmarks/calibrate_flight_model.py; the fit and its residuals are in the README).
-* ground velocity = airspeed along the heading + constant wind;
+* ground velocity = airspeed along the heading + constant wind + turbulence (``Turbulence``);
 * airspeed and altitude move towards their targets at bounded rates and are then held.
 
 Guidance (what produces the commanded bank) is one of ``WingsLevel``, ``BankHold``,
@@ -19,6 +19,7 @@ Guidance (what produces the commanded bank) is one of ``WingsLevel``, ``BankHold
 from __future__ import annotations
 
 import math
+import random
 from dataclasses import dataclass, field, replace
 
 from swarm_agent.core.frames import (
@@ -34,6 +35,27 @@ from swarm_agent.core.frames import (
 
 PHYSICS_RATE_HZ = 100
 PHYSICS_DT_S = 1.0 / PHYSICS_RATE_HZ
+# ArduPilot's SITL filters its gust speed by 0.98 per 1/1200 s physics step: -1/(1200 ln 0.98)
+TURBULENCE_TC_S = 0.0413
+
+
+class Turbulence:
+    """SIM_WIND_TURB as ArduPilot's SITL models it: a horizontal gust whose speed is a
+    first-order Gauss-Markov process of standard deviation ``std_m_s`` and time constant
+    ``TURBULENCE_TC_S``, blowing in a direction drawn anew at every step."""
+
+    def __init__(self, rng: random.Random) -> None:
+        self.rng = rng
+        self.speed_m_s = 0.0
+
+    def gust_en_m_s(self, std_m_s: float, dt_s: float) -> tuple[float, float]:
+        if std_m_s <= 0.0:
+            self.speed_m_s = 0.0
+            return 0.0, 0.0
+        keep = math.exp(-dt_s / TURBULENCE_TC_S)
+        self.speed_m_s = keep * self.speed_m_s + std_m_s * math.sqrt(1.0 - keep * keep) * self.rng.gauss(0.0, 1.0)
+        azimuth = self.rng.uniform(0.0, 2.0 * math.pi)
+        return self.speed_m_s * math.cos(azimuth), self.speed_m_s * math.sin(azimuth)
 
 
 @dataclass(frozen=True)
@@ -109,11 +131,12 @@ class AircraftState:
     target_alt_m: float = 100.0
     climb_limit_m_s: float = 0.0  # 0 = use ModelParams.max_climb_m_s
     guidance: Guidance = field(default_factory=WingsLevel)
+    gust_en_m_s: tuple[float, float] = (0.0, 0.0)  # turbulence of the last step, East-North
 
     def ground_velocity_en(self, params: ModelParams) -> tuple[float, float]:
         """Ground velocity (east, north) in m/s."""
         ve, vn = velocity_en_from_heading(self.heading_rad, self.airspeed_m_s)
-        return ve + params.wind_east_m_s, vn + params.wind_north_m_s
+        return ve + params.wind_east_m_s + self.gust_en_m_s[0], vn + params.wind_north_m_s + self.gust_en_m_s[1]
 
     def groundspeed_m_s(self, params: ModelParams) -> float:
         ve, vn = self.ground_velocity_en(params)
@@ -179,7 +202,8 @@ def _orbit_bank(g: Orbit, state: AircraftState, params: ModelParams) -> float:
     return _bank_to_track(err, ff, state, params, params.roll_limit_rad)
 
 
-def step(state: AircraftState, params: ModelParams, dt_s: float = PHYSICS_DT_S) -> AircraftState:
+def step(state: AircraftState, params: ModelParams, dt_s: float = PHYSICS_DT_S,
+         gust_en_m_s: tuple[float, float] = (0.0, 0.0)) -> AircraftState:
     """Advance the aircraft by one fixed physics step; returns a new state."""
     bank_cmd = commanded_bank(state, params)
     queue = state.bank_cmd_queue
@@ -208,7 +232,7 @@ def step(state: AircraftState, params: ModelParams, dt_s: float = PHYSICS_DT_S) 
 
     mid_heading = state.heading_rad + 0.5 * yaw_rate * dt_s
     ve, vn = velocity_en_from_heading(mid_heading, airspeed)
-    ve, vn = ve + params.wind_east_m_s, vn + params.wind_north_m_s
+    ve, vn = ve + params.wind_east_m_s + gust_en_m_s[0], vn + params.wind_north_m_s + gust_en_m_s[1]
     return replace(
         state,
         t_s=state.t_s + dt_s,
@@ -222,4 +246,5 @@ def step(state: AircraftState, params: ModelParams, dt_s: float = PHYSICS_DT_S) 
         yaw_rate_rad_s=yaw_rate,
         roll_rate_rad_s=(bank - state.bank_rad) / dt_s,
         bank_cmd_queue=queue,
+        gust_en_m_s=gust_en_m_s,
     )

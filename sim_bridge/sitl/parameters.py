@@ -125,6 +125,7 @@ def vehicle_params(c: VehicleConfig, speedup: float, stats: RxStats, clock: SimC
     t.add(Param("SIM_TURN_EFF", c.turn_efficiency, 0.1, 1.5))
     t.add(Param("SIM_WIND_SPD", c.wind_speed_m_s, 0.0, 50.0))
     t.add(Param("SIM_WIND_DIR", c.wind_from_deg, -360.0, 360.0))
+    t.add(Param("SIM_WIND_TURB", c.wind_turbulence_m_s, 0.0, 10.0))
     t.add(Param("SIM_GUIDED_TMO", c.guided_timeout_s, 0.0, 600.0))
     t.add(Param("SIM_SPEEDUP", speedup, getter=lambda: clock.speedup))
     for name, fld in STAT_PARAMS.items():

@@ -184,9 +184,14 @@ def heading_command(
     aux_position: np.ndarray,
     aux_velocity: np.ndarray,
     gains: ControlGains,
+    ground_speed_m_s: np.ndarray | None = None,
 ) -> HeadingCommand:
-    """omega_i of eq. 14 with the exact phi^alpha-dot of eqs. 16-17, saturated to +-omega-bar."""
-    v = gains.speed_m_s
+    """omega_i of eq. 14 with the exact phi^alpha-dot of eqs. 16-17, saturated to +-omega-bar.
+
+    ``heading_rad`` is the course; the aircraft moves along it at ``ground_speed_m_s``, the
+    paper's constant v (``gains.speed_m_s``) when not given: in wind an aircraft's ground speed
+    varies with its course, and phi^alpha-dot must use the one it has."""
+    v = gains.speed_m_s if ground_speed_m_s is None else ground_speed_m_s
     r_phi = gains.r_phi_m
     rx = aux_position[:, 0] - position[:, 0]
     ry = aux_position[:, 1] - position[:, 1]
@@ -252,13 +257,15 @@ def control_step(
     gains: ControlGains,
     geometry: SwarmGeometry,
     law: str = "eq23",
+    ground_speed_m_s: np.ndarray | None = None,
 ) -> ControlOutput:
-    """Auxiliary command then heading command: everything a vehicle computes in one tick."""
+    """Auxiliary command then heading command: everything a vehicle computes in one tick
+    (``ground_speed_m_s`` as ``heading_command`` takes it)."""
     aux = auxiliary_command(
         target, aux_position, desired_position, desired_velocity,
         receiver, neighbour_aux, gains, geometry, law,
     )
-    heading = heading_command(position, heading_rad, aux_position, aux.aux_velocity, gains)
+    heading = heading_command(position, heading_rad, aux_position, aux.aux_velocity, gains, ground_speed_m_s)
     return ControlOutput(
         heading.turn_rate_rad_s, aux.target_velocity, aux.aux_velocity, aux.avoiding, heading
     )

@@ -11,6 +11,9 @@ the bank limit, omega-bar = g tan(bank) / V. Then:
   speed margin kept back for wind and model error; ``gamma = (v_d + kappa^o) / 2``;
 * ``r^alpha = r + 2 max r_B``, ``R^alpha = R - 2 max r_B`` (Theorem 5.1), ``h^alpha`` midway.
   Without a given range, R is the smallest that leaves ``R^alpha - r^alpha = 0.2 r^alpha``.
+
+Designed for a steady wind ``w`` (``core/wind.py``), the ground speed is taken on its
+unfavourable side: omega-bar and eq. 18 at ``V + w``, the speed margin ``V - w - v_d``.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ import math
 from dataclasses import asdict, dataclass
 
 from swarm_agent.core.frames import max_turn_rate_for_bank_limit
+from swarm_agent.core.wind import tolerated_wind_m_s
 from swarm_agent.config.errors import split
 from swarm_agent.core.params import (
     SwarmGeometry,
@@ -42,7 +46,7 @@ class AircraftLimits:
     name: str
     speed_m_s: float  # cruise airspeed held by the autopilot
     bank_limit_deg: float  # ROLL_LIMIT_DEG (ArduPlane) / FW_R_LIM (PX4)
-    desired_speed_m_s: float | None = None  # v_d; default 0.8 v
+    desired_speed_m_s: float | None = None  # v_d; default 0.8 of the slowest ground speed (v without wind)
     turn_efficiency: float = 1.0  # the airframe's turn rate at a bank over g tan(bank)/V (core/frames.py)
 
     @property
@@ -50,10 +54,10 @@ class AircraftLimits:
         return float(max_turn_rate_for_bank_limit(math.radians(self.bank_limit_deg), self.speed_m_s,
                                                   self.turn_efficiency))
 
-    @property
-    def v_d(self) -> float:
+    def v_d(self, wind_m_s: float = 0.0) -> float:
+        """The desired speed given, or by default 0.8 of the slowest ground speed, v - w."""
         if self.desired_speed_m_s is None:
-            return DEFAULT_DESIRED_SPEED_FRACTION * self.speed_m_s
+            return DEFAULT_DESIRED_SPEED_FRACTION * (self.speed_m_s - wind_m_s)
         return self.desired_speed_m_s
 
     @classmethod
@@ -84,9 +88,9 @@ class AircraftLimits:
             raise DesignError(f"aircraft {self.name}: bank limit must be in (0, 90) degrees, got {self.bank_limit_deg}")
         if not (math.isfinite(self.turn_efficiency) and 0 < self.turn_efficiency <= 1.5):
             raise DesignError(f"aircraft {self.name}: turn efficiency must be in (0, 1.5], got {self.turn_efficiency}")
-        if not 0 < self.v_d < self.speed_m_s:
+        if not 0 < self.v_d() < self.speed_m_s:
             raise DesignError(
-                f"aircraft {self.name}: desired speed v_d={self.v_d} must be in (0, v={self.speed_m_s}) m/s; "
+                f"aircraft {self.name}: desired speed v_d={self.v_d()} must be in (0, v={self.speed_m_s}) m/s; "
                 "a constant-speed aircraft can only track a track slower than itself"
             )
 
@@ -96,6 +100,7 @@ class SwarmDesign:
     aircraft: tuple[AircraftLimits, ...]
     vehicle_types: dict[str, VehicleParams]
     geometry: SwarmGeometry
+    wind_m_s: float = 0.0  # the steady wind designed for
 
     def margins(self) -> list[tuple[str, str, float, float]]:
         """(rule, aircraft or 'swarm', value, limit) with value <= limit required."""
@@ -116,6 +121,10 @@ class SwarmDesign:
                 ("gamma <= v_d + kappa_o (sec. 3)", name, p.gamma_m_s, vd + p.kappa_o_m_s),
                 ("k + 3(1+pi)(v+v_d)/r_phi <= omega_bar (eq. 18)", name, heading_rate_budget(p), p.turn_rate_limit_rad_s),
             ]
+        if self.wind_m_s > 0:
+            for a in self.aircraft:
+                tolerated = tolerated_wind_m_s(self.vehicle_types[a.name], math.radians(a.bank_limit_deg), a.turn_efficiency)
+                rows += [(f"wind <= what {rule} tolerates", a.name, self.wind_m_s, w) for rule, w in tolerated.items()]
         return rows
 
     def report(self) -> str:
@@ -125,7 +134,7 @@ class SwarmDesign:
             p = self.vehicle_types[a.name]
             lines.append(
                 f"  {a.name}: v = {a.speed_m_s:g} m/s, bank <= {a.bank_limit_deg:g} deg -> "
-                f"omega_bar = {a.turn_rate_limit_rad_s:.4f} rad/s (turn radius {a.speed_m_s / a.turn_rate_limit_rad_s:.1f} m), "
+                f"omega_bar = {p.turn_rate_limit_rad_s:.4f} rad/s (turn radius {a.speed_m_s / p.turn_rate_limit_rad_s:.1f} m), "
                 f"v_d = {p.desired_speed_m_s:g} m/s"
             )
             lines.append(
@@ -136,6 +145,8 @@ class SwarmDesign:
             f"Swarm: r = {g.safe_distance_m:g} m, r_alpha = {g.r_alpha_m:.1f} m, h_alpha = {g.h_alpha_m:.1f} m, "
             f"R_alpha = {g.R_alpha_m:.1f} m, R = {g.comm_range_m:.1f} m, sigma = {g.sigma:g}"
         )
+        if self.wind_m_s > 0:
+            lines.append(f"Designed for a steady wind of {self.wind_m_s:g} m/s: ground speed v - w .. v + w")
         lines.append("Rule margins (value <= limit):")
         for rule, who, value, limit in self.margins():
             lines.append(f"  {'ok ' if value <= limit + 1e-9 else 'BAD'} {who:>8}  {rule:<48} {value:12.4f} <= {limit:12.4f}  margin {limit - value:.4f}")
@@ -145,7 +156,8 @@ class SwarmDesign:
         g = self.geometry
         out = [
             "# Generated by swarm-sim design from: "
-            + "; ".join(f"{a.name} v={a.speed_m_s:g} m/s bank={a.bank_limit_deg:g} deg" for a in self.aircraft),
+            + "; ".join(f"{a.name} v={a.speed_m_s:g} m/s bank={a.bank_limit_deg:g} deg" for a in self.aircraft)
+            + (f"; for a steady wind of {self.wind_m_s:g} m/s" if self.wind_m_s > 0 else ""),
             "",
             "[swarm]",
             f"comm_range_m = {g.comm_range_m:.2f}",
@@ -162,6 +174,7 @@ class SwarmDesign:
 
     def as_dict(self) -> dict:
         return {
+            "wind_m_s": self.wind_m_s,
             "geometry": asdict(self.geometry),
             "vehicle_types": {k: asdict(v) for k, v in self.vehicle_types.items()},
         }
@@ -171,14 +184,22 @@ def _round_up(x: float, step: float = 0.1) -> float:
     return math.ceil(x / step - 1e-9) * step
 
 
-def design_vehicle(a: AircraftLimits, heading_gain_fraction: float = 0.2) -> VehicleParams:
+def design_vehicle(a: AircraftLimits, heading_gain_fraction: float = 0.2, wind_m_s: float = 0.0) -> VehicleParams:
     if not 0 < heading_gain_fraction < 1:
         raise DesignError(f"heading gain fraction must be in (0, 1), got {heading_gain_fraction}")
+    if not (math.isfinite(wind_m_s) and wind_m_s >= 0):
+        raise DesignError(f"wind must be >= 0 m/s, got {wind_m_s}")
     a.check()
-    v, vd, w_bar = a.speed_m_s, a.v_d, a.turn_rate_limit_rad_s
+    v, vd = a.speed_m_s, a.v_d(wind_m_s)
+    if not 0 < vd < v - wind_m_s:
+        raise DesignError(
+            f"aircraft {a.name}: in a {wind_m_s:g} m/s wind its ground speed falls to v - w = {v - wind_m_s:g} m/s, "
+            f"not above v_d = {vd:g} m/s: a lower desired speed or a faster aircraft would make it possible")
+    fastest = v + wind_m_s
+    w_bar = float(max_turn_rate_for_bank_limit(math.radians(a.bank_limit_deg), fastest, a.turn_efficiency))
     k = heading_gain_fraction * w_bar
-    r_phi = _round_up(_R_PHI_MARGIN * 3.0 * (1.0 + math.pi) * (v + vd) / (w_bar - k))
-    spare = v - vd
+    r_phi = _round_up(_R_PHI_MARGIN * 3.0 * (1.0 + math.pi) * (fastest + vd) / (w_bar - k))
+    spare = v - wind_m_s - vd
     kappa_o = 0.5 * spare
     return VehicleParams(
         speed_m_s=v,
@@ -199,6 +220,7 @@ def design_swarm(
     safe_distance_m: float,
     comm_range_m: float | None = None,
     heading_gain_fraction: float = 0.2,
+    wind_m_s: float = 0.0,
 ) -> SwarmDesign:
     """Propose a parameter set, or raise DesignError naming the limit that makes it impossible."""
     if not aircraft:
@@ -208,7 +230,7 @@ def design_swarm(
         raise DesignError(f"aircraft names must be unique, got {names}")
     if not (math.isfinite(safe_distance_m) and safe_distance_m > 0):
         raise DesignError(f"safe distance r must be > 0 m, got {safe_distance_m}")
-    types = {a.name: design_vehicle(a, heading_gain_fraction) for a in aircraft}
+    types = {a.name: design_vehicle(a, heading_gain_fraction, wind_m_s) for a in aircraft}
     widest = max(types, key=lambda n: types[n].r_b_m)
     max_r_b = types[widest].r_b_m
     r_alpha = safe_distance_m + 2 * max_r_b
@@ -219,7 +241,7 @@ def design_swarm(
         raise DesignError(
             f"communication range R = {comm_range_m:g} m is too short: it must exceed r + 4 max r_B = "
             f"{safe_distance_m + 4 * max_r_b:.1f} m. r_B = r_phi = {max_r_b:.1f} m is set by eq. 18 for aircraft "
-            f"{widest!r} (v = {a.speed_m_s:g} m/s, bank {a.bank_limit_deg:g} deg, v_d = {a.v_d:g} m/s): "
+            f"{widest!r} (v = {a.speed_m_s:g} m/s, bank {a.bank_limit_deg:g} deg, v_d = {types[widest].desired_speed_m_s:g} m/s): "
             "a longer range, a higher bank limit or a lower desired speed would make it possible"
         )
     geometry = SwarmGeometry.with_defaults(comm_range_m, safe_distance_m, max_r_b)
@@ -230,4 +252,4 @@ def design_swarm(
     problems = refusals + warnings
     if problems:  # the construction above should make this unreachable
         raise DesignError("; ".join(map(str, problems)))
-    return SwarmDesign(tuple(aircraft), types, geometry)
+    return SwarmDesign(tuple(aircraft), types, geometry, wind_m_s)

@@ -2,27 +2,24 @@
 
 from __future__ import annotations
 
-import math
+from pathlib import Path
 
 import pytest
 
-from sim_bridge.swarm_config import check_turn_rate_in_wind, simulated_envelope
+from sim_bridge.swarm_config import simulated_envelope, swarm_sections
 from swarm_agent.config.agent_settings import AgentSettings
-from swarm_agent.core.frames import GRAVITY_M_S2
+from swarm_agent.config.scenario import load_scenario
+from swarm_agent.core.wind import WIND_RULES
 
 
-def test_in_calm_air_no_wind_margin_is_asked():
-    assert check_turn_rate_in_wind(1, 0.5, 22.0, 0.0, math.radians(55), 0.72) == []
+CONFIG = Path(__file__).resolve().parents[2] / "config"
 
 
-@pytest.mark.parametrize("wind_m_s, warned", [(2.0, False), (4.0, True)])
-def test_the_turn_rate_must_be_reachable_with_the_wind_behind(wind_m_s, warned):
-    # 0.72 g tan(55 deg) / (22 + w): 0.4584 rad/s at w = 0, 0.4217 at 2 m/s, 0.3896 at 4 m/s
-    omega_bar = 0.72 * GRAVITY_M_S2 * math.tan(math.radians(55)) / 24.0
-    out = check_turn_rate_in_wind(3, omega_bar, 22.0, wind_m_s, math.radians(55), 0.72)
-    assert bool(out) is warned
-    if warned:
-        assert out[0].rule == "wind_turn_rate" and out[0].severity == "warn" and "vehicles[id=3]" in out[0].message
+@pytest.mark.parametrize("wind_m_s, rules", [(0.0, set()), (6.6, set(WIND_RULES))])
+def test_a_swarm_run_warns_of_each_wind_rule_the_sitl_wind_breaks(wind_m_s, rules):
+    scenario = load_scenario(CONFIG / "arduplane_headon2.toml", [f"sitl.wind_speed_m_s={wind_m_s:g}"])
+    warned = {w.rule for w in swarm_sections(scenario).warnings}
+    assert warned & set(WIND_RULES) == rules
 
 
 def test_the_firmwares_envelope_is_plane_parms_and_ours_follows_the_vehicles_speed():

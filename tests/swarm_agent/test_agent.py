@@ -216,6 +216,7 @@ class Flight:
         self.t_s = T0_S
         self.east_m = -1500.0
         self.guided = True
+        self.wind_en_m_s = (0.0, 0.0)  # what the autopilot reports
 
     @property
     def speed_altitude(self):
@@ -229,7 +230,7 @@ class Flight:
         self.t_s += gap_s
         self.east_m += SPEED_M_S * gap_s
         return Telemetry(self.t_s, (self.east_m, 0.0), 0.0, 0.0, SPEED_M_S,
-                         "GUIDED" if self.guided else "LOITER", self.guided)
+                         "GUIDED" if self.guided else "LOITER", self.guided, self.wind_en_m_s)
 
     def tick(self, n: int = 1, gap_s: float = DT_S, wall_s: float | None = None) -> None:
         """``n`` loop turns, each with one sample ``gap_s`` of swarm time later."""
@@ -546,6 +547,33 @@ def test_the_shared_state_carries_the_loiter_point_the_autopilot_reported_and_it
     assert shared.loiter_point_m == f.autopilot.repositions[0]
     # 12 m/s x (3 s lapse + 1 s) + the 60 m loiter (wider than two 14.68 m turns at 45 deg)
     assert shared.ghost_radius_m == pytest.approx(12.0 * 4.0 + 60.0)
+
+
+def test_in_wind_the_ghost_radius_is_taken_at_the_ground_speed_with_the_wind_behind():
+    f = Flight()
+    f.agent.start()
+    f.wind_en_m_s = (0.0, 3.0)
+    f.engaged()
+    f.tick()
+    # (12 + 3) m/s x (3 s lapse + 1 s) + the 60 m loiter (wider than two 22.9 m turns at 15 m/s)
+    assert f.peers.published[-1].ghost_radius_m == pytest.approx(15.0 * 4.0 + 60.0)
+
+
+def test_a_reported_wind_the_parameters_do_not_tolerate_is_warned_of_once_per_rule(caplog):
+    f = Flight()
+    f.agent.start()
+    tolerated = f.agent.wind.tolerated["wind_speed_budget"]
+    f.wind_en_m_s = (tolerated + 0.3, 0.0)
+    f.engaged()
+    f.tick(20)
+    assert f.agent.counters["wind_beyond_margin"] >= 1
+    assert "wind_speed_budget" in caplog.text
+    warned = f.agent.counters["wind_beyond_margin"]
+    f.wind_en_m_s = (tolerated - 0.2, 0.0)  # wavering on the edge: not warned of again
+    f.tick(5)
+    f.wind_en_m_s = (tolerated + 0.3, 0.0)
+    f.tick(5)
+    assert f.agent.counters["wind_beyond_margin"] == warned
 
 
 def test_a_guided_target_moved_by_someone_else_is_a_handoff():

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import random
 from dataclasses import replace
 
+import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
@@ -80,6 +82,29 @@ def test_wind_makes_track_differ_from_heading():
     s = fly(model.AircraftState(heading_rad=0.0), p, 10.0)
     assert math.isclose(s.east_m, 50.0) and math.isclose(s.north_m, 200.0)
     assert s.heading_rad == 0.0 and s.course_rad(p) > 0.2
+
+
+def _gusts(std_m_s: float, steps: int, seed: int = 1) -> np.ndarray:
+    t = model.Turbulence(random.Random(seed))
+    return np.array([t.gust_en_m_s(std_m_s, model.PHYSICS_DT_S) for _ in range(steps)])
+
+
+def test_turbulence_gusts_have_the_asked_standard_deviation_and_no_mean():
+    g = _gusts(2.0, 50_000)
+    assert np.sqrt((g ** 2).sum(axis=1).mean()) == pytest.approx(2.0, rel=0.05)
+    assert np.abs(g.mean(axis=0)).max() < 0.05
+
+
+def test_turbulence_is_the_same_for_the_same_seed_and_none_without_it():
+    assert np.array_equal(_gusts(1.5, 100), _gusts(1.5, 100))
+    assert not _gusts(0.0, 100).any()
+
+
+def test_a_gust_moves_the_aircraft_and_shows_in_its_ground_velocity():
+    p = model.ModelParams()
+    s = model.step(model.AircraftState(heading_rad=0.0), p, 0.01, (3.0, -1.0))
+    assert math.isclose(s.east_m, 0.03) and math.isclose(s.north_m, 0.01 * (20.0 - 1.0))
+    assert s.ground_velocity_en(p) == pytest.approx((3.0, 19.0))
 
 
 def test_orbit_circles_within_radius():

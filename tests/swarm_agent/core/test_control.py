@@ -236,16 +236,20 @@ def test_positive_heading_error_turns_counter_clockwise():
     assert cmd.heading_error_rad[0] > 0 and cmd.turn_rate_rad_s[0] > 0
 
 
-@given(st.floats(0.2, 9.8), st.floats(-3.0, 3.0), angle, st.tuples(st.floats(-1, 1), st.floats(-1, 1)).map(np.array))
-def test_aux_heading_rate_is_the_time_derivative_of_aux_heading(distance, theta, heading, aux_vel):
+@given(st.floats(0.2, 9.8), st.floats(-3.0, 3.0), angle, st.tuples(st.floats(-1, 1), st.floats(-1, 1)).map(np.array),
+       st.one_of(st.none(), st.floats(0.2, 3.0)))
+def test_aux_heading_rate_is_the_time_derivative_of_aux_heading(distance, theta, heading, aux_vel, ground_speed):
+    """At the paper's constant speed, or at the ground speed an aircraft has in wind."""
     gains = gains_of(PAPER_SLOW)
     pos = np.zeros((1, 2))
     aux = (distance * np.array([math.cos(theta), math.sin(theta)]))[None]
     phi = np.array([heading])
-    cmd = control.heading_command(pos, phi, aux, aux_vel[None], gains)
+    speed = None if ground_speed is None else np.array([ground_speed])
+    cmd = control.heading_command(pos, phi, aux, aux_vel[None], gains, speed)
     rate = cmd.unsaturated_turn_rate_rad_s[0] - gains.k_heading_rad_s[0] * cmd.heading_error_rad[0] / (1 + abs(cmd.heading_error_rad[0]))
     h = 1e-6
-    vel = gains.speed_m_s[0] * np.array([[math.cos(heading), math.sin(heading)]])
+    moving = gains.speed_m_s[0] if ground_speed is None else ground_speed
+    vel = moving * np.array([[math.cos(heading), math.sin(heading)]])
     ahead = control.aux_heading(pos + vel * h, aux + aux_vel * h, gains.r_phi_m)
     behind = control.aux_heading(pos - vel * h, aux - aux_vel * h, gains.r_phi_m)
     assume(abs(ahead[0] - behind[0]) < 1.0)  # not across the theta = +-pi cut
