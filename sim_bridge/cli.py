@@ -1,4 +1,4 @@
-"""swarm-sim: batch runs, parameter checks and parameter design."""
+"""swarm-sim: batch runs, campaigns, swarm runs, parameter checks and parameter design."""
 
 from __future__ import annotations
 
@@ -45,6 +45,21 @@ def cmd_batch(args) -> int:
     print(_summary(metrics, Path(args.out)))
     violated = metrics["separation_violations"] or metrics["aux_violations"]
     return EXIT_SEPARATION_VIOLATION if violated else EXIT_OK
+
+
+def cmd_campaign(args) -> int:
+    from sim_bridge.campaign.campaign import CampaignOptions, run_campaign
+    from sim_bridge.campaign.spec import load_spec
+
+    spec = load_spec(args.spec, args.set)
+    options = CampaignOptions(Path(args.out), encounters=args.encounters, seed=args.seed, workers=args.workers,
+                              progress=None if args.no_progress else sys.stderr)
+    s = run_campaign(spec, args.spec, options)
+    print(f"{s['encounters']} encounters, {s['aircraft_hours']:.0f} aircraft-hours in {s['wall_s']:.0f} s: "
+          f"{s['separation_losses']['encounters']} separation losses (95 % upper bound "
+          f"{100 * s['separation_losses']['upper_95']:.3g} %), {s['deadlocks']['encounters']} deadlocks, "
+          f"{s['excursions']['aircraft']} excursions beyond r_B; {args.out}/report.md")
+    return EXIT_SEPARATION_VIOLATION if s["separation_losses"]["encounters"] else EXIT_OK
 
 
 def _positive_int(text: str) -> int:
@@ -198,6 +213,17 @@ def build_parser() -> argparse.ArgumentParser:
     batch.add_argument("--no-progress", action="store_true", help="no progress bar")
     batch.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     batch.set_defaults(func=cmd_batch)
+
+    campaign = sub.add_parser("campaign", help="thousands of random encounters: safety and liveness figures")
+    campaign.add_argument("spec", help="campaign TOML, e.g. config/campaign/paper_types.toml")
+    campaign.add_argument("--out", required=True, help="output directory")
+    campaign.add_argument("--encounters", type=_positive_int, default=1000, help="how many (default 1000)")
+    campaign.add_argument("--seed", type=int, default=0, help="the same seed draws the same encounters (default 0)")
+    campaign.add_argument("--workers", type=int, default=0, help="local worker processes (default: one per core)")
+    campaign.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                          help="override a spec value, e.g. radio.latency_s=0.2 (repeatable)")
+    campaign.add_argument("--no-progress", action="store_true", help="no progress lines")
+    campaign.set_defaults(func=cmd_campaign)
 
     run = sub.add_parser("run", help="multi-process swarm: one SITL and one agent per aircraft")
     run.add_argument("config")

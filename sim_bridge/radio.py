@@ -105,13 +105,15 @@ class LinkModel:
         self.params = params
         self._seed = np.uint64(params.seed & 0xFFFFFFFF)
 
-    def _uniform(self, receiver_id, sender_id, seq, stream: int) -> np.ndarray:
-        """Deterministic U[0, 1) per (receiver, sender, seq, stream)."""
+    def _uniform(self, receiver_id, sender_id, seq, stream: int, seed=None) -> np.ndarray:
+        """Deterministic U[0, 1) per (receiver, sender, seq, stream); ``seed`` per link replaces
+        the model's (independent swarms flown in one set of arrays, each with its own radio)."""
         r = np.asarray(receiver_id, dtype=np.uint64)
         s = np.asarray(sender_id, dtype=np.uint64)
         q = np.asarray(seq, dtype=np.int64).astype(np.uint64)
+        base = self._seed if seed is None else np.asarray(seed, dtype=np.uint64) & np.uint64(0xFFFFFFFF)
         with np.errstate(over="ignore"):
-            key = _splitmix64(self._seed ^ (np.uint64(stream) << np.uint64(40)))
+            key = _splitmix64(base ^ (np.uint64(stream) << np.uint64(40)))
             key = _splitmix64(key ^ r)
             key = _splitmix64(key ^ (s << np.uint64(16)))
             key = _splitmix64(key ^ q)
@@ -135,18 +137,18 @@ class LinkModel:
             return self.params.latency_s
         return self.params.latency_s + jitter * self.uniform_one(receiver_id, sender_id, seq, 2)
 
-    def delivered(self, receiver_id, sender_id, seq) -> np.ndarray:
+    def delivered(self, receiver_id, sender_id, seq, seed=None) -> np.ndarray:
         """True where the message ``seq`` from ``sender_id`` reaches ``receiver_id``."""
         if self.params.loss_probability == 0.0:
             return np.ones(np.broadcast(receiver_id, sender_id, seq).shape, dtype=bool)
-        return self._uniform(receiver_id, sender_id, seq, 1) >= self.params.loss_probability
+        return self._uniform(receiver_id, sender_id, seq, 1, seed) >= self.params.loss_probability
 
-    def latency_s(self, receiver_id, sender_id, seq) -> np.ndarray:
+    def latency_s(self, receiver_id, sender_id, seq, seed=None) -> np.ndarray:
         """Latency of each message: latency_s plus uniform jitter."""
         base = np.full(np.broadcast(receiver_id, sender_id, seq).shape, self.params.latency_s)
         if self.params.jitter_s == 0.0:
             return base
-        return base + self.params.jitter_s * self._uniform(receiver_id, sender_id, seq, 2)
+        return base + self.params.jitter_s * self._uniform(receiver_id, sender_id, seq, 2, seed)
 
     def in_range(self, distance_m: np.ndarray, default_range_m: float) -> np.ndarray:
         """Range limit on the true distance between the two vehicles."""
@@ -157,23 +159,28 @@ class LinkModel:
 class DelayedNeighbourView:
     """What each receiver last heard from each sender, for the batch simulator's arrays.
 
-    Every vehicle broadcasts its state once per step (sequence number = step index). For a link
-    (i <- j) at step k the receiver holds the newest message m <= k that was delivered and has
-    arrived (m*dt + latency(m) <= k*dt) - exactly what a neighbour table keeping the highest
-    sequence number would hold. Messages older than ``max_age_s`` are forgotten.
+    Every vehicle broadcasts its state every ``publish_every`` steps (sequence number = step
+    index). For a link (i <- j) at step k the receiver holds the newest message m <= k that was
+    delivered and has arrived (m*dt + latency(m) <= k*dt) - exactly what a neighbour table
+    keeping the highest sequence number would hold. Messages older than ``max_age_s`` are
+    forgotten. ``seeds`` (one per row) give each independent swarm its own radio draws.
     """
 
-    def __init__(self, link: LinkModel, n: int, dt_s: float, ids: np.ndarray):
+    def __init__(self, link: LinkModel, n: int, dt_s: float, ids: np.ndarray, seeds: np.ndarray | None = None,
+                 publish_every: int = 1):
         self.link = link
         self.dt_s = dt_s
         self.ids = np.asarray(ids, dtype=np.int64)
+        self.seeds = None if seeds is None else np.asarray(seeds, dtype=np.uint64)
+        self.publish_every = publish_every
         self.depth = int(math.ceil(link.params.max_age_s / dt_s)) + 1
         self._history = np.zeros((self.depth, n, 2))
         self.stale_links = 0  # link-steps with nothing usable within max_age
         self.heard_links = 0
 
     def publish(self, step: int, aux_position: np.ndarray) -> None:
-        self._history[step % self.depth] = aux_position
+        if step % self.publish_every == 0:
+            self._history[step % self.depth] = aux_position
 
     def heard(self, step: int, receiver: np.ndarray, sender: np.ndarray):
         """(mask of links with information, their aux positions (M', 2), age in steps (M',))."""
@@ -181,14 +188,18 @@ class DelayedNeighbourView:
         chosen_age = np.full(m, -1, dtype=np.int64)
         pending = np.arange(m)
         r_id, s_id = self.ids[receiver], self.ids[sender]
+        seed = None if self.seeds is None else self.seeds[receiver]
         first = int(self.link.params.latency_s // self.dt_s)
         for age in range(first, min(self.depth, step + 1)):
             if pending.size == 0:
                 break
             seq = step - age
-            ok = self.link.delivered(r_id[pending], s_id[pending], seq)
+            if seq % self.publish_every:
+                continue
+            link_seed = None if seed is None else seed[pending]
+            ok = self.link.delivered(r_id[pending], s_id[pending], seq, link_seed)
             if self.link.params.jitter_s or self.link.params.latency_s:
-                lat = self.link.latency_s(r_id[pending], s_id[pending], seq)
+                lat = self.link.latency_s(r_id[pending], s_id[pending], seq, link_seed)
                 ok &= seq * self.dt_s + lat <= step * self.dt_s + 1e-12
             chosen_age[pending[ok]] = age
             pending = pending[~ok]

@@ -104,7 +104,7 @@ class DesiredTracks:
         self.n = len(trajectories)
         line_owner, line_start, line_vel = [], [], []
         circ_owner, circ_centre, circ_radius, circ_rate, circ_phase = [], [], [], [], []
-        self._polylines: list[tuple[int, Polyline, tuple[np.ndarray, ...]]] = []
+        polylines: list[tuple[int, Polyline]] = []
         for row, trajectory in enumerate(trajectories):
             for term in trajectory.terms:
                 if isinstance(term, Line):
@@ -118,7 +118,7 @@ class DesiredTracks:
                     circ_rate.append(term.angular_rate_rad_s)
                     circ_phase.append(term.phase_rad)
                 else:
-                    self._polylines.append((row, term, term.legs()))
+                    polylines.append((row, term))
         self._line_owner = np.asarray(line_owner, dtype=np.intp)
         self._line_start = np.asarray(line_start, dtype=float).reshape(-1, 2)
         self._line_vel = np.asarray(line_vel, dtype=float).reshape(-1, 2)
@@ -127,10 +127,11 @@ class DesiredTracks:
         self._circ_radius = np.asarray(circ_radius, dtype=float)
         self._circ_rate = np.asarray(circ_rate, dtype=float)
         self._circ_phase = np.asarray(circ_phase, dtype=float)
+        self._poly = _PolylineArrays(polylines) if polylines else None
         # The common case of one line per vehicle and nothing else needs no scatter.
         self._lines_only = (
             not circ_owner
-            and not self._polylines
+            and not polylines
             and np.array_equal(self._line_owner, np.arange(self.n))
         )
 
@@ -150,22 +151,41 @@ class DesiredTracks:
             np.add.at(pos, self._circ_owner, self._circ_centre + np.stack((r * cos, r * sin), 1))
             speed = r * self._circ_rate
             np.add.at(vel, self._circ_owner, np.stack((-speed * sin, speed * cos), 1))
-        for row, poly, (starts, units, cumulative) in self._polylines:
-            p, v = _polyline_at(poly, starts, units, cumulative, t_s)
-            pos[row] += p
-            vel[row] += v
+        if self._poly is not None:
+            p, v = self._poly.evaluate(t_s)
+            np.add.at(pos, self._poly.owner, p)
+            np.add.at(vel, self._poly.owner, v)
         return pos, vel
 
 
-def _polyline_at(poly: Polyline, starts, units, cumulative, t_s: float):
-    s = poly.speed_m_s * max(t_s, 0.0)
-    total = cumulative[-1]
-    if poly.loop:
-        s = math.fmod(s, total)
-    leg = int(np.searchsorted(cumulative, s, side="right") - 1)
-    leg = min(max(leg, 0), len(starts) - 1)
-    along = s - cumulative[leg]
-    return starts[leg] + units[leg] * along, units[leg] * poly.speed_m_s
+class _PolylineArrays:
+    """Every polyline term's legs padded to the longest, so that all are evaluated at once."""
+
+    def __init__(self, polylines: Sequence[tuple[int, Polyline]]):
+        legs = [poly.legs() for _, poly in polylines]
+        width = max(len(starts) for starts, _, _ in legs)
+        p = len(polylines)
+        self.owner = np.array([row for row, _ in polylines], dtype=np.intp)
+        self.speed = np.array([poly.speed_m_s for _, poly in polylines], dtype=float)
+        self.loop = np.array([poly.loop for _, poly in polylines], dtype=bool)
+        self.last_leg = np.array([len(starts) - 1 for starts, _, _ in legs], dtype=np.intp)
+        self.starts = np.zeros((p, width, 2))
+        self.units = np.zeros((p, width, 2))
+        self.cumulative = np.full((p, width + 1), np.inf)  # beyond a polyline's end: never reached
+        for k, (starts, units, cumulative) in enumerate(legs):
+            self.starts[k, :len(starts)] = starts
+            self.units[k, :len(units)] = units
+            self.cumulative[k, :len(cumulative)] = cumulative
+        self.total = self.cumulative[np.arange(p), self.last_leg + 1]
+        self._rows = np.arange(p)
+
+    def evaluate(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        s = self.speed * max(t_s, 0.0)
+        s = np.where(self.loop, np.fmod(s, self.total), s)
+        leg = np.clip((self.cumulative <= s[:, None]).sum(axis=1) - 1, 0, self.last_leg)
+        along = s - self.cumulative[self._rows, leg]
+        unit = self.units[self._rows, leg]
+        return self.starts[self._rows, leg] + unit * along[:, None], unit * self.speed[:, None]
 
 
 # --- Parsing -------------------------------------------------------------------------------

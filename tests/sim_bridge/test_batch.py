@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from sim_bridge.batch import NeighbourSearch, advance_unicycle, neighbour_links, simulate
+from sim_bridge.batch import simulate
 from sim_bridge.cli import main
 from sim_bridge.radio import RadioParams
 from sim_bridge.metrics import compute_metrics
@@ -93,51 +93,6 @@ def test_lossy_delayed_links_still_keep_headon_separation():
     metrics = compute_metrics(result.record)
     assert metrics["separation_violations"] == 0 and metrics["aux_violations"] == 0
     assert result.radio_stats["links_heard"] > 0
-
-
-def test_neighbour_links_honour_the_range_both_ways():
-    pos = np.array([[0.0, 0.0], [39.9, 0.0], [79.8, 0.0], [0.0, 40.1]])
-    receiver, sender = neighbour_links(pos, 40.0)
-    assert sorted(zip(receiver.tolist(), sender.tolist())) == [(0, 1), (1, 0), (1, 2), (2, 1)]
-
-
-def test_neighbour_links_match_all_pairs_on_a_random_swarm():
-    rng = np.random.default_rng(0)
-    pos = rng.uniform(0, 500, (400, 2))
-    receiver, sender = neighbour_links(pos, 40.0)
-    d = np.hypot(*(pos[:, None] - pos[None]).transpose(2, 0, 1))
-    expected = set(zip(*np.nonzero((d <= 40.0) & ~np.eye(400, dtype=bool))))
-    assert set(zip(receiver.tolist(), sender.tolist())) == expected
-
-
-def test_verlet_neighbour_list_stays_exact_while_vehicles_move():
-    rng = np.random.default_rng(1)
-    n, v, dt = 300, 2.0, 0.05
-    pos = rng.uniform(0, 300, (n, 2))
-    heading = rng.uniform(-np.pi, np.pi, n)
-    search = NeighbourSearch(40.0, v, dt)
-    for _ in range(200):  # several list rebuilds
-        a, b, d2 = search.pairs(pos)
-        d = np.hypot(*(pos[:, None] - pos[None]).transpose(2, 0, 1))
-        expected = set(zip(*np.nonzero(np.triu(d <= 40.0, k=1))))
-        assert set(zip(a.tolist(), b.tolist())) == expected
-        assert np.allclose(np.sqrt(d2), d[a, b])
-        pos, heading = advance_unicycle(pos, heading, np.full(n, v), rng.uniform(-1, 1, n), dt)
-    assert search.builds >= 2
-
-
-def test_unicycle_step_is_exact_on_a_circle():
-    # omega = v / rho flies a circle of radius rho: many small steps land back on it exactly.
-    pos, phi = np.array([[10.0, 0.0]]), np.array([math.pi / 2])
-    v, w = np.array([2.0]), np.array([0.2])
-    for _ in range(1000):
-        pos, phi = advance_unicycle(pos, phi, v, w, 0.05)
-    assert np.hypot(*pos[0]) == pytest.approx(10.0, abs=1e-9)
-
-
-def test_unicycle_counter_clockwise_turn_goes_left():
-    pos, _ = advance_unicycle(np.zeros((1, 2)), np.array([0.0]), np.array([1.0]), np.array([0.5]), 1.0)
-    assert pos[0, 1] > 0
 
 
 def test_heterogeneous_crossing_keeps_separation_and_converges():

@@ -22,6 +22,13 @@ def test_a_swarm_run_warns_of_each_wind_rule_the_sitl_wind_breaks(wind_m_s, rule
     assert warned & set(WIND_RULES) == rules
 
 
+def test_the_encounter_designed_for_its_wind_keeps_every_wind_rule_in_it():
+    scenario = load_scenario(CONFIG / "arduplane_headon2_wind.toml")
+    sections = swarm_sections(scenario)
+    assert sections.sitl.wind_speed_m_s == 6.6 and sections.sitl.wind_turbulence_m_s == 2.0
+    assert not {w.rule for w in sections.warnings} & set(WIND_RULES)
+
+
 def test_the_firmwares_envelope_is_plane_parms_and_ours_follows_the_vehicles_speed():
     firmware = simulated_envelope("arduplane", AgentSettings(), 22.0)
     assert (firmware.bank_limit_deg, firmware.airspeed_min_m_s, firmware.airspeed_max_m_s,

@@ -75,3 +75,15 @@ def test_higher_bank_limit_gives_smaller_radii():
     r45 = design_swarm([AircraftLimits("x", 20, 45)], safe_distance_m=30).vehicle_types["x"].r_b_m
     r60 = design_swarm([AircraftLimits("x", 20, 60)], safe_distance_m=30).vehicle_types["x"].r_b_m
     assert r60 < r45 * math.tan(math.radians(45)) / math.tan(math.radians(60)) * 1.01
+
+
+def test_a_design_for_a_wind_is_refused_when_the_slowest_ground_speed_is_not_above_v_d():
+    with pytest.raises(DesignError, match="v - w = 15.4 m/s, not above v_d = 17.6"):
+        design_swarm([AircraftLimits("plane", 22.0, 55.0, 17.6, 0.72)], safe_distance_m=50.0, wind_m_s=6.6)
+
+
+def test_a_design_for_a_wind_reports_the_wind_rules_kept():
+    design = design_swarm([AircraftLimits("plane", 22.0, 55.0, 11.0, 0.72)], safe_distance_m=50.0, wind_m_s=6.6)
+    rows = [r for r in design.margins() if r[0].startswith("wind")]
+    assert len(rows) == 3 and all(value <= limit + 1e-9 for _, _, value, limit in rows)
+    assert "steady wind of 6.6 m/s" in design.report() and "steady wind of 6.6 m/s" in design.to_toml()

@@ -1,0 +1,1 @@
+"""Safety and liveness campaigns: thousands of random encounters flown in vectorised batches."""

@@ -1,0 +1,99 @@
+"""``swarm-sim campaign``: draw, fly and judge a campaign's encounters on a pool of local worker
+processes, then write what it found (docs/campaign.md):
+
+    DIR/campaign.json      the figures (schema in docs/campaign.md)
+    DIR/encounters.csv     one row per encounter
+    DIR/encounters/*.toml  every failing encounter and the closest few, for ``swarm-sim batch``
+    DIR/report.md, DIR/campaign.png
+
+Progress is one line per chunk on standard error, readable in a log.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterator, TextIO
+
+import tomli_w
+
+from sim_bridge.campaign.generator import draw_encounter
+from sim_bridge.campaign.report import plot_campaign, write_report
+from sim_bridge.campaign.results import SCHEMA_VERSION, summarise, to_replay, write_table
+from sim_bridge.campaign.runner import Outcome, fly_chunk
+from sim_bridge.campaign.spec import CampaignSpec
+
+
+@dataclass(frozen=True)
+class CampaignOptions:
+    out_dir: Path
+    encounters: int = 1000
+    seed: int = 0
+    workers: int = 0  # 0: one per core
+    progress: TextIO | None = sys.stderr
+
+
+def chunks(total: int, size: int) -> list[range]:
+    return [range(start, min(start + size, total)) for start in range(0, total, size)]
+
+
+def _fly(spec: CampaignSpec, seed: int, ranges: list[range], workers: int) -> Iterator[tuple[range, list[Outcome]]]:
+    if workers == 1:
+        for r in ranges:
+            yield r, fly_chunk(spec, seed, r)
+        return
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        futures = {pool.submit(fly_chunk, spec, seed, r): r for r in ranges}
+        for future in as_completed(futures):
+            yield futures[future], future.result()
+
+
+def run_campaign(spec: CampaignSpec, source: str, options: CampaignOptions) -> dict:
+    """Fly ``options.encounters`` encounters of ``spec`` and write the campaign's files."""
+    workers = options.workers or os.cpu_count() or 1
+    ranges = chunks(options.encounters, spec.campaign.chunk_encounters)
+    started = time.perf_counter()
+    by_index: dict[int, Outcome] = {}
+    for done, (r, outcomes) in enumerate(_fly(spec, options.seed, ranges, min(workers, len(ranges))), 1):
+        by_index.update((o.index, o) for o in outcomes)
+        if options.progress is not None:
+            elapsed = time.perf_counter() - started
+            left = elapsed / len(by_index) * (options.encounters - len(by_index))
+            print(f"campaign {spec.campaign.name}: {len(by_index)}/{options.encounters} encounters "
+                  f"({done}/{len(ranges)} chunks), {elapsed:.0f} s, about {left:.0f} s left", file=options.progress,
+                  flush=True)
+    wall = time.perf_counter() - started
+    outcomes = [by_index[i] for i in range(options.encounters)]
+
+    out = Path(options.out_dir)
+    (out / "encounters").mkdir(parents=True, exist_ok=True)
+    replays = []
+    for o, why in to_replay(outcomes, spec.geometry.safe_distance_m):
+        e = draw_encounter(spec, options.seed, o.index)
+        path = out / "encounters" / f"{e.raw['scenario']['name']}.toml"
+        path.write_text(f"# {why}: replay with swarm-sim batch {path.name} --out DIR\n" + tomli_w.dumps(e.raw))
+        replays.append({"index": o.index, "why": why, "file": str(path.relative_to(out)),
+                        "min_separation_m": o.min_separation_m})
+    summary = {
+        "schema": SCHEMA_VERSION,
+        "spec": {"file": source, "name": spec.campaign.name, "tables": spec.raw},
+        "seed": options.seed,
+        "workers": workers,
+        "backend": "local",
+        "duration_s": spec.campaign.duration_s,
+        "step_s": spec.step_s,
+        **summarise(outcomes, spec.campaign.duration_s, spec.geometry.safe_distance_m),
+        "wall_s": wall,
+        "encounters_per_s": options.encounters / wall if wall > 0 else None,
+        "replays": replays,
+    }
+    (out / "campaign.json").write_text(json.dumps(summary, indent=2) + "\n")
+    write_table(outcomes, out / "encounters.csv")
+    plot_campaign(outcomes, spec, out / "campaign.png")
+    write_report(summary, out / "report.md")
+    return summary

@@ -1,0 +1,96 @@
+"""A campaign's figures from its encounters' outcomes: ``campaign.json`` (schema in
+docs/campaign.md) and ``encounters.csv``, one row per encounter."""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import fields
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+from scipy.stats import beta
+
+from sim_bridge.campaign.runner import Outcome
+
+SCHEMA_VERSION = 1
+CONFIDENCE = 0.95
+WORST_KEPT = 5  # the encounters of smallest separation written for replay besides every failing one
+
+
+def clopper_pearson_upper(events: int, trials: int, confidence: float = CONFIDENCE) -> float:
+    """One-sided upper bound on a rate seen ``events`` times in ``trials`` (exact binomial):
+    with 0 events, 1 - (1 - confidence)^(1/trials), about 3/trials at 95 %."""
+    if trials <= 0:
+        return 1.0
+    if events >= trials:
+        return 1.0
+    return float(beta.ppf(confidence, events + 1, trials - events))
+
+
+def _rate(events: int, trials: int) -> dict:
+    return {"encounters": events, "rate": events / trials if trials else 0.0,
+            "upper_95": clopper_pearson_upper(events, trials)}
+
+
+def _spread(values: Sequence[float]) -> dict | None:
+    if not values:
+        return None
+    v = np.asarray(values, dtype=float)
+    return {"n": int(v.size), "p50": float(np.percentile(v, 50)), "p95": float(np.percentile(v, 95)),
+            "p99": float(np.percentile(v, 99)), "max": float(v.max())}
+
+
+def summarise(outcomes: Sequence[Outcome], duration_s: float, safe_distance_m: float) -> dict:
+    """Every figure of campaign.json but the run's own (spec, seed, wall time, replays)."""
+    n = len(outcomes)
+    aircraft = sum(o.aircraft for o in outcomes)
+    losses = [o for o in outcomes if o.separation_loss_steps]
+    resolved = [o.conflict_end_s for o in outcomes if o.conflict_end_s is not None and not o.deadlock]
+    separations = [o.min_separation_m for o in outcomes if o.min_separation_m is not None]
+    by_geometry = {}
+    for g in sorted({o.geometry for o in outcomes}):
+        mine = [o for o in outcomes if o.geometry == g]
+        by_geometry[g] = {
+            "encounters": len(mine),
+            "separation_losses": sum(1 for o in mine if o.separation_loss_steps),
+            "deadlocks": sum(o.deadlock for o in mine),
+            "back_on_track": sum(o.back_on_track_s is not None for o in mine),
+        }
+    return {
+        "encounters": n,
+        "aircraft": aircraft,
+        "aircraft_hours": aircraft * duration_s / 3600.0,
+        "separation_losses": {**_rate(len(losses), n), "steps": sum(o.separation_loss_steps for o in losses)},
+        "aux_violations": _rate(sum(1 for o in outcomes if o.aux_violation_steps), n),
+        "excursions": {"encounters": sum(1 for o in outcomes if o.excursions), "aircraft": sum(o.excursions for o in outcomes),
+                       "largest_ratio": max((o.max_aux_offset_ratio for o in outcomes), default=0.0)},
+        "deadlocks": _rate(sum(o.deadlock for o in outcomes), n),
+        "resolved_share": 1.0 - sum(o.deadlock for o in outcomes) / n if n else 1.0,
+        "back_on_track": {**_rate(sum(o.back_on_track_s is not None for o in outcomes), n),
+                          "time_s": _spread([o.back_on_track_s for o in outcomes if o.back_on_track_s is not None])},
+        "time_to_resolve_s": _spread(resolved),
+        "peak_tracking_error_m": _spread([o.peak_tracking_error_m for o in outcomes]),
+        "min_separation_m": {"min": min(separations, default=None),
+                             "over_r": {"min": min(separations) / safe_distance_m if separations else None}},
+        "by_geometry": by_geometry,
+    }
+
+
+def to_replay(outcomes: Sequence[Outcome], safe_distance_m: float) -> list[tuple[Outcome, str]]:
+    """Every failing encounter, then the WORST_KEPT of smallest separation, with why."""
+    chosen = [(o, "failed") for o in outcomes if o.failed]
+    taken = {o.index for o, _ in chosen}
+    close = sorted((o for o in outcomes if o.min_separation_m is not None and o.index not in taken),
+                   key=lambda o: o.min_separation_m)
+    return chosen + [(o, "smallest separation") for o in close[:WORST_KEPT]]
+
+
+def write_table(outcomes: Sequence[Outcome], path: Path) -> None:
+    names = [f.name for f in fields(Outcome)]
+    with path.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(names)
+        for o in outcomes:
+            w.writerow(["" if (v := getattr(o, name)) is None else (f"{v:.6g}" if isinstance(v, float) else v)
+                        for name in names])

@@ -1,0 +1,95 @@
+"""Fly a campaign's encounters, a chunk at a time in one set of arrays (``sim_bridge.swarms``),
+and say of each what a user must know: was separation kept, did its conflicts resolve, when was
+every aircraft back on its track.
+
+Chunks are fixed ranges of encounter indices (``[campaign] chunk_encounters``), each flown
+whole by one worker, so the results are the same for any number of workers.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, replace
+
+import numpy as np
+
+from sim_bridge.campaign.generator import Encounter, draw_encounter
+from sim_bridge.campaign.spec import CampaignSpec
+from sim_bridge.swarms import Swarms
+
+_EDGE = 1e-9  # round-off allowed on the bounds that Remark 4.1 and Theorem 4.1 sit on
+DEADLOCK_WINDOW_S = 1.0  # avoiding this close to the end: the conflict is not resolved
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """One encounter's figures (campaign.json ``encounters[]``, docs/campaign.md)."""
+
+    index: int
+    geometry: str
+    aircraft: int
+    min_separation_m: float | None  # None: no two aircraft ever within radio range
+    separation_loss_steps: int  # steps with two aircraft closer than r
+    min_aux_distance_m: float | None
+    aux_violation_steps: int  # steps with two auxiliaries closer than r^alpha
+    max_aux_offset_ratio: float  # the largest |z - z^alpha| / r_B of its aircraft
+    excursions: int  # aircraft that left r_B of their auxiliary
+    peak_tracking_error_m: float  # the largest |z - z^d|
+    conflict_end_s: float | None  # the last time any of its aircraft avoided; None: none ever did
+    deadlock: bool  # still avoiding in the last DEADLOCK_WINDOW_S
+    back_on_track_s: float | None  # from then on every aircraft within r_B of z^d; None: not by the end
+
+    @property
+    def failed(self) -> bool:
+        return self.separation_loss_steps > 0 or self.aux_violation_steps > 0 or self.excursions > 0
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def fly_chunk(spec: CampaignSpec, seed: int, indices: range) -> list[Outcome]:
+    """Draw and fly encounters ``indices`` together; their outcomes in index order."""
+    encounters = [draw_encounter(spec, seed, i) for i in indices]
+    return fly_encounters(spec, encounters)
+
+
+def fly_encounters(spec: CampaignSpec, encounters: list[Encounter]) -> list[Outcome]:
+    radios = [replace(spec.radio, seed=e.raw["radio"]["seed"]) for e in encounters]
+    swarm = Swarms([e.scenario for e in encounters], radios, spec.step_s, spec.batch)
+    steps = int(round(spec.campaign.duration_s / spec.step_s))
+    for step in range(steps + 1):
+        _, out = swarm.control()
+        if step == steps:
+            break
+        swarm.advance(out)
+    return _outcomes(swarm, encounters, steps * spec.step_s)
+
+
+def _outcomes(swarm: Swarms, encounters: list[Encounter], end_s: float) -> list[Outcome]:
+    tally = swarm.tally
+    ratio = tally.max_aux_offset_m / swarm.gains.r_b_m
+    max_ratio = tally.per_swarm_max(ratio)
+    excursions = np.add.reduceat((ratio > 1.0 + _EDGE).astype(np.int64), tally.first_row)
+    peak_error = tally.per_swarm_max(tally.peak_tracking_error_m)
+    conflict_end = tally.per_swarm_max(tally.last_avoiding_s)
+    off_track = tally.per_swarm_max(tally.last_off_track_s)
+    last_step = end_s - 0.5 * swarm.dt_s
+    unresolved = end_s - DEADLOCK_WINDOW_S
+    out = []
+    for g, e in enumerate(encounters):
+        out.append(Outcome(
+            index=e.index, geometry=e.geometry, aircraft=len(e.scenario.vehicles),
+            min_separation_m=_finite(tally.min_vehicle_m[g]),
+            separation_loss_steps=int(tally.separation_violations[g]),
+            min_aux_distance_m=_finite(tally.min_aux_m[g]),
+            aux_violation_steps=int(tally.aux_violations[g]),
+            max_aux_offset_ratio=float(max_ratio[g]), excursions=int(excursions[g]),
+            peak_tracking_error_m=float(peak_error[g]),
+            conflict_end_s=_finite(conflict_end[g]), deadlock=bool(conflict_end[g] >= unresolved),
+            back_on_track_s=None if off_track[g] >= last_step else max(0.0, float(off_track[g])),
+        ))
+    return out
+
+
+def _finite(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None

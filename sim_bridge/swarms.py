@@ -1,0 +1,264 @@
+"""Independent swarms flown side by side in one set of arrays: the batch simulator's step.
+
+One scenario is one swarm (``batch.simulate``); a campaign flies hundreds of encounters at
+once (``sim_bridge.campaign``). Rows of different swarms never interact: the neighbour search
+keeps each swarm in a plane of its own (the swarm's index is a third coordinate, further apart
+than any radio range), and each swarm's radio draws from its own seed. Every row's arithmetic
+is the same whichever swarms fly beside it, and the links are taken in a fixed order, so an
+encounter replayed alone flies as it did in its campaign.
+
+Each step: desired tracks -> neighbour links (k-d tree on the true positions, range R) ->
+radio (loss, delay, publication period) -> controller for all rows at once -> integrate. The
+vehicles follow eq. 1 over a step with the commanded turn rate held (the agent's setpoint
+between its ticks), through the turn response of ``[batch]``; the controller's own states z^o,
+z^alpha are integrated by forward Euler, as the agent does at its ticks.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, replace
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from sim_bridge.radio import DelayedNeighbourView, LinkModel, RadioParams
+from swarm_agent.config.errors import Violation, settings_from_dict
+from swarm_agent.config.scenario import Scenario, initial_state
+from swarm_agent.core.control import ControlOutput, advance_auxiliary, control_step
+from swarm_agent.core.frames import wrap_pi
+from swarm_agent.core.params import ControlGains
+from swarm_agent.core.trajectories import DesiredTracks
+
+
+@dataclass(frozen=True)
+class BatchModel:
+    """What the batch simulator models beyond the paper (a scenario's ``[batch]`` table): how
+    the aircraft follows its turn-rate command and how often it shares its state. The defaults
+    are the paper's: an instantaneous turn, a state shared at every step."""
+
+    turn_lag_s: float = 0.0  # first-order lag of the turn rate behind its command (a roll loop's)
+    turn_delay_s: float = 0.0  # dead time before a command acts, rounded to whole steps
+    publish_rate_hz: float = 0.0  # peer states per second; 0 = at every step
+    substeps: int = 4  # integration steps per step while the turn lags
+
+    @classmethod
+    def from_dict(cls, raw: Mapping[str, Any], where: str = "batch") -> "BatchModel":
+        return settings_from_dict(cls, raw, where)
+
+    def check(self, where: str = "batch") -> list[Violation]:
+        out = []
+        for name in ("turn_lag_s", "turn_delay_s", "publish_rate_hz"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value >= 0):
+                out.append(Violation("non_negative", f"{where}.{name}: must be a finite number >= 0, got {value!r}"))
+        if isinstance(self.substeps, bool) or not isinstance(self.substeps, int) or self.substeps < 1:
+            out.append(Violation("positive", f"{where}.substeps: must be an integer >= 1, got {self.substeps!r}"))
+        return out
+
+    def publish_every(self, dt_s: float) -> int:
+        return 1 if self.publish_rate_hz == 0 else max(1, round(1.0 / (self.publish_rate_hz * dt_s)))
+
+
+def advance_unicycle(position, heading_rad, speed_m_s, turn_rate_rad_s, dt_s):
+    """Exact solution of eq. 1 over dt for a constant turn rate.
+
+    The arc's chord has length v dt sin(h)/h along the mid-step heading phi + h, h = omega dt / 2
+    (a straight line when omega = 0, where sinc is 1).
+    """
+    half_turn = 0.5 * dt_s * turn_rate_rad_s
+    chord = speed_m_s * dt_s * np.sinc(half_turn / np.pi)
+    mid = heading_rad + half_turn
+    moved = np.empty_like(position)
+    moved[:, 0] = position[:, 0] + chord * np.cos(mid)
+    moved[:, 1] = position[:, 1] + chord * np.sin(mid)
+    return moved, wrap_pi(heading_rad + 2.0 * half_turn)
+
+
+class NeighbourSearch:
+    """Pairs of vehicles within range, O(N log N), with a Verlet list between k-d tree builds.
+
+    Candidates are the pairs within ``range + skin`` at the last build. Vehicles fly at most
+    ``max_speed`` each, so a pair's distance changes by at most 2 max_speed dt per step; until
+    that adds up to ``skin`` no pair outside the candidates can be within range, and filtering
+    the candidates by their true distance is exact. Rows of different ``group`` are never paired;
+    the pairs come sorted by row, so that their order does not depend on other groups.
+    """
+
+    def __init__(self, range_m: float, max_speed_m_s: float, dt_s: float, skin_fraction: float = 0.25,
+                 group: np.ndarray | None = None):
+        self.range_m = range_m
+        self.skin_m = skin_fraction * range_m
+        self._steps_valid = max(1, int(self.skin_m / (2.0 * max_speed_m_s * dt_s)))
+        self._age = self._steps_valid
+        self._a = self._b = np.empty(0, dtype=np.intp)
+        # each group in its own plane, further from the next than any candidate pair
+        self._plane = None if group is None else 4.0 * (range_m + self.skin_m) * np.asarray(group, dtype=float)
+        self.builds = 0
+
+    def pairs(self, position: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(i, j, squared distance) for every pair i < j within range."""
+        if self._age >= self._steps_valid:
+            points = position if self._plane is None else np.column_stack((position, self._plane))
+            candidates = cKDTree(points).query_pairs(self.range_m + self.skin_m, output_type="ndarray")
+            order = np.lexsort((candidates[:, 1], candidates[:, 0]))
+            self._a, self._b = candidates[order, 0].copy(), candidates[order, 1].copy()
+            self._age = 0
+            self.builds += 1
+        self._age += 1
+        dx = position[self._a, 0] - position[self._b, 0]
+        dy = position[self._a, 1] - position[self._b, 1]
+        d2 = dx * dx + dy * dy
+        near = d2 <= self.range_m * self.range_m
+        return self._a[near], self._b[near], d2[near]
+
+
+def neighbour_links(position: np.ndarray, range_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Directed links (receiver, sender) for every pair within range: O(N log N)."""
+    pairs = cKDTree(position).query_pairs(range_m, output_type="ndarray")
+    return _directed(pairs[:, 0], pairs[:, 1])
+
+
+def _directed(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    return np.concatenate((a, b)), np.concatenate((b, a))
+
+
+class SwarmTally:
+    """Step-exact safety and liveness figures of each swarm, over every step (not only samples).
+
+    Only pairs within communication range are looked at: a pair closer than r or auxiliaries
+    closer than r_alpha is always within range, since r_alpha + 2 max r_B = r + 4 max r_B < R.
+    """
+
+    def __init__(self, group: np.ndarray, n_groups: int, r_m: float, r_alpha_m: float, r_b_m: np.ndarray):
+        self.group, self.r_m, self.r_alpha_m, self.r_b_m = group, r_m, r_alpha_m, r_b_m
+        self.first_row = np.searchsorted(group, np.arange(n_groups))  # rows are contiguous by swarm
+        self.min_vehicle_m = np.full(n_groups, np.inf)
+        self.min_vehicle_t_s = np.zeros(n_groups)
+        self.min_aux_m = np.full(n_groups, np.inf)
+        self.separation_violations = np.zeros(n_groups, dtype=np.int64)  # steps with a pair closer than r
+        self.aux_violations = np.zeros(n_groups, dtype=np.int64)  # steps with auxiliaries closer than r^alpha
+        n = len(group)
+        self.max_aux_offset_m = np.zeros(n)  # |z - z^alpha|, per aircraft
+        self.peak_tracking_error_m = np.zeros(n)  # |z - z^d|
+        self.last_off_track_s = np.full(n, -np.inf)  # last time |z - z^d| > r_B
+        self.last_avoiding_s = np.full(n, -np.inf)  # last time the tracking law avoided
+
+    def update(self, t_s: float, position, aux, desired, a, b, vehicle_d2) -> None:
+        offset = np.hypot(position[:, 0] - aux[:, 0], position[:, 1] - aux[:, 1])
+        np.maximum(self.max_aux_offset_m, offset, out=self.max_aux_offset_m)
+        error = np.hypot(position[:, 0] - desired[:, 0], position[:, 1] - desired[:, 1])
+        np.maximum(self.peak_tracking_error_m, error, out=self.peak_tracking_error_m)
+        self.last_off_track_s[error > self.r_b_m] = t_s
+        if a.size == 0:
+            return
+        ga = self.group[a]
+        starts = np.concatenate(([0], np.flatnonzero(np.diff(ga)) + 1))  # pairs come sorted by row
+        groups = ga[starts]
+        nearest = np.sqrt(np.minimum.reduceat(vehicle_d2, starts))
+        dx = aux[a, 0] - aux[b, 0]
+        dy = aux[a, 1] - aux[b, 1]
+        nearest_aux = np.sqrt(np.minimum.reduceat(dx * dx + dy * dy, starts))
+        closer = nearest < self.min_vehicle_m[groups]
+        self.min_vehicle_m[groups[closer]] = nearest[closer]
+        self.min_vehicle_t_s[groups[closer]] = t_s
+        self.min_aux_m[groups] = np.minimum(self.min_aux_m[groups], nearest_aux)
+        self.separation_violations[groups] += nearest < self.r_m
+        self.aux_violations[groups] += nearest_aux < self.r_alpha_m
+
+    def avoided(self, t_s: float, avoiding: np.ndarray) -> None:
+        self.last_avoiding_s[avoiding] = t_s
+
+    def per_swarm_max(self, per_row: np.ndarray) -> np.ndarray:
+        return np.maximum.reduceat(per_row, self.first_row)
+
+
+class Swarms:
+    """The scenarios' aircraft in one set of arrays. ``control`` computes a step's commands at
+    its time, ``advance`` flies them for one step. Every scenario must share the geometry and
+    law (a campaign's encounters do); ``radios`` may differ only in their seed."""
+
+    def __init__(self, scenarios: Sequence[Scenario], radios: Sequence[RadioParams], dt_s: float,
+                 model: BatchModel = BatchModel()):
+        first = scenarios[0]
+        for sc in scenarios[1:]:
+            if sc.geometry != first.geometry or sc.law != first.law:
+                raise ValueError(f"scenario {sc.name!r}: every swarm flown together needs the same geometry and law")
+        radio = radios[0]
+        if any(_without_seed(r) != _without_seed(radio) for r in radios):
+            raise ValueError("every swarm flown together needs the same radio but for its seed")
+        self.geometry, self.law, self.dt_s, self.model = first.geometry, first.law, dt_s, model
+        vehicles = [v for sc in scenarios for v in sc.vehicles]
+        sizes = [len(sc.vehicles) for sc in scenarios]
+        self.group = np.repeat(np.arange(len(scenarios)), sizes)
+        self.gains = ControlGains.of([v.params for v in vehicles])
+        self.tracks = DesiredTracks([v.trajectory for v in vehicles])
+        states = [initial_state(sc) for sc in scenarios]
+        self.position = np.concatenate([s.position_m for s in states])
+        self.heading = np.concatenate([s.heading_rad for s in states])
+        self.aux = np.concatenate([s.aux_position_m for s in states])
+        self.target = np.concatenate([s.target_m for s in states])
+        self.turn_rate = np.zeros(len(vehicles))  # flown, behind the command when the turn lags
+        self._commands: deque[np.ndarray] = deque()
+        self._delay_steps = round(model.turn_delay_s / dt_s)
+        ids = np.array([v.id for v in vehicles], dtype=np.int64)
+        seeds = np.repeat([r.seed for r in radios], sizes)
+        self.view = None
+        if not radio.ideal or model.publish_every(dt_s) > 1:
+            self.view = DelayedNeighbourView(LinkModel(radio), len(vehicles), dt_s, ids, seeds,
+                                             model.publish_every(dt_s))
+        self.comm_range_m = first.geometry.comm_range_m if radio.range_m is None else radio.range_m
+        self.search = NeighbourSearch(self.comm_range_m, float(self.gains.speed_m_s.max()), dt_s, group=self.group)
+        self.tally = SwarmTally(self.group, len(scenarios), first.geometry.safe_distance_m, first.geometry.r_alpha_m,
+                                self.gains.r_b_m)
+        self.step_index = 0
+
+    @property
+    def t_s(self) -> float:
+        return self.step_index * self.dt_s
+
+    def control(self) -> tuple[np.ndarray, ControlOutput]:
+        """This step's desired positions and controller output, tallied."""
+        t = self.t_s
+        desired, desired_dot = self.tracks.evaluate(t)
+        a, b, d2 = self.search.pairs(self.position)
+        self.tally.update(t, self.position, self.aux, desired, a, b, d2)
+        receiver, sender = _directed(a, b)
+        if self.view is None:
+            heard_aux = self.aux[sender]
+        else:
+            self.view.publish(self.step_index, self.aux)
+            mask, heard_aux, _ = self.view.heard(self.step_index, receiver, sender)
+            receiver = receiver[mask]
+        out = control_step(self.position, self.heading, self.target, self.aux, desired, desired_dot,
+                           receiver, heard_aux, self.gains, self.geometry, self.law)
+        self.tally.avoided(t, out.avoiding)
+        return desired, out
+
+    def advance(self, out: ControlOutput) -> None:
+        """Fly one step on ``out``'s turn rates (held over the step) and move the auxiliaries."""
+        self.target, self.aux = advance_auxiliary(self.target, self.aux, out, self.dt_s)
+        command = out.turn_rate_rad_s
+        if self._delay_steps:
+            self._commands.append(command)
+            command = self._commands.popleft() if len(self._commands) > self._delay_steps else np.zeros_like(command)
+        speed = self.gains.speed_m_s
+        if self.model.turn_lag_s == 0.0:
+            self.turn_rate = command
+            self.position, self.heading = advance_unicycle(self.position, self.heading, speed, command, self.dt_s)
+        else:
+            # the turn rate relaxes to the command; each substep flies the arc of its mean rate
+            h = self.dt_s / self.model.substeps
+            keep = math.exp(-h / self.model.turn_lag_s)
+            mean_share = self.model.turn_lag_s / h * (1.0 - keep)
+            for _ in range(self.model.substeps):
+                mean = command + (self.turn_rate - command) * mean_share
+                self.position, self.heading = advance_unicycle(self.position, self.heading, speed, mean, h)
+                self.turn_rate = command + (self.turn_rate - command) * keep
+        self.step_index += 1
+
+
+def _without_seed(radio: RadioParams) -> RadioParams:
+    return replace(radio, seed=0)

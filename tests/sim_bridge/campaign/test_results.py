@@ -1,0 +1,45 @@
+"""A campaign's figures (``sim_bridge/campaign/results.py``)."""
+
+from __future__ import annotations
+
+import pytest
+from hypothesis import given, strategies as st
+
+from sim_bridge.campaign.results import clopper_pearson_upper, summarise, to_replay
+from sim_bridge.campaign.runner import Outcome
+
+
+def _outcome(index, geometry="crossing", min_sep=20.0, loss=0, excursions=0, deadlock=False, back=100.0):
+    return Outcome(index, geometry, 3, min_sep, loss, 25.0, 0, 0.9 + 0.2 * bool(excursions), excursions, 50.0,
+                   200.0, deadlock, back)
+
+
+@given(st.integers(1, 100_000))
+def test_with_no_event_the_upper_bound_is_the_exact_binomial_one(n):
+    assert clopper_pearson_upper(0, n) == pytest.approx(1 - 0.05 ** (1 / n))
+
+
+@given(st.integers(1, 1000), st.data())
+def test_the_upper_bound_exceeds_the_rate_seen_and_grows_with_events(n, data):
+    k = data.draw(st.integers(0, n - 1))
+    assert k / n < clopper_pearson_upper(k, n) <= clopper_pearson_upper(k + 1, n) <= 1.0
+
+
+def test_the_summary_counts_each_kind_of_failure_and_liveness():
+    outcomes = [_outcome(0), _outcome(1, loss=3, min_sep=3.0), _outcome(2, excursions=1), _outcome(3, deadlock=True, back=None),
+                _outcome(4, geometry="head_on")]
+    s = summarise(outcomes, 600.0, 4.0)
+    assert s["separation_losses"]["encounters"] == 1 and s["separation_losses"]["steps"] == 3
+    assert s["excursions"] == {"encounters": 1, "aircraft": 1, "largest_ratio": pytest.approx(1.1)}
+    assert s["deadlocks"]["encounters"] == 1 and s["resolved_share"] == 0.8
+    assert s["back_on_track"]["encounters"] == 4
+    assert s["aircraft_hours"] == pytest.approx(15 * 600 / 3600)
+    assert s["by_geometry"]["crossing"]["encounters"] == 4
+    assert s["min_separation_m"]["min"] == 3.0
+
+
+def test_every_failing_encounter_is_kept_for_replay_then_the_closest_few():
+    outcomes = [_outcome(i, min_sep=10.0 + i) for i in range(10)] + [_outcome(10, loss=1, min_sep=2.0)]
+    chosen = to_replay(outcomes, 4.0)
+    assert chosen[0] == (outcomes[10], "failed")
+    assert [o.index for o, why in chosen[1:]] == [0, 1, 2, 3, 4]

@@ -1,0 +1,38 @@
+"""Flying a campaign's encounters (``sim_bridge/campaign/runner.py``)."""
+
+from __future__ import annotations
+
+from sim_bridge.campaign.generator import draw_encounter
+from sim_bridge.campaign.runner import fly_chunk, fly_encounters
+from sim_bridge.campaign.spec import load_spec
+from tests.conftest import CONFIG
+
+SPEC = CONFIG / "campaign" / "paper_types.toml"
+
+
+def test_an_encounter_flown_in_a_chunk_has_the_outcome_it_has_alone():
+    spec = load_spec(SPEC, ["campaign.duration_s=300", "radio.loss_probability=0.2", "radio.latency_s=0.1"])
+    chunk = fly_chunk(spec, 4, range(10, 16))
+    alone = fly_encounters(spec, [draw_encounter(spec, 4, 13)])
+    assert [o.index for o in chunk] == list(range(10, 16))
+    assert chunk[3] == alone[0]
+
+
+def test_on_crossings_the_paper_gamma_deadlocks_most_and_gamma_at_its_bound_resolves_them():
+    # Table I's gamma = 0.02 m/s leaves multi-aircraft conflicts turning round each other
+    crossings = ["encounters.aircraft_min=4", 'encounters.geometries=["crossing", "converging"]']
+    paper = fly_chunk(load_spec(SPEC, crossings), 0, range(12))
+    bound = fly_chunk(load_spec(SPEC, [*crossings, "vehicle_types.slow.gamma_m_s=1.35",
+                                       "vehicle_types.fast.gamma_m_s=1.94"]), 0, range(12))
+    assert sum(o.deadlock for o in paper) >= 9
+    assert sum(o.deadlock for o in bound) == 0
+    assert not any(o.failed for o in paper + bound)
+
+
+def test_a_turn_that_lags_far_behind_its_command_takes_aircraft_beyond_r_b_and_is_counted():
+    spec = load_spec(SPEC, ["batch.turn_delay_s=3.0", "batch.turn_lag_s=1.0", "encounters.aircraft_min=6",
+                            'encounters.geometries=["crossing"]'])
+    outcomes = fly_chunk(spec, 0, range(4))
+    assert any(o.excursions for o in outcomes)
+    assert all((o.excursions > 0) == (o.max_aux_offset_ratio > 1 + 1e-9) for o in outcomes)
+    assert all(o.failed for o in outcomes if o.excursions)
