@@ -1,7 +1,6 @@
 """The batch simulator, and the paper's claims measured on it."""
 
 import json
-import math
 
 import numpy as np
 import pytest
