@@ -1,4 +1,5 @@
-"""What the guarantee needs in a steady wind (``swarm_agent/core/wind.py``)."""
+"""What the guarantee needs in a steady wind (``swarm_agent/core/wind.py``; the firmware's own wind is
+tests/conformance/test_wind.py)."""
 
 from __future__ import annotations
 
