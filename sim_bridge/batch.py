@@ -15,6 +15,7 @@ from sim_bridge.radio import RadioParams
 from sim_bridge.recording import RunRecord, RunRecorder
 from sim_bridge.swarms import BatchModel, Swarms
 from swarm_agent.config.scenario import Scenario
+from swarm_agent.core.margins import MarginSettings
 
 
 @dataclass
@@ -26,6 +27,11 @@ class BatchResult:
 def batch_model(scenario: Scenario) -> BatchModel:
     """The scenario's ``[batch]`` table, validated (``ConfigError`` naming the field)."""
     return BatchModel.from_dict(dict(scenario.sections.get("batch", {})))
+
+
+def margin_settings(scenario: Scenario) -> MarginSettings:
+    """The scenario's ``[margins]`` table, validated."""
+    return MarginSettings.from_dict(dict(scenario.sections.get("margins", {})))
 
 
 def simulate(
@@ -42,7 +48,7 @@ def simulate(
     duration = scenario.duration_s if duration_s is None else duration_s
     dt = scenario.step_s if dt_s is None else dt_s
     radio = radio or RadioParams()
-    swarm = Swarms([scenario], [radio], dt, batch_model(scenario))
+    swarm = Swarms([scenario], [radio], dt, batch_model(scenario), margin_settings(scenario))
     gains = swarm.gains
 
     steps = int(round(duration / dt))

@@ -153,13 +153,26 @@ def _summary(m: dict, out: Path) -> str:
 
 
 def cmd_check(args) -> int:
+    from sim_bridge.batch import batch_model, margin_settings
+    from sim_bridge.radio import RadioParams
     from sim_bridge.swarm_config import swarm_sections
+    from sim_bridge.swarms import batch_conditions
     from swarm_agent.config.scenario import initial_state, load_scenario
+    from swarm_agent.core.margins import check_margins, margins
 
     scenario = load_scenario(args.config, args.set)
     initial = initial_state(scenario)
     sections = swarm_sections(scenario)
+    margin = margin_settings(scenario)
+    radio = RadioParams.from_dict(dict(scenario.sections.get("radio", {})))
+    found = margins(scenario.geometry, scenario.gains(),
+                    batch_conditions(scenario.step_s, batch_model(scenario), radio, margin))
+    if margin.apply and check_margins(found):
+        raise ConfigError(check_margins(found), f"{args.config} [margins]")
     print(f"{args.config}: {scenario.name}, {len(scenario.vehicles)} vehicles, accepted")
+    print(f"margins of a batch run at its step, [batch] and [radio] (docs/controller.md §10), "
+          f"{'applied' if margin.apply else 'not applied ([margins] apply = false)'}:")
+    print("\n".join(found.report(scenario.geometry)))
     _print_warnings([*scenario.warnings, *initial.warnings, *sections.warnings], sys.stdout, every=True)
     return EXIT_OK
 
@@ -178,6 +191,8 @@ def _print_warnings(warnings, stream, every: bool = False) -> None:
 
 def cmd_design(args) -> int:
     from swarm_agent.core.design import AircraftLimits, DesignError, design_swarm
+    from swarm_agent.core.margins import Conditions, check_margins, margins
+    from swarm_agent.core.params import ControlGains
 
     try:
         aircraft = [AircraftLimits.parse(spec) for spec in args.aircraft]
@@ -189,6 +204,15 @@ def cmd_design(args) -> int:
         print(f"design impossible: {exc}", file=sys.stderr)
         return EXIT_CONFIG
     print(design.report())
+    if args.control_rate is not None:
+        found = margins(design.geometry, ControlGains.of(list(design.vehicle_types.values())),
+                        Conditions(1.0 / args.control_rate, args.turn_response, 0.0, args.peer_age))
+        print(f"Margins at {args.control_rate:g} Hz, a {args.turn_response:g} s turn response and peer states up to "
+              f"{args.peer_age:g} s old ([margins] apply = true; docs/controller.md §10):")
+        print("\n".join(found.report(design.geometry)))
+        for problem in check_margins(found):
+            print(f"design impossible with these margins: {problem}", file=sys.stderr)
+            return EXIT_CONFIG
     if args.toml:
         Path(args.toml).write_text(design.to_toml())
         print(f"parameters written to {args.toml}")
@@ -263,6 +287,12 @@ def build_parser() -> argparse.ArgumentParser:
                         help="share of the turn-rate limit given to the heading gain k (default 0.2)")
     design.add_argument("--wind", type=float, default=0.0, metavar="M_S",
                         help="design for a steady wind of this speed (docs/controller.md, \"In wind\"; default 0)")
+    design.add_argument("--control-rate", type=float, metavar="HZ",
+                        help="report the margins (docs/controller.md §10) of an agent at this rate")
+    design.add_argument("--turn-response", type=float, default=0.58, metavar="S",
+                        help="with --control-rate: the autopilot's roll dead time plus lag (default 0.58, ArduPlane's)")
+    design.add_argument("--peer-age", type=float, default=0.5, metavar="S",
+                        help="with --control-rate: the oldest peer state used (default 0.5, [agent] peer_stale_after_s)")
     design.add_argument("--toml", help="write the vehicle types and swarm tables to this file")
     design.add_argument("--json", action="store_true", help="also print the design as JSON")
     design.set_defaults(func=cmd_design)

@@ -25,10 +25,11 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from sim_bridge.radio import DelayedNeighbourView, LinkModel, RadioParams
-from swarm_agent.config.errors import Violation, settings_from_dict
+from swarm_agent.config.errors import ConfigError, Violation, settings_from_dict
 from swarm_agent.config.scenario import Scenario, initial_state
 from swarm_agent.core.control import ControlOutput, advance_auxiliary, control_step
 from swarm_agent.core.frames import wrap_pi
+from swarm_agent.core.margins import Conditions, MarginSettings, check_margins, margins
 from swarm_agent.core.params import ControlGains
 from swarm_agent.core.trajectories import DesiredTracks
 
@@ -178,10 +179,14 @@ class SwarmTally:
 class Swarms:
     """The scenarios' aircraft in one set of arrays. ``control`` computes a step's commands at
     its time, ``advance`` flies them for one step. Every scenario must share the geometry and
-    law (a campaign's encounters do); ``radios`` may differ only in their seed."""
+    law (a campaign's encounters do); ``radios`` may differ only in their seed.
+
+    With ``margin.apply`` the controller flies with the radii inflated for this step, turn
+    response and radio (``core.margins``), and the tally judges the aircraft against the
+    inflated r_B' and the auxiliaries against what separation then needs, r + 2 max r_B'."""
 
     def __init__(self, scenarios: Sequence[Scenario], radios: Sequence[RadioParams], dt_s: float,
-                 model: BatchModel = BatchModel()):
+                 model: BatchModel = BatchModel(), margin: MarginSettings = MarginSettings()):
         first = scenarios[0]
         for sc in scenarios[1:]:
             if sc.geometry != first.geometry or sc.law != first.law:
@@ -211,8 +216,18 @@ class Swarms:
                                              model.publish_every(dt_s))
         self.comm_range_m = first.geometry.comm_range_m if radio.range_m is None else radio.range_m
         self.search = NeighbourSearch(self.comm_range_m, float(self.gains.speed_m_s.max()), dt_s, group=self.group)
-        self.tally = SwarmTally(self.group, len(scenarios), first.geometry.safe_distance_m, first.geometry.r_alpha_m,
-                                self.gains.r_b_m)
+        self.margins = None
+        r_b_bound, aux_bound = self.gains.r_b_m, first.geometry.r_alpha_m
+        if margin.apply:
+            self.margins = margins(first.geometry, self.gains, batch_conditions(dt_s, model, radio, margin))
+            problems = check_margins(self.margins)
+            if problems:
+                raise ConfigError(problems, f"scenario {first.name!r} margins")
+            self.geometry = self.margins.geometry
+            r_b_bound = np.array(self.margins.r_b_m)
+            aux_bound = first.geometry.safe_distance_m + 2.0 * float(r_b_bound.max())
+        self.r_b_bound_m = r_b_bound
+        self.tally = SwarmTally(self.group, len(scenarios), first.geometry.safe_distance_m, aux_bound, r_b_bound)
         self.step_index = 0
 
     @property
@@ -258,6 +273,16 @@ class Swarms:
                 self.position, self.heading = advance_unicycle(self.position, self.heading, speed, mean, h)
                 self.turn_rate = command + (self.turn_rate - command) * keep
         self.step_index += 1
+
+
+def batch_conditions(dt_s: float, model: BatchModel, radio: RadioParams, margin: MarginSettings) -> Conditions:
+    """What a batch run at ``dt_s`` adds to the paper's model (``core.margins``)."""
+    every = model.publish_every(dt_s)
+    age = 0.0  # an ideal radio at every step: the neighbours' auxiliaries of this very step
+    if not radio.ideal or every > 1:
+        lost = margin if radio.loss_probability > 0 else replace(margin, lost_states=0)
+        age = lost.peer_age_s(every * dt_s, radio.latency_s + radio.jitter_s, radio.max_age_s)
+    return Conditions(dt_s, model.turn_lag_s, model.turn_delay_s, age)
 
 
 def _without_seed(radio: RadioParams) -> RadioParams:

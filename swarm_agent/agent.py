@@ -50,7 +50,8 @@ from swarm_agent.core.frames import (
     turn_radius_for_bank,
 )
 from swarm_agent.core.neighbours import NeighbourTable, check_ghost_margin, ghost_stray_m
-from swarm_agent.core.params import ControlGains
+from swarm_agent.core.margins import Conditions, MarginSettings, check_margins, margins
+from swarm_agent.core.params import ControlGains, SwarmGeometry
 from swarm_agent.core.stream_rate import StreamRateWatch
 from swarm_agent.core.trajectories import DesiredTracks
 from swarm_agent.core.wind import WindWatch
@@ -143,6 +144,22 @@ _COMPANION_STATUS = {Phase.WAITING: CompanionStatus.STANDBY, Phase.NOT_COMMANDIN
                      Phase.LINK_LOST: CompanionStatus.CRITICAL}
 
 
+def control_geometry(scenario: Scenario, settings: AgentSettings) -> SwarmGeometry:
+    """The radii the controller flies with: the scenario's, or with ``[margins] apply`` inflated
+    for the agent's control period, its autopilot's turn response and the oldest peer state it
+    uses before the peer is a ghost (``core.margins``). Refused (ConfigError) when they leave
+    no band between r^alpha' and R^alpha'."""
+    margin = MarginSettings.from_dict(dict(scenario.sections.get("margins", {})))
+    if not margin.apply:
+        return scenario.geometry
+    found = margins(scenario.geometry, scenario.gains(),
+                    Conditions(1.0 / settings.control_rate_hz, settings.turn_response_s, 0.0, settings.peer_stale_after_s))
+    problems = check_margins(found)
+    if problems:
+        raise ConfigError(problems, "[margins]")
+    return found.geometry
+
+
 class Agent:
     def __init__(self, scenario: Scenario, vehicle_id: int, settings: AgentSettings,
                  autopilot: Autopilot, peers, peer_filter: PeerFilter | None = None,
@@ -159,6 +176,7 @@ class Agent:
         self.gains = ControlGains.of([spec.params])
         self.tracks = DesiredTracks([spec.trajectory])
         self.table = NeighbourTable(vehicle_id, scenario.geometry.comm_range_m, settings.peer_stale_after_s)
+        self.geometry = control_geometry(scenario, settings)
         self.timer = TickTimer(1.0 / settings.control_rate_hz)
         self.counters: Counter[str] = Counter()
         self.phase = Phase.WAITING
@@ -299,7 +317,7 @@ class Agent:
         out = control_step(
             position, np.array([telemetry.course_ccw_from_east_rad]), self.target, self.aux, desired, desired_dot,
             np.zeros(len(view.vehicle_ids), dtype=np.intp), view.aux_position_m,
-            self.gains, self.scenario.geometry, self.scenario.law, np.array([telemetry.ground_speed_m_s]),
+            self.gains, self.geometry, self.scenario.law, np.array([telemetry.ground_speed_m_s]),
         )
         self.last_output = out
         setpoint = self._setpoint(telemetry, float(out.turn_rate_rad_s[0]))
@@ -334,7 +352,7 @@ class Agent:
         view = self.table.neighbours(telemetry.swarm_time_s, telemetry.position_m)
         if len(view.vehicle_ids):
             d = np.hypot(*(view.aux_position_m - aux[0]).T)
-            if d.min() <= self.scenario.geometry.r_alpha_m:
+            if d.min() <= self.geometry.r_alpha_m:
                 self.counters["engage_blocked"] += 1
                 return False
         self.aux, self.target = aux, aux.copy()

@@ -164,4 +164,5 @@ def _scenario_tables(spec: CampaignSpec, index: int, geometry: str, types: list[
                       "trajectory": trajectory} for k, (t, (trajectory, heading)) in enumerate(zip(types, tracks))],
         "radio": {**dict(spec.raw.get("radio", {})), "seed": radio_seed},
         "batch": dict(spec.raw.get("batch", {})),
+        "margins": dict(spec.raw.get("margins", {})),
     }

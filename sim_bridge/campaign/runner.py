@@ -32,7 +32,7 @@ class Outcome:
     separation_loss_steps: int  # steps with two aircraft closer than r
     min_aux_distance_m: float | None
     aux_violation_steps: int  # steps with two auxiliaries closer than r^alpha
-    max_aux_offset_ratio: float  # the largest |z - z^alpha| / r_B of its aircraft
+    max_aux_offset_ratio: float  # the largest |z - z^alpha| / r_B of its aircraft (r_B' with margins)
     excursions: int  # aircraft that left r_B of their auxiliary
     peak_tracking_error_m: float  # the largest |z - z^d|
     conflict_end_s: float | None  # the last time any of its aircraft avoided; None: none ever did
@@ -55,7 +55,7 @@ def fly_chunk(spec: CampaignSpec, seed: int, indices: range) -> list[Outcome]:
 
 def fly_encounters(spec: CampaignSpec, encounters: list[Encounter]) -> list[Outcome]:
     radios = [replace(spec.radio, seed=e.raw["radio"]["seed"]) for e in encounters]
-    swarm = Swarms([e.scenario for e in encounters], radios, spec.step_s, spec.batch)
+    swarm = Swarms([e.scenario for e in encounters], radios, spec.step_s, spec.batch, spec.margins)
     steps = int(round(spec.campaign.duration_s / spec.step_s))
     for step in range(steps + 1):
         _, out = swarm.control()
@@ -67,7 +67,7 @@ def fly_encounters(spec: CampaignSpec, encounters: list[Encounter]) -> list[Outc
 
 def _outcomes(swarm: Swarms, encounters: list[Encounter], end_s: float) -> list[Outcome]:
     tally = swarm.tally
-    ratio = tally.max_aux_offset_m / swarm.gains.r_b_m
+    ratio = tally.max_aux_offset_m / swarm.r_b_bound_m
     max_ratio = tally.per_swarm_max(ratio)
     excursions = np.add.reduceat((ratio > 1.0 + _EDGE).astype(np.int64), tally.first_row)
     peak_error = tally.per_swarm_max(tally.peak_tracking_error_m)

@@ -1,7 +1,8 @@
 """A campaign's specification (TOML): the distribution its encounters are drawn from.
 
 A spec carries a scenario's ``[swarm]`` and ``[vehicle_types]`` tables (every encounter flies
-with them), the ``[radio]`` and ``[batch]`` degradations every encounter shares, and two tables
+with them), the ``[radio]`` and ``[batch]`` degradations and the ``[margins]`` every encounter
+shares, and two tables
 of its own: ``[campaign]`` (duration, control rate, law, encounters per vectorised batch) and
 ``[encounters]`` (aircraft per encounter, types, geometries, speeds). docs/campaign.md
 describes each field; a wrong one is refused naming it and the rule it breaks.
@@ -20,11 +21,12 @@ from sim_bridge.swarms import BatchModel
 from swarm_agent.config.errors import ConfigError, Violation, settings_from_dict
 from swarm_agent.config.scenario import apply_overrides
 from swarm_agent.core.control import TRACKING_LAWS
+from swarm_agent.core.margins import MarginSettings
 from swarm_agent.core.params import VEHICLE_FIELDS, SwarmGeometry, VehicleParams, check_geometry, check_vehicle
 
 GEOMETRIES = ("crossing", "head_on", "overtaking", "converging", "random_waypoints")
 MAX_AIRCRAFT = 16
-_TOP_KEYS = {"campaign", "encounters", "swarm", "vehicle_types", "radio", "batch"}
+_TOP_KEYS = {"campaign", "encounters", "swarm", "vehicle_types", "radio", "batch", "margins"}
 _SWARM_KEYS = {"comm_range_m", "safe_distance_m", "r_alpha_m", "R_alpha_m", "h_alpha_m", "sigma"}
 
 
@@ -101,6 +103,7 @@ class CampaignSpec:
     vehicle_types: Mapping[str, VehicleParams]
     radio: RadioParams  # its seed is replaced by each encounter's
     batch: BatchModel
+    margins: MarginSettings
     raw: Mapping[str, Any]  # the tables as read (after --set), for the encounters' scenario files
 
     @property
@@ -142,6 +145,7 @@ def spec_from_dict(raw: Mapping[str, Any], source: str = "campaign spec") -> Cam
 
     campaign, encounters = table(CampaignSettings, "campaign"), table(EncounterSettings, "encounters")
     radio, batch = table(RadioParams, "radio"), table(BatchModel, "batch")
+    margins = table(MarginSettings, "margins")
     types = _vehicle_types(raw.get("vehicle_types", {}), problems)
     geometry = _geometry(raw.get("swarm", {}), types, problems)
     if encounters is not None and types:
@@ -150,7 +154,7 @@ def spec_from_dict(raw: Mapping[str, Any], source: str = "campaign spec") -> Cam
             problems.append(Violation("types", f"encounters.types: {unknown} are not in [vehicle_types] ({sorted(types)})"))
     if problems:
         raise ConfigError(problems, source)
-    return CampaignSpec(campaign, encounters, geometry, types, radio, batch, raw)
+    return CampaignSpec(campaign, encounters, geometry, types, radio, batch, margins, raw)
 
 
 def _vehicle_types(raw: Any, problems: list[Violation]) -> dict[str, VehicleParams]:

@@ -30,6 +30,7 @@ class AgentSettings:
     signing_key_hex: str | None = None
     realtime_priority: int = 0  # 1-99: the control loop's thread runs SCHED_FIFO at this priority (0: normal)
     peer_area_cell_m: float = 0.0  # > 0: peer states keyed by area cells of this side (peers.py); 0: one key each
+    turn_response_s: float = 0.58  # roll dead time + lag of ArduPlane 4.6.3's plane model: what [margins] allows for
 
     _HEADING_RETIRED: ClassVar[str] = (
         "the turn is asked for as a bank (SET_ATTITUDE_TARGET) only: ArduPlane's GUIDED_CHANGE_HEADING "
@@ -52,6 +53,9 @@ class AgentSettings:
         for name in ("control_rate_hz", "heartbeat_timeout_s", "telemetry_timeout_s",
                      "peer_stale_after_s", "reposition_period_s", "publish_rate_hz", "bank_limit_deg", "altitude_m", "turn_efficiency"):
             positive(name)
+        response = self.turn_response_s
+        if isinstance(response, bool) or not isinstance(response, (int, float)) or not (math.isfinite(response) and response >= 0):
+            out.append(Violation("non_negative", f"{where}.turn_response_s: must be a number >= 0, got {response!r}"))
         if self.engage not in ENGAGE_MODES:
             out.append(Violation("engage", f"{where}.engage: one of {ENGAGE_MODES}, got {self.engage!r}"))
         if not isinstance(self.arm, bool):

@@ -2,7 +2,7 @@
 
 A scenario is refused with every problem listed, each naming its field and the rule it breaks
 (``ConfigError``). Sections other programs own (``radio`` for the simulators, ``agent`` for
-the daemon, ``sitl`` for swarm runs, ``batch`` for the batch simulator) are kept raw in ``Scenario.sections`` and parsed by their owners.
+the daemon, ``sitl`` for swarm runs, ``batch`` and ``margins`` for the batch simulator) are kept raw in ``Scenario.sections`` and parsed by their owners.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ from swarm_agent.core.params import (
 from swarm_agent.core.trajectories import DesiredTracks, Trajectory, TrajectoryError, trajectory_from_dict
 from swarm_agent.messages import MAX_VEHICLE_ID
 
-OWNED_SECTIONS = ("radio", "agent", "sitl", "batch")
+OWNED_SECTIONS = ("radio", "agent", "sitl", "batch", "margins")
 _TOP_KEYS = {"scenario", "swarm", "origin", "vehicle_types", "vehicles", *OWNED_SECTIONS}
 _SCENARIO_KEYS = {"name", "description", "duration_s", "step_s", "law"}
 _SWARM_KEYS = {"comm_range_m", "safe_distance_m", "r_alpha_m", "R_alpha_m", "h_alpha_m", "sigma"}

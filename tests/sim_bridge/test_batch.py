@@ -124,6 +124,19 @@ def test_check_accepts_a_good_scenario(capsys):
     assert "accepted" in capsys.readouterr().out
 
 
+def test_check_reports_every_margin_term_of_a_batch_run(capsys):
+    assert main(["check", str(CONFIG / "paper8.toml"), "--set", "radio.latency_s=0.2"]) == 0
+    out = capsys.readouterr().out
+    assert all(term in out for term in ("control_period", "turn_response", "aux_step", "peer_age", "r_alpha 19.1400 ->"))
+    assert "not applied" in out
+
+
+def test_check_refuses_margins_that_leave_no_band(capsys):
+    assert main(["check", str(CONFIG / "paper8.toml"), "--set", "margins.apply=true", "--set", "radio.latency_s=0.9",
+                 "--set", "batch.turn_lag_s=1.0"]) == 2
+    assert "margin_room" in capsys.readouterr().err
+
+
 def test_check_warns_of_a_silent_aircraft_that_could_stray_beyond_the_ghost_margin(capsys):
     # 12 m/s x 3 s + 400 m loiter > r_alpha - r - max r_B = 345.6 m
     assert main(["check", str(CONFIG / "sitl_headon.toml"), "--set", "sitl.loiter_radius_m=400"]) == 0

@@ -129,3 +129,16 @@ def test_with_a_publication_period_peers_hear_only_the_states_published():
 def test_a_bad_batch_table_names_the_field(field, value):
     problems = replace(BatchModel(), **{field: value}).check()
     assert len(problems) == 1 and f"batch.{field}" in problems[0].message
+
+
+def test_with_margins_applied_the_controller_flies_the_inflated_radii_and_is_judged_by_them():
+    from swarm_agent.core.margins import Conditions, MarginSettings, margins
+    headon = load_scenario(CONFIG / "headon2.toml")
+    radio = RadioParams(latency_s=0.1, loss_probability=0.2)
+    swarm = Swarms([headon], [radio], 0.05, BatchModel(turn_lag_s=0.3), MarginSettings(apply=True, lost_states=2))
+    expected = margins(headon.geometry, headon.gains(), Conditions(0.05, 0.3, 0.0, 0.1 + 3 * 0.05))
+    assert swarm.geometry == expected.geometry
+    assert swarm.r_b_bound_m.tolist() == list(expected.r_b_m)
+    assert swarm.tally.r_alpha_m == pytest.approx(headon.geometry.safe_distance_m + 2 * max(expected.r_b_m))
+    plain = Swarms([headon], [radio], 0.05)
+    assert plain.geometry == headon.geometry and plain.tally.r_alpha_m == headon.geometry.r_alpha_m

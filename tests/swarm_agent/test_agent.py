@@ -16,7 +16,7 @@ from collections import Counter
 
 import pytest
 
-from swarm_agent.agent import Agent, Phase
+from swarm_agent.agent import Agent, Phase, control_geometry
 from swarm_agent.autopilots.base import (
     Answer,
     Autopilot,
@@ -34,6 +34,7 @@ from swarm_agent.config.agent_settings import AgentSettings
 from swarm_agent.config.errors import ConfigError
 from swarm_agent.config.scenario import load_scenario
 from swarm_agent.core.frames import GRAVITY_M_S2
+from swarm_agent.core.margins import Conditions, margins
 from swarm_agent.messages import PeerState, PeerStatus, Setpoint, Telemetry
 from tests.conftest import CONFIG
 
@@ -854,3 +855,22 @@ def test_the_companion_heartbeat_goes_once_a_wall_second():
     f = Flight()
     f.silence(2.5)  # at 0, 1 and 2 s of the agent's clock
     assert len(f.autopilot.heartbeats) == 3
+
+
+def _with_margins(scenario, **margins):
+    return dataclasses.replace(scenario, sections={**scenario.sections, "margins": {"apply": True, **margins}})
+
+
+def test_with_margins_applied_the_agent_flies_the_radii_inflated_for_its_period_turn_and_peer_age():
+    settings = AgentSettings.from_dict(SCENARIO.sections["agent"])
+    expected = margins(SCENARIO.geometry, SCENARIO.gains(),
+                       Conditions(1 / settings.control_rate_hz, settings.turn_response_s, 0.0, settings.peer_stale_after_s))
+    geometry = control_geometry(_with_margins(SCENARIO), settings)
+    assert geometry == expected.geometry and geometry.r_alpha_m > SCENARIO.geometry.r_alpha_m
+    assert control_geometry(SCENARIO, settings) == SCENARIO.geometry
+
+
+def test_margins_that_leave_no_band_stop_the_agent_before_it_flies():
+    settings = AgentSettings.from_dict({**SCENARIO.sections["agent"], "peer_stale_after_s": 500.0})
+    with pytest.raises(ConfigError, match="margin_room"):
+        control_geometry(_with_margins(SCENARIO), settings)

@@ -87,3 +87,12 @@ def test_a_design_for_a_wind_reports_the_wind_rules_kept():
     rows = [r for r in design.margins() if r[0].startswith("wind")]
     assert len(rows) == 3 and all(value <= limit + 1e-9 for _, _, value, limit in rows)
     assert "steady wind of 6.6 m/s" in design.report() and "steady wind of 6.6 m/s" in design.to_toml()
+
+
+def test_design_reports_the_margins_of_an_agent_at_its_rate(capsys):
+    assert main(["design", "--aircraft", "plane:speed=22,bank=55,desired=11,efficiency=0.72", "--safe-distance", "50",
+                 "--control-rate", "20"]) == 0
+    out = capsys.readouterr().out
+    assert all(term in out for term in ("control_period", "turn_response", "aux_step", "peer_age"))
+    # (22 + 20.9) m/s x 0.58 s
+    assert "turn_response      24.8820 m" in out
