@@ -13,11 +13,12 @@ from pathlib import Path
 
 from sim_bridge.campaign.campaign import CampaignOptions, run_campaign
 from sim_bridge.campaign.spec import load_spec
+from swarm_agent.config.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parent.parent
 SPEC = ROOT / "config" / "campaign" / "paper_types.toml"
 RADIOS = ((0.0, 0.0), (0.1, 0.0), (0.5, 0.0), (0.0, 0.5), (0.5, 0.5))  # latency s, loss
-TURNS = ((0.0, 0.0), (0.3, 0.28))  # lag, dead time: the paper's, ArduPlane's
+TURNS = ((0.0, 0.0), (0.05, 0.05))  # lag, dead time: the paper's, a small vehicle's
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -36,9 +37,14 @@ def main(argv: list[str] | None = None) -> int:
                              f"batch.turn_delay_s={delay}", f"margins.apply={'true' if apply else 'false'}"]
                 spec = load_spec(SPEC, overrides)
                 name = f"lat{latency:g}-loss{loss:g}-lag{lag:g}-{'on' if apply else 'off'}"
+                row = f"| {1e3 * latency:.0f} | {loss:g} | {lag + delay:g} | {'on' if apply else 'off'}"
+                try:
+                    r_alpha = _r_alpha_used(spec)
+                except ConfigError as exc:
+                    print(f"{row} | refused: {exc.violations[0].rule} | | | | | |", flush=True)
+                    continue
                 s = run_campaign(spec, str(SPEC), CampaignOptions(out / name, encounters=args.encounters, progress=None))
-                r_alpha = _r_alpha_used(spec)
-                print(f"| {1e3 * latency:.0f} | {loss:g} | {lag + delay:g} | {'on' if apply else 'off'} | {r_alpha:.2f} "
+                print(f"{row} | {r_alpha:.2f} "
                       f"| {s['separation_losses']['encounters']} | {s['aux_violations']['encounters']} "
                       f"| {s['excursions']['aircraft']} | {s['excursions']['largest_ratio']:.3f} "
                       f"| {100 * s['deadlocks']['rate']:.1f} % |", flush=True)

@@ -31,8 +31,12 @@ class ConfigError(ValueError):
         self.violations = [
             v if isinstance(v, Violation) else Violation("config", v) for v in violations
         ]
+        self.source = source
         lines = "\n".join(f"  - {v}" for v in self.violations)
         super().__init__(f"{source} refused ({len(self.violations)} problem(s)):\n{lines}")
+
+    def __reduce__(self):  # rebuilt whole in another process (a campaign's workers)
+        return type(self), (self.violations, self.source)
 
 
 def settings_from_dict(cls, raw: Mapping[str, Any], where: str):
