@@ -36,3 +36,32 @@ def test_a_turn_that_lags_far_behind_its_command_takes_aircraft_beyond_r_b_and_i
     assert any(o.excursions for o in outcomes)
     assert all((o.excursions > 0) == (o.max_aux_offset_ratio > 1 + 1e-9) for o in outcomes)
     assert all(o.failed for o in outcomes if o.excursions)
+
+
+def _bot_spec(overrides: list[str]):
+    """A vehicle designed to meet eq. 18 (swarm-sim design --aircraft bot:speed=2,bank=45
+    --safe-distance 4 --range 80), so that Theorem 4.1's premise holds and only what the margins
+    cover can take an aircraft beyond r_B."""
+    import tomllib
+    from dataclasses import asdict
+
+    from sim_bridge.campaign.spec import spec_from_dict
+    from swarm_agent.core.design import AircraftLimits, design_swarm
+    design = design_swarm([AircraftLimits("bot", 2.0, 45.0)], safe_distance_m=4.0, comm_range_m=80.0)
+    raw = tomllib.loads(SPEC.read_text())
+    raw["swarm"] = asdict(design.geometry)
+    raw["vehicle_types"] = {"bot": asdict(design.vehicle_types["bot"])}
+    raw["encounters"].update(types=["bot"], aircraft_min=6, geometries=["crossing", "converging"])
+    from swarm_agent.config.scenario import apply_overrides
+    apply_overrides(raw, overrides)
+    return spec_from_dict(raw)
+
+
+def test_with_margins_a_designed_vehicle_with_a_slow_turn_and_a_late_lossy_radio_keeps_separation():
+    degraded = ["campaign.duration_s=300", "batch.turn_lag_s=0.3", "batch.turn_delay_s=0.3",
+                "radio.latency_s=0.3", "radio.loss_probability=0.3"]
+    without = fly_chunk(_bot_spec(degraded), 0, range(8))
+    with_margins = fly_chunk(_bot_spec([*degraded, "margins.apply=true"]), 0, range(8))
+    assert max(o.max_aux_offset_ratio for o in without) > 1.0 + 1e-9  # beyond r_B: outside the paper's model
+    assert all(o.separation_loss_steps == 0 and o.aux_violation_steps == 0 for o in with_margins)
+    assert max(o.max_aux_offset_ratio for o in with_margins) < max(o.max_aux_offset_ratio for o in without)
