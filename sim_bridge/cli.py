@@ -53,7 +53,8 @@ def cmd_campaign(args) -> int:
 
     spec = load_spec(args.spec, args.set)
     options = CampaignOptions(Path(args.out), encounters=args.encounters, seed=args.seed, workers=args.workers,
-                              progress=None if args.no_progress else sys.stderr)
+                              progress=None if args.no_progress else sys.stderr, backend=args.backend,
+                              scheduler=args.scheduler)
     s = run_campaign(spec, args.spec, options)
     print(f"{s['encounters']} encounters, {s['aircraft_hours']:.0f} aircraft-hours in {s['wall_s']:.0f} s: "
           f"{s['separation_losses']['encounters']} separation losses (95 % upper bound "
@@ -244,6 +245,9 @@ def build_parser() -> argparse.ArgumentParser:
     campaign.add_argument("--encounters", type=_positive_int, default=1000, help="how many (default 1000)")
     campaign.add_argument("--seed", type=int, default=0, help="the same seed draws the same encounters (default 0)")
     campaign.add_argument("--workers", type=int, default=0, help="local worker processes (default: one per core)")
+    campaign.add_argument("--backend", choices=("local", "dask"), default="local",
+                          help="local: a process pool; dask: a Dask cluster (--scheduler, or a local one of --workers)")
+    campaign.add_argument("--scheduler", metavar="ADDRESS", help="dask: a running scheduler, e.g. tcp://10.0.0.5:8786")
     campaign.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                           help="override a spec value, e.g. radio.latency_s=0.2 (repeatable)")
     campaign.add_argument("--no-progress", action="store_true", help="no progress lines")

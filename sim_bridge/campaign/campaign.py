@@ -1,5 +1,5 @@
 """``swarm-sim campaign``: draw, fly and judge a campaign's encounters on a pool of local worker
-processes, then write what it found (docs/campaign.md):
+processes or a Dask cluster, then write what it found (docs/campaign.md):
 
     DIR/campaign.json      the figures (schema in docs/campaign.md)
     DIR/encounters.csv     one row per encounter
@@ -29,13 +29,18 @@ from sim_bridge.campaign.runner import Outcome, fly_chunk
 from sim_bridge.campaign.spec import CampaignSpec
 
 
+BACKENDS = ("local", "dask")
+
+
 @dataclass(frozen=True)
 class CampaignOptions:
     out_dir: Path
     encounters: int = 1000
     seed: int = 0
-    workers: int = 0  # 0: one per core
+    workers: int = 0  # 0: one per core (local processes, or a local Dask cluster's)
     progress: TextIO | None = sys.stderr
+    backend: str = "local"  # one of BACKENDS
+    scheduler: str | None = None  # dask: a running scheduler's address; None: a local cluster on loopback
 
 
 def chunks(total: int, size: int) -> list[range]:
@@ -43,6 +48,7 @@ def chunks(total: int, size: int) -> list[range]:
 
 
 def _fly(spec: CampaignSpec, seed: int, ranges: list[range], workers: int) -> Iterator[tuple[range, list[Outcome]]]:
+    """Chunks on local worker processes, each chunk flown whole by one of them."""
     if workers == 1:
         for r in ranges:
             yield r, fly_chunk(spec, seed, r)
@@ -53,13 +59,39 @@ def _fly(spec: CampaignSpec, seed: int, ranges: list[range], workers: int) -> It
             yield futures[future], future.result()
 
 
+def _fly_dask(spec: CampaignSpec, seed: int, ranges: list[range], workers: int,
+              scheduler: str | None) -> Iterator[tuple[range, list[Outcome]]]:
+    """Chunks as tasks of a Dask cluster: the one at ``scheduler`` (its workers need this
+    package, the same version), or a local one of ``workers`` processes on loopback."""
+    from distributed import Client, LocalCluster, as_completed as dask_completed
+
+    cluster = None
+    if scheduler is None:
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                               dashboard_address=None)
+    try:
+        with Client(scheduler or cluster) as client:
+            futures = {client.submit(fly_chunk, spec, seed, r, pure=False): r for r in ranges}
+            for future in dask_completed(futures):
+                yield futures[future], future.result()
+    finally:
+        if cluster is not None:
+            cluster.close()
+
+
 def run_campaign(spec: CampaignSpec, source: str, options: CampaignOptions) -> dict:
     """Fly ``options.encounters`` encounters of ``spec`` and write the campaign's files."""
+    if options.backend not in BACKENDS:
+        raise ValueError(f"backend: one of {BACKENDS}, got {options.backend!r}")
     workers = options.workers or os.cpu_count() or 1
     ranges = chunks(options.encounters, spec.campaign.chunk_encounters)
     started = time.perf_counter()
     by_index: dict[int, Outcome] = {}
-    for done, (r, outcomes) in enumerate(_fly(spec, options.seed, ranges, min(workers, len(ranges))), 1):
+    if options.backend == "dask":
+        flights = _fly_dask(spec, options.seed, ranges, workers, options.scheduler)
+    else:
+        flights = _fly(spec, options.seed, ranges, min(workers, len(ranges)))
+    for done, (r, outcomes) in enumerate(flights, 1):
         by_index.update((o.index, o) for o in outcomes)
         if options.progress is not None:
             elapsed = time.perf_counter() - started
@@ -84,7 +116,7 @@ def run_campaign(spec: CampaignSpec, source: str, options: CampaignOptions) -> d
         "spec": {"file": source, "name": spec.campaign.name, "tables": spec.raw},
         "seed": options.seed,
         "workers": workers,
-        "backend": "local",
+        "backend": options.backend,
         "duration_s": spec.campaign.duration_s,
         "step_s": spec.step_s,
         **summarise(outcomes, spec.campaign.duration_s, spec.geometry.safe_distance_m),

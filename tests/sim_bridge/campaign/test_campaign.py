@@ -1,5 +1,6 @@
 """``swarm-sim campaign``, end to end in real worker processes: the same seed gives the same
-results whatever the number of workers, campaign.json has its schema, a saved encounter replays."""
+results whatever the number of workers and the backend (a local pool, a Dask cluster on
+loopback), campaign.json has its schema, a saved encounter replays."""
 
 from __future__ import annotations
 
@@ -16,9 +17,9 @@ SPEC = CONFIG / "campaign" / "paper_types.toml"
 ENCOUNTERS = 300
 
 
-def _campaign(out, workers: int) -> dict:
+def _campaign(out, workers: int, *backend: str) -> dict:
     proc = subprocess.run([sys.executable, "-m", "sim_bridge.cli", "campaign", str(SPEC), "--out", str(out),
-                           "--encounters", str(ENCOUNTERS), "--seed", "42", "--workers", str(workers)],
+                           "--encounters", str(ENCOUNTERS), "--seed", "42", "--workers", str(workers), *backend],
                           cwd=ROOT, capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "300/300 encounters" in proc.stderr
@@ -37,6 +38,13 @@ def test_the_same_seed_gives_the_same_results_with_one_worker_or_two(runs):
     assert (one / "encounters.csv").read_text() == (two / "encounters.csv").read_text()
     same = ("separation_losses", "deadlocks", "back_on_track", "time_to_resolve_s", "excursions", "by_geometry")
     assert {k: a[k] for k in same} == {k: b[k] for k in same}
+
+
+def test_a_dask_cluster_gives_the_same_results_as_the_local_pool(runs, tmp_path):
+    (one, _), _ = runs
+    s = _campaign(tmp_path, 2, "--backend", "dask")
+    assert s["backend"] == "dask"
+    assert (tmp_path / "encounters.csv").read_text() == (one / "encounters.csv").read_text()
 
 
 def test_campaign_json_has_its_schema(runs):
