@@ -182,8 +182,9 @@ class Swarms:
     law (a campaign's encounters do); ``radios`` may differ only in their seed.
 
     With ``margin.apply`` the controller flies with the radii inflated for this step, turn
-    response and radio (``core.margins``), and the tally judges the aircraft against the
-    inflated r_B' and the auxiliaries against what separation then needs, r + 2 max r_B'."""
+    response and radio (``core.margins``); an aircraft's distance to its auxiliary is then judged
+    against the inflated r_B' (``r_b_bound_m``) and the auxiliaries against what separation then
+    needs, r + 2 max r_B'. Tracking is judged against r_B either way."""
 
     def __init__(self, scenarios: Sequence[Scenario], radios: Sequence[RadioParams], dt_s: float,
                  model: BatchModel = BatchModel(), margin: MarginSettings = MarginSettings()):
@@ -216,18 +217,17 @@ class Swarms:
                                              model.publish_every(dt_s))
         self.comm_range_m = first.geometry.comm_range_m if radio.range_m is None else radio.range_m
         self.search = NeighbourSearch(self.comm_range_m, float(self.gains.speed_m_s.max()), dt_s, group=self.group)
-        self.margins = None
         r_b_bound, aux_bound = self.gains.r_b_m, first.geometry.r_alpha_m
         if margin.apply:
-            self.margins = margins(first.geometry, self.gains, batch_conditions(dt_s, model, radio, margin))
-            problems = check_margins(self.margins)
+            found = margins(first.geometry, self.gains, batch_conditions(dt_s, model, radio, margin))
+            problems = check_margins(found)
             if problems:
                 raise ConfigError(problems, f"scenario {first.name!r} margins")
-            self.geometry = self.margins.geometry
-            r_b_bound = np.array(self.margins.r_b_m)
+            self.geometry = found.geometry
+            r_b_bound = np.array(found.r_b_m)
             aux_bound = first.geometry.safe_distance_m + 2.0 * float(r_b_bound.max())
-        self.r_b_bound_m = r_b_bound
-        self.tally = SwarmTally(self.group, len(scenarios), first.geometry.safe_distance_m, aux_bound, r_b_bound)
+        self.r_b_bound_m = r_b_bound  # what an aircraft's distance to its auxiliary is judged against
+        self.tally = SwarmTally(self.group, len(scenarios), first.geometry.safe_distance_m, aux_bound, self.gains.r_b_m)
         self.step_index = 0
 
     @property
