@@ -105,7 +105,7 @@ def run_campaign(spec: CampaignSpec, source: str, options: CampaignOptions) -> d
     out = Path(options.out_dir)
     (out / "encounters").mkdir(parents=True, exist_ok=True)
     replays = []
-    for o, why in to_replay(outcomes, spec.geometry.safe_distance_m):
+    for o, why in to_replay(outcomes):
         e = draw_encounter(spec, options.seed, o.index)
         path = out / "encounters" / f"{e.raw['scenario']['name']}.toml"
         path.write_text(f"# {why}: replay with swarm-sim batch {path.name} --out DIR\n" + tomli_w.dumps(e.raw))

@@ -77,7 +77,7 @@ def summarise(outcomes: Sequence[Outcome], duration_s: float, safe_distance_m: f
     }
 
 
-def to_replay(outcomes: Sequence[Outcome], safe_distance_m: float) -> list[tuple[Outcome, str]]:
+def to_replay(outcomes: Sequence[Outcome]) -> list[tuple[Outcome, str]]:
     """Every failing encounter, then the WORST_KEPT of smallest separation, with why."""
     chosen = [(o, "failed") for o in outcomes if o.failed]
     taken = {o.index for o, _ in chosen}

@@ -9,7 +9,7 @@ whole by one worker, so the results are the same for any number of workers.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -42,9 +42,6 @@ class Outcome:
     @property
     def failed(self) -> bool:
         return self.separation_loss_steps > 0 or self.aux_violation_steps > 0 or self.excursions > 0
-
-    def as_dict(self) -> dict:
-        return asdict(self)
 
 
 def fly_chunk(spec: CampaignSpec, seed: int, indices: range) -> list[Outcome]:

@@ -2,9 +2,8 @@
 
 A spec carries a scenario's ``[swarm]`` and ``[vehicle_types]`` tables (every encounter flies
 with them), the ``[radio]`` and ``[batch]`` degradations and the ``[margins]`` every encounter
-shares, and two tables
-of its own: ``[campaign]`` (duration, control rate, law, encounters per vectorised batch) and
-``[encounters]`` (aircraft per encounter, types, geometries, speeds). docs/campaign.md
+shares, and two tables of its own: ``[campaign]`` (duration, control rate, law, encounters per
+vectorised batch) and ``[encounters]`` (aircraft per encounter, types, geometries, speeds). docs/campaign.md
 describes each field; a wrong one is refused naming it and the rule it breaks.
 """
 

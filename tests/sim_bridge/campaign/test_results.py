@@ -40,6 +40,6 @@ def test_the_summary_counts_each_kind_of_failure_and_liveness():
 
 def test_every_failing_encounter_is_kept_for_replay_then_the_closest_few():
     outcomes = [_outcome(i, min_sep=10.0 + i) for i in range(10)] + [_outcome(10, loss=1, min_sep=2.0)]
-    chosen = to_replay(outcomes, 4.0)
+    chosen = to_replay(outcomes)
     assert chosen[0] == (outcomes[10], "failed")
     assert [o.index for o, why in chosen[1:]] == [0, 1, 2, 3, 4]
