@@ -56,9 +56,11 @@ def cmd_campaign(args) -> int:
                               progress=None if args.no_progress else sys.stderr, backend=args.backend,
                               scheduler=args.scheduler)
     s = run_campaign(spec, args.spec, options)
+    live = s["liveness"]
     print(f"{s['encounters']} encounters, {s['aircraft_hours']:.0f} aircraft-hours in {s['wall_s']:.0f} s: "
           f"{s['separation_losses']['encounters']} separation losses (95 % upper bound "
-          f"{100 * s['separation_losses']['upper_95']:.3g} %), {s['deadlocks']['encounters']} deadlocks, "
+          f"{100 * s['separation_losses']['upper_95']:.3g} %), {s['deadlocks']['encounters']} deadlocks "
+          f"({live['deadlocks']['encounters']} of the {live['encounters']} on tracks clear at the end), "
           f"{s['excursions']['aircraft']} excursions beyond r_B; {args.out}/report.md")
     return EXIT_SEPARATION_VIOLATION if s["separation_losses"]["encounters"] else EXIT_OK
 

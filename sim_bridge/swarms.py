@@ -146,6 +146,7 @@ class SwarmTally:
         self.peak_tracking_error_m = np.zeros(n)  # |z - z^d|
         self.last_off_track_s = np.full(n, -np.inf)  # last time |z - z^d| > r_B
         self.last_avoiding_s = np.full(n, -np.inf)  # last time the tracking law avoided
+        self.tracks_close_s = np.full(n_groups, -np.inf)  # last time two desired points were within h^alpha
 
     def update(self, t_s: float, position, aux, desired, a, b, vehicle_d2) -> None:
         offset = np.hypot(position[:, 0] - aux[:, 0], position[:, 1] - aux[:, 1])
@@ -171,6 +172,10 @@ class SwarmTally:
 
     def avoided(self, t_s: float, avoiding: np.ndarray) -> None:
         self.last_avoiding_s[avoiding] = t_s
+
+    def tracks_close(self, t_s: float, a: np.ndarray) -> None:
+        """Rows ``a`` have a desired point within h^alpha of another's: their swarm's tracks conflict."""
+        self.tracks_close_s[self.group[a]] = t_s
 
     def per_swarm_max(self, per_row: np.ndarray) -> np.ndarray:
         return np.maximum.reduceat(per_row, self.first_row)
@@ -217,6 +222,9 @@ class Swarms:
                                              model.publish_every(dt_s))
         self.comm_range_m = first.geometry.comm_range_m if radio.range_m is None else radio.range_m
         self.search = NeighbourSearch(self.comm_range_m, float(self.gains.speed_m_s.max()), dt_s, group=self.group)
+        # desired points closer than h^alpha: tracks eq. 23 cannot keep both aircraft on (docs/controller.md section 11)
+        self.track_search = NeighbourSearch(self.geometry.h_alpha_m, float(self.gains.speed_m_s.max()), dt_s,
+                                            group=self.group)
         r_b_bound, aux_bound = self.gains.r_b_m, first.geometry.r_alpha_m
         if margin.apply:
             found = margins(first.geometry, self.gains, batch_conditions(dt_s, model, radio, margin))
@@ -240,6 +248,7 @@ class Swarms:
         desired, desired_dot = self.tracks.evaluate(t)
         a, b, d2 = self.search.pairs(self.position)
         self.tally.update(t, self.position, self.aux, desired, a, b, d2)
+        self.tally.tracks_close(t, self.track_search.pairs(desired)[0])
         receiver, sender = _directed(a, b)
         if self.view is None:
             heard_aux = self.aux[sender]

@@ -119,7 +119,7 @@ def run_campaign(spec: CampaignSpec, source: str, options: CampaignOptions) -> d
         "backend": options.backend,
         "duration_s": spec.campaign.duration_s,
         "step_s": spec.step_s,
-        **summarise(outcomes, spec.campaign.duration_s, spec.geometry.safe_distance_m),
+        **summarise(outcomes, spec.campaign.duration_s, spec.geometry.safe_distance_m, spec.campaign.settle_fraction),
         "wall_s": wall,
         "encounters_per_s": options.encounters / wall if wall > 0 else None,
         "replays": replays,

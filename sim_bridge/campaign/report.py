@@ -70,6 +70,7 @@ def write_report(summary: dict, path: Path) -> None:
         return f"{100 * x:.3g} %"
 
     s = summary
+    live = s["liveness"]
     t = s["time_to_resolve_s"]
     b = s["back_on_track"]["time_s"]
     lines = [
@@ -86,12 +87,19 @@ def write_report(summary: dict, path: Path) -> None:
         f"| {pct(s['deadlocks']['upper_95'])} |",
         f"| every aircraft back within r_B of its track | {s['back_on_track']['encounters']} | "
         f"{pct(s['back_on_track']['rate'])} | |", "",
+        f"**Liveness** is judged on the {live['encounters']} encounters whose desired tracks were pairwise at least h^α "
+        f"apart over the last {pct(live['settle_fraction'])} of the duration (on the others the tracks themselves "
+        f"conflict until late): {pct(live['resolved_share'])} resolved ({live['deadlocks']['encounters']} deadlocked, "
+        f"95 % upper bound {pct(live['deadlocks']['upper_95'])}), every aircraft back on its track in "
+        f"{pct(live['back_on_track']['rate'])}, {_over_all_text(live['back_on_track']['all_s'])}.", "",
         f"Excursions beyond r_B: {s['excursions']['aircraft']} aircraft in {s['excursions']['encounters']} encounters, "
         f"the largest {s['excursions']['largest_ratio']:.4f} r_B.",
-        f"Conflicts resolved at: {_spread_text(t)}. Back on track at: {_spread_text(b)}.", "",
-        "| geometry | encounters | separation lost | deadlocked | back on track |", "|---|---|---|---|---|",
-        *(f"| {g} | {v['encounters']} | {v['separation_losses']} | {v['deadlocks']} | {v['back_on_track']} |"
-          for g, v in s["by_geometry"].items()), "",
+        f"Conflicts resolved at: {_spread_text(t)}. Back on track at: {_spread_text(b)}; over every encounter "
+        f"{_over_all_text(s['back_on_track']['all_s'])}.", "",
+        "| geometry | encounters | separation lost | deadlocked | back on track | judged for liveness | deadlocked of those |",
+        "|---|---|---|---|---|---|---|",
+        *(f"| {g} | {v['encounters']} | {v['separation_losses']} | {v['deadlocks']} | {v['back_on_track']} | "
+          f"{v['judged_for_liveness']} | {v['deadlocks_judged']} |" for g, v in s["by_geometry"].items()), "",
         "![campaign](campaign.png)", "",
     ]
     if s["replays"]:
@@ -104,3 +112,12 @@ def _spread_text(spread: dict | None) -> str:
     if spread is None:
         return "none"
     return f"median {spread['p50']:.0f} s, 95th percentile {spread['p95']:.0f} s, last {spread['max']:.0f} s (n = {spread['n']})"
+
+
+def _over_all_text(over_all: dict | None) -> str:
+    def at(x: float | None) -> str:
+        return "not by the end" if x is None else f"{x:.0f} s"
+
+    if over_all is None:
+        return "none"
+    return f"median {at(over_all['p50'])}, 95th percentile {at(over_all['p95'])}"

@@ -41,9 +41,37 @@ def _spread(values: Sequence[float]) -> dict | None:
             "p99": float(np.percentile(v, 99)), "max": float(v.max())}
 
 
-def summarise(outcomes: Sequence[Outcome], duration_s: float, safe_distance_m: float) -> dict:
+def _over_all(values: Sequence[float | None]) -> dict | None:
+    """p50 and p95 over every encounter, one never reached counting as later than any: null
+    where that share of the encounters did not get there by the end."""
+    if not values:
+        return None
+    v = np.array([np.inf if x is None else x for x in values], dtype=float)
+    return {key: None if not np.isfinite(q := float(np.quantile(v, p, method="inverted_cdf"))) else q
+            for key, p in (("p50", 0.5), ("p95", 0.95))}
+
+
+def judged_for_liveness(outcome: Outcome, duration_s: float, settle_fraction: float) -> bool:
+    """Were the encounter's desired tracks pairwise at least h^alpha apart over the last
+    ``settle_fraction`` of its duration? Only then can every conflict have resolved and every
+    aircraft be back on its track; otherwise the tracks themselves conflicted until late,
+    whatever the controller did (docs/controller.md section 11)."""
+    return outcome.tracks_close_s is None or outcome.tracks_close_s <= (1.0 - settle_fraction) * duration_s
+
+
+def _liveness(outcomes: Sequence[Outcome]) -> dict:
+    n = len(outcomes)
+    deadlocks = sum(o.deadlock for o in outcomes)
+    return {"encounters": n, "deadlocks": _rate(deadlocks, n), "resolved_share": 1.0 - deadlocks / n if n else 1.0,
+            "back_on_track": {**_rate(sum(o.back_on_track_s is not None for o in outcomes), n),
+                              "all_s": _over_all([o.back_on_track_s for o in outcomes])}}
+
+
+def summarise(outcomes: Sequence[Outcome], duration_s: float, safe_distance_m: float, settle_fraction: float) -> dict:
     """Every figure of campaign.json but the run's own (spec, seed, wall time, replays)."""
     n = len(outcomes)
+    judged = [o for o in outcomes if judged_for_liveness(o, duration_s, settle_fraction)]
+    judged_index = {o.index for o in judged}
     aircraft = sum(o.aircraft for o in outcomes)
     losses = [o for o in outcomes if o.separation_loss_steps]
     resolved = [o.conflict_end_s for o in outcomes if o.conflict_end_s is not None and not o.deadlock]
@@ -56,6 +84,8 @@ def summarise(outcomes: Sequence[Outcome], duration_s: float, safe_distance_m: f
             "separation_losses": sum(1 for o in mine if o.separation_loss_steps),
             "deadlocks": sum(o.deadlock for o in mine),
             "back_on_track": sum(o.back_on_track_s is not None for o in mine),
+            "judged_for_liveness": sum(o.index in judged_index for o in mine),
+            "deadlocks_judged": sum(o.deadlock for o in mine if o.index in judged_index),
         }
     return {
         "encounters": n,
@@ -68,7 +98,9 @@ def summarise(outcomes: Sequence[Outcome], duration_s: float, safe_distance_m: f
         "deadlocks": _rate(sum(o.deadlock for o in outcomes), n),
         "resolved_share": 1.0 - sum(o.deadlock for o in outcomes) / n if n else 1.0,
         "back_on_track": {**_rate(sum(o.back_on_track_s is not None for o in outcomes), n),
-                          "time_s": _spread([o.back_on_track_s for o in outcomes if o.back_on_track_s is not None])},
+                          "time_s": _spread([o.back_on_track_s for o in outcomes if o.back_on_track_s is not None]),
+                          "all_s": _over_all([o.back_on_track_s for o in outcomes])},
+        "liveness": {"settle_fraction": settle_fraction, **_liveness(judged)},
         "time_to_resolve_s": _spread(resolved),
         "peak_tracking_error_m": _spread([o.peak_tracking_error_m for o in outcomes]),
         "min_separation_m": {"min": min(separations, default=None),

@@ -38,6 +38,7 @@ class Outcome:
     conflict_end_s: float | None  # the last time any of its aircraft avoided; None: none ever did
     deadlock: bool  # still avoiding in the last DEADLOCK_WINDOW_S
     back_on_track_s: float | None  # from then on every aircraft within r_B of z^d; None: not by the end
+    tracks_close_s: float | None  # the last time two desired points were within h^alpha; None: never
 
     @property
     def failed(self) -> bool:
@@ -84,6 +85,7 @@ def _outcomes(swarm: Swarms, encounters: list[Encounter], end_s: float) -> list[
             peak_tracking_error_m=float(peak_error[g]),
             conflict_end_s=_finite(conflict_end[g]), deadlock=bool(conflict_end[g] >= unresolved),
             back_on_track_s=None if off_track[g] >= last_step else max(0.0, float(off_track[g])),
+            tracks_close_s=_finite(tally.tracks_close_s[g]),
         ))
     return out
 

@@ -39,6 +39,7 @@ class CampaignSettings:
     control_rate_hz: float = 20.0  # the agent's: the step, the turn rate held between ticks
     law: str = "eq23"
     chunk_encounters: int = 250  # encounters flown in one set of arrays; fixed, so results do not depend on workers
+    settle_fraction: float = 0.25  # liveness is judged where the desired tracks are h^alpha apart over this last share
 
     @classmethod
     def from_dict(cls, raw: Mapping[str, Any], where: str = "campaign") -> "CampaignSettings":
@@ -50,6 +51,8 @@ class CampaignSettings:
             value = getattr(self, name)
             if not _number(value) or value <= 0:
                 out.append(Violation("positive", f"{where}.{name}: must be a finite number > 0, got {value!r}"))
+        if not _number(self.settle_fraction) or not 0.0 < self.settle_fraction < 1.0:
+            out.append(Violation("fraction", f"{where}.settle_fraction: must be a number in (0, 1), got {self.settle_fraction!r}"))
         if self.law not in TRACKING_LAWS:
             out.append(Violation("law", f"{where}.law: must be one of {TRACKING_LAWS}, got {self.law!r}"))
         if not _integer(self.chunk_encounters) or self.chunk_encounters < 1:

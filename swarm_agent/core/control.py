@@ -20,7 +20,7 @@ import numpy as np
 from swarm_agent.core.frames import wrap_pi
 from swarm_agent.core.params import ControlGains, SwarmGeometry
 
-TRACKING_LAWS = ("eq23", "eq9")
+TRACKING_LAWS = ("eq23", "eq9", "budget")
 
 # Inside the avoidance radius the printed formula gives A = 0 and no gradient, which would
 # switch repulsion off exactly where it is needed most. The auxiliaries never get there
@@ -110,7 +110,12 @@ def auxiliary_command(
     geometry: SwarmGeometry,
     law: str = "eq23",
 ) -> AuxiliaryCommand:
-    """u^o_i (eq. 9 or 23) and u^alpha_i (eqs. 12-13) for every row.
+    """u^o_i (eq. 9, 23, or 23 within the speed budget) and u^alpha_i (eqs. 12-13) for every row.
+
+    ``law = "budget"`` is eq. 23 with two changes that keep its safety conditions, c . u^o <= 0
+    and |u^o| <= v^d + kappa^o (docs/controller.md section 11): the tracking candidate closes
+    on z^d at kappa^o plus the speed the desired track leaves unused, and the rotation moves at
+    the candidate's own component along it wherever that is faster than gamma.
 
     ``target`` z^o, ``aux_position`` z^alpha, ``desired_*`` z^d and z^d-dot, all (N, 2).
     ``receiver`` (M,) int rows and ``neighbour_aux`` (M, 2): the links heard this step.
@@ -126,18 +131,28 @@ def auxiliary_command(
 
     # Tracking candidate, first factor of eq. 9: z^d-dot - kappa^o (z^o - z^d) / (|.| + sigma).
     ex, ey = _normalise(target[:, 0] - desired_position[:, 0], target[:, 1] - desired_position[:, 1], sigma)
-    track_x = desired_velocity[:, 0] - gains.kappa_o_m_s * ex
-    track_y = desired_velocity[:, 1] - gains.kappa_o_m_s * ey
+    kappa_o = gains.kappa_o_m_s
+    if law == "budget":
+        # catch up with the speed the desired track leaves unused: |candidate| <= v^d + kappa^o still
+        unused = gains.desired_speed_m_s - np.hypot(desired_velocity[:, 0], desired_velocity[:, 1])
+        kappa_o = kappa_o + np.maximum(unused, 0.0)
+    track_x = desired_velocity[:, 0] - kappa_o * ex
+    track_y = desired_velocity[:, 1] - kappa_o * ey
 
     coeff_h = avoidance_gradient_coeff(d2, geometry.r_alpha_m, geometry.h_alpha_m)
     cx = np.bincount(receiver, weights=coeff_h * ox, minlength=n)
     cy = np.bincount(receiver, weights=coeff_h * oy, minlength=n)
 
-    if law == "eq23":
+    if law != "eq9":
         c_norm = np.hypot(cx, cy)
         avoiding = (c_norm > 0.0) & (cx * track_x + cy * track_y >= 0.0)
-        # gamma [-c_2, c_1] / |c| where avoiding, the tracking candidate elsewhere.
-        rotate_scale = avoiding * (gains.gamma_m_s / (c_norm + (c_norm == 0.0)))
+        inv_c = 1.0 / (c_norm + (c_norm == 0.0))
+        speed = gains.gamma_m_s
+        if law == "budget":
+            # the candidate's component along [-c_2, c_1] where it beats gamma
+            speed = np.maximum(speed, (cx * track_y - cy * track_x) * inv_c)
+        # speed [-c_2, c_1] / |c| where avoiding, the tracking candidate elsewhere.
+        rotate_scale = avoiding * speed * inv_c
         keep = 1.0 - avoiding
         uo_x = keep * track_x - rotate_scale * cy
         uo_y = keep * track_y + rotate_scale * cx

@@ -2,9 +2,15 @@
 
 from __future__ import annotations
 
+import math
+
+import numpy as np
+import pytest
+
 from sim_bridge.campaign.generator import draw_encounter
 from sim_bridge.campaign.runner import fly_chunk, fly_encounters
 from sim_bridge.campaign.spec import load_spec
+from swarm_agent.core.trajectories import DesiredTracks
 from tests.conftest import CONFIG
 
 SPEC = CONFIG / "campaign" / "paper_types.toml"
@@ -65,3 +71,26 @@ def test_with_margins_a_designed_vehicle_with_a_slow_turn_and_a_late_lossy_radio
     assert max(o.max_aux_offset_ratio for o in without) > 1.0 + 1e-9  # beyond r_B: outside the paper's model
     assert all(o.separation_loss_steps == 0 and o.aux_violation_steps == 0 for o in with_margins)
     assert max(o.max_aux_offset_ratio for o in with_margins) < max(o.max_aux_offset_ratio for o in without)
+
+
+def test_within_the_speed_budget_every_crossing_is_back_on_track_sooner_than_with_eq23():
+    at_bound = ["encounters.aircraft_min=4", 'encounters.geometries=["crossing", "converging"]',
+                "vehicle_types.slow.gamma_m_s=1.35", "vehicle_types.fast.gamma_m_s=1.94"]
+    eq23 = fly_chunk(load_spec(SPEC, at_bound), 0, range(12))
+    budget = fly_chunk(load_spec(SPEC, [*at_bound, "campaign.law=budget"]), 0, range(12))
+
+    def back(o):
+        return math.inf if o.back_on_track_s is None else o.back_on_track_s
+
+    assert all(back(b) < back(e) for b, e in zip(budget, eq23))
+    assert not any(o.deadlock or o.separation_loss_steps or o.aux_violation_steps for o in budget)
+
+
+def test_the_last_time_two_desired_points_were_within_h_alpha_is_recorded():
+    spec = load_spec(SPEC, ['encounters.geometries=["head_on"]', "encounters.aircraft_max=2"])
+    encounter = draw_encounter(spec, 2, 0)
+    tracks = DesiredTracks([v.trajectory for v in encounter.scenario.vehicles])
+    close = [t for t in np.arange(0.0, spec.campaign.duration_s + spec.step_s / 2, spec.step_s)
+             if np.hypot(*np.subtract(*tracks.evaluate(t)[0])) <= spec.geometry.h_alpha_m]
+    (outcome,) = fly_encounters(spec, [encounter])
+    assert close and outcome.tracks_close_s == pytest.approx(close[-1])

@@ -106,7 +106,7 @@ def _aux(law, n_neighbours, data, vehicle=PAPER_FAST):
 
 
 @settings(max_examples=300)
-@given(st.sampled_from(["eq23", "eq9"]), st.integers(0, 6), st.sampled_from([PAPER_SLOW, PAPER_FAST]), st.data())
+@given(st.sampled_from(control.TRACKING_LAWS), st.integers(0, 6), st.sampled_from([PAPER_SLOW, PAPER_FAST]), st.data())
 def test_auxiliary_never_outruns_its_aircraft(law, k, vehicle, data):
     cmd, _, _ = _aux(law, k, data, vehicle)
     speed = np.hypot(*cmd.aux_velocity[0])
@@ -114,9 +114,9 @@ def test_auxiliary_never_outruns_its_aircraft(law, k, vehicle, data):
     assert speed <= vehicle.desired_speed_m_s + vehicle.kappa_o_m_s + vehicle.kappa_alpha_m_s + 1e-9
 
 
-@given(st.integers(1, 6), st.data())
-def test_eq23_target_never_moves_toward_the_threats(k, data):
-    cmd, _, _ = _aux("eq23", k, data)
+@given(st.sampled_from(["eq23", "budget"]), st.integers(1, 6), st.data())
+def test_target_never_moves_toward_the_threats(law, k, data):
+    cmd, _, _ = _aux(law, k, data)
     u, c = cmd.target_velocity[0], cmd.threat_gradient[0]
     assert np.dot(u, c) <= 1e-9 * np.linalg.norm(u) * np.linalg.norm(c)
 
@@ -145,6 +145,69 @@ def test_eq23_keeps_tracking_away_from_a_threat_behind():
     )
     assert not cmd.avoiding[0]
     assert cmd.target_velocity[0, 1] > 1.0
+
+
+def _one_threat(law, desired_velocity, threat=(0.0, 20.0), vehicle=PAPER_SLOW, desired_position=(0.0, 100.0)):
+    return control.auxiliary_command(
+        target=np.zeros((1, 2)), aux_position=np.zeros((1, 2)),
+        desired_position=np.array([desired_position]), desired_velocity=np.array([desired_velocity]),
+        receiver=np.array([0]), neighbour_aux=np.array([threat]),
+        gains=gains_of(vehicle), geometry=GEOMETRY, law=law,
+    )
+
+
+def test_budget_rotates_at_gamma_when_the_track_leads_straight_at_the_threat():
+    cmd = _one_threat("budget", [0.0, 1.0])
+    assert cmd.avoiding[0]
+    assert np.allclose(cmd.target_velocity[0], [-PAPER_SLOW.gamma_m_s, 0.0])
+
+
+def test_budget_keeps_the_tracks_component_along_the_rotation():
+    # threat due north, track north-west at full speed: eq. 23 would creep west at gamma; the
+    # budget law keeps the candidate's westward component, and nothing toward the threat
+    v = PAPER_SLOW.desired_speed_m_s / math.sqrt(2)
+    cmd = _one_threat("budget", [-v, v], desired_position=(-100.0, 100.0))
+    track_x = -v - PAPER_SLOW.kappa_o_m_s * 100.0 / (math.sqrt(2) * 100.0 + 0.1)
+    assert cmd.avoiding[0]
+    assert np.allclose(cmd.target_velocity[0], [track_x, 0.0])
+
+
+def test_budget_moves_the_roundabouts_way_when_the_track_leads_the_other_way():
+    cmd = _one_threat("budget", [1.0, 1.0], desired_position=(100.0, 100.0))
+    assert np.allclose(cmd.target_velocity[0], [-PAPER_SLOW.gamma_m_s, 0.0])
+
+
+@given(st.floats(0.05, 1.5))
+def test_budget_is_continuous_across_the_switching_surface(along):
+    # a track tangent to the threat's level set, nudged to either side of it: eq. 23 switches
+    # between tracking and a rotation at gamma there, the budget law gives the same u^o either way
+    sides = [_one_threat("budget", [-along, nudge], desired_position=(-1e3, 0.0)) for nudge in (-1e-9, 1e-9)]
+    assert [bool(cmd.avoiding[0]) for cmd in sides] == [False, True]
+    assert np.allclose(sides[0].target_velocity, sides[1].target_velocity, atol=1e-8)
+
+
+@given(st.floats(0.0, 1.0), st.floats(0, 2 * math.pi))
+def test_budget_closes_on_its_desired_point_with_the_speed_its_track_leaves_unused(fraction, direction):
+    track_speed = fraction * PAPER_SLOW.desired_speed_m_s
+    cmd = control.auxiliary_command(
+        target=np.zeros((1, 2)), aux_position=np.zeros((1, 2)),
+        desired_position=(1e6 * _unit(direction))[None], desired_velocity=(track_speed * _unit(direction))[None],
+        receiver=np.zeros(0, dtype=int), neighbour_aux=np.zeros((0, 2)),
+        gains=gains_of(PAPER_SLOW), geometry=GEOMETRY, law="budget",
+    )
+    bound = PAPER_SLOW.desired_speed_m_s + PAPER_SLOW.kappa_o_m_s
+    assert np.hypot(*cmd.target_velocity[0]) == pytest.approx(bound)
+
+
+def test_budget_closes_at_kappa_o_on_a_track_at_full_speed():
+    v = PAPER_SLOW.desired_speed_m_s
+    laws = [control.auxiliary_command(
+        target=np.zeros((1, 2)), aux_position=np.zeros((1, 2)),
+        desired_position=np.array([[0.0, 50.0]]), desired_velocity=np.array([[v, 0.0]]),
+        receiver=np.zeros(0, dtype=int), neighbour_aux=np.zeros((0, 2)),
+        gains=gains_of(PAPER_SLOW), geometry=GEOMETRY, law=law,
+    ) for law in ("eq23", "budget")]
+    assert np.array_equal(laws[0].target_velocity, laws[1].target_velocity)
 
 
 def test_eq9_stops_tracking_inside_h_alpha():
