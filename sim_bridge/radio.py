@@ -162,28 +162,48 @@ class DelayedNeighbourView:
     Every vehicle broadcasts its state every ``publish_every`` steps (sequence number = step
     index). For a link (i <- j) at step k the receiver holds the newest message m <= k that was
     delivered and has arrived (m*dt + latency(m) <= k*dt) - exactly what a neighbour table
-    keeping the highest sequence number would hold. Messages older than ``max_age_s`` are
-    forgotten. ``seeds`` (one per row) give each independent swarm its own radio draws.
+    keeping the highest sequence number would hold. ``seeds`` (one per row) give each
+    independent swarm its own radio draws.
+
+    Without ``ghost_after_s`` a message older than ``max_age_s`` is forgotten. With it, the
+    links follow the agent's neighbour table (``swarm_agent.core.neighbours``): a sender whose
+    newest state is older than ``ghost_after_s`` is a *ghost* at the loiter point that state
+    carried, and is never dropped by age (beyond the view's depth, at the loiter point it last
+    published). ``silence`` stops a sender's states, as a dead agent's.
     """
 
     def __init__(self, link: LinkModel, n: int, dt_s: float, ids: np.ndarray, seeds: np.ndarray | None = None,
-                 publish_every: int = 1):
+                 publish_every: int = 1, ghost_after_s: float | None = None):
         self.link = link
         self.dt_s = dt_s
         self.ids = np.asarray(ids, dtype=np.int64)
         self.seeds = None if seeds is None else np.asarray(seeds, dtype=np.uint64)
         self.publish_every = publish_every
+        self.ghost_after_s = ghost_after_s
         self.depth = int(math.ceil(link.params.max_age_s / dt_s)) + 1
         self._history = np.zeros((self.depth, n, 2))
+        self._loiter = np.zeros((self.depth, n, 2))
+        self._last_loiter = np.zeros((n, 2))
+        self._last_seq = np.full(n, np.iinfo(np.int64).max)  # a silenced sender's last state
         self.stale_links = 0  # link-steps with nothing usable within max_age
         self.heard_links = 0
+        self.ghost_links = 0  # link-steps that used a ghost
 
-    def publish(self, step: int, aux_position: np.ndarray) -> None:
+    def publish(self, step: int, aux_position: np.ndarray, loiter_point: np.ndarray | None = None) -> None:
         if step % self.publish_every == 0:
             self._history[step % self.depth] = aux_position
+            if loiter_point is not None:
+                live = step <= self._last_seq
+                self._loiter[step % self.depth] = loiter_point
+                self._last_loiter[live] = loiter_point[live]
+
+    def silence(self, rows: np.ndarray, step: int) -> None:
+        """Rows ``rows`` send nothing after ``step``."""
+        self._last_seq[rows] = np.minimum(self._last_seq[rows], step)
 
     def heard(self, step: int, receiver: np.ndarray, sender: np.ndarray):
-        """(mask of links with information, their aux positions (M', 2), age in steps (M',))."""
+        """(mask of links with information, the auxiliary positions (ghost points for ghosts)
+        heard on them (M', 2), their age in steps (M',), which are ghosts (M',))."""
         m = len(receiver)
         chosen_age = np.full(m, -1, dtype=np.int64)
         pending = np.arange(m)
@@ -198,17 +218,29 @@ class DelayedNeighbourView:
                 continue
             link_seed = None if seed is None else seed[pending]
             ok = self.link.delivered(r_id[pending], s_id[pending], seq, link_seed)
+            ok &= seq <= self._last_seq[sender[pending]]
             if self.link.params.jitter_s or self.link.params.latency_s:
                 lat = self.link.latency_s(r_id[pending], s_id[pending], seq, link_seed)
                 ok &= seq * self.dt_s + lat <= step * self.dt_s + 1e-12
             chosen_age[pending[ok]] = age
             pending = pending[~ok]
+        if self.ghost_after_s is not None and step >= self.depth:
+            chosen_age[pending] = self.depth  # beyond the view's depth: still a ghost, never dropped
         mask = chosen_age >= 0
         self.stale_links += int(m - mask.sum())
         self.heard_links += int(mask.sum())
         ages = chosen_age[mask]
         slots = (step - ages) % self.depth
-        return mask, self._history[slots, sender[mask]], ages
+        heard = self._history[slots, sender[mask]]
+        ghost = np.zeros(ages.shape, dtype=bool)
+        if self.ghost_after_s is not None:
+            beyond = ages == self.depth
+            ghost = beyond | (ages * self.dt_s > self.ghost_after_s + 1e-12)
+            points = self._loiter[slots, sender[mask]]
+            points[beyond] = self._last_loiter[sender[mask][beyond]]
+            heard[ghost] = points[ghost]
+            self.ghost_links += int(ghost.sum())
+        return mask, heard, ages, ghost
 
 
 class LiveRadio:

@@ -25,6 +25,8 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from sim_bridge.radio import DelayedNeighbourView, LinkModel, RadioParams
+from sim_bridge.silence import Silence, orbit_radius_m, orbit_turn_rate
+from swarm_agent.autopilots.arduplane import ROLL_RESPONSE_S, SETPOINT_LAPSE_S
 from swarm_agent.config.errors import ConfigError, Violation, settings_from_dict
 from swarm_agent.config.scenario import Scenario, initial_state
 from swarm_agent.core.control import ControlOutput, advance_auxiliary, control_step
@@ -37,13 +39,19 @@ from swarm_agent.core.trajectories import DesiredTracks
 @dataclass(frozen=True)
 class BatchModel:
     """What the batch simulator models beyond the paper (a scenario's ``[batch]`` table): how
-    the aircraft follows its turn-rate command and how often it shares its state. The defaults
-    are the paper's: an instantaneous turn, a state shared at every step."""
+    the aircraft follows its turn-rate command, how often it shares its state, and what the
+    agent and the autopilot do when states or setpoints stop (``sim_bridge.silence``). The
+    defaults are the paper's for the first two (an instantaneous turn, a state shared at every
+    step), the agent's and ArduPlane 4.6.3's for the rest."""
 
     turn_lag_s: float = 0.0  # first-order lag of the turn rate behind its command (a roll loop's)
     turn_delay_s: float = 0.0  # dead time before a command acts, rounded to whole steps
     publish_rate_hz: float = 0.0  # peer states per second; 0 = at every step
     substeps: int = 4  # integration steps per step while the turn lags
+    peer_stale_after_s: float = 0.5  # a peer heard no longer than this is a ghost (the agent's default)
+    reposition_period_s: float = 1.0  # the loiter point follows the aircraft this often (the agent's)
+    setpoint_lapse_s: float = SETPOINT_LAPSE_S + ROLL_RESPONSE_S  # the last setpoint flown on, then the loiter
+    loiter_radius_m: float = 0.0  # of the loiter; never under 1.1 turn radii
 
     @classmethod
     def from_dict(cls, raw: Mapping[str, Any], where: str = "batch") -> "BatchModel":
@@ -51,10 +59,14 @@ class BatchModel:
 
     def check(self, where: str = "batch") -> list[Violation]:
         out = []
-        for name in ("turn_lag_s", "turn_delay_s", "publish_rate_hz"):
+        for name in ("turn_lag_s", "turn_delay_s", "publish_rate_hz", "setpoint_lapse_s", "loiter_radius_m"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value >= 0):
                 out.append(Violation("non_negative", f"{where}.{name}: must be a finite number >= 0, got {value!r}"))
+        for name in ("peer_stale_after_s", "reposition_period_s"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value > 0):
+                out.append(Violation("positive", f"{where}.{name}: must be a finite number > 0, got {value!r}"))
         if isinstance(self.substeps, bool) or not isinstance(self.substeps, int) or self.substeps < 1:
             out.append(Violation("positive", f"{where}.substeps: must be an integer >= 1, got {self.substeps!r}"))
         return out
@@ -148,10 +160,13 @@ class SwarmTally:
         self.last_avoiding_s = np.full(n, -np.inf)  # last time the tracking law avoided
         self.tracks_close_s = np.full(n_groups, -np.inf)  # last time two desired points were within h^alpha
 
-    def update(self, t_s: float, position, aux, desired, a, b, vehicle_d2) -> None:
+    def update(self, t_s: float, position, aux, desired, a, b, vehicle_d2, silent=None) -> None:
+        """``silent``: rows whose agent is silent; their aircraft count for separation only."""
         offset = np.hypot(position[:, 0] - aux[:, 0], position[:, 1] - aux[:, 1])
-        np.maximum(self.max_aux_offset_m, offset, out=self.max_aux_offset_m)
         error = np.hypot(position[:, 0] - desired[:, 0], position[:, 1] - desired[:, 1])
+        if silent is not None:
+            offset[silent] = error[silent] = 0.0
+        np.maximum(self.max_aux_offset_m, offset, out=self.max_aux_offset_m)
         np.maximum(self.peak_tracking_error_m, error, out=self.peak_tracking_error_m)
         self.last_off_track_s[error > self.r_b_m] = t_s
         if a.size == 0:
@@ -162,7 +177,10 @@ class SwarmTally:
         nearest = np.sqrt(np.minimum.reduceat(vehicle_d2, starts))
         dx = aux[a, 0] - aux[b, 0]
         dy = aux[a, 1] - aux[b, 1]
-        nearest_aux = np.sqrt(np.minimum.reduceat(dx * dx + dy * dy, starts))
+        aux_d2 = dx * dx + dy * dy
+        if silent is not None:
+            aux_d2[silent[a] | silent[b]] = np.inf  # a silent agent's auxiliary is no longer flown
+        nearest_aux = np.sqrt(np.minimum.reduceat(aux_d2, starts))
         closer = nearest < self.min_vehicle_m[groups]
         self.min_vehicle_m[groups[closer]] = nearest[closer]
         self.min_vehicle_t_s[groups[closer]] = t_s
@@ -212,14 +230,20 @@ class Swarms:
         self.aux = np.concatenate([s.aux_position_m for s in states])
         self.target = np.concatenate([s.target_m for s in states])
         self.turn_rate = np.zeros(len(vehicles))  # flown, behind the command when the turn lags
+        self.silent_after_s = np.concatenate([_silent_after_s(sc) for sc in scenarios])
+        self.silent = np.zeros(len(vehicles), dtype=bool)  # agent silent: no states, no setpoints
+        self._silent_since_s = np.full(len(vehicles), np.inf)
+        self._last_command = np.zeros(len(vehicles))
+        self.loiter_point = self.position.copy()  # the GUIDED target point the agent keeps under its aircraft
+        self._reposition_every = max(1, round(model.reposition_period_s / dt_s))
         self._commands: deque[np.ndarray] = deque()
         self._delay_steps = round(model.turn_delay_s / dt_s)
         ids = np.array([v.id for v in vehicles], dtype=np.int64)
         seeds = np.repeat([r.seed for r in radios], sizes)
         self.view = None
-        if not radio.ideal or model.publish_every(dt_s) > 1:
+        if not radio.ideal or model.publish_every(dt_s) > 1 or np.isfinite(self.silent_after_s).any():
             self.view = DelayedNeighbourView(LinkModel(radio), len(vehicles), dt_s, ids, seeds,
-                                             model.publish_every(dt_s))
+                                             model.publish_every(dt_s), ghost_after_s=model.peer_stale_after_s)
         self.comm_range_m = first.geometry.comm_range_m if radio.range_m is None else radio.range_m
         self.search = NeighbourSearch(self.comm_range_m, float(self.gains.speed_m_s.max()), dt_s, group=self.group)
         # desired points closer than h^alpha: tracks eq. 23 cannot keep both aircraft on (docs/controller.md section 11)
@@ -245,26 +269,53 @@ class Swarms:
     def control(self) -> tuple[np.ndarray, ControlOutput]:
         """This step's desired positions and controller output, tallied."""
         t = self.t_s
+        self._fall_silent(t)
+        if self.step_index % self._reposition_every == 0:
+            self.loiter_point[~self.silent] = self.position[~self.silent]
         desired, desired_dot = self.tracks.evaluate(t)
         a, b, d2 = self.search.pairs(self.position)
-        self.tally.update(t, self.position, self.aux, desired, a, b, d2)
+        self.tally.update(t, self.position, self.aux, desired, a, b, d2, self.silent if self.silent.any() else None)
         self.tally.tracks_close(t, self.track_search.pairs(desired)[0])
         receiver, sender = _directed(a, b)
         if self.view is None:
             heard_aux = self.aux[sender]
         else:
-            self.view.publish(self.step_index, self.aux)
-            mask, heard_aux, _ = self.view.heard(self.step_index, receiver, sender)
+            self.view.publish(self.step_index, self.aux, self.loiter_point)
+            mask, heard_aux, _, _ = self.view.heard(self.step_index, receiver, sender)
             receiver = receiver[mask]
         out = control_step(self.position, self.heading, self.target, self.aux, desired, desired_dot,
                            receiver, heard_aux, self.gains, self.geometry, self.law)
-        self.tally.avoided(t, out.avoiding)
+        self.tally.avoided(t, out.avoiding & ~self.silent)
         return desired, out
+
+    def _fall_silent(self, t_s: float) -> None:
+        newly = ~self.silent & (t_s >= self.silent_after_s)
+        if newly.any():
+            self.silent |= newly
+            self._silent_since_s[newly] = t_s
+            self.view.silence(np.flatnonzero(newly), self.step_index - 1)
+
+    def _silent_turn_rate(self, command: np.ndarray) -> np.ndarray:
+        """The last setpoint until it lapses, then the orbit of the loiter point (``silence``)."""
+        rows = self.silent
+        lapsed = rows & (self.t_s - self._silent_since_s >= self.model.setpoint_lapse_s)
+        command = np.where(rows & ~lapsed, self._last_command, command)
+        if lapsed.any():
+            g = self.gains
+            radius = orbit_radius_m(self.model.loiter_radius_m, g.speed_m_s[lapsed], g.turn_rate_limit_rad_s[lapsed])
+            command[lapsed] = orbit_turn_rate(self.position[lapsed], self.heading[lapsed], self.loiter_point[lapsed],
+                                              radius, g.speed_m_s[lapsed], g.turn_rate_limit_rad_s[lapsed])
+        return command
 
     def advance(self, out: ControlOutput) -> None:
         """Fly one step on ``out``'s turn rates (held over the step) and move the auxiliaries."""
-        self.target, self.aux = advance_auxiliary(self.target, self.aux, out, self.dt_s)
+        target, aux = advance_auxiliary(self.target, self.aux, out, self.dt_s)
         command = out.turn_rate_rad_s
+        if self.silent.any():  # a silent agent's auxiliary system stops; its aircraft flies on alone
+            target[self.silent], aux[self.silent] = self.target[self.silent], self.aux[self.silent]
+            command = self._silent_turn_rate(command)
+        self._last_command = np.where(self.silent, self._last_command, out.turn_rate_rad_s)
+        self.target, self.aux = target, aux
         if self._delay_steps:
             self._commands.append(command)
             command = self._commands.popleft() if len(self._commands) > self._delay_steps else np.zeros_like(command)
@@ -292,6 +343,16 @@ def batch_conditions(dt_s: float, model: BatchModel, radio: RadioParams, margin:
         lost = margin if radio.loss_probability > 0 else replace(margin, lost_states=0)
         age = lost.peer_age_s(every * dt_s, radio.latency_s + radio.jitter_s, radio.max_age_s)
     return Conditions(dt_s, model.turn_lag_s, model.turn_delay_s, age)
+
+
+def _silent_after_s(scenario: Scenario) -> np.ndarray:
+    """When each vehicle's agent falls silent (``[silence]``); inf: never."""
+    silence = Silence.from_dict(dict(scenario.sections.get("silence", {})), f"{scenario.name} silence")
+    unknown = set(silence.ids) - set(scenario.ids)
+    if unknown:
+        raise ConfigError([Violation("ids", f"silence.ids: no vehicle {sorted(unknown)} in the scenario")],
+                          f"scenario {scenario.name!r}")
+    return np.array([silence.after_s if v.id in silence.ids else np.inf for v in scenario.vehicles])
 
 
 def _without_seed(radio: RadioParams) -> RadioParams:

@@ -18,6 +18,9 @@ no later than ``meet_fraction_max`` of the duration:
 
 Where the drawn placement still starts two auxiliaries within r^alpha (converging, random
 waypoints), T is stretched by 25 % and the encounter drawn again, up to ``MAX_TRIES`` times.
+
+With ``silent_probability`` an encounter has, with that chance, one aircraft whose agent falls
+silent at a time within [T/2, T], as the tracks close (``[silence]``, ``sim_bridge.silence``).
 """
 
 from __future__ import annotations
@@ -74,6 +77,9 @@ def draw_encounter(spec: CampaignSpec, seed: int, index: int) -> Encounter:
                 raise
             meet_s *= _STRETCH
             continue
+        if e.silent_probability and rng.uniform() < e.silent_probability:
+            raw["silence"] = {"ids": [int(rng.integers(1, n + 1))], "after_s": float(meet_s * rng.uniform(0.5, 1.0))}
+            scenario = scenario_from_dict(raw, raw["scenario"]["name"])
         return Encounter(index, geometry, raw, scenario)
     raise ConfigError([Violation("duration", (
         f"encounter {index} ({geometry}, {n} aircraft) needs its tracks to meet at {meet_s:.0f} s to start them apart, "

@@ -23,8 +23,8 @@ from sim_bridge.campaign.spec import CampaignSpec  # noqa: E402
 
 def _cumulative(ax, values: Sequence[float], total: int, label: str) -> None:
     v = np.sort(np.asarray(values, dtype=float))
-    if v.size:
-        ax.step(np.concatenate(([0.0], v)), np.arange(v.size + 1) / total, where="post", label=label)
+    ax.step(np.concatenate(([0.0], v)), np.arange(v.size + 1) / total, where="post",
+            label=label if v.size else f"{label}: none")
 
 
 def plot_campaign(outcomes: Sequence[Outcome], spec: CampaignSpec, path: Path) -> None:

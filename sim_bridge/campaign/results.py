@@ -101,6 +101,8 @@ def summarise(outcomes: Sequence[Outcome], duration_s: float, safe_distance_m: f
                           "time_s": _spread([o.back_on_track_s for o in outcomes if o.back_on_track_s is not None]),
                           "all_s": _over_all([o.back_on_track_s for o in outcomes])},
         "liveness": {"settle_fraction": settle_fraction, **_liveness(judged)},
+        "silent": {"encounters": sum(1 for o in outcomes if o.silent_aircraft),
+                   "separation_losses": sum(1 for o in losses if o.silent_aircraft)},
         "time_to_resolve_s": _spread(resolved),
         "peak_tracking_error_m": _spread([o.peak_tracking_error_m for o in outcomes]),
         "min_separation_m": {"min": min(separations, default=None),

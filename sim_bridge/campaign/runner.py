@@ -39,6 +39,7 @@ class Outcome:
     deadlock: bool  # still avoiding in the last DEADLOCK_WINDOW_S
     back_on_track_s: float | None  # from then on every aircraft within r_B of z^d; None: not by the end
     tracks_close_s: float | None  # the last time two desired points were within h^alpha; None: never
+    silent_aircraft: int = 0  # aircraft whose agent fell silent (``[silence]``)
 
     @property
     def failed(self) -> bool:
@@ -86,6 +87,7 @@ def _outcomes(swarm: Swarms, encounters: list[Encounter], end_s: float) -> list[
             conflict_end_s=_finite(conflict_end[g]), deadlock=bool(conflict_end[g] >= unresolved),
             back_on_track_s=None if off_track[g] >= last_step else max(0.0, float(off_track[g])),
             tracks_close_s=_finite(tally.tracks_close_s[g]),
+            silent_aircraft=len(e.raw.get("silence", {}).get("ids", [])),
         ))
     return out
 

@@ -70,6 +70,7 @@ class EncounterSettings:
     geometries: tuple[str, ...] = GEOMETRIES
     speed_fraction_min: float = 0.7  # each desired track's speed over its type's v_d, drawn in [this, 1]
     meet_fraction_max: float = 0.5  # the tracks must meet within this share of the duration
+    silent_probability: float = 0.0  # chance that one aircraft's agent falls silent before the tracks meet
 
     @classmethod
     def from_dict(cls, raw: Mapping[str, Any], where: str = "encounters") -> "EncounterSettings":
@@ -94,6 +95,8 @@ class EncounterSettings:
             out.append(Violation("fraction", f"{where}.speed_fraction_min: must be in (0, 1], got {self.speed_fraction_min!r}"))
         if not (_number(self.meet_fraction_max) and 0 < self.meet_fraction_max < 1):
             out.append(Violation("fraction", f"{where}.meet_fraction_max: must be in (0, 1), got {self.meet_fraction_max!r}"))
+        if not (_number(self.silent_probability) and 0 <= self.silent_probability <= 1):
+            out.append(Violation("fraction", f"{where}.silent_probability: must be in [0, 1], got {self.silent_probability!r}"))
         return out
 
 

@@ -60,7 +60,7 @@ def test_delayed_view_holds_the_newest_message_that_has_arrived():
     view = DelayedNeighbourView(link, n=2, dt_s=dt, ids=np.array([1, 2]))
     for step in range(10):
         view.publish(step, np.array([[step, 0.0], [step, 1.0]], dtype=float))
-    mask, aux, ages = view.heard(9, np.array([0]), np.array([1]))
+    mask, aux, ages, _ = view.heard(9, np.array([0]), np.array([1]))
     assert mask.tolist() == [True]
     assert aux[0].tolist() == [6.0, 1.0]  # sent at step 6, arrived at step 9
     assert ages.tolist() == [3]
@@ -71,9 +71,43 @@ def test_delayed_view_skips_lost_messages_to_the_last_delivered():
     view = DelayedNeighbourView(link, n=2, dt_s=0.01, ids=np.array([1, 2]))
     for step in range(50):
         view.publish(step, np.full((2, 2), float(step)))
-    mask, aux, ages = view.heard(49, np.array([0]), np.array([1]))
+    mask, aux, ages, _ = view.heard(49, np.array([0]), np.array([1]))
     expected_age = next(a for a in range(50) if link.delivered(1, 2, 49 - a))
     assert ages.tolist() == [expected_age] and aux[0, 0] == 49 - expected_age
+
+
+def _ghost_view(dt=0.05, ghost_after_s=0.5, max_age_s=1.0):
+    return DelayedNeighbourView(LinkModel(RadioParams(max_age_s=max_age_s)), n=2, dt_s=dt, ids=np.array([1, 2]),
+                                ghost_after_s=ghost_after_s)
+
+
+def _publish(view, step):
+    view.publish(step, np.array([[step, 0.0], [step, 1.0]], dtype=float),
+                 np.array([[-step, 0.0], [-step, 1.0]], dtype=float))
+
+
+def test_a_silenced_sender_is_a_ghost_at_its_last_loiter_point_once_its_state_is_stale():
+    view = _ghost_view()
+    for step in range(20):
+        _publish(view, step)
+    view.silence(np.array([1]), 19)
+    seen = []
+    for step in range(20, 80):
+        _publish(view, step)
+        mask, aux, ages, ghost = view.heard(step, np.array([0]), np.array([1]))
+        seen.append((mask[0], ghost[0], aux[0].tolist()))
+    assert all(heard for heard, _, _ in seen)  # never dropped by age
+    assert [g for _, g, _ in seen] == [False] * 10 + [True] * 50  # 0.5 s after its last state at step 19
+    assert seen[5][2] == [19.0, 1.0]  # its last auxiliary while fresh
+    assert all(point == [-19.0, 1.0] for _, g, point in seen if g)  # then the loiter point it last sent
+
+
+def test_a_live_sender_is_never_a_ghost_on_an_ideal_link():
+    view = _ghost_view()
+    for step in range(40):
+        _publish(view, step)
+        _, _, _, ghost = view.heard(step, np.array([0]), np.array([1]))
+        assert not ghost.any()
 
 
 @pytest.mark.parametrize(

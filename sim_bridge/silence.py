@@ -1,0 +1,70 @@
+"""Aircraft whose agent goes silent, for the batch simulator (a scenario's ``[silence]`` table).
+
+A silent agent sends no more states and no more setpoints. Its aircraft does what ArduPlane
+4.6.3 was measured to do (docs/mavlink.md, "When the agent stops"): it flies on its last
+turn-rate setpoint for ``[batch] setpoint_lapse_s``, then turns to its GUIDED target point
+(the loiter point its agent last set, at most ``[batch] reposition_period_s`` old) and orbits
+it clockwise at ``[batch] loiter_radius_m``. Its peers see its states age and, after
+``[batch] peer_stale_after_s``, keep clear of that loiter point: the ghost of the agent's
+neighbour table (``swarm_agent.core.neighbours``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+import numpy as np
+
+from sim_bridge.sitl.model import ModelParams
+from swarm_agent.config.errors import Violation, settings_from_dict
+from swarm_agent.core.frames import wrap_pi
+
+ORBIT_TURN_FACTOR = 1.1  # an orbit is never flown tighter than 1.1 turn radii (sitl.model.orbit_radius_m)
+
+
+@dataclass(frozen=True)
+class Silence:
+    """``[silence]``: the vehicles whose agents stop, and when (swarm time)."""
+
+    ids: tuple[int, ...] = ()
+    after_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "ids", tuple(self.ids))
+
+    @classmethod
+    def from_dict(cls, raw: Mapping[str, Any], where: str = "silence") -> "Silence":
+        return settings_from_dict(cls, raw, where)
+
+    def check(self, where: str = "silence") -> list[Violation]:
+        out = []
+        if not all(isinstance(i, int) and not isinstance(i, bool) for i in self.ids):
+            out.append(Violation("ids", f"{where}.ids: must be a list of vehicle ids, got {list(self.ids)!r}"))
+        value = self.after_s
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value >= 0):
+            out.append(Violation("non_negative", f"{where}.after_s: must be a finite number >= 0, got {value!r}"))
+        return out
+
+
+def orbit_turn_rate(position: np.ndarray, heading_rad: np.ndarray, centre: np.ndarray, radius_m: np.ndarray,
+                    speed_m_s: np.ndarray, limit_rad_s: np.ndarray) -> np.ndarray:
+    """Turn rate (CCW positive) that takes each aircraft onto a clockwise orbit of ``centre``:
+    our SITL's orbit guidance (``sitl.model``, its gains), a vector field tangent on the circle,
+    towards the centre far outside it, outwards inside, with the orbit's own rate -v/radius fed
+    forward near the circle; saturated at the turn-rate limit."""
+    gains = ModelParams()
+    dx = position[:, 0] - centre[:, 0]
+    dy = position[:, 1] - centre[:, 1]
+    distance = np.hypot(dx, dy)
+    course = np.arctan2(dy, dx) - (0.5 * np.pi + np.arctan(gains.orbit_gain * (distance - radius_m) / radius_m))
+    near = (distance > 0.5 * radius_m) & (distance < 2.0 * radius_m)  # on the orbit, not on the way to it
+    feed_forward = np.where(near, -speed_m_s / radius_m, 0.0)
+    omega = feed_forward + gains.heading_gain_per_s * wrap_pi(course - heading_rad)
+    return np.clip(omega, -limit_rad_s, limit_rad_s)
+
+
+def orbit_radius_m(loiter_radius_m: float, speed_m_s: np.ndarray, limit_rad_s: np.ndarray) -> np.ndarray:
+    """The radius flown: the loiter radius, never under 1.1 times the tightest turn v / omega-bar."""
+    return np.maximum(loiter_radius_m, ORBIT_TURN_FACTOR * speed_m_s / limit_rad_s)
