@@ -98,6 +98,21 @@ def _splitmix64_int(x: int) -> int:
     return x ^ (x >> 31)
 
 
+def hashed_uniform(seed, receiver_id, sender_id, seq, stream: int) -> np.ndarray:
+    """Deterministic U[0, 1) per (seed, receiver, sender, seq, stream), element-wise: the same
+    draw in any order and in any company."""
+    r = np.asarray(receiver_id, dtype=np.uint64)
+    s = np.asarray(sender_id, dtype=np.uint64)
+    q = np.asarray(seq, dtype=np.int64).astype(np.uint64)
+    base = np.asarray(seed, dtype=np.uint64) & np.uint64(0xFFFFFFFF)
+    with np.errstate(over="ignore"):
+        key = _splitmix64(base ^ (np.uint64(stream) << np.uint64(40)))
+        key = _splitmix64(key ^ r)
+        key = _splitmix64(key ^ (s << np.uint64(16)))
+        key = _splitmix64(key ^ q)
+    return (key >> np.uint64(11)).astype(np.float64) * (1.0 / 9007199254740992.0)
+
+
 class LinkModel:
     """Per-message fate: delivered or lost, and its latency."""
 
@@ -106,18 +121,9 @@ class LinkModel:
         self._seed = np.uint64(params.seed & 0xFFFFFFFF)
 
     def _uniform(self, receiver_id, sender_id, seq, stream: int, seed=None) -> np.ndarray:
-        """Deterministic U[0, 1) per (receiver, sender, seq, stream); ``seed`` per link replaces
-        the model's (independent swarms flown in one set of arrays, each with its own radio)."""
-        r = np.asarray(receiver_id, dtype=np.uint64)
-        s = np.asarray(sender_id, dtype=np.uint64)
-        q = np.asarray(seq, dtype=np.int64).astype(np.uint64)
-        base = self._seed if seed is None else np.asarray(seed, dtype=np.uint64) & np.uint64(0xFFFFFFFF)
-        with np.errstate(over="ignore"):
-            key = _splitmix64(base ^ (np.uint64(stream) << np.uint64(40)))
-            key = _splitmix64(key ^ r)
-            key = _splitmix64(key ^ (s << np.uint64(16)))
-            key = _splitmix64(key ^ q)
-        return (key >> np.uint64(11)).astype(np.float64) * (1.0 / 9007199254740992.0)
+        """``hashed_uniform`` with the model's seed, or ``seed`` per link (independent swarms
+        flown in one set of arrays, each with its own radio)."""
+        return hashed_uniform(self._seed if seed is None else seed, receiver_id, sender_id, seq, stream)
 
     def uniform_one(self, receiver_id: int, sender_id: int, seq: int, stream: int) -> float:
         """``_uniform`` for one message, bit for bit (seq taken modulo 2**64 as the cast does)."""

@@ -24,6 +24,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 from scipy.spatial import cKDTree
 
+from sim_bridge.air import Air
 from sim_bridge.radio import DelayedNeighbourView, LinkModel, RadioParams
 from sim_bridge.silence import Silence, orbit_radius_m, orbit_turn_rate
 from swarm_agent.autopilots.arduplane import ROLL_RESPONSE_S, SETPOINT_LAPSE_S
@@ -52,6 +53,9 @@ class BatchModel:
     reposition_period_s: float = 1.0  # the loiter point follows the aircraft this often (the agent's)
     setpoint_lapse_s: float = SETPOINT_LAPSE_S + ROLL_RESPONSE_S  # the last setpoint flown on, then the loiter
     loiter_radius_m: float = 0.0  # of the loiter; never under 1.1 turn radii
+    wind_speed_m_s: float = 0.0  # steady wind (``sim_bridge.air``)
+    wind_from_deg: float = 0.0  # the direction it blows from, clockwise from north
+    wind_turbulence_m_s: float = 0.0  # SIM_WIND_TURB: the gusts' standard deviation
 
     @classmethod
     def from_dict(cls, raw: Mapping[str, Any], where: str = "batch") -> "BatchModel":
@@ -59,10 +63,14 @@ class BatchModel:
 
     def check(self, where: str = "batch") -> list[Violation]:
         out = []
-        for name in ("turn_lag_s", "turn_delay_s", "publish_rate_hz", "setpoint_lapse_s", "loiter_radius_m"):
+        for name in ("turn_lag_s", "turn_delay_s", "publish_rate_hz", "setpoint_lapse_s", "loiter_radius_m",
+                     "wind_speed_m_s", "wind_turbulence_m_s"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value >= 0):
                 out.append(Violation("non_negative", f"{where}.{name}: must be a finite number >= 0, got {value!r}"))
+        if isinstance(self.wind_from_deg, bool) or not isinstance(self.wind_from_deg, (int, float)) \
+                or not math.isfinite(self.wind_from_deg):
+            out.append(Violation("finite", f"{where}.wind_from_deg: must be a finite number, got {self.wind_from_deg!r}"))
         for name in ("peer_stale_after_s", "reposition_period_s"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value > 0):
@@ -244,6 +252,9 @@ class Swarms:
         if not radio.ideal or model.publish_every(dt_s) > 1 or np.isfinite(self.silent_after_s).any():
             self.view = DelayedNeighbourView(LinkModel(radio), len(vehicles), dt_s, ids, seeds,
                                              model.publish_every(dt_s), ghost_after_s=model.peer_stale_after_s)
+        self.air = None
+        if model.wind_speed_m_s or model.wind_turbulence_m_s:
+            self.air = Air(model.wind_speed_m_s, model.wind_from_deg, model.wind_turbulence_m_s, dt_s, ids, seeds)
         self.comm_range_m = first.geometry.comm_range_m if radio.range_m is None else radio.range_m
         self.search = NeighbourSearch(self.comm_range_m, float(self.gains.speed_m_s.max()), dt_s, group=self.group)
         # desired points closer than h^alpha: tracks eq. 23 cannot keep both aircraft on (docs/controller.md section 11)
@@ -283,8 +294,13 @@ class Swarms:
             self.view.publish(self.step_index, self.aux, self.loiter_point)
             mask, heard_aux, _, _ = self.view.heard(self.step_index, receiver, sender)
             receiver = receiver[mask]
-        out = control_step(self.position, self.heading, self.target, self.aux, desired, desired_dot,
-                           receiver, heard_aux, self.gains, self.geometry, self.law)
+        course, ground_speed = self.heading, None
+        if self.air is not None:
+            self.air.blow(self.step_index)
+            course, ground_speed = self.air.course(self.heading, self.gains.speed_m_s)
+        self._course, self._ground_speed = course, ground_speed
+        out = control_step(self.position, course, self.target, self.aux, desired, desired_dot,
+                           receiver, heard_aux, self.gains, self.geometry, self.law, ground_speed)
         self.tally.avoided(t, out.avoiding & ~self.silent)
         return desired, out
 
@@ -303,12 +319,14 @@ class Swarms:
         if lapsed.any():
             g = self.gains
             radius = orbit_radius_m(self.model.loiter_radius_m, g.speed_m_s[lapsed], g.turn_rate_limit_rad_s[lapsed])
-            command[lapsed] = orbit_turn_rate(self.position[lapsed], self.heading[lapsed], self.loiter_point[lapsed],
+            command[lapsed] = orbit_turn_rate(self.position[lapsed], self._course[lapsed], self.loiter_point[lapsed],
                                               radius, g.speed_m_s[lapsed], g.turn_rate_limit_rad_s[lapsed])
         return command
 
     def advance(self, out: ControlOutput) -> None:
-        """Fly one step on ``out``'s turn rates (held over the step) and move the auxiliaries."""
+        """Fly one step on ``out``'s turn rates (held over the step) and move the auxiliaries;
+        in wind (``sim_bridge.air``) the turn rate asked is the course's, and the air carries
+        the aircraft along."""
         target, aux = advance_auxiliary(self.target, self.aux, out, self.dt_s)
         command = out.turn_rate_rad_s
         if self.silent.any():  # a silent agent's auxiliary system stops; its aircraft flies on alone
@@ -316,13 +334,17 @@ class Swarms:
             command = self._silent_turn_rate(command)
         self._last_command = np.where(self.silent, self._last_command, out.turn_rate_rad_s)
         self.target, self.aux = target, aux
+        speed = self.gains.speed_m_s
+        if self.air is not None:  # a course rate asked, a heading rate flown
+            command = Air.heading_rate(command, self._course, self._ground_speed, self.heading, speed,
+                                       self.gains.turn_rate_limit_rad_s)
         if self._delay_steps:
             self._commands.append(command)
             command = self._commands.popleft() if len(self._commands) > self._delay_steps else np.zeros_like(command)
-        speed = self.gains.speed_m_s
         if self.model.turn_lag_s == 0.0:
             self.turn_rate = command
             self.position, self.heading = advance_unicycle(self.position, self.heading, speed, command, self.dt_s)
+            self._drift(self.dt_s)
         else:
             # the turn rate relaxes to the command; each substep flies the arc of its mean rate
             h = self.dt_s / self.model.substeps
@@ -331,8 +353,13 @@ class Swarms:
             for _ in range(self.model.substeps):
                 mean = command + (self.turn_rate - command) * mean_share
                 self.position, self.heading = advance_unicycle(self.position, self.heading, speed, mean, h)
+                self._drift(h)
                 self.turn_rate = command + (self.turn_rate - command) * keep
         self.step_index += 1
+
+    def _drift(self, dt_s: float) -> None:
+        if self.air is not None:
+            self.position += self.air.drift_m_s * dt_s
 
 
 def batch_conditions(dt_s: float, model: BatchModel, radio: RadioParams, margin: MarginSettings) -> Conditions:
