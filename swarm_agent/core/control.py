@@ -17,7 +17,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from swarm_agent.core.frames import wrap_pi
+from swarm_agent.core.frames import wrap_pi, wrapped_pi
 from swarm_agent.core.params import ControlGains, SwarmGeometry
 
 TRACKING_LAWS = ("eq23", "eq9", "budget")
@@ -39,7 +39,12 @@ def _clamped_d2(d2: np.ndarray, a: float) -> np.ndarray:
 
 def avoidance_from_d2(d2: np.ndarray, a: float, b: float) -> np.ndarray:
     """A as a function of the squared distance (eq. 3): 0 beyond b, -> inf as d -> a+."""
-    d2 = _clamped_d2(np.asarray(d2, dtype=float), a)
+    return avoidance_of_squared(np.asarray(d2, dtype=float), a, b)
+
+
+def avoidance_of_squared(d2, a, b):
+    """``avoidance_from_d2`` of a float or a float array."""
+    d2 = _clamped_d2(d2, a)
     ratio = np.minimum(0.0, (d2 - b * b) / (d2 - a * a))
     return ratio * ratio
 
@@ -75,6 +80,10 @@ def sigma_h(geometry: SwarmGeometry) -> float:
 # The per-step code below works on x and y columns separately and avoids np.where/np.stack:
 # for the one-aircraft case each NumPy call costs about a microsecond, and the agent's control
 # tick must stay well inside its budget.
+#
+# The row-wise laws (``auxiliary_velocities``, ``turn_rate``) take floats or float arrays and
+# use arithmetic and NumPy ufuncs alone: the batch simulator's compiled kernel
+# (``sim_bridge.kernel``) compiles these very functions with numba and calls them row by row.
 
 
 def _pairs(x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -84,10 +93,62 @@ def _pairs(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     return out
 
 
-def _normalise(x: np.ndarray, y: np.ndarray, sigma: float) -> tuple[np.ndarray, np.ndarray]:
+def _normalise(x, y, sigma):
     """(x, y) / (|(x, y)| + sigma), row-wise: the saturating normalisation of eqs. 9 and 12."""
     scale = 1.0 / (np.hypot(x, y) + sigma)
     return x * scale, y * scale
+
+
+def tracking_candidate(target_x, target_y, desired_x, desired_y, desired_vx, desired_vy,
+                       kappa_o, desired_speed, sigma, law):
+    """First factor of eq. 9: z^d-dot - kappa^o (z^o - z^d) / (|.| + sigma); with ``law =
+    "budget"`` kappa^o gains the speed the desired track leaves unused."""
+    ex, ey = _normalise(target_x - desired_x, target_y - desired_y, sigma)
+    if law == "budget":
+        # catch up with the speed the desired track leaves unused: |candidate| <= v^d + kappa^o still
+        unused = desired_speed - np.hypot(desired_vx, desired_vy)
+        kappa_o = kappa_o + np.maximum(unused, 0.0)
+    return desired_vx - kappa_o * ex, desired_vy - kappa_o * ey
+
+
+def rotated_tracking(track_x, track_y, cx, cy, gamma, law):
+    """u^o of eq. 23 and whether its rotation is active: gamma [-c_2, c_1] / |c| where the
+    candidate closes on a threat (c . candidate >= 0), the tracking candidate elsewhere; with
+    ``law = "budget"`` the rotation moves at the candidate's own component along it where that
+    is faster than gamma."""
+    c_norm = np.hypot(cx, cy)
+    avoiding = (c_norm > 0.0) & (cx * track_x + cy * track_y >= 0.0)
+    inv_c = 1.0 / (c_norm + (c_norm == 0.0))
+    speed = gamma
+    if law == "budget":
+        # the candidate's component along [-c_2, c_1] where it beats gamma
+        speed = np.maximum(speed, (cx * track_y - cy * track_x) * inv_c)
+    rotate_scale = avoiding * speed * inv_c
+    keep = 1.0 - avoiding
+    return keep * track_x - rotate_scale * cy, keep * track_y + rotate_scale * cx, avoiding
+
+
+def faded_tracking(track_x, track_y, detection_sum, sigma_h_value):
+    """u^o of eq. 9: the candidate faded by max{0, 1 - sum_j A(., ., r^alpha, R^alpha) / sigma_h},
+    and whether it is faded."""
+    fade = np.maximum(0.0, 1.0 - detection_sum / sigma_h_value)
+    return track_x * fade, track_y * fade, fade < 1.0
+
+
+def auxiliary_velocities(target_x, target_y, aux_x, aux_y, desired_x, desired_y, desired_vx, desired_vy,
+                         cx, cy, detection_sum, kappa_o, kappa_alpha, gamma, desired_speed,
+                         sigma, sigma_h_value, law):
+    """(u^o_x, u^o_y, u^alpha_x, u^alpha_y, avoiding) of eqs. 9 or 23 and 12-13, row-wise, from
+    the threat gradient c_i and (eq. 9 only) the sum of A(., ., r^alpha, R^alpha) over the links."""
+    track_x, track_y = tracking_candidate(target_x, target_y, desired_x, desired_y, desired_vx, desired_vy,
+                                          kappa_o, desired_speed, sigma, law)
+    if law != "eq9":
+        uo_x, uo_y, avoiding = rotated_tracking(track_x, track_y, cx, cy, gamma, law)
+    else:
+        uo_x, uo_y, avoiding = faded_tracking(track_x, track_y, detection_sum, sigma_h_value)
+    # dV_i/dz^alpha_i of eq. 13, then eq. 12.
+    gx, gy = _normalise(aux_x - target_x + cx, aux_y - target_y + cy, sigma)
+    return uo_x, uo_y, uo_x - kappa_alpha * gx, uo_y - kappa_alpha * gy, avoiding
 
 
 class AuxiliaryCommand(NamedTuple):
@@ -123,56 +184,30 @@ def auxiliary_command(
     if law not in TRACKING_LAWS:
         raise ValueError(f"law must be one of {TRACKING_LAWS}, got {law!r}")
     n = aux_position.shape[0]
-    sigma = geometry.sigma
     ax, ay = aux_position[:, 0], aux_position[:, 1]
     ox = ax[receiver] - neighbour_aux[:, 0]  # z^a_i - z^a_j per link
     oy = ay[receiver] - neighbour_aux[:, 1]
     d2 = ox * ox + oy * oy
-
-    # Tracking candidate, first factor of eq. 9: z^d-dot - kappa^o (z^o - z^d) / (|.| + sigma).
-    ex, ey = _normalise(target[:, 0] - desired_position[:, 0], target[:, 1] - desired_position[:, 1], sigma)
-    kappa_o = gains.kappa_o_m_s
-    if law == "budget":
-        # catch up with the speed the desired track leaves unused: |candidate| <= v^d + kappa^o still
-        unused = gains.desired_speed_m_s - np.hypot(desired_velocity[:, 0], desired_velocity[:, 1])
-        kappa_o = kappa_o + np.maximum(unused, 0.0)
-    track_x = desired_velocity[:, 0] - kappa_o * ex
-    track_y = desired_velocity[:, 1] - kappa_o * ey
-
     coeff_h = avoidance_gradient_coeff(d2, geometry.r_alpha_m, geometry.h_alpha_m)
     cx = np.bincount(receiver, weights=coeff_h * ox, minlength=n)
     cy = np.bincount(receiver, weights=coeff_h * oy, minlength=n)
-
-    if law != "eq9":
-        c_norm = np.hypot(cx, cy)
-        avoiding = (c_norm > 0.0) & (cx * track_x + cy * track_y >= 0.0)
-        inv_c = 1.0 / (c_norm + (c_norm == 0.0))
-        speed = gains.gamma_m_s
-        if law == "budget":
-            # the candidate's component along [-c_2, c_1] where it beats gamma
-            speed = np.maximum(speed, (cx * track_y - cy * track_x) * inv_c)
-        # speed [-c_2, c_1] / |c| where avoiding, the tracking candidate elsewhere.
-        rotate_scale = avoiding * speed * inv_c
-        keep = 1.0 - avoiding
-        uo_x = keep * track_x - rotate_scale * cy
-        uo_y = keep * track_y + rotate_scale * cx
-    else:
-        a_big = avoidance_from_d2(d2, geometry.r_alpha_m, geometry.R_alpha_m)
-        fade = np.maximum(0.0, 1.0 - np.bincount(receiver, weights=a_big, minlength=n) / sigma_h(geometry))
-        uo_x, uo_y = track_x * fade, track_y * fade
-        avoiding = fade < 1.0
-
-    # dV_i/dz^alpha_i of eq. 13, then eq. 12.
-    gx, gy = _normalise(ax - target[:, 0] + cx, ay - target[:, 1] + cy, sigma)
-    ua_x = uo_x - gains.kappa_alpha_m_s * gx
-    ua_y = uo_y - gains.kappa_alpha_m_s * gy
+    detection_sum = 0.0
+    if law == "eq9":
+        a_big = avoidance_of_squared(d2, geometry.r_alpha_m, geometry.R_alpha_m)
+        detection_sum = np.bincount(receiver, weights=a_big, minlength=n)
+    uo_x, uo_y, ua_x, ua_y, avoiding = auxiliary_velocities(
+        target[:, 0], target[:, 1], ax, ay, desired_position[:, 0], desired_position[:, 1],
+        desired_velocity[:, 0], desired_velocity[:, 1], cx, cy, detection_sum,
+        gains.kappa_o_m_s, gains.kappa_alpha_m_s, gains.gamma_m_s, gains.desired_speed_m_s,
+        geometry.sigma, sigma_h(geometry), law,
+    )
     return AuxiliaryCommand(_pairs(uo_x, uo_y), _pairs(ua_x, ua_y), _pairs(cx, cy), avoiding)
 
 
 # --- Heading control (eqs. 14-17) --------------------------------------------------------
 
 
-def _shape(distance_m: np.ndarray, r_phi_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _shape(distance_m, r_phi_m):
     """s(D) = min{r^3, (D - r)^3 + r^3} / r^3 of eq. 15 (r = r_phi), and its slope ds/dD."""
     u = np.minimum(distance_m - r_phi_m, 0.0)  # only inside r_phi does s(D) vary
     r3 = r_phi_m**3
@@ -184,6 +219,31 @@ def aux_heading(position: np.ndarray, aux_position: np.ndarray, r_phi_m: np.ndar
     rx = aux_position[:, 0] - position[:, 0]
     ry = aux_position[:, 1] - position[:, 1]
     return np.arctan2(ry, rx) * _shape(np.hypot(rx, ry), r_phi_m)[0]
+
+
+def turn_rate(x, y, heading_rad, aux_x, aux_y, aux_vx, aux_vy, speed_m_s, r_phi_m, k_heading_rad_s,
+              turn_rate_limit_rad_s):
+    """(omega saturated to +-omega-bar, omega of eq. 14, phi^alpha of eq. 15, wrap(phi^alpha - phi)),
+    row-wise, with the exact phi^alpha-dot of eqs. 16-17 for an aircraft at ``speed_m_s``."""
+    rx = aux_x - x
+    ry = aux_y - y
+    rdx = aux_vx - speed_m_s * np.cos(heading_rad)  # x-tilde-dot
+    rdy = aux_vy - speed_m_s * np.sin(heading_rad)
+    distance = np.hypot(rx, ry)
+    safe_d = np.maximum(distance, _D_EPS_M)  # at D = 0: theta = 0 and both rates vanish
+
+    theta = np.arctan2(ry, rx)
+    theta_dot = (rx * rdy - ry * rdx) / (safe_d * safe_d)  # eq. 16
+    d_dot = (rx * rdx + ry * rdy) / safe_d
+    shape, shape_slope = _shape(distance, r_phi_m)
+    shape_dot = shape_slope * d_dot
+
+    phi_alpha = theta * shape  # eq. 15
+    phi_alpha_dot = theta_dot * shape + theta * shape_dot  # eq. 17 (eq. 16 where u = 0)
+    error = wrapped_pi(phi_alpha - heading_rad)
+    omega = k_heading_rad_s * error / (1.0 + np.abs(error)) + phi_alpha_dot  # eq. 14
+    limit = turn_rate_limit_rad_s
+    return np.minimum(np.maximum(omega, -limit), limit), omega, phi_alpha, error
 
 
 class HeadingCommand(NamedTuple):
@@ -207,26 +267,11 @@ def heading_command(
     paper's constant v (``gains.speed_m_s``) when not given: in wind an aircraft's ground speed
     varies with its course, and phi^alpha-dot must use the one it has."""
     v = gains.speed_m_s if ground_speed_m_s is None else ground_speed_m_s
-    r_phi = gains.r_phi_m
-    rx = aux_position[:, 0] - position[:, 0]
-    ry = aux_position[:, 1] - position[:, 1]
-    rdx = aux_velocity[:, 0] - v * np.cos(heading_rad)  # x-tilde-dot
-    rdy = aux_velocity[:, 1] - v * np.sin(heading_rad)
-    distance = np.hypot(rx, ry)
-    safe_d = np.maximum(distance, _D_EPS_M)  # at D = 0: theta = 0 and both rates vanish
-
-    theta = np.arctan2(ry, rx)
-    theta_dot = (rx * rdy - ry * rdx) / (safe_d * safe_d)  # eq. 16
-    d_dot = (rx * rdx + ry * rdy) / safe_d
-    shape, shape_slope = _shape(distance, r_phi)
-    shape_dot = shape_slope * d_dot
-
-    phi_alpha = theta * shape  # eq. 15
-    phi_alpha_dot = theta_dot * shape + theta * shape_dot  # eq. 17 (eq. 16 where u = 0)
-    error = wrap_pi(phi_alpha - heading_rad)
-    omega = gains.k_heading_rad_s * error / (1.0 + np.abs(error)) + phi_alpha_dot  # eq. 14
-    limit = gains.turn_rate_limit_rad_s
-    return HeadingCommand(np.minimum(np.maximum(omega, -limit), limit), omega, phi_alpha, error)
+    return HeadingCommand(*turn_rate(
+        position[:, 0], position[:, 1], heading_rad, aux_position[:, 0], aux_position[:, 1],
+        aux_velocity[:, 0], aux_velocity[:, 1], v, gains.r_phi_m, gains.k_heading_rad_s,
+        gains.turn_rate_limit_rad_s,
+    ))
 
 
 # --- Initialisation (Remark 4.1) ---------------------------------------------------------
@@ -291,4 +336,9 @@ def advance_auxiliary(
 ) -> tuple[np.ndarray, np.ndarray]:
     """z^o and z^alpha after ``dt_s``: a forward-Euler step of eqs. 9/23 and 12 with this
     tick's u^o and u^alpha (the agent between its ticks, the batch simulator between steps)."""
-    return target + output.target_velocity * dt_s, aux_position + output.aux_velocity * dt_s
+    return euler_step(target, output.target_velocity, dt_s), euler_step(aux_position, output.aux_velocity, dt_s)
+
+
+def euler_step(z, velocity, dt_s):
+    """z + velocity dt: the forward-Euler step of eqs. 9/23 and 12, for floats or arrays."""
+    return z + velocity * dt_s

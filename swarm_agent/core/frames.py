@@ -112,8 +112,13 @@ def enu_to_geodetic(east_m, north_m, up_m, origin: GeoOrigin):
 def wrap_pi(angle_rad):
     """Wrap an angle into (-pi, pi] (the controller's convention: +pi, never -pi)."""
     if _is_number(angle_rad):  # the same arithmetic as numpy's, without its overhead
-        return math.pi - (math.pi - angle_rad) % TWO_PI
-    return math.pi - (math.pi - np.asarray(angle_rad, dtype=float)) % TWO_PI
+        return wrapped_pi(angle_rad)
+    return wrapped_pi(np.asarray(angle_rad, dtype=float))
+
+
+def wrapped_pi(angle_rad):
+    """``wrap_pi`` of a float or a float array, in arithmetic alone (which numba compiles too)."""
+    return math.pi - (math.pi - angle_rad) % TWO_PI
 
 
 def wrap_2pi(angle_rad):
