@@ -135,26 +135,39 @@ class DesiredTracks:
             and np.array_equal(self._line_owner, np.arange(self.n))
         )
 
-    def evaluate(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
-        """(z^d(t) (N, 2), z^d-dot(t) (N, 2))."""
+    def evaluate(self, t_s) -> tuple[np.ndarray, np.ndarray]:
+        """(z^d(t) (N, 2), z^d-dot(t) (N, 2)); for an array of times (T,), (T, N, 2) each."""
+        if isinstance(t_s, (int, float)):
+            return self._evaluate(t_s, t_s, ())
+        t_term = np.asarray(t_s, dtype=float)[:, None]
+        return self._evaluate(t_term, t_term[:, :, None], (len(t_term),))
+
+    def _evaluate(self, t_term, t_point, lead: tuple) -> tuple[np.ndarray, np.ndarray]:
+        """At times ``t_term`` (T, 1) and ``t_point`` (T, 1, 1), or at one time with ``lead = ()``."""
         if self._lines_only:
-            return self._line_start + self._line_vel * t_s, self._line_vel.copy()
-        pos = np.zeros((self.n, 2))
-        vel = np.zeros((self.n, 2))
+            vel = np.empty(lead + (self.n, 2))
+            vel[...] = self._line_vel
+            return self._line_start + self._line_vel * t_point, vel
+        pos = np.zeros(lead + (self.n, 2))
+        vel = np.zeros_like(pos)
+
+        def add(out, owner, values):  # the terms' sum, at every time
+            np.add.at(out, (slice(None), owner) if lead else owner, values)
+
         if self._line_owner.size:
-            np.add.at(pos, self._line_owner, self._line_start + self._line_vel * t_s)
-            np.add.at(vel, self._line_owner, self._line_vel)
+            add(pos, self._line_owner, self._line_start + self._line_vel * t_point)
+            add(vel, self._line_owner, self._line_vel)
         if self._circ_owner.size:
-            angle = self._circ_phase + self._circ_rate * t_s
+            angle = self._circ_phase + self._circ_rate * t_term
             cos, sin = np.cos(angle), np.sin(angle)
             r = self._circ_radius
-            np.add.at(pos, self._circ_owner, self._circ_centre + np.stack((r * cos, r * sin), 1))
+            add(pos, self._circ_owner, self._circ_centre + np.stack((r * cos, r * sin), -1))
             speed = r * self._circ_rate
-            np.add.at(vel, self._circ_owner, np.stack((-speed * sin, speed * cos), 1))
+            add(vel, self._circ_owner, np.stack((-speed * sin, speed * cos), -1))
         if self._poly is not None:
-            p, v = self._poly.evaluate(t_s)
-            np.add.at(pos, self._poly.owner, p)
-            np.add.at(vel, self._poly.owner, v)
+            p, v = self._poly.evaluate(t_term)
+            add(pos, self._poly.owner, p)
+            add(vel, self._poly.owner, v)
         return pos, vel
 
 
@@ -179,13 +192,14 @@ class _PolylineArrays:
         self.total = self.cumulative[np.arange(p), self.last_leg + 1]
         self._rows = np.arange(p)
 
-    def evaluate(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
-        s = self.speed * max(t_s, 0.0)
+    def evaluate(self, t_s) -> tuple[np.ndarray, np.ndarray]:
+        """Points and velocities (P, 2) at a time ``t_s``, or (T, P, 2) at times of shape (T, 1)."""
+        s = self.speed * np.maximum(t_s, 0.0)
         s = np.where(self.loop, np.fmod(s, self.total), s)
-        leg = np.clip((self.cumulative <= s[:, None]).sum(axis=1) - 1, 0, self.last_leg)
+        leg = np.clip((self.cumulative <= s[..., None]).sum(axis=-1) - 1, 0, self.last_leg)
         along = s - self.cumulative[self._rows, leg]
         unit = self.units[self._rows, leg]
-        return self.starts[self._rows, leg] + unit * along[:, None], unit * self.speed[:, None]
+        return self.starts[self._rows, leg] + unit * along[..., None], unit * self.speed[:, None]
 
 
 # --- Parsing -------------------------------------------------------------------------------
