@@ -10,14 +10,19 @@ velocity toward the aircraft's desired point, as a user of pyrvo would set it.
 
 Two RVO2 figures are printed: its C++ ``do_step`` alone, and the whole step as driven from
 Python (preferred velocities in, positions out, one call per agent: pyrvo has no array API).
-Ours is the whole step of ``sim_bridge.batch``: desired tracks, neighbour search, radio,
-controller for every aircraft, integration and the step-exact safety tally.
+Ours is the whole step of ``sim_bridge.batch`` as it flies an ideal radio, on the compiled
+kernel (``sim_bridge.kernel``): desired tracks, neighbour search, controller for every aircraft,
+integration and the step-exact safety tally. The kernel's first call in a process is timed
+apart: with an empty numba cache (its compilation) and with the cache written (loading it).
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import subprocess
+import sys
+import tempfile
 import time
 
 import numpy as np
@@ -41,6 +46,25 @@ def ours(n: int) -> float:
     started = time.perf_counter()
     simulate(scenario, record=False)
     return (time.perf_counter() - started) / (steps + 1)
+
+
+_FIRST_CALL = """
+import time
+started = time.perf_counter()
+from benchmarks.swarms import dense_swarm
+from sim_bridge.batch import simulate
+simulate(dense_swarm(8), duration_s=0.05, record=False)
+print(time.perf_counter() - started)
+"""
+
+
+def first_call_s() -> tuple[float, float]:
+    """Seconds to the end of the first ``simulate`` in a new process: (empty numba cache, cache written)."""
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        runs = [subprocess.run([sys.executable, "-c", _FIRST_CALL], env=env, capture_output=True, text=True,
+                               check=True) for _ in range(2)]
+    return float(runs[0].stdout), float(runs[1].stdout)
 
 
 def rvo2(n: int) -> tuple[float, float]:
@@ -80,6 +104,8 @@ def main() -> None:
     args = parser.parse_args()
     if os.environ.get("OMP_NUM_THREADS") != "1":
         print("note: set OMP_NUM_THREADS=1 (and taskset -c 0) to hold RVO2 to one core as well")
+    compiling, loading = first_call_s()
+    print(f"first simulate in a process: {compiling:.1f} s with an empty numba cache, {loading:.2f} s with it written")
     print(f"{'N':>6} {'ours us/step':>13} {'ours ac-steps/s':>16} {'us/ac-step':>11} "
           f"{'RVO2 core us/step':>18} {'x core':>7} {'RVO2+py us/step':>16} {'x whole':>8}")
     per_aircraft = {}

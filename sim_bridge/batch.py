@@ -17,6 +17,8 @@ from sim_bridge.swarms import BatchModel, Swarms
 from swarm_agent.config.scenario import Scenario
 from swarm_agent.core.margins import MarginSettings
 
+_PROGRESS_STEPS = 500  # steps flown between updates of the progress bar
+
 
 @dataclass
 class BatchResult:
@@ -61,19 +63,18 @@ def simulate(
             n_samples=steps // sample_every + 1,
         )
     bar = _progress_bar(steps, scenario.name) if progress else None
+    on_sample = None if recorder is None else recorder.append
     started = time.perf_counter()
-    for step in range(steps + 1):
-        desired, out = swarm.control()
-        if recorder is not None and step % sample_every == 0:
-            recorder.append(swarm.t_s, swarm.position, swarm.heading, swarm.aux, desired, out.turn_rate_rad_s)
-        if step == steps:
-            break
-        swarm.advance(out)
-        if bar is not None and step % 500 == 0:
-            bar.update(min(500, steps - bar.n))
+    while swarm.step_index < steps:
+        flown = min(steps - swarm.step_index, _PROGRESS_STEPS if bar is not None else steps)
+        swarm.fly(flown, sample_every, on_sample)
+        if bar is not None:
+            bar.update(flown)
+    desired, out = swarm.control()  # the last step is tallied, not flown
+    if recorder is not None and steps % sample_every == 0:
+        recorder.append(swarm.t_s, swarm.position, swarm.heading, swarm.aux, desired, out.turn_rate_rad_s)
     wall = time.perf_counter() - started
     if bar is not None:
-        bar.update(steps - bar.n)
         bar.close()
 
     view = swarm.view

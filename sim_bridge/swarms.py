@@ -28,7 +28,7 @@ from sim_bridge.radio import DelayedNeighbourView, LinkModel, RadioParams
 from swarm_agent.config.errors import ConfigError, Violation, settings_from_dict
 from swarm_agent.config.scenario import Scenario, initial_state
 from swarm_agent.core.control import ControlOutput, advance_auxiliary, control_step
-from swarm_agent.core.frames import wrap_pi
+from swarm_agent.core.frames import wrapped_pi
 from swarm_agent.core.margins import Conditions, MarginSettings, check_margins, margins
 from swarm_agent.core.params import ControlGains
 from swarm_agent.core.trajectories import DesiredTracks
@@ -64,7 +64,15 @@ class BatchModel:
 
 
 def advance_unicycle(position, heading_rad, speed_m_s, turn_rate_rad_s, dt_s):
-    """Exact solution of eq. 1 over dt for a constant turn rate.
+    """Exact solution of eq. 1 over dt for a constant turn rate (``unicycle_arc`` of (N, 2) positions)."""
+    moved = np.empty_like(position)
+    moved[:, 0], moved[:, 1], heading = unicycle_arc(position[:, 0], position[:, 1], heading_rad, speed_m_s,
+                                                     turn_rate_rad_s, dt_s)
+    return moved, heading
+
+
+def unicycle_arc(x, y, heading_rad, speed_m_s, turn_rate_rad_s, dt_s):
+    """Exact solution of eq. 1 over dt for a constant turn rate, for floats or arrays.
 
     The arc's chord has length v dt sin(h)/h along the mid-step heading phi + h, h = omega dt / 2
     (a straight line when omega = 0, where sinc is 1).
@@ -72,10 +80,20 @@ def advance_unicycle(position, heading_rad, speed_m_s, turn_rate_rad_s, dt_s):
     half_turn = 0.5 * dt_s * turn_rate_rad_s
     chord = speed_m_s * dt_s * np.sinc(half_turn / np.pi)
     mid = heading_rad + half_turn
-    moved = np.empty_like(position)
-    moved[:, 0] = position[:, 0] + chord * np.cos(mid)
-    moved[:, 1] = position[:, 1] + chord * np.sin(mid)
-    return moved, wrap_pi(heading_rad + 2.0 * half_turn)
+    return x + chord * np.cos(mid), y + chord * np.sin(mid), wrapped_pi(heading_rad + 2.0 * half_turn)
+
+
+def lagged_arcs(x, y, heading_rad, turn_rate_rad_s, command_rad_s, speed_m_s, dt_s, turn_lag_s, substeps):
+    """One step of eq. 1 with the turn rate relaxing to its command (first-order lag ``turn_lag_s``):
+    each of ``substeps`` flies the arc of its mean rate. (x, y, heading, turn rate) after it."""
+    h = dt_s / substeps
+    keep = math.exp(-h / turn_lag_s)
+    mean_share = turn_lag_s / h * (1.0 - keep)
+    for _ in range(substeps):
+        mean = command_rad_s + (turn_rate_rad_s - command_rad_s) * mean_share
+        x, y, heading_rad = unicycle_arc(x, y, heading_rad, speed_m_s, mean, h)
+        turn_rate_rad_s = command_rad_s + (turn_rate_rad_s - command_rad_s) * keep
+    return x, y, heading_rad, turn_rate_rad_s
 
 
 class NeighbourSearch:
@@ -99,8 +117,9 @@ class NeighbourSearch:
         self._plane = None if group is None else 4.0 * (range_m + self.skin_m) * np.asarray(group, dtype=float)
         self.builds = 0
 
-    def pairs(self, position: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(i, j, squared distance) for every pair i < j within range."""
+    def candidates(self, position: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+        """(i, j, steps): the candidate pairs i < j, sorted by row, and for how many steps (calls of
+        ``pairs``, or ``spend``) they hold; rebuilt from ``position`` first if they have run out."""
         if self._age >= self._steps_valid:
             points = position if self._plane is None else np.column_stack((position, self._plane))
             candidates = cKDTree(points).query_pairs(self.range_m + self.skin_m, output_type="ndarray")
@@ -108,7 +127,20 @@ class NeighbourSearch:
             self._a, self._b = candidates[order, 0].copy(), candidates[order, 1].copy()
             self._age = 0
             self.builds += 1
-        self._age += 1
+        return self._a, self._b, self._steps_valid - self._age
+
+    def steps_to_hold(self) -> int:
+        """For how many steps ``candidates`` will hold, rebuilt or not."""
+        return self._steps_valid - self._age if self._age < self._steps_valid else self._steps_valid
+
+    def spend(self, steps: int) -> None:
+        """``steps`` steps flown on the candidates (by the compiled kernel)."""
+        self._age += steps
+
+    def pairs(self, position: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(i, j, squared distance) for every pair i < j within range."""
+        self.candidates(position)
+        self.spend(1)
         dx = position[self._a, 0] - position[self._b, 0]
         dy = position[self._a, 1] - position[self._b, 1]
         d2 = dx * dx + dy * dy
@@ -189,10 +221,14 @@ class Swarms:
     With ``margin.apply`` the controller flies with the radii inflated for this step, turn
     response and radio (``core.margins``); an aircraft's distance to its auxiliary is then judged
     against the inflated r_B' (``r_b_bound_m``) and the auxiliaries against what separation then
-    needs, r + 2 max r_B'. Tracking is judged against r_B either way."""
+    needs, r + 2 max r_B'. Tracking is judged against r_B either way.
+
+    ``fly`` flies many steps at once, on the compiled kernel (``sim_bridge.kernel``) where it
+    covers the model and ``compiled`` is set, with the same results."""
 
     def __init__(self, scenarios: Sequence[Scenario], radios: Sequence[RadioParams], dt_s: float,
-                 model: BatchModel = BatchModel(), margin: MarginSettings = MarginSettings()):
+                 model: BatchModel = BatchModel(), margin: MarginSettings = MarginSettings(),
+                 compiled: bool = True):
         first = scenarios[0]
         for sc in scenarios[1:]:
             if sc.geometry != first.geometry or sc.law != first.law:
@@ -237,6 +273,7 @@ class Swarms:
         self.r_b_bound_m = r_b_bound  # what an aircraft's distance to its auxiliary is judged against
         self.tally = SwarmTally(self.group, len(scenarios), first.geometry.safe_distance_m, aux_bound, self.gains.r_b_m)
         self.step_index = 0
+        self.compiled = compiled
 
     @property
     def t_s(self) -> float:
@@ -273,15 +310,27 @@ class Swarms:
             self.turn_rate = command
             self.position, self.heading = advance_unicycle(self.position, self.heading, speed, command, self.dt_s)
         else:
-            # the turn rate relaxes to the command; each substep flies the arc of its mean rate
-            h = self.dt_s / self.model.substeps
-            keep = math.exp(-h / self.model.turn_lag_s)
-            mean_share = self.model.turn_lag_s / h * (1.0 - keep)
-            for _ in range(self.model.substeps):
-                mean = command + (self.turn_rate - command) * mean_share
-                self.position, self.heading = advance_unicycle(self.position, self.heading, speed, mean, h)
-                self.turn_rate = command + (self.turn_rate - command) * keep
+            x, y, self.heading, self.turn_rate = lagged_arcs(
+                self.position[:, 0], self.position[:, 1], self.heading, self.turn_rate, command, speed,
+                self.dt_s, self.model.turn_lag_s, self.model.substeps)
+            self.position = np.column_stack((x, y))
         self.step_index += 1
+
+
+    def fly(self, steps: int, sample_every: int = 0, on_sample=None) -> None:
+        """``control`` then ``advance``, ``steps`` times; at the steps that are multiples of
+        ``sample_every``, ``on_sample(t, position, heading, aux, desired, turn_rate)`` after control."""
+        if self.compiled:
+            from sim_bridge import kernel
+
+            if kernel.covers(self):
+                kernel.fly(self, steps, sample_every, on_sample)
+                return
+        for _ in range(steps):
+            desired, out = self.control()
+            if on_sample is not None and sample_every and self.step_index % sample_every == 0:
+                on_sample(self.t_s, self.position, self.heading, self.aux, desired, out.turn_rate_rad_s)
+            self.advance(out)
 
 
 def batch_conditions(dt_s: float, model: BatchModel, radio: RadioParams, margin: MarginSettings) -> Conditions:
