@@ -288,30 +288,45 @@ def _sample(slot, t_s, state, desired, omega, samples):
     turn_rate[slot] = omega
 
 
+@numba.njit(error_model="numpy")
+def _fly_steps(first, steps, dt_s, desired, desired_dot, state, gains, radii, law, model, pairs, track_pairs,
+               group, tally, sample_every, samples):
+    """``steps`` steps from step ``first``: control (tallied, sampled) then advance, as
+    ``Swarms.control`` and ``Swarms.advance`` do."""
+    n = len(state[0])
+    a, b = pairs
+    near_a, near_b, near_d2 = np.empty_like(a), np.empty_like(b), np.empty(len(a))
+    cx, cy, detection = np.empty(n), np.empty(n), np.empty(n)
+    out = (np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n, dtype=np.bool_))
+    slot = 0
+    for j in range(steps):
+        t_s = (first + j) * dt_s
+        m = _near_pairs(state[0], a, b, radii[0], near_a, near_b, near_d2)
+        _tally_rows(t_s, state[0], state[2], desired[j], tally)
+        _tally_pairs(t_s, state[2], group, near_a, near_b, near_d2, m, tally)
+        _tracks_close(t_s, desired[j], track_pairs[0], track_pairs[1], radii[1], group, tally[9])
+        _link_sums(state[2], near_a, near_b, m, radii, law, cx, cy, detection)
+        _control_rows(state, desired[j], desired_dot[j], cx, cy, detection, gains, radii, law, out)
+        for i in range(n):
+            if out[5][i]:
+                tally[8][i] = t_s
+        if sample_every > 0 and (first + j) % sample_every == 0:
+            _sample(slot, t_s, state, desired[j], out[4], samples)
+            slot += 1
+        _advance_rows(state, out, gains[0], dt_s, model)
+
+
 with _cache_named_after_sources():
     @numba.njit(cache=True, error_model="numpy")
     def _fly_run(first, steps, dt_s, desired, desired_dot, state, gains, radii, law, model, pairs, track_pairs,
                  group, tally, sample_every, samples):
-        """``steps`` steps from step ``first``: control (tallied, sampled) then advance, as
-        ``Swarms.control`` and ``Swarms.advance`` do."""
-        n = len(state[0])
-        a, b = pairs
-        near_a, near_b, near_d2 = np.empty_like(a), np.empty_like(b), np.empty(len(a))
-        cx, cy, detection = np.empty(n), np.empty(n), np.empty(n)
-        out = (np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n, dtype=np.bool_))
-        slot = 0
-        for j in range(steps):
-            t_s = (first + j) * dt_s
-            m = _near_pairs(state[0], a, b, radii[0], near_a, near_b, near_d2)
-            _tally_rows(t_s, state[0], state[2], desired[j], tally)
-            _tally_pairs(t_s, state[2], group, near_a, near_b, near_d2, m, tally)
-            _tracks_close(t_s, desired[j], track_pairs[0], track_pairs[1], radii[1], group, tally[9])
-            _link_sums(state[2], near_a, near_b, m, radii, law, cx, cy, detection)
-            _control_rows(state, desired[j], desired_dot[j], cx, cy, detection, gains, radii, law, out)
-            for i in range(n):
-                if out[5][i]:
-                    tally[8][i] = t_s
-            if sample_every > 0 and (first + j) % sample_every == 0:
-                _sample(slot, t_s, state, desired[j], out[4], samples)
-                slot += 1
-            _advance_rows(state, out, gains[0], dt_s, model)
+        """``_fly_steps`` compiled once for each law, its law a constant there (``control.TRACKING_LAWS``)."""
+        if law == "eq23":
+            _fly_steps(first, steps, dt_s, desired, desired_dot, state, gains, radii, "eq23", model, pairs,
+                       track_pairs, group, tally, sample_every, samples)
+        elif law == "eq9":
+            _fly_steps(first, steps, dt_s, desired, desired_dot, state, gains, radii, "eq9", model, pairs,
+                       track_pairs, group, tally, sample_every, samples)
+        else:
+            _fly_steps(first, steps, dt_s, desired, desired_dot, state, gains, radii, "budget", model, pairs,
+                       track_pairs, group, tally, sample_every, samples)
