@@ -79,26 +79,16 @@ def covers(swarms: "_swarms.Swarms") -> bool:
 
 
 def fly(swarms: "_swarms.Swarms", steps: int, sample_every: int = 0, on_sample=None) -> None:
-    """``Swarms.fly`` on the kernel: runs of steps, each as long as both candidate lists hold."""
+    """``Swarms.fly`` on the kernel: runs of steps, each as long as its candidate pairs hold."""
     n = len(swarms.position)
     state = tuple(np.array(x, dtype=float) for x in
                   (swarms.position, swarms.heading, swarms.aux, swarms.target, swarms.turn_rate))
+    every_pair = _every_pair_if_few(swarms.tally.first_row, n)
     end = swarms.step_index + steps
-    sizes = np.diff(np.append(swarms.tally.first_row, n))
-    small = int((sizes * (sizes - 1) // 2).sum()) <= _EVERY_PAIR_PER_ROW * n
-    every_pair = _swarm_pairs(swarms.tally.first_row, sizes) if small else None
     while swarms.step_index < end:
         first = swarms.step_index
         run = min(end - first, max(1, _STEPS_PER_CALL_TIMES_ROWS // n))
-        if small:
-            pairs = track_pairs = every_pair
-        else:
-            a, b, vehicles_fresh = swarms.search.candidates(state[0])
-            pairs = (a, b)
-            run = min(run, vehicles_fresh, swarms.track_search.steps_to_hold())
-        desired, desired_dot = swarms.tracks.evaluate(np.arange(first, first + run) * swarms.dt_s)
-        if not small:
-            track_pairs = swarms.track_search.candidates(desired[0])[:2]
+        run, pairs, track_pairs, desired, desired_dot = _run_inputs(swarms, state[0], run, every_pair)
         samples = _sample_buffers(first, run, sample_every, n)
         _fly_run(first, run, swarms.dt_s, desired, desired_dot, state, _gains(swarms), _radii(swarms),
                  swarms.law, (float(swarms.model.turn_lag_s), int(swarms.model.substeps)),
@@ -112,8 +102,25 @@ def fly(swarms: "_swarms.Swarms", steps: int, sample_every: int = 0, on_sample=N
     swarms.position, swarms.heading, swarms.aux, swarms.target, swarms.turn_rate = state
 
 
-def _swarm_pairs(first_row: np.ndarray, sizes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Every pair i < j of rows of one swarm, sorted by row (as ``NeighbourSearch`` gives them)."""
+def _run_inputs(swarms, position, run, every_pair):
+    """(run, aircraft pairs, desired-point pairs, z^d, z^d-dot) for a run of at most ``run`` steps
+    from now: on every pair of a swarm if given, on the k-d tree candidates while they hold otherwise."""
+    first = swarms.step_index
+    if every_pair is None:
+        a, b, fresh = swarms.search.candidates(position)
+        run = min(run, fresh, swarms.track_search.steps_to_hold())
+    desired, desired_dot = swarms.tracks.evaluate(np.arange(first, first + run) * swarms.dt_s)
+    if every_pair is not None:
+        return run, every_pair, every_pair, desired, desired_dot
+    return run, (a, b), swarms.track_search.candidates(desired[0])[:2], desired, desired_dot
+
+
+def _every_pair_if_few(first_row: np.ndarray, n: int):
+    """Every pair i < j of rows of one swarm, sorted by row (as ``NeighbourSearch`` gives them), if
+    there are at most ``_EVERY_PAIR_PER_ROW`` per row; None otherwise."""
+    sizes = np.diff(np.append(first_row, n))
+    if int((sizes * (sizes - 1) // 2).sum()) > _EVERY_PAIR_PER_ROW * n:
+        return None
     pairs = [np.triu_indices(size, 1) for size in sizes]
     return (np.concatenate([i + start for start, (i, _) in zip(first_row, pairs)]).astype(np.intp),
             np.concatenate([j + start for start, (_, j) in zip(first_row, pairs)]).astype(np.intp))
