@@ -56,11 +56,8 @@ def fly_encounters(spec: CampaignSpec, encounters: list[Encounter]) -> list[Outc
     radios = [replace(spec.radio, seed=e.raw["radio"]["seed"]) for e in encounters]
     swarm = Swarms([e.scenario for e in encounters], radios, spec.step_s, spec.batch, spec.margins)
     steps = int(round(spec.campaign.duration_s / spec.step_s))
-    for step in range(steps + 1):
-        _, out = swarm.control()
-        if step == steps:
-            break
-        swarm.advance(out)
+    swarm.fly(steps)
+    swarm.control()  # the last step's tally
     return _outcomes(swarm, encounters, steps * spec.step_s)
 
 
