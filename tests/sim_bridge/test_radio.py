@@ -8,6 +8,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from sim_bridge.radio import DelayedNeighbourView, LinkModel, RadioParams, add_radio_overrides, radio_with_overrides
+from swarm_agent.core.neighbours import NeighbourTable
+from swarm_agent.messages import PeerState
 from swarm_agent.config.errors import ConfigError
 
 
@@ -141,3 +143,27 @@ def test_command_line_overrides_replace_the_radio_table_in_its_units():
     assert (radio.loss_probability, radio.latency_s, radio.jitter_s, radio.range_m) == (0.1, 0.05, 0.02, 800.0)
     assert radio_with_overrides(table, parser.parse_args([])) == RadioParams(range_m=800.0, loss_probability=0.5,
                                                                              latency_s=0.2)
+
+
+def test_the_views_ghosts_are_the_agents_neighbour_table_ones_on_a_lossy_link():
+    # the same states, lost on the same draws, fed to the agent's NeighbourTable: every step the
+    # view and the table agree on whether the sender is a ghost and where its auxiliary is
+    dt, silent_after, stale_after = 0.05, 60, 0.5
+    link = LinkModel(RadioParams(loss_probability=0.5, seed=9))
+    view = DelayedNeighbourView(link, n=2, dt_s=dt, ids=np.array([1, 2]), ghost_after_s=stale_after)
+    table = NeighbourTable(own_id=1, comm_range_m=1e9, stale_after_s=stale_after)
+    for step in range(140):
+        aux = np.array([[0.0, 0.0], [step, 1.0]])
+        loiter = np.array([[0.0, 0.0], [-(step // 20), 1.0]])  # moved once per reposition period
+        if step == silent_after:
+            view.silence(np.array([1]), step - 1)
+        view.publish(step, aux, loiter)
+        if step < silent_after and link.delivered(1, 2, step):
+            table.update(PeerState(2, step, step * dt, (step, 0.0), tuple(aux[1]), 0.0, 1.0,
+                                   loiter_point_m=tuple(loiter[1])), step * dt)
+        mask, heard, _, ghost = view.heard(step, np.array([0]), np.array([1]))
+        known = table.neighbours(step * dt, (0.0, 0.0))
+        assert mask.tolist() == [len(known) == 1]
+        if len(known):
+            assert ghost.tolist() == known.ghost.tolist()
+            assert heard.tolist() == known.aux_position_m.tolist()
