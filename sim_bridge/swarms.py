@@ -49,7 +49,7 @@ class BatchModel:
     turn_delay_s: float = 0.0  # dead time before a command acts, rounded to whole steps
     publish_rate_hz: float = 0.0  # peer states per second; 0 = at every step
     substeps: int = 4  # integration steps per step while the turn lags
-    peer_stale_after_s: float = 0.5  # a peer heard no longer than this is a ghost (the agent's default)
+    peer_stale_after_s: float | None = None  # a peer not heard for longer is a ghost; None: [radio] max_age_s
     reposition_period_s: float = 1.0  # the loiter point follows the aircraft this often (the agent's)
     setpoint_lapse_s: float = SETPOINT_LAPSE_S + ROLL_RESPONSE_S  # the last setpoint flown on, then the loiter
     loiter_radius_m: float = 0.0  # of the loiter; never under 1.1 turn radii
@@ -73,6 +73,8 @@ class BatchModel:
             out.append(Violation("finite", f"{where}.wind_from_deg: must be a finite number, got {self.wind_from_deg!r}"))
         for name in ("peer_stale_after_s", "reposition_period_s"):
             value = getattr(self, name)
+            if value is None and name == "peer_stale_after_s":
+                continue
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value > 0):
                 out.append(Violation("positive", f"{where}.{name}: must be a finite number > 0, got {value!r}"))
         if isinstance(self.substeps, bool) or not isinstance(self.substeps, int) or self.substeps < 1:
@@ -287,7 +289,7 @@ class Swarms:
         self.view = None
         if not radio.ideal or model.publish_every(dt_s) > 1 or np.isfinite(self.silent_after_s).any():
             self.view = DelayedNeighbourView(LinkModel(radio), len(vehicles), dt_s, ids, seeds,
-                                             model.publish_every(dt_s), ghost_after_s=model.peer_stale_after_s)
+                                             model.publish_every(dt_s), ghost_after_s=_ghost_after_s(model, radio, dt_s))
         self.air = None
         if model.wind_speed_m_s or model.wind_turbulence_m_s:
             self.air = Air(model.wind_speed_m_s, model.wind_from_deg, model.wind_turbulence_m_s, dt_s, ids, seeds)
@@ -419,6 +421,21 @@ def batch_conditions(dt_s: float, model: BatchModel, radio: RadioParams, margin:
         lost = margin if radio.loss_probability > 0 else replace(margin, lost_states=0)
         age = lost.peer_age_s(every * dt_s, radio.latency_s + radio.jitter_s, radio.max_age_s)
     return Conditions(dt_s, model.turn_lag_s, model.turn_delay_s, age)
+
+
+def _ghost_after_s(model: BatchModel, radio: RadioParams, dt_s: float) -> float:
+    """How old a peer's newest state may be before it is a ghost: ``[batch] peer_stale_after_s``,
+    which must exceed what a live peer's state ages to between two states, or the radio's
+    ``max_age_s``, the oldest state it keeps."""
+    if model.peer_stale_after_s is None:
+        return radio.max_age_s
+    between = model.publish_every(dt_s) * dt_s + radio.latency_s + radio.jitter_s
+    if model.peer_stale_after_s <= between:
+        raise ConfigError([Violation("peer_stale_after", (
+            f"batch.peer_stale_after_s = {model.peer_stale_after_s:g} s: must exceed the publication period plus the "
+            f"radio's latency and jitter, {between:g} s, or every peer turns into a ghost between its states"))],
+            "[batch]")
+    return model.peer_stale_after_s
 
 
 def _silent_after_s(scenario: Scenario) -> np.ndarray:

@@ -82,3 +82,10 @@ def test_campaign_encounters_with_a_silent_aircraft_keep_separation():
     assert all(len(e.raw["silence"]["ids"]) == 1 and 0 < e.raw["silence"]["after_s"] < 300 for e in encounters)
     outcomes = fly_encounters(spec, encounters)
     assert all(o.silent_aircraft == 1 and o.separation_loss_steps == 0 for o in outcomes)
+
+
+def test_a_stale_after_no_longer_than_a_live_peers_states_age_is_refused_naming_it():
+    spec = load_spec(CONFIG / "campaign" / "paper_types.toml", ["radio.latency_s=0.5", "batch.peer_stale_after_s=0.5"])
+    with pytest.raises(ConfigError) as err:
+        Swarms([draw_encounter(spec, 0, 0).scenario], [spec.radio], spec.step_s, spec.batch, spec.margins)
+    assert "batch.peer_stale_after_s" in str(err.value)
