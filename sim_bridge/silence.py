@@ -17,11 +17,9 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from sim_bridge.sitl.model import ModelParams
+from sim_bridge.sitl.model import ORBIT_TURN_FACTOR, ModelParams
 from swarm_agent.config.errors import Violation, settings_from_dict
 from swarm_agent.core.frames import wrap_pi
-
-ORBIT_TURN_FACTOR = 1.1  # an orbit is never flown tighter than 1.1 turn radii (sitl.model.orbit_radius_m)
 
 
 @dataclass(frozen=True)
@@ -66,5 +64,6 @@ def orbit_turn_rate(position: np.ndarray, heading_rad: np.ndarray, centre: np.nd
 
 
 def orbit_radius_m(loiter_radius_m: float, speed_m_s: np.ndarray, limit_rad_s: np.ndarray) -> np.ndarray:
-    """The radius flown: the loiter radius, never under 1.1 times the tightest turn v / omega-bar."""
+    """The radius flown: the loiter radius, never under ``ORBIT_TURN_FACTOR`` times the tightest
+    turn v / omega-bar (as our SITL's ``sitl.model.orbit_radius_m``)."""
     return np.maximum(loiter_radius_m, ORBIT_TURN_FACTOR * speed_m_s / limit_rad_s)

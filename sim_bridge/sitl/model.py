@@ -150,11 +150,15 @@ class AircraftState:
         return course_cw_from_north(ve, vn)
 
 
+ORBIT_TURN_FACTOR = 1.1  # an orbit is never flown tighter than this many of the tightest turns
+
+
 def orbit_radius_m(loiter_radius_m: float, airspeed_m_s: float, roll_limit_rad: float,
                    turn_efficiency: float = ModelParams.turn_efficiency) -> float:
     """The radius an orbit is flown at: |WP_LOITER_RAD|, but never under 1.1 times the tightest
     turn the roll limit allows at the airspeed."""
-    return max(abs(loiter_radius_m), 1.1 * turn_radius_for_bank(roll_limit_rad, airspeed_m_s, turn_efficiency))
+    return max(abs(loiter_radius_m),
+               ORBIT_TURN_FACTOR * turn_radius_for_bank(roll_limit_rad, airspeed_m_s, turn_efficiency))
 
 
 def _clamp(x: float, lo: float, hi: float) -> float:
