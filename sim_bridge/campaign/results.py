@@ -72,6 +72,7 @@ def summarise(outcomes: Sequence[Outcome], duration_s: float, safe_distance_m: f
     n = len(outcomes)
     judged = [o for o in outcomes if judged_for_liveness(o, duration_s, settle_fraction)]
     judged_index = {o.index for o in judged}
+    every = _liveness(outcomes)
     aircraft = sum(o.aircraft for o in outcomes)
     losses = [o for o in outcomes if o.separation_loss_steps]
     resolved = [o.conflict_end_s for o in outcomes if o.conflict_end_s is not None and not o.deadlock]
@@ -95,11 +96,10 @@ def summarise(outcomes: Sequence[Outcome], duration_s: float, safe_distance_m: f
         "aux_violations": _rate(sum(1 for o in outcomes if o.aux_violation_steps), n),
         "excursions": {"encounters": sum(1 for o in outcomes if o.excursions), "aircraft": sum(o.excursions for o in outcomes),
                        "largest_ratio": max((o.max_aux_offset_ratio for o in outcomes), default=0.0)},
-        "deadlocks": _rate(sum(o.deadlock for o in outcomes), n),
-        "resolved_share": 1.0 - sum(o.deadlock for o in outcomes) / n if n else 1.0,
-        "back_on_track": {**_rate(sum(o.back_on_track_s is not None for o in outcomes), n),
-                          "time_s": _spread([o.back_on_track_s for o in outcomes if o.back_on_track_s is not None]),
-                          "all_s": _over_all([o.back_on_track_s for o in outcomes])},
+        "deadlocks": every["deadlocks"],
+        "resolved_share": every["resolved_share"],
+        "back_on_track": {**every["back_on_track"],
+                          "time_s": _spread([o.back_on_track_s for o in outcomes if o.back_on_track_s is not None])},
         "liveness": {"settle_fraction": settle_fraction, **_liveness(judged)},
         "silent": {"encounters": sum(1 for o in outcomes if o.silent_aircraft),
                    "separation_losses": sum(1 for o in losses if o.silent_aircraft)},
