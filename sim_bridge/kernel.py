@@ -76,7 +76,7 @@ def covers(swarms: "_swarms.Swarms") -> bool:
     """Whether the kernel flies this model: an ideal radio heard at every step, no turn dead time
     (the turn lag it flies), still air, no agent falling silent. The NumPy engine flies the rest."""
     return (swarms.view is None and swarms._delay_steps == 0 and swarms.air is None
-            and not np.isfinite(swarms.silent_after_s).any())
+            and not swarms.may_fall_silent)
 
 
 def fly(swarms: "_swarms.Swarms", steps: int, sample_every: int = 0, on_sample=None) -> None:

@@ -277,6 +277,7 @@ class Swarms:
         self.target = np.concatenate([s.target_m for s in states])
         self.turn_rate = np.zeros(len(vehicles))  # flown, behind the command when the turn lags
         self.silent_after_s = np.concatenate([_silent_after_s(sc) for sc in scenarios])
+        self.may_fall_silent = bool(np.isfinite(self.silent_after_s).any())
         self.silent = np.zeros(len(vehicles), dtype=bool)  # agent silent: no states, no setpoints
         self._silent_since_s = np.full(len(vehicles), np.inf)
         self._last_command = np.zeros(len(vehicles))
@@ -287,7 +288,7 @@ class Swarms:
         ids = np.array([v.id for v in vehicles], dtype=np.int64)
         seeds = np.repeat([r.seed for r in radios], sizes)
         self.view = None
-        if not radio.ideal or model.publish_every(dt_s) > 1 or np.isfinite(self.silent_after_s).any():
+        if not radio.ideal or model.publish_every(dt_s) > 1 or self.may_fall_silent:
             self.view = DelayedNeighbourView(LinkModel(radio), len(vehicles), dt_s, ids, seeds,
                                              model.publish_every(dt_s), ghost_after_s=_ghost_after_s(model, radio, dt_s))
         self.air = None
@@ -319,8 +320,9 @@ class Swarms:
     def control(self) -> tuple[np.ndarray, ControlOutput]:
         """This step's desired positions and controller output, tallied."""
         t = self.t_s
-        self._fall_silent(t)
-        if self.step_index % self._reposition_every == 0:
+        if self.may_fall_silent:
+            self._fall_silent(t)
+        if self.view is not None and self.step_index % self._reposition_every == 0:  # only peers read it
             self.loiter_point[~self.silent] = self.position[~self.silent]
         desired, desired_dot = self.tracks.evaluate(t)
         a, b, d2 = self.search.pairs(self.position)
@@ -371,7 +373,8 @@ class Swarms:
         if self.silent.any():  # a silent agent's auxiliary system stops; its aircraft flies on alone
             target[self.silent], aux[self.silent] = self.target[self.silent], self.aux[self.silent]
             command = self._silent_turn_rate(command)
-        self._last_command = np.where(self.silent, self._last_command, out.turn_rate_rad_s)
+        if self.may_fall_silent:
+            self._last_command = np.where(self.silent, self._last_command, out.turn_rate_rad_s)
         self.target, self.aux = target, aux
         speed = self.gains.speed_m_s
         if self.air is not None:  # a course rate asked, a heading rate flown
