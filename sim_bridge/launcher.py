@@ -36,6 +36,8 @@ from swarm_agent.autopilots import arduplane
 from swarm_agent.messages import PeerStatus
 from swarm_agent.config.scenario import Scenario
 from swarm_agent.config.zenoh_settings import ZenohSettings
+from swarm_agent.security.keys import generate_keys
+from swarm_agent.security.peer_auth import PeerVerifier
 
 log = logging.getLogger(__name__)
 
@@ -59,7 +61,7 @@ class SwarmRun:
         self.options = options
         self.overrides = list(overrides)
         sections = swarm_sections(scenario)  # here, not in every agent's log
-        self.agent_settings, self.sitl_settings = sections.agent, sections.sitl
+        self.agent_settings, self.sitl_settings, self.security = sections.agent, sections.sitl, sections.security
         self.warnings = sections.warnings
         self.swarm_id = self.agent_settings.swarm_id
         self.duration_s = options.duration_s if options.duration_s is not None else scenario.duration_s
@@ -74,6 +76,7 @@ class SwarmRun:
         self.wall_time_s = 0.0
         self._wall_at_epoch: float | None = None
         self._socket_dir: Path | None = None
+        self._keys_dir: Path | None = None  # this run's peer-state keys, in the private directory
 
     @property
     def children(self) -> list[Child]:
@@ -101,7 +104,13 @@ class SwarmRun:
         self._socket_dir = Path(tempfile.mkdtemp(prefix="swarm-zenoh-"))
         observer_endpoint = local_endpoint(self._socket_dir, "observer")
         agent_endpoints = {v.id: local_endpoint(self._socket_dir, f"agent-{v.id}") for v in self.scenario.vehicles}
-        self.observer = SwarmObserver(ZenohSettings(mode="peer", listen=(observer_endpoint,)), self.swarm_id).open()
+        verifier = None
+        if self.security.authenticated:  # a fresh key per aircraft for every run
+            self._keys_dir = self._socket_dir / "keys"
+            roster = generate_keys([v.id for v in self.scenario.vehicles], self._keys_dir)
+            verifier = PeerVerifier(roster, self.swarm_id, self.security.window_s, self.security.max_verifications_per_peer)
+        self.observer = SwarmObserver(ZenohSettings(mode="peer", listen=(observer_endpoint,)), self.swarm_id,
+                                      verifier).open()
         if self.autopilot == "arduplane":
             endpoints = self._start_firmware()
         else:
@@ -163,6 +172,9 @@ class SwarmRun:
             "--mavlink", mavlink_url, "--zenoh", str(zenoh_file), "--mission-start", repr(self.epoch_unix_s),
             "--stats", str(self.out_logs / f"agent-{vid}.json"),
         ]
+        if self._keys_dir is not None:
+            cmd += ["--peer-key", str(self._keys_dir / f"vehicle-{vid}.key"),
+                    "--peer-roster", str(self._keys_dir / "roster.toml")]
         for item in self.overrides:
             cmd += ["--set", item]
         for flag, value in (("--loss", o.loss), ("--latency", o.latency_ms), ("--jitter", o.jitter_ms), ("--seed", o.seed)):

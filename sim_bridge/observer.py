@@ -12,6 +12,8 @@ from collections import Counter, defaultdict
 
 from sim_bridge.sitl.truth import TruthState
 from swarm_agent.messages import (
+    PEER_STATE_SIZE,
+    SIGNED_PEER_STATE_SIZE,
     PeerState,
     PeerStateError,
     alive_prefix,
@@ -21,12 +23,14 @@ from swarm_agent.messages import (
     vehicle_id_of_key,
 )
 from swarm_agent.config.zenoh_settings import ZenohSettings, build_zenoh_config
+from swarm_agent.security.peer_auth import PeerVerifier
 
 
 class SwarmObserver:
-    def __init__(self, settings: ZenohSettings, swarm_id: str):
+    def __init__(self, settings: ZenohSettings, swarm_id: str, verifier: PeerVerifier | None = None):
         self.settings = settings
         self.swarm_id = swarm_id
+        self._verifier = verifier  # with one, only states signed by their vehicle are recorded
         self._lock = threading.Lock()
         self._truth_raw: list[bytes] = []  # appended by the callback, decoded by readers
         self._states_raw: list[bytes] = []
@@ -91,12 +95,26 @@ class SwarmObserver:
         if n:
             for data in raw[:n]:
                 try:
-                    state = decode_peer_state(data)
+                    state = self._decode_state(data)
                 except PeerStateError as exc:
                     self.dropped[exc.reason] += 1
                     continue
-                self._states[state.vehicle_id].append(state)
+                if state is not None:
+                    self._states[state.vehicle_id].append(state)
             del raw[:n]
+
+    def _decode_state(self, data: bytes) -> PeerState | None:
+        if self._verifier is None:
+            return decode_peer_state(data)
+        if len(data) != SIGNED_PEER_STATE_SIZE:
+            raise PeerStateError("unsigned" if len(data) == PEER_STATE_SIZE else "size", f"{len(data)} bytes")
+        state = decode_peer_state(data[:PEER_STATE_SIZE])
+        # one at a time: the per-tick verification budget is the agents' concern, not a recorder's
+        admitted = self._verifier.admit([(state, data)], None, self._count_drop)
+        return admitted[0] if admitted else None
+
+    def _count_drop(self, reason: str) -> None:
+        self.dropped[reason] += 1
 
     def _on_alive(self, sample) -> None:
         vid = vehicle_id_of_key(str(sample.key_expr))

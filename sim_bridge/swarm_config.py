@@ -16,6 +16,7 @@ from sim_bridge.sitl.model import orbit_radius_m
 from sim_bridge.sitl.truth import TRUTH_RATE_HZ
 from swarm_agent.agent import check_envelope, check_peer_area_cells, check_turn_rate_reachable
 from swarm_agent.autopilots.base import Envelope
+from swarm_agent.config.security_settings import SecuritySettings
 from swarm_agent.config.agent_settings import AgentSettings
 from swarm_agent.config.errors import ConfigError, Violation, settings_from_dict
 from swarm_agent.config.scenario import Scenario
@@ -76,11 +77,12 @@ class SwarmSections:
     agent: AgentSettings
     radio: RadioParams
     sitl: SitlSettings
+    security: SecuritySettings
     warnings: tuple[Violation, ...]  # what the run would fly with but should know (ghost margins)
 
 
 def swarm_sections(scenario: Scenario) -> SwarmSections:
-    """``[agent]``, ``[radio]`` and ``[sitl]``, each validated, and what they must agree on with
+    """``[agent]``, ``[radio]``, ``[sitl]`` and ``[security]``, each validated, and what they must agree on with
     the swarm: every vehicle's turn-rate limit within the bank limit, area cells wider than the
     radio hears. Everything wrong is refused together, before any process starts; this is also
     what ``swarm-sim check`` checks. Warned of: an aircraft that, once its agent is silent, could
@@ -96,6 +98,7 @@ def swarm_sections(scenario: Scenario) -> SwarmSections:
             return None
 
     agent, radio, sitl = table(AgentSettings, "agent"), table(RadioParams, "radio"), table(SitlSettings, "sitl")
+    security = table(SecuritySettings, "security")
     if agent is not None:
         for v in scenario.vehicles:
             problems += _refusals(check_turn_rate_reachable, scenario, v.id, agent)
@@ -123,7 +126,7 @@ def swarm_sections(scenario: Scenario) -> SwarmSections:
         warnings += check_ghost_margin(scenario.geometry, max_r_b_m, who, ground_speed, lapse_s,
                                        agent.reposition_period_s, loiter_m, turn_m)
         warnings += check_wind(who, v.params, sitl.wind_speed_m_s, bank_limit_rad, agent.turn_efficiency)
-    return SwarmSections(agent, radio, sitl, tuple(warnings))
+    return SwarmSections(agent, radio, sitl, security, tuple(warnings))
 
 
 def simulated_envelope(autopilot: str, agent: AgentSettings, speed_m_s: float) -> Envelope:

@@ -233,7 +233,7 @@ class Agent:
     # --- inputs ------------------------------------------------------------------------
 
     def ingest_peers(self) -> None:
-        received = self.peers.poll()
+        received = self.peers.poll(self.swarm_now_s() if self.telemetry is not None else None)
         if self.telemetry is None:  # no time base of our own yet to judge their age by
             self.counters["peer_states_before_own_time"] += len(received)
             self.peers.events()

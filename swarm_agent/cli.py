@@ -42,6 +42,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mavlink", help="pymavlink URL of the autopilot (default tcp:127.0.0.1:5760+10*(id-1))")
     p.add_argument("--sysid", type=int, help="autopilot system id (default: the vehicle id)")
     p.add_argument("--zenoh", help="Zenoh settings file (default: loopback peer mesh of the scenario)")
+    p.add_argument("--peer-key", help="this vehicle's secret peer-state key (vehicle-<id>.key, mode 600)")
+    p.add_argument("--peer-roster", help="the swarm's public peer-state keys (roster.toml), re-read when it changes")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scenario value")
     p.add_argument("--mission-start", type=float, help="swarm time (s) of the trajectories' t = 0")
     p.add_argument("--stats", help="write loop statistics (JSON) here on exit")
@@ -62,6 +64,8 @@ def main(argv: list[str] | None = None, peer_filter_factory=None, parser=None) -
     from swarm_agent.config.scenario import load_scenario
     from swarm_agent.timing import use_realtime_priority
     from swarm_agent.config.zenoh_settings import load_zenoh_settings
+    from swarm_agent.config.security_settings import SecuritySettings
+    from swarm_agent.security.peer_auth import peer_auth_for
 
     try:
         scenario = load_scenario(args.config, args.set)
@@ -76,6 +80,8 @@ def main(argv: list[str] | None = None, peer_filter_factory=None, parser=None) -
         if not 1 <= sysid <= 255:
             raise ConfigError([f"--sysid: a MAVLink system id is 1..255, got {sysid} (give --sysid)"])
         zenoh_settings = load_zenoh_settings(args.zenoh) if args.zenoh else default_zenoh(scenario, args.vehicle)
+        security = SecuritySettings.from_dict(dict(scenario.sections.get("security", {})))
+        signer, verifier = peer_auth_for(security, settings.swarm_id, args.vehicle, args.peer_key, args.peer_roster)
     except (ConfigError, KeyError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_CONFIG
@@ -92,7 +98,11 @@ def main(argv: list[str] | None = None, peer_filter_factory=None, parser=None) -
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
 
-    peers = PeerLink(zenoh_settings, settings.swarm_id, args.vehicle, area_cell_m=settings.peer_area_cell_m)
+    if signer is None:
+        log.warning("vehicle %d: security.peer_auth is off: peer states are neither signed nor checked, and any "
+                    "session that reaches the swarm's Zenoh network can steer this aircraft", args.vehicle)
+    peers = PeerLink(zenoh_settings, settings.swarm_id, args.vehicle, area_cell_m=settings.peer_area_cell_m,
+                     signer=signer, verifier=verifier)
     code = EXIT_OK
     agent = None
     try:

@@ -5,9 +5,9 @@ Positions are East-North metres in the swarm frame (about the configured origin)
 seconds on the swarm time base: the autopilot's clock (UTC in flight, the shared simulated
 clock in SITL runs).
 
-``PeerState`` has a versioned little-endian wire encoding (60 bytes); ``decode_peer_state``
-rejects anything malformed with ``PeerStateError`` naming the reason, so that receivers can
-count and drop it. The Zenoh keys the swarm's messages travel under are defined at the end.
+``PeerState`` has a versioned little-endian wire encoding (60 bytes, 124 signed);
+``decode_peer_state`` rejects anything malformed with ``PeerStateError`` naming the reason, so
+that receivers can count and drop it. The Zenoh keys the swarm's messages travel under are defined at the end.
 """
 
 from __future__ import annotations
@@ -99,6 +99,16 @@ PEER_STATE_VERSION = 2  # 2: the loiter point and ghost radius
 _FORMAT = struct.Struct("<4sBBHIId9f")  # magic, version, status, reserved, id, seq, time, 9 floats
 PEER_STATE_SIZE = _FORMAT.size  # 60 bytes
 MAX_ABS_COORDINATE_M = 1.0e6  # float32 keeps centimetres out to here
+
+# Signed form (docs/security.md): the 60 bytes above, then an Ed25519 signature by the vehicle's
+# key over peer_state_signing_context(swarm) + those 60 bytes. The context binds a state to its
+# swarm, so that a state of one swarm does not verify in another that shares keys.
+PEER_SIGNATURE_SIZE = 64
+SIGNED_PEER_STATE_SIZE = PEER_STATE_SIZE + PEER_SIGNATURE_SIZE  # 124 bytes
+
+
+def peer_state_signing_context(swarm_id: str) -> bytes:
+    return b"SWPS-ed25519\0" + swarm_id.encode("ascii") + b"\0"
 
 
 def encode_peer_state(state: PeerState) -> bytes:

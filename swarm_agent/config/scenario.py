@@ -30,7 +30,7 @@ from swarm_agent.core.params import (
 from swarm_agent.core.trajectories import DesiredTracks, Trajectory, TrajectoryError, trajectory_from_dict
 from swarm_agent.messages import MAX_VEHICLE_ID
 
-OWNED_SECTIONS = ("radio", "agent", "sitl", "batch", "margins", "silence")
+OWNED_SECTIONS = ("radio", "agent", "sitl", "batch", "margins", "silence", "security")
 _TOP_KEYS = {"scenario", "swarm", "origin", "vehicle_types", "vehicles", *OWNED_SECTIONS}
 _SCENARIO_KEYS = {"name", "description", "duration_s", "step_s", "law"}
 _SWARM_KEYS = {"comm_range_m", "safe_distance_m", "r_alpha_m", "R_alpha_m", "h_alpha_m", "sigma"}

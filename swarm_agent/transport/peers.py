@@ -11,6 +11,9 @@ the swarm. A peer closer than one side always lies in those nine cells: with the
 the radio range, the cells only drop what the range limit would drop. The keys per vehicle stay
 few (one per cell it flies through).
 
+With a ``signer`` our states go out signed; with a ``verifier`` only signed states of vehicles
+in the roster, recent and not seen before, reach the caller (``security/peer_auth.py``).
+
 ``PeerLink`` converts between the wire and ``PeerState`` and does nothing else: ordering,
 staleness, range and the silent-peer failsafe live in ``neighbours.NeighbourTable``. Every
 payload that cannot be trusted is dropped and counted by reason in ``stats()["dropped"]``,
@@ -37,6 +40,8 @@ import zenoh
 
 from swarm_agent.messages import (
     MAX_VEHICLE_ID,
+    PEER_STATE_SIZE,
+    SIGNED_PEER_STATE_SIZE,
     PeerState,
     PeerStateError,
     alive_key,
@@ -52,6 +57,7 @@ from swarm_agent.messages import (
     vehicle_id_of_key,
 )
 from swarm_agent.config.zenoh_settings import ZenohSettings, build_zenoh_config
+from swarm_agent.security.peer_auth import AUTH_DROP_REASONS, PeerSigner, PeerVerifier
 
 log = logging.getLogger("swarm_agent.transport.peers")
 
@@ -68,6 +74,7 @@ DROP_REASONS = (
     "id_mismatch",  # payload id differs from the key's id
     "own_id",  # another sender publishing under our vehicle id
     "radio",  # refused by ``accept``
+    *AUTH_DROP_REASONS,  # with a verifier: security/peer_auth.py
 )
 
 
@@ -120,6 +127,8 @@ class PeerLink:
         accept: Callable[[PeerState], bool] | None = None,
         inbox_size: int = DEFAULT_INBOX_SIZE,
         area_cell_m: float = 0.0,
+        signer: PeerSigner | None = None,
+        verifier: PeerVerifier | None = None,
     ) -> None:
         if not isinstance(settings, ZenohSettings):
             raise TypeError(f"settings must be ZenohSettings, got {type(settings).__name__}")
@@ -135,8 +144,13 @@ class PeerLink:
         self.settings = settings
         self.swarm_id = swarm_id
         self.vehicle_id = vehicle_id
+        if signer is not None and signer.vehicle_id != vehicle_id:
+            raise ValueError(f"the key of vehicle {signer.vehicle_id} given to vehicle {vehicle_id}")
         self.accept = accept
         self.area_cell_m = float(area_cell_m)
+        self._signer = signer
+        self._verifier = verifier
+        self._payload_size = PEER_STATE_SIZE if verifier is None else SIGNED_PEER_STATE_SIZE
         self._state_prefix = state_prefix(swarm_id)
         self._alive_prefix = alive_prefix(swarm_id)
 
@@ -285,28 +299,27 @@ class PeerLink:
             cell = area_cell(state.position_m, self.area_cell_m)
             if cell != self._cell:
                 self._enter_cell(session, cell)
-        self._publisher.put(encode_peer_state(state))
+        payload = encode_peer_state(state)
+        self._publisher.put(payload if self._signer is None else self._signer.sign(payload))
         self._counts["published"] += 1
 
-    def poll(self) -> list[tuple[PeerState, float]]:
+    def poll(self, now_s: float | None = None) -> list[tuple[PeerState, float]]:
         """Drain the inbox: valid states from other vehicles, each with the monotonic time it was drained.
 
-        Exceptions raised by ``accept`` propagate (a bug in the caller's filter).
+        With a verifier, ``now_s`` (the receiver's swarm time; None before it has one) is what
+        a state's time must lie near. Exceptions raised by ``accept`` propagate (a bug in the
+        caller's filter).
         """
+        received: list[tuple[PeerState, bytes]] = []
+        for sub in tuple(self._state_subs.values()):
+            self._drain(sub, received)
+        if self._verifier is None:
+            states = [state for state, _ in received]
+        else:
+            states = self._verifier.admit(received, now_s, self._drop)
         out: list[tuple[PeerState, float]] = []
         t = time.monotonic()
-        for sub in tuple(self._state_subs.values()):
-            self._drain(sub, t, out)
-        return out
-
-    def _drain(self, sub, t: float, out: list[tuple[PeerState, float]]) -> None:
-        while (sample := sub.try_recv()) is not None:
-            self._counts["received"] += 1
-            payload = sample.payload
-            n = len(payload)
-            state = self._check(str(sample.key_expr), payload.to_bytes() if n <= MAX_PAYLOAD_BYTES else n)
-            if state is None:
-                continue
+        for state in states:
             last = self._last_seq.get(state.vehicle_id)
             if last is not None and state.seq > last + 1:
                 self._missed += state.seq - last - 1
@@ -316,6 +329,17 @@ class PeerLink:
                 continue
             self._counts["delivered"] += 1
             out.append((state, t))
+        return out
+
+    def _drain(self, sub, received: list[tuple[PeerState, bytes]]) -> None:
+        while (sample := sub.try_recv()) is not None:
+            self._counts["received"] += 1
+            payload = sample.payload
+            n = len(payload)
+            data = payload.to_bytes() if n <= MAX_PAYLOAD_BYTES else n
+            state = self._check(str(sample.key_expr), data)
+            if state is not None:
+                received.append((state, data))
 
     def _check(self, key: str, data: bytes | int) -> PeerState | None:
         if not key.startswith(self._state_prefix):
@@ -331,8 +355,10 @@ class PeerLink:
             return self._drop("key")
         if isinstance(data, int):
             return self._drop("size")
+        if len(data) != self._payload_size:
+            return self._drop("unsigned" if len(data) == PEER_STATE_SIZE else "size")
         try:
-            state = decode_peer_state(data)
+            state = decode_peer_state(data if self._verifier is None else data[:PEER_STATE_SIZE])
         except PeerStateError as exc:
             return self._drop(exc.reason if exc.reason in self._dropped else "size")
         if key_id == self.vehicle_id or state.vehicle_id == self.vehicle_id:
@@ -378,12 +404,15 @@ class PeerLink:
 
     def stats(self) -> dict:
         """Counters: published, received (drained), delivered, joined/departed (drained
-        events), missed (sequence numbers never received), alive_bad_key, and ``dropped`` by
-        reason."""
+        events), missed (sequence numbers never received), alive_bad_key, ``dropped`` by
+        reason, whether states are authenticated, and with a verifier its roster counters."""
         out = dict(self._counts)
         out["missed"] = self._missed
         out["alive_bad_key"] = self._alive_bad_key
         out["dropped"] = dict(self._dropped)
+        out["authenticated"] = self._verifier is not None
+        if self._verifier is not None:
+            out.update(self._verifier.stats())
         return out
 
 

@@ -116,6 +116,25 @@ def test_the_local_mesh_runs_on_unix_sockets_that_are_removed_after_the_run(tmp_
     assert not socket_dir.exists()
 
 
+def test_a_swarm_run_signs_and_checks_every_state_with_keys_made_for_it_and_removed_after(tmp_path):
+    config = headon_variant(tmp_path, start_m=1500.0, duration_s=3.0)
+    run = SwarmRun(config, load_scenario(config), SwarmOptions(out_dir=tmp_path / "run", speedup=5.0, progress=False))
+    with run:
+        run.start()
+        keys = run._keys_dir
+        assert sorted(p.name for p in keys.iterdir()) == ["roster.toml", "vehicle-1.key", "vehicle-2.key"]
+        run.wait_ready()
+        run.fly()
+        recorded = run.observer.states()
+    assert not keys.exists()
+    assert all(len(recorded[vid]) > 10 for vid in (1, 2))  # the observer verified what it recorded
+    for vid in (1, 2):
+        peers = json.loads((tmp_path / "run" / "logs" / f"agent-{vid}.json").read_text())["peers"]
+        assert peers["authenticated"] and peers["delivered"] > 10
+        refused = ("unsigned", "unknown_key", "revoked", "out_of_window", "replayed", "bad_signature")
+        assert {reason: peers["dropped"][reason] for reason in refused} == dict.fromkeys(refused, 0)
+
+
 def test_not_ready_in_time_names_what_is_missing(tmp_path):
     scenario = load_scenario(CONFIG / "sitl_headon.toml")
     options = SwarmOptions(out_dir=tmp_path / "run", speedup=1.0, ready_timeout_s=0.5, lead_s=5.0, progress=False)

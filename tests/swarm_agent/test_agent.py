@@ -190,7 +190,7 @@ class FakePeers:
         self.published: list[PeerState] = []
         self.published_wall_s: list[float] = []
 
-    def poll(self) -> list[tuple[PeerState, float]]:
+    def poll(self, now_s: float | None = None) -> list[tuple[PeerState, float]]:
         out, self.inbox = self.inbox, []
         return out
 

@@ -20,6 +20,7 @@ pytest.importorskip("MAVProxy")
 
 from swarm_agent.config.agent_settings import AgentSettings  # noqa: E402
 from swarm_agent.config.scenario import load_scenario  # noqa: E402
+from swarm_agent.security.keys import generate_keys  # noqa: E402
 from tests.swarm_agent.agent.conftest import GUIDED_TIMEOUT_S, PYTHON, REPO, VEHICLE_1, free_port, sitl_args, write_scenario  # noqa: E402
 from tests.mavproxy import MavProxy  # noqa: E402
 from tests.sim_bridge.sitl.sitl_harness import SitlProcess, mavlink  # noqa: E402
@@ -35,6 +36,7 @@ def test_the_agent_flies_through_mavproxy_streams_commands_and_setpoints(tmp_pat
     sitl = SitlProcess(sitl_args(scenario, 1, AgentSettings(), SPEEDUP, epoch, None, ("--airspeed", str(CRUISE_M_S))),
                        tmp_path / "sitl.log")
     agent_port = free_port()
+    generate_keys([1], tmp_path / "keys")
     zenoh = tmp_path / "zenoh.toml"
     zenoh.write_text(f'mode = "peer"\nlisten = ["tcp/127.0.0.1:{free_port()}"]\n')
     mp = agent = None
@@ -44,7 +46,8 @@ def test_the_agent_flies_through_mavproxy_streams_commands_and_setpoints(tmp_pat
         agent = subprocess.Popen(
             [PYTHON, "-m", "swarm_agent.cli", "--config", str(scenario_path), "--vehicle", "1",
              "--mavlink", f"udpin:127.0.0.1:{agent_port}", "--zenoh", str(zenoh), "--mission-start", repr(epoch),
-             "--stats", str(tmp_path / "stats.json")],
+             "--stats", str(tmp_path / "stats.json"),
+             "--peer-key", str(tmp_path / "keys/vehicle-1.key"), "--peer-roster", str(tmp_path / "keys/roster.toml")],
             cwd=REPO, stdout=subprocess.DEVNULL, stderr=open(tmp_path / "agent.log", "w"),
         )
         gcs = sitl.connect()

@@ -34,6 +34,7 @@ from swarm_agent.config.zenoh_settings import ZenohSettings
 from tests.swarm_agent.agent.conftest import GUIDED_TIMEOUT_S, PYTHON, R_B_M, REPO, SWARM_ID, VEHICLE_1, free_port, wait_until, write_scenario
 from swarm_agent.autopilots import arduplane
 from swarm_agent.core.neighbours import ghost_stray_m
+from swarm_agent.security.keys import generate_keys
 from tests.sim_bridge.sitl.sitl_harness import SitlProcess, mavlink
 
 ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
@@ -457,6 +458,23 @@ def test_non_finite_mission_start_exits_2(tmp_path):
     assert "mission_start" in proc.stderr and "Traceback" not in proc.stderr
 
 
+def test_with_peer_auth_on_and_no_keys_the_agent_exits_2_naming_both_options(tmp_path):
+    path = write_scenario(tmp_path / "s.toml", [VEHICLE_1])
+    proc = run_cli("--config", str(path), "--vehicle", "1")
+    assert proc.returncode == 2, proc.stderr
+    assert "--peer-key and --peer-roster" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_a_key_file_others_may_read_stops_the_agent_with_exit_2(tmp_path):
+    generate_keys([1], tmp_path / "keys")
+    (tmp_path / "keys/vehicle-1.key").chmod(0o644)
+    path = write_scenario(tmp_path / "s.toml", [VEHICLE_1])
+    proc = run_cli("--config", str(path), "--vehicle", "1", "--peer-key", str(tmp_path / "keys/vehicle-1.key"),
+                   "--peer-roster", str(tmp_path / "keys/roster.toml"))
+    assert proc.returncode == 2, proc.stderr
+    assert "key_permissions" in proc.stderr and "chmod 600" in proc.stderr
+
+
 # --- streams set lower by someone else -----------------------------------------------------
 
 
@@ -472,3 +490,4 @@ def test_positions_slowed_by_a_ground_station_are_asked_for_again_at_the_control
     assert len(positions) >= 0.8 * 20.0 * 3.0  # the link's stream back at the control rate
     counters = f.inspect(lambda a: dict(a.counters))
     assert counters.get("stream_requests_failed", 0) == 0 and f.inspect(lambda a: a.phase.name) == "ENGAGED"
+

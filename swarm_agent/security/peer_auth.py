@@ -1,0 +1,152 @@
+"""Signing our peer states and admitting others' (docs/security.md).
+
+``PeerSigner`` appends an Ed25519 signature to the 60-byte state (``messages``: the signed
+form). ``PeerVerifier`` decides which received, decoded states may reach the neighbour table,
+cheapest test first, so that a flood of junk costs little more than decoding it:
+
+1. the vehicle must be in the roster and not revoked (``unknown_key``, ``revoked``);
+2. its time must lie within ``window_s`` of the receiver's now, on the swarm time base
+   (``out_of_window``): an old state recorded and sent again later is refused whatever its seq;
+3. its (time, seq) must be after the last state admitted from that vehicle (``replayed``): a
+   restarted agent counts its seq from 1 again, but its time has moved on;
+4. the signature must verify (``bad_signature``: forged, tampered, or signed with another key).
+
+Signatures are checked for at most ``max_verifications_per_peer`` states per vehicle in one
+drain (a control tick). When more arrive, the newest are tried first and only the first good
+one is taken: the older are dropped as ``superseded``, those left untried as ``verify_budget``. A forger who floods under a vehicle's
+id can therefore cost a receiver a bounded time per tick, never more, and at worst hide that
+vehicle's genuine states, which then makes it a ghost (the silent-peer failsafe), never puts a
+forged state in the table.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Sequence
+
+import nacl.bindings
+import nacl.exceptions
+import nacl.signing
+
+from swarm_agent.config.errors import ConfigError, Violation
+from swarm_agent.config.security_settings import SecuritySettings
+from swarm_agent.messages import PEER_STATE_SIZE, PeerState, peer_state_signing_context
+from swarm_agent.security.keys import Roster, RosterFile, VehicleKey, load_vehicle_key
+
+AUTH_DROP_REASONS = ("unsigned", "unknown_key", "revoked", "out_of_window", "replayed", "bad_signature",
+                     "superseded", "verify_budget")
+
+
+class PeerSigner:
+    """Signs our own states."""
+
+    def __init__(self, key: VehicleKey, swarm_id: str):
+        self.vehicle_id = key.vehicle_id
+        self._signing_key = nacl.signing.SigningKey(key.seed)
+        self._context = peer_state_signing_context(swarm_id)
+
+    def sign(self, body: bytes) -> bytes:
+        """The signed form of an encoded state: ``body`` then its 64-byte signature."""
+        return body + self._signing_key.sign(self._context + body).signature
+
+
+class PeerVerifier:
+    """Admits received states (see the module docstring); one per receiving vehicle."""
+
+    def __init__(self, roster: Roster | RosterFile, swarm_id: str, window_s: float, max_verifications_per_peer: int):
+        self._roster = roster
+        self._context = peer_state_signing_context(swarm_id)
+        self.window_s = window_s
+        self.max_verifications_per_peer = max_verifications_per_peer
+        self._last: dict[int, tuple[float, int]] = {}  # vehicle -> (time, seq) of its last admitted state
+
+    def roster(self) -> Roster:
+        return self._roster.current() if isinstance(self._roster, RosterFile) else self._roster
+
+    def stats(self) -> dict[str, int]:
+        """Roster files re-read (``roster_reloads``) and changed files refused (``roster_refused``)."""
+        if not isinstance(self._roster, RosterFile):
+            return {"roster_reloads": 0, "roster_refused": 0}
+        return {"roster_reloads": self._roster.reloads, "roster_refused": self._roster.refused}
+
+    def admit(self, candidates: Sequence[tuple[PeerState, bytes]], now_s: float | None,
+              drop: Callable[[str], None]) -> list[PeerState]:
+        """The states among ``candidates`` (decoded state, signed payload) to deliver, per
+        vehicle oldest first; every other is passed to ``drop`` with its reason. ``now_s``
+        None (no time base of our own yet) skips the window."""
+        roster = self.roster()
+        by_vehicle: dict[int, list[tuple[PeerState, bytes, bytes]]] = {}
+        for state, payload in candidates:
+            vid = state.vehicle_id
+            key = roster.verify_key(vid)
+            if key is None:
+                drop("revoked" if vid in roster.revoked else "unknown_key")
+            elif now_s is not None and not abs(state.time_s - now_s) <= self.window_s:
+                drop("out_of_window")
+            elif (state.time_s, state.seq) <= self._last.get(vid, (-float("inf"), -1)):
+                drop("replayed")
+            else:
+                by_vehicle.setdefault(vid, []).append((state, payload, key))
+        out: list[PeerState] = []
+        for vid, group in by_vehicle.items():
+            group.sort(key=lambda c: (c[0].time_s, c[0].seq))
+            if len(group) <= self.max_verifications_per_peer:
+                for state, payload, key in group:
+                    if (state.time_s, state.seq) <= self._last.get(vid, (-float("inf"), -1)):
+                        drop("replayed")  # a copy of one admitted just before
+                    elif self._verify(payload, key):
+                        self._last[vid] = (state.time_s, state.seq)
+                        out.append(state)
+                    else:
+                        drop("bad_signature")
+                continue
+            tried, admitted = 0, False
+            for state, payload, key in reversed(group):
+                if admitted:
+                    drop("superseded")  # the newest good one is all a tick needs
+                elif tried == self.max_verifications_per_peer:
+                    drop("verify_budget")
+                else:
+                    tried += 1
+                    if self._verify(payload, key):
+                        self._last[vid] = (state.time_s, state.seq)
+                        out.append(state)
+                        admitted = True
+                    else:
+                        drop("bad_signature")
+        return out
+
+    def _verify(self, payload: bytes, key: bytes) -> bool:
+        body, signature = payload[:PEER_STATE_SIZE], payload[PEER_STATE_SIZE:]
+        try:
+            nacl.bindings.crypto_sign_open(signature + self._context + body, key)
+        except nacl.exceptions.CryptoError:  # forged or tampered, or a key that is no curve point
+            return False
+        return True
+
+
+
+def peer_auth_for(security: SecuritySettings, swarm_id: str, vehicle_id: int, key_path: str | None,
+                  roster_path: str | None) -> tuple[PeerSigner | None, PeerVerifier | None]:
+    """The signer and verifier a vehicle's agent runs with (``(None, None)`` with peer_auth off);
+    ConfigError, naming what is missing or wrong, before anything is connected."""
+    if not security.authenticated:
+        return None, None
+    missing = [flag for flag, value in (("--peer-key", key_path), ("--peer-roster", roster_path)) if not value]
+    if missing:
+        raise ConfigError([Violation("peer_auth", (
+            f"security.peer_auth = {security.peer_auth!r} needs {' and '.join(missing)} (this vehicle's secret "
+            f"key, the swarm's public keys; `swarm-keys generate` makes both), or security.peer_auth = \"off\" "
+            f"to share states unauthenticated"))], "[security]")
+    key = load_vehicle_key(key_path, vehicle_id)
+    roster = RosterFile(roster_path, security.roster_check_period_s)
+    listed = roster.current().public_keys.get(vehicle_id)
+    if listed != key.public_key or vehicle_id in roster.current().revoked:
+        why = ("is not in it" if listed is None else "has another public key there" if listed != key.public_key
+               else "is revoked there")
+        raise ConfigError([Violation("roster_key", f"roster {roster_path}: vehicle {vehicle_id} {why}; every "
+                                                   f"peer would refuse its states")], "[security]")
+    return (PeerSigner(key, swarm_id),
+            PeerVerifier(roster, swarm_id, security.window_s, security.max_verifications_per_peer))
+
+
+__all__ = ["AUTH_DROP_REASONS", "PeerSigner", "PeerVerifier", "peer_auth_for"]
