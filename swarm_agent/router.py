@@ -4,6 +4,12 @@ Since Zenoh 1.9 routers do not relay between peers, so agents on other hosts con
 *clients* (``config/zenoh/client-router.toml``). A real ``zenohd`` serves the same purpose.
 
     swarm-router --listen tcp/0.0.0.0:7447
+    swarm-router --listen tls/0.0.0.0:7447 --credentials keys/ --swarm SWARM
+
+With ``--credentials`` (a directory made by ``swarm-keys generate --tls``) the router takes only
+clients with a certificate of the swarm's authority (mutual TLS), and its access control lets
+each vehicle of the roster there publish only under its own keys (docs/security.md, "The
+router"); a revoked vehicle gets no permission at all.
 """
 
 from __future__ import annotations
@@ -13,21 +19,50 @@ import json
 import signal
 import sys
 import threading
+from pathlib import Path
 
 
-def main(argv: list[str] | None = None) -> int:
+def router_config(listen: list[str], credentials: Path | None = None, swarm_id: str | None = None):
     import zenoh
 
-    p = argparse.ArgumentParser(prog="swarm-router", description=__doc__.splitlines()[0])
-    p.add_argument("--listen", action="append", default=[], help="endpoint, e.g. tcp/0.0.0.0:7447 (repeatable)")
-    args = p.parse_args(argv)
-    listen = args.listen or ["tcp/0.0.0.0:7447"]
-    zenoh.init_log_from_env_or("error")
     conf = zenoh.Config()
     conf.insert_json5("mode", json.dumps("router"))
     conf.insert_json5("listen/endpoints", json.dumps(listen))
     conf.insert_json5("scouting/multicast/enabled", "false")
     conf.insert_json5("scouting/delay", "0")
+    if credentials is not None:
+        from swarm_agent.security.keys import load_roster
+        from swarm_agent.security.tls import access_control, router_tls
+
+        for key, value in router_tls(credentials).items():
+            conf.insert_json5(key, json.dumps(value))
+        roster = load_roster(credentials / "roster.toml")
+        conf.insert_json5("access_control", json.dumps(access_control(swarm_id, set(roster.public_keys) - roster.revoked)))
+    return conf
+
+
+def main(argv: list[str] | None = None) -> int:
+    import zenoh
+
+    from swarm_agent.config.errors import ConfigError
+    from swarm_agent.exit_codes import EXIT_CONFIG
+    from swarm_agent.messages import valid_swarm_id
+
+    p = argparse.ArgumentParser(prog="swarm-router", description=__doc__.splitlines()[0])
+    p.add_argument("--listen", action="append", default=[], help="endpoint, e.g. tcp/0.0.0.0:7447 (repeatable)")
+    p.add_argument("--credentials", type=Path, help="TLS certificates and roster (swarm-keys generate --tls)")
+    p.add_argument("--swarm", help="with --credentials: the swarm id its access control is for")
+    args = p.parse_args(argv)
+    listen = args.listen or ["tcp/0.0.0.0:7447"]
+    if args.credentials is not None and not valid_swarm_id(args.swarm):
+        print("error: --credentials needs --swarm: the swarm id (letters, digits, '_', '.', '-')", file=sys.stderr)
+        return EXIT_CONFIG
+    zenoh.init_log_from_env_or("error")
+    try:
+        conf = router_config(listen, args.credentials, args.swarm)
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_CONFIG
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())

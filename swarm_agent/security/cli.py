@@ -1,10 +1,12 @@
 """swarm-keys: provision and revoke the swarm's peer-state keys (docs/security.md).
 
-    swarm-keys generate --out DIR (--ids 1-8,12 | --config SCENARIO)
+    swarm-keys generate --out DIR (--ids 1-8,12 | --config SCENARIO) [--tls --router-host HOST ...]
     swarm-keys revoke ROSTER ID [ID ...]
 
 ``generate`` writes ``vehicle-<id>.key`` (secret, mode 600: copy each to its aircraft only) and
-``roster.toml`` (public: every agent and ground station). ``revoke`` lists ids in the roster's
+``roster.toml`` (public: every agent and ground station); with ``--tls`` also the certificates
+of a router with access control (``security/tls.py``: ``<name>.pem`` and its secret
+``<name>.tls.key`` for each vehicle, the router, an observer, a ground station and a simulator). ``revoke`` lists ids in the roster's
 ``revoked``; agents flying with that roster file refuse those vehicles' states within
 ``[security] roster_check_period_s``.
 """
@@ -50,6 +52,11 @@ def cmd_generate(args) -> int:
         raise ConfigError([f"--out: {existing[0]} exists; keys are not overwritten without --force"], "swarm-keys")
     generate_keys(ids, out)
     print(f"{len(ids)} vehicle keys and roster.toml written to {out}/ (copy vehicle-<id>.key to that aircraft only)")
+    if args.tls:
+        from swarm_agent.security.tls import READERS, TRUTH_WRITER, generate_tls, vehicle_name
+
+        generate_tls(out, [*(vehicle_name(i) for i in ids), *READERS, TRUTH_WRITER], args.router_host or ["localhost"])
+        print(f"TLS certificates written to {out}/ (ca.key is the authority's secret: keep it off every aircraft)")
     return EXIT_OK
 
 
@@ -73,6 +80,9 @@ def build_parser() -> argparse.ArgumentParser:
     which.add_argument("--ids", type=vehicle_ids, help="vehicle ids, e.g. 1-8,12")
     which.add_argument("--config", help="a scenario: one key per vehicle in it")
     gen.add_argument("--force", action="store_true", help="overwrite keys already there")
+    gen.add_argument("--tls", action="store_true", help="also a certificate authority and certificates for a router")
+    gen.add_argument("--router-host", action="append", metavar="HOST",
+                     help="with --tls: a name or address agents reach the router by (repeatable; default localhost)")
     gen.set_defaults(func=cmd_generate)
     rev = sub.add_parser("revoke", help="refuse these vehicles' states from now on")
     rev.add_argument("roster")
