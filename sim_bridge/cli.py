@@ -90,6 +90,7 @@ def cmd_run(args) -> int:
         latency_ms=args.latency, jitter_ms=args.jitter, seed=args.seed,
         ready_timeout_s=args.ready_timeout, progress=not args.no_progress, aircraft_per_sitl=args.aircraft_per_sitl,
         autopilot=args.autopilot, arduplane=Path(args.arduplane) if args.arduplane else None,
+        zenoh_router=_router_endpoint(args.zenoh_router),
     )
     with SwarmRun(Path(args.config), scenario, options, overrides=args.set) as run:
         if run.autopilot == "arduplane":
@@ -129,6 +130,22 @@ def cmd_run(args) -> int:
         return code
     violated = metrics["separation_violations"] or metrics["aux_violations"]
     return EXIT_SEPARATION_VIOLATION if violated else EXIT_OK
+
+
+def _router_endpoint(endpoint: str | None) -> str | None:
+    """``--zenoh-router``: a TCP or TLS endpoint with a host and a port."""
+    from swarm_agent.config.zenoh_settings import ZenohSettings, ZenohSettingsError
+
+    if endpoint is None:
+        return None
+    try:
+        ZenohSettings(mode="client", connect=(endpoint,))
+    except ZenohSettingsError as exc:
+        raise ConfigError([f"--zenoh-router: {exc}"], "swarm run") from None
+    if not endpoint.startswith(("tcp/", "tls/")):
+        raise ConfigError([f"--zenoh-router: {endpoint!r}: a tcp/<host>:<port> or tls/<host>:<port> endpoint"],
+                          "swarm run")
+    return endpoint
 
 
 def _summary(m: dict, out: Path) -> str:
@@ -272,6 +289,10 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--arduplane", default=os.environ.get(ARDUPLANE_ENV), metavar="PATH",
                      help=f"the ArduPlane SITL binary, with its model's defaults (plane.parm) beside it "
                           f"(default: ${ARDUPLANE_ENV})")
+    run.add_argument("--zenoh-router", metavar="ENDPOINT",
+                     help="start a router listening here and make every session its client, as across hosts, so "
+                          "that other sessions can attach (tcp/127.0.0.1:7447; tls/...: mutual TLS and access "
+                          "control with credentials made for the run)")
     run.add_argument("--no-progress", action="store_true")
     run.add_argument("--no-plots", action="store_true")
     run.set_defaults(func=cmd_run)

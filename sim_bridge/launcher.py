@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import logging
 import math
+import queue
 import shutil
 import sys
 import tempfile
@@ -35,11 +36,15 @@ from sim_bridge.swarm_config import SwarmOptions, swarm_sections
 from swarm_agent.autopilots import arduplane
 from swarm_agent.messages import PeerStatus
 from swarm_agent.config.scenario import Scenario
-from swarm_agent.config.zenoh_settings import ZenohSettings
+from swarm_agent.config.zenoh_settings import ZenohSettings, write_zenoh_settings
 from swarm_agent.security.keys import generate_keys
 from swarm_agent.security.peer_auth import PeerVerifier
+from swarm_agent.security.tls import READERS, TRUTH_WRITER, client_tls, generate_tls, vehicle_name
 
 log = logging.getLogger(__name__)
+
+
+ROUTER_START_S = 15.0  # wall seconds for swarm-router to listen
 
 
 class NotReady(RuntimeError):
@@ -102,32 +107,64 @@ class SwarmRun:
         self.out_logs.mkdir(parents=True, exist_ok=True)
         # sun_path holds 107 bytes: the sockets live in a short private directory, not under --out
         self._socket_dir = Path(tempfile.mkdtemp(prefix="swarm-zenoh-"))
-        observer_endpoint = local_endpoint(self._socket_dir, "observer")
-        agent_endpoints = {v.id: local_endpoint(self._socket_dir, f"agent-{v.id}") for v in self.scenario.vehicles}
-        verifier = None
-        if self.security.authenticated:  # a fresh key per aircraft for every run
+        ids = [v.id for v in self.scenario.vehicles]
+        router = self.options.zenoh_router
+        tls = router is not None and router.startswith("tls/")
+        roster = None
+        if self.security.authenticated or tls:  # a fresh key per aircraft for every run
             self._keys_dir = self._socket_dir / "keys"
-            roster = generate_keys([v.id for v in self.scenario.vehicles], self._keys_dir)
+            roster = generate_keys(ids, self._keys_dir)
+        if tls:
+            host = router.split("/", 1)[1].rsplit(":", 1)[0].strip("[]")
+            generate_tls(self._keys_dir, [*(vehicle_name(i) for i in ids), *READERS, TRUTH_WRITER],
+                         sorted({host, "127.0.0.1", "localhost"}))
+        verifier = None
+        if self.security.authenticated:
             verifier = PeerVerifier(roster, self.swarm_id, self.security.window_s, self.security.max_verifications_per_peer)
-        self.observer = SwarmObserver(ZenohSettings(mode="peer", listen=(observer_endpoint,)), self.swarm_id,
-                                      verifier).open()
+        if router is not None:
+            self._start_router(router, tls)
+            sessions = {name: ZenohSettings(mode="client", connect=(router,),
+                                            extra_json5=client_tls(self._keys_dir, name) if tls else {})
+                        for name in ("observer", TRUTH_WRITER, *(vehicle_name(i) for i in ids))}
+        else:
+            observer_endpoint = local_endpoint(self._socket_dir, "observer")
+            agent_endpoints = {vid: local_endpoint(self._socket_dir, f"agent-{vid}") for vid in ids}
+            sessions = {"observer": ZenohSettings(mode="peer", listen=(observer_endpoint,)),
+                        TRUTH_WRITER: ZenohSettings(mode="peer", connect=(observer_endpoint,))}
+            for vid, listen in agent_endpoints.items():
+                others = [e for other, e in agent_endpoints.items() if other != vid]
+                sessions[vehicle_name(vid)] = ZenohSettings(mode="peer", listen=(listen,),
+                                                            connect=(observer_endpoint, *others))
+        self.observer = SwarmObserver(sessions["observer"], self.swarm_id, verifier).open()
         if self.autopilot == "arduplane":
             endpoints = self._start_firmware()
         else:
             self.epoch_unix_s = self._wall_at_epoch = time.time() + self.options.lead_s
+            truth_file = self.out_logs / "zenoh-sitl.toml"
+            write_zenoh_settings(truth_file, sessions[TRUTH_WRITER])
             endpoints = {}
             for group in sitl_groups(self.scenario, self.options.aircraft_per_sitl):
-                endpoints.update(self._start_sitl(group, observer_endpoint))
-        for vid, listen in agent_endpoints.items():
-            others = [e for other, e in agent_endpoints.items() if other != vid]
+                endpoints.update(self._start_sitl(group, truth_file))
+        for vid in ids:
             zenoh_file = self.out_logs / f"zenoh-{vid}.toml"
-            zenoh_file.write_text(
-                'mode = "peer"\n'
-                f'listen = ["{listen}"]\n'
-                f"connect = {[observer_endpoint, *others]!r}\n".replace("'", '"')
-            )
+            write_zenoh_settings(zenoh_file, sessions[vehicle_name(vid)])
             self._start_agent(vid, endpoints[vid], zenoh_file)
         self._autopilot_urls = endpoints
+
+    def _start_router(self, endpoint: str, tls: bool) -> None:
+        """``swarm-router`` listening at ``endpoint`` (with the run's credentials over TLS)."""
+        cmd = [self.options.python, "-m", "swarm_agent.router", "--listen", endpoint]
+        if tls:
+            cmd += ["--credentials", str(self._keys_dir), "--swarm", self.swarm_id]
+        child = self.processes.spawn("router", cmd)
+        deadline = time.monotonic() + ROUTER_START_S
+        while True:
+            try:
+                line = child.lines.get(timeout=max(0.0, deadline - time.monotonic()))
+            except queue.Empty:
+                raise ProcessFailed(f"the router did not start listening on {endpoint}:\n{child.tail()}") from None
+            if line.startswith("swarm-router listening"):
+                return
 
     def ground_station_url(self, vid: int) -> str:
         """Where an operator's ground station connects to vehicle ``vid``'s autopilot: the
@@ -136,11 +173,11 @@ class SwarmRun:
             return self.fleet.aircraft[vid].operator_url
         return self._autopilot_urls[vid]
 
-    def _start_sitl(self, vids: list[int], observer_endpoint: str) -> dict[int, str]:
+    def _start_sitl(self, vids: list[int], truth_file: Path) -> dict[int, str]:
         """One SITL process for ``vids`` (aircraft of one speed): their MAVLink URLs by id."""
         cmd = sitl_command(self.scenario, vids, self.agent_settings, self.sitl_settings,
                            speedup=self.options.speedup, epoch_unix_s=self.epoch_unix_s,
-                           observer_endpoint=observer_endpoint, tlog=str(self.out_logs / "sitl-{sysid}.tlog"),
+                           observer_endpoint=None, zenoh_file=str(truth_file), tlog=str(self.out_logs / "sitl-{sysid}.tlog"),
                            python=self.options.python)
         child = self.processes.spawn(sitl_name(vids), cmd)
         endpoints = launch.read_ready_lines(child.lines, child.proc, len(vids))
@@ -262,6 +299,7 @@ class SwarmRun:
         if self.fleet is not None:
             self.fleet.stop()
         self.processes.stop(("sitl",))
+        self.processes.stop(("router",))
         if self.observer is not None:
             self.observer.close()
             self.observer = None

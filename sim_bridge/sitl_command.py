@@ -32,12 +32,13 @@ def sitl_name(vids: list[int]) -> str:
 
 
 def sitl_command(scenario: Scenario, vids: Sequence[int], agent: AgentSettings, sitl: SitlSettings, *,
-                 speedup: float, epoch_unix_s: float, observer_endpoint: str | None,
+                 speedup: float, epoch_unix_s: float, observer_endpoint: str | None, zenoh_file: str | None = None,
                  endpoint: str | None = launch.FREE_LOOPBACK_ENDPOINT, tlog: str | None = None,
                  python: str = sys.executable) -> list[str]:
     """One SITL process flying ``vids`` (aircraft of one speed) as the scenario places them, on the
     swarm's clock (``epoch_unix_s``), each behind ``endpoint`` (None: none given), ground truth to
-    the observer's Zenoh endpoint (None: no truth), telemetry logs to ``tlog`` (``{sysid}`` in it)."""
+    the observer's Zenoh endpoint or through the Zenoh settings in ``zenoh_file`` (both None: no
+    truth), telemetry logs to ``tlog`` (``{sysid}`` in it)."""
     o = scenario.origin
     specs = [scenario.vehicle(vid) for vid in vids]
     v = specs[0].params.speed_m_s
@@ -59,7 +60,9 @@ def sitl_command(scenario: Scenario, vids: Sequence[int], agent: AgentSettings, 
         "--guided-timeout", str(sitl.guided_timeout_s), "--armed",
         "--speedup", str(speedup), "--start-epoch", repr(epoch_unix_s), "--truth-rate-hz", str(sitl.truth_rate_hz),
     ]
-    if observer_endpoint is not None:
+    if zenoh_file is not None:
+        args += ["--zenoh", zenoh_file, "--swarm-id", agent.swarm_id]
+    elif observer_endpoint is not None:
         args += ["--truth-zenoh", "--zenoh-connect", observer_endpoint, "--swarm-id", agent.swarm_id]
     if tlog is not None:
         args += ["--tlog", tlog]

@@ -169,4 +169,5 @@ class SwarmOptions:
     aircraft_per_sitl: int = 1  # > 1: aircraft of one speed share a SITL process (each keeps its endpoint)
     autopilot: str | None = None  # one of AUTOPILOTS; None: the scenario's [sitl] autopilot
     arduplane: Path | None = None  # the ArduPlane SITL binary, for autopilot "arduplane"
+    zenoh_router: str | None = None  # a router's listen endpoint: every session is its client (tls/: with access control)
 

@@ -98,7 +98,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--signing-key-hex", help="MAVLink 2 signing key as 64 hex digits")
     p.add_argument("--tlog", help="telemetry log path ({sysid} is replaced; suffixed per aircraft if N>1)")
     p.add_argument("--truth-zenoh", action="store_true", help="publish ground truth on Zenoh")
-    p.add_argument("--zenoh-config", help="Zenoh JSON5 configuration file (implies --truth-zenoh)")
+    p.add_argument("--zenoh", help="Zenoh settings file, as swarm-agent's --zenoh (implies --truth-zenoh)")
     p.add_argument("--zenoh-mode", default="peer", choices=["peer", "client"])
     p.add_argument("--zenoh-connect", action="append", default=[], help="Zenoh endpoint to connect to")
     p.add_argument("--zenoh-listen", action="append", default=[], help="Zenoh endpoint to listen on")
@@ -173,11 +173,11 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit("--speedup must be > 0")
     clock = SimClock(speedup=args.speedup, epoch_unix_s=args.start_epoch)
     publisher = None
-    if args.truth_zenoh or args.zenoh_config:
+    if args.truth_zenoh or args.zenoh:
         from sim_bridge.sitl.truth_zenoh import ZenohTruthConfig, ZenohTruthPublisher
 
         publisher = ZenohTruthPublisher(ZenohTruthConfig(
-            swarm_id=args.swarm_id, config_path=args.zenoh_config, mode=args.zenoh_mode,
+            swarm_id=args.swarm_id, settings_path=args.zenoh, mode=args.zenoh_mode,
             connect=tuple(args.zenoh_connect), listen=tuple(args.zenoh_listen)))
     try:
         runner = SitlRunner(vehicle_configs(args), clock,

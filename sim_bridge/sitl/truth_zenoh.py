@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 from sim_bridge.sitl.truth import TruthState
 from swarm_agent.config.agent_settings import AgentSettings
-from swarm_agent.config.zenoh_settings import ZenohSettings, build_zenoh_config
+from swarm_agent.config.zenoh_settings import ZenohSettings, build_zenoh_config, load_zenoh_settings
 from swarm_agent.messages import truth_key
 
 log = logging.getLogger("sitl.truth")
@@ -20,7 +20,7 @@ log = logging.getLogger("sitl.truth")
 @dataclass(frozen=True)
 class ZenohTruthConfig:
     swarm_id: str = AgentSettings.swarm_id
-    config_path: str | None = None  # a Zenoh JSON5 configuration file; overrides mode/endpoints
+    settings_path: str | None = None  # a Zenoh settings file (as swarm-agent --zenoh); overrides mode/endpoints
     mode: str = "peer"
     connect: tuple[str, ...] = field(default_factory=tuple)
     listen: tuple[str, ...] = field(default_factory=tuple)
@@ -29,10 +29,8 @@ class ZenohTruthConfig:
 def _zenoh_config(cfg: ZenohTruthConfig):
     import zenoh
 
-    if cfg.config_path:
-        conf = zenoh.Config.from_file(cfg.config_path)
-        conf.insert_json5("scouting/multicast/enabled", "false")
-        return conf
+    if cfg.settings_path:
+        return build_zenoh_config(load_zenoh_settings(cfg.settings_path))
     return build_zenoh_config(ZenohSettings(mode=cfg.mode, listen=cfg.listen, connect=cfg.connect))
 
 

@@ -145,6 +145,15 @@ def zenoh_settings_from_mapping(data: Mapping[str, Any]) -> ZenohSettings:
     return ZenohSettings(**data)
 
 
+def write_zenoh_settings(path: str | Path, settings: ZenohSettings) -> None:
+    """Write settings as a TOML file that ``load_zenoh_settings`` reads back."""
+    import tomli_w
+
+    data = {"mode": settings.mode, "listen": list(settings.listen), "connect": list(settings.connect),
+            "gossip": settings.gossip, "extra_json5": dict(settings.extra_json5)}
+    Path(path).write_text(tomli_w.dumps(data), encoding="utf-8")
+
+
 def load_zenoh_settings(path: str | Path) -> ZenohSettings:
     """Read settings from a TOML or JSON file (by extension)."""
     path = Path(path)
@@ -165,4 +174,4 @@ def load_zenoh_settings(path: str | Path) -> ZenohSettings:
 
 
 __all__ = ["MODES", "ZenohSettings", "ZenohSettingsError", "build_zenoh_config", "load_zenoh_settings",
-           "zenoh_settings_from_mapping"]
+           "write_zenoh_settings", "zenoh_settings_from_mapping"]

@@ -240,3 +240,40 @@ def _alive(pid: int) -> bool:
         return False
     state = Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0] if Path(f"/proc/{pid}/stat").exists() else "X"
     return state != "Z"
+
+
+@pytest.mark.parametrize("endpoint", ["udp/127.0.0.1:7447", "tcp/127.0.0.1", "router"])
+def test_a_zenoh_router_endpoint_that_is_not_tcp_or_tls_with_a_port_is_refused_before_anything_starts(tmp_path, endpoint):
+    proc = subprocess.run(
+        [sys.executable, "-m", "sim_bridge.cli", "run", str(CONFIG / "sitl_headon.toml"), "--out", str(tmp_path / "o"),
+         "--zenoh-router", endpoint],
+        cwd=ROOT, capture_output=True, text=True, timeout=120,
+    )
+    assert proc.returncode == 2 and "--zenoh-router" in proc.stderr, proc.stderr
+    assert not (tmp_path / "o").exists()
+
+
+def test_with_a_router_every_session_is_its_client(tmp_path):
+    import tomllib
+
+    config = headon_variant(tmp_path, start_m=1500.0, duration_s=2.0)
+    endpoint = "tcp/127.0.0.1:%d" % _free_port()
+    run = SwarmRun(config, load_scenario(config), SwarmOptions(out_dir=tmp_path / "run", speedup=5.0, progress=False,
+                                                               zenoh_router=endpoint))
+    with run:
+        run.start()
+        run.wait_ready()
+        run.fly()
+        names = [c.name for c in run.children]
+    assert "router" in names
+    for name in ("zenoh-1.toml", "zenoh-2.toml", "zenoh-sitl.toml"):
+        settings = tomllib.loads((tmp_path / "run" / "logs" / name).read_text())
+        assert settings["mode"] == "client" and settings["connect"] == [endpoint], name
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
