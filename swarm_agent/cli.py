@@ -41,6 +41,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--vehicle", type=int, required=True, help="this aircraft's id in the scenario")
     p.add_argument("--mavlink", help="pymavlink URL of the autopilot (default tcp:127.0.0.1:5760+10*(id-1))")
     p.add_argument("--sysid", type=int, help="autopilot system id (default: the vehicle id)")
+    p.add_argument("--signing-key-file", help="this aircraft's MAVLink 2 signing key (32 bytes or 64 hex digits, "
+                                              "mode 0600); overrides [agent] signing_key_file")
     p.add_argument("--zenoh", help="Zenoh settings file (default: loopback peer mesh of the scenario)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scenario value")
     p.add_argument("--mission-start", type=float, help="swarm time (s) of the trajectories' t = 0")
@@ -60,6 +62,7 @@ def main(argv: list[str] | None = None, peer_filter_factory=None, parser=None) -
     from swarm_agent.transport.mavlink_link import AutopilotSettings
     from swarm_agent.transport.peers import PeerLink
     from swarm_agent.config.scenario import load_scenario
+    from swarm_agent.config.signing_key import read_key_file
     from swarm_agent.timing import use_realtime_priority
     from swarm_agent.config.zenoh_settings import load_zenoh_settings
 
@@ -69,7 +72,11 @@ def main(argv: list[str] | None = None, peer_filter_factory=None, parser=None) -
         raw_agent = dict(scenario.sections.get("agent", {}))
         if args.mission_start is not None:
             raw_agent["mission_start_s"] = args.mission_start
+        key_where = "agent.signing_key_file"
+        if args.signing_key_file is not None:
+            raw_agent["signing_key_file"], key_where = args.signing_key_file, "--signing-key-file"
         settings = AgentSettings.from_dict(raw_agent)
+        key = read_key_file(settings.signing_key_file, key_where) if settings.signing_key_file else None
         check_turn_rate_reachable(scenario, args.vehicle, settings)  # refuse before connecting anything
         check_peer_area_cells(scenario, settings)
         sysid = args.sysid or args.vehicle
@@ -84,7 +91,7 @@ def main(argv: list[str] | None = None, peer_filter_factory=None, parser=None) -
         AutopilotSettings(
             url=args.mavlink or default_mavlink_url(args.vehicle), system_id=sysid,
             telemetry_rate_hz=settings.control_rate_hz, heartbeat_timeout_s=settings.heartbeat_timeout_s,
-            signing_key_hex=settings.signing_key_hex,
+            signing_key=key,
         ),
         scenario.origin,
     )

@@ -27,7 +27,7 @@ class AgentSettings:
     reposition_period_s: float = 1.0  # swarm seconds between moves of the GUIDED target under the aircraft
     publish_rate_hz: float = 20.0
     mission_start_s: float | None = None  # swarm time of the trajectories' t = 0 (None: first engaged tick)
-    signing_key_hex: str | None = None
+    signing_key_file: str | None = None  # this aircraft's MAVLink 2 signing key (config/signing_key.py)
     realtime_priority: int = 0  # 1-99: the control loop's thread runs SCHED_FIFO at this priority (0: normal)
     peer_area_cell_m: float = 0.0  # > 0: peer states keyed by area cells of this side (peers.py); 0: one key each
     turn_response_s: float = 0.58  # roll dead time + lag of ArduPlane 4.6.3's plane model: what [margins] allows for
@@ -36,7 +36,11 @@ class AgentSettings:
         "the turn is asked for as a bank (SET_ATTITUDE_TARGET) only: ArduPlane's GUIDED_CHANGE_HEADING "
         "never lapses and latches until another mode is entered, so an aircraft whose agent stops "
         "would fly that heading without end (docs/mavlink.md, \"Heading holds\")")
-    RETIRED: ClassVar[Mapping[str, str]] = {"setpoint_mode": _HEADING_RETIRED, "heading_lookahead_s": _HEADING_RETIRED}
+    RETIRED: ClassVar[Mapping[str, str]] = {
+        "setpoint_mode": _HEADING_RETIRED, "heading_lookahead_s": _HEADING_RETIRED,
+        "signing_key_hex": "a secret written into the scenario that every aircraft shares; give each aircraft "
+                           "its key in a file of its own: signing_key_file or --signing-key-file (docs/mavlink.md, "
+                           "\"Signing\")"}
 
     @classmethod
     def from_dict(cls, raw: Mapping[str, Any], where: str = "agent") -> "AgentSettings":
@@ -77,11 +81,8 @@ class AgentSettings:
         rt = self.realtime_priority
         if isinstance(rt, bool) or not isinstance(rt, int) or not 0 <= rt <= 99:
             out.append(Violation("realtime_priority", f"{where}.realtime_priority: an integer 0 (off) to 99, got {rt!r}"))
-        if self.signing_key_hex is not None:
-            try:
-                ok = len(bytes.fromhex(self.signing_key_hex)) == 32
-            except (TypeError, ValueError):
-                ok = False
-            if not ok:
-                out.append(Violation("signing_key", f"{where}.signing_key_hex: must be 64 hex digits (32 bytes)"))
+        key_file = self.signing_key_file
+        if key_file is not None and not (isinstance(key_file, str) and key_file):
+            out.append(Violation("signing_key_file", f"{where}.signing_key_file: the path of a key file, "
+                                                     f"got {key_file!r}"))
         return out

@@ -56,7 +56,7 @@ class AutopilotSettings:
     heartbeat_timeout_s: float = 3.0  # wall time without a heartbeat = link lost
     command_timeout_s: float = 1.5
     command_retries: int = 3
-    signing_key_hex: str | None = None  # 64 hex digits = 32-byte MAVLink 2 signing key
+    signing_key: bytes | None = None  # 32-byte MAVLink 2 signing key: signed on the way out, required on the way in
     connect_timeout_s: float = 0.25  # one TCP connection attempt; the control loop waits this at most
 
 
@@ -147,11 +147,8 @@ class AutopilotLink(abc.ABC):
             conn.do_connect = bounded_connect
         self.conn = conn
         self._forget_boot_time()  # the autopilot behind a new connection may have rebooted
-        if s.signing_key_hex:
-            key = bytes.fromhex(s.signing_key_hex)
-            if len(key) != 32:
-                raise ValueError("signing key must be 32 bytes (64 hex digits)")
-            self.conn.setup_signing(key, sign_outgoing=True)
+        if s.signing_key is not None:
+            self.conn.setup_signing(s.signing_key, sign_outgoing=True)
 
     def _forget_boot_time(self) -> None:
         """Forget what is stamped with the autopilot's boot time: its offset and its attitudes."""
