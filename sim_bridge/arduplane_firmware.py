@@ -211,12 +211,15 @@ def check_binary(path: Path) -> Path:
 
 class FirmwareSitl:
     """One firmware process: :meth:`start`, :meth:`connect`, :meth:`stop` (also as a context
-    manager). Its log (standard output and error) is kept after the stop."""
+    manager). Its log (standard output and error) is kept after the stop. ``workdir``: a
+    directory to run in, kept after the stop: its ``eeprom.bin`` keeps the parameters and the
+    signing key for a start with ``wipe=False`` (``-w`` wipes both); None: a temporary one."""
 
-    def __init__(self, options: FirmwareOptions, log_path: Path | None = None) -> None:
+    def __init__(self, options: FirmwareOptions, log_path: Path | None = None, workdir: Path | None = None) -> None:
         self.options = options
         self.log_path = Path(log_path) if log_path is not None else None
-        self.workdir: Path | None = None
+        self.workdir: Path | None = Path(workdir) if workdir is not None else None
+        self._own_workdir = workdir is None
         self.proc: subprocess.Popen | None = None
 
     @property
@@ -228,7 +231,8 @@ class FirmwareSitl:
         defaults = self.options.defaults_path()
         if not defaults.is_file():
             raise FirmwareNotFound(defaults, "defaults file not found")
-        self.workdir = Path(tempfile.mkdtemp(prefix=f"arduplane-{self.options.instance}-"))
+        if self._own_workdir:
+            self.workdir = Path(tempfile.mkdtemp(prefix=f"arduplane-{self.options.instance}-"))
         if self.log_path is None:
             self.log_path = self.workdir.with_name(self.workdir.name + ".log")
         with open(self.log_path, "wb") as log:
@@ -265,7 +269,7 @@ class FirmwareSitl:
                 time.sleep(0.05)
 
     def stop(self, timeout_s: float = 5.0) -> None:
-        """SIGTERM the process group, SIGKILL it after ``timeout_s``; remove the working directory."""
+        """SIGTERM the process group, SIGKILL it after ``timeout_s``; remove a temporary working directory."""
         try:
             if self.proc is not None and self.proc.returncode is None:
                 for sig in (signal.SIGTERM, signal.SIGKILL):
@@ -285,7 +289,7 @@ class FirmwareSitl:
                 except (ProcessLookupError, PermissionError):
                     pass
         finally:
-            if self.workdir is not None:
+            if self.workdir is not None and self._own_workdir:
                 shutil.rmtree(self.workdir, ignore_errors=True)
 
     def __enter__(self) -> "FirmwareSitl":

@@ -36,7 +36,8 @@ def default_zenoh(scenario, vehicle_id: int):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="swarm-agent", description=__doc__)
+    p = argparse.ArgumentParser(prog="swarm-agent", description=__doc__,
+                                epilog="swarm-agent setup-signing --help: give an aircraft its signing key")
     p.add_argument("--config", required=True, help="scenario TOML (with an optional [agent] section)")
     p.add_argument("--vehicle", type=int, required=True, help="this aircraft's id in the scenario")
     p.add_argument("--mavlink", help="pymavlink URL of the autopilot (default tcp:127.0.0.1:5760+10*(id-1))")
@@ -53,6 +54,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None, peer_filter_factory=None, parser=None) -> int:
     """``peer_filter_factory(scenario, vehicle_id, args)`` builds the simulated radio in SITL runs."""
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["setup-signing"]:
+        from swarm_agent.signing_setup import main as setup_signing
+
+        return setup_signing(argv[1:])
     args = (parser or build_parser()).parse_args(argv)
     logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s")
     from swarm_agent.agent import Agent, check_peer_area_cells, check_turn_rate_reachable

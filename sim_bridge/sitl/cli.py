@@ -21,6 +21,8 @@ from sim_bridge.sitl.runner import SitlRunner  # noqa: E402
 from sim_bridge.sitl.truth import TRUTH_RATE_HZ  # noqa: E402
 from swarm_agent.autopilots import arduplane  # noqa: E402
 from swarm_agent.config.agent_settings import AgentSettings  # noqa: E402
+from swarm_agent.config.errors import ConfigError  # noqa: E402
+from swarm_agent.config.signing_key import read_key_file  # noqa: E402
 from swarm_agent.core.frames import GeoOrigin  # noqa: E402
 from swarm_agent.messages import valid_swarm_id  # noqa: E402
 
@@ -96,6 +98,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="Unix time of simulated time 0, shared by all SITLs of a run (default: now)")
     p.add_argument("--signing-key", help="MAVLink 2 signing passphrase (key = SHA-256 of it, as MAVProxy)")
     p.add_argument("--signing-key-hex", help="MAVLink 2 signing key as 64 hex digits")
+    p.add_argument("--signing-key-store",
+                   help="file that keeps the key SETUP_SIGNING sets, as the firmware's storage keeps it: its key "
+                        "(mode 0600) is required from the start, rewritten at each SETUP_SIGNING, removed by an "
+                        "all-zero key; {sysid} is replaced (needed with --count > 1)")
     p.add_argument("--tlog", help="telemetry log path ({sysid} is replaced; suffixed per aircraft if N>1)")
     p.add_argument("--truth-zenoh", action="store_true", help="publish ground truth on Zenoh")
     p.add_argument("--zenoh-config", help="Zenoh JSON5 configuration file (implies --truth-zenoh)")
@@ -119,6 +125,20 @@ def _signing_key(args) -> bytes | None:
     return None
 
 
+def _stored_key(args, sysid: int) -> tuple[str | None, bytes | None]:
+    """(the aircraft's key store, the key in it) for --signing-key-store."""
+    template = args.signing_key_store
+    if not template:
+        return None, None
+    if args.count > 1 and "{sysid}" not in template:
+        raise SystemExit("--signing-key-store needs {sysid} in its path with --count > 1")
+    path = template.replace("{sysid}", str(sysid))
+    try:
+        return path, read_key_file(path, "--signing-key-store") if os.path.exists(path) else None
+    except ConfigError as exc:
+        raise SystemExit(str(exc)) from None
+
+
 def _tlog_path(template: str | None, sysid: int, count: int) -> str | None:
     if not template:
         return None
@@ -136,6 +156,8 @@ def vehicle_configs(args) -> list[VehicleConfig]:
     if len(args.endpoint) > args.count or len(args.start) > args.count:
         raise SystemExit("more --endpoint/--start options than aircraft")
     key = _signing_key(args)
+    if key is not None and args.signing_key_store:
+        raise SystemExit("--signing-key-store keeps the key SETUP_SIGNING sets: not with --signing-key(-hex)")
     if len(args.sysid) > 1 and len(args.sysid) != args.count:
         raise SystemExit(f"--sysid given {len(args.sysid)} times for {args.count} aircraft: once, or once per aircraft")
     if len(set(args.sysid)) != len(args.sysid):
@@ -149,6 +171,7 @@ def vehicle_configs(args) -> list[VehicleConfig]:
         if not 1 <= sysid <= 255:
             raise SystemExit(f"system id {sysid} outside 1..255")
         start = args.start[k] if k < len(args.start) else [0.0, 0.0]
+        store, stored_key = _stored_key(args, sysid)
         configs.append(VehicleConfig(
             sysid=sysid, home=args.home, swarm_origin=args.swarm_origin,
             start_east_m=start[0], start_north_m=start[1],
@@ -161,7 +184,7 @@ def vehicle_configs(args) -> list[VehicleConfig]:
             guided_timeout_s=args.guided_timeout, initial_mode=args.mode, armed=args.armed,
             ground_start=args.ground_start,
             endpoint=args.endpoint[k] if k < len(args.endpoint) else default_endpoint(args.instance + k),
-            signing_key=key, tlog_path=_tlog_path(args.tlog, sysid, args.count)))
+            signing_key=stored_key or key, signing_key_store=store, tlog_path=_tlog_path(args.tlog, sysid, args.count)))
     return configs
 
 

@@ -40,6 +40,7 @@ class VehicleConfig:
     ground_start: bool = False  # on the ground at home, disarmed, ready to arm after 23 s (flight.py)
     endpoint: str = default_endpoint(0)
     signing_key: bytes | None = None
+    signing_key_store: str | None = None  # where SETUP_SIGNING's key is kept across restarts (the firmware's storage)
     tlog_path: str | None = None
 
     @property

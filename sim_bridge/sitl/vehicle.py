@@ -11,6 +11,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable
+from pathlib import Path
 
 from sim_bridge.sitl import commands, services, streams, telemetry
 from sim_bridge.sitl.clock import SimClock
@@ -22,6 +23,7 @@ from sim_bridge.sitl.tlog import Tlog
 from sim_bridge.sitl.transport import (Endpoint, RxStats, SigningConfig, StatsLog, mavlink,
                                       signing_timestamp_now)
 from sim_bridge.sitl.truth import TruthState
+from swarm_agent.config.signing_key import write_key_file
 from swarm_agent.core.frames import heading_cw_from_north_to_phi
 
 log = logging.getLogger("sitl.vehicle")
@@ -182,9 +184,16 @@ class Vehicle:
 
     def _on_setup_signing(self, msg) -> None:
         """As ArduPilot: a key (all zeros: none) from now on required on input and put on output.
-        Kept for the life of the process (ArduPilot keeps it in its parameter storage)."""
+        Kept in the key store when there is one (ArduPilot keeps it in its storage), else for the
+        life of the process."""
         key = bytes(msg.secret_key)
         signing = SigningConfig(key) if any(key) else None
+        store = self.config.signing_key_store
+        if store is not None:
+            if signing is not None:
+                write_key_file(store, key)
+            else:
+                Path(store).unlink(missing_ok=True)
         self.endpoint.set_signing(signing, msg.initial_timestamp)
         self.enc.signing.secret_key = key if signing is not None else None
         self.enc.signing.sign_outgoing = signing is not None
