@@ -49,7 +49,9 @@ class KeyedAutopilot:
             options = FirmwareOptions(firmware_binary(), instance=free_instance(50), speedup=SPEEDUP, sysid=SYSID,
                                       wipe=self.starts == 1)
             self._firmware = FirmwareSitl(options, log_path=log, workdir=workdir).start()
-            self._firmware.connect().close()  # it runs once SERIAL0 has been connected to
+            ground = self._firmware.connect()  # it runs once SERIAL0 has been connected to
+            ground.recv_match(type="HEARTBEAT", blocking=True, timeout=WALL_CAP_S)  # closed before, it waits again
+            ground.close()
             self.trusted = self._firmware.url
             self.companion = f"tcp:127.0.0.1:{options.companion_port}"
             self.other = f"tcp:127.0.0.1:{options.companion_port + 1}"

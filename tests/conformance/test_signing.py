@@ -1,5 +1,6 @@
 """Conformance of MAVLink 2 signing: a key set with SETUP_SIGNING on the companion's link, then
-required there on every command and put on what the autopilot sends.
+required there on every command and put on what the autopilot sends; and kept across a restart
+(the firmware's storage, our SITL's key store).
 
 The firmware is asked on SERIAL1, the companion computer's port: ArduPilot always accepts
 unsigned input on channel 0 (SERIAL0), which it takes to be a private link.
@@ -8,6 +9,7 @@ unsigned input on channel 0 (SERIAL0), which it takes to be a private link.
 from __future__ import annotations
 
 import hashlib
+import time
 
 import pytest
 from pymavlink import mavutil
@@ -17,6 +19,7 @@ from sim_bridge.arduplane_firmware import FirmwareOptions, FirmwareSitl, free_in
 from tests.conformance.autopilot_client import AutopilotClient, Timeout
 from tests.conformance.conftest import SPEEDUP, SYSID, start_our_sitl
 from tests.firmware import firmware_binary
+from tests.keyed_autopilot import AUTOPILOTS, KeyedAutopilot
 
 COMPANION = 191  # MAV_COMP_ID_ONBOARD_COMPUTER
 KEY = hashlib.sha256(b"conformance").digest()
@@ -103,3 +106,25 @@ def test_after_setup_signing_only_commands_signed_with_the_key_are_taken(compani
     assert _answered(companion)
     heartbeat = companion.heartbeat()
     assert heartbeat._signed  # and what it sends is signed
+
+
+@pytest.mark.parametrize("kind", AUTOPILOTS)
+def test_the_key_is_kept_across_a_restart(kind, tmp_path):
+    autopilot = KeyedAutopilot(kind, tmp_path).start()
+    try:
+        trusted = autopilot.client(autopilot.trusted, source_component=mavlink.MAV_COMP_ID_MISSIONPLANNER)
+        trusted.heartbeat()
+        trusted.conn.mav.setup_signing_send(SYSID, mavlink.MAV_COMP_ID_AUTOPILOT1, list(KEY),
+                                            (int(time.time()) * 1_000_000 - SIGNING_EPOCH_US) // 10)
+        trusted.conn.setup_signing(KEY, sign_outgoing=True)
+        assert trusted.heartbeat()._signed  # taken
+        trusted.close()
+        autopilot.restart()
+        signed, unsigned = autopilot.client(autopilot.companion, KEY), autopilot.client(autopilot.other)
+        assert signed.heartbeat()._signed
+        assert not unsigned.answered()
+        unsigned.close()
+        assert signed.answered()
+        signed.close()
+    finally:
+        autopilot.stop()
