@@ -256,7 +256,9 @@ class Agent:
     def check_failsafes(self) -> None:
         if not self.autopilot.link_alive:
             if self.telemetry is not None or self.phase is not Phase.WAITING:
-                self._enter(Phase.LINK_LOST, f"no heartbeat for {self.settings.heartbeat_timeout_s:g} s")
+                refused = self.autopilot.counters["bad_signature"]  # e.g. the autopilot was given another key
+                self._enter(Phase.LINK_LOST, f"no heartbeat for {self.settings.heartbeat_timeout_s:g} s"
+                            + (f" ({refused} frames so far failed our signing key)" if refused else ""))
             return
         if self.phase is Phase.LINK_LOST:  # until positions flow again the state is stale
             self._enter(Phase.TELEMETRY_STALE if self.aux is not None else Phase.WAITING, "heartbeat back")

@@ -49,8 +49,14 @@ class KeyedAutopilot:
             options = FirmwareOptions(firmware_binary(), instance=free_instance(50), speedup=SPEEDUP, sysid=SYSID,
                                       wipe=self.starts == 1)
             self._firmware = FirmwareSitl(options, log_path=log, workdir=workdir).start()
-            ground = self._firmware.connect()  # it runs once SERIAL0 has been connected to
-            ground.recv_match(type="HEARTBEAT", blocking=True, timeout=WALL_CAP_S)  # closed before, it waits again
+            # it runs once SERIAL0 has been connected to, and waits again if that closes before its
+            # start-up is over: its heartbeats say CALIBRATING until then (measured), STANDBY after
+            ground = self._firmware.connect()
+            deadline = time.monotonic() + WALL_CAP_S
+            while time.monotonic() < deadline:
+                m = ground.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5)
+                if m is not None and m.system_status == mavlink.MAV_STATE_STANDBY:
+                    break
             ground.close()
             self.trusted = self._firmware.url
             self.companion = f"tcp:127.0.0.1:{options.companion_port}"

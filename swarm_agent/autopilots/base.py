@@ -21,6 +21,7 @@ class ErrorKind(enum.Enum):
     REFUSED = "refused"  # the autopilot answered, with anything but ACCEPTED
     TIMED_OUT = "timed out"  # no answer in time
     NO_LINK = "no link"  # nothing to send through: not connected, or no autopilot heard
+    BAD_SIGNATURE = "bad signature"  # the autopilot is heard, but not signed with our key
 
 
 class AutopilotError(RuntimeError):

@@ -176,15 +176,25 @@ class AutopilotLink(abc.ABC):
         return last is not None and time.monotonic() - last < self.settings.heartbeat_timeout_s
 
     def wait_heartbeat(self, timeout_s: float) -> None:
+        """Until the first heartbeat; AutopilotError BAD_SIGNATURE if what came instead failed our
+        signing key (signed with another key, or not signed), NO_LINK if nothing came."""
         deadline = time.monotonic() + timeout_s
+        refused = self.counters["bad_signature"]
         while time.monotonic() < deadline:
             self.poll(timeout_s=min(0.2, max(0.0, deadline - time.monotonic())))
             if self.last_heartbeat_wall_s is not None:
                 return
-        raise AutopilotError(
-            ErrorKind.NO_LINK,
-            f"no heartbeat from system {self.settings.system_id} on {self.settings.url} within {timeout_s:g} s",
-        )
+        where = f"system {self.settings.system_id} on {self.settings.url}"
+        refused = self.counters["bad_signature"] - refused
+        if refused:
+            other_key = self.conn is not None and self.conn.mav.signing.badsig_count > 0
+            raise AutopilotError(
+                ErrorKind.BAD_SIGNATURE,
+                f"no heartbeat from {where} within {timeout_s:g} s: {refused} frames refused, "
+                + ("signed with another key than ours" if other_key else
+                   "not signed, while we sign (the autopilot has no key: set it up with swarm-agent setup-signing)"),
+            )
+        raise AutopilotError(ErrorKind.NO_LINK, f"no heartbeat from {where} within {timeout_s:g} s")
 
     # --- receiving ---------------------------------------------------------------------
 
@@ -236,7 +246,7 @@ class AutopilotLink(abc.ABC):
         of now) for ``_telemetry``, once the ATTITUDE of its instant may have been read too."""
         kind = msg.get_type()
         if kind == "BAD_DATA":
-            self.counters["bad_data"] += 1
+            self.counters["bad_signature" if msg.reason == "Invalid signature" else "bad_data"] += 1
             return None
         if kind == "COMMAND_LONG":  # from a ground station (its own system id), routed to us
             command = codec.operator_command(msg, self.settings.system_id, self.settings.component_id)

@@ -1,0 +1,91 @@
+"""The agent's autopilot link with MAVLink 2 signing, over real sockets, on the firmware (the
+companion's SERIAL1) and on our SITL: with the autopilot's key it is heard and its commands are
+taken while a second client's unsigned or wrongly signed ones are not; with another key, or a
+key the autopilot does not have, it fails at start-up with BAD_SIGNATURE instead of flying."""
+
+from __future__ import annotations
+
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from swarm_agent.autopilots.arduplane import ArduPlane
+from swarm_agent.autopilots.base import AutopilotError, ErrorKind
+from swarm_agent.core.frames import GeoOrigin
+from swarm_agent.transport.mavlink_link import AutopilotSettings
+from tests.keyed_autopilot import AUTOPILOTS, SYSID, KeyedAutopilot
+
+KEY = bytes(range(1, 33))
+WRONG_KEY = bytes(range(2, 34))
+HEARTBEAT_WAIT_S = 10.0
+
+
+@pytest.fixture(params=AUTOPILOTS)
+def autopilot(request, tmp_path):
+    ap = KeyedAutopilot(request.param, tmp_path).start()
+    try:
+        yield ap
+    finally:
+        ap.stop()
+
+
+def _keyed(autopilot: KeyedAutopilot) -> KeyedAutopilot:
+    trusted = autopilot.client(autopilot.trusted, source_component=mavlink.MAV_COMP_ID_MISSIONPLANNER)
+    trusted.heartbeat()
+    trusted.conn.mav.setup_signing_send(SYSID, mavlink.MAV_COMP_ID_AUTOPILOT1, list(KEY), 0)
+    trusted.conn.setup_signing(KEY, sign_outgoing=True)
+    assert trusted.heartbeat()._signed
+    trusted.close()
+    return autopilot
+
+
+def _link(autopilot: KeyedAutopilot, key: bytes | None) -> ArduPlane:
+    link = ArduPlane(AutopilotSettings(url=autopilot.companion, system_id=SYSID, signing_key=key),
+                     GeoOrigin(51.5, -0.1, 50.0))
+    link.open()
+    return link
+
+
+def test_a_link_with_the_autopilots_key_is_heard_and_its_commands_taken(autopilot):
+    link = _link(_keyed(autopilot), KEY)
+    try:
+        link.wait_heartbeat(HEARTBEAT_WAIT_S)
+        link.request_streams()  # each SET_MESSAGE_INTERVAL until ACCEPTED
+        assert link.read_parameter("SYSID_THISMAV") == SYSID
+        assert link.counters["bad_signature"] == 0
+    finally:
+        link.close()
+
+
+@pytest.mark.parametrize("other_key", [None, WRONG_KEY], ids=["unsigned", "wrongly signed"])
+def test_a_second_clients_command_not_signed_with_the_key_is_refused_while_the_links_are_taken(autopilot, other_key):
+    link = _link(_keyed(autopilot), KEY)
+    other = autopilot.client(autopilot.other, other_key, source_component=mavlink.MAV_COMP_ID_MISSIONPLANNER)
+    try:
+        link.wait_heartbeat(HEARTBEAT_WAIT_S)
+        assert not other.answered()
+        link.request_streams()
+    finally:
+        other.close()
+        link.close()
+
+
+def test_a_link_with_another_key_fails_at_start_up_with_bad_signature(autopilot):
+    link = _link(_keyed(autopilot), WRONG_KEY)
+    try:
+        with pytest.raises(AutopilotError) as raised:
+            link.wait_heartbeat(HEARTBEAT_WAIT_S)
+    finally:
+        link.close()
+    assert raised.value.kind is ErrorKind.BAD_SIGNATURE
+    assert "signed with another key than ours" in str(raised.value)
+
+
+def test_a_link_that_signs_fails_at_start_up_when_the_autopilot_has_no_key(autopilot):
+    link = _link(autopilot, KEY)
+    try:
+        with pytest.raises(AutopilotError) as raised:
+            link.wait_heartbeat(HEARTBEAT_WAIT_S)
+    finally:
+        link.close()
+    assert raised.value.kind is ErrorKind.BAD_SIGNATURE
+    assert "not signed, while we sign" in str(raised.value)
