@@ -325,6 +325,38 @@ def test_system_ids_that_do_not_fit_the_aircraft_are_refused(sysids, message):
         vehicle_configs(build_parser().parse_args(argv))
 
 
+def test_each_aircraft_starts_with_the_key_in_its_key_store(tmp_path):
+    from sim_bridge.sitl.cli import build_parser, vehicle_configs
+    from swarm_agent.config.signing_key import write_key_file
+
+    key = bytes(range(1, 33))
+    write_key_file(tmp_path / "4.key", key)
+    configs = vehicle_configs(build_parser().parse_args(
+        ["--count", "2", "--sysid", "4", "--signing-key-store", str(tmp_path / "{sysid}.key")]))
+    assert [(c.signing_key, c.signing_key_store) for c in configs] == [
+        (key, str(tmp_path / "4.key")), (None, str(tmp_path / "5.key"))]
+
+
+@pytest.mark.parametrize("argv, message", [(["--signing-key", "pass"], "not with --signing-key"),
+                                           (["--count", "2"], "needs {sysid}")])
+def test_a_key_store_beside_another_key_or_shared_by_aircraft_is_refused(tmp_path, argv, message):
+    from sim_bridge.sitl.cli import build_parser, vehicle_configs
+
+    with pytest.raises(SystemExit, match=message):
+        vehicle_configs(build_parser().parse_args([*argv, "--signing-key-store", str(tmp_path / "store.key")]))
+
+
+def test_a_key_store_others_may_read_is_refused(tmp_path):
+    from sim_bridge.sitl.cli import build_parser, vehicle_configs
+    from swarm_agent.config.signing_key import write_key_file
+
+    store = tmp_path / "store.key"
+    write_key_file(store, bytes(range(1, 33)))
+    store.chmod(0o644)
+    with pytest.raises(SystemExit, match=r"--signing-key-store: .* may be read or written by group or others"):
+        vehicle_configs(build_parser().parse_args(["--signing-key-store", str(store)]))
+
+
 @pytest.mark.parametrize("swarm_id", ["a b", "a/b", "s*", ""])
 def test_a_swarm_id_that_is_not_one_key_chunk_is_refused(swarm_id, capsys):
     from sim_bridge.sitl.cli import build_parser
