@@ -669,6 +669,15 @@ def test_no_heartbeat_for_the_heartbeat_timeout_is_link_lost():
     assert f.agent.phase is Phase.LINK_LOST
 
 
+def test_a_link_lost_to_frames_failing_our_signing_key_says_so(caplog):
+    f = Flight().engaged()
+    f.autopilot.counters["bad_signature"] = 12  # e.g. the autopilot was given another key in flight
+    with caplog.at_level("WARNING", logger="swarm_agent"):
+        f.lose_link()
+    assert f.agent.phase is Phase.LINK_LOST
+    assert "(12 frames so far failed our signing key)" in caplog.text
+
+
 def test_while_the_link_is_lost_the_last_state_stays_on_the_air_at_the_publish_rate_flagged():
     f = Flight().engaged()
     f.lose_link()

@@ -77,3 +77,12 @@ def test_a_key_not_taken_is_an_autopilot_error_and_kept_beside_the_key_file(auto
     assert not key_file.exists()
     assert key_file_mode(tmp_path / "another.key.new") == 0o600
     assert _answered(autopilot, read_key_file(keyed))
+
+
+def test_a_key_for_an_autopilot_that_requires_another_is_sent_signed_with_the_current_key_file(autopilot, tmp_path):
+    held = tmp_path / "held.key"
+    assert _setup(autopilot.trusted, held) == EXIT_OK
+    key_file = tmp_path / "aircraft.key"
+    assert _setup(autopilot.companion, key_file, "--current-key-file", str(held)) == EXIT_OK
+    assert not _answered(autopilot, read_key_file(held))
+    assert _answered(autopilot, read_key_file(key_file))
