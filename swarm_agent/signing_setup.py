@@ -125,7 +125,11 @@ def main(argv: list[str] | None = None) -> int:
     fresh = old is None or args.new
     key = new_key() if fresh else old
     if fresh:
-        write_key_file(pending, key)
+        try:
+            write_key_file(pending, key)
+        except OSError as exc:
+            print(f"error: --key-file: cannot write {pending}: {exc.strerror or exc}", file=sys.stderr)
+            return EXIT_CONFIG
     try:
         sysid = setup_signing(SigningSetup(args.mavlink, key, current if current is not None else old,
                                            args.sysid, args.timeout))

@@ -8,7 +8,7 @@ import pytest
 
 from swarm_agent import cli
 from swarm_agent.config.signing_key import read_key_file, write_key_file
-from swarm_agent.exit_codes import EXIT_AUTOPILOT, EXIT_OK
+from swarm_agent.exit_codes import EXIT_AUTOPILOT, EXIT_CONFIG, EXIT_OK
 from tests.keyed_autopilot import AUTOPILOTS, KeyedAutopilot, key_file_mode
 
 OTHER_KEY = bytes(range(100, 132))
@@ -86,3 +86,9 @@ def test_a_key_for_an_autopilot_that_requires_another_is_sent_signed_with_the_cu
     assert _setup(autopilot.companion, key_file, "--current-key-file", str(held)) == EXIT_OK
     assert not _answered(autopilot, read_key_file(held))
     assert _answered(autopilot, read_key_file(key_file))
+
+
+def test_a_key_file_that_cannot_be_written_is_refused_before_anything_is_sent(tmp_path, capsys):
+    key_file = tmp_path / "absent-directory" / "aircraft.key"
+    assert _setup("tcp:127.0.0.1:9", key_file) == EXIT_CONFIG
+    assert "error: --key-file: cannot write" in capsys.readouterr().err
