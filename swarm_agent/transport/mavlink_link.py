@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import abc
 import contextlib
+import hashlib
 import logging
 import math
 import socket
@@ -45,6 +46,20 @@ from swarm_agent.messages import Setpoint, Telemetry  # noqa: E402
 log = logging.getLogger(__name__)
 
 ATTITUDE_HISTORY = 32  # the ATTITUDEs kept to pair positions with (1.6 s at 20 Hz)
+
+SIGNATURE_FAULTS = {
+    "unsigned": "not signed, while we sign (the autopilot has no key: set it up with swarm-agent setup-signing)",
+    "other key": "signed with another key than ours",
+    "stale": "signed with our key, but its timestamps are more than a minute behind ours or go back (an "
+             "autopilot without GPS time yet, its clock where it last saved it)",
+}
+
+
+def signature_fault(frame: bytes, key: bytes) -> str:
+    """Why pymavlink refused ``frame`` as badly signed when signing with ``key`` (SIGNATURE_FAULTS)."""
+    if frame[0] != mavlink.PROTOCOL_MARKER_V2 or not frame[2] & mavlink.MAVLINK_IFLAG_SIGNED:
+        return "unsigned"
+    return "stale" if hashlib.sha256(key + bytes(frame[:-6])).digest()[:6] == bytes(frame[-6:]) else "other key"
 
 
 @dataclass(frozen=True)
@@ -93,6 +108,7 @@ class AutopilotLink(abc.ABC):
         self.guided_target: GuidedTarget | None = None  # the last POSITION_TARGET_GLOBAL_INT
         self.wind_en_m_s: tuple[float, float] = (0.0, 0.0)  # the last WIND (none heard: calm)
         self._operator_commands: list[OperatorCommand] = []
+        self.signature_fault: str | None = None  # why the last frame failed our key (SIGNATURE_FAULTS)
 
     @abc.abstractmethod
     def heartbeat_status(self, heartbeat) -> AutopilotStatus:
@@ -187,13 +203,8 @@ class AutopilotLink(abc.ABC):
         where = f"system {self.settings.system_id} on {self.settings.url}"
         refused = self.counters["bad_signature"] - refused
         if refused:
-            other_key = self.conn is not None and self.conn.mav.signing.badsig_count > 0
-            raise AutopilotError(
-                ErrorKind.BAD_SIGNATURE,
-                f"no heartbeat from {where} within {timeout_s:g} s: {refused} frames refused, "
-                + ("signed with another key than ours" if other_key else
-                   "not signed, while we sign (the autopilot has no key: set it up with swarm-agent setup-signing)"),
-            )
+            raise AutopilotError(ErrorKind.BAD_SIGNATURE, f"no heartbeat from {where} within {timeout_s:g} s: "
+                                 f"{refused} frames refused, the last {SIGNATURE_FAULTS[self.signature_fault]}")
         raise AutopilotError(ErrorKind.NO_LINK, f"no heartbeat from {where} within {timeout_s:g} s")
 
     # --- receiving ---------------------------------------------------------------------
@@ -246,7 +257,11 @@ class AutopilotLink(abc.ABC):
         of now) for ``_telemetry``, once the ATTITUDE of its instant may have been read too."""
         kind = msg.get_type()
         if kind == "BAD_DATA":
-            self.counters["bad_signature" if msg.reason == "Invalid signature" else "bad_data"] += 1
+            if msg.reason == "Invalid signature" and self.settings.signing_key is not None:
+                self.counters["bad_signature"] += 1
+                self.signature_fault = signature_fault(msg.data, self.settings.signing_key)
+            else:
+                self.counters["bad_data"] += 1
             return None
         if kind == "COMMAND_LONG":  # from a ground station (its own system id), routed to us
             command = codec.operator_command(msg, self.settings.system_id, self.settings.component_id)

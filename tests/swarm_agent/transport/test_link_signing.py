@@ -1,9 +1,14 @@
 """The agent's autopilot link with MAVLink 2 signing, over real sockets, on the firmware (the
 companion's SERIAL1) and on our SITL: with the autopilot's key it is heard and its commands are
-taken while a second client's unsigned or wrongly signed ones are not; with another key, or a
-key the autopilot does not have, it fails at start-up with BAD_SIGNATURE instead of flying."""
+taken while a second client's unsigned or wrongly signed ones are not; with another key, a key
+the autopilot does not have, or an autopilot whose clock is behind, it fails at start-up with
+BAD_SIGNATURE saying which, instead of flying."""
 
 from __future__ import annotations
+
+import socket
+import threading
+import time
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -89,3 +94,41 @@ def test_a_link_that_signs_fails_at_start_up_when_the_autopilot_has_no_key(autop
         link.close()
     assert raised.value.kind is ErrorKind.BAD_SIGNATURE
     assert "not signed, while we sign" in str(raised.value)
+
+
+def test_a_link_to_an_autopilot_whose_signatures_are_behind_its_clock_fails_saying_so():
+    """An autopilot, signing with our key, whose clock is two minutes behind ours (one without GPS
+    time yet resumes where it last saved its clock): pymavlink takes no new stream a minute behind."""
+    stop = threading.Event()
+    with socket.socket() as server:
+        server.bind(("127.0.0.1", 0))
+        server.listen(1)
+
+        def autopilot():
+            conn, _ = server.accept()
+            encoder = mavlink.MAVLink(None, SYSID, mavlink.MAV_COMP_ID_AUTOPILOT1)
+            encoder.signing.secret_key, encoder.signing.sign_outgoing = KEY, True
+            encoder.signing.timestamp = int((time.time() - 1_420_070_400 - 120) * 100_000)
+            heartbeat = mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_FIXED_WING, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                                                          0, 0, mavlink.MAV_STATE_STANDBY, 3)
+            with conn:
+                while not stop.wait(0.05):
+                    try:
+                        conn.sendall(heartbeat.pack(encoder))
+                    except OSError:  # the link closed first
+                        return
+
+        thread = threading.Thread(target=autopilot, daemon=True)
+        thread.start()
+        link = ArduPlane(AutopilotSettings(url=f"tcp:127.0.0.1:{server.getsockname()[1]}", system_id=SYSID,
+                                           signing_key=KEY), GeoOrigin(51.5, -0.1, 50.0))
+        link.open()
+        try:
+            with pytest.raises(AutopilotError) as raised:
+                link.wait_heartbeat(2.0)
+        finally:
+            link.close()
+            stop.set()
+            thread.join()
+    assert raised.value.kind is ErrorKind.BAD_SIGNATURE
+    assert "signed with our key, but its timestamps are more than a minute behind ours" in str(raised.value)
