@@ -77,6 +77,16 @@ def test_a_firmware_that_exits_is_reported_with_its_log(tmp_path):
     assert not sitl.workdir.exists()
 
 
+def test_a_working_directory_given_is_kept_after_the_stop(tmp_path):
+    workdir = tmp_path / "aircraft"
+    workdir.mkdir()
+    sitl = FirmwareSitl(FirmwareOptions(Path("/bin/false"), defaults=FIRMWARE.parent / "plane.parm"),
+                        log_path=tmp_path / "false.log", workdir=workdir).start()
+    sitl.proc.wait(timeout=30)
+    sitl.stop()
+    assert sitl.workdir == workdir and workdir.is_dir()
+
+
 def _processes_in_group(pgid: int) -> list[int]:
     out = []
     for entry in os.listdir("/proc"):
