@@ -227,13 +227,15 @@ def make_agent(scenario, vehicle_id: int, settings, mavlink_url: str, zenoh_sett
     from swarm_agent.agent import Agent
     from swarm_agent.autopilots.arduplane import ArduPlane
     from swarm_agent.transport.mavlink_link import AutopilotSettings
+    from swarm_agent.config.signing_key import read_key_file
     from swarm_agent.core.frames import GeoOrigin
     from swarm_agent.transport.peers import PeerLink
 
     o = scenario.origin
+    key = read_key_file(settings.signing_key_file) if settings.signing_key_file else None
     autopilot = ArduPlane(
         AutopilotSettings(url=mavlink_url, system_id=vehicle_id, telemetry_rate_hz=settings.control_rate_hz,
-                          heartbeat_timeout_s=settings.heartbeat_timeout_s),
+                          heartbeat_timeout_s=settings.heartbeat_timeout_s, signing_key=key),
         GeoOrigin(o.lat_deg, o.lon_deg, o.alt_m),
     )
     peers = PeerLink(zenoh_settings, settings.swarm_id, vehicle_id)

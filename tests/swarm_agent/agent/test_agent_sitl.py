@@ -1,4 +1,5 @@
-"""The agent against a real SITL subprocess: engaging, tracking, setpoint modes, start-up checks, frames.
+"""The agent against a real SITL subprocess: engaging, tracking, setpoint modes, start-up checks, frames,
+signing.
 
 Trajectory time is simulated time (the SITL's ``--start-epoch`` is the agent's mission start),
 so every assertion is on simulated time or on state, never on wall-clock speed.
@@ -15,6 +16,7 @@ import pytest
 
 from swarm_agent.messages import PeerStatus, Setpoint
 from swarm_agent.config.errors import ConfigError
+from swarm_agent.config.signing_key import write_key_file
 from tests.swarm_agent.agent.conftest import PYTHON, R_B_M, REPO, VEHICLE_1, write_scenario
 from swarm_agent.autopilots import arduplane
 from tests.sim_bridge.sitl.sitl_harness import mavlink
@@ -65,6 +67,22 @@ def test_agent_switches_to_guided_and_streams_setpoints(flight):
     assert not last.status & (PeerStatus.NOT_COMMANDING | PeerStatus.TELEMETRY_STALE | PeerStatus.AUTOPILOT_LINK_LOST)
     assert math.dist(last.aux_position_m, last.position_m) > 1.0
 
+
+
+def test_an_agent_signing_with_its_aircrafts_key_flies_while_unsigned_commands_are_dropped(flight, tmp_path):
+    key = bytes(range(7, 39))
+    write_key_file(tmp_path / "aircraft.key", key)
+    f = flight(speedup=5.0, agent={"signing_key_file": str(tmp_path / "aircraft.key")},
+               sitl_extra=("--signing-key-hex", key.hex()))
+    f.wait_phase("ENGAGED")
+    gcs = f.gcs()  # reads the aircraft's signed frames, cannot sign its own
+    n0 = f.setpoints()
+    gcs.mav.command_long_send(gcs.sysid, 1, mavlink.MAV_CMD_DO_SET_MODE, 0, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                              arduplane.MODE_NUMBERS["MANUAL"], 0, 0, 0, 0, 0)
+    gcs.sleep_sim(2.0)
+    assert gcs.recv_type("HEARTBEAT").custom_mode == GUIDED  # the unsigned mode change was dropped
+    assert f.setpoints() > n0 and f.agent.phase.name == "ENGAGED"
+    assert f.inspect(lambda a: a.autopilot.counters["bad_signature"]) == 0
 
 def test_single_aircraft_follows_its_straight_track(flight):
     """Batch reference (swarm-sim batch, same scenario): error last exceeds r_B at t = 80 s."""
