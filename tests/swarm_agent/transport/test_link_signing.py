@@ -1,11 +1,13 @@
 """The agent's autopilot link with MAVLink 2 signing, over real sockets, on the firmware (the
 companion's SERIAL1) and on our SITL: with the autopilot's key it is heard and its commands are
-taken while a second client's unsigned or wrongly signed ones are not; with another key, a key
+taken (the firmware in flight banks as it asks) while a second client's unsigned or wrongly
+signed ones are not; with another key, a key
 the autopilot does not have, or an autopilot whose clock is behind, it fails at start-up with
 BAD_SIGNATURE saying which, instead of flying."""
 
 from __future__ import annotations
 
+import math
 import socket
 import threading
 import time
@@ -13,9 +15,11 @@ import time
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from sim_bridge.arduplane_firmware import bring_up
 from swarm_agent.autopilots.arduplane import ArduPlane
 from swarm_agent.autopilots.base import AutopilotError, ErrorKind
 from swarm_agent.core.frames import GeoOrigin
+from swarm_agent.messages import Setpoint
 from swarm_agent.transport.mavlink_link import AutopilotSettings
 from tests.keyed_autopilot import AUTOPILOTS, SYSID, KeyedAutopilot
 
@@ -59,6 +63,33 @@ def test_a_link_with_the_autopilots_key_is_heard_and_its_commands_taken(autopilo
         assert link.counters["bad_signature"] == 0
     finally:
         link.close()
+
+
+def test_the_firmware_in_flight_engages_and_banks_as_the_signed_link_asks(tmp_path):
+    autopilot = _keyed(KeyedAutopilot("arduplane", tmp_path).start())
+    ground = autopilot.client(autopilot.trusted, source_component=mavlink.MAV_COMP_ID_MISSIONPLANNER)
+    link = None
+    try:
+        bring_up(ground.conn, sysid=SYSID)  # SERIAL0: unsigned is taken there, the key or not
+        link = _link(autopilot, KEY)
+        link.wait_heartbeat(HEARTBEAT_WAIT_S)
+        link.request_streams()
+        link.engage_guided()
+        link.hold_speed_and_altitude(22.0, 60.0)
+        right_bank = Setpoint(0, -0.15, math.radians(25.0), 22.0, 60.0)
+        samples = []
+        deadline = time.monotonic() + 30.0
+        while time.monotonic() < deadline and (len(samples) < 2 or samples[-1].swarm_time_s - samples[0].swarm_time_s < 5.0):
+            link.send_setpoint(right_bank)
+            samples += link.poll(timeout_s=0.05)
+        assert samples and samples[-1].guided
+        assert samples[-1].turn_rate_rad_s < -0.05  # turning right (clockwise), as banked
+        assert link.counters["bad_signature"] == 0
+    finally:
+        if link is not None:
+            link.close()
+        ground.close()
+        autopilot.stop()
 
 
 @pytest.mark.parametrize("other_key", [None, WRONG_KEY], ids=["unsigned", "wrongly signed"])
