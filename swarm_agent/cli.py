@@ -36,11 +36,14 @@ def default_zenoh(scenario, vehicle_id: int):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="swarm-agent", description=__doc__)
+    p = argparse.ArgumentParser(prog="swarm-agent", description=__doc__,
+                                epilog="swarm-agent setup-signing --help: give an aircraft its signing key")
     p.add_argument("--config", required=True, help="scenario TOML (with an optional [agent] section)")
     p.add_argument("--vehicle", type=int, required=True, help="this aircraft's id in the scenario")
     p.add_argument("--mavlink", help="pymavlink URL of the autopilot (default tcp:127.0.0.1:5760+10*(id-1))")
     p.add_argument("--sysid", type=int, help="autopilot system id (default: the vehicle id)")
+    p.add_argument("--signing-key-file", help="this aircraft's MAVLink 2 signing key (32 bytes or 64 hex digits, "
+                                              "mode 0600); overrides [agent] signing_key_file")
     p.add_argument("--zenoh", help="Zenoh settings file (default: loopback peer mesh of the scenario)")
     p.add_argument("--peer-key", help="this vehicle's secret peer-state key (vehicle-<id>.key, mode 600)")
     p.add_argument("--peer-roster", help="the swarm's public peer-state keys (roster.toml), re-read when it changes")
@@ -53,6 +56,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None, peer_filter_factory=None, parser=None) -> int:
     """``peer_filter_factory(scenario, vehicle_id, args)`` builds the simulated radio in SITL runs."""
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["setup-signing"]:
+        from swarm_agent.signing_setup import main as setup_signing
+
+        return setup_signing(argv[1:])
     args = (parser or build_parser()).parse_args(argv)
     logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s")
     from swarm_agent.agent import Agent, check_peer_area_cells, check_turn_rate_reachable
@@ -62,6 +70,7 @@ def main(argv: list[str] | None = None, peer_filter_factory=None, parser=None) -
     from swarm_agent.transport.mavlink_link import AutopilotSettings
     from swarm_agent.transport.peers import PeerLink
     from swarm_agent.config.scenario import load_scenario
+    from swarm_agent.config.signing_key import read_key_file
     from swarm_agent.timing import use_realtime_priority
     from swarm_agent.config.zenoh_settings import load_zenoh_settings
     from swarm_agent.config.security_settings import SecuritySettings
@@ -73,7 +82,11 @@ def main(argv: list[str] | None = None, peer_filter_factory=None, parser=None) -
         raw_agent = dict(scenario.sections.get("agent", {}))
         if args.mission_start is not None:
             raw_agent["mission_start_s"] = args.mission_start
+        key_where = "agent.signing_key_file"
+        if args.signing_key_file is not None:
+            raw_agent["signing_key_file"], key_where = args.signing_key_file, "--signing-key-file"
         settings = AgentSettings.from_dict(raw_agent)
+        key = read_key_file(settings.signing_key_file, key_where) if settings.signing_key_file else None
         check_turn_rate_reachable(scenario, args.vehicle, settings)  # refuse before connecting anything
         check_peer_area_cells(scenario, settings)
         sysid = args.sysid or args.vehicle
@@ -90,7 +103,7 @@ def main(argv: list[str] | None = None, peer_filter_factory=None, parser=None) -
         AutopilotSettings(
             url=args.mavlink or default_mavlink_url(args.vehicle), system_id=sysid,
             telemetry_rate_hz=settings.control_rate_hz, heartbeat_timeout_s=settings.heartbeat_timeout_s,
-            signing_key_hex=settings.signing_key_hex,
+            signing_key=key,
         ),
         scenario.origin,
     )

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import abc
 import contextlib
+import hashlib
 import logging
 import math
 import socket
@@ -46,6 +47,20 @@ log = logging.getLogger(__name__)
 
 ATTITUDE_HISTORY = 32  # the ATTITUDEs kept to pair positions with (1.6 s at 20 Hz)
 
+SIGNATURE_FAULTS = {
+    "unsigned": "not signed, while we sign (the autopilot has no key: set it up with swarm-agent setup-signing)",
+    "other key": "signed with another key than ours",
+    "stale": "signed with our key, but its timestamps are more than a minute behind ours or go back (an "
+             "autopilot without GPS time yet, its clock where it last saved it)",
+}
+
+
+def signature_fault(frame: bytes, key: bytes) -> str:
+    """Why pymavlink refused ``frame`` as badly signed when signing with ``key`` (SIGNATURE_FAULTS)."""
+    if frame[0] != mavlink.PROTOCOL_MARKER_V2 or not frame[2] & mavlink.MAVLINK_IFLAG_SIGNED:
+        return "unsigned"
+    return "stale" if hashlib.sha256(key + bytes(frame[:-6])).digest()[:6] == bytes(frame[-6:]) else "other key"
+
 
 @dataclass(frozen=True)
 class AutopilotSettings:
@@ -56,7 +71,7 @@ class AutopilotSettings:
     heartbeat_timeout_s: float = 3.0  # wall time without a heartbeat = link lost
     command_timeout_s: float = 1.5
     command_retries: int = 3
-    signing_key_hex: str | None = None  # 64 hex digits = 32-byte MAVLink 2 signing key
+    signing_key: bytes | None = None  # 32-byte MAVLink 2 signing key: signed on the way out, required on the way in
     connect_timeout_s: float = 0.25  # one TCP connection attempt; the control loop waits this at most
 
 
@@ -93,6 +108,7 @@ class AutopilotLink(abc.ABC):
         self.guided_target: GuidedTarget | None = None  # the last POSITION_TARGET_GLOBAL_INT
         self.wind_en_m_s: tuple[float, float] = (0.0, 0.0)  # the last WIND (none heard: calm)
         self._operator_commands: list[OperatorCommand] = []
+        self.signature_fault: str | None = None  # why the last frame failed our key (SIGNATURE_FAULTS)
 
     @abc.abstractmethod
     def heartbeat_status(self, heartbeat) -> AutopilotStatus:
@@ -147,11 +163,8 @@ class AutopilotLink(abc.ABC):
             conn.do_connect = bounded_connect
         self.conn = conn
         self._forget_boot_time()  # the autopilot behind a new connection may have rebooted
-        if s.signing_key_hex:
-            key = bytes.fromhex(s.signing_key_hex)
-            if len(key) != 32:
-                raise ValueError("signing key must be 32 bytes (64 hex digits)")
-            self.conn.setup_signing(key, sign_outgoing=True)
+        if s.signing_key is not None:
+            self.conn.setup_signing(s.signing_key, sign_outgoing=True)
 
     def _forget_boot_time(self) -> None:
         """Forget what is stamped with the autopilot's boot time: its offset and its attitudes."""
@@ -179,15 +192,20 @@ class AutopilotLink(abc.ABC):
         return last is not None and time.monotonic() - last < self.settings.heartbeat_timeout_s
 
     def wait_heartbeat(self, timeout_s: float) -> None:
+        """Until the first heartbeat; AutopilotError BAD_SIGNATURE if what came instead failed our
+        signing key (signed with another key, or not signed), NO_LINK if nothing came."""
         deadline = time.monotonic() + timeout_s
+        refused = self.counters["bad_signature"]
         while time.monotonic() < deadline:
             self.poll(timeout_s=min(0.2, max(0.0, deadline - time.monotonic())))
             if self.last_heartbeat_wall_s is not None:
                 return
-        raise AutopilotError(
-            ErrorKind.NO_LINK,
-            f"no heartbeat from system {self.settings.system_id} on {self.settings.url} within {timeout_s:g} s",
-        )
+        where = f"system {self.settings.system_id} on {self.settings.url}"
+        refused = self.counters["bad_signature"] - refused
+        if refused:
+            raise AutopilotError(ErrorKind.BAD_SIGNATURE, f"no heartbeat from {where} within {timeout_s:g} s: "
+                                 f"{refused} frames refused, the last {SIGNATURE_FAULTS[self.signature_fault]}")
+        raise AutopilotError(ErrorKind.NO_LINK, f"no heartbeat from {where} within {timeout_s:g} s")
 
     # --- receiving ---------------------------------------------------------------------
 
@@ -239,7 +257,11 @@ class AutopilotLink(abc.ABC):
         of now) for ``_telemetry``, once the ATTITUDE of its instant may have been read too."""
         kind = msg.get_type()
         if kind == "BAD_DATA":
-            self.counters["bad_data"] += 1
+            if msg.reason == "Invalid signature" and self.settings.signing_key is not None:
+                self.counters["bad_signature"] += 1
+                self.signature_fault = signature_fault(msg.data, self.settings.signing_key)
+            else:
+                self.counters["bad_data"] += 1
             return None
         if kind == "COMMAND_LONG":  # from a ground station (its own system id), routed to us
             command = codec.operator_command(msg, self.settings.system_id, self.settings.component_id)
