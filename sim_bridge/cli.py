@@ -77,6 +77,7 @@ def _positive_int(text: str) -> int:
 
 def cmd_run(args) -> int:
     from sim_bridge.arduplane_firmware import BringUpRefused, BringUpTimeout, FirmwareNotFound, check_binary
+    from sim_bridge.faults import check_faults, parse_fault
     from sim_bridge.launcher import NotReady, SwarmRun
     from sim_bridge.processes import ProcessFailed
     from sim_bridge.swarm_config import SwarmOptions
@@ -85,12 +86,15 @@ def cmd_run(args) -> int:
 
     scenario = load_scenario(args.config, args.set)
     initial = initial_state(scenario)  # refuse before starting anything
+    faults = [parse_fault(spec, [v.id for v in scenario.vehicles]) for spec in args.fault]
+    check_faults(faults, router=args.zenoh_router is not None,
+                 duration_s=args.duration if args.duration is not None else scenario.duration_s)
     options = SwarmOptions(
         out_dir=Path(args.out), speedup=args.speedup, duration_s=args.duration, loss=args.loss,
         latency_ms=args.latency, jitter_ms=args.jitter, seed=args.seed,
         ready_timeout_s=args.ready_timeout, progress=not args.no_progress, aircraft_per_sitl=args.aircraft_per_sitl,
         autopilot=args.autopilot, arduplane=Path(args.arduplane) if args.arduplane else None,
-        zenoh_router=_router_endpoint(args.zenoh_router),
+        zenoh_router=_router_endpoint(args.zenoh_router), faults=tuple(faults),
     )
     with SwarmRun(Path(args.config), scenario, options, overrides=args.set) as run:
         if run.autopilot == "arduplane":
@@ -124,8 +128,15 @@ def cmd_run(args) -> int:
             print("interrupted: stopping every process, writing what was recorded", file=sys.stderr)
             code = EXIT_INTERRUPTED
         record = run.record()
+        fault_report = run.injector.report() if run.injector else None
     metrics = write_run_output(record, args.out, plots=not args.no_plots)
     print(_summary(metrics, Path(args.out)))
+    if fault_report is not None:
+        (Path(args.out) / "faults.json").write_text(json.dumps(fault_report, indent=2))
+        for f in fault_report:
+            recovery = "no recovery" if f["recovery_s"] is None else f"recovered in {f['recovery_s']:.1f} s"
+            applied = "never applied" if f["applied_s"] is None else f"applied at {f['applied_s']:.1f} s"
+            print(f"  fault {f['spec']}: {applied}, {recovery}")
     if code is not None:
         return code
     violated = metrics["separation_violations"] or metrics["aux_violations"]
@@ -293,6 +304,10 @@ def build_parser() -> argparse.ArgumentParser:
                      help="start a router listening here and make every session its client, as across hosts, so "
                           "that other sessions can attach (tcp/127.0.0.1:7447; tls/...: mutual TLS and access "
                           "control with credentials made for the run)")
+    run.add_argument("--fault", action="append", default=[], metavar="KIND:TARGET@TIME[+DURATION]",
+                     help="inject a fault at a simulated time (repeatable): kill:agent-3@20, kill:sitl-3@20, "
+                          "freeze:agent-3@20+10, freeze:sitl-3@20+2, cut:agent-3@20+10 (its peer link), "
+                          "restart:router@20 (with --zenoh-router), starve:core@20+10")
     run.add_argument("--no-progress", action="store_true")
     run.add_argument("--no-plots", action="store_true")
     run.set_defaults(func=cmd_run)

@@ -17,8 +17,11 @@ from __future__ import annotations
 
 import logging
 import math
+import os
 import queue
 import shutil
+import signal
+import subprocess
 import sys
 import tempfile
 import time
@@ -26,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sim_bridge.faults import FaultInjector, radio_outages
 from sim_bridge.firmware_fleet import FirmwareFleet
 from sim_bridge.observer import SwarmObserver
 from sim_bridge.processes import Child, ProcessFailed, Supervisor
@@ -82,6 +86,10 @@ class SwarmRun:
         self._wall_at_epoch: float | None = None
         self._socket_dir: Path | None = None
         self._keys_dir: Path | None = None  # this run's peer-state keys, in the private directory
+        self._router: Child | None = None
+        self._router_cmd: list[str] = []
+        self._sitl_of: dict[int, Child] = {}  # vehicle id -> the SITL process flying it
+        self.injector = FaultInjector(list(options.faults), self) if options.faults else None
 
     @property
     def children(self) -> list[Child]:
@@ -89,8 +97,9 @@ class SwarmRun:
 
     @property
     def failures(self) -> dict[str, str]:
-        """Child name -> report, for every child that exited."""
-        return self.processes.failures
+        """Child name -> report, for every child that exited other than by an injected fault."""
+        expected = self.injector.expected_exits if self.injector else set()
+        return {name: report for name, report in self.processes.failures.items() if name not in expected}
 
     def child(self, name: str) -> Child:
         return self.processes.child(name)
@@ -153,10 +162,26 @@ class SwarmRun:
 
     def _start_router(self, endpoint: str, tls: bool) -> None:
         """``swarm-router`` listening at ``endpoint`` (with the run's credentials over TLS)."""
-        cmd = [self.options.python, "-m", "swarm_agent.router", "--listen", endpoint]
+        self._router_cmd = [self.options.python, "-m", "swarm_agent.router", "--listen", endpoint]
         if tls:
-            cmd += ["--credentials", str(self._keys_dir), "--swarm", self.swarm_id]
-        child = self.processes.spawn("router", cmd)
+            self._router_cmd += ["--credentials", str(self._keys_dir), "--swarm", self.swarm_id]
+        self._spawn_router("router")
+
+    def restart_router(self) -> str:
+        """Stop the router and start another on the same endpoint; the old one's name."""
+        old = self._router
+        os.killpg(old.proc.pid, signal.SIGTERM)
+        try:
+            old.proc.wait(10)
+        except subprocess.TimeoutExpired:  # a router holds no state
+            os.killpg(old.proc.pid, signal.SIGKILL)
+            old.proc.wait(5)
+        restarts = sum(c.name.startswith("router") for c in self.children)
+        self._spawn_router(f"router-{restarts + 1}")
+        return old.name
+
+    def _spawn_router(self, name: str) -> None:
+        child = self._router = self.processes.spawn(name, self._router_cmd)
         deadline = time.monotonic() + ROUTER_START_S
         while True:
             try:
@@ -180,6 +205,7 @@ class SwarmRun:
                            observer_endpoint=None, zenoh_file=str(truth_file), tlog=str(self.out_logs / "sitl-{sysid}.tlog"),
                            python=self.options.python)
         child = self.processes.spawn(sitl_name(vids), cmd)
+        self._sitl_of.update(dict.fromkeys(vids, child))
         endpoints = launch.read_ready_lines(child.lines, child.proc, len(vids))
         if len(endpoints) < len(vids):
             raise ProcessFailed(f"{child.name} did not report ready:\n{child.tail()}")
@@ -217,6 +243,8 @@ class SwarmRun:
         for flag, value in (("--loss", o.loss), ("--latency", o.latency_ms), ("--jitter", o.jitter_ms), ("--seed", o.seed)):
             if value is not None:
                 cmd += [flag, str(value)]
+        for outage in radio_outages(list(o.faults)):
+            cmd += ["--radio-outage", outage]
         self.processes.spawn(f"agent-{vid}", cmd)
 
     # --- run ---------------------------------------------------------------------------
@@ -228,14 +256,30 @@ class SwarmRun:
         if self.fleet is not None and (exited := self.fleet.exited()):
             raise ProcessFailed("\n".join(exited))
         for child, report in self.processes.exits():
+            if self.injector is not None and child.name in self.injector.expected_exits:
+                log.warning("%s stopped by an injected fault", child.name)
+                continue
             if child.name.startswith("sitl"):
                 raise ProcessFailed(report)
             log.error("%s", report)
             print(f"error: {report}", file=sys.stderr)
 
+    def sitl_child(self, vehicle_id: int) -> Child:
+        return self._sitl_of[vehicle_id]
+
+    def sitl_group(self, vehicle_id: int) -> set[int]:
+        """The vehicles the SITL process flying ``vehicle_id`` flies."""
+        child = self._sitl_of[vehicle_id]
+        return {vid for vid, c in self._sitl_of.items() if c is child}
+
+    def router_child(self) -> Child:
+        return self._router
+
     def sim_time_s(self) -> float:
-        """The run's simulated time: the earliest of the SITLs' latest truth samples."""
-        latest = [self.observer.latest_truth(v.id) for v in self.scenario.vehicles]
+        """The run's simulated time: the earliest of the SITLs' latest truth samples (a SITL
+        that a fault stopped or froze left out)."""
+        absent = self.injector.absent_vehicles() if self.injector else set()
+        latest = [self.observer.latest_truth(v.id) for v in self.scenario.vehicles if v.id not in absent]
         if any(t is None for t in latest):
             return -math.inf
         return min(t.sim_time_s for t in latest)
@@ -283,6 +327,8 @@ class SwarmRun:
                 t = self.sim_time_s()
                 if bar is not None and t > 0:
                     bar.update(max(0, min(round(t), bar.total) - bar.n))
+                if self.injector is not None and t > -math.inf:
+                    self.injector.tick(t)
                 if t >= end:
                     break
                 time.sleep(0.1)
@@ -293,8 +339,21 @@ class SwarmRun:
             if bar is not None:
                 bar.close()
 
+    def commanding_since(self, sim_s: float, exclude=frozenset()) -> bool:
+        """Every aircraft (but ``exclude``) shared a state newer than ``sim_s`` saying its agent commands."""
+        stale = PeerStatus.NOT_COMMANDING | PeerStatus.TELEMETRY_STALE | PeerStatus.AUTOPILOT_LINK_LOST
+        for v in self.scenario.vehicles:
+            if v.id in exclude:
+                continue
+            state = self.observer.latest_state(v.id)
+            if state is None or state.time_s - self.epoch_unix_s < sim_s or state.status & stale:
+                return False
+        return True
+
     def stop(self) -> None:
         """Stop the agents, then the SITLs (so that no SITL loiters for a live agent)."""
+        if self.injector is not None:
+            self.injector.stop()  # thaw what is frozen: a stopped process ignores SIGTERM
         self.processes.stop(("agent",))
         if self.fleet is not None:
             self.fleet.stop()

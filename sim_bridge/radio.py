@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
@@ -257,19 +257,25 @@ class LiveRadio:
     test uses the true distance, as ``DelayedNeighbourView`` does in the batch simulator.
     """
 
-    def __init__(self, params: RadioParams, own_id: int, comm_range_m: float):
+    def __init__(self, params: RadioParams, own_id: int, comm_range_m: float,
+                 outages: Sequence[tuple[int, float, float]] = ()):
         self.link = LinkModel(params)
         self.own_id = own_id
+        self.outages = tuple(outages)  # (vehicle, from, to) in swarm time: its link is dead, both ways
         self.range_m = comm_range_m if params.range_m is None else params.range_m
         self._queue: list[tuple[float, int, object]] = []
         self.dropped_range = 0
         self.dropped_loss = 0
         self.dropped_no_own_position = 0
+        self.dropped_outage = 0
         self.delivered = 0
 
     def offer(self, state, own, now_s: float) -> None:
         if own is None:  # no own position yet: the range cannot be decided, so nothing is carried
             self.dropped_no_own_position += 1
+            return
+        if any(start <= now_s < end and vid in (self.own_id, state.vehicle_id) for vid, start, end in self.outages):
+            self.dropped_outage += 1
             return
         d = math.hypot(state.position_m[0] - own.position_m[0], state.position_m[1] - own.position_m[1])
         if d > self.range_m:
@@ -292,4 +298,5 @@ class LiveRadio:
 
     def stats(self) -> dict:
         return {"delivered": self.delivered, "dropped_range": self.dropped_range, "dropped_loss": self.dropped_loss,
-                "dropped_no_own_position": self.dropped_no_own_position, "queued": len(self._queue)}
+                "dropped_no_own_position": self.dropped_no_own_position, "dropped_outage": self.dropped_outage,
+                "queued": len(self._queue)}

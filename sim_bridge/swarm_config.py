@@ -170,4 +170,5 @@ class SwarmOptions:
     autopilot: str | None = None  # one of AUTOPILOTS; None: the scenario's [sitl] autopilot
     arduplane: Path | None = None  # the ArduPlane SITL binary, for autopilot "arduplane"
     zenoh_router: str | None = None  # a router's listen endpoint: every session is its client (tls/: with access control)
+    faults: tuple = ()  # sim_bridge.faults.Fault, injected at their simulated times
 

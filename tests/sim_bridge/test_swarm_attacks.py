@@ -58,7 +58,7 @@ class Flight:
 
 
 def fly(tmp_path, name: str, proto: str = "tcp", attack=None, rate_hz: float = 0.0, rogue_as: str | None = None):
-    config = headon_variant(tmp_path, start_m=600.0, duration_s=DURATION_S)
+    config = headon_variant(tmp_path, start_m=750.0, duration_s=DURATION_S)
     endpoint = f"{proto}/127.0.0.1:{_free_port()}"
     run = SwarmRun(config, load_scenario(config), SwarmOptions(out_dir=tmp_path / name, speedup=SPEEDUP,
                                                                progress=False, zenoh_router=endpoint))
@@ -185,7 +185,7 @@ def test_a_flood_that_guesses_the_window_is_bounded_by_the_budget_and_never_reac
 
 
 def test_behind_a_tls_router_a_session_without_credentials_is_refused(tmp_path):
-    config = headon_variant(tmp_path, start_m=600.0, duration_s=2.0)
+    config = headon_variant(tmp_path, start_m=750.0, duration_s=2.0)
     endpoint = f"tls/127.0.0.1:{_free_port()}"
     run = SwarmRun(config, load_scenario(config), SwarmOptions(out_dir=tmp_path / "run", speedup=SPEEDUP,
                                                                progress=False, zenoh_router=endpoint))

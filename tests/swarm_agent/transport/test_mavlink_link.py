@@ -528,7 +528,7 @@ def test_a_refused_connection_and_a_silent_autopilot_are_no_link():
     assert raised.value.kind is ErrorKind.NO_LINK and "no heartbeat from system 1" in str(raised.value)
 
 
-def test_swarm_agent_exits_4_on_an_autopilot_error(monkeypatch, capsys):
+def test_swarm_agent_exits_4_on_an_autopilot_error(monkeypatch, capsys, tmp_path):
     from swarm_agent import cli
     from swarm_agent.exit_codes import EXIT_AUTOPILOT
     from swarm_agent.transport.peers import PeerLink
@@ -542,7 +542,11 @@ def test_swarm_agent_exits_4_on_an_autopilot_error(monkeypatch, capsys):
     monkeypatch.setattr(PeerLink, "close", lambda self: None)
     monkeypatch.setattr(ArduPlane, "open", lambda self: None)
     monkeypatch.setattr(ArduPlane, "wait_heartbeat", refused)
-    assert cli.main(["--config", str(CONFIG / "sitl_headon.toml"), "--vehicle", "1"]) == EXIT_AUTOPILOT
+    from swarm_agent.security.keys import generate_keys
+
+    generate_keys([1, 2], tmp_path)
+    assert cli.main(["--config", str(CONFIG / "sitl_headon.toml"), "--vehicle", "1", "--peer-key",
+                     str(tmp_path / "vehicle-1.key"), "--peer-roster", str(tmp_path / "roster.toml")]) == EXIT_AUTOPILOT
     assert "autopilot answered MAV_RESULT_DENIED" in capsys.readouterr().err
 
 
