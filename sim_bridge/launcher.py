@@ -187,7 +187,8 @@ class SwarmRun:
             try:
                 line = child.lines.get(timeout=max(0.0, deadline - time.monotonic()))
             except queue.Empty:
-                raise ProcessFailed(f"the router did not start listening on {endpoint}:\n{child.tail()}") from None
+                raise ProcessFailed(f"the router did not start listening on {self.options.zenoh_router}:\n"
+                                    f"{child.tail()}") from None
             if line.startswith("swarm-router listening"):
                 return
 

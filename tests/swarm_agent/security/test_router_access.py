@@ -94,7 +94,7 @@ def test_a_vehicle_publishes_under_its_own_keys_and_no_other(router):
     v2 = router(vehicle_name(2))
     _heard(inbox, v2, state_key(SWARM, 2))
     for key in (state_key(SWARM, 1), state_key(SWARM, 4), area_state_key(SWARM, (0, 0), 1), alive_key(SWARM, 1),
-                truth_key(SWARM, 2), f"swarm/other/state/2"):
+                truth_key(SWARM, 2), "swarm/other/state/2"):
         v2.put(key, b"not mine")
     v2.put(area_state_key(SWARM, (3, -1), 2), b"mine, in a cell")
     v2.put(state_key(SWARM, 2), b"mine")
