@@ -307,7 +307,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--fault", action="append", default=[], metavar="KIND:TARGET@TIME[+DURATION]",
                      help="inject a fault at a simulated time (repeatable): kill:agent-3@20, kill:sitl-3@20, "
                           "freeze:agent-3@20+10, freeze:sitl-3@20+2, cut:agent-3@20+10 (its peer link), "
-                          "restart:router@20 (with --zenoh-router), starve:core@20+10")
+                          "restart:router@20 (with --zenoh-router), starve:core@20+10, skew:sitl-3@20+10=5 "
+                          "(its clock 5 s off)")
     run.add_argument("--no-progress", action="store_true")
     run.add_argument("--no-plots", action="store_true")
     run.set_defaults(func=cmd_run)

@@ -10,8 +10,11 @@ A spec is ``kind:target@time[+duration]``, times in simulated seconds from the r
                              (the simulated radio of every agent)
     restart:router@20        stop the run's router (``--zenoh-router``) and start it again
     starve:core@20+10        a process spinning on core 0 for 10 s, at the agents' priority
+    skew:sitl-3@20+10=5      vehicle 3's autopilot reports a UTC 5 s ahead for 10 s (a GPS time
+                             fault): its agent's time base, and the time on its states, jump
 
-The injector acts from the launcher's loop (every 0.1 s of wall time); ``report()`` lists when
+The injector acts from the launcher's loop (every 0.1 s of wall time; a skew and a cut are
+handed at launch to the SITL and to the agents' simulated radios, which apply them on time); ``report()`` lists when
 each fault was applied and, where there is one, when the swarm was whole again (recovery).
 """
 
@@ -27,10 +30,10 @@ from dataclasses import dataclass
 from swarm_agent.config.errors import ConfigError, Violation
 
 KINDS = {"kill": ("agent", "sitl"), "freeze": ("agent", "sitl"), "cut": ("agent",), "restart": ("router",),
-         "starve": ("core",)}
-NEEDS_DURATION = ("freeze", "cut", "starve")
+         "starve": ("core",), "skew": ("sitl",)}
+NEEDS_DURATION = ("freeze", "cut", "starve", "skew")
 _SPEC = re.compile(r"^(?P<kind>[a-z]+):(?P<target>[a-z]+)(?:-(?P<id>[1-9][0-9]*))?@(?P<at>[0-9.]+)"
-                   r"(?:\+(?P<duration>[0-9.]+))?$")
+                   r"(?:\+(?P<duration>[0-9.]+))?(?:=(?P<value>-?[0-9.]+))?$")
 
 
 @dataclass(frozen=True)
@@ -40,12 +43,15 @@ class Fault:
     vehicle_id: int | None
     at_s: float
     duration_s: float | None
+    value: float | None = None  # skew: seconds the clock is off
+
 
     @property
     def spec(self) -> str:
         who = self.target if self.vehicle_id is None else f"{self.target}-{self.vehicle_id}"
         tail = "" if self.duration_s is None else f"+{self.duration_s:g}"
-        return f"{self.kind}:{who}@{self.at_s:g}{tail}"
+        value = "" if self.value is None else f"={self.value:g}"
+        return f"{self.kind}:{who}@{self.at_s:g}{tail}{value}"
 
     @property
     def end_s(self) -> float:
@@ -74,16 +80,19 @@ def parse_fault(spec: str, vehicle_ids) -> Fault:
     try:
         at = float(m["at"])
         duration = float(m["duration"]) if m["duration"] else None
+        value = float(m["value"]) if m["value"] else None
     except ValueError:
-        at, duration = -1.0, None
+        at, duration, value = -1.0, None, None
         problems.append(Violation("fault_time", f"{where}: times are seconds, e.g. @20+10"))
+    if (kind == "skew") != (value is not None) or value == 0.0:
+        problems.append(Violation("fault_value", f"{where}: skew, and only skew, takes =SECONDS (not 0)"))
     if kind in NEEDS_DURATION and not duration:
         problems.append(Violation("fault_duration", f"{where}: {kind} needs +duration > 0"))
     elif kind not in NEEDS_DURATION and duration is not None:
         problems.append(Violation("fault_duration", f"{where}: {kind} takes no duration"))
     if problems:
         raise ConfigError(problems, "swarm run")
-    return Fault(kind, target, vid, at, duration)
+    return Fault(kind, target, vid, at, duration, value)
 
 
 def check_faults(faults: list[Fault], *, router: bool, duration_s: float) -> None:
@@ -96,6 +105,15 @@ def check_faults(faults: list[Fault], *, router: bool, duration_s: float) -> Non
                                                     f"{duration_s:g} s"))
     if problems:
         raise ConfigError(problems, "swarm run")
+
+
+def clock_skews(faults: list[Fault], vehicle_ids) -> list[str]:
+    """The ``skew`` faults on ``vehicle_ids`` as their SITL's ``--clock-skew`` arguments."""
+    out = []
+    for f in faults:
+        if f.kind == "skew" and f.vehicle_id in vehicle_ids:
+            out += ["--clock-skew", f"{f.vehicle_id},{f.at_s:g},{f.end_s:g},{f.value:g}"]
+    return out
 
 
 def radio_outages(faults: list[Fault]) -> list[str]:
@@ -197,4 +215,4 @@ class FaultInjector:
         return out
 
 
-__all__ = ["Fault", "FaultInjector", "KINDS", "check_faults", "parse_fault", "radio_outages"]
+__all__ = ["Fault", "FaultInjector", "KINDS", "check_faults", "clock_skews", "parse_fault", "radio_outages"]

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sim_bridge.faults import FaultInjector, radio_outages
+from sim_bridge.faults import FaultInjector, clock_skews, radio_outages
 from sim_bridge.firmware_fleet import FirmwareFleet
 from sim_bridge.observer import SwarmObserver
 from sim_bridge.processes import Child, ProcessFailed, Supervisor
@@ -203,8 +203,9 @@ class SwarmRun:
         """One SITL process for ``vids`` (aircraft of one speed): their MAVLink URLs by id."""
         cmd = sitl_command(self.scenario, vids, self.agent_settings, self.sitl_settings,
                            speedup=self.options.speedup, epoch_unix_s=self.epoch_unix_s,
-                           observer_endpoint=None, zenoh_file=str(truth_file), tlog=str(self.out_logs / "sitl-{sysid}.tlog"),
-                           python=self.options.python)
+                           observer_endpoint=None, zenoh_file=str(truth_file),
+                           tlog=str(self.out_logs / "sitl-{sysid}.tlog"), python=self.options.python,
+                           extra=clock_skews(list(self.options.faults), vids))
         child = self.processes.spawn(sitl_name(vids), cmd)
         self._sitl_of.update(dict.fromkeys(vids, child))
         endpoints = launch.read_ready_lines(child.lines, child.proc, len(vids))

@@ -34,7 +34,7 @@ def sitl_name(vids: list[int]) -> str:
 def sitl_command(scenario: Scenario, vids: Sequence[int], agent: AgentSettings, sitl: SitlSettings, *,
                  speedup: float, epoch_unix_s: float, observer_endpoint: str | None, zenoh_file: str | None = None,
                  endpoint: str | None = launch.FREE_LOOPBACK_ENDPOINT, tlog: str | None = None,
-                 python: str = sys.executable) -> list[str]:
+                 python: str = sys.executable, extra: Sequence[str] = ()) -> list[str]:
     """One SITL process flying ``vids`` (aircraft of one speed) as the scenario places them, on the
     swarm's clock (``epoch_unix_s``), each behind ``endpoint`` (None: none given), ground truth to
     the observer's Zenoh endpoint or through the Zenoh settings in ``zenoh_file`` (both None: no
@@ -66,4 +66,4 @@ def sitl_command(scenario: Scenario, vids: Sequence[int], agent: AgentSettings, 
         args += ["--truth-zenoh", "--zenoh-connect", observer_endpoint, "--swarm-id", agent.swarm_id]
     if tlog is not None:
         args += ["--tlog", tlog]
-    return launch.command(args, python)
+    return launch.command([*args, *extra], python)

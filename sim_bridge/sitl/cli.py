@@ -88,6 +88,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--loiter-radius", type=float, default=d.loiter_radius_m, help="WP_LOITER_RAD, m (negative = CCW)")
     p.add_argument("--guided-timeout", type=float, default=d.guided_timeout_s,
                    help="simulated s after the last bank setpoint before GUIDED flies back to its target point (0 = never)")
+    p.add_argument("--clock-skew", action="append", default=[], type=lambda t: _floats(t, 4, 4),
+                   metavar="SYSID,FROM_S,TO_S,SKEW_S",
+                   help="aircraft SYSID's reported UTC runs SKEW_S off between simulated FROM_S and TO_S (repeatable)")
     p.add_argument("--mode", type=_mode, default=d.initial_mode, help="initial Plane mode")
     p.add_argument("--armed", action="store_true", help="start armed")
     p.add_argument("--ground-start", action="store_true",
@@ -165,6 +168,7 @@ def vehicle_configs(args) -> list[VehicleConfig]:
     if args.ground_start and (args.armed or args.start):
         raise SystemExit("--ground-start begins disarmed at home: not with --armed or --start")
     first_sysid = args.sysid[0] if args.sysid else args.instance + 1
+    skews = {int(sysid): (start, end, skew) for sysid, start, end, skew in args.clock_skew}
     configs = []
     for k in range(args.count):
         sysid = args.sysid[k] if len(args.sysid) > 1 else first_sysid + k
@@ -184,7 +188,8 @@ def vehicle_configs(args) -> list[VehicleConfig]:
             guided_timeout_s=args.guided_timeout, initial_mode=args.mode, armed=args.armed,
             ground_start=args.ground_start,
             endpoint=args.endpoint[k] if k < len(args.endpoint) else default_endpoint(args.instance + k),
-            signing_key=stored_key or key, signing_key_store=store, tlog_path=_tlog_path(args.tlog, sysid, args.count)))
+            signing_key=stored_key or key, signing_key_store=store, tlog_path=_tlog_path(args.tlog, sysid, args.count),
+            clock_skew=skews.get(sysid)))
     return configs
 
 

@@ -74,7 +74,7 @@ def snapshot(flight: Flight, clock: SimClock) -> Nav:
     else:
         y_e, x_n, _ = geodetic_to_enu(lat, lon, s.alt_m, c.home)
     return Nav(
-        boot_ms=clock.boot_ms(s.t_s), unix_us=int(clock.unix_time_s(s.t_s) * 1e6),
+        boot_ms=clock.boot_ms(s.t_s), unix_us=int((clock.unix_time_s(s.t_s) + c.utc_skew_s(s.t_s)) * 1e6),
         lat_deg=float(lat), lon_deg=float(lon), alt_amsl_m=s.alt_m, alt_rel_m=s.alt_m - c.home.alt_m,
         x_north_m=float(x_n), y_east_m=float(y_e), vel_north_m_s=vn, vel_east_m_s=ve,
         vel_down_m_s=-s.climb_m_s, heading_rad=s.heading_rad, course_rad=s.course_rad(p),

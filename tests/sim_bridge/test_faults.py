@@ -13,7 +13,7 @@ import sys
 
 import pytest
 
-from sim_bridge.faults import Fault, check_faults, parse_fault, radio_outages
+from sim_bridge.faults import Fault, check_faults, clock_skews, parse_fault, radio_outages
 from swarm_agent.config.errors import ConfigError
 from tests.conftest import ROOT
 from tests.sim_bridge.test_swarm_run import headon_variant
@@ -27,6 +27,7 @@ IDS = (1, 2)
     ("cut:agent-1@3+4", Fault("cut", "agent", 1, 3.0, 4.0)),
     ("restart:router@10", Fault("restart", "router", None, 10.0, None)),
     ("starve:core@1+9", Fault("starve", "core", None, 1.0, 9.0)),
+    ("skew:sitl-2@8+8=-5", Fault("skew", "sitl", 2, 8.0, 8.0, -5.0)),
 ])
 def test_a_fault_spec_reads_kind_target_time_and_duration(spec, fault):
     assert parse_fault(spec, IDS) == fault
@@ -41,6 +42,9 @@ def test_a_fault_spec_reads_kind_target_time_and_duration(spec, fault):
     ("restart:router-1@20", "fault_target"),
     ("freeze:agent-1@20", "fault_duration"),
     ("kill:agent-1@20+5", "fault_duration"),
+    ("skew:sitl-2@8+8", "fault_value"),
+    ("skew:sitl-2@8+8=0", "fault_value"),
+    ("kill:agent-1@20=3", "fault_value"),
 ])
 def test_a_bad_fault_spec_names_the_rule_it_breaks(spec, rule):
     with pytest.raises(ConfigError) as info:
@@ -58,6 +62,12 @@ def test_a_router_restart_needs_a_router_and_every_fault_must_end_inside_the_run
 def test_cuts_become_the_simulated_radios_outages():
     faults = [parse_fault("cut:agent-1@3+4", IDS), parse_fault("kill:agent-2@5", IDS)]
     assert radio_outages(faults) == ["1:3+4"]
+
+
+def test_skews_go_to_the_sitl_flying_the_aircraft():
+    faults = [parse_fault("skew:sitl-2@8+8=5", IDS)]
+    assert clock_skews(faults, [2]) == ["--clock-skew", "2,8,16,5"]
+    assert clock_skews(faults, [1]) == []
 
 
 def _free_port() -> int:
@@ -130,3 +140,12 @@ def test_a_starved_core_leaves_the_swarm_flying(tmp_path):
     agents, report, _ = fly(tmp_path, "starve:core@5+15")
     assert report["starve:core@5+15"]["recovery_s"] is not None
     assert all(agents[vid]["phase"] == "ENGAGED" for vid in IDS)
+
+
+def test_a_clock_skewed_beyond_the_window_makes_each_a_ghost_to_the_other_until_it_is_right_again(tmp_path):
+    agents, report, _ = fly(tmp_path, "skew:sitl-2@8+8=5")
+    for vid in IDS:  # each refuses the other's states: 5 s off its own time, beyond the 2 s window
+        assert agents[vid]["peers"]["dropped"]["out_of_window"] > 0
+        assert agents[vid]["neighbours"]["ghost_transitions"] >= 1 and agents[vid]["neighbours"]["revived"] >= 1
+        assert agents[vid]["phase"] == "ENGAGED"
+    assert report["skew:sitl-2@8+8=5"]["recovery_s"] is not None
