@@ -132,18 +132,7 @@ class SwarmRun:
             verifier = PeerVerifier(roster, self.swarm_id, self.security.window_s, self.security.max_verifications_per_peer)
         if router is not None:
             self._start_router(router, tls)
-            sessions = {name: ZenohSettings(mode="client", connect=(router,),
-                                            extra_json5=client_tls(self._keys_dir, name) if tls else {})
-                        for name in ("observer", TRUTH_WRITER, *(vehicle_name(i) for i in ids))}
-        else:
-            observer_endpoint = local_endpoint(self._socket_dir, "observer")
-            agent_endpoints = {vid: local_endpoint(self._socket_dir, f"agent-{vid}") for vid in ids}
-            sessions = {"observer": ZenohSettings(mode="peer", listen=(observer_endpoint,)),
-                        TRUTH_WRITER: ZenohSettings(mode="peer", connect=(observer_endpoint,))}
-            for vid, listen in agent_endpoints.items():
-                others = [e for other, e in agent_endpoints.items() if other != vid]
-                sessions[vehicle_name(vid)] = ZenohSettings(mode="peer", listen=(listen,),
-                                                            connect=(observer_endpoint, *others))
+        sessions = self._sessions(ids, router, tls)
         self.observer = SwarmObserver(sessions["observer"], self.swarm_id, verifier).open()
         if self.autopilot == "arduplane":
             endpoints = self._start_firmware()
@@ -159,6 +148,22 @@ class SwarmRun:
             write_zenoh_settings(zenoh_file, sessions[vehicle_name(vid)])
             self._start_agent(vid, endpoints[vid], zenoh_file)
         self._autopilot_urls = endpoints
+
+    def _sessions(self, ids: list[int], router: str | None, tls: bool) -> dict[str, ZenohSettings]:
+        """Each session's settings by its name (``observer``, ``simulator``, ``vehicle-<id>``):
+        clients of the router, or a peer mesh on Unix-domain sockets around the observer."""
+        names = ("observer", TRUTH_WRITER, *(vehicle_name(i) for i in ids))
+        if router is not None:
+            return {name: ZenohSettings(mode="client", connect=(router,),
+                                        extra_json5=client_tls(self._keys_dir, name) if tls else {}) for name in names}
+        observer_endpoint = local_endpoint(self._socket_dir, "observer")
+        agent_endpoints = {vid: local_endpoint(self._socket_dir, f"agent-{vid}") for vid in ids}
+        sessions = {"observer": ZenohSettings(mode="peer", listen=(observer_endpoint,)),
+                    TRUTH_WRITER: ZenohSettings(mode="peer", connect=(observer_endpoint,))}
+        for vid, listen in agent_endpoints.items():
+            others = [e for other, e in agent_endpoints.items() if other != vid]
+            sessions[vehicle_name(vid)] = ZenohSettings(mode="peer", listen=(listen,), connect=(observer_endpoint, *others))
+        return sessions
 
     def _start_router(self, endpoint: str, tls: bool) -> None:
         """``swarm-router`` listening at ``endpoint`` (with the run's credentials over TLS)."""

@@ -69,7 +69,10 @@ def main(argv: list[str] | None = None) -> int:
     session = zenoh.open(conf)
     try:
         print(f"swarm-router listening on {', '.join(listen)}", flush=True)
-        stop.wait()
+        # with a timeout: a signal that lands on one of Zenoh's threads only sets a flag, which
+        # the main thread must come back to the interpreter to act on
+        while not stop.wait(0.2):
+            pass
     finally:
         session.close()
     return 0
