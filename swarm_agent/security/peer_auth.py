@@ -34,6 +34,12 @@ from swarm_agent.security.keys import Roster, RosterFile, VehicleKey, load_vehic
 
 AUTH_DROP_REASONS = ("unsigned", "unknown_key", "revoked", "out_of_window", "replayed", "bad_signature",
                      "superseded", "verify_budget")
+_NEVER = (-float("inf"), -1)  # before any (time, seq)
+
+
+def _order(candidate: tuple[PeerState, bytes, bytes]) -> tuple[float, int]:
+    return candidate[0].time_s, candidate[0].seq
+
 
 
 class PeerSigner:
@@ -74,24 +80,28 @@ class PeerVerifier:
         vehicle oldest first; every other is passed to ``drop`` with its reason. ``now_s``
         None (no time base of our own yet) skips the window."""
         roster = self.roster()
+        last, window_s = self._last, self.window_s
         by_vehicle: dict[int, list[tuple[PeerState, bytes, bytes]]] = {}
         for state, payload in candidates:
             vid = state.vehicle_id
             key = roster.verify_key(vid)
             if key is None:
                 drop("revoked" if vid in roster.revoked else "unknown_key")
-            elif now_s is not None and not abs(state.time_s - now_s) <= self.window_s:
+            elif now_s is not None and not abs(state.time_s - now_s) <= window_s:
                 drop("out_of_window")
-            elif (state.time_s, state.seq) <= self._last.get(vid, (-float("inf"), -1)):
+            elif (state.time_s, state.seq) <= last.get(vid, _NEVER):
                 drop("replayed")
+            elif vid in by_vehicle:
+                by_vehicle[vid].append((state, payload, key))
             else:
-                by_vehicle.setdefault(vid, []).append((state, payload, key))
+                by_vehicle[vid] = [(state, payload, key)]
         out: list[PeerState] = []
         for vid, group in by_vehicle.items():
-            group.sort(key=lambda c: (c[0].time_s, c[0].seq))
+            if len(group) > 1:
+                group.sort(key=_order)
             if len(group) <= self.max_verifications_per_peer:
                 for state, payload, key in group:
-                    if (state.time_s, state.seq) <= self._last.get(vid, (-float("inf"), -1)):
+                    if (state.time_s, state.seq) <= last.get(vid, _NEVER):
                         drop("replayed")  # a copy of one admitted just before
                     elif self._verify(payload, key):
                         self._last[vid] = (state.time_s, state.seq)
