@@ -34,12 +34,12 @@ from swarm_agent.security.keys import Roster, RosterFile, VehicleKey, load_vehic
 
 AUTH_DROP_REASONS = ("unsigned", "unknown_key", "revoked", "out_of_window", "replayed", "bad_signature",
                      "superseded", "verify_budget")
+
 _NEVER = (-float("inf"), -1)  # before any (time, seq)
 
 
 def _order(candidate: tuple[PeerState, bytes, bytes]) -> tuple[float, int]:
     return candidate[0].time_s, candidate[0].seq
-
 
 
 class PeerSigner:
