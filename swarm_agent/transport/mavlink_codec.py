@@ -104,9 +104,11 @@ def boot_to_swarm_s(system_time) -> float | None:
     return system_time.time_unix_usec / 1e6 - system_time.time_boot_ms / 1e3
 
 
-def wind_en_m_s(wind) -> tuple[float, float]:
+def wind_en_m_s(wind) -> tuple[float, float] | None:
     """ArduPilot's WIND (``direction``: where it comes from, degrees clockwise from north;
-    ``speed`` m/s) -> where the air moves to, East-North m/s."""
+    ``speed`` m/s) -> where the air moves to, East-North m/s; None for non-finite values."""
+    if not (math.isfinite(wind.direction) and math.isfinite(wind.speed)):
+        return None  # sin(inf) raises
     to = math.radians(wind.direction) + math.pi
     return wind.speed * math.sin(to), wind.speed * math.cos(to)
 

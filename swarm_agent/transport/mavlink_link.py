@@ -277,7 +277,7 @@ class AutopilotLink(abc.ABC):
                 self._add_attitude(msg.time_boot_ms, yaw_rate)
         elif kind == "WIND":
             wind = codec.wind_en_m_s(msg)
-            if all(map(math.isfinite, wind)):
+            if wind is not None and all(map(math.isfinite, wind)):
                 self.wind_en_m_s = wind
             else:
                 self.counters["bad_wind"] += 1

@@ -230,3 +230,9 @@ def test_the_agents_answer_goes_to_whoever_asked():
 def test_the_wind_from_where_it_comes_is_where_the_air_moves_to(from_deg, expected):
     wind = mavlink.MAVLink_wind_message(from_deg, 5.0, 0.0)
     assert codec.wind_en_m_s(wind) == pytest.approx(expected, abs=1e-4)
+
+
+@pytest.mark.parametrize("direction, speed", [(math.inf, 5.0), (-math.inf, 5.0), (math.nan, 5.0), (90.0, math.inf),
+                                              (90.0, math.nan)])
+def test_a_wind_of_no_finite_direction_or_speed_gives_none(direction, speed):
+    assert codec.wind_en_m_s(mavlink.MAVLink_wind_message(direction, speed, 0.0)) is None

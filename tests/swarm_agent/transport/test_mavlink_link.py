@@ -104,6 +104,15 @@ def test_an_attitude_with_non_finite_angles_is_counted_and_changes_nothing():
     assert link.counters["bad_attitude"] == 2
 
 
+def test_a_wind_of_infinite_direction_is_counted_and_the_last_wind_kept():
+    enc = _autopilot()
+    link = _feeding(enc.wind_encode(90.0, 5.0, 0.0), enc.wind_encode(math.inf, 5.0, 0.0),
+                    enc.wind_encode(90.0, math.nan, 0.0), _gpi(enc, 7050))
+    [telemetry] = link.poll()
+    assert telemetry.wind_en_m_s == pytest.approx((-5.0, 0.0), abs=1e-6)
+    assert link.counters["bad_wind"] == 2
+
+
 def _yaw_rate_attitude(enc, time_boot_ms: int, psi_dot_rad_s: float):
     """ATTITUDE of a level, unbanked turn at psi_dot."""
     return enc.attitude_encode(time_boot_ms, 0.0, 0.0, 0.0, 0.0, 0.0, psi_dot_rad_s)
