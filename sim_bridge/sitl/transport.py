@@ -153,6 +153,9 @@ class SigningConfig:
     link_id: int = 0
 
 
+SIGNING_TIMESTAMP_MAX = 2**48 - 1  # a signature carries 48 bits of it (pymavlink's struct packing raises beyond 64)
+
+
 def signing_timestamp_now() -> int:
     # 10 microsecond units since 2015-01-01 (MAVLink signing convention), on wall time so that
     # clients' timestamps compare whatever the simulation speed-up

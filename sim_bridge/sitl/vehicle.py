@@ -19,7 +19,7 @@ from sim_bridge.sitl.flight import Flight
 from sim_bridge.sitl.model import AircraftState
 from sim_bridge.sitl.parameters import vehicle_params
 from sim_bridge.sitl.tlog import Tlog
-from sim_bridge.sitl.transport import (Endpoint, RxStats, SigningConfig, StatsLog, mavlink,
+from sim_bridge.sitl.transport import (SIGNING_TIMESTAMP_MAX, Endpoint, RxStats, SigningConfig, StatsLog, mavlink,
                                       signing_timestamp_now)
 from sim_bridge.sitl.truth import TruthState
 from swarm_agent.core.frames import heading_cw_from_north_to_phi
@@ -182,7 +182,11 @@ class Vehicle:
 
     def _on_setup_signing(self, msg) -> None:
         """As ArduPilot: a key (all zeros: none) from now on required on input and put on output.
-        Kept for the life of the process (ArduPilot keeps it in its parameter storage)."""
+        Kept for the life of the process (ArduPilot keeps it in its parameter storage). A start
+        time the signature's 48-bit timestamp cannot carry is refused, the signing unchanged."""
+        if msg.initial_timestamp > SIGNING_TIMESTAMP_MAX:
+            self.counter.count("bad_command", f"SETUP_SIGNING initial_timestamp {msg.initial_timestamp} beyond 48 bits")
+            return
         key = bytes(msg.secret_key)
         signing = SigningConfig(key) if any(key) else None
         self.endpoint.set_signing(signing, msg.initial_timestamp)

@@ -159,3 +159,13 @@ def test_signing_rejects_unsigned_and_counts(sitl_factory):
     assert not signed.recv_type("HEARTBEAT").base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
     assert signed.param_get("STAT_RX_BADSIG") >= 2
     assert proc.alive()
+
+
+def test_setup_signing_with_a_start_time_beyond_48_bits_is_refused_and_counted(sitl):
+    """The signature carries 48 bits of the timestamp; pymavlink could not even pack one past 64
+    (the vehicle's next message raised, and its telemetry with it)."""
+    proc, c = sitl
+    c.mav.setup_signing_send(1, 1, list(hashlib.sha256(b"key").digest()), 2**64 - 1)
+    _still_answers(c)  # unsigned: the signing is unchanged
+    assert c.param_get("STAT_CMD_BAD") == 1
+    assert proc.alive()
