@@ -233,7 +233,7 @@ def _set_message_interval(v: "Vehicle", c: Command) -> int:
 
 def _get_message_interval(v: "Vehicle", c: Command) -> int:
     msg_id = _msg_id(c.param1)
-    if msg_id is None:
+    if msg_id is None or msg_id > 0xFFFF:  # MESSAGE_INTERVAL's id is 16 bits (ArduPilot: DENIED)
         return DENIED
     v.after_ack(lambda: v.send(v.enc.message_interval_encode(msg_id, v.streams.interval_us(msg_id))))
     return ACCEPTED

@@ -169,3 +169,10 @@ def test_setup_signing_with_a_start_time_beyond_48_bits_is_refused_and_counted(s
     _still_answers(c)  # unsigned: the signing is unchanged
     assert c.param_get("STAT_CMD_BAD") == 1
     assert proc.alive()
+
+
+def test_the_interval_of_a_message_id_beyond_16_bits_is_denied(sitl):
+    """MESSAGE_INTERVAL could not carry its id: asked for it, the vehicle raised after its ACK."""
+    _, c = sitl
+    assert c.command_long(mavlink.MAV_CMD_GET_MESSAGE_INTERVAL, 70000) == DENIED
+    assert c.param_get("STAT_RX_MALFORM") == 0
