@@ -14,9 +14,7 @@ finite; nothing raised.
 from __future__ import annotations
 
 import math
-import struct
 
-import atheris
 from pymavlink import mavutil
 
 from swarm_agent.agent import Agent
@@ -26,20 +24,18 @@ from swarm_agent.config.scenario import load_scenario
 from swarm_agent.messages import PeerStateError, decode_peer_state, encode_peer_state
 from swarm_agent.transport.mavlink_link import AutopilotSettings, mavlink
 from tests.conftest import CONFIG
+from tests.fuzz import mavlink_stream as stream
 
 SCENARIO = load_scenario(CONFIG / "sitl_headon.toml")
 SETTINGS = AgentSettings.from_dict(SCENARIO.sections["agent"])
 SYSID = 1
 TICK_S = 0.05
-MAX_MESSAGES = 64
 # the messages the agent reads, and a few it does not
 HANDLED = ("HEARTBEAT", "SYSTEM_TIME", "ATTITUDE", "GLOBAL_POSITION_INT", "WIND", "POSITION_TARGET_GLOBAL_INT",
            "COMMAND_ACK", "COMMAND_LONG", "PARAM_VALUE")
 OTHERS = ("COMMAND_INT", "SET_ATTITUDE_TARGET", "STATUSTEXT", "GPS_RAW_INT", "VFR_HUD")
-MESSAGES = tuple(mavlink.mavlink_map[getattr(mavlink, f"MAVLINK_MSG_ID_{name}")] for name in HANDLED + OTHERS)
+MESSAGES = stream.message_classes(HANDLED + OTHERS)
 SENDERS = ((SYSID, mavlink.MAV_COMP_ID_AUTOPILOT1), (255, 190), (SYSID, 190), (2, 1))
-_INT_BITS = {"int8_t": (8, True), "uint8_t": (8, False), "int16_t": (16, True), "uint16_t": (16, False),
-             "int32_t": (32, True), "uint32_t": (32, False), "int64_t": (64, True), "uint64_t": (64, False)}
 
 
 class Bytes(mavutil.mavfile):
@@ -117,92 +113,35 @@ class Flight:
         self.agent.run_once(timeout_s=0.0)
 
 
-def _value(fdp, kind: str):
-    if kind in ("float", "double"):
-        return fdp.ConsumeFloat()
-    if kind == "char":
-        return fdp.ConsumeBytes(1)
-    bits, signed = _INT_BITS[kind]
-    low = -(1 << (bits - 1)) if signed else 0
-    return fdp.ConsumeIntInRange(low, low + (1 << bits) - 1)
-
-
-def _fields(fdp, cls) -> list:
-    out = []
-    for name in cls.fieldnames:
-        kind = cls.fieldtypes[cls.fieldnames.index(name)]
-        n = cls.array_lengths[cls.ordered_fieldnames.index(name)] if name in cls.ordered_fieldnames else 0
-        if kind == "char" and n:
-            out.append(fdp.ConsumeBytes(n))
-        elif n:
-            out.append([_value(fdp, kind) for _ in range(n)])
-        else:
-            out.append(_value(fdp, kind))
-    return out
-
-
-def _pack(cls, values: list, sender: tuple[int, int], seq: int) -> bytes | None:
-    """The message as ``sender`` sends it; None for values its wire type cannot carry."""
-    encoder = mavlink.MAVLink(None, *sender)
-    encoder.seq = seq
-    try:
-        return cls(*values).pack(encoder)
-    except (struct.error, OverflowError):
-        return None
-
-
-def structured(data: bytes) -> list[bytes]:
-    """The turns of a structured input: the bytes waiting at each."""
-    fdp = atheris.FuzzedDataProvider(data)
-    turns, waiting = [], b""
-    for seq in range(MAX_MESSAGES):
-        if fdp.remaining_bytes() == 0:
-            break
-        cls = MESSAGES[fdp.ConsumeIntInRange(0, len(MESSAGES) - 1)]
-        sender = SENDERS[fdp.ConsumeIntInRange(0, len(SENDERS) - 1)]
-        packed = _pack(cls, _fields(fdp, cls), sender, seq & 0xFF)
-        if packed is not None:
-            waiting += packed
-        if fdp.ConsumeBool():
-            turns.append(waiting)
-            waiting = b""
-    return [*turns, waiting]
-
-
 def check(data: bytes) -> None:
     if not data:
         return
     flight = Flight()
-    for chunk in structured(data[1:]) if data[0] & 1 else [data[1:]]:
+    for chunk in stream.turns(data[1:], MESSAGES, SENDERS) if data[0] & 1 else [data[1:]]:
         flight.turn(chunk)
-
-
-def _message(cls_name: str, *fields, sender=(SYSID, mavlink.MAV_COMP_ID_AUTOPILOT1)) -> bytes:
-    cls = mavlink.mavlink_map[getattr(mavlink, f"MAVLINK_MSG_ID_{cls_name}")]
-    return cls(*fields).pack(mavlink.MAVLink(None, *sender))
 
 
 def seeds() -> list[bytes]:
     """Raw streams of an ArduPlane in GUIDED flying east: heartbeats, time, attitude, positions,
     wind, its guided target, acks and a ground station's DO_GUIDED_MASTER."""
-    heartbeat = _message("HEARTBEAT", mavlink.MAV_TYPE_FIXED_WING, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
+    heartbeat = stream.message("HEARTBEAT", mavlink.MAV_TYPE_FIXED_WING, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
                          mavlink.MAV_MODE_FLAG_SAFETY_ARMED | mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 15, 4, 3)
     lat, lon = round(SCENARIO.origin.lat_deg * 1e7), round(SCENARIO.origin.lon_deg * 1e7)
     stream = [heartbeat]
     for i in range(8):
         ms = 5000 + 50 * i
         stream += [
-            _message("SYSTEM_TIME", 1_700_000_000_000_000 + ms * 1000, ms),
-            _message("ATTITUDE", ms, 0.1, 0.02, 1.5, 0.0, 0.01, 0.05),
-            _message("GLOBAL_POSITION_INT", ms, lat, lon - 2000 + 20 * i, 100000, 100000, 0, 1200, 0, 9000),
+            stream.message("SYSTEM_TIME", 1_700_000_000_000_000 + ms * 1000, ms),
+            stream.message("ATTITUDE", ms, 0.1, 0.02, 1.5, 0.0, 0.01, 0.05),
+            stream.message("GLOBAL_POSITION_INT", ms, lat, lon - 2000 + 20 * i, 100000, 100000, 0, 1200, 0, 9000),
         ]
     extra = [
-        _message("WIND", 270.0, 3.0, 0.0),
-        _message("POSITION_TARGET_GLOBAL_INT", 5400, mavlink.MAV_FRAME_GLOBAL, 0, lat, lon, 100.0,
+        stream.message("WIND", 270.0, 3.0, 0.0),
+        stream.message("POSITION_TARGET_GLOBAL_INT", 5400, mavlink.MAV_FRAME_GLOBAL, 0, lat, lon, 100.0,
                  0, 0, 0, 0, 0, 0, 0, 0),
-        _message("COMMAND_ACK", mavlink.MAV_CMD_DO_REPOSITION, 0, 0, 0, SYSID, mavlink.MAV_COMP_ID_ONBOARD_COMPUTER),
-        _message("PARAM_VALUE", b"WP_LOITER_RAD", 80.0, mavlink.MAV_PARAM_TYPE_REAL32, 1000, 5),
-        _message("COMMAND_LONG", SYSID, mavlink.MAV_COMP_ID_ONBOARD_COMPUTER, mavlink.MAV_CMD_DO_GUIDED_MASTER, 0,
+        stream.message("COMMAND_ACK", mavlink.MAV_CMD_DO_REPOSITION, 0, 0, 0, SYSID, mavlink.MAV_COMP_ID_ONBOARD_COMPUTER),
+        stream.message("PARAM_VALUE", b"WP_LOITER_RAD", 80.0, mavlink.MAV_PARAM_TYPE_REAL32, 1000, 5),
+        stream.message("COMMAND_LONG", SYSID, mavlink.MAV_COMP_ID_ONBOARD_COMPUTER, mavlink.MAV_CMD_DO_GUIDED_MASTER, 0,
                  255, 190, 0, 0, 0, 0, 0, sender=(255, 190)),
     ]
     whole = b"".join(stream)

@@ -39,6 +39,7 @@ CORPUS = FUZZ / "corpus"
 TARGETS = {
     "peer_decoder": ("swarm_agent",),
     "mavlink_handling": ("swarm_agent",),
+    "sitl_commands": ("sim_bridge",),
 }
 RSS_LIMIT_MB = 2048  # far above a healthy run (about 200 MB): growth past it is a leak
 TIMEOUT_S = 10  # one input taking longer is a hang
