@@ -264,7 +264,7 @@ def _vehicles(raw: Mapping, problems: list[Violation]) -> list[VehicleSpec]:
         merged: dict = {}
         type_name = entry.get("type")
         if type_name is not None:
-            if type_name not in types or not isinstance(types[type_name], dict):
+            if not isinstance(type_name, str) or type_name not in types or not isinstance(types[type_name], dict):
                 problems.append(Violation("vehicle_type", f"{where}.type: no [vehicle_types.{type_name}]"))
             else:
                 _unknown(types[type_name], set(VEHICLE_FIELDS), f"vehicle_types.{type_name}", problems)

@@ -64,6 +64,17 @@ def test_each_broken_rule_is_refused_by_name(change, rule):
     assert rule in rules
 
 
+@pytest.mark.parametrize(
+    "change, rule",
+    [
+        ({"vehicles__0__type": {"slow": 1}}, "vehicle_type"),
+    ],
+)
+def test_a_value_of_the_wrong_type_is_refused_by_name_not_raised(change, rule):
+    rules, _ = rules_refused(paper8_with(**change))
+    assert rule in rules
+
+
 def test_range_margin_is_refused_when_R_minus_r_is_too_small():
     raw = paper8_with(swarm__comm_range_m=30.0, swarm__R_alpha_m=24.0, swarm__h_alpha_m=21.0)
     rules, _ = rules_refused(raw)
