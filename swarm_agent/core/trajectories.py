@@ -238,7 +238,7 @@ def trajectory_from_dict(spec: Any, where: str = "trajectory") -> Trajectory:
     if not isinstance(spec, dict):
         raise TrajectoryError(f"{where}: must be a table, got {spec!r}")
     kind = spec.get("kind")
-    if kind not in _KEYS:
+    if not isinstance(kind, str) or kind not in _KEYS:
         raise TrajectoryError(f"{where}.kind: must be one of {sorted(_KEYS)}, got {kind!r}")
     unknown = set(spec) - _KEYS[kind]
     if unknown:

@@ -121,6 +121,7 @@ def test_all_vehicles_evaluated_together_equal_each_alone():
     "spec, field",
     [
         ({"kind": "orbit"}, "kind"),
+        ({"kind": ["line"]}, "kind"),
         ({"kind": "line", "start_m": [0, 0]}, "velocity_m_s"),
         ({"kind": "line", "start_m": [0, float("nan")], "velocity_m_s": [1, 0]}, "start_m"),
         ({"kind": "circle", "centre_m": [0, 0], "radius_m": -1, "speed_m_s": 1}, "radius_m"),
