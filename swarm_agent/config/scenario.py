@@ -167,6 +167,10 @@ def _num(table: Mapping, key: str, where: str, problems: list[Violation], defaul
     return float(value)
 
 
+def _finite(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
 def _unknown(table: Mapping, allowed: set, where: str, problems: list[Violation]) -> None:
     for key in sorted(set(table) - allowed):
         problems.append(Violation("unknown_key", f"{where}.{key}: unknown key (allowed: {', '.join(sorted(allowed))})"))
@@ -219,8 +223,9 @@ def scenario_from_dict(raw: Mapping[str, Any], source: str = "scenario") -> Scen
     origin_raw = _table(raw, "origin", problems, required=False)
     _unknown(origin_raw, {"lat_deg", "lon_deg", "alt_m"}, "origin", problems)
     lat, lon, alt = (origin_raw.get(k, getattr(CMAC, k)) for k in ("lat_deg", "lon_deg", "alt_m"))
-    if not (isinstance(lat, (int, float)) and -90 <= lat <= 90 and isinstance(lon, (int, float)) and -180 <= lon <= 180):
-        problems.append(Violation("origin", f"origin: lat_deg in [-90, 90], lon_deg in [-180, 180], got {lat!r}, {lon!r}"))
+    if not (_finite(lat) and -90 <= lat <= 90 and _finite(lon) and -180 <= lon <= 180 and _finite(alt)):
+        problems.append(Violation("origin", f"origin: lat_deg in [-90, 90], lon_deg in [-180, 180], alt_m a finite "
+                                            f"number, got {lat!r}, {lon!r}, {alt!r}"))
 
     refusals, warnings = split(problems)
     if refusals:

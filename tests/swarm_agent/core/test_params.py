@@ -68,6 +68,9 @@ def test_each_broken_rule_is_refused_by_name(change, rule):
     "change, rule",
     [
         ({"vehicles__0__type": {"slow": 1}}, "vehicle_type"),
+        ({"origin": {"alt_m": "high"}}, "origin"),
+        ({"origin": {"alt_m": math.inf}}, "origin"),
+        ({"origin": {"lat_deg": True}}, "origin"),
     ],
 )
 def test_a_value_of_the_wrong_type_is_refused_by_name_not_raised(change, rule):
