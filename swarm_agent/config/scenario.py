@@ -284,8 +284,8 @@ def _vehicles(raw: Mapping, problems: list[Violation]) -> list[VehicleSpec]:
         start = entry.get("initial_position_m")
         if start is None:
             start = tuple(float(x) for x in trajectory.position(0.0))
-        elif not (isinstance(start, list) and len(start) == 2 and all(isinstance(x, (int, float)) for x in start)):
-            problems.append(Violation("type", f"{where}.initial_position_m: must be [east, north] metres"))
+        elif not (isinstance(start, list) and len(start) == 2 and all(map(_finite, start))):
+            problems.append(Violation("type", f"{where}.initial_position_m: must be [east, north] metres, finite"))
             continue
         heading = _num(entry, "initial_heading_rad", where, problems, default=None, positive=False)
         out.append(VehicleSpec(vid, params, trajectory, (float(start[0]), float(start[1])), heading))
