@@ -193,6 +193,8 @@ def scenario_from_dict(raw: Mapping[str, Any], source: str = "scenario") -> Scen
     raw = copy.deepcopy(dict(raw))
     problems: list[Violation] = []
     _unknown(raw, _TOP_KEYS, "", problems)
+    problems += [Violation("type", f"[{k}]: must be a table") for k in OWNED_SECTIONS
+                 if k in raw and not isinstance(raw[k], dict)]  # their owners read them as tables
 
     meta = _table(raw, "scenario", problems)
     _unknown(meta, _SCENARIO_KEYS, "scenario", problems)

@@ -72,6 +72,8 @@ def test_each_broken_rule_is_refused_by_name(change, rule):
         ({"origin": {"alt_m": math.inf}}, "origin"),
         ({"origin": {"lat_deg": True}}, "origin"),
         ({"vehicles__0__initial_position_m": [0.0, math.nan]}, "type"),
+        ({"agent": "fast"}, "type"),
+        ({"radio": [1, 2]}, "type"),
     ],
 )
 def test_a_value_of_the_wrong_type_is_refused_by_name_not_raised(change, rule):
