@@ -147,8 +147,10 @@ def apply_overrides(raw: dict, overrides: Sequence[str]) -> None:
                 if not matches:
                     raise ConfigError([Violation("override", f"{key}: no vehicle with id {part}")], "--set")
                 node = matches[0]
-            else:
+            elif isinstance(node, dict):
                 node = node.setdefault(part, {})
+            else:
+                break
         if not isinstance(node, dict):
             raise ConfigError([Violation("override", f"{key}: does not name a table field")], "--set")
         node[parts[-1]] = value

@@ -7,7 +7,7 @@ import tomllib
 import pytest
 
 from swarm_agent.config.errors import ConfigError
-from swarm_agent.config.scenario import initial_state, load_scenario, scenario_from_dict
+from swarm_agent.config.scenario import apply_overrides, initial_state, load_scenario, scenario_from_dict
 from tests.conftest import CONFIG
 
 PAPER8 = tomllib.loads((CONFIG / "paper8.toml").read_text())
@@ -142,6 +142,12 @@ def test_override_changes_one_value(tmp_path):
 def test_override_naming_a_missing_vehicle_is_refused():
     with pytest.raises(ConfigError, match="no vehicle with id 42"):
         load_scenario(CONFIG / "paper8.toml", ["vehicles.42.gamma_m_s=0.1"])
+
+
+def test_override_through_a_value_that_is_not_a_table_is_refused():
+    raw = paper8_with()
+    with pytest.raises(ConfigError, match="does not name a table field"):
+        apply_overrides(raw, ["scenario.name.x=1"])
 
 
 def test_variant_extends_its_base_and_changes_only_what_it_says():
