@@ -128,7 +128,7 @@ def load_spec(path: str | Path, overrides: tuple[str, ...] | list[str] = ()) -> 
     path = Path(path)
     try:
         raw = tomllib.loads(path.read_text())
-    except (OSError, tomllib.TOMLDecodeError) as exc:
+    except (OSError, ValueError) as exc:  # ValueError: TOML, UTF-8, a NUL in the path
         raise ConfigError([Violation("file", f"{path}: {exc}")], str(path)) from None
     apply_overrides(raw, overrides)
     return spec_from_dict(raw, str(path))

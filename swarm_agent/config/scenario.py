@@ -104,7 +104,7 @@ def read_scenario_toml(path: str | Path, _depth: int = 0) -> dict:
     path = Path(path)
     try:
         raw = tomllib.loads(path.read_text())
-    except (OSError, tomllib.TOMLDecodeError) as exc:
+    except (OSError, ValueError) as exc:  # ValueError: TOML, UTF-8, a NUL in the path
         raise ConfigError([Violation("toml", f"{path}: {exc}")], str(path)) from None
     meta = raw.get("scenario", {})
     base_name = meta.pop("extends", None) if isinstance(meta, dict) else None

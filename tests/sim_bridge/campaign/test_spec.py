@@ -48,3 +48,10 @@ def test_an_unknown_table_is_refused():
 def test_overrides_apply_before_validation():
     spec = load_spec(CONFIG / "campaign" / "paper_types.toml", ["radio.latency_s=0.2", "encounters.aircraft_max=3"])
     assert spec.radio.latency_s == 0.2 and spec.encounters.aircraft_max == 3
+
+
+def test_a_spec_file_that_is_not_utf8_is_refused_naming_it(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_bytes(b"[campaign]\nname = \"\xff\"\n")
+    with pytest.raises(ConfigError, match="bad.toml"):
+        load_spec(bad)

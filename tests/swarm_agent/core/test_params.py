@@ -158,6 +158,16 @@ def test_variant_extends_its_base_and_changes_only_what_it_says():
     assert [v.trajectory for v in variant.vehicles] == [v.trajectory for v in base.vehicles]
 
 
+@pytest.mark.parametrize("content", [b"[scenario]\nextends = \"a\\u0000b\"\n", b"name = \"\xff\"\n"])
+def test_a_file_that_cannot_be_read_as_toml_is_refused(tmp_path, content):
+    """Not UTF-8, or extending a path with a NUL in it: ValueErrors that are not TOML's."""
+    bad = tmp_path / "bad.toml"
+    bad.write_bytes(content)
+    with pytest.raises(ConfigError) as info:
+        load_scenario(bad)
+    assert [v.rule for v in info.value.violations] == ["toml"]
+
+
 def test_malformed_toml_names_the_file(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text("[swarm\ncomm_range_m = 4")
