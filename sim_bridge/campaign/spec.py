@@ -142,8 +142,12 @@ def spec_from_dict(raw: Mapping[str, Any], source: str = "campaign spec") -> Cam
     ]
 
     def table(cls, name: str):
+        value = raw.get(name, {})
+        if not isinstance(value, dict):
+            problems.append(Violation("type", f"[{name}]: must be a table, got {value!r}"))
+            return None
         try:
-            return cls.from_dict(dict(raw.get(name, {})), name)
+            return cls.from_dict(dict(value), name)
         except ConfigError as exc:
             problems.extend(exc.violations)
             return None

@@ -45,6 +45,13 @@ def test_an_unknown_table_is_refused():
         spec_from_dict({**_raw(), "sitl": {}})
 
 
+@pytest.mark.parametrize("table", ["campaign", "encounters", "radio", "batch", "margins"])
+def test_a_table_that_is_not_one_is_refused_naming_it(table):
+    with pytest.raises(ConfigError) as exc:
+        spec_from_dict({**_raw(), table: 5})
+    assert [(v.rule, f"[{table}]" in v.message) for v in exc.value.violations] == [("type", True)]
+
+
 def test_overrides_apply_before_validation():
     spec = load_spec(CONFIG / "campaign" / "paper_types.toml", ["radio.latency_s=0.2", "encounters.aircraft_max=3"])
     assert spec.radio.latency_s == 0.2 and spec.encounters.aircraft_max == 3
