@@ -86,9 +86,9 @@ class EncounterSettings:
                 and 2 <= self.aircraft_min <= self.aircraft_max <= MAX_AIRCRAFT):
             out.append(Violation("aircraft", f"{where}.aircraft_min and {where}.aircraft_max: integers with 2 <= min <= max <= "
                                              f"{MAX_AIRCRAFT}, got {self.aircraft_min!r}, {self.aircraft_max!r}"))
-        bad = [g for g in self.geometries if g not in GEOMETRIES]
+        bad = not isinstance(self.geometries, tuple) or any(g not in GEOMETRIES for g in self.geometries)
         if not self.geometries or bad:
-            out.append(Violation("geometry", f"{where}.geometries: one or more of {GEOMETRIES}, got {list(self.geometries)!r}"))
+            out.append(Violation("geometry", f"{where}.geometries: one or more of {GEOMETRIES}, got {self.geometries!r}"))
         if not isinstance(self.types, tuple) or not all(isinstance(t, str) for t in self.types):
             out.append(Violation("types", f"{where}.types: a list of vehicle type names, got {self.types!r}"))
         if not (_number(self.speed_fraction_min) and 0 < self.speed_fraction_min <= 1):

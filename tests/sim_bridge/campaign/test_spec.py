@@ -26,6 +26,8 @@ def _raw() -> dict:
 @pytest.mark.parametrize("table, field, value, rule", [
     ("encounters", "aircraft_max", 20, "aircraft"),
     ("encounters", "geometries", ["crossing", "spiral"], "geometry"),
+    ("encounters", "geometries", 3, "geometry"),
+    ("encounters", "geometries", "crossing", "geometry"),
     ("encounters", "types", ["slow", "heavy"], "types"),
     ("campaign", "law", "eq99", "law"),
     ("campaign", "duration_s", -1.0, "positive"),
