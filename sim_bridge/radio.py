@@ -54,7 +54,8 @@ class RadioParams:
         for name in ("latency_s", "jitter_s"):
             if not (finite(getattr(self, name)) and getattr(self, name) >= 0.0):
                 bad(name, "non_negative", "must be >= 0")
-        if not (finite(self.max_age_s) and self.max_age_s > self.latency_s + self.jitter_s):
+        if not finite(self.max_age_s) or (finite(self.latency_s) and finite(self.jitter_s)
+                                          and self.max_age_s <= self.latency_s + self.jitter_s):
             bad("max_age_s", "max_age", "must exceed latency_s + jitter_s")
         if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:
             bad("seed", "seed", "must be a non-negative integer")

@@ -119,6 +119,8 @@ def test_a_live_sender_is_never_a_ghost_on_an_ideal_link():
         ({"latency_s": -0.1}, "latency_s"),
         ({"range_m": 0}, "range_m"),
         ({"latency_s": 2.0}, "max_age_s"),
+        ({"latency_s": "slow", "jitter_s": "ish"}, "latency_s"),
+        ({"latency_s": [0.1]}, "latency_s"),
         ({"los": 0.1}, "los"),
     ],
 )
