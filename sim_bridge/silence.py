@@ -30,7 +30,8 @@ class Silence:
     after_s: float = 0.0
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "ids", tuple(self.ids))
+        if isinstance(self.ids, list):  # as TOML gives it
+            object.__setattr__(self, "ids", tuple(self.ids))
 
     @classmethod
     def from_dict(cls, raw: Mapping[str, Any], where: str = "silence") -> "Silence":
@@ -38,8 +39,8 @@ class Silence:
 
     def check(self, where: str = "silence") -> list[Violation]:
         out = []
-        if not all(isinstance(i, int) and not isinstance(i, bool) for i in self.ids):
-            out.append(Violation("ids", f"{where}.ids: must be a list of vehicle ids, got {list(self.ids)!r}"))
+        if not isinstance(self.ids, tuple) or not all(isinstance(i, int) and not isinstance(i, bool) for i in self.ids):
+            out.append(Violation("ids", f"{where}.ids: must be a list of vehicle ids, got {self.ids!r}"))
         value = self.after_s
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value >= 0):
             out.append(Violation("non_negative", f"{where}.after_s: must be a finite number >= 0, got {value!r}"))

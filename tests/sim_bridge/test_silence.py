@@ -8,7 +8,7 @@ import pytest
 from sim_bridge.campaign.generator import draw_encounter
 from sim_bridge.campaign.runner import fly_encounters
 from sim_bridge.campaign.spec import load_spec
-from sim_bridge.silence import orbit_radius_m
+from sim_bridge.silence import Silence, orbit_radius_m
 from sim_bridge.swarms import Swarms
 from swarm_agent.config.errors import ConfigError
 from swarm_agent.config.scenario import scenario_from_dict
@@ -89,3 +89,9 @@ def test_a_stale_after_no_longer_than_a_live_peers_states_age_is_refused_naming_
     with pytest.raises(ConfigError) as err:
         Swarms([draw_encounter(spec, 0, 0).scenario], [spec.radio], spec.step_s, spec.batch, spec.margins)
     assert "batch.peer_stale_after_s" in str(err.value)
+
+
+@pytest.mark.parametrize("ids", [3, "3", [1.5]])
+def test_silence_ids_that_are_not_a_list_of_ids_are_refused_naming_them(ids):
+    with pytest.raises(ConfigError, match="silence.ids"):
+        Silence.from_dict({"ids": ids})
