@@ -142,6 +142,9 @@ def check_geometry(geometry: SwarmGeometry, max_r_b_m: float) -> list[Violation]
     return out
 
 
+MAX_VEHICLE_PARAMETER = 1e6  # no speed, gain or length comes near; far beyond, r_phi**3 and the like overflow
+
+
 def check_vehicle(name: str, p: VehicleParams, max_track_speed_m_s: float | None) -> list[Violation]:
     """The per-vehicle rules: positivity, speed margins (section II-B), gains (eqs. 9, 12, 18, 23)."""
     out: list[Violation] = []
@@ -149,6 +152,9 @@ def check_vehicle(name: str, p: VehicleParams, max_track_speed_m_s: float | None
         value = getattr(p, field_name)
         if not (math.isfinite(value) and value > 0):
             out.append(Violation("positive", f"{name}.{field_name}: must be a finite number > 0, got {value!r}"))
+        elif value > MAX_VEHICLE_PARAMETER:
+            out.append(Violation("magnitude", f"{name}.{field_name}: must be at most {MAX_VEHICLE_PARAMETER:g}, "
+                                              f"got {value!r}"))
     if out:
         return out
     v, vd = p.speed_m_s, p.desired_speed_m_s
