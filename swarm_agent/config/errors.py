@@ -39,9 +39,12 @@ class ConfigError(ValueError):
         return type(self), (self.violations, self.source)
 
 
+MAX_MAGNITUDE = 1e12  # no setting comes near (UTC seconds are 2e9); far beyond, squares and cubes overflow
+
+
 def settings_from_dict(cls, raw: Mapping[str, Any], where: str):
-    """A settings dataclass from a config table: unknown keys and the class's own ``check(where)``
-    violations are refused together, each naming its field."""
+    """A settings dataclass from a config table: unknown keys, numbers beyond ``MAX_MAGNITUDE``
+    and the class's own ``check(where)`` violations are refused together, each naming its field."""
     allowed = {f.name for f in fields(cls)}
     retired: Mapping[str, str] = getattr(cls, "RETIRED", {})
     problems = [
@@ -49,6 +52,8 @@ def settings_from_dict(cls, raw: Mapping[str, Any], where: str):
         Violation("unknown_key", f"{where}.{k}: unknown key (allowed: {', '.join(sorted(allowed))})")
         for k in sorted(set(raw) - allowed)
     ]
+    problems += [Violation("magnitude", f"{where}.{k}: must be at most {MAX_MAGNITUDE:g} in magnitude, got {v!r}")
+                 for k, v in sorted(raw.items()) if k in allowed and isinstance(v, float) and abs(v) > MAX_MAGNITUDE]
     settings = cls(**{k: v for k, v in raw.items() if k in allowed})
     problems += settings.check(where)
     if problems:
