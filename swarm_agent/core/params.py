@@ -142,7 +142,7 @@ def check_geometry(geometry: SwarmGeometry, max_r_b_m: float) -> list[Violation]
     return out
 
 
-MAX_VEHICLE_PARAMETER = 1e6  # no speed, gain or length comes near; far beyond, r_phi**3 and the like overflow
+MAX_VEHICLE_PARAMETER = 1e6  # nothing comes near it or its inverse; far beyond, r_phi**3 overflows or vanishes
 
 
 def check_vehicle(name: str, p: VehicleParams, max_track_speed_m_s: float | None) -> list[Violation]:
@@ -152,9 +152,9 @@ def check_vehicle(name: str, p: VehicleParams, max_track_speed_m_s: float | None
         value = getattr(p, field_name)
         if not (math.isfinite(value) and value > 0):
             out.append(Violation("positive", f"{name}.{field_name}: must be a finite number > 0, got {value!r}"))
-        elif value > MAX_VEHICLE_PARAMETER:
-            out.append(Violation("magnitude", f"{name}.{field_name}: must be at most {MAX_VEHICLE_PARAMETER:g}, "
-                                              f"got {value!r}"))
+        elif not 1.0 / MAX_VEHICLE_PARAMETER <= value <= MAX_VEHICLE_PARAMETER:
+            out.append(Violation("magnitude", f"{name}.{field_name}: must be in [{1.0 / MAX_VEHICLE_PARAMETER:g}, "
+                                              f"{MAX_VEHICLE_PARAMETER:g}], got {value!r}"))
     if out:
         return out
     v, vd = p.speed_m_s, p.desired_speed_m_s

@@ -48,6 +48,7 @@ def test_paper8_is_accepted_with_only_the_eq18_warning():
         ({"vehicle_types__slow__desired_speed_m_s": 1.6}, "desired_speed"),
         ({"vehicle_types__slow__kappa_o_m_s": 0.6}, "kappa_o"),
         ({"vehicle_types__slow__r_phi_m": 7e305}, "magnitude"),  # r_phi**3 overflowed: NaN auxiliaries
+        ({"vehicle_types__slow__r_phi_m": 5e-324}, "magnitude"),  # r_phi**3 was 0: the same
         ({"vehicle_types__slow__kappa_alpha_m_s": 0.2}, "kappa_alpha"),
         ({"vehicle_types__fast__gamma_m_s": 2.0}, "gamma"),
         ({"vehicle_types__fast__r_b_m": -7.57}, "positive"),
