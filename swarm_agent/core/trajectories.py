@@ -13,6 +13,8 @@ from typing import Any, Sequence, Union
 
 import numpy as np
 
+from swarm_agent.messages import MAX_ABS_COORDINATE_M
+
 
 class TrajectoryError(ValueError):
     """A trajectory specification breaks a rule; the message names the field."""
@@ -205,21 +207,27 @@ class _PolylineArrays:
 # --- Parsing -------------------------------------------------------------------------------
 
 
+# Positions beyond it are refused by every receiver of the peer state (messages.py); no speed,
+# radius or phase comes near it.
+MAX_ABS_VALUE = MAX_ABS_COORDINATE_M
+
+
 def _vec2(spec: dict, key: str, where: str) -> tuple[float, float]:
     value = spec.get(key)
     if (
         not isinstance(value, (list, tuple))
         or len(value) != 2
-        or not all(isinstance(x, (int, float)) and math.isfinite(x) for x in value)
+        or not all(isinstance(x, (int, float)) and abs(x) <= MAX_ABS_VALUE for x in value)
     ):
-        raise TrajectoryError(f"{where}.{key}: must be two finite numbers [east, north], got {value!r}")
+        raise TrajectoryError(f"{where}.{key}: must be two numbers [east, north] within {MAX_ABS_VALUE:g}, "
+                              f"got {value!r}")
     return float(value[0]), float(value[1])
 
 
 def _number(spec: dict, key: str, where: str, *, positive: bool = False, default=None) -> float:
     value = spec.get(key, default)
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise TrajectoryError(f"{where}.{key}: must be a finite number, got {value!r}")
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not abs(value) <= MAX_ABS_VALUE:
+        raise TrajectoryError(f"{where}.{key}: must be a number within {MAX_ABS_VALUE:g}, got {value!r}")
     if positive and value <= 0:
         raise TrajectoryError(f"{where}.{key}: must be > 0, got {value!r}")
     return float(value)

@@ -124,6 +124,8 @@ def test_all_vehicles_evaluated_together_equal_each_alone():
         ({"kind": ["line"]}, "kind"),
         ({"kind": "line", "start_m": [0, 0]}, "velocity_m_s"),
         ({"kind": "line", "start_m": [0, float("nan")], "velocity_m_s": [1, 0]}, "start_m"),
+        ({"kind": "circle", "centre_m": [0, -1.8e308], "radius_m": 1, "speed_m_s": 1}, "centre_m"),
+        ({"kind": "circle", "centre_m": [0, 0], "radius_m": 1, "speed_m_s": 1, "phase_rad": -6e18}, "phase_rad"),
         ({"kind": "circle", "centre_m": [0, 0], "radius_m": -1, "speed_m_s": 1}, "radius_m"),
         ({"kind": "circle", "centre_m": [0, 0], "radius_m": 1, "speed_m_s": 1, "direction": "left"}, "direction"),
         ({"kind": "polyline", "waypoints_m": [[0, 0]], "speed_m_s": 1}, "waypoints_m"),
