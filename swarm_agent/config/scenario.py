@@ -28,7 +28,7 @@ from swarm_agent.core.params import (
     check_vehicle,
 )
 from swarm_agent.core.trajectories import DesiredTracks, Trajectory, TrajectoryError, trajectory_from_dict
-from swarm_agent.messages import MAX_VEHICLE_ID
+from swarm_agent.messages import MAX_ABS_COORDINATE_M, MAX_VEHICLE_ID
 
 OWNED_SECTIONS = ("radio", "agent", "sitl", "batch", "margins", "silence")
 _TOP_KEYS = {"scenario", "swarm", "origin", "vehicle_types", "vehicles", *OWNED_SECTIONS}
@@ -288,8 +288,10 @@ def _vehicles(raw: Mapping, problems: list[Violation]) -> list[VehicleSpec]:
         start = entry.get("initial_position_m")
         if start is None:
             start = tuple(float(x) for x in trajectory.position(0.0))
-        elif not (isinstance(start, list) and len(start) == 2 and all(map(_finite, start))):
-            problems.append(Violation("type", f"{where}.initial_position_m: must be [east, north] metres, finite"))
+        elif not (isinstance(start, list) and len(start) == 2
+                  and all(_finite(x) and abs(x) <= MAX_ABS_COORDINATE_M for x in start)):
+            problems.append(Violation("type", f"{where}.initial_position_m: must be [east, north] metres, within "
+                                              f"{MAX_ABS_COORDINATE_M:g}"))
             continue
         heading = _num(entry, "initial_heading_rad", where, problems, default=None, positive=False)
         out.append(VehicleSpec(vid, params, trajectory, (float(start[0]), float(start[1])), heading))

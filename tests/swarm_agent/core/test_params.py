@@ -74,6 +74,7 @@ def test_each_broken_rule_is_refused_by_name(change, rule):
         ({"origin": {"alt_m": math.inf}}, "origin"),
         ({"origin": {"lat_deg": True}}, "origin"),
         ({"vehicles__0__initial_position_m": [0.0, math.nan]}, "type"),
+        ({"vehicles__0__initial_position_m": [2e6, 0.0]}, "type"),
         ({"agent": "fast"}, "type"),
         ({"radio": [1, 2]}, "type"),
     ],
