@@ -40,6 +40,7 @@ TARGETS = {
     "peer_decoder": ("swarm_agent",),
     "mavlink_handling": ("swarm_agent",),
     "sitl_commands": ("sim_bridge",),
+    "config_loader": ("swarm_agent", "sim_bridge"),
 }
 RSS_LIMIT_MB = 2048  # far above a healthy run (about 200 MB): growth past it is a leak
 TIMEOUT_S = 10  # one input taking longer is a hang
@@ -109,11 +110,11 @@ def main(argv: list[str] | None = None) -> int:
         engine = Path(tmp) / "engine"
         engine.write_text(f'#!/bin/sh\nexec "{sys.executable}" -m tests.fuzz.run {args.target} --engine "$@"\n')
         engine.chmod(0o755)
-        return _supervise(args, _libfuzzer_args(args, out), engine)
+        return _supervise(args, _libfuzzer_args(args, out), engine, tmp)
 
 
-def _supervise(args, libfuzzer_args: list[str], engine: Path) -> int:
-    env = dict(os.environ, MAVLINK20="1", FUZZ_ENGINE=str(engine), PYTHONPATH=os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")])))
+def _supervise(args, libfuzzer_args: list[str], engine: Path, tmp: str) -> int:
+    env = dict(os.environ, MAVLINK20="1", FUZZ_ENGINE=str(engine), FUZZ_TMPDIR=tmp, PYTHONPATH=os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")])))
     cmd = [sys.executable, "-m", "tests.fuzz.run", args.target, "--engine", *libfuzzer_args]
     started = time.monotonic()
     first = last = None
