@@ -65,8 +65,9 @@ def scenario_loaded(load) -> None:
     for v in scenario.vehicles:
         assert all(map(math.isfinite, (*v.initial_position_m, v.initial_heading_rad))), v
     assert all(map(math.isfinite, (scenario.origin.lat_deg, scenario.origin.lon_deg, scenario.origin.alt_m)))
+    silence = dict(scenario.sections.get("silence", {}))
     for read in (lambda: swarm_sections(scenario), lambda: batch_model(scenario), lambda: margin_settings(scenario),
-                 lambda: Silence.from_dict(dict(scenario.sections.get("silence", {}))), lambda: initial_state(scenario)):
+                 lambda: Silence.from_dict(silence), lambda: initial_state(scenario)):
         try:
             read()
         except ConfigError as exc:

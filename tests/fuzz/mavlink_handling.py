@@ -125,12 +125,12 @@ def seeds() -> list[bytes]:
     """Raw streams of an ArduPlane in GUIDED flying east: heartbeats, time, attitude, positions,
     wind, its guided target, acks and a ground station's DO_GUIDED_MASTER."""
     heartbeat = stream.message("HEARTBEAT", mavlink.MAV_TYPE_FIXED_WING, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
-                         mavlink.MAV_MODE_FLAG_SAFETY_ARMED | mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 15, 4, 3)
+                               mavlink.MAV_MODE_FLAG_SAFETY_ARMED | mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 15, 4, 3)
     lat, lon = round(SCENARIO.origin.lat_deg * 1e7), round(SCENARIO.origin.lon_deg * 1e7)
-    stream = [heartbeat]
+    frames = [heartbeat]
     for i in range(8):
         ms = 5000 + 50 * i
-        stream += [
+        frames += [
             stream.message("SYSTEM_TIME", 1_700_000_000_000_000 + ms * 1000, ms),
             stream.message("ATTITUDE", ms, 0.1, 0.02, 1.5, 0.0, 0.01, 0.05),
             stream.message("GLOBAL_POSITION_INT", ms, lat, lon - 2000 + 20 * i, 100000, 100000, 0, 1200, 0, 9000),
@@ -138,12 +138,13 @@ def seeds() -> list[bytes]:
     extra = [
         stream.message("WIND", 270.0, 3.0, 0.0),
         stream.message("POSITION_TARGET_GLOBAL_INT", 5400, mavlink.MAV_FRAME_GLOBAL, 0, lat, lon, 100.0,
-                 0, 0, 0, 0, 0, 0, 0, 0),
-        stream.message("COMMAND_ACK", mavlink.MAV_CMD_DO_REPOSITION, 0, 0, 0, SYSID, mavlink.MAV_COMP_ID_ONBOARD_COMPUTER),
+                       0, 0, 0, 0, 0, 0, 0, 0),
+        stream.message("COMMAND_ACK", mavlink.MAV_CMD_DO_REPOSITION, 0, 0, 0, SYSID,
+                       mavlink.MAV_COMP_ID_ONBOARD_COMPUTER),
         stream.message("PARAM_VALUE", b"WP_LOITER_RAD", 80.0, mavlink.MAV_PARAM_TYPE_REAL32, 1000, 5),
-        stream.message("COMMAND_LONG", SYSID, mavlink.MAV_COMP_ID_ONBOARD_COMPUTER, mavlink.MAV_CMD_DO_GUIDED_MASTER, 0,
-                 255, 190, 0, 0, 0, 0, 0, sender=(255, 190)),
+        stream.message("COMMAND_LONG", SYSID, mavlink.MAV_COMP_ID_ONBOARD_COMPUTER, mavlink.MAV_CMD_DO_GUIDED_MASTER,
+                       0, 255, 190, 0, 0, 0, 0, 0, sender=(255, 190)),
     ]
-    whole = b"".join(stream)
+    whole = b"".join(frames)
     return [b"\x00" + whole, b"\x00" + whole + b"".join(extra), b"\x00" + whole[:len(whole) // 2] + b"\xfd\x09",
             *(b"\x00" + m for m in extra)]

@@ -49,13 +49,17 @@ MAX_LEN = 4096
 _STATUS = re.compile(r"^#(\d+)\s+(INITED|NEW|REDUCE|pulse|DONE)\s.*?cov: (\d+) ft: (\d+).*?rss: (\d+)Mb")
 
 
+def seed_name(data: bytes) -> str:
+    return f"seed-{hashlib.sha1(data).hexdigest()[:16]}"
+
+
 def write_seeds(name: str) -> int:
     """The target's seeds into its corpus, each named by its content."""
     seeds = importlib.import_module(f"tests.fuzz.{name}").seeds()
     corpus = CORPUS / name
     corpus.mkdir(parents=True, exist_ok=True)
     for data in seeds:
-        (corpus / f"seed-{hashlib.sha1(data).hexdigest()[:16]}").write_bytes(data)
+        (corpus / seed_name(data)).write_bytes(data)
     return len(seeds)
 
 
@@ -114,7 +118,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _supervise(args, libfuzzer_args: list[str], engine: Path, tmp: str) -> int:
-    env = dict(os.environ, MAVLINK20="1", FUZZ_ENGINE=str(engine), FUZZ_TMPDIR=tmp, PYTHONPATH=os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")])))
+    path = os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")]))
+    env = dict(os.environ, MAVLINK20="1", FUZZ_ENGINE=str(engine), FUZZ_TMPDIR=tmp, PYTHONPATH=path)
     cmd = [sys.executable, "-m", "tests.fuzz.run", args.target, "--engine", *libfuzzer_args]
     started = time.monotonic()
     first = last = None

@@ -8,7 +8,7 @@ import sys
 
 import pytest
 
-from tests.fuzz.run import CORPUS, ROOT, TARGETS
+from tests.fuzz.run import CORPUS, ROOT, TARGETS, seed_name
 
 SHORT_RUN = 2000  # inputs per target: a smoke run; campaigns run millions (docs/fuzzing.md)
 
@@ -20,6 +20,12 @@ def test_every_corpus_input_keeps_the_contract(target):
     assert inputs, f"no corpus for {target}"
     for path in inputs:
         check(path.read_bytes())
+
+
+@pytest.mark.parametrize("target", sorted(TARGETS))
+def test_the_targets_seeds_are_in_its_corpus(target):
+    seeds = importlib.import_module(f"tests.fuzz.{target}").seeds()
+    assert seeds and all((CORPUS / target / seed_name(data)).is_file() for data in seeds)
 
 
 @pytest.mark.parametrize("target", sorted(TARGETS))
