@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import fields
+from unittest import mock
 
 from sim_bridge.sitl import commands, vehicle
 from sim_bridge.sitl.clock import SimClock
@@ -97,7 +98,7 @@ class _Tables:
         return table
 
 
-vehicle.vehicle_params = _Tables()
+_TABLES = _Tables()
 
 
 class Sitl:
@@ -105,7 +106,8 @@ class Sitl:
 
     def __init__(self, config: VehicleConfig) -> None:
         self.clock = SimClock()
-        self.vehicle = vehicle.Vehicle(config, self.clock)
+        with mock.patch.object(vehicle, "vehicle_params", _TABLES):  # here only: other tests build their own
+            self.vehicle = vehicle.Vehicle(config, self.clock)
         self.vehicle.endpoint.close()
         self.sent = mavlink.MAVLink(None, 0, 0)  # parses what the vehicle sends
         self.vehicle.endpoint.send = self._sent
