@@ -231,7 +231,9 @@ def step(state: AircraftState, params: ModelParams, dt_s: float = PHYSICS_DT_S,
     yaw_rate = yaw_rate_for_bank(bank, airspeed, params.turn_efficiency)
     heading = float(wrap_2pi(state.heading_rad + yaw_rate * dt_s))
 
-    climb_lim = state.climb_limit_m_s if state.climb_limit_m_s > 0.0 else params.max_climb_m_s
+    # a climb rate asked for (GUIDED_CHANGE_ALTITUDE's param3) within what the aircraft can climb
+    climb_lim = params.max_climb_m_s if state.climb_limit_m_s <= 0.0 else min(state.climb_limit_m_s,
+                                                                               params.max_climb_m_s)
     dz = _clamp(state.target_alt_m - state.alt_m, -climb_lim * dt_s, climb_lim * dt_s)
 
     mid_heading = state.heading_rad + 0.5 * yaw_rate * dt_s

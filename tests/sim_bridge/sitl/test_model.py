@@ -129,6 +129,14 @@ def test_altitude_and_speed_move_to_targets_at_bounded_rates():
     assert math.isclose(s2.alt_m, 130.0) and math.isclose(s2.airspeed_m_s, 26.0)
 
 
+def test_a_climb_rate_asked_beyond_the_aircrafts_is_flown_at_its_maximum():
+    """GUIDED_CHANGE_ALTITUDE at 360 m/s climbed at it, until GLOBAL_POSITION_INT's vz (int16
+    cm/s) could not carry the speed and the SITL stopped."""
+    p = model.ModelParams(max_climb_m_s=3.0)
+    s = replace(model.AircraftState(), target_alt_m=1000.0, climb_limit_m_s=360.0)
+    assert math.isclose(fly(s, p, 2.0).alt_m, 106.0)
+
+
 finite = st.floats(-1e6, 1e6, allow_nan=False)
 
 
