@@ -86,9 +86,9 @@ class EncounterSettings:
                 and 2 <= self.aircraft_min <= self.aircraft_max <= MAX_AIRCRAFT):
             out.append(Violation("aircraft", f"{where}.aircraft_min and {where}.aircraft_max: integers with 2 <= min <= max <= "
                                              f"{MAX_AIRCRAFT}, got {self.aircraft_min!r}, {self.aircraft_max!r}"))
-        bad = [g for g in self.geometries if g not in GEOMETRIES]
+        bad = not isinstance(self.geometries, tuple) or any(g not in GEOMETRIES for g in self.geometries)
         if not self.geometries or bad:
-            out.append(Violation("geometry", f"{where}.geometries: one or more of {GEOMETRIES}, got {list(self.geometries)!r}"))
+            out.append(Violation("geometry", f"{where}.geometries: one or more of {GEOMETRIES}, got {self.geometries!r}"))
         if not isinstance(self.types, tuple) or not all(isinstance(t, str) for t in self.types):
             out.append(Violation("types", f"{where}.types: a list of vehicle type names, got {self.types!r}"))
         if not (_number(self.speed_fraction_min) and 0 < self.speed_fraction_min <= 1):
@@ -128,7 +128,7 @@ def load_spec(path: str | Path, overrides: tuple[str, ...] | list[str] = ()) -> 
     path = Path(path)
     try:
         raw = tomllib.loads(path.read_text())
-    except (OSError, tomllib.TOMLDecodeError) as exc:
+    except (OSError, ValueError) as exc:  # ValueError: TOML, UTF-8, a NUL in the path
         raise ConfigError([Violation("file", f"{path}: {exc}")], str(path)) from None
     apply_overrides(raw, overrides)
     return spec_from_dict(raw, str(path))
@@ -142,8 +142,12 @@ def spec_from_dict(raw: Mapping[str, Any], source: str = "campaign spec") -> Cam
     ]
 
     def table(cls, name: str):
+        value = raw.get(name, {})
+        if not isinstance(value, dict):
+            problems.append(Violation("type", f"[{name}]: must be a table, got {value!r}"))
+            return None
         try:
-            return cls.from_dict(dict(raw.get(name, {})), name)
+            return cls.from_dict(dict(value), name)
         except ConfigError as exc:
             problems.extend(exc.violations)
             return None

@@ -20,7 +20,7 @@ from sim_bridge.sitl.flight import Flight
 from sim_bridge.sitl.model import AircraftState
 from sim_bridge.sitl.parameters import vehicle_params
 from sim_bridge.sitl.tlog import Tlog
-from sim_bridge.sitl.transport import (Endpoint, RxStats, SigningConfig, StatsLog, mavlink,
+from sim_bridge.sitl.transport import (SIGNING_TIMESTAMP_MAX, Endpoint, RxStats, SigningConfig, StatsLog, mavlink,
                                       signing_timestamp_now)
 from sim_bridge.sitl.truth import TruthState
 from swarm_agent.config.signing_key import write_key_file
@@ -185,7 +185,11 @@ class Vehicle:
     def _on_setup_signing(self, msg) -> None:
         """As ArduPilot: a key (all zeros: none) from now on required on input and put on output.
         Kept in the key store when there is one (ArduPilot keeps it in its storage), else for the
-        life of the process."""
+        life of the process. A start time the signature's 48-bit timestamp cannot carry is
+        refused, the signing unchanged."""
+        if msg.initial_timestamp > SIGNING_TIMESTAMP_MAX:
+            self.counter.count("bad_command", f"SETUP_SIGNING initial_timestamp {msg.initial_timestamp} beyond 48 bits")
+            return
         key = bytes(msg.secret_key)
         signing = SigningConfig(key) if any(key) else None
         store = self.config.signing_key_store

@@ -28,7 +28,7 @@ from swarm_agent.core.params import (
     check_vehicle,
 )
 from swarm_agent.core.trajectories import DesiredTracks, Trajectory, TrajectoryError, trajectory_from_dict
-from swarm_agent.messages import MAX_VEHICLE_ID
+from swarm_agent.messages import MAX_ABS_COORDINATE_M, MAX_VEHICLE_ID
 
 OWNED_SECTIONS = ("radio", "agent", "sitl", "batch", "margins", "silence", "security")
 _TOP_KEYS = {"scenario", "swarm", "origin", "vehicle_types", "vehicles", *OWNED_SECTIONS}
@@ -104,7 +104,7 @@ def read_scenario_toml(path: str | Path, _depth: int = 0) -> dict:
     path = Path(path)
     try:
         raw = tomllib.loads(path.read_text())
-    except (OSError, tomllib.TOMLDecodeError) as exc:
+    except (OSError, ValueError) as exc:  # ValueError: TOML, UTF-8, a NUL in the path
         raise ConfigError([Violation("toml", f"{path}: {exc}")], str(path)) from None
     meta = raw.get("scenario", {})
     base_name = meta.pop("extends", None) if isinstance(meta, dict) else None
@@ -147,8 +147,10 @@ def apply_overrides(raw: dict, overrides: Sequence[str]) -> None:
                 if not matches:
                     raise ConfigError([Violation("override", f"{key}: no vehicle with id {part}")], "--set")
                 node = matches[0]
-            else:
+            elif isinstance(node, dict):
                 node = node.setdefault(part, {})
+            else:
+                break
         if not isinstance(node, dict):
             raise ConfigError([Violation("override", f"{key}: does not name a table field")], "--set")
         node[parts[-1]] = value
@@ -165,6 +167,10 @@ def _num(table: Mapping, key: str, where: str, problems: list[Violation], defaul
     if positive and value <= 0:
         problems.append(Violation("positive", f"{where}.{key}: must be > 0, got {value!r}"))
     return float(value)
+
+
+def _finite(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
 
 
 def _unknown(table: Mapping, allowed: set, where: str, problems: list[Violation]) -> None:
@@ -189,6 +195,8 @@ def scenario_from_dict(raw: Mapping[str, Any], source: str = "scenario") -> Scen
     raw = copy.deepcopy(dict(raw))
     problems: list[Violation] = []
     _unknown(raw, _TOP_KEYS, "", problems)
+    problems += [Violation("type", f"[{k}]: must be a table") for k in OWNED_SECTIONS
+                 if k in raw and not isinstance(raw[k], dict)]  # their owners read them as tables
 
     meta = _table(raw, "scenario", problems)
     _unknown(meta, _SCENARIO_KEYS, "scenario", problems)
@@ -219,8 +227,9 @@ def scenario_from_dict(raw: Mapping[str, Any], source: str = "scenario") -> Scen
     origin_raw = _table(raw, "origin", problems, required=False)
     _unknown(origin_raw, {"lat_deg", "lon_deg", "alt_m"}, "origin", problems)
     lat, lon, alt = (origin_raw.get(k, getattr(CMAC, k)) for k in ("lat_deg", "lon_deg", "alt_m"))
-    if not (isinstance(lat, (int, float)) and -90 <= lat <= 90 and isinstance(lon, (int, float)) and -180 <= lon <= 180):
-        problems.append(Violation("origin", f"origin: lat_deg in [-90, 90], lon_deg in [-180, 180], got {lat!r}, {lon!r}"))
+    if not (_finite(lat) and -90 <= lat <= 90 and _finite(lon) and -180 <= lon <= 180 and _finite(alt)):
+        problems.append(Violation("origin", f"origin: lat_deg in [-90, 90], lon_deg in [-180, 180], alt_m a finite "
+                                            f"number, got {lat!r}, {lon!r}, {alt!r}"))
 
     refusals, warnings = split(problems)
     if refusals:
@@ -264,7 +273,7 @@ def _vehicles(raw: Mapping, problems: list[Violation]) -> list[VehicleSpec]:
         merged: dict = {}
         type_name = entry.get("type")
         if type_name is not None:
-            if type_name not in types or not isinstance(types[type_name], dict):
+            if not isinstance(type_name, str) or type_name not in types or not isinstance(types[type_name], dict):
                 problems.append(Violation("vehicle_type", f"{where}.type: no [vehicle_types.{type_name}]"))
             else:
                 _unknown(types[type_name], set(VEHICLE_FIELDS), f"vehicle_types.{type_name}", problems)
@@ -279,8 +288,10 @@ def _vehicles(raw: Mapping, problems: list[Violation]) -> list[VehicleSpec]:
         start = entry.get("initial_position_m")
         if start is None:
             start = tuple(float(x) for x in trajectory.position(0.0))
-        elif not (isinstance(start, list) and len(start) == 2 and all(isinstance(x, (int, float)) for x in start)):
-            problems.append(Violation("type", f"{where}.initial_position_m: must be [east, north] metres"))
+        elif not (isinstance(start, list) and len(start) == 2
+                  and all(_finite(x) and abs(x) <= MAX_ABS_COORDINATE_M for x in start)):
+            problems.append(Violation("type", f"{where}.initial_position_m: must be [east, north] metres, within "
+                                              f"{MAX_ABS_COORDINATE_M:g}"))
             continue
         heading = _num(entry, "initial_heading_rad", where, problems, default=None, positive=False)
         out.append(VehicleSpec(vid, params, trajectory, (float(start[0]), float(start[1])), heading))

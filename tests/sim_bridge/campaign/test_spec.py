@@ -26,6 +26,8 @@ def _raw() -> dict:
 @pytest.mark.parametrize("table, field, value, rule", [
     ("encounters", "aircraft_max", 20, "aircraft"),
     ("encounters", "geometries", ["crossing", "spiral"], "geometry"),
+    ("encounters", "geometries", 3, "geometry"),
+    ("encounters", "geometries", "crossing", "geometry"),
     ("encounters", "types", ["slow", "heavy"], "types"),
     ("campaign", "law", "eq99", "law"),
     ("campaign", "duration_s", -1.0, "positive"),
@@ -45,6 +47,20 @@ def test_an_unknown_table_is_refused():
         spec_from_dict({**_raw(), "sitl": {}})
 
 
+@pytest.mark.parametrize("table", ["campaign", "encounters", "radio", "batch", "margins"])
+def test_a_table_that_is_not_one_is_refused_naming_it(table):
+    with pytest.raises(ConfigError) as exc:
+        spec_from_dict({**_raw(), table: 5})
+    assert [(v.rule, f"[{table}]" in v.message) for v in exc.value.violations] == [("type", True)]
+
+
 def test_overrides_apply_before_validation():
     spec = load_spec(CONFIG / "campaign" / "paper_types.toml", ["radio.latency_s=0.2", "encounters.aircraft_max=3"])
     assert spec.radio.latency_s == 0.2 and spec.encounters.aircraft_max == 3
+
+
+def test_a_spec_file_that_is_not_utf8_is_refused_naming_it(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_bytes(b"[campaign]\nname = \"\xff\"\n")
+    with pytest.raises(ConfigError, match="bad.toml"):
+        load_spec(bad)

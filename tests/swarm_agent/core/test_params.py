@@ -7,7 +7,7 @@ import tomllib
 import pytest
 
 from swarm_agent.config.errors import ConfigError
-from swarm_agent.config.scenario import initial_state, load_scenario, scenario_from_dict
+from swarm_agent.config.scenario import apply_overrides, initial_state, load_scenario, scenario_from_dict
 from tests.conftest import CONFIG
 
 PAPER8 = tomllib.loads((CONFIG / "paper8.toml").read_text())
@@ -47,6 +47,8 @@ def test_paper8_is_accepted_with_only_the_eq18_warning():
         ({"swarm__sigma": 0.0}, "positive"),
         ({"vehicle_types__slow__desired_speed_m_s": 1.6}, "desired_speed"),
         ({"vehicle_types__slow__kappa_o_m_s": 0.6}, "kappa_o"),
+        ({"vehicle_types__slow__r_phi_m": 7e305}, "magnitude"),  # r_phi**3 overflowed: NaN auxiliaries
+        ({"vehicle_types__slow__r_phi_m": 5e-324}, "magnitude"),  # r_phi**3 was 0: the same
         ({"vehicle_types__slow__kappa_alpha_m_s": 0.2}, "kappa_alpha"),
         ({"vehicle_types__fast__gamma_m_s": 2.0}, "gamma"),
         ({"vehicle_types__fast__r_b_m": -7.57}, "positive"),
@@ -60,6 +62,24 @@ def test_paper8_is_accepted_with_only_the_eq18_warning():
     ],
 )
 def test_each_broken_rule_is_refused_by_name(change, rule):
+    rules, _ = rules_refused(paper8_with(**change))
+    assert rule in rules
+
+
+@pytest.mark.parametrize(
+    "change, rule",
+    [
+        ({"vehicles__0__type": {"slow": 1}}, "vehicle_type"),
+        ({"origin": {"alt_m": "high"}}, "origin"),
+        ({"origin": {"alt_m": math.inf}}, "origin"),
+        ({"origin": {"lat_deg": True}}, "origin"),
+        ({"vehicles__0__initial_position_m": [0.0, math.nan]}, "type"),
+        ({"vehicles__0__initial_position_m": [2e6, 0.0]}, "type"),
+        ({"agent": "fast"}, "type"),
+        ({"radio": [1, 2]}, "type"),
+    ],
+)
+def test_a_value_of_the_wrong_type_is_refused_by_name_not_raised(change, rule):
     rules, _ = rules_refused(paper8_with(**change))
     assert rule in rules
 
@@ -127,12 +147,28 @@ def test_override_naming_a_missing_vehicle_is_refused():
         load_scenario(CONFIG / "paper8.toml", ["vehicles.42.gamma_m_s=0.1"])
 
 
+def test_override_through_a_value_that_is_not_a_table_is_refused():
+    raw = paper8_with()
+    with pytest.raises(ConfigError, match="does not name a table field"):
+        apply_overrides(raw, ["scenario.name.x=1"])
+
+
 def test_variant_extends_its_base_and_changes_only_what_it_says():
     base = load_scenario(CONFIG / "paper8.toml")
     variant = load_scenario(CONFIG / "paper8_gamma_max.toml")
     assert [v.params.gamma_m_s for v in variant.vehicles] == [1.35] * 4 + [1.94] * 4
     assert variant.geometry == base.geometry
     assert [v.trajectory for v in variant.vehicles] == [v.trajectory for v in base.vehicles]
+
+
+@pytest.mark.parametrize("content", [b"[scenario]\nextends = \"a\\u0000b\"\n", b"name = \"\xff\"\n"])
+def test_a_file_that_cannot_be_read_as_toml_is_refused(tmp_path, content):
+    """Not UTF-8, or extending a path with a NUL in it: ValueErrors that are not TOML's."""
+    bad = tmp_path / "bad.toml"
+    bad.write_bytes(content)
+    with pytest.raises(ConfigError) as info:
+        load_scenario(bad)
+    assert [v.rule for v in info.value.violations] == ["toml"]
 
 
 def test_malformed_toml_names_the_file(tmp_path):
