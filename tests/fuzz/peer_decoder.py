@@ -1,4 +1,5 @@
-"""Fuzz target: a received peer state, key and payload, through ``PeerLink``'s receive checks.
+"""Fuzz target: a received peer state, key and payload, through ``PeerLink``'s receive checks,
+unsigned and signed (the signed link's checks, then its verifier's admission).
 
 Contract: any key and any bytes give a ``PeerState`` of the key's vehicle (not ours), or a drop
 counted under exactly one reason of ``DROP_REASONS``; ``decode_peer_state`` alone gives a
@@ -20,21 +21,37 @@ from swarm_agent.messages import (
     state_prefix,
     vehicle_id_of_key,
 )
+from swarm_agent.security.keys import Roster, VehicleKey
+from swarm_agent.security.peer_auth import PeerSigner, PeerVerifier
 from swarm_agent.transport.peers import DROP_REASONS, PeerLink
 
 INSTRUMENT = ("swarm_agent",)
 SWARM = "fz"
 OWN_ID = 7
 
-# never opened: its checks need no session
+NOW_S = 1.7e9
+KEYS = {vid: VehicleKey(vid, bytes([vid]) * 32) for vid in (3, 12, OWN_ID)}
+# never opened: their checks need no session
 _LINK = PeerLink(ZenohSettings(), SWARM, OWN_ID)
+ROSTER = Roster({vid: k.public_key for vid, k in KEYS.items()})
 
 
-def received(key: str, payload: bytes) -> PeerState | None:
-    """One received sample through the link's checks, the contract asserted."""
-    before = dict(_LINK.stats()["dropped"])
-    state = _LINK._check(key, payload)
-    after = _LINK.stats()["dropped"]
+def signed_link() -> PeerLink:
+    """A fresh one per input: its verifier remembers what it admitted (replays), which would
+    make an input's outcome depend on the inputs before it."""
+    return PeerLink(ZenohSettings(), SWARM, OWN_ID, signer=PeerSigner(KEYS[OWN_ID], SWARM),
+                    verifier=PeerVerifier(ROSTER, SWARM, 2.0, 4))
+
+
+def received(key: str, payload: bytes, link: PeerLink = _LINK) -> PeerState | None:
+    """One received sample through the link's checks (with a verifier, its admission too), the
+    contract asserted."""
+    before = dict(link.stats()["dropped"])
+    state = link._check(key, payload)
+    if state is not None and link._verifier is not None:
+        admitted = link._verifier.admit([(state, payload)], NOW_S, link._drop)
+        state = admitted[0] if admitted else None
+    after = link.stats()["dropped"]
     counted = {r: after[r] - before[r] for r in after if after[r] != before[r]}
     if state is None:
         [(reason, n)] = counted.items()
@@ -77,6 +94,7 @@ def check(data: bytes) -> None:
     key, payload = split(data)
     decoded(payload)
     received(key, payload)
+    received(key, payload, signed_link())
 
 
 def _input(key_tail: str, payload: bytes, prefixed: bool = True) -> bytes:
@@ -97,4 +115,7 @@ def seeds() -> list[bytes]:
         out.append(_input(str(OWN_ID), payload))  # id mismatch
         out.append(_input(f"{s.vehicle_id}", payload[:-1]))  # short
         out.append(_input(state_key("other", s.vehicle_id), payload, prefixed=False))
+        signed = PeerSigner(KEYS[s.vehicle_id], SWARM).sign(payload)
+        out.append(_input(state_key(SWARM, s.vehicle_id).removeprefix(prefix), signed))
+        out.append(_input(state_key(SWARM, s.vehicle_id).removeprefix(prefix), signed[:-1] + b"\0"))  # forged
     return out
