@@ -65,7 +65,7 @@ class Clock:
 class Peers:
     """No peers; what the agent shares must encode (peers may still drop it, as "range")."""
 
-    def poll(self):
+    def poll(self, now_s=None):
         return []
 
     def events(self):
