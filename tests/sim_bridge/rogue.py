@@ -84,7 +84,6 @@ class Rogue:
                 ahead = t0 + i * period - time.monotonic()
                 if ahead > 0.001:
                     time.sleep(ahead)
-            self.duration_s = time.monotonic() - t0
 
         self._thread = threading.Thread(target=loop, daemon=True)
         self._thread.start()

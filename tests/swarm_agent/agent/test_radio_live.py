@@ -55,7 +55,7 @@ def test_peer_beyond_range_never_reaches_the_table_and_enters_within_range():
     assert deliver(radio, table, peer(6, (R + 1.0, 0.0)), own, 100.0) == []
     assert table.last_state(2).seq == 5
     assert radio.stats() == {"delivered": 2, "dropped_range": 4, "dropped_loss": 0, "queued": 0,
-                             "dropped_no_own_position": 0}
+                             "dropped_no_own_position": 0, "dropped_outage": 0}
 
 
 def test_explicit_radio_range_is_measured_from_our_own_position():
