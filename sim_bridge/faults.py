@@ -58,6 +58,18 @@ class Fault:
         return self.at_s + (self.duration_s or 0.0)
 
 
+# Spins on core 0 until killed, or until the launcher that started it is gone (it is then
+# another process's child), so that no spinner outlives a launcher killed outright.
+_SPINNER = """
+import os, sys
+os.sched_setaffinity(0, {0})
+launcher = int(sys.argv[1])
+while os.getppid() == launcher:
+    for _ in range(100_000):
+        pass
+"""
+
+
 def parse_fault(spec: str, vehicle_ids) -> Fault:
     """A ``kind:target@time[+duration]`` spec, checked against the scenario's vehicles."""
     where = f"--fault {spec!r}"
@@ -165,8 +177,7 @@ class FaultInjector:
         elif f.kind == "restart":
             self.expected_exits.add(self.run.restart_router())
         elif f.kind == "starve":
-            self._starving[f] = subprocess.Popen(
-                [sys.executable, "-c", "import os\nos.sched_setaffinity(0, {0})\nwhile True: pass"])
+            self._starving[f] = subprocess.Popen([sys.executable, "-c", _SPINNER, str(os.getpid())])
 
     def _end(self, f: Fault) -> None:
         if f.kind == "freeze":
