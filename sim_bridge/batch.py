@@ -11,13 +11,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from sim_bridge.progress import Progress
 from sim_bridge.radio import RadioParams
 from sim_bridge.recording import RunRecord, RunRecorder
 from sim_bridge.swarms import BatchModel, Swarms
 from swarm_agent.config.scenario import Scenario
 from swarm_agent.core.margins import MarginSettings
 
-_PROGRESS_STEPS = 500  # steps flown between updates of the progress bar
+_PROGRESS_STEPS = 500  # steps flown between updates of the progress
 
 
 @dataclass
@@ -62,14 +63,14 @@ def simulate(
             ids=scenario.ids, r_b_m=gains.r_b_m, turn_rate_limit_rad_s=gains.turn_rate_limit_rad_s,
             n_samples=steps // sample_every + 1,
         )
-    bar = _progress_bar(steps, scenario.name) if progress else None
+    bar = Progress(steps, f"{scenario.name} batch", "step") if progress and steps > 0 else None
     on_sample = None if recorder is None else recorder.append
     started = time.perf_counter()
     while swarm.step_index < steps:
         flown = min(steps - swarm.step_index, _PROGRESS_STEPS if bar is not None else steps)
         swarm.fly(flown, sample_every, on_sample)
         if bar is not None:
-            bar.update(flown)
+            bar.update_to(swarm.step_index)
     desired, out = swarm.control()  # the last step is tallied, not flown
     if recorder is not None and steps % sample_every == 0:
         recorder.append(swarm.t_s, swarm.position, swarm.heading, swarm.aux, desired, out.turn_rate_rad_s)
@@ -102,8 +103,3 @@ def _radio_summary(radio: RadioParams, comm_range_m: float) -> dict:
         "latency_s": radio.latency_s, "jitter_s": radio.jitter_s, "seed": radio.seed,
     }
 
-
-def _progress_bar(total: int, name: str):
-    from tqdm import tqdm
-
-    return tqdm(total=total, desc=f"{name} batch", unit="step", mininterval=0.5, leave=True)

@@ -33,6 +33,7 @@ from sim_bridge.faults import FaultInjector, clock_skews, radio_outages
 from sim_bridge.firmware_fleet import FirmwareFleet
 from sim_bridge.observer import SwarmObserver
 from sim_bridge.processes import Child, ProcessFailed, Supervisor
+from sim_bridge.progress import Progress
 from sim_bridge.recording import RunRecord, RunRecorder
 from sim_bridge.sitl import launch
 from sim_bridge.sitl_command import sitl_command, sitl_groups, sitl_name
@@ -323,17 +324,13 @@ class SwarmRun:
     def fly(self, until_s: float | None = None) -> None:
         """Run until simulated time ``until_s`` (default: the run's duration)."""
         end = self.duration_s if until_s is None else min(until_s, self.duration_s)
-        bar = None
-        if self.options.progress:
-            from tqdm import tqdm
-
-            bar = tqdm(total=round(self.duration_s), desc=f"{self.scenario.name} swarm", unit="sim s")
+        bar = Progress(self.duration_s, f"{self.scenario.name} swarm", "sim s") if self.options.progress else None
         try:
             while True:
                 self.check_children()
                 t = self.sim_time_s()
-                if bar is not None and t > 0:
-                    bar.update(max(0, min(round(t), bar.total) - bar.n))
+                if bar is not None:
+                    bar.update_to(t)
                 if self.injector is not None and t > -math.inf:
                     self.injector.tick(t)
                 if t >= end:

@@ -6,7 +6,8 @@ processes or a Dask cluster, then write what it found (docs/campaign.md):
     DIR/encounters/*.toml  every failing encounter and the closest few, for ``swarm-sim batch``
     DIR/report.md, DIR/campaign.png
 
-Progress is one line per chunk on standard error, readable in a log.
+Progress goes to standard error: a bar on a terminal, a line every few seconds in a log
+(``sim_bridge/progress.py``).
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from sim_bridge.campaign.report import plot_campaign, write_report
 from sim_bridge.campaign.results import SCHEMA_VERSION, summarise, to_replay, write_table
 from sim_bridge.campaign.runner import Outcome, fly_chunk
 from sim_bridge.campaign.spec import CampaignSpec
+from sim_bridge.progress import Progress
 
 
 BACKENDS = ("local", "dask")
@@ -91,14 +93,17 @@ def run_campaign(spec: CampaignSpec, source: str, options: CampaignOptions) -> d
         flights = _fly_dask(spec, options.seed, ranges, workers, options.scheduler)
     else:
         flights = _fly(spec, options.seed, ranges, min(workers, len(ranges)))
-    for done, (r, outcomes) in enumerate(flights, 1):
-        by_index.update((o.index, o) for o in outcomes)
-        if options.progress is not None:
-            elapsed = time.perf_counter() - started
-            left = elapsed / len(by_index) * (options.encounters - len(by_index))
-            print(f"campaign {spec.campaign.name}: {len(by_index)}/{options.encounters} encounters "
-                  f"({done}/{len(ranges)} chunks), {elapsed:.0f} s, about {left:.0f} s left", file=options.progress,
-                  flush=True)
+    bar = None
+    if options.progress is not None:
+        bar = Progress(options.encounters, f"campaign {spec.campaign.name}", "encounters", stream=options.progress)
+    try:
+        for _, outcomes in flights:
+            by_index.update((o.index, o) for o in outcomes)
+            if bar is not None:
+                bar.update_to(len(by_index))
+    finally:
+        if bar is not None:
+            bar.close()
     wall = time.perf_counter() - started
     outcomes = [by_index[i] for i in range(options.encounters)]
 
