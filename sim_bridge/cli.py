@@ -10,6 +10,7 @@ from pathlib import Path
 
 from sim_bridge.arduplane_firmware import FirmwareError
 from sim_bridge.radio import add_radio_overrides, radio_with_overrides
+from sim_bridge.run_index import INDEX_NAME
 from sim_bridge.swarm_config import AUTOPILOTS
 from swarm_agent.config.errors import ConfigError
 from swarm_agent.exit_codes import (
@@ -61,7 +62,7 @@ def cmd_campaign(args) -> int:
           f"{s['separation_losses']['encounters']} separation losses (95 % upper bound "
           f"{100 * s['separation_losses']['upper_95']:.3g} %), {s['deadlocks']['encounters']} deadlocks "
           f"({live['deadlocks']['encounters']} of the {live['encounters']} on tracks clear at the end), "
-          f"{s['excursions']['aircraft']} excursions beyond r_B; {args.out}/report.md")
+          f"{s['excursions']['aircraft']} excursions beyond r_B; {args.out}/{INDEX_NAME}")
     return EXIT_SEPARATION_VIOLATION if s["separation_losses"]["encounters"] else EXIT_OK
 
 
@@ -129,10 +130,11 @@ def cmd_run(args) -> int:
             code = EXIT_INTERRUPTED
         record = run.record()
         fault_report = run.injector.report() if run.injector else None
+    if fault_report is not None:  # before the run output, so that index.html links it
+        (Path(args.out) / "faults.json").write_text(json.dumps(fault_report, indent=2))
     metrics = write_run_output(record, args.out, plots=not args.no_plots)
     print(_summary(metrics, Path(args.out)))
     if fault_report is not None:
-        (Path(args.out) / "faults.json").write_text(json.dumps(fault_report, indent=2))
         for f in fault_report:
             recovery = "no recovery" if f["recovery_s"] is None else f"recovered in {f['recovery_s']:.1f} s"
             applied = "never applied" if f["applied_s"] is None else f"applied at {f['applied_s']:.1f} s"
@@ -178,7 +180,7 @@ def _summary(m: dict, out: Path) -> str:
         f"  conflicts: {conflicts}",
         f"  converged: {sum(v['converged'] for v in m['vehicles'])}/{len(m['vehicles'])}, "
         f"worst final tracking error {max(v['final_tracking_error_m'] for v in m['vehicles']):.2f} m",
-        f"  written to {out}/ (metrics.json, timeseries.csv, trajectories.png, separation.png, tracking_error.png)",
+        f"  written to {out}/: open {out / INDEX_NAME} for the metrics and figures",
     ]
     return "\n".join(lines)
 

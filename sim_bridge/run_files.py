@@ -1,7 +1,7 @@
 """Run directories: ``metrics.json``, ``timeseries.csv`` and the figures, written and read back.
 
 :func:`write_run_output` writes a :class:`~sim_bridge.recording.RunRecord` into an output
-directory; :func:`load_run` and :func:`load_timeseries` read one back.
+directory (with ``index.html``, ``sim_bridge/run_index.py``); :func:`load_run` and :func:`load_timeseries` read one back.
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ import numpy as np
 from sim_bridge import plots as figures
 from sim_bridge.metrics import compute_metrics, safety_series
 from sim_bridge.recording import RunRecord
+from sim_bridge.run_index import write_run_index
 
 __all__ = [
     "write_run_output",
@@ -87,7 +88,8 @@ def write_timeseries(record: RunRecord, path: str | os.PathLike) -> None:
 def write_run_output(
     record: RunRecord, out_dir: str | os.PathLike, *, plots: bool = True
 ) -> dict:
-    """Write ``metrics.json``, ``timeseries.csv`` and (optionally) the three figures."""
+    """Write ``metrics.json``, ``timeseries.csv``, (optionally) the three figures, and last
+    ``index.html``, which shows them and links every other file already in ``out_dir``."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     series = safety_series(record)
@@ -100,6 +102,7 @@ def write_run_output(
         figures.plot_trajectories(record, out / "trajectories.png", series=series)
         figures.plot_separation(record, out / "separation.png", series=series)
         figures.plot_tracking_error(record, out / "tracking_error.png", series=series)
+    write_run_index(out, metrics)
     return metrics
 
 

@@ -4,7 +4,7 @@ processes or a Dask cluster, then write what it found (docs/campaign.md):
     DIR/campaign.json      the figures (schema in docs/campaign.md)
     DIR/encounters.csv     one row per encounter
     DIR/encounters/*.toml  every failing encounter and the closest few, for ``swarm-sim batch``
-    DIR/report.md, DIR/campaign.png
+    DIR/report.md, DIR/campaign.png, DIR/index.html (the report, for a browser)
 
 Progress goes to standard error: a bar on a terminal, a line every few seconds in a log
 (``sim_bridge/progress.py``).
@@ -24,11 +24,12 @@ from typing import Iterator, TextIO
 import tomli_w
 
 from sim_bridge.campaign.generator import draw_encounter
-from sim_bridge.campaign.report import plot_campaign, write_report
+from sim_bridge.campaign.report import plot_campaign, report_blocks, write_report
 from sim_bridge.campaign.results import SCHEMA_VERSION, summarise, to_replay, write_table
 from sim_bridge.campaign.runner import Outcome, fly_chunk
 from sim_bridge.campaign.spec import CampaignSpec
 from sim_bridge.progress import Progress
+from sim_bridge.run_index import write_campaign_index
 
 
 BACKENDS = ("local", "dask")
@@ -133,4 +134,5 @@ def run_campaign(spec: CampaignSpec, source: str, options: CampaignOptions) -> d
     write_table(outcomes, out / "encounters.csv")
     plot_campaign(outcomes, spec, out / "campaign.png")
     write_report(summary, out / "report.md")
+    write_campaign_index(out, report_blocks(summary))
     return summary

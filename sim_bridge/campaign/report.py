@@ -65,7 +65,10 @@ def plot_campaign(outcomes: Sequence[Outcome], spec: CampaignSpec, path: Path) -
     plt.close(fig)
 
 
-def write_report(summary: dict, path: Path) -> None:
+def report_blocks(summary: dict) -> list[tuple]:
+    """The report as blocks, rendered to ``report.md`` and ``index.html`` alike: ("h1", text),
+    ("p", text), ("table", header, rows), ("img", file, alt), ("ul", items). Texts may hold
+    ``**bold**`` and ``code`` spans."""
     def pct(x: float) -> str:
         return f"{100 * x:.3g} %"
 
@@ -73,39 +76,63 @@ def write_report(summary: dict, path: Path) -> None:
     live = s["liveness"]
     t = s["time_to_resolve_s"]
     b = s["back_on_track"]["time_s"]
-    lines = [
-        f"# Campaign {s['spec']['name']}", "",
-        f"{s['encounters']} encounters ({s['aircraft']} aircraft, {s['aircraft_hours']:.1f} aircraft-hours), seed "
-        f"{s['seed']}, {s['duration_s']:g} s each at a {s['step_s']:g} s step; {s['wall_s']:.0f} s on {s['workers']} "
-        "worker(s).", "",
-        "| | encounters | rate | 95 % upper bound |", "|---|---|---|---|",
-        f"| separation lost (closer than r) | {s['separation_losses']['encounters']} | {pct(s['separation_losses']['rate'])} "
-        f"| {pct(s['separation_losses']['upper_95'])} |",
-        f"| auxiliaries closer than r^α | {s['aux_violations']['encounters']} | {pct(s['aux_violations']['rate'])} "
-        f"| {pct(s['aux_violations']['upper_95'])} |",
-        f"| deadlocked (still avoiding at the end) | {s['deadlocks']['encounters']} | {pct(s['deadlocks']['rate'])} "
-        f"| {pct(s['deadlocks']['upper_95'])} |",
-        f"| every aircraft back within r_B of its track | {s['back_on_track']['encounters']} | "
-        f"{pct(s['back_on_track']['rate'])} | |", "",
-        f"**Liveness** is judged on the {live['encounters']} encounters whose desired tracks were pairwise at least h^α "
-        f"apart over the last {pct(live['settle_fraction'])} of the duration (on the others the tracks themselves "
-        f"conflict until late): {pct(live['resolved_share'])} resolved ({live['deadlocks']['encounters']} deadlocked, "
-        f"95 % upper bound {pct(live['deadlocks']['upper_95'])}), every aircraft back on its track in "
-        f"{pct(live['back_on_track']['rate'])}, {_over_all_text(live['back_on_track']['all_s'])}.", "",
-        f"Excursions beyond r_B: {s['excursions']['aircraft']} aircraft in {s['excursions']['encounters']} encounters, "
-        f"the largest {s['excursions']['largest_ratio']:.4f} r_B.",
-        f"Conflicts resolved at: {_spread_text(t)}. Back on track at: {_spread_text(b)}; over every encounter "
-        f"{_over_all_text(s['back_on_track']['all_s'])}.", "",
-        "| geometry | encounters | separation lost | deadlocked | back on track | judged for liveness | deadlocked of those |",
-        "|---|---|---|---|---|---|---|",
-        *(f"| {g} | {v['encounters']} | {v['separation_losses']} | {v['deadlocks']} | {v['back_on_track']} | "
-          f"{v['judged_for_liveness']} | {v['deadlocks_judged']} |" for g, v in s["by_geometry"].items()), "",
-        "![campaign](campaign.png)", "",
+
+    def row(label: str, key: str) -> tuple:
+        return (label, s[key]["encounters"], pct(s[key]["rate"]), pct(s[key]["upper_95"]))
+
+    blocks = [
+        ("h1", f"Campaign {s['spec']['name']}"),
+        ("p", f"{s['encounters']} encounters ({s['aircraft']} aircraft, {s['aircraft_hours']:.1f} aircraft-hours), seed "
+              f"{s['seed']}, {s['duration_s']:g} s each at a {s['step_s']:g} s step; {s['wall_s']:.0f} s on "
+              f"{s['workers']} worker(s)."),
+        ("table", ("", "encounters", "rate", "95 % upper bound"), [
+            row("separation lost (closer than r)", "separation_losses"),
+            row("auxiliaries closer than r^α", "aux_violations"),
+            row("deadlocked (still avoiding at the end)", "deadlocks"),
+            ("every aircraft back within r_B of its track", s["back_on_track"]["encounters"],
+             pct(s["back_on_track"]["rate"]), ""),
+        ]),
+        ("p", f"**Liveness** is judged on the {live['encounters']} encounters whose desired tracks were pairwise at "
+              f"least h^α apart over the last {pct(live['settle_fraction'])} of the duration (on the others the tracks "
+              f"themselves conflict until late): {pct(live['resolved_share'])} resolved "
+              f"({live['deadlocks']['encounters']} deadlocked, 95 % upper bound {pct(live['deadlocks']['upper_95'])}), "
+              f"every aircraft back on its track in {pct(live['back_on_track']['rate'])}, "
+              f"{_over_all_text(live['back_on_track']['all_s'])}."),
+        ("p", f"Excursions beyond r_B: {s['excursions']['aircraft']} aircraft in {s['excursions']['encounters']} "
+              f"encounters, the largest {s['excursions']['largest_ratio']:.4f} r_B. "
+              f"Conflicts resolved at: {_spread_text(t)}. Back on track at: {_spread_text(b)}; over every encounter "
+              f"{_over_all_text(s['back_on_track']['all_s'])}."),
+        ("table", ("geometry", "encounters", "separation lost", "deadlocked", "back on track", "judged for liveness",
+                   "deadlocked of those"),
+         [(g, v["encounters"], v["separation_losses"], v["deadlocks"], v["back_on_track"], v["judged_for_liveness"],
+           v["deadlocks_judged"]) for g, v in s["by_geometry"].items()]),
+        ("img", "campaign.png", "campaign"),
     ]
     if s["replays"]:
-        lines += ["Replays (`swarm-sim batch FILE --out DIR`):", ""]
-        lines += [f"- `{r['file']}`: {r['why']}" for r in s["replays"]]
-    path.write_text("\n".join(lines) + "\n")
+        blocks += [("p", "Replays (`swarm-sim batch FILE --out DIR`, or `swarm-sim view FILE`):"),
+                   ("ul", [f"`{r['file']}`: {r['why']}" for r in s["replays"]])]
+    return blocks
+
+
+def write_report(summary: dict, path: Path) -> None:
+    """``report.md``: the report's blocks in Markdown."""
+    lines: list[str] = []
+    for block in report_blocks(summary):
+        kind = block[0]
+        if kind == "h1":
+            lines += [f"# {block[1]}", ""]
+        elif kind == "p":
+            lines += [block[1], ""]
+        elif kind == "table":
+            _, header, rows = block
+            lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+            lines += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
+            lines.append("")
+        elif kind == "img":
+            lines += [f"![{block[2]}]({block[1]})", ""]
+        elif kind == "ul":
+            lines += [f"- {item}" for item in block[1]]
+    path.write_text("\n".join(lines).rstrip("\n") + "\n")
 
 
 def _spread_text(spread: dict | None) -> str:

@@ -61,10 +61,10 @@ def test_load_timeseries_without_metrics_fills_missing_rows_with_nan(tmp_path):
     assert back.position_m[2, 0, 0] == pytest.approx(-49.0)
 
 
-def test_write_run_output_without_plots_writes_metrics_and_csv_only(tmp_path):
+def test_write_run_output_without_plots_writes_metrics_csv_and_index_only(tmp_path):
     write_run_output(head_on(), tmp_path / "a" / "b", plots=False)
     assert sorted(p.name for p in (tmp_path / "a" / "b").iterdir()) == [
-        "metrics.json", "timeseries.csv",
+        "index.html", "metrics.json", "timeseries.csv",
     ]
 
 

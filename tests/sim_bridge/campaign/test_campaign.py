@@ -74,3 +74,11 @@ def test_the_report_and_figure_are_written(runs):
     (out, _), _ = runs
     assert (out / "campaign.png").stat().st_size > 10_000
     assert "separation lost" in (out / "report.md").read_text()
+
+
+def test_the_index_page_shows_the_report_its_figure_and_links_its_files(runs):
+    (out, _), _ = runs
+    page = (out / "index.html").read_text()
+    assert "<th>separation lost</th>" in page and '<img src="campaign.png"' in page
+    for name in ("campaign.json", "encounters.csv", "report.md", "encounters/"):
+        assert f'href="{name}"' in page
