@@ -20,6 +20,13 @@ payload that cannot be trusted is dropped and counted by reason in ``stats()["dr
 never raised. ``accept`` (the simulated radio in SITL runs) is called on each decoded state;
 states it refuses are counted as ``"radio"``.
 
+Shared sessions (simulation only, ``swarm-sim run --agents-per-process K``): the agents of one
+process each keep their own ``PeerLink`` (publisher, subscribers, token, inbox, counters) on one
+session that the process opened (``open_session``) and closes. Such a link hears the agents
+beside it through that session, as it hears remote ones, and so also hears its own states: an
+echo of one of its last publications is counted as ``echoed`` and set aside, while any other
+state under its own id is still dropped as ``own_id``.
+
 Sessions: multicast scouting is off and endpoints are explicit (``config/zenoh_settings.py``). Always
 close the link (``with PeerLink(...) as link`` or ``try/finally``); as a safety net, links
 still open when the interpreter shuts down are closed before Python waits for the callback
@@ -63,6 +70,7 @@ log = logging.getLogger("swarm_agent.transport.peers")
 
 MAX_PAYLOAD_BYTES = 4096  # larger payloads are not even copied out of Zenoh: dropped as "size"
 DEFAULT_INBOX_SIZE = 1024  # states between two polls; the oldest go first when it overflows
+ECHO_MEMORY = 8  # our own last publications recognised when a shared session hands them back
 
 _MAX_CACHED_KEYS = 4096  # bounds the key cache against a sender cycling through keys
 
@@ -76,6 +84,12 @@ DROP_REASONS = (
     "radio",  # refused by ``accept``
     *AUTH_DROP_REASONS,  # with a verifier: security/peer_auth.py
 )
+
+
+def open_session(settings: ZenohSettings):
+    """A Zenoh session for the links of several agents of one process (``PeerLink(session=...)``)."""
+    zenoh.init_log_from_env_or("error")
+    return zenoh.open(build_zenoh_config(settings))
 
 
 def cells_around(cell: tuple[int, int]) -> frozenset[tuple[int, int]]:
@@ -116,11 +130,12 @@ def _register_exit_hook() -> None:
 
 
 class PeerLink:
-    """One vehicle's Zenoh session for peer states and liveliness."""
+    """One vehicle's peer states and liveliness on Zenoh: on a session of its own (``settings``)
+    or on one it shares with the other agents of its process (``session``)."""
 
     def __init__(
         self,
-        settings: ZenohSettings,
+        settings: ZenohSettings | None,
         swarm_id: str,
         vehicle_id: int,
         *,
@@ -129,8 +144,11 @@ class PeerLink:
         area_cell_m: float = 0.0,
         signer: PeerSigner | None = None,
         verifier: PeerVerifier | None = None,
+        session=None,
     ) -> None:
-        if not isinstance(settings, ZenohSettings):
+        if (settings is None) == (session is None):
+            raise TypeError("give either settings (a session of the link's own) or session (a shared one)")
+        if settings is not None and not isinstance(settings, ZenohSettings):
             raise TypeError(f"settings must be ZenohSettings, got {type(settings).__name__}")
         if not valid_swarm_id(swarm_id):
             raise ValueError(f"swarm_id {swarm_id!r}: use letters, digits, '_', '.', '-'")
@@ -168,10 +186,15 @@ class PeerLink:
         self._alive: set[int] = set()
         self._alive_cond = threading.Condition()
 
-        self._counts = {"published": 0, "received": 0, "delivered": 0, "joined": 0, "departed": 0}
+        self._counts = {"published": 0, "received": 0, "delivered": 0, "joined": 0, "departed": 0, "echoed": 0}
         self._alive_bad_key = 0  # written only by the liveliness callback thread
         self._dropped = dict.fromkeys(DROP_REASONS, 0)
 
+        self._shared = session  # a session of the process's, neither opened nor closed here
+        # local agents are heard through the shared session; on a session of our own only
+        # remote ones exist, and our own states never come back
+        self._locality = zenoh.Locality.ANY if session is not None else zenoh.Locality.REMOTE
+        self._sent: deque[bytes] = deque(maxlen=ECHO_MEMORY)
         self._session = None
         self._publisher = None
         self._state_subs: dict[tuple[int, int] | None, object] = {}  # cell (None: no cells) -> subscriber
@@ -186,8 +209,7 @@ class PeerLink:
     def open(self) -> "PeerLink":
         if self._session is not None:
             return self
-        zenoh.init_log_from_env_or("error")
-        session = zenoh.open(build_zenoh_config(self.settings))
+        session = self._shared if self._shared is not None else open_session(self.settings)
         try:
             # Subscriber before the token: a peer that sees our token can count on delivery.
             # With area cells both wait for our first position (publish()).
@@ -205,17 +227,18 @@ class PeerLink:
         with _OPEN_LINKS_LOCK:
             _OPEN_LINKS.add(self)
         _register_exit_hook()
-        log.info("peer link open: vehicle %d on %s* (%s%s)", self.vehicle_id, self._state_prefix, self.settings.mode,
+        mode = "shared session" if self._shared is not None else self.settings.mode
+        log.info("peer link open: vehicle %d on %s* (%s%s)", self.vehicle_id, self._state_prefix, mode,
                  f", area cells of {self.area_cell_m:g} m" if self.area_cell_m else "")
         return self
 
     def _declare_subscriber(self, session, key_expr: str):
         return session.declare_subscriber(key_expr, zenoh.handlers.RingChannel(self._inbox_size),
-                                          allowed_origin=zenoh.Locality.REMOTE)
+                                          allowed_origin=self._locality)
 
     def _declare_publisher(self, session, key: str):
         return session.declare_publisher(key, congestion_control=zenoh.CongestionControl.DROP, express=True,
-                                         allowed_destination=zenoh.Locality.REMOTE)
+                                         allowed_destination=self._locality)
 
     def _enter_cell(self, session, cell: tuple[int, int]) -> None:
         """Publish under ``cell`` and listen to the nine cells around it. New subscriptions come
@@ -240,7 +263,7 @@ class PeerLink:
             log.debug("undeclare failed: %s", exc)
 
     def close(self) -> None:
-        """Undeclare everything and close the session; idempotent, never raises."""
+        """Undeclare everything and close the session (not a shared one); idempotent, never raises."""
         with self._close_lock:
             session, self._session = self._session, None
             if session is None:
@@ -252,7 +275,8 @@ class PeerLink:
                 if entity is not None:
                     self._undeclare(entity)
             try:
-                session.close()  # not ``with``: 'Already borrowed' (docs/zenoh.md, Sessions)
+                if self._shared is None:
+                    session.close()  # not ``with``: 'Already borrowed' (docs/zenoh.md, Sessions)
             except Exception as exc:
                 log.warning("closing the Zenoh session failed: %s", exc)
             with _OPEN_LINKS_LOCK:
@@ -300,7 +324,11 @@ class PeerLink:
             if cell != self._cell:
                 self._enter_cell(session, cell)
         payload = encode_peer_state(state)
-        self._publisher.put(payload if self._signer is None else self._signer.sign(payload))
+        if self._signer is not None:
+            payload = self._signer.sign(payload)
+        if self._shared is not None:
+            self._sent.append(payload)
+        self._publisher.put(payload)
         self._counts["published"] += 1
 
     def poll(self, now_s: float | None = None) -> list[tuple[PeerState, float]]:
@@ -355,6 +383,9 @@ class PeerLink:
             return self._drop("key")
         if isinstance(data, int):
             return self._drop("size")
+        if key_id == self.vehicle_id and data in self._sent:
+            self._counts["echoed"] += 1
+            return None
         if len(data) != self._payload_size:
             return self._drop("unsigned" if len(data) == PEER_STATE_SIZE else "size")
         try:
@@ -404,7 +435,7 @@ class PeerLink:
 
     def stats(self) -> dict:
         """Counters: published, received (drained), delivered, joined/departed (drained
-        events), missed (sequence numbers never received), alive_bad_key, ``dropped`` by
+        events), echoed (our own states, handed back by a shared session), missed (sequence numbers never received), alive_bad_key, ``dropped`` by
         reason, whether states are authenticated, and with a verifier its roster counters."""
         out = dict(self._counts)
         out["missed"] = self._missed
@@ -416,4 +447,4 @@ class PeerLink:
         return out
 
 
-__all__ = ["PeerLink", "DROP_REASONS", "MAX_PAYLOAD_BYTES", "cells_around"]
+__all__ = ["PeerLink", "DROP_REASONS", "MAX_PAYLOAD_BYTES", "cells_around", "open_session"]
