@@ -89,11 +89,16 @@ def cmd_run(args) -> int:
     initial = initial_state(scenario)  # refuse before starting anything
     faults = [parse_fault(spec, [v.id for v in scenario.vehicles]) for spec in args.fault]
     check_faults(faults, router=args.zenoh_router is not None,
-                 duration_s=args.duration if args.duration is not None else scenario.duration_s)
+                 duration_s=args.duration if args.duration is not None else scenario.duration_s,
+                 agents_per_process=args.agents_per_process)
+    if args.agents_per_process > 1 and (args.zenoh_router or "").startswith("tls/"):
+        raise ConfigError(["--agents-per-process: one agent per process behind a tls/ router, whose access "
+                           "control grants each vehicle's certificate its own keys only"], "swarm run")
     options = SwarmOptions(
         out_dir=Path(args.out), speedup=args.speedup, duration_s=args.duration, loss=args.loss,
         latency_ms=args.latency, jitter_ms=args.jitter, seed=args.seed,
         ready_timeout_s=args.ready_timeout, progress=not args.no_progress, aircraft_per_sitl=args.aircraft_per_sitl,
+        agents_per_process=args.agents_per_process,
         autopilot=args.autopilot, arduplane=Path(args.arduplane) if args.arduplane else None,
         zenoh_router=_router_endpoint(args.zenoh_router), faults=tuple(faults),
     )
@@ -296,6 +301,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--aircraft-per-sitl", type=_positive_int, default=1, metavar="K",
                      help="aircraft of one speed sharing a SITL process, each on its own MAVLink endpoint "
                           "(default 1: a SITL process per aircraft, as with ArduPilot's SITL)")
+    run.add_argument("--agents-per-process", type=_positive_int, default=1, metavar="K",
+                     help="agents sharing a process, a Zenoh session and a thread, each with its own MAVLink "
+                          "link, neighbour table and state (default 1: a swarm-agent process per aircraft)")
     run.add_argument("--autopilot", choices=AUTOPILOTS,
                      help="who flies the aircraft: our SITL or the real ArduPlane SITL firmware (default: the "
                           "scenario's [sitl] autopilot, else ours)")

@@ -107,11 +107,14 @@ def parse_fault(spec: str, vehicle_ids) -> Fault:
     return Fault(kind, target, vid, at, duration, value)
 
 
-def check_faults(faults: list[Fault], *, router: bool, duration_s: float) -> None:
+def check_faults(faults: list[Fault], *, router: bool, duration_s: float, agents_per_process: int = 1) -> None:
     problems = []
     for f in faults:
         if f.target == "router" and not router:
             problems.append(Violation("fault_target", f"--fault {f.spec!r}: the run has no router (--zenoh-router)"))
+        if f.target == "agent" and f.kind in ("kill", "freeze") and agents_per_process > 1:
+            problems.append(Violation("fault_target", f"--fault {f.spec!r}: an agent is killed or frozen with its "
+                                                      "process, which holds others with --agents-per-process > 1"))
         if f.end_s >= duration_s:
             problems.append(Violation("fault_time", f"--fault {f.spec!r}: ends at {f.end_s:g} s, after the run's "
                                                     f"{duration_s:g} s"))

@@ -36,7 +36,7 @@ from sim_bridge.processes import Child, ProcessFailed, Supervisor
 from sim_bridge.progress import Progress
 from sim_bridge.recording import RunRecord, RunRecorder
 from sim_bridge.sitl import launch
-from sim_bridge.sitl_command import sitl_command, sitl_groups, sitl_name
+from sim_bridge.sitl_command import process_name, sitl_command, sitl_groups, sitl_name
 from sim_bridge.swarm_config import SwarmOptions, swarm_sections
 from swarm_agent.autopilots import arduplane
 from swarm_agent.messages import PeerStatus
@@ -133,7 +133,7 @@ class SwarmRun:
             verifier = PeerVerifier(roster, self.swarm_id, self.security.window_s, self.security.max_verifications_per_peer)
         if router is not None:
             self._start_router(router, tls)
-        sessions = self._sessions(ids, router, tls)
+        sessions = self._sessions(router, tls)
         self.observer = SwarmObserver(sessions["observer"], self.swarm_id, verifier).open()
         if self.autopilot == "arduplane":
             endpoints = self._start_firmware()
@@ -144,26 +144,41 @@ class SwarmRun:
             endpoints = {}
             for group in sitl_groups(self.scenario, self.options.aircraft_per_sitl):
                 endpoints.update(self._start_sitl(group, truth_file))
-        for vid in ids:
-            zenoh_file = self.out_logs / f"zenoh-{vid}.toml"
-            write_zenoh_settings(zenoh_file, sessions[vehicle_name(vid)])
-            self._start_agent(vid, endpoints[vid], zenoh_file)
+        for group in self.agent_groups:
+            name = self._agents_session_name(group)
+            zenoh_file = self.out_logs / (f"zenoh-{group[0]}.toml" if len(group) == 1 else f"zenoh-{name}.toml")
+            write_zenoh_settings(zenoh_file, sessions[name])
+            if self.options.agents_per_process == 1:
+                self._start_agent(group[0], endpoints[group[0]], zenoh_file)
+            else:
+                self._start_agent_host(group, endpoints, zenoh_file)
         self._autopilot_urls = endpoints
 
-    def _sessions(self, ids: list[int], router: str | None, tls: bool) -> dict[str, ZenohSettings]:
-        """Each session's settings by its name (``observer``, ``simulator``, ``vehicle-<id>``):
+    @property
+    def agent_groups(self) -> list[list[int]]:
+        """The vehicle ids of each agent process, in id order, ``agents_per_process`` at most each."""
+        ids, k = sorted(v.id for v in self.scenario.vehicles), self.options.agents_per_process
+        return [ids[i:i + k] for i in range(0, len(ids), k)]
+
+    def _agents_session_name(self, group: list[int]) -> str:
+        """``vehicle-<id>`` (its certificate's name) for one agent, ``agents-...`` for several."""
+        return vehicle_name(group[0]) if self.options.agents_per_process == 1 else process_name("agents", group)
+
+    def _sessions(self, router: str | None, tls: bool) -> dict[str, ZenohSettings]:
+        """Each session's settings by its name (``observer``, ``simulator``, ``vehicle-<id>`` or ``agents-...``):
         clients of the router, or a peer mesh on Unix-domain sockets around the observer."""
-        names = ("observer", TRUTH_WRITER, *(vehicle_name(i) for i in ids))
+        agents = [self._agents_session_name(group) for group in self.agent_groups]
+        names = ("observer", TRUTH_WRITER, *agents)
         if router is not None:
             return {name: ZenohSettings(mode="client", connect=(router,),
                                         extra_json5=client_tls(self._keys_dir, name) if tls else {}) for name in names}
         observer_endpoint = local_endpoint(self._socket_dir, "observer")
-        agent_endpoints = {vid: local_endpoint(self._socket_dir, f"agent-{vid}") for vid in ids}
+        agent_endpoints = {name: local_endpoint(self._socket_dir, name) for name in agents}
         sessions = {"observer": ZenohSettings(mode="peer", listen=(observer_endpoint,)),
                     TRUTH_WRITER: ZenohSettings(mode="peer", connect=(observer_endpoint,))}
-        for vid, listen in agent_endpoints.items():
-            others = [e for other, e in agent_endpoints.items() if other != vid]
-            sessions[vehicle_name(vid)] = ZenohSettings(mode="peer", listen=(listen,), connect=(observer_endpoint, *others))
+        for name, listen in agent_endpoints.items():
+            others = [e for other, e in agent_endpoints.items() if other != name]
+            sessions[name] = ZenohSettings(mode="peer", listen=(listen,), connect=(observer_endpoint, *others))
         return sessions
 
     def _start_router(self, endpoint: str, tls: bool) -> None:
@@ -237,15 +252,28 @@ class SwarmRun:
         return {vid: a.companion_url for vid, a in self.fleet.aircraft.items()}
 
     def _start_agent(self, vid: int, mavlink_url: str, zenoh_file: Path) -> None:
-        o = self.options
         cmd = [
-            o.python, "-m", "sim_bridge.sim_agent", "--config", str(self.config_path), "--vehicle", str(vid),
+            self.options.python, "-m", "sim_bridge.sim_agent", "--config", str(self.config_path), "--vehicle", str(vid),
             "--mavlink", mavlink_url, "--zenoh", str(zenoh_file), "--mission-start", repr(self.epoch_unix_s),
             "--stats", str(self.out_logs / f"agent-{vid}.json"),
         ]
         if self._keys_dir is not None:
             cmd += ["--peer-key", str(self._keys_dir / f"vehicle-{vid}.key"),
                     "--peer-roster", str(self._keys_dir / "roster.toml")]
+        self.processes.spawn(f"agent-{vid}", cmd + self._agent_options())
+
+    def _start_agent_host(self, vids: list[int], endpoints: dict[int, str], zenoh_file: Path) -> None:
+        """One process for the agents of ``vids``: one Zenoh session, one thread (sim_bridge/agent_host.py)."""
+        cmd = [self.options.python, "-m", "sim_bridge.agent_host", "--config", str(self.config_path),
+               *(a for vid in vids for a in ("--agent", f"{vid}={endpoints[vid]}")),
+               "--zenoh", str(zenoh_file), "--mission-start", repr(self.epoch_unix_s), "--stats-dir", str(self.out_logs)]
+        if self._keys_dir is not None:
+            cmd += ["--peer-keys", str(self._keys_dir), "--peer-roster", str(self._keys_dir / "roster.toml")]
+        self.processes.spawn(process_name("agents", vids), cmd + self._agent_options())
+
+    def _agent_options(self) -> list[str]:
+        """What every agent process is told besides its vehicles: overrides, radio, outages."""
+        o, cmd = self.options, []
         for item in self.overrides:
             cmd += ["--set", item]
         for flag, value in (("--loss", o.loss), ("--latency", o.latency_ms), ("--jitter", o.jitter_ms), ("--seed", o.seed)):
@@ -253,7 +281,7 @@ class SwarmRun:
                 cmd += [flag, str(value)]
         for outage in radio_outages(list(o.faults)):
             cmd += ["--radio-outage", outage]
-        self.processes.spawn(f"agent-{vid}", cmd)
+        return cmd
 
     # --- run ---------------------------------------------------------------------------
 

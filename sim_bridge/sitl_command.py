@@ -24,11 +24,16 @@ def sitl_groups(scenario: Scenario, per_process: int) -> list[list[int]]:
 
 def sitl_name(vids: list[int]) -> str:
     """``sitl-3`` for one aircraft, ``sitl-3-7`` for ids 3..7, else the ids joined by ``_``."""
+    return process_name("sitl", vids)
+
+
+def process_name(kind: str, vids: list[int]) -> str:
+    """``<kind>-3`` for one aircraft, ``<kind>-3-7`` for ids 3..7, else the ids joined by ``_``."""
     if len(vids) == 1:
-        return f"sitl-{vids[0]}"
+        return f"{kind}-{vids[0]}"
     if vids == list(range(vids[0], vids[0] + len(vids))):
-        return f"sitl-{vids[0]}-{vids[-1]}"
-    return "sitl-" + "_".join(map(str, vids))
+        return f"{kind}-{vids[0]}-{vids[-1]}"
+    return f"{kind}-" + "_".join(map(str, vids))
 
 
 def sitl_command(scenario: Scenario, vids: Sequence[int], agent: AgentSettings, sitl: SitlSettings, *,

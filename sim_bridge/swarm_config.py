@@ -167,6 +167,7 @@ class SwarmOptions:
     progress: bool = True
     python: str = sys.executable
     aircraft_per_sitl: int = 1  # > 1: aircraft of one speed share a SITL process (each keeps its endpoint)
+    agents_per_process: int = 1  # > 1: agents share a process, a Zenoh session and a thread (sim_bridge/agent_host.py)
     autopilot: str | None = None  # one of AUTOPILOTS; None: the scenario's [sitl] autopilot
     arduplane: Path | None = None  # the ArduPlane SITL binary, for autopilot "arduplane"
     zenoh_router: str | None = None  # a router's listen endpoint: every session is its client (tls/: with access control)

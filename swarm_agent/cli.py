@@ -64,14 +64,9 @@ def main(argv: list[str] | None = None, peer_filter_factory=None, parser=None) -
     args = (parser or build_parser()).parse_args(argv)
     logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s")
     from swarm_agent.agent import Agent, check_peer_area_cells, check_turn_rate_reachable
-    from swarm_agent.config.agent_settings import AgentSettings
-    from swarm_agent.autopilots.arduplane import ArduPlane
     from swarm_agent.autopilots.base import AutopilotError
-    from swarm_agent.transport.mavlink_link import AutopilotSettings
     from swarm_agent.transport.peers import PeerLink
     from swarm_agent.config.scenario import load_scenario
-    from swarm_agent.config.signing_key import read_key_file
-    from swarm_agent.timing import use_realtime_priority
     from swarm_agent.config.zenoh_settings import load_zenoh_settings
     from swarm_agent.config.security_settings import SecuritySettings
     from swarm_agent.security.peer_auth import peer_auth_for
@@ -79,14 +74,7 @@ def main(argv: list[str] | None = None, peer_filter_factory=None, parser=None) -
     try:
         scenario = load_scenario(args.config, args.set)
         scenario.vehicle(args.vehicle)
-        raw_agent = dict(scenario.sections.get("agent", {}))
-        if args.mission_start is not None:
-            raw_agent["mission_start_s"] = args.mission_start
-        key_where = "agent.signing_key_file"
-        if args.signing_key_file is not None:
-            raw_agent["signing_key_file"], key_where = args.signing_key_file, "--signing-key-file"
-        settings = AgentSettings.from_dict(raw_agent)
-        key = read_key_file(settings.signing_key_file, key_where) if settings.signing_key_file else None
+        settings, key = agent_settings(scenario, args.mission_start, args.signing_key_file)
         check_turn_rate_reachable(scenario, args.vehicle, settings)  # refuse before connecting anything
         check_peer_area_cells(scenario, settings)
         sysid = args.sysid or args.vehicle
@@ -99,14 +87,7 @@ def main(argv: list[str] | None = None, peer_filter_factory=None, parser=None) -
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_CONFIG
 
-    autopilot = ArduPlane(
-        AutopilotSettings(
-            url=args.mavlink or default_mavlink_url(args.vehicle), system_id=sysid,
-            telemetry_rate_hz=settings.control_rate_hz, heartbeat_timeout_s=settings.heartbeat_timeout_s,
-            signing_key=key,
-        ),
-        scenario.origin,
-    )
+    autopilot = build_autopilot(scenario, settings, args.mavlink or default_mavlink_url(args.vehicle), sysid, key)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
@@ -123,19 +104,9 @@ def main(argv: list[str] | None = None, peer_filter_factory=None, parser=None) -
         open_autopilot(autopilot, stop)
         peer_filter = peer_filter_factory(scenario, args.vehicle, args) if peer_filter_factory else None
         agent = Agent(scenario, args.vehicle, settings, autopilot, peers, peer_filter)
-        # Everything built so far (modules, configuration) lives for the whole flight: keep it
-        # out of the collector's full passes, which otherwise stall a tick for milliseconds.
-        # Before start(): the collection itself takes tens of ms, while no telemetry flows yet.
-        gc.collect()
-        gc.freeze()
+        freeze_heap()
         agent.start()
-        if settings.realtime_priority:
-            if use_realtime_priority(settings.realtime_priority):
-                log.info("vehicle %d: control loop at SCHED_FIFO priority %d", args.vehicle, settings.realtime_priority)
-            else:
-                agent.counters["realtime_priority_refused"] += 1
-                log.warning("vehicle %d: SCHED_FIFO priority %d refused (needs CAP_SYS_NICE); running at "
-                            "normal priority", args.vehicle, settings.realtime_priority)
+        use_priority([agent], settings.realtime_priority)
         log.info("vehicle %d: running", args.vehicle)
         run(agent, stop)
     except ConfigError as exc:
@@ -150,6 +121,60 @@ def main(argv: list[str] | None = None, peer_filter_factory=None, parser=None) -
         peers.close()
         autopilot.close()
     return code
+
+
+def agent_settings(scenario, mission_start_s: float | None, signing_key_file: str | None):
+    """The scenario's ``[agent]`` table with the command line's overrides, and the MAVLink
+    signing key it names (None: unsigned). ConfigError or OSError when either is wrong."""
+    from swarm_agent.config.agent_settings import AgentSettings
+    from swarm_agent.config.signing_key import read_key_file
+
+    raw = dict(scenario.sections.get("agent", {}))
+    if mission_start_s is not None:
+        raw["mission_start_s"] = mission_start_s
+    key_where = "agent.signing_key_file"
+    if signing_key_file is not None:
+        raw["signing_key_file"], key_where = signing_key_file, "--signing-key-file"
+    settings = AgentSettings.from_dict(raw)
+    return settings, (read_key_file(settings.signing_key_file, key_where) if settings.signing_key_file else None)
+
+
+def build_autopilot(scenario, settings, url: str, system_id: int, signing_key: bytes | None):
+    """The aircraft's autopilot (ArduPlane) at ``url``, not yet connected."""
+    from swarm_agent.autopilots.arduplane import ArduPlane
+    from swarm_agent.transport.mavlink_link import AutopilotSettings
+
+    return ArduPlane(
+        AutopilotSettings(
+            url=url, system_id=system_id, telemetry_rate_hz=settings.control_rate_hz,
+            heartbeat_timeout_s=settings.heartbeat_timeout_s, signing_key=signing_key,
+        ),
+        scenario.origin,
+    )
+
+
+def freeze_heap() -> None:
+    """Everything built so far (modules, configuration) lives for the whole flight: keep it out
+    of the collector's full passes, which otherwise stall a tick for milliseconds. Called before
+    the agents start: the collection itself takes tens of ms, while no telemetry flows yet."""
+    gc.collect()
+    gc.freeze()
+
+
+def use_priority(agents, priority: int) -> None:
+    """The process's control loop at SCHED_FIFO ``priority`` (0: normal), counted per agent if refused."""
+    from swarm_agent.timing import use_realtime_priority
+
+    if not priority:
+        return
+    ids = ", ".join(str(a.vehicle_id) for a in agents)
+    if use_realtime_priority(priority):
+        log.info("vehicle %s: control loop at SCHED_FIFO priority %d", ids, priority)
+        return
+    for agent in agents:
+        agent.counters["realtime_priority_refused"] += 1
+    log.warning("vehicle %s: SCHED_FIFO priority %d refused (needs CAP_SYS_NICE); running at normal priority",
+                ids, priority)
 
 
 STARTUP_WAIT_S = 30.0  # wall seconds for the autopilot to listen at start-up
@@ -170,30 +195,41 @@ def open_autopilot(autopilot, stop: threading.Event) -> None:
             stop.wait(0.5)
 
 
-def run(agent, stop: threading.Event) -> None:
-    """The loop, with reconnection after a lost link (backing off up to 5 s)."""
-    from swarm_agent.agent import Phase
-    from swarm_agent.autopilots.base import AutopilotError
+class Reconnection:
+    """When an agent whose link is lost tries a new connection: half a second after the loss,
+    then backing off twice as long each time up to 5 s, until a heartbeat comes back."""
 
-    backoff = 0.5
-    next_attempt = None
-    while not stop.is_set():
-        agent.run_once()
-        if agent.phase is not Phase.LINK_LOST:
-            backoff, next_attempt = 0.5, None
-            continue
-        now = time.monotonic()
-        if next_attempt is None:
-            next_attempt = now + backoff
-        elif now >= next_attempt:
+    def __init__(self, agent):
+        self.agent = agent
+        self._backoff_s = 0.5
+        self._next_attempt_s: float | None = None
+
+    def after_tick(self, now_s: float) -> None:
+        from swarm_agent.agent import Phase
+        from swarm_agent.autopilots.base import AutopilotError
+
+        if self.agent.phase is not Phase.LINK_LOST:
+            self._backoff_s, self._next_attempt_s = 0.5, None
+            return
+        if self._next_attempt_s is None:
+            self._next_attempt_s = now_s + self._backoff_s
+        elif now_s >= self._next_attempt_s:
             # a new connection; if no heartbeat comes back on it before the next attempt, the
             # one after waits twice as long (an autopilot heartbeats at 1 Hz)
             try:
-                agent.reconnect()
+                self.agent.reconnect()
             except AutopilotError as exc:  # nothing listens (TCP refused), or the connect timed out
-                log.warning("vehicle %d: %s", agent.vehicle_id, exc)
-            backoff = min(2 * backoff, 5.0)
-            next_attempt = now + backoff
+                log.warning("vehicle %d: %s", self.agent.vehicle_id, exc)
+            self._backoff_s = min(2 * self._backoff_s, 5.0)
+            self._next_attempt_s = now_s + self._backoff_s
+
+
+def run(agent, stop: threading.Event) -> None:
+    """The loop, with reconnection after a lost link."""
+    reconnection = Reconnection(agent)
+    while not stop.is_set():
+        agent.run_once()
+        reconnection.after_tick(time.monotonic())
 
 
 if __name__ == "__main__":

@@ -166,6 +166,12 @@ class AutopilotLink(abc.ABC):
         if s.signing_key is not None:
             self.conn.setup_signing(s.signing_key, sign_outgoing=True)
 
+    def selectable(self):
+        """The connection's socket, for a process that waits on several links at once (None: no
+        connection). A reconnection, ours or pymavlink's, replaces it with a new one."""
+        port = getattr(self.conn, "port", None)
+        return port if port is not None and port.fileno() >= 0 else None
+
     def _forget_boot_time(self) -> None:
         """Forget what is stamped with the autopilot's boot time: its offset and its attitudes."""
         self._boot_to_swarm_s = None

@@ -149,3 +149,10 @@ def test_a_clock_skewed_beyond_the_window_makes_each_a_ghost_to_the_other_until_
         assert agents[vid]["neighbours"]["ghost_transitions"] >= 1 and agents[vid]["neighbours"]["revived"] >= 1
         assert agents[vid]["phase"] == "ENGAGED"
     assert report["skew:sitl-2@8+8=5"]["recovery_s"] is not None
+
+
+def test_killing_or_freezing_an_agent_that_shares_its_process_is_refused():
+    for spec in ("kill:agent-1@5", "freeze:agent-1@5+2"):
+        with pytest.raises(ConfigError, match="agents-per-process"):
+            check_faults([parse_fault(spec, IDS)], router=False, duration_s=30.0, agents_per_process=2)
+    check_faults([parse_fault("cut:agent-1@5+2", IDS)], router=False, duration_s=30.0, agents_per_process=2)
