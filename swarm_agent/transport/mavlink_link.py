@@ -20,6 +20,7 @@ import contextlib
 import hashlib
 import logging
 import math
+import select
 import socket
 import time
 from collections import Counter, deque
@@ -46,6 +47,8 @@ from swarm_agent.messages import Setpoint, Telemetry  # noqa: E402
 log = logging.getLogger(__name__)
 
 ATTITUDE_HISTORY = 32  # the ATTITUDEs kept to pair positions with (1.6 s at 20 Hz)
+READ_CHUNK = 65536  # bytes a read takes at most: about 1,800 telemetry messages
+MAX_READS_PER_POLL = 16  # 1 MiB: what one poll takes at most before the loop goes on
 
 SIGNATURE_FAULTS = {
     "unsigned": "not signed, while we sign (the autopilot has no key: set it up with swarm-agent setup-signing)",
@@ -226,12 +229,10 @@ class AutopilotLink(abc.ABC):
                 time.sleep(timeout_s)
             return []
         try:
-            msg = self.conn.recv_match(blocking=timeout_s > 0, timeout=timeout_s or None)
-            while msg is not None:
+            for msg in self._read(timeout_s):
                 position = self._handle(msg)
                 if position is not None:
                     positions.append(position)
-                msg = self.conn.recv_match(blocking=False)
         except OSError as exc:
             # the autopilot went away and pymavlink's own reconnection was refused: drop the
             # connection; no heartbeat means link lost, and the agent's loop reconnects
@@ -240,6 +241,31 @@ class AutopilotLink(abc.ABC):
             self.close()
         out = (self._telemetry(*p) for p in positions)
         return [t for t in out if t is not None]
+
+    def _read(self, timeout_s: float) -> list:
+        """Every message waiting, waiting up to ``timeout_s`` for the first bytes.
+
+        pymavlink's own ``recv_match`` reads each message's bytes in turn (a system call for its
+        header, one for the rest) and posts each into its tables, which nothing here reads;
+        here each read takes everything waiting, up to READ_CHUNK bytes, until nothing is left,
+        and pymavlink's parser (CRC, signature checks) splits it into messages
+        (benchmarks/bench_receive.py)."""
+        conn = self.conn
+        if timeout_s > 0:
+            sock = self.selectable()
+            if sock is None:
+                conn.select(timeout_s)
+            elif not select.select([sock], [], [], timeout_s)[0]:
+                return []
+        messages = []
+        for _ in range(MAX_READS_PER_POLL):  # a flood waits for the next poll, the loop goes on
+            data = conn.recv(READ_CHUNK)
+            if not data:  # b"" (or "" from pymavlink's UDP): drained
+                break
+            if conn.first_byte:
+                conn.auto_mavlink_version(data)
+            messages += conn.mav.parse_buffer(data) or ()
+        return messages
 
     def _telemetry(self, position, boot_to_swarm: float | None, status: AutopilotStatus | None) -> Telemetry | None:
         """A GLOBAL_POSITION_INT, with the time base and heartbeat of when it was read and the

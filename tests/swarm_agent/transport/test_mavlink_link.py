@@ -223,14 +223,22 @@ def _autopilot():
 
 
 class _Feed(_NullConnection):
-    """A connection from which ``poll`` reads the given messages, as if they were all waiting."""
+    """A connection from which ``poll`` reads the given messages' bytes, as if all were waiting."""
+
+    first_byte = False
 
     def __init__(self, messages):
         super().__init__()
-        self._queue = list(messages)
+        self._waiting = b"".join(bytes(m.get_msgbuf()) for m in messages)
 
-    def recv_match(self, blocking=False, timeout=None):
-        return self._queue.pop(0) if self._queue else None
+    def recv(self, n):
+        data, self._waiting = self._waiting[:n], self._waiting[n:]
+        return data
+
+    def select(self, timeout):
+        if not self._waiting:
+            time.sleep(min(timeout, 0.01))
+        return bool(self._waiting)
 
 
 def _feeding(*messages) -> ArduPlane:
@@ -447,25 +455,21 @@ def test_the_agent_sends_its_own_heartbeat_as_a_companion_computer_once_a_second
 # --- typed errors ----------------------------------------------------------------------------
 
 
-class _AnsweringConnection(_NullConnection):
+class _AnsweringConnection(_Feed):
     """Answers every command with ``result`` (None: never), as the autopilot would over a link."""
 
     def __init__(self, result: int | None):
-        super().__init__()
+        super().__init__([])
         self.result = result
         self._parser = mavlink.MAVLink(None)
         self._autopilot = mavlink.MAVLink(None, 1, mavlink.MAV_COMP_ID_AUTOPILOT1)
-        self._queue = []
 
     def write(self, buf):
         msg = self._parser.decode(bytearray(buf))
         if self.result is not None and msg.get_type() in ("COMMAND_LONG", "COMMAND_INT"):
             ack = self._autopilot.command_ack_encode(msg.command, self.result, 0, 0, 1,
                                                      mavlink.MAV_COMP_ID_ONBOARD_COMPUTER)
-            self._queue.append(_received(ack))
-
-    def recv_match(self, blocking=False, timeout=None):
-        return self._queue.pop(0) if self._queue else None
+            self._waiting += bytes(ack.pack(self._autopilot))
 
 
 def _answering(result: int | None, **settings) -> ArduPlane:
