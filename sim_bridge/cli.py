@@ -11,6 +11,7 @@ from pathlib import Path
 from sim_bridge.arduplane_firmware import FirmwareError
 from sim_bridge.radio import add_radio_overrides, radio_with_overrides
 from sim_bridge.swarm_config import AUTOPILOTS
+from sim_bridge.view.command import add_server_arguments, add_view_parser
 from swarm_agent.config.errors import ConfigError
 from swarm_agent.exit_codes import (
     EXIT_CONFIG,
@@ -82,6 +83,7 @@ def cmd_run(args) -> int:
     from sim_bridge.processes import ProcessFailed
     from sim_bridge.swarm_config import SwarmOptions
     from sim_bridge.run_files import write_run_output
+    from sim_bridge.view.command import RunView
     from swarm_agent.config.scenario import initial_state, load_scenario
 
     scenario = load_scenario(args.config, args.set)
@@ -96,7 +98,7 @@ def cmd_run(args) -> int:
         autopilot=args.autopilot, arduplane=Path(args.arduplane) if args.arduplane else None,
         zenoh_router=_router_endpoint(args.zenoh_router), faults=tuple(faults),
     )
-    with SwarmRun(Path(args.config), scenario, options, overrides=args.set) as run:
+    with SwarmRun(Path(args.config), scenario, options, overrides=args.set) as run, RunView(args) as view:
         if run.autopilot == "arduplane":
             if options.arduplane is None:
                 raise ConfigError(["--arduplane: the ArduPlane SITL binary is needed for autopilot 'arduplane' "
@@ -108,6 +110,7 @@ def cmd_run(args) -> int:
         _print_warnings([*scenario.warnings, *initial.warnings, *run.warnings], sys.stderr)
         try:
             run.start()
+            view.attach(run)
             run.wait_ready()
         except KeyboardInterrupt:
             print("interrupted before the swarm was ready: stopping every process", file=sys.stderr)
@@ -311,7 +314,11 @@ def build_parser() -> argparse.ArgumentParser:
                           "(its clock 5 s off)")
     run.add_argument("--no-progress", action="store_true")
     run.add_argument("--no-plots", action="store_true")
+    run.add_argument("--view", action="store_true", help="serve a live page of the swarm (docs/view.md)")
+    add_server_arguments(run, prefix="view-")
     run.set_defaults(func=cmd_run)
+
+    add_view_parser(sub)
 
     check = sub.add_parser("check", help="validate a scenario and list every warning")
     check.add_argument("config")

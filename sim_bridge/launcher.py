@@ -37,6 +37,7 @@ from sim_bridge.recording import RunRecord, RunRecorder
 from sim_bridge.sitl import launch
 from sim_bridge.sitl_command import sitl_command, sitl_groups, sitl_name
 from sim_bridge.swarm_config import SwarmOptions, swarm_sections
+from sim_bridge.view.live import write_attachment
 from swarm_agent.autopilots import arduplane
 from swarm_agent.messages import PeerStatus
 from swarm_agent.config.scenario import Scenario
@@ -148,6 +149,19 @@ class SwarmRun:
             write_zenoh_settings(zenoh_file, sessions[vehicle_name(vid)])
             self._start_agent(vid, endpoints[vid], zenoh_file)
         self._autopilot_urls = endpoints
+        self._write_view_attachment(router, tls)
+
+    def _write_view_attachment(self, router: str | None, tls: bool) -> None:
+        """``logs/view.json``: what ``swarm-sim view --live`` needs to attach, as a client of
+        the observer's session (which routes to its clients) or of the router."""
+        if router is not None:
+            settings = ZenohSettings(mode="client", connect=(router,),
+                                     extra_json5=client_tls(self._keys_dir, "ground-station") if tls else {})
+        else:
+            settings = ZenohSettings(mode="client", connect=(local_endpoint(self._socket_dir, "observer"),))
+        roster = self._keys_dir / "roster.toml" if self.security.authenticated else None
+        write_attachment(self.out_logs, config=self.config_path, overrides=self.overrides, swarm_id=self.swarm_id,
+                         settings=settings, roster=roster, epoch_unix_s=self.epoch_unix_s, duration_s=self.duration_s)
 
     def _sessions(self, ids: list[int], router: str | None, tls: bool) -> dict[str, ZenohSettings]:
         """Each session's settings by its name (``observer``, ``simulator``, ``vehicle-<id>``):

@@ -19,6 +19,7 @@ from sim_bridge.sitl.truth import TruthState
 from swarm_agent.messages import PeerState, PeerStatus
 
 FRAME_SCHEMA = 1
+DEFAULT_RATE_HZ = 15.0  # frames a second pushed to the page, unless told otherwise
 _GHOST_BITS = PeerStatus.TELEMETRY_STALE | PeerStatus.AUTOPILOT_LINK_LOST
 
 

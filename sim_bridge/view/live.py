@@ -42,20 +42,23 @@ class Attachment:
     config: str  # the scenario file
     overrides: tuple[str, ...]  # its --set overrides
     swarm_id: str
-    zenoh: str  # the viewer's Zenoh settings file (a client of the observer's session or of the router)
+    zenoh: str | None  # the viewer's Zenoh settings file (a client of the observer's session or of the router)
     peer_roster: str | None  # None: states are unsigned
     epoch_unix_s: float | None  # swarm time of simulated t = 0; None: the first state heard
     duration_s: float | None = None
+    connect: str | None = None  # instead of ``zenoh``: an endpoint to connect to as a client
 
     def __post_init__(self):
         if not self.swarm_id:
             raise AttachError("swarm_id", "empty")
+        if (self.zenoh is None) == (self.connect is None):
+            raise AttachError("zenoh/connect", "one of the two: where the swarm's sessions are reached")
         if self.epoch_unix_s is not None and not math.isfinite(self.epoch_unix_s):
             raise AttachError("epoch_unix_s", f"must be finite, got {self.epoch_unix_s!r}")
 
     def write(self, path: str | Path) -> None:
         data = {"schema": ATTACHMENT_SCHEMA, "config": self.config, "overrides": list(self.overrides),
-                "swarm_id": self.swarm_id, "zenoh": self.zenoh, "peer_roster": self.peer_roster,
+                "swarm_id": self.swarm_id, "zenoh": self.zenoh, "connect": self.connect, "peer_roster": self.peer_roster,
                 "epoch_unix_s": self.epoch_unix_s, "duration_s": self.duration_s}
         Path(path).write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
 
@@ -75,9 +78,12 @@ class Attachment:
             raise AttachError(str(path), f"unreadable: {exc}") from None
         if data.get("schema") != ATTACHMENT_SCHEMA:
             raise AttachError(str(path), f"schema {data.get('schema')!r}, expected {ATTACHMENT_SCHEMA}")
-        return cls(config=data["config"], overrides=tuple(data["overrides"]), swarm_id=data["swarm_id"],
-                   zenoh=data["zenoh"], peer_roster=data["peer_roster"], epoch_unix_s=data["epoch_unix_s"],
-                   duration_s=data.get("duration_s"))
+        try:
+            return cls(config=data["config"], overrides=tuple(data["overrides"]), swarm_id=data["swarm_id"],
+                       zenoh=data["zenoh"], connect=data.get("connect"), peer_roster=data["peer_roster"],
+                       epoch_unix_s=data["epoch_unix_s"], duration_s=data.get("duration_s"))
+        except KeyError as exc:
+            raise AttachError(str(path), f"no {exc.args[0]!r}") from None
 
 
 def write_attachment(logs_dir: Path, *, config: Path, overrides: Sequence[str], swarm_id: str,
@@ -105,7 +111,12 @@ def open_observer(attachment: Attachment, window_s: float, max_verifications_per
         except OSError as exc:
             raise AttachError("peer_roster", f"{attachment.peer_roster}: {exc} (has the run ended?)") from None
         verifier = PeerVerifier(roster, attachment.swarm_id, window_s, max_verifications_per_peer)
-    return SwarmObserver(load_zenoh_settings(attachment.zenoh), attachment.swarm_id, verifier).open()
+    settings = (ZenohSettings(mode="client", connect=(attachment.connect,)) if attachment.zenoh is None
+                else load_zenoh_settings(attachment.zenoh))
+    try:
+        return SwarmObserver(settings, attachment.swarm_id, verifier).open()
+    except Exception as exc:  # zenoh's own error type: the endpoint is not there
+        raise AttachError("zenoh", f"cannot open a session to {settings.connect}: {exc} (has the run ended?)") from None
 
 
 def live_scene(scenario: Scenario, duration_s: float | None = None) -> Scene:

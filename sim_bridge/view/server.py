@@ -22,13 +22,12 @@ import tornado.netutil
 import tornado.web
 import tornado.websocket
 
-from sim_bridge.view.frames import frame_json, scene_json
+from sim_bridge.view.frames import DEFAULT_RATE_HZ, frame_json, scene_json
 from sim_bridge.view.replay import ReplayError
 
 log = logging.getLogger(__name__)
 
 STATIC_DIR = Path(__file__).parent / "static"
-DEFAULT_RATE_HZ = 15.0
 MAX_MESSAGE_BYTES = 4096  # what a client may send: a control, not data
 
 

@@ -100,7 +100,9 @@
     slider.min = p.start_s;
     slider.max = p.end_s;
     if (document.activeElement !== slider) slider.value = p.t_s;
-    $("rate").value = String(p.rate);
+    const rate = $("rate");
+    if (![...rate.options].some((o) => Number(o.value) === p.rate)) rate.add(new Option(`×${p.rate}`, String(p.rate)));
+    rate.value = [...rate.options].find((o) => Number(o.value) === p.rate).value;
   }
 
   function scaleBar() {
