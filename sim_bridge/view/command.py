@@ -63,7 +63,13 @@ def _serve_until_interrupted(source, args) -> int:
             threading.Event().wait()
         except KeyboardInterrupt:  # how a viewer is meant to end
             pass
+        print(_stats_line(server.stats()), file=sys.stderr)
     return EXIT_OK
+
+
+def _stats_line(stats: dict) -> str:
+    return (f"swarm view: {stats['frames']} frames, {stats['frames_sent']} sent, "
+            f"{stats['frames_dropped']} dropped for clients still busy")
 
 
 def cmd_view(args) -> int:
@@ -121,4 +127,5 @@ class RunView:
     def __exit__(self, *exc) -> None:
         if self.server is not None:
             self.server.stop()
+            print(_stats_line(self.server.stats()), file=sys.stderr)
             self.server = None

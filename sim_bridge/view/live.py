@@ -135,8 +135,6 @@ class LiveSource:
     """Frames of what ``observer`` hears now. ``epoch_unix_s`` gives swarm time's simulated t = 0
     (a callable: the launcher knows it only once started; None: the first state heard)."""
 
-    live = True
-
     def __init__(self, observer: SwarmObserver, scenario: Scenario, stale_after_s: float,
                  epoch_unix_s: Callable[[], float | None], duration_s: float | None = None,
                  clock: Callable[[], float] = time.monotonic):

@@ -43,8 +43,6 @@ class PlaybackState:
 class ReplaySource:
     """Frames of ``record`` on a playback clock, starting paused at its first sample."""
 
-    live = False
-
     def __init__(self, record: RunRecord, clock: Callable[[], float] = time.monotonic, rate: float = 1.0):
         if len(record.t_s) == 0:
             raise ReplayError(record.scenario, "the record holds no samples")
