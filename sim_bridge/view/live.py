@@ -99,6 +99,16 @@ def write_attachment(logs_dir: Path, *, config: Path, overrides: Sequence[str], 
     return path
 
 
+class LatestObserver(SwarmObserver):
+    """The launcher's observer keeping only each aircraft's latest truth and state: a viewer
+    attached for hours holds no history."""
+
+    def _decode_new(self) -> None:
+        super()._decode_new()
+        for samples in (*self._truth.values(), *self._states.values()):
+            del samples[:-1]
+
+
 def open_observer(attachment: Attachment, window_s: float, max_verifications_per_peer: int) -> SwarmObserver:
     """An observer session as the attachment says, verifying states against its roster."""
     from swarm_agent.security.keys import load_roster
@@ -114,7 +124,7 @@ def open_observer(attachment: Attachment, window_s: float, max_verifications_per
     settings = (ZenohSettings(mode="client", connect=(attachment.connect,)) if attachment.zenoh is None
                 else load_zenoh_settings(attachment.zenoh))
     try:
-        return SwarmObserver(settings, attachment.swarm_id, verifier).open()
+        return LatestObserver(settings, attachment.swarm_id, verifier).open()
     except Exception as exc:  # zenoh's own error type: the endpoint is not there
         raise AttachError("zenoh", f"cannot open a session to {settings.connect}: {exc} (has the run ended?)") from None
 
