@@ -52,6 +52,12 @@ class ServerSettings:
             raise ServerError("rate_hz", f"in (0, 100], got {self.rate_hz}")
 
 
+def _retrieve(future) -> None:
+    """A write to a client that went away fails; that is on_close's business, not the log's."""
+    if not future.cancelled():
+        future.exception()
+
+
 class _Client(tornado.websocket.WebSocketHandler):
     def initialize(self, server: "ViewServer"):
         self.server = server
@@ -75,6 +81,8 @@ class _Client(tornado.websocket.WebSocketHandler):
             self.sent += 1
         except tornado.websocket.WebSocketClosedError:
             self.server._forget(self)
+            return
+        self.pending.add_done_callback(_retrieve)
 
     def on_message(self, message):
         source = self.server.source

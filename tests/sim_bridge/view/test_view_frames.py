@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, strategies as st
+from hypothesis import given, settings, strategies as st
 
 from sim_bridge.sitl.truth import TruthState
 from sim_bridge.view.frames import (
@@ -52,6 +52,7 @@ def state(vid: int, t: float, pos=(0.0, 0.0), aux=(1.0, 1.0), status=PeerStatus.
                      speed_m_s=12.0, status=status)
 
 
+@settings(deadline=None)  # no test here measures time
 @given(clouds)
 def test_closest_pair_is_the_brute_force_minimum_over_all_pairs(points):
     ids = list(range(1, len(points) + 1))
@@ -64,6 +65,7 @@ def test_closest_pair_is_the_brute_force_minimum_over_all_pairs(points):
     assert math.dist(points[pair[0] - 1], points[pair[1] - 1]) == pytest.approx(brute, abs=1e-9)
 
 
+@settings(deadline=None)
 @given(clouds, st.floats(0, 2000))
 def test_links_are_exactly_the_pairs_within_range(points, range_m):
     ids = [10 * (i + 1) for i in range(len(points))]
