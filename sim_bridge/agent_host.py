@@ -8,7 +8,8 @@ its neighbour table, its peer link (publisher, subscribers, liveliness token, in
 signing key), its simulated radio, its failsafes and reconnections, its statistics file
 (``DIR/agent-<id>.json``) and its log lines (``vehicle <id>: ...``). What they share is the
 process: one Zenoh session, opened here, through which they hear each other as they hear any
-other agent (``PeerLink(session=...)``); and one thread, which waits on every MAVLink socket at
+other agent (``PeerLink(session=...)``); the outcomes of signature checks (``CheckedSignatures``:
+each agent still admits each state by its own roster, window and replay rules); and one thread, which waits on every MAVLink socket at
 once and runs an agent's tick when its telemetry arrives, and every agent's failsafes at least
 every ``FAILSAFE_PERIOD_S``, as the daemon's own loop does.
 
@@ -90,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
     from swarm_agent.config.scenario import load_scenario
     from swarm_agent.config.security_settings import SecuritySettings
     from swarm_agent.config.zenoh_settings import load_zenoh_settings
-    from swarm_agent.security.peer_auth import peer_auth_for
+    from swarm_agent.security.peer_auth import CheckedSignatures, peer_auth_for
     from swarm_agent.transport.peers import PeerLink, open_session
 
     ids = [vid for vid, _ in args.agent]
@@ -105,9 +106,10 @@ def main(argv: list[str] | None = None) -> int:
         check_peer_area_cells(scenario, settings)
         zenoh_settings = load_zenoh_settings(args.zenoh)
         security = SecuritySettings.from_dict(dict(scenario.sections.get("security", {})))
+        checked = CheckedSignatures()  # each peer state's signature checked once for the process's agents
         auth = {vid: peer_auth_for(security, settings.swarm_id, vid,
                                    str(Path(args.peer_keys) / f"vehicle-{vid}.key") if args.peer_keys else None,
-                                   args.peer_roster) for vid in ids}
+                                   args.peer_roster, checked) for vid in ids}
     except (ConfigError, KeyError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_CONFIG

@@ -17,6 +17,11 @@ one is taken: the older are dropped as ``superseded``, those left untried as ``v
 id can therefore cost a receiver a bounded time per tick, never more, and at worst hide that
 vehicle's genuine states, which then makes it a ghost (the silent-peer failsafe), never puts a
 forged state in the table.
+
+Agents sharing a process (simulation: ``swarm-sim run --agents-per-process K``) each receive a
+peer's state through their own subscription and judge it with their own verifier, but may share
+a ``CheckedSignatures``: the outcome of the signature check itself, a pure function of the
+public key and the signed bytes, is then computed once per process rather than once per agent.
 """
 
 from __future__ import annotations
@@ -36,6 +41,25 @@ AUTH_DROP_REASONS = ("unsigned", "unknown_key", "revoked", "out_of_window", "rep
                      "superseded", "verify_budget")
 
 _NEVER = (-float("inf"), -1)  # before any (time, seq)
+
+
+class CheckedSignatures:
+    """The outcomes of the last ``capacity`` signature checks, by (public key, signed state)."""
+
+    def __init__(self, capacity: int = 4096):
+        if capacity < 1:
+            raise ValueError(f"capacity must be >= 1, got {capacity}")
+        self.capacity = capacity
+        self._outcomes: dict[bytes, bool] = {}
+
+    def outcome(self, key: bytes, payload: bytes) -> bool | None:
+        return self._outcomes.get(key + payload)
+
+    def remember(self, key: bytes, payload: bytes, valid: bool) -> None:
+        outcomes = self._outcomes
+        if len(outcomes) >= self.capacity:
+            del outcomes[next(iter(outcomes))]  # the oldest
+        outcomes[key + payload] = valid
 
 
 def _order(candidate: tuple[PeerState, bytes, bytes]) -> tuple[float, int]:
@@ -58,21 +82,27 @@ class PeerSigner:
 class PeerVerifier:
     """Admits received states (see the module docstring); one per receiving vehicle."""
 
-    def __init__(self, roster: Roster | RosterFile, swarm_id: str, window_s: float, max_verifications_per_peer: int):
+    def __init__(self, roster: Roster | RosterFile, swarm_id: str, window_s: float, max_verifications_per_peer: int,
+                 checked: CheckedSignatures | None = None):
         self._roster = roster
         self._context = peer_state_signing_context(swarm_id)
         self.window_s = window_s
         self.max_verifications_per_peer = max_verifications_per_peer
         self._last: dict[int, tuple[float, int]] = {}  # vehicle -> (time, seq) of its last admitted state
+        self._checked = checked  # shared with the other agents of the process, if any
+        self._signature_checks = self._signature_checks_shared = 0
 
     def roster(self) -> Roster:
         return self._roster.current() if isinstance(self._roster, RosterFile) else self._roster
 
     def stats(self) -> dict[str, int]:
-        """Roster files re-read (``roster_reloads``) and changed files refused (``roster_refused``)."""
+        """Roster files re-read (``roster_reloads``), changed files refused (``roster_refused``),
+        signatures checked here (``signature_checks``) and found checked by another agent of the
+        process (``signature_checks_shared``)."""
+        checks = {"signature_checks": self._signature_checks, "signature_checks_shared": self._signature_checks_shared}
         if not isinstance(self._roster, RosterFile):
-            return {"roster_reloads": 0, "roster_refused": 0}
-        return {"roster_reloads": self._roster.reloads, "roster_refused": self._roster.refused}
+            return {"roster_reloads": 0, "roster_refused": 0, **checks}
+        return {"roster_reloads": self._roster.reloads, "roster_refused": self._roster.refused, **checks}
 
     def admit(self, candidates: Sequence[tuple[PeerState, bytes]], now_s: float | None,
               drop: Callable[[str], None]) -> list[PeerState]:
@@ -126,19 +156,29 @@ class PeerVerifier:
         return out
 
     def _verify(self, payload: bytes, key: bytes) -> bool:
+        checked = self._checked
+        if checked is not None and (known := checked.outcome(key, payload)) is not None:
+            self._signature_checks_shared += 1
+            return known
+        self._signature_checks += 1
         body, signature = payload[:PEER_STATE_SIZE], payload[PEER_STATE_SIZE:]
         try:
             nacl.bindings.crypto_sign_open(signature + self._context + body, key)
+            valid = True
         except nacl.exceptions.CryptoError:  # forged or tampered, or a key that is no curve point
-            return False
-        return True
+            valid = False
+        if checked is not None:
+            checked.remember(key, payload, valid)
+        return valid
 
 
 
 def peer_auth_for(security: SecuritySettings, swarm_id: str, vehicle_id: int, key_path: str | None,
-                  roster_path: str | None) -> tuple[PeerSigner | None, PeerVerifier | None]:
+                  roster_path: str | None, checked: CheckedSignatures | None = None,
+                  ) -> tuple[PeerSigner | None, PeerVerifier | None]:
     """The signer and verifier a vehicle's agent runs with (``(None, None)`` with peer_auth off);
-    ConfigError, naming what is missing or wrong, before anything is connected."""
+    ConfigError, naming what is missing or wrong, before anything is connected. ``checked``: the
+    signature checks shared by the agents of one process."""
     if not security.authenticated:
         return None, None
     missing = [flag for flag, value in (("--peer-key", key_path), ("--peer-roster", roster_path)) if not value]
@@ -156,7 +196,7 @@ def peer_auth_for(security: SecuritySettings, swarm_id: str, vehicle_id: int, ke
         raise ConfigError([Violation("roster_key", f"roster {roster_path}: vehicle {vehicle_id} {why}; every "
                                                    f"peer would refuse its states")], "[security]")
     return (PeerSigner(key, swarm_id),
-            PeerVerifier(roster, swarm_id, security.window_s, security.max_verifications_per_peer))
+            PeerVerifier(roster, swarm_id, security.window_s, security.max_verifications_per_peer, checked))
 
 
-__all__ = ["AUTH_DROP_REASONS", "PeerSigner", "PeerVerifier", "peer_auth_for"]
+__all__ = ["AUTH_DROP_REASONS", "CheckedSignatures", "PeerSigner", "PeerVerifier", "peer_auth_for"]

@@ -229,7 +229,7 @@ class AutopilotLink(abc.ABC):
                 time.sleep(timeout_s)
             return []
         try:
-            for msg in self._read(timeout_s):
+            for msg in self.read_messages(timeout_s):
                 position = self._handle(msg)
                 if position is not None:
                     positions.append(position)
@@ -242,7 +242,7 @@ class AutopilotLink(abc.ABC):
         out = (self._telemetry(*p) for p in positions)
         return [t for t in out if t is not None]
 
-    def _read(self, timeout_s: float) -> list:
+    def read_messages(self, timeout_s: float) -> list:
         """Every message waiting, waiting up to ``timeout_s`` for the first bytes.
 
         pymavlink's own ``recv_match`` reads each message's bytes in turn (a system call for its

@@ -1,0 +1,188 @@
+"""What an agent pays per message received: MAVLink from its autopilot, peer states from Zenoh.
+
+    .venv/bin/python -m benchmarks.bench_receive mavlink [--seconds 20] [--speedup 20]
+    .venv/bin/python -m benchmarks.bench_receive zenoh [--seconds 20] [--agents 8] [--peers 32]
+
+``mavlink``: one SITL (``swarm-sitl``) streams an agent's telemetry at ``--speedup`` times real
+time; the same link reads it for ``--seconds`` with pymavlink's ``recv_match`` (each message's
+bytes read in turn, then posted into pymavlink's tables) and for as long with
+``AutopilotLink.read_messages`` (everything waiting in one read, parsed in one pass), each
+waiting on the socket as the agent's loop does. The figure is the reading thread's CPU per
+message, and the ratio of the two measured in the same run.
+
+``zenoh``: a child process publishes the states of ``--peers`` vehicles at 20 Hz each; this
+process holds ``--agents`` peer links, each drained every 50 ms as an agent's tick drains it,
+first each on a Zenoh session of its own (one agent per process, K processes' worth of
+sessions), then all on one shared session (``--agents-per-process K``). The figure is this
+process's CPU (every thread, Zenoh's included) per state delivered.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import queue
+import select
+import socket
+import subprocess
+import sys
+import threading
+import time
+
+from sim_bridge.sitl.launch import FREE_LOOPBACK_ENDPOINT, command, read_ready_lines
+from swarm_agent.config.zenoh_settings import ZenohSettings
+from swarm_agent.messages import PeerState, alive_key, encode_peer_state, state_key
+from swarm_agent.transport.peers import PeerLink, open_session
+
+SWARM = "bench"
+
+
+def _cpu_s() -> float:
+    """This process's CPU seconds, every thread."""
+    t = os.times()
+    return t.user + t.system
+
+
+def _sitl(speedup: float) -> tuple[subprocess.Popen, str]:
+    proc = subprocess.Popen(command(["--speedup", str(speedup), "--endpoint", FREE_LOOPBACK_ENDPOINT]),
+                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    lines: queue.Queue[str] = queue.Queue()
+    threading.Thread(target=lambda: [lines.put(line.strip()) for line in proc.stdout], daemon=True).start()
+    endpoints = read_ready_lines(lines, proc, 1)
+    if not endpoints:
+        proc.kill()
+        raise SystemExit("the SITL did not start")
+    return proc, "tcp:" + next(iter(endpoints.values())).split(":", 1)[1]
+
+
+def _read_for(seconds: float, sock, read) -> tuple[int, float]:
+    """(messages, thread CPU s) reading with ``read()`` whenever ``sock`` is readable."""
+    count, cpu0, end = 0, time.thread_time(), time.monotonic() + seconds
+    while time.monotonic() < end:
+        if select.select([sock], [], [], 0.05)[0]:
+            count += read()
+    return count, time.thread_time() - cpu0
+
+
+def bench_mavlink(seconds: float, speedup: float) -> None:
+    from swarm_agent.autopilots.arduplane import ArduPlane
+    from swarm_agent.core.frames import CMAC
+    from swarm_agent.transport.mavlink_link import AutopilotSettings
+
+    proc, url = _sitl(speedup)
+    try:
+        link = ArduPlane(AutopilotSettings(url=url, system_id=1), CMAC)
+        link.open()
+        link.wait_heartbeat(10.0)
+        link.request_streams()
+
+        def pymavlink_each() -> int:
+            n = 0
+            while link.conn.recv_match(blocking=False) is not None:
+                n += 1
+            return n
+
+        def read_all() -> int:
+            return len(link.read_messages(0.0))
+
+        results = {}
+        for name, read in (("pymavlink recv_match", pymavlink_each), ("read_messages", read_all)):
+            read()  # what queued up meanwhile
+            results[name] = _read_for(seconds, link.selectable(), read)
+        link.close()
+    finally:
+        proc.kill()
+        proc.wait()
+    print(f"MAVLink from one SITL at x{speedup:g}, {seconds:g} s each")
+    print(f"{'reader':<22} {'messages':>9} {'CPU s':>7} {'us/message':>11}")
+    per = {}
+    for name, (count, cpu) in results.items():
+        per[name] = 1e6 * cpu / max(count, 1)
+        print(f"{name:<22} {count:>9} {cpu:>7.2f} {per[name]:>11.1f}")
+    print(f"read_messages costs {per['read_messages'] / per['pymavlink recv_match']:.2f} of recv_match per message")
+
+
+def publisher(port: int, peers: int, seconds: float) -> None:
+    """States of vehicles 101.. at 20 Hz each for ``seconds``, under the liveliness token of 100."""
+    session = open_session(ZenohSettings(listen=[f"tcp/127.0.0.1:{port}"]))
+    try:
+        token = session.liveliness().declare_token(alive_key(SWARM, 100))
+        pubs = [session.declare_publisher(state_key(SWARM, 101 + k)) for k in range(peers)]
+        seq, period, next_t = 0, 1.0 / 20.0, time.monotonic()
+        end = next_t + seconds
+        while time.monotonic() < end:
+            seq += 1
+            for k, pub in enumerate(pubs):
+                pub.put(encode_peer_state(PeerState(101 + k, seq, 1000.0 + seq / 20.0, (k * 50.0, 0.0),
+                                                    (k * 50.0, 1.0), 0.0, 12.0)))
+            next_t += period
+            time.sleep(max(0.0, next_t - time.monotonic()))
+        token.undeclare()
+    finally:
+        session.close()
+
+
+def _drain_for(links: list[PeerLink], seconds: float) -> tuple[int, float]:
+    delivered, cpu0, end = 0, _cpu_s(), time.monotonic() + seconds
+    while time.monotonic() < end:
+        for link in links:
+            delivered += len(link.poll())
+        time.sleep(0.05)
+    return delivered, _cpu_s() - cpu0
+
+
+def bench_zenoh(seconds: float, agents: int, peers: int) -> None:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    endpoint = [f"tcp/127.0.0.1:{port}"]
+    results = {}
+    for layout in ("a session each", "one shared session"):
+        child = subprocess.Popen([sys.executable, "-m", "benchmarks.bench_receive", "_publish", str(port), str(peers),
+                                  str(seconds + 8.0)])
+        time.sleep(1.0)
+        session = open_session(ZenohSettings(connect=endpoint)) if layout == "one shared session" else None
+        links = [PeerLink(None if session else ZenohSettings(connect=endpoint), SWARM, k + 1, session=session).open()
+                 for k in range(agents)]
+        try:
+            links[0].wait_for_peers([100], 20.0)
+            time.sleep(2.0)
+            _drain_for(links, 1.0)
+            results[layout] = _drain_for(links, seconds)
+        finally:
+            for link in links:
+                link.close()
+            if session is not None:
+                session.close()
+            child.wait()
+    print(f"{agents} agents hearing {peers} vehicles at 20 Hz ({20 * peers} states/s), {seconds:g} s each")
+    print(f"{'layout':<20} {'delivered':>10} {'CPU s':>7} {'us/state':>9} {'CPU %':>6}")
+    per = {}
+    for name, (count, cpu) in results.items():
+        per[name] = 1e6 * cpu / max(count, 1)
+        print(f"{name:<20} {count:>10} {cpu:>7.2f} {per[name]:>9.1f} {100 * cpu / seconds:>6.0f}")
+    print(f"one shared session costs {per['one shared session'] / per['a session each']:.2f} of a session each per state")
+
+
+def main() -> None:
+    if sys.argv[1:2] == ["_publish"]:
+        publisher(int(sys.argv[2]), int(sys.argv[3]), float(sys.argv[4]))
+        return
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="what", required=True)
+    mav = sub.add_parser("mavlink")
+    mav.add_argument("--seconds", type=float, default=20.0)
+    mav.add_argument("--speedup", type=float, default=20.0)
+    zen = sub.add_parser("zenoh")
+    zen.add_argument("--seconds", type=float, default=20.0)
+    zen.add_argument("--agents", type=int, default=8)
+    zen.add_argument("--peers", type=int, default=32)
+    args = parser.parse_args()
+    if args.what == "mavlink":
+        bench_mavlink(args.seconds, args.speedup)
+    else:
+        bench_zenoh(args.seconds, args.agents, args.peers)
+
+
+if __name__ == "__main__":
+    main()
