@@ -10,7 +10,9 @@ speed-up and reports the factor reached, the agents' deadline misses and telemet
 latency, and each process's memory. ``realtime`` flies N small fixed-wings (12 m/s, 45 deg bank,
 on a 1.5 km grid) at speed-up 1 for 30 s and reports the share of missed control deadlines: the
 largest N below 1 % is the largest swarm this machine runs in real time. Both print the CPU the
-run's processes used (100 % = one core) and the share the hypervisor stole from this VM meanwhile.
+run's processes used (100 % = one core), per aircraft by part (its SITL's share, its agent's
+share, the launcher's: observer and recording), and the share the hypervisor stole from this
+VM meanwhile. ``--agents-per-process K`` flies the shared layout.
 """
 
 from __future__ import annotations
@@ -58,10 +60,11 @@ def steal_ticks() -> tuple[int, int]:
     return fields[7], sum(fields[:8])
 
 
-def fly(config: Path, speedup: float, duration_s: float, out: Path, overrides=(), aircraft_per_sitl: int = 1) -> dict:
+def fly(config: Path, speedup: float, duration_s: float, out: Path, overrides=(), aircraft_per_sitl: int = 1,
+        agents_per_process: int = 1) -> dict:
     scenario = load_scenario(config, list(overrides))
     options = SwarmOptions(out_dir=out, speedup=speedup, duration_s=duration_s, progress=False,
-                           aircraft_per_sitl=aircraft_per_sitl)
+                           aircraft_per_sitl=aircraft_per_sitl, agents_per_process=agents_per_process)
     run = SwarmRun(config, scenario, options, overrides=list(overrides))
     memory: dict[str, float] = {}
 
@@ -85,7 +88,11 @@ def fly(config: Path, speedup: float, duration_s: float, out: Path, overrides=()
         cpu1, launcher1, wall1 = {c.name: cpu_s(c.proc.pid) for c in run.children}, time.process_time(), time.monotonic()
         steal1 = steal_ticks()
         stop.set()
-    cpu_share = (sum(cpu1[k] - cpu0[k] for k in cpu1) + launcher1 - launcher0) / (wall1 - wall0)
+    wall = wall1 - wall0
+    cpu_share = (sum(cpu1[k] - cpu0[k] for k in cpu1) + launcher1 - launcher0) / wall
+    by_part = {part: 100.0 * sum(cpu1[k] - cpu0[k] for k in cpu1 if k.startswith(part)) / wall / len(scenario.vehicles)
+               for part in ("sitl", "agent")}
+    by_part["launcher"] = 100.0 * (launcher1 - launcher0) / wall / len(scenario.vehicles)
     stats = [json.loads(p.read_text()) for p in sorted((out / "logs").glob("agent-*.json"))]
     timing = [s["timing"] for s in stats if s["timing"].get("ticks")]
     ticks = sum(t["ticks"] for t in timing)
@@ -97,6 +104,7 @@ def fly(config: Path, speedup: float, duration_s: float, out: Path, overrides=()
         "speedup": speedup,
         "rtf": duration_s / run.wall_time_s,
         "cpu_percent": 100.0 * cpu_share,
+        "cpu_per_aircraft": by_part,  # % of a core per aircraft: SITL, agent, launcher (observer, recording)
         "steal_percent": 100.0 * (steal1[0] - steal0[0]) / max(steal1[1] - steal0[1], 1),
         "ticks": ticks,
         "missed_share": (misses + skipped) / max(expected, 1),
@@ -126,14 +134,16 @@ def grid_scenario(n: int, path: Path) -> Path:
 
 
 def row(r: dict) -> str:
+    part = r["cpu_per_aircraft"]
     return (f"{r['n']:>4} {r['speedup']:>7.1f} {r['rtf']:>6.2f} {100 * r['missed_share']:>8.2f}% "
             f"{r['latency_ms_p50']:>9.2f} {r['latency_ms_p99']:>9.2f} {r['sitl_rss_mb']:>8.0f} "
             f"{r['agent_rss_mb']:>9.0f} "
-            f"{r['cpu_percent']:>6.0f}% {r['steal_percent']:>6.1f}%")
+            f"{r['cpu_percent']:>6.0f}% {part['sitl']:>5.2f}% {part['agent']:>6.2f}% {part['launcher']:>5.2f}% "
+            f"{r['steal_percent']:>6.1f}%")
 
 
 HEADER = (f"{'N':>4} {'speedup':>7} {'RTF':>6} {'missed':>9} {'lat p50ms':>9} {'lat p99ms':>9} {'SITL MB':>8} "
-          f"{'agent MB':>9} {'CPU':>7} {'stolen':>7}")
+          f"{'agent MB':>9} {'CPU':>7} {'/SITL':>6} {'/agent':>7} {'/obs':>6} {'stolen':>7}")
 
 
 def main() -> None:
@@ -148,17 +158,19 @@ def main() -> None:
         p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                        help="scenario override for every run, e.g. agent.realtime_priority=10")
         p.add_argument("--aircraft-per-sitl", type=int, default=1, help="aircraft sharing a SITL process")
+        p.add_argument("--agents-per-process", type=int, default=1, help="agents sharing a process")
     args = parser.parse_args()
     print(HEADER, flush=True)
     with tempfile.TemporaryDirectory() as tmp:
         if args.what == "rtf":
             for k in args.speedups:
                 print(row(fly(ROOT / "config" / "paper8.toml", k, args.duration, Path(tmp) / f"rtf{k}", args.set,
-                              args.aircraft_per_sitl)), flush=True)
+                              args.aircraft_per_sitl, args.agents_per_process)), flush=True)
         else:
             for n in args.sizes:
                 config = grid_scenario(n, Path(tmp) / f"grid{n}.toml")
-                print(row(fly(config, 1.0, 30.0, Path(tmp) / f"grid{n}", args.set, args.aircraft_per_sitl)), flush=True)
+                print(row(fly(config, 1.0, 30.0, Path(tmp) / f"grid{n}", args.set, args.aircraft_per_sitl,
+                              args.agents_per_process)), flush=True)
                 time.sleep(2.0)
 
 

@@ -237,7 +237,12 @@ class PeerLink:
                                           allowed_origin=self._locality)
 
     def _declare_publisher(self, session, key: str):
-        return session.declare_publisher(key, congestion_control=zenoh.CongestionControl.DROP, express=True,
+        # Not express: a put is handed to Zenoh's transmit task, which batches it with the other
+        # messages due (measured: the same delivery latency, p50 0.45-0.57 ms, p99 0.8-1.0 ms,
+        # benchmarks/bench_peers.py), instead of writing to every peer's socket in the control
+        # loop's thread, which, with many agents of one process, delayed their ticks
+        # (benchmarks/bench_swarm.py realtime: 50 aircraft missed 3.4 % of deadlines, 0.6 % not)
+        return session.declare_publisher(key, congestion_control=zenoh.CongestionControl.DROP, express=False,
                                          allowed_destination=self._locality)
 
     def _enter_cell(self, session, cell: tuple[int, int]) -> None:
