@@ -31,6 +31,7 @@ def cmd_batch(args) -> int:
     from swarm_agent.config.scenario import initial_state, load_scenario
 
     scenario = load_scenario(args.config, args.set)
+    scenario.require_file_tracks("swarm-sim batch")
     _print_warnings([*scenario.warnings, *initial_state(scenario).warnings], sys.stderr)
     radio = radio_with_overrides(scenario.sections.get("radio", {}), args)
     result = simulate(
@@ -85,6 +86,7 @@ def cmd_run(args) -> int:
     from swarm_agent.config.scenario import initial_state, load_scenario
 
     scenario = load_scenario(args.config, args.set)
+    scenario.require_file_tracks("swarm-sim run")
     initial = initial_state(scenario)  # refuse before starting anything
     faults = [parse_fault(spec, [v.id for v in scenario.vehicles]) for spec in args.fault]
     check_faults(faults, router=args.zenoh_router is not None,

@@ -1,5 +1,12 @@
 """Scenario files (TOML): the swarm, its aircraft, their desired tracks; validated on load.
 
+A vehicle's trajectory is a track (``core/trajectories.py``), or a ground station's mission:
+``{ mission = "tracks/v1.plan", speed_m_s = 14.0, loop = true }`` (a ``.plan`` or ``.waypoints``
+file, its path relative to the scenario file that names it; ``config/missions.py``), or
+``{ mission = "autopilot", speed_m_s = 14.0 }``: the mission the agent downloads from its
+autopilot at start-up (``AutopilotMission``; the track is then known only to the agent, so the
+vehicle needs ``initial_position_m`` and batch and swarm runs refuse it, ``require_file_tracks``).
+
 A scenario is refused with every problem listed, each naming its field and the rule it breaks
 (``ConfigError``). Sections other programs own (``radio`` for the simulators, ``agent`` for
 the daemon, ``sitl`` for swarm runs, ``batch`` and ``margins`` for the batch simulator) are kept raw in ``Scenario.sections`` and parsed by their owners.
@@ -17,8 +24,10 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from swarm_agent.config.errors import ConfigError, Violation, split
+from swarm_agent.config.missions import mission_track
 from swarm_agent.core.control import TRACKING_LAWS
 from swarm_agent.core.frames import CMAC, GeoOrigin
+from swarm_agent.core.missions import MissionError, MissionViolation
 from swarm_agent.core.params import (
     VEHICLE_FIELDS,
     ControlGains,
@@ -39,13 +48,27 @@ _VEHICLE_KEYS = {"id", "type", "trajectory", "initial_position_m", "initial_head
 # Ids travel in the peer-state message as uint32; flying vehicles also need a MAVLink system id
 # (1..255), which the agent takes from its own configuration.
 
+AUTOPILOT_MISSION = "autopilot"  # trajectory.mission: the autopilot's own, downloaded by the agent
+_MISSION_KEYS = {"mission", "speed_m_s", "loop"}
+
+
+@dataclass(frozen=True)
+class AutopilotMission:
+    """``trajectory = { mission = "autopilot", ... }``: the waypoints are the autopilot's mission,
+    flown at ``speed_m_s`` from the first at t = 0 (``core.missions.track_from_items``)."""
+
+    speed_m_s: float
+    loop: bool = False
+
+
 @dataclass(frozen=True)
 class VehicleSpec:
     id: int
     params: VehicleParams
-    trajectory: Trajectory
+    trajectory: Trajectory | None  # None: the autopilot's mission (``mission``), known once downloaded
     initial_position_m: tuple[float, float]
     initial_heading_rad: float  # phi, counter-clockwise from east
+    mission: AutopilotMission | None = None
 
 
 @dataclass(frozen=True)
@@ -69,7 +92,18 @@ class Scenario:
         return ControlGains.of([v.params for v in self.vehicles])
 
     def tracks(self) -> DesiredTracks:
+        self.require_file_tracks("the desired tracks")
         return DesiredTracks([v.trajectory for v in self.vehicles])
+
+    def require_file_tracks(self, what: str) -> None:
+        """ConfigError naming every vehicle whose track is its autopilot's mission: only the agent
+        beside that autopilot knows it (``what``: who needs every track, e.g. ``swarm-sim batch``)."""
+        problems = [Violation("autopilot_mission", f"vehicles[id={v.id}].trajectory: mission = \"autopilot\" is "
+                                                   f"downloaded by the agent from its own autopilot at start-up; "
+                                                   f"{what} needs the track in the scenario (a track or a mission file)")
+                    for v in self.vehicles if v.trajectory is None]
+        if problems:
+            raise ConfigError(problems, f"scenario {self.name!r}")
 
     def vehicle(self, vehicle_id: int) -> VehicleSpec:
         for v in self.vehicles:
@@ -106,6 +140,7 @@ def read_scenario_toml(path: str | Path, _depth: int = 0) -> dict:
         raw = tomllib.loads(path.read_text())
     except (OSError, ValueError) as exc:  # ValueError: TOML, UTF-8, a NUL in the path
         raise ConfigError([Violation("toml", f"{path}: {exc}")], str(path)) from None
+    _resolve_mission_paths(raw, path.parent)
     meta = raw.get("scenario", {})
     base_name = meta.pop("extends", None) if isinstance(meta, dict) else None
     if base_name is None:
@@ -114,6 +149,16 @@ def read_scenario_toml(path: str | Path, _depth: int = 0) -> dict:
         raise ConfigError([Violation("extends", f"{path}: scenario.extends nests too deep (a cycle?)")], str(path))
     base = read_scenario_toml(path.parent / str(base_name), _depth + 1)
     return _merge(base, raw)
+
+
+def _resolve_mission_paths(raw: dict, directory: Path) -> None:
+    """Mission files named relative to the scenario file that names them (a base's stay its own)."""
+    vehicles = raw.get("vehicles")
+    for entry in vehicles if isinstance(vehicles, list) else ():
+        trajectory = entry.get("trajectory") if isinstance(entry, dict) else None
+        mission = trajectory.get("mission") if isinstance(trajectory, dict) else None
+        if isinstance(mission, str) and mission != AUTOPILOT_MISSION:
+            trajectory["mission"] = str(directory / mission)
 
 
 def _merge(base: dict, over: Mapping) -> dict:
@@ -207,7 +252,16 @@ def scenario_from_dict(raw: Mapping[str, Any], source: str = "scenario") -> Scen
     if law not in TRACKING_LAWS:
         problems.append(Violation("law", f"scenario.law: must be one of {TRACKING_LAWS}, got {law!r}"))
 
-    vehicles = _vehicles(raw, problems)
+    origin_raw = _table(raw, "origin", problems, required=False)
+    _unknown(origin_raw, {"lat_deg", "lon_deg", "alt_m"}, "origin", problems)
+    lat, lon, alt = (origin_raw.get(k, getattr(CMAC, k)) for k in ("lat_deg", "lon_deg", "alt_m"))
+    origin_valid = _finite(lat) and -90 <= lat <= 90 and _finite(lon) and -180 <= lon <= 180 and _finite(alt)
+    if not origin_valid:
+        problems.append(Violation("origin", f"origin: lat_deg in [-90, 90], lon_deg in [-180, 180], alt_m a finite "
+                                            f"number, got {lat!r}, {lon!r}, {alt!r}"))
+    # with the origin refused the scenario is, whatever the mission files' waypoints give about CMAC
+    origin = GeoOrigin(float(lat), float(lon), float(alt)) if origin_valid else CMAC
+    vehicles = _vehicles(raw, origin, problems)
     max_r_b = max((v.params.r_b_m for v in vehicles if math.isfinite(v.params.r_b_m)), default=0.0)
 
     swarm = _table(raw, "swarm", problems)
@@ -222,14 +276,8 @@ def scenario_from_dict(raw: Mapping[str, Any], source: str = "scenario") -> Scen
     )
     problems += check_geometry(geometry, max_r_b)
     for v in vehicles:
-        problems += check_vehicle(f"vehicles[id={v.id}]", v.params, v.trajectory.max_speed_m_s())
-
-    origin_raw = _table(raw, "origin", problems, required=False)
-    _unknown(origin_raw, {"lat_deg", "lon_deg", "alt_m"}, "origin", problems)
-    lat, lon, alt = (origin_raw.get(k, getattr(CMAC, k)) for k in ("lat_deg", "lon_deg", "alt_m"))
-    if not (_finite(lat) and -90 <= lat <= 90 and _finite(lon) and -180 <= lon <= 180 and _finite(alt)):
-        problems.append(Violation("origin", f"origin: lat_deg in [-90, 90], lon_deg in [-180, 180], alt_m a finite "
-                                            f"number, got {lat!r}, {lon!r}, {alt!r}"))
+        speed = v.mission.speed_m_s if v.trajectory is None else v.trajectory.max_speed_m_s()
+        problems += check_vehicle(f"vehicles[id={v.id}]", v.params, speed)
 
     refusals, warnings = split(problems)
     if refusals:
@@ -242,13 +290,13 @@ def scenario_from_dict(raw: Mapping[str, Any], source: str = "scenario") -> Scen
         law=law,
         geometry=geometry,
         vehicles=tuple(vehicles),
-        origin=GeoOrigin(float(lat), float(lon), float(alt)),
+        origin=origin,
         sections={k: raw[k] for k in OWNED_SECTIONS if k in raw},
         warnings=tuple(warnings),
     )
 
 
-def _vehicles(raw: Mapping, problems: list[Violation]) -> list[VehicleSpec]:
+def _vehicles(raw: Mapping, origin: GeoOrigin, problems: list[Violation]) -> list[VehicleSpec]:
     types = _table(raw, "vehicle_types", problems, required=False)
     entries = raw.get("vehicles")
     if not isinstance(entries, list) or not entries:
@@ -280,12 +328,24 @@ def _vehicles(raw: Mapping, problems: list[Violation]) -> list[VehicleSpec]:
                 merged.update(types[type_name])
         merged.update({f: entry[f] for f in VEHICLE_FIELDS if f in entry})
         params = VehicleParams(**{f: _num(merged, f, where, problems) for f in VEHICLE_FIELDS})
-        try:
-            trajectory = trajectory_from_dict(entry.get("trajectory"), f"{where}.trajectory")
-        except TrajectoryError as exc:
-            problems.append(Violation("trajectory", str(exc)))
-            continue
+        spec = entry.get("trajectory")
+        mission = None
+        if isinstance(spec, dict) and "mission" in spec:
+            found = _mission(spec, origin, f"{where}.trajectory", problems)
+            if found is None:
+                continue
+            trajectory, mission = found
+        else:
+            try:
+                trajectory = trajectory_from_dict(spec, f"{where}.trajectory")
+            except TrajectoryError as exc:
+                problems.append(Violation("trajectory", str(exc)))
+                continue
         start = entry.get("initial_position_m")
+        if start is None and trajectory is None:
+            problems.append(Violation("missing", f"{where}.initial_position_m: required with mission = "
+                                                 f"\"{AUTOPILOT_MISSION}\" (the track is known only once downloaded)"))
+            continue
         if start is None:
             start = tuple(float(x) for x in trajectory.position(0.0))
         elif not (isinstance(start, list) and len(start) == 2
@@ -294,8 +354,34 @@ def _vehicles(raw: Mapping, problems: list[Violation]) -> list[VehicleSpec]:
                                               f"{MAX_ABS_COORDINATE_M:g}"))
             continue
         heading = _num(entry, "initial_heading_rad", where, problems, default=None, positive=False)
-        out.append(VehicleSpec(vid, params, trajectory, (float(start[0]), float(start[1])), heading))
+        out.append(VehicleSpec(vid, params, trajectory, (float(start[0]), float(start[1])), heading, mission))
     return out
+
+
+def _mission(spec: dict, origin: GeoOrigin, where: str, problems: list[Violation]
+             ) -> tuple[Trajectory | None, AutopilotMission | None] | None:
+    """``{ mission = FILE | "autopilot", speed_m_s, loop }``: (the file's track, None) or (None, the
+    autopilot's mission); None with the problems added."""
+    found = len(problems)
+    _unknown(spec, _MISSION_KEYS, where, problems)
+    speed = _num(spec, "speed_m_s", where, problems)
+    loop = spec.get("loop", False)
+    if not isinstance(loop, bool):
+        problems.append(Violation("type", f"{where}.loop: must be true or false, got {loop!r}"))
+    name = spec["mission"]
+    if not isinstance(name, str) or not name:
+        problems.append(Violation("type", f"{where}.mission: must be a file's path or \"{AUTOPILOT_MISSION}\", "
+                                          f"got {name!r}"))
+    if len(problems) > found:
+        return None
+    if name == AUTOPILOT_MISSION:
+        return None, AutopilotMission(speed, loop)
+    try:
+        return mission_track(name, origin, speed, loop), None
+    except MissionError as exc:
+        problems.extend(MissionViolation(v.rule, f"{where}.mission {exc.source}: {v.message}",
+                                         item=getattr(v, "item", "")) for v in exc.violations)
+        return None
 
 
 # --- Initial state (Remark 4.1, Theorem 5.1) -------------------------------------------------
