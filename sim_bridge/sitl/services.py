@@ -2,8 +2,10 @@
 message, in ``HANDLERS`` (message id -> function of the vehicle and the message).
 
 Parameters are read, listed and set as ArduPilot does: the PARAM_VALUE is the acknowledgement,
-with the old value when a set is refused. The mission is always empty, and MAVFTP answers every
-request with a NAK (no file system), so that ground stations fall back to the plain protocols.
+with the old value when a set is refused. The mission is uploaded and downloaded as ArduPlane
+does (``mission.py``: home as item 0); fence and rally uploads are refused (NO_SPACE). MAVFTP
+answers every request with a NAK (no file system), so that ground stations fall back to the
+plain protocols.
 A mission item with ``current = 2`` is a ground station's GUIDED go-to (MAVProxy's ``guided``):
 in GUIDED it moves the target point, as a DO_REPOSITION does; elsewhere it is an error.
 """
@@ -14,6 +16,7 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 from sim_bridge.sitl.commands import alt_amsl
+from sim_bridge.sitl.mission import CAPACITY, StoredItem
 from sim_bridge.sitl.transport import mavlink
 
 if TYPE_CHECKING:
@@ -61,8 +64,8 @@ def _param_set(v: "Vehicle", msg) -> None:
 
 
 def _mission_request_list(v: "Vehicle", msg) -> None:
-    # an empty mission counts 0 items, as ArduPlane's; its home item 0 can still be asked for
-    v.send(v.enc.mission_count_encode(msg.get_srcSystem(), msg.get_srcComponent(), 0, msg.mission_type))
+    count = v.mission.count if msg.mission_type == mavlink.MAV_MISSION_TYPE_MISSION else 0
+    v.send(v.enc.mission_count_encode(msg.get_srcSystem(), msg.get_srcComponent(), count, msg.mission_type))
 
 
 def _mission_ack(v: "Vehicle", msg, result: int) -> None:
@@ -70,28 +73,63 @@ def _mission_ack(v: "Vehicle", msg, result: int) -> None:
                                     getattr(msg, "mission_type", 0)))
 
 
+def _request_item(v: "Vehicle") -> None:
+    """Ask the uploading ground station for the next item, with MISSION_REQUEST as ArduPlane does."""
+    up = v.mission.upload
+    v.send(v.enc.mission_request_encode(up.system, up.component, up.next_seq, mavlink.MAV_MISSION_TYPE_MISSION))
+
+
 def _mission_count(v: "Vehicle", msg) -> None:
-    _mission_ack(v, msg, mavlink.MAV_MISSION_ACCEPTED if msg.count == 0 else mavlink.MAV_MISSION_NO_SPACE)
+    if msg.mission_type != mavlink.MAV_MISSION_TYPE_MISSION:
+        _mission_ack(v, msg, mavlink.MAV_MISSION_NO_SPACE)  # no fence, no rally points
+        return
+    if msg.count == 0:
+        v.mission.clear()
+        _mission_ack(v, msg, mavlink.MAV_MISSION_ACCEPTED)
+        return
+    refused = v.mission.begin_upload(msg.get_srcSystem(), msg.get_srcComponent(), msg.count, v.clock.sim_s)
+    if refused is not None:
+        v.statustext(mavlink.MAV_SEVERITY_WARNING, f"Only {CAPACITY} items are supported")
+        _mission_ack(v, msg, refused)
+        return
+    _request_item(v)
 
 
 def _mission_clear_all(v: "Vehicle", msg) -> None:
+    if msg.mission_type == mavlink.MAV_MISSION_TYPE_MISSION:
+        v.mission.clear()
     _mission_ack(v, msg, mavlink.MAV_MISSION_ACCEPTED)
 
 
+def mission_upload_step(v: "Vehicle") -> None:
+    """Ask again for the item an upload waits for, or end the upload as timed out."""
+    up = v.mission.upload
+    due = v.mission.due(v.clock.sim_s)
+    if due == "request":
+        _request_item(v)
+    elif due == "cancel":
+        v.send(v.enc.mission_ack_encode(up.system, up.component, mavlink.MAV_MISSION_OPERATION_CANCELLED,
+                                        mavlink.MAV_MISSION_TYPE_MISSION))
+
+
 def _mission_request(v: "Vehicle", msg) -> None:
-    """Item 0, home (a NAV_WAYPOINT at home, altitude above mean sea level), as MISSION_ITEM_INT
-    or MISSION_ITEM as asked; anything else is an invalid sequence."""
-    if msg.seq != 0 or msg.mission_type != mavlink.MAV_MISSION_TYPE_MISSION:
-        _mission_ack(v, msg, mavlink.MAV_MISSION_INVALID_SEQUENCE)
+    """Item ``seq`` as MISSION_ITEM_INT or MISSION_ITEM as asked: item 0 is home (a NAV_WAYPOINT,
+    MAV_FRAME_GLOBAL, altitude above mean sea level); beyond the mission, MAV_MISSION_ERROR."""
+    if msg.mission_type != mavlink.MAV_MISSION_TYPE_MISSION or not 0 <= msg.seq <= len(v.mission.items):
+        _mission_ack(v, msg, mavlink.MAV_MISSION_ERROR)
         return
-    home = v.config.home
-    target = (msg.get_srcSystem(), msg.get_srcComponent(), 0, mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_CMD_NAV_WAYPOINT,
-              0, 1, 0.0, 0.0, 0.0, 0.0)
-    if msg.get_msgId() == mavlink.MAVLINK_MSG_ID_MISSION_REQUEST_INT:
-        v.send(v.enc.mission_item_int_encode(*target, int(round(home.lat_deg * 1e7)), int(round(home.lon_deg * 1e7)),
-                                             home.alt_m, mavlink.MAV_MISSION_TYPE_MISSION))
+    if msg.seq == 0:
+        home = v.config.home
+        item = StoredItem(mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_CMD_NAV_WAYPOINT, 1, (0.0, 0.0, 0.0, 0.0),
+                          int(round(home.lat_deg * 1e7)), int(round(home.lon_deg * 1e7)), home.alt_m)
     else:
-        v.send(v.enc.mission_item_encode(*target, home.lat_deg, home.lon_deg, home.alt_m, mavlink.MAV_MISSION_TYPE_MISSION))
+        item = v.mission.items[msg.seq - 1]
+    head = (msg.get_srcSystem(), msg.get_srcComponent(), msg.seq, item.frame, item.command, 0, item.autocontinue,
+            *item.params)
+    if msg.get_msgId() == mavlink.MAVLINK_MSG_ID_MISSION_REQUEST_INT:
+        v.send(v.enc.mission_item_int_encode(*head, item.x, item.y, item.z, mavlink.MAV_MISSION_TYPE_MISSION))
+    else:
+        v.send(v.enc.mission_item_encode(*head, item.x * 1e-7, item.y * 1e-7, item.z, mavlink.MAV_MISSION_TYPE_MISSION))
 
 
 GUIDED_GO_TO = 2  # MISSION_ITEM(_INT).current: "a guided mode waypoint, not for the mission"
@@ -99,7 +137,9 @@ GUIDED_GO_TO = 2  # MISSION_ITEM(_INT).current: "a guided mode waypoint, not for
 
 def _mission_item(v: "Vehicle", msg) -> None:
     if msg.current != GUIDED_GO_TO:
-        return  # no mission upload is under way: nothing to take it into
+        if v.mission.upload is not None and msg.mission_type == mavlink.MAV_MISSION_TYPE_MISSION:
+            _upload_item(v, msg)
+        return  # otherwise no upload is under way: nothing to take it into
     scale = 1e-7 if msg.get_type() == "MISSION_ITEM_INT" else 1.0
     lat, lon = msg.x * scale, msg.y * scale
     alt = alt_amsl(v, msg.frame, msg.z)
@@ -108,6 +148,16 @@ def _mission_item(v: "Vehicle", msg) -> None:
         return
     v.flight.reposition(lat, lon, alt, None)
     _mission_ack(v, msg, mavlink.MAV_MISSION_ACCEPTED)
+
+
+def _upload_item(v: "Vehicle", msg) -> None:
+    result = v.mission.take(msg.seq, StoredItem.of(msg), v.clock.sim_s)
+    if result is None:
+        _request_item(v)
+        return
+    _mission_ack(v, msg, result)
+    if result == mavlink.MAV_MISSION_ACCEPTED:
+        v.statustext(mavlink.MAV_SEVERITY_INFO, "Flight plan received")
 
 
 def _timesync(v: "Vehicle", msg) -> None:

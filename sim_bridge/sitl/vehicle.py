@@ -17,6 +17,7 @@ from sim_bridge.sitl import commands, services, streams, telemetry
 from sim_bridge.sitl.clock import SimClock
 from sim_bridge.sitl.config import VehicleConfig
 from sim_bridge.sitl.flight import Flight
+from sim_bridge.sitl.mission import Mission
 from sim_bridge.sitl.model import AircraftState
 from sim_bridge.sitl.parameters import vehicle_params
 from sim_bridge.sitl.tlog import Tlog
@@ -53,6 +54,7 @@ class Vehicle:
         self.params = vehicle_params(config, speedup, self.stats, clock)
         self.params.on_change = self._param_changed
         self.flight = Flight(config, self.params, clock, self.statustext)
+        self.mission = Mission()
         self._after_ack: list[Callable[[], None]] = []
         self._last_stats_total = 0
         self._next_stats_report_s = _STATS_REPORT_PERIOD_S
@@ -76,6 +78,8 @@ class Vehicle:
         """One physics step at the clock's current time, then the telemetry that is due."""
         now = self.clock.sim_s
         self.flight.step()
+        if self.mission.upload is not None:
+            services.mission_upload_step(self)
         due = self.streams.due(now)
         if due:
             nav = self.nav()  # one state for every message of this step
