@@ -53,7 +53,8 @@ from swarm_agent.core.neighbours import NeighbourTable, check_ghost_margin, ghos
 from swarm_agent.core.margins import Conditions, MarginSettings, check_margins, margins
 from swarm_agent.core.params import ControlGains, SwarmGeometry
 from swarm_agent.core.stream_rate import StreamRateWatch
-from swarm_agent.core.trajectories import DesiredTracks
+from swarm_agent.core.missions import track_from_items
+from swarm_agent.core.trajectories import DesiredTracks, Trajectory
 from swarm_agent.core.wind import WindWatch
 from swarm_agent.loiter_point import LoiterPoint
 from swarm_agent.messages import PeerState, PeerStatus, Setpoint, Telemetry
@@ -174,7 +175,8 @@ class Agent:
         self.peer_filter = peer_filter or DirectDelivery()
         self.wall = wall_clock
         self.gains = ControlGains.of([spec.params])
-        self.tracks = DesiredTracks([spec.trajectory])
+        # None until start() has the autopilot's mission, when the scenario says the track is that
+        self.tracks = DesiredTracks([spec.trajectory]) if spec.trajectory is not None else None
         self.table = NeighbourTable(vehicle_id, scenario.geometry.comm_range_m, settings.peer_stale_after_s)
         self.geometry = control_geometry(scenario, settings)
         self.timer = TickTimer(1.0 / settings.control_rate_hz)
@@ -458,6 +460,8 @@ class Agent:
         aircraft would do should the agent fall silent, and engage the way the settings say."""
         self.autopilot.wait_heartbeat(heartbeat_timeout_s)
         self.autopilot.request_streams()
+        if self.tracks is None:
+            self.tracks = DesiredTracks([self._autopilot_track()])
         check_envelope(self.scenario, self.vehicle_id, self.settings, self.autopilot.envelope())
         self._check_ghost_margin()
         switch = self.settings.engage == "switch"
@@ -469,6 +473,18 @@ class Agent:
             # refused here, the agent does not start; every engagement asks again (ArduPlane
             # forgets them at each mode change and takes them only in GUIDED)
             self.autopilot.hold_speed_and_altitude(float(self.gains.speed_m_s[0]), self.settings.altitude_m)
+
+    def _autopilot_track(self) -> Trajectory:
+        """``mission = "autopilot"``: the autopilot's mission as the track, by the rules of any
+        mission (``core.missions.track_from_items``); MissionError (a ConfigError: exit 2) when
+        it is empty or breaks one, before anything is engaged."""
+        mission = self.scenario.vehicle(self.vehicle_id).mission
+        items = self.autopilot.mission()
+        track = track_from_items(items, self.scenario.origin, mission.speed_m_s, mission.loop,
+                                 f"the mission of autopilot {self.autopilot.url}")
+        log.info("vehicle %d: track from the autopilot's mission, %d waypoints at %g m/s%s", self.vehicle_id,
+                 len(items), mission.speed_m_s, ", looping" if mission.loop else "")
+        return track
 
     def _check_ghost_margin(self) -> None:
         """Once silent, our aircraft flies on and then loiters, as its autopilot says, never

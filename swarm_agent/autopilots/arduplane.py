@@ -26,6 +26,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
 from swarm_agent.autopilots.base import AutopilotStatus, CommandRequest, Envelope, SetpointLoss  # noqa: E402
 from swarm_agent.core.frames import enu_to_geodetic  # noqa: E402
+from swarm_agent.core.missions import MissionItem  # noqa: E402
 from swarm_agent.messages import Setpoint  # noqa: E402
 
 MODE_NAMES: dict[int, str] = dict(mavutil.mode_mapping_apm)  # custom_mode -> name
@@ -131,6 +132,11 @@ class ArduPlane(AutopilotLink):
     def guided_target_requests(self, position_m: tuple[float, float], altitude_m: float) -> tuple[CommandRequest, ...]:
         lat, lon, alt = enu_to_geodetic(position_m[0], position_m[1], altitude_m, self.origin)
         return (reposition_request(float(lat), float(lon), float(alt)),)
+
+    def mission(self) -> list[MissionItem]:
+        """The mission after item 0, which ArduPlane always holds and serves as home (measured on
+        4.6.3: an upload's item 0 is discarded, a download's is the home position)."""
+        return self.download_mission()[1:]
 
     def hold_speed_and_altitude(self, airspeed_m_s: float, altitude_m: float) -> None:
         self.require(self.speed_and_altitude_requests(airspeed_m_s, altitude_m))

@@ -14,6 +14,7 @@ from collections import Counter
 from dataclasses import dataclass
 from typing import Protocol
 
+from swarm_agent.core.missions import MissionItem
 from swarm_agent.messages import Setpoint, Telemetry
 
 
@@ -183,6 +184,9 @@ class Autopilot(Protocol):
 
     def envelope(self) -> Envelope:
         """The bank and airspeed limits, from the autopilot's own parameters."""
+
+    def mission(self) -> list[MissionItem]:
+        """The autopilot's stored mission, downloaded, home left out (start-up; blocking)."""
 
     def stream_requests(self) -> tuple[CommandRequest, ...]:
         """The requests of ``request_streams``, for the loop to send without waiting."""

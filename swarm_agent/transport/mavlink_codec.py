@@ -36,6 +36,7 @@ from swarm_agent.core.frames import (  # noqa: E402
     heading_cw_from_north_to_phi,
     yaw_rate_to_turn_rate,
 )
+from swarm_agent.core.missions import MissionItem  # noqa: E402
 from swarm_agent.messages import Telemetry  # noqa: E402
 
 UNKNOWN_HEADING_CDEG = 65535  # GLOBAL_POSITION_INT.hdg when the autopilot does not know it
@@ -267,3 +268,41 @@ def companion_heartbeat(status: CompanionStatus):
     component, 1 Hz; ground stations and routers see the agent by it)."""
     return mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
                                              COMPANION_STATES[status], 3)
+
+
+# --- the mission protocol (download) ---------------------------------------------------------
+
+
+def mission_request_list(target_system: int):
+    """MISSION_REQUEST_LIST of the mission (MAV_MISSION_TYPE_MISSION): answered with MISSION_COUNT."""
+    return mavlink.MAVLink_mission_request_list_message(target_system, mavlink.MAV_COMP_ID_AUTOPILOT1,
+                                                        mavlink.MAV_MISSION_TYPE_MISSION)
+
+
+def mission_request_int(target_system: int, seq: int):
+    """MISSION_REQUEST_INT of item ``seq``: answered with MISSION_ITEM_INT (or a MISSION_ACK error)."""
+    return mavlink.MAVLink_mission_request_int_message(target_system, mavlink.MAV_COMP_ID_AUTOPILOT1, seq,
+                                                       mavlink.MAV_MISSION_TYPE_MISSION)
+
+
+def mission_ack(target_system: int):
+    """MISSION_ACK ACCEPTED: the download is over."""
+    return mavlink.MAVLink_mission_ack_message(target_system, mavlink.MAV_COMP_ID_AUTOPILOT1,
+                                               mavlink.MAV_MISSION_ACCEPTED, mavlink.MAV_MISSION_TYPE_MISSION)
+
+
+def is_mission_answer_for(msg, component_id: int) -> bool:
+    """A MISSION_COUNT, MISSION_ITEM_INT or MISSION_ACK of the mission addressed to us (or to
+    anyone), not one a ground station downloading on a shared link asked for."""
+    return msg.target_component in (0, component_id) and msg.mission_type == mavlink.MAV_MISSION_TYPE_MISSION
+
+
+def mission_item(msg) -> MissionItem:
+    """MISSION_ITEM_INT -> MissionItem (latitude and longitude from 1e-7 degrees)."""
+    return MissionItem(msg.seq, msg.frame, msg.command, (msg.param1, msg.param2, msg.param3, msg.param4),
+                       msg.x * 1e-7, msg.y * 1e-7, msg.z, f"item {msg.seq}")
+
+
+def mission_result_name(result: int) -> str:
+    entry = mavlink.enums["MAV_MISSION_RESULT"].get(result)
+    return entry.name if entry is not None else f"MAV_MISSION_RESULT {result}"

@@ -104,6 +104,7 @@ class AutopilotLink(abc.ABC):
         self._attitudes: deque[tuple[int, float]] = deque(maxlen=ATTITUDE_HISTORY)  # (time_boot_ms, psi-dot)
         self._acks: dict[int, int] = {}
         self._params: dict[str, float] = {}  # PARAM_VALUEs heard, by name
+        self._mission: dict[object, object] = {}  # "count", item seq -> MISSION_ITEM_INT, "ack" -> result
         self.answers: dict[int, list[int]] = {}  # MAV_RESULTs per command sent by send_requests
         self.guided_target: GuidedTarget | None = None  # the last POSITION_TARGET_GLOBAL_INT
         self.wind_en_m_s: tuple[float, float] = (0.0, 0.0)  # the last WIND (none heard: calm)
@@ -287,6 +288,12 @@ class AutopilotLink(abc.ABC):
                 answers.append(msg.result)
         elif kind == "PARAM_VALUE":
             self._params[codec.param_name(msg)] = msg.param_value
+        elif kind in ("MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ACK"):
+            if codec.is_mission_answer_for(msg, self.settings.component_id):
+                key = "count" if kind == "MISSION_COUNT" else "ack" if kind == "MISSION_ACK" else msg.seq
+                self._mission[key] = msg
+            else:
+                self.counters["mission_for_others"] += 1
         elif kind == "SYSTEM_TIME":
             offset = codec.boot_to_swarm_s(msg)
             if offset is not None:
@@ -339,20 +346,24 @@ class AutopilotLink(abc.ABC):
         self.conn.mav.send(message)
 
     def _ask(self, what: str, message, answers: dict, key, answer_name: str, command: int | None = None,
-             command_name: str | None = None):
+             command_name: str | None = None, refusal_key=None):
         """Send ``message(try number)`` until ``answers`` holds ``key`` (``command_retries`` tries,
-        ``command_timeout_s`` each, reading as it waits); the answer, taken out of ``answers``."""
+        ``command_timeout_s`` each, reading as it waits); the answer, taken out of ``answers``
+        (or the one under ``refusal_key``, when that comes first)."""
         s = self.settings
         for attempt in range(s.command_retries):
             if self.conn is None:  # dropped by poll() while waiting for an answer
                 raise AutopilotError(ErrorKind.NO_LINK, f"{what}: no connection to {s.url}", command, command_name)
             answers.pop(key, None)
+            answers.pop(refusal_key, None)
             self._send(message(attempt))
             deadline = time.monotonic() + s.command_timeout_s
             while time.monotonic() < deadline:
                 self.poll(timeout_s=0.05)
                 if key in answers:
                     return answers.pop(key)
+                if refusal_key in answers:
+                    return answers.pop(refusal_key)
         raise AutopilotError(ErrorKind.TIMED_OUT, f"{what}: no {answer_name} after {s.command_retries} tries",
                              command, command_name)
 
@@ -368,6 +379,30 @@ class AutopilotLink(abc.ABC):
         """PARAM_REQUEST_READ until its PARAM_VALUE comes."""
         message = codec.param_request_read(name, self.settings.system_id)
         return self._ask(f"parameter {name}", lambda _: message, self._params, name, "PARAM_VALUE")
+
+    def download_mission(self) -> list:
+        """The autopilot's mission, every item from 0 (``core.missions.MissionItem``): MISSION_REQUEST_LIST
+        until MISSION_COUNT, MISSION_REQUEST_INT of each item until its MISSION_ITEM_INT (each
+        retried as a command is), then MISSION_ACK. AutopilotError REFUSED when the autopilot answers
+        a request with a MISSION_ACK, TIMED_OUT when it does not answer."""
+        sysid = self.settings.system_id
+        self._mission.clear()
+        answer = self._ask("mission download", lambda _: codec.mission_request_list(sysid), self._mission, "count",
+                           "MISSION_COUNT", refusal_key="ack")
+        if answer.get_type() == "MISSION_ACK":
+            raise AutopilotError(ErrorKind.REFUSED, f"mission download: autopilot answered "
+                                 f"{codec.mission_result_name(answer.type)}")
+        items = []
+        for seq in range(answer.count):
+            got = self._ask(f"mission item {seq}", lambda _: codec.mission_request_int(sysid, seq), self._mission, seq,
+                            "MISSION_ITEM_INT", refusal_key="ack")
+            if got.get_type() == "MISSION_ACK":
+                raise AutopilotError(ErrorKind.REFUSED, f"mission item {seq} of {answer.count}: autopilot answered "
+                                     f"{codec.mission_result_name(got.type)}")
+            items.append(codec.mission_item(got))
+        self._send(codec.mission_ack(sysid))
+        self._mission.clear()
+        return items
 
     def require(self, requests: tuple[CommandRequest, ...]) -> None:
         """Send one request at a time, each until it is accepted (AutopilotError otherwise)."""
