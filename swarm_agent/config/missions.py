@@ -36,6 +36,8 @@ _WAYPOINTS_FIELDS = 12
 def read_mission(path: str | Path) -> list[MissionItem]:
     """The mission items of a ``.plan`` or ``.waypoints`` file, home left out."""
     source = str(path)
+    if not Path(path).is_file():  # a directory, a device (/dev/zero would never end) or nothing
+        raise refuse(source, "file", "mission_file", "not a regular file")
     try:
         text = Path(path).read_text(encoding="utf-8")
     except (OSError, ValueError) as exc:  # ValueError: not UTF-8, a NUL in the path

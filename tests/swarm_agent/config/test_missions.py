@@ -117,3 +117,8 @@ def test_a_waypoints_file_with_only_home_is_refused_as_empty(tmp_path):
     text = "\n".join((MISSIONS / "square.waypoints").read_text().splitlines()[:2])
     (v,) = refusal(write(tmp_path, "w.waypoints", text)).violations
     assert v.rule == "mission_empty"
+
+
+def test_a_device_is_refused_without_being_read():
+    (v,) = refusal(Path("/dev/zero")).violations
+    assert v.rule == "mission_file" and "not a regular file" in v.message
