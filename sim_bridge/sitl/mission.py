@@ -8,7 +8,11 @@ firmware, docs/mavlink.md "Missions").
   last one is answered MISSION_ACK ACCEPTED (and "Flight plan received"). MISSION_COUNT 0 and
   MISSION_CLEAR_ALL clear the mission (home stays) and are answered ACCEPTED.
 * An item of another sequence number than the one asked for is answered INVALID_SEQUENCE and the
-  upload goes on; one of a command the dialect does not know ends it with UNSUPPORTED; a new
+  upload goes on. An item the firmware refuses ends it (``refusal``): a command the dialect does
+  not know UNSUPPORTED, a frame that is not global UNSUPPORTED_FRAME, a non-finite p1-p4 or
+  altitude INVALID_PARAM1-4 or INVALID_PARAM7, a latitude or longitude out of range
+  INVALID_PARAM5_X or INVALID_PARAM6_Y (the firmware's SITL build aborts on a MISSION_ITEM whose
+  latitude is NaN, a floating-point exception: ours refuses it as out of range). A new
   MISSION_COUNT starts another upload.
 * The item asked for is asked again every ``REQUEST_REPEAT_S``; ``UPLOAD_TIMEOUT_S`` after the
   last item (or the count) the upload ends with OPERATION_CANCELLED, the items written so far
@@ -18,6 +22,7 @@ firmware, docs/mavlink.md "Missions").
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from sim_bridge.sitl.transport import mavlink
@@ -26,6 +31,29 @@ REQUEST_REPEAT_S = 1.0
 UPLOAD_TIMEOUT_S = 8.0
 CAPACITY = 655  # the firmware's SITL build: a larger MISSION_COUNT is refused
 _KNOWN_COMMANDS = frozenset(mavlink.enums["MAV_CMD"])
+# MAV_FRAME_GLOBAL, MISSION, GLOBAL_RELATIVE_ALT, GLOBAL_INT, GLOBAL_RELATIVE_ALT_INT, GLOBAL_TERRAIN_ALT(_INT)
+_FRAMES = frozenset({0, 2, 3, 5, 6, 10, 11})
+_INVALID_PARAMS = (mavlink.MAV_MISSION_INVALID_PARAM1, mavlink.MAV_MISSION_INVALID_PARAM2,
+                   mavlink.MAV_MISSION_INVALID_PARAM3, mavlink.MAV_MISSION_INVALID_PARAM4)
+
+
+def refusal(msg) -> int | None:
+    """The MAV_MISSION_RESULT the firmware refuses a MISSION_ITEM(_INT) with (measured), or None."""
+    if msg.command not in _KNOWN_COMMANDS:
+        return mavlink.MAV_MISSION_UNSUPPORTED
+    if msg.frame not in _FRAMES:
+        return mavlink.MAV_MISSION_UNSUPPORTED_FRAME
+    for value, result in zip((msg.param1, msg.param2, msg.param3, msg.param4), _INVALID_PARAMS):
+        if not math.isfinite(value):
+            return result
+    if not math.isfinite(msg.z):
+        return mavlink.MAV_MISSION_INVALID_PARAM7
+    scale = 1.0 if msg.get_type() == "MISSION_ITEM" else 1e-7
+    if not -90.0 <= msg.x * scale <= 90.0:  # NaN too
+        return mavlink.MAV_MISSION_INVALID_PARAM5_X
+    if not -180.0 <= msg.y * scale <= 180.0:
+        return mavlink.MAV_MISSION_INVALID_PARAM6_Y
+    return None
 
 
 @dataclass(frozen=True)
@@ -88,15 +116,17 @@ class Mission:
         self.upload = _Upload(system, component, count, 0, now_s, now_s)
         return None
 
-    def take(self, seq: int, item: StoredItem, now_s: float) -> int | None:
-        """An item of the upload: the MAV_MISSION_RESULT to answer (INVALID_SEQUENCE, UNSUPPORTED,
-        or ACCEPTED for the last), or None when the next one is to be asked for."""
-        up = self.upload
+    def take(self, msg, now_s: float) -> int | None:
+        """A MISSION_ITEM(_INT) of the upload: the MAV_MISSION_RESULT to answer (INVALID_SEQUENCE, a
+        ``refusal``, or ACCEPTED for the last), or None when the next one is to be asked for."""
+        up, seq = self.upload, msg.seq
         if seq != up.next_seq:
             return mavlink.MAV_MISSION_INVALID_SEQUENCE
-        if item.command not in _KNOWN_COMMANDS:
+        refused = refusal(msg)
+        if refused is not None:
             self.upload = None
-            return mavlink.MAV_MISSION_UNSUPPORTED
+            return refused
+        item = StoredItem.of(msg)
         if seq == 0:
             self.home_written = True
         elif seq - 1 < len(self.items):

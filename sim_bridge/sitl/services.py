@@ -151,7 +151,7 @@ def _mission_item(v: "Vehicle", msg) -> None:
 
 
 def _upload_item(v: "Vehicle", msg) -> None:
-    result = v.mission.take(msg.seq, StoredItem.of(msg), v.clock.sim_s)
+    result = v.mission.take(msg, v.clock.sim_s)
     if result is None:
         _request_item(v)
         return

@@ -159,3 +159,29 @@ def test_a_count_beyond_the_storage_is_refused_for_lack_of_space(autopilot):
     autopilot.conn.mav.mission_count_send(autopilot.sysid, AUTOPILOT, CAPACITY + 45, mavlink.MAV_MISSION_TYPE_MISSION)
     ack = autopilot.wait(lambda m: m.get_type() == "MISSION_ACK", what="MISSION_ACK")
     assert ack.type == mavlink.MAV_MISSION_NO_SPACE
+
+
+def _with(sysid: int, **fields):
+    m = item(sysid, 1, 0.001)
+    for name, value in fields.items():
+        setattr(m, name, value)
+    return m
+
+
+REFUSED_ITEMS = {  # field values of item 1 -> what both autopilots answer
+    "latitude_95": ({"x": 950_000_000}, mavlink.MAV_MISSION_INVALID_PARAM5_X),
+    "longitude_-190": ({"y": -1_900_000_000}, mavlink.MAV_MISSION_INVALID_PARAM6_Y),
+    "altitude_nan": ({"z": float("nan")}, mavlink.MAV_MISSION_INVALID_PARAM7),
+    "p1_nan": ({"param1": float("nan")}, mavlink.MAV_MISSION_INVALID_PARAM1),
+    "local_frame": ({"frame": mavlink.MAV_FRAME_LOCAL_NED}, mavlink.MAV_MISSION_UNSUPPORTED_FRAME),
+}
+
+
+@pytest.mark.parametrize("case", sorted(REFUSED_ITEMS))
+@pytest.mark.parametrize("autopilot", BOTH, indirect=True)
+def test_an_item_out_of_range_or_not_finite_ends_the_upload_naming_its_field(autopilot, case):
+    fields, expected = REFUSED_ITEMS[case]
+    items = mission(autopilot.sysid, 3)
+    items[1] = _with(autopilot.sysid, **fields)
+    asked, result = upload(autopilot, items)
+    assert [seq for _, seq in asked] == [0, 1] and result == expected
