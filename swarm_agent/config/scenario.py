@@ -375,6 +375,9 @@ def _mission(spec: dict, origin: GeoOrigin, where: str, problems: list[Violation
     if len(problems) > found:
         return None
     if name == AUTOPILOT_MISSION:
+        problems.append(Violation("autopilot_mission", f"{where}.mission: \"{AUTOPILOT_MISSION}\": the track is "
+                                                       f"known once the agent has downloaded it; swarm-sim batch and "
+                                                       f"run refuse it", severity="warn"))
         return None, AutopilotMission(speed, loop)
     try:
         return mission_track(name, origin, speed, loop), None

@@ -4,6 +4,7 @@ without one."""
 
 from __future__ import annotations
 
+import subprocess
 import time
 
 import pytest
@@ -14,8 +15,11 @@ from swarm_agent.config.missions import mission_track
 from swarm_agent.config.scenario import load_scenario
 from swarm_agent.config.zenoh_settings import ZenohSettings
 from swarm_agent.core.missions import MissionError
+from swarm_agent.exit_codes import EXIT_CONFIG
+from swarm_agent.security.keys import generate_keys
 from tests.sim_bridge.sitl.sitl_harness import SitlProcess, mavlink
-from tests.swarm_agent.agent.conftest import free_port, make_agent, sitl_args, wait_until, write_scenario
+from tests.swarm_agent.agent.conftest import (PYTHON, REPO, free_port, make_agent, sitl_args, wait_until,
+                                              write_scenario)
 from tests.swarm_agent.config.test_missions import MISSIONS
 
 pytest.importorskip("MAVProxy")
@@ -77,3 +81,17 @@ def test_the_agent_refuses_to_engage_when_its_autopilot_has_no_mission(autopilot
         assert gcs.recv_type("HEARTBEAT").custom_mode != mavlink.PLANE_MODE_GUIDED
     finally:
         gcs.close()
+
+
+def test_swarm_agent_exits_2_naming_the_rule_when_its_autopilot_has_no_mission(autopilot_and_agent, tmp_path):
+    sitl, _, _ = autopilot_and_agent
+    generate_keys([1], tmp_path / "keys")
+    zenoh = tmp_path / "zenoh.toml"
+    zenoh.write_text(f'mode = "peer"\nlisten = ["tcp/127.0.0.1:{free_port()}"]\n')
+    proc = subprocess.run(
+        [PYTHON, "-m", "swarm_agent.cli", "--config", str(tmp_path / "scenario.toml"), "--vehicle", "1",
+         "--mavlink", f"tcp:127.0.0.1:{sitl.port()}", "--zenoh", str(zenoh),
+         "--peer-key", str(tmp_path / "keys/vehicle-1.key"), "--peer-roster", str(tmp_path / "keys/roster.toml")],
+        cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == EXIT_CONFIG, proc.stderr[-2000:]
+    assert "[mission_empty] mission: no waypoint besides home" in proc.stderr

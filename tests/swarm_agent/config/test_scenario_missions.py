@@ -94,3 +94,9 @@ def test_whoever_needs_every_track_refuses_an_autopilot_mission_naming_the_vehic
         load_scenario(path).require_file_tracks("swarm-sim batch")
     (v,) = exc.value.violations
     assert v.rule == "autopilot_mission" and "vehicles[id=1]" in v.message and "swarm-sim batch" in v.message
+
+
+def test_an_autopilot_mission_is_a_warning_that_batch_and_swarm_runs_refuse_it(tmp_path):
+    path = scenario_with(tmp_path, '{ mission = "autopilot", speed_m_s = 5.0 }', "initial_position_m = [0.0, 0.0]")
+    (w,) = load_scenario(path).warnings
+    assert w.rule == "autopilot_mission" and w.severity == "warn" and "swarm-sim batch and run" in w.message
