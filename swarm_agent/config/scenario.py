@@ -259,7 +259,7 @@ def scenario_from_dict(raw: Mapping[str, Any], source: str = "scenario") -> Scen
     if not origin_valid:
         problems.append(Violation("origin", f"origin: lat_deg in [-90, 90], lon_deg in [-180, 180], alt_m a finite "
                                             f"number, got {lat!r}, {lon!r}, {alt!r}"))
-    # with the origin refused the scenario is, whatever the mission files' waypoints give about CMAC
+    # a refused origin refuses the scenario; the mission files are still read (about CMAC) for their own errors
     origin = GeoOrigin(float(lat), float(lon), float(alt)) if origin_valid else CMAC
     vehicles = _vehicles(raw, origin, problems)
     max_r_b = max((v.params.r_b_m for v in vehicles if math.isfinite(v.params.r_b_m)), default=0.0)
