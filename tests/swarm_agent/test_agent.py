@@ -87,6 +87,7 @@ class FakeAutopilot:
         self.commands_in: list[OperatorCommand] = []
         self.answers_out: list[tuple[OperatorCommand, Answer]] = []
         self.loss = SetpointLoss(lapse_s=3.0, loiter_radius_m=60.0)
+        self.mission_items: list = []  # the autopilot's mission after home (core.missions.MissionItem)
         self.limits = Envelope(45.0, 6.0, 18.0, True, (("bank_limit_deg", "ROLL_LIMIT_DEG"),
                                                       ("airspeed_min_m_s", "AIRSPEED_MIN"),
                                                       ("airspeed_max_m_s", "AIRSPEED_MAX"),
@@ -138,6 +139,10 @@ class FakeAutopilot:
     def envelope(self) -> Envelope:
         self.asked.append("envelope")
         return self.limits
+
+    def mission(self) -> list:
+        self.asked.append("mission")
+        return list(self.mission_items)
 
     def stream_requests(self) -> tuple[CommandRequest, ...]:
         return tuple(CommandRequest(511, (msg_id, 1e6 / RATE_HZ)) for msg_id in (33, 30, 2))
@@ -206,14 +211,14 @@ class FakePeers:
 
 
 class Flight:
-    """Vehicle 1 of sitl_headon.toml flying east at its speed; one sample per ``tick``."""
+    """Vehicle 1 of sitl_headon.toml (or of ``scenario``) flying east at its speed; one sample per ``tick``."""
 
-    def __init__(self, **agent: object) -> None:
+    def __init__(self, scenario=SCENARIO, **agent: object) -> None:
         self.clock = FakeClock()
-        settings = AgentSettings.from_dict({**SCENARIO.sections["agent"], **agent})
+        settings = AgentSettings.from_dict({**scenario.sections["agent"], **agent})
         self.autopilot = FakeAutopilot(self.clock, settings.heartbeat_timeout_s)
         self.peers = FakePeers(self.clock)
-        self.agent = Agent(SCENARIO, 1, settings, self.autopilot, self.peers, wall_clock=self.clock)
+        self.agent = Agent(scenario, 1, settings, self.autopilot, self.peers, wall_clock=self.clock)
         self.t_s = T0_S
         self.east_m = -1500.0
         self.guided = True
@@ -323,6 +328,24 @@ def test_start_up_switches_to_guided_and_holds_speed_and_altitude():
     f = Flight()
     f.agent.start()
     assert f.autopilot.asked == ["heartbeat", "streams", "envelope", "setpoint_loss", "guided", "speed_altitude"]
+
+
+def test_an_autopilot_mission_is_downloaded_after_the_streams_and_before_anything_is_checked_or_engaged(tmp_path):
+    from swarm_agent.core.frames import enu_to_geodetic
+    from swarm_agent.core.missions import MissionItem
+
+    path = tmp_path / "autopilot.toml"
+    path.write_text(f'[scenario]\nextends = "{CONFIG / "sitl_headon.toml"}"\n\n[[vehicles]]\nid = 1\ntype = "uav"\n'
+                    'initial_heading_rad = 0.0\ninitial_position_m = [-1500.0, 0.0]\n'
+                    'trajectory = { mission = "autopilot", speed_m_s = 6.0 }\n')
+    f = Flight(load_scenario(path))
+    f.autopilot.mission_items = [
+        MissionItem(k + 1, 3, 16, (0.0,) * 4, *enu_to_geodetic(east, 0.0, 0.0, SCENARIO.origin)[:2], 100.0, "item")
+        for k, east in enumerate((-1500.0, 1500.0))]
+    f.agent.start()
+    assert f.autopilot.asked == ["heartbeat", "streams", "mission", "envelope", "setpoint_loss", "guided",
+                                 "speed_altitude"]
+    assert f.agent.tracks.evaluate(100.0)[0][0] == pytest.approx((-900.0, 0.0), abs=0.01)
 
 
 def _refused_at_start_up(f: "Flight") -> ConfigError:
