@@ -124,10 +124,11 @@ def track_from_items(items: Sequence[MissionItem], origin: GeoOrigin, speed_m_s:
         waypoints.append([east, north])
     try:
         return trajectory_from_dict({"kind": "polyline", "waypoints_m": waypoints, "speed_m_s": speed_m_s,
-                                     "loop": loop}, "mission")
+                                     "loop": loop}, "track")
     except TrajectoryError as exc:
-        # the polyline names waypoints_m[k]: say which mission item that is
+        # the polyline names track.waypoints_m[k]: say which mission item that is
         text = str(exc)
         for k, item in enumerate(items):
-            text = text.replace(f"waypoints_m[{k}]", f"waypoint {k} ({item.where})")
-        raise refuse(source, "mission", "trajectory", text) from None
+            text = text.replace(f"track.waypoints_m[{k}]", f"waypoint {k} ({item.where})")
+        raise refuse(source, "mission", "trajectory", text.replace("track.waypoints_m", "waypoints")
+                     .replace("track.", "")) from None

@@ -1,8 +1,10 @@
 """Mission items to tracks (swarm_agent/core/missions.py): which items make a track, the
 geodetic-to-swarm-frame conversion, and the polyline's own checks."""
 
+import math
+
 import pytest
-from hypothesis import given
+from hypothesis import assume, given
 from hypothesis import strategies as st
 
 from swarm_agent.core.frames import CMAC, GeoOrigin, enu_to_geodetic
@@ -30,7 +32,8 @@ origins = st.builds(GeoOrigin, st.floats(1, 80) | st.floats(-80, -1), st.floats(
 
 @given(points, origins)
 def test_waypoints_converted_to_the_swarm_frame_come_back_where_they_were_planned(planned, origin):
-    spaced = [(e + 100.0 * k, n) for k, (e, n) in enumerate(planned)]  # no zero-length leg
+    spaced = [(e + 100.0 * k, n) for k, (e, n) in enumerate(planned)]
+    assume(all(math.dist(a, b) > 1.0 for a, b in zip(spaced, spaced[1:])))  # no zero-length leg
     items = [item_at(e, n, origin, seq=k + 1) for k, (e, n) in enumerate(spaced)]
     (term,) = track_from_items(items, origin, 12.0, False, "test").terms
     assert isinstance(term, Polyline)
@@ -90,10 +93,11 @@ def test_a_mission_without_waypoints_is_refused_as_empty():
 def test_a_single_waypoint_breaks_the_polyline_rule():
     with pytest.raises(MissionError) as exc:
         track_from_items([item_at(0, 0)], CMAC, 10.0, False, "test")
-    assert rules(exc) == ["trajectory"] and "at least two" in str(exc.value)
+    assert rules(exc) == ["trajectory"] and "mission: waypoints: needs at least two" in str(exc.value)
 
 
 def test_a_repeated_waypoint_is_refused_naming_its_item():
     with pytest.raises(MissionError) as exc:
         track_from_items([item_at(0, 0), item_at(0, 0, seq=2), item_at(9, 9, seq=3)], CMAC, 10.0, False, "test")
-    assert rules(exc) == ["trajectory"] and "waypoint 0 (item 1)" in str(exc.value)
+    assert rules(exc) == ["trajectory"]
+    assert "mission: waypoint 0 (item 1): repeats the next waypoint" in str(exc.value)
