@@ -21,6 +21,9 @@ def item_at(east_m, north_m, origin=CMAC, **kw):
     return waypoint(round(lat, 7), round(lon, 7), **kw)  # MISSION_ITEM_INT's 1e-7 degree
 
 
+EARTH_RADIUS_MIN_M = 6.335e6  # WGS-84's smallest radius of curvature (meridional, at the equator)
+
+
 def rules(exc) -> list[str]:
     return [v.rule for v in exc.value.violations]
 
@@ -38,9 +41,10 @@ def test_waypoints_converted_to_the_swarm_frame_come_back_where_they_were_planne
     (term,) = track_from_items(items, origin, 12.0, False, "test").terms
     assert isinstance(term, Polyline)
     for got, want in zip(term.waypoints_m, spaced):
-        # 1e-7 degree is 1.1 cm; a waypoint taken at the origin's altitude, not on the tangent plane
-        # (8 m below it at 10 km), moves by under 1.3 cm
-        assert got == pytest.approx(want, abs=0.03)
+        # 1e-7 degree is 1.1 cm; a waypoint taken at the origin's altitude rather than on the
+        # tangent plane (d^2 / 2R below it) moves in by d^3 / 2R^2 (3.7 cm at 14.5 km)
+        d = math.hypot(*want)
+        assert got == pytest.approx(want, abs=0.02 + 1.1 * d**3 / (2 * EARTH_RADIUS_MIN_M**2))
 
 
 def test_the_track_starts_at_the_first_waypoint_and_flies_at_the_speed_asked():
