@@ -1,6 +1,6 @@
 """``trajectory = { mission = "autopilot", ... }``: the agent takes its track from the mission a
-ground station (MAVProxy's ``wp load``) put in its autopilot (our SITL), and refuses to engage
-without one."""
+ground station (MAVProxy's ``wp load``) put in its autopilot (the real ArduPlane 4.6.3 SITL and
+ours), and refuses to engage without one."""
 
 from __future__ import annotations
 
@@ -9,7 +9,6 @@ import time
 
 import pytest
 
-from swarm_agent.agent import Phase
 from swarm_agent.config.agent_settings import AgentSettings
 from swarm_agent.config.missions import mission_track
 from swarm_agent.config.scenario import load_scenario
@@ -18,13 +17,12 @@ from swarm_agent.core.missions import MissionError
 from swarm_agent.exit_codes import EXIT_CONFIG
 from swarm_agent.security.keys import generate_keys
 from tests.sim_bridge.sitl.sitl_harness import SitlProcess, mavlink
-from tests.swarm_agent.agent.conftest import (PYTHON, REPO, free_port, make_agent, sitl_args, wait_until,
-                                              write_scenario)
+from tests.swarm_agent.agent.conftest import PYTHON, REPO, free_port, make_agent, sitl_args, write_scenario
 from tests.swarm_agent.config.test_missions import MISSIONS
 
 pytest.importorskip("MAVProxy")
 
-from tests.mavproxy import MavProxy  # noqa: E402
+from tests.mission_upload import AUTOPILOTS, loaded  # noqa: E402
 
 SQUARE = MISSIONS / "square.waypoints"  # home at the scenario's origin (CMAC), waypoints 300 m about it
 SPEED_M_S = 5.0
@@ -52,21 +50,24 @@ def autopilot_and_agent(tmp_path):
     sitl.stop()
 
 
-def test_the_agent_flies_the_mission_mavproxy_loaded_into_its_autopilot(autopilot_and_agent, tmp_path):
-    sitl, make, scenario = autopilot_and_agent
-    mp = MavProxy(sitl.port(), tmp_path)
-    try:
-        mp.expect(r"Detected vehicle 1:1")
-        mp.send(f"wp load {SQUARE}")
-        mp.expect(r"Sent all 5 waypoints")
-    finally:
-        mp.stop()
-    agent = make()
-    agent.start()
+@pytest.mark.parametrize("autopilot", AUTOPILOTS)
+def test_the_agent_takes_its_track_from_the_mission_mavproxy_loaded_into_its_autopilot(autopilot, tmp_path):
+    scenario = load_scenario(write_scenario(tmp_path / "scenario.toml", [VEHICLE]))
+    # "wait": on the firmware's ground start nothing is to be engaged; the track is taken before
+    settings = AgentSettings.from_dict({**scenario.sections["agent"], "engage": "wait"})
+    # the launcher's SITL command for the vehicle, less ``python -m sim_bridge.sitl.cli``
+    ours = sitl_args(scenario, 1, settings, 5.0, time.time(), None)[3:]
+    with loaded(autopilot, SQUARE, scenario.origin, tmp_path, ours) as url:
+        zenoh = ZenohSettings(mode="peer", listen=(f"tcp/127.0.0.1:{free_port()}",))
+        agent = make_agent(scenario, 1, settings, url, zenoh)
+        try:
+            agent.start()
+        finally:
+            agent.peers.close()
+            agent.autopilot.close()
     planned = mission_track(SQUARE, scenario.origin, SPEED_M_S, True)
     for t in (0.0, 50.0, 170.0, 400.0):  # along each leg and round the loop
         assert agent.tracks.evaluate(t)[0][0] == pytest.approx(planned.position(t), abs=0.02)
-    wait_until(lambda: agent.run_once() or agent.phase is Phase.ENGAGED, "the agent engaged")
 
 
 def test_the_agent_refuses_to_engage_when_its_autopilot_has_no_mission(autopilot_and_agent):

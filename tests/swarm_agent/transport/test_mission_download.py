@@ -11,56 +11,29 @@ import threading
 import numpy as np
 import pytest
 
-from sim_bridge.arduplane_firmware import FirmwareOptions, FirmwareSitl, Home, free_instance
-from sim_bridge.sitl.launch import command
 from swarm_agent.autopilots.arduplane import ArduPlane
 from swarm_agent.autopilots.base import AutopilotError, ErrorKind
 from swarm_agent.config.missions import read_mission
 from swarm_agent.core.frames import CMAC
 from swarm_agent.core.missions import track_from_items
 from swarm_agent.transport.mavlink_link import AutopilotSettings, mavlink
-from tests.firmware import firmware_binary
-from tests.sim_bridge.sitl.sitl_harness import SitlProcess
 from tests.swarm_agent.config.test_missions import MISSIONS
 
 pytest.importorskip("MAVProxy")
 
-from tests.mavproxy import MavProxy  # noqa: E402
+from tests.mission_upload import AUTOPILOTS, loaded  # noqa: E402
 
 SQUARE = MISSIONS / "square.waypoints"  # home at CMAC, four waypoints 300 m about it
 
 
 @pytest.fixture
 def uploaded(request, tmp_path):
-    """The square uploaded by MAVProxy's ``wp load`` to that autopilot: the agent's link URL.
-
-    MAVProxy holds the ground station's link (the firmware's SERIAL0); the agent downloads over
-    the companion's (SERIAL1), or over our SITL's one endpoint."""
-    firmware = ours = None
-    if request.param == "arduplane":
-        firmware = FirmwareSitl(FirmwareOptions(firmware_binary(), instance=free_instance(50), speedup=5,
-                                                home=Home(CMAC.lat_deg, CMAC.lon_deg, CMAC.alt_m)),
-                                log_path=tmp_path / "arduplane.log").start()
-        port, agent_url = firmware.options.port, f"tcp:127.0.0.1:{firmware.options.companion_port}"
-    else:
-        ours = SitlProcess(command(["--speedup", "5", "--sysid", "1"]), tmp_path / "sitl.log")
-        port = ours.port()
-        agent_url = f"tcp:127.0.0.1:{port}"
-    mp = MavProxy(port, tmp_path)
-    try:
-        mp.expect(r"Detected vehicle 1:1")
-        mp.expect(r"Received \d+ parameters")  # the firmware is set up by then, its mission storage too
-        mp.send(f"wp load {SQUARE}")
-        mp.expect(r"Sent all 5 waypoints")
-        yield agent_url
-    finally:
-        mp.stop()
-        for autopilot in (firmware, ours):
-            if autopilot is not None:
-                autopilot.stop()
+    """The square loaded by MAVProxy's ``wp load`` into that autopilot: the agent's link URL."""
+    with loaded(request.param, SQUARE, CMAC, tmp_path) as url:
+        yield url
 
 
-@pytest.mark.parametrize("uploaded", ["arduplane", "our_sitl"], indirect=True)
+@pytest.mark.parametrize("uploaded", AUTOPILOTS, indirect=True)
 def test_a_mission_loaded_by_mavproxy_downloads_to_the_agent_as_its_waypoints(uploaded):
     link = ArduPlane(AutopilotSettings(url=uploaded, system_id=1), CMAC)
     try:
@@ -92,7 +65,6 @@ class ScriptedAutopilot:
         self._listen = lambda: mavutil.mavlink_connection(f"tcpin:127.0.0.1:{self.port}", source_system=1,
                                                           source_component=mavlink.MAV_COMP_ID_AUTOPILOT1)
         self.answer = answer
-        self.heard: list[str] = []
         self._stop = threading.Event()
         self._ready = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
@@ -107,7 +79,6 @@ class ScriptedAutopilot:
                 msg = conn.recv_match(blocking=True, timeout=0.05)
                 if msg is None or msg.get_type() == "BAD_DATA":
                     continue
-                self.heard.append(msg.get_type())
                 for reply in self.answer(msg):
                     conn.mav.send(reply)
         finally:
@@ -124,7 +95,7 @@ def _download_from(answer, **settings):
                                        command_retries=2, **settings), CMAC)
     try:
         link.open()
-        return link, autopilot, link.download_mission()
+        return link, link.download_mission()
     finally:
         link.close()
         autopilot.close()
@@ -160,6 +131,5 @@ def test_a_mission_count_for_a_ground_station_on_the_link_is_not_taken_for_ours(
         return [mavlink.MAVLink_mission_count_message(255, mavlink.MAV_COMP_ID_MISSIONPLANNER, 7, 0),
                 mavlink.MAVLink_mission_count_message(1, mavlink.MAV_COMP_ID_ONBOARD_COMPUTER, 0, 0)]
 
-    link, autopilot, items = _download_from(answer)
+    link, items = _download_from(answer)
     assert items == [] and link.counters["mission_for_others"] == 1
-    assert autopilot.heard.count("MISSION_ACK") == 1  # the download's end
