@@ -136,10 +136,10 @@ GUIDED_GO_TO = 2  # MISSION_ITEM(_INT).current: "a guided mode waypoint, not for
 
 
 def _mission_item(v: "Vehicle", msg) -> None:
-    if msg.current != GUIDED_GO_TO:
+    if msg.current != GUIDED_GO_TO:  # an item of the upload under way; with none, nothing takes it
         if v.mission.upload is not None and msg.mission_type == mavlink.MAV_MISSION_TYPE_MISSION:
             _upload_item(v, msg)
-        return  # otherwise no upload is under way: nothing to take it into
+        return
     scale = 1e-7 if msg.get_type() == "MISSION_ITEM_INT" else 1.0
     lat, lon = msg.x * scale, msg.y * scale
     alt = alt_amsl(v, msg.frame, msg.z)
