@@ -27,8 +27,6 @@ class ZenohTruthConfig:
 
 
 def _zenoh_config(cfg: ZenohTruthConfig):
-    import zenoh
-
     if cfg.settings_path:
         return build_zenoh_config(load_zenoh_settings(cfg.settings_path))
     return build_zenoh_config(ZenohSettings(mode=cfg.mode, listen=cfg.listen, connect=cfg.connect))

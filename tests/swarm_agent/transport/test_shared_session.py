@@ -28,7 +28,7 @@ def _state(vid: int, seq: int) -> PeerState:
 
 def _wait(predicate, timeout_s: float = 5.0):
     deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline and not (value := predicate()):
+    while time.monotonic() < deadline and not predicate():
         time.sleep(0.005)
     return predicate()
 
