@@ -237,13 +237,14 @@ class PeerLink:
                                           allowed_origin=self._locality)
 
     def _declare_publisher(self, session, key: str):
-        # Not express: a put is handed to Zenoh's transmit task, which batches it with the other
-        # messages due (measured: the same delivery latency, p50 0.45-0.57 ms, p99 0.8-1.0 ms,
-        # benchmarks/bench_peers.py), instead of writing to every peer's socket in the control
-        # loop's thread, which, with many agents of one process, delayed their ticks
-        # (benchmarks/bench_swarm.py realtime: 50 aircraft missed 3.4 % of deadlines, 0.6 % not)
-        return session.declare_publisher(key, congestion_control=zenoh.CongestionControl.DROP, express=False,
-                                         allowed_destination=self._locality)
+        # Express on a session of our own: the put is written at once. On a shared session the
+        # put is handed to Zenoh's transmit task, which batches it with the others due, rather
+        # than writing to every peer's socket in the one thread that runs all the process's
+        # agents, which delayed their ticks (benchmarks/bench_swarm.py realtime, 50 aircraft, 25
+        # agents a process: 3.4 % of deadlines missed with express puts, 0.6 % without; delivery
+        # latency the same either way, p50 0.45-0.57 ms, p99 0.8-1.0 ms, benchmarks/bench_peers.py)
+        return session.declare_publisher(key, congestion_control=zenoh.CongestionControl.DROP,
+                                         express=self._shared is None, allowed_destination=self._locality)
 
     def _enter_cell(self, session, cell: tuple[int, int]) -> None:
         """Publish under ``cell`` and listen to the nine cells around it. New subscriptions come
