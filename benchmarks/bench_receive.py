@@ -94,12 +94,7 @@ def bench_mavlink(seconds: float, speedup: float) -> None:
         proc.kill()
         proc.wait()
     print(f"MAVLink from one SITL at x{speedup:g}, {seconds:g} s each")
-    print(f"{'reader':<22} {'messages':>9} {'CPU s':>7} {'us/message':>11}")
-    per = {}
-    for name, (count, cpu) in results.items():
-        per[name] = 1e6 * cpu / max(count, 1)
-        print(f"{name:<22} {count:>9} {cpu:>7.2f} {per[name]:>11.1f}")
-    print(f"read_messages costs {per['read_messages'] / per['pymavlink recv_match']:.2f} of recv_match per message")
+    _table("reader", "messages", "message", results, seconds)
 
 
 def publisher(port: int, peers: int, seconds: float) -> None:
@@ -156,12 +151,18 @@ def bench_zenoh(seconds: float, agents: int, peers: int) -> None:
                 session.close()
             child.wait()
     print(f"{agents} agents hearing {peers} vehicles at 20 Hz ({20 * peers} states/s), {seconds:g} s each")
-    print(f"{'layout':<20} {'delivered':>10} {'CPU s':>7} {'us/state':>9} {'CPU %':>6}")
+    _table("layout", "delivered", "state", results, seconds)
+
+
+def _table(what: str, counted: str, unit: str, results: dict[str, tuple[int, float]], seconds: float) -> None:
+    """The figures of each way (count, CPU s), and the second's cost as a ratio of the first's."""
+    print(f"{what:<22} {counted:>10} {'CPU s':>7} {'us/' + unit:>11} {'CPU %':>6}")
     per = {}
     for name, (count, cpu) in results.items():
         per[name] = 1e6 * cpu / max(count, 1)
-        print(f"{name:<20} {count:>10} {cpu:>7.2f} {per[name]:>9.1f} {100 * cpu / seconds:>6.0f}")
-    print(f"one shared session costs {per['one shared session'] / per['a session each']:.2f} of a session each per state")
+        print(f"{name:<22} {count:>10} {cpu:>7.2f} {per[name]:>11.1f} {100 * cpu / seconds:>6.1f}")
+    first, second = results
+    print(f"{second} costs {per[second] / per[first]:.2f} of {first} per {unit}")
 
 
 def main() -> None:

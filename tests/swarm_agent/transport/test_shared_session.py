@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import socket
-import time
-
 import pytest
 
 from swarm_agent.config.zenoh_settings import ZenohSettings
@@ -12,25 +9,13 @@ from swarm_agent.messages import PeerState, encode_peer_state, state_key
 from swarm_agent.security.keys import generate_keys, load_vehicle_key
 from swarm_agent.security.peer_auth import PeerSigner, PeerVerifier
 from swarm_agent.transport.peers import PeerLink, open_session
+from tests.swarm_agent.transport.test_peers import _free_port, _wait
 
 SWARM = "t"
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def _state(vid: int, seq: int) -> PeerState:
     return PeerState(vid, seq, 100.0 + seq, (float(seq), float(vid)), (seq + 5.0, float(vid)), 0.5, 20.0)
-
-
-def _wait(predicate, timeout_s: float = 5.0):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline and not predicate():
-        time.sleep(0.005)
-    return predicate()
 
 
 def _drain_until(link: PeerLink, count: int, now_s: float | None = None) -> list[PeerState]:
