@@ -406,7 +406,7 @@ class PeerLink:
 
     def _drop(self, reason: str) -> None:
         if self._dropped[reason] == 0:
-            log.warning("dropping peer states: %s (counted in stats)", reason)
+            log.warning("vehicle %d: dropping peer states: %s (counted in stats)", self.vehicle_id, reason)
         self._dropped[reason] += 1
         return None
 
