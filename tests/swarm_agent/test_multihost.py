@@ -5,7 +5,6 @@ root namespace on both veth addresses; one peer-state publisher per namespace co
 a client. Needs root and ``ip netns`` (skipped with the reason otherwise).
 """
 
-import json
 import os
 import shutil
 import subprocess
@@ -14,6 +13,7 @@ import sys
 import pytest
 
 from tests.conftest import ROOT
+from tests.swarm_agent.transport.peer_echo import report_of
 
 PORT = 7447
 HOSTS = {"a": ("10.231.1.1", "10.231.1.2"), "b": ("10.231.2.1", "10.231.2.2")}  # (root side, namespace side)
@@ -70,7 +70,7 @@ def test_agents_on_two_hosts_exchange_states_through_a_router(namespaces):
         for me, proc in procs.items():
             out, err = proc.communicate(timeout=60)
             assert proc.returncode == 0, err[-2000:]
-            heard = json.loads(out.strip().splitlines()[-1])["heard"]
+            heard = report_of(out)["heard"]
             assert heard, f"vehicle {me} heard nothing from its peer on the other host"
     finally:
         router.terminate()

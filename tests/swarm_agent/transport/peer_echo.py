@@ -23,6 +23,12 @@ from swarm_agent.transport.peers import PeerLink  # noqa: E402
 from swarm_agent.config.zenoh_settings import ZenohSettings  # noqa: E402
 
 
+def report_of(out: str) -> dict:
+    """The JSON line this helper prints, from its standard output, where Zenoh's own log lines
+    (an error at a session's close, say) may come after it."""
+    return json.loads([line for line in out.splitlines() if line.startswith("{")][-1])
+
+
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--connect", required=True)

@@ -18,6 +18,7 @@ from hypothesis import strategies as st
 
 from swarm_agent.messages import PeerState, area_cell, area_state_key, encode_peer_state, state_key
 from swarm_agent.transport.peers import DROP_REASONS, PeerLink, cells_around
+from tests.swarm_agent.transport.peer_echo import report_of
 from swarm_agent.config.zenoh_settings import (ZenohSettings, ZenohSettingsError, build_zenoh_config,
                                       load_zenoh_settings)
 
@@ -296,7 +297,7 @@ def test_cross_process_delivery(links):
             proc.kill()
             proc.wait()
     assert proc.returncode == 0, err
-    report = json.loads(out.strip().splitlines()[-1])
+    report = report_of(out)
     assert report["heard"] and report["joined"] == [1]  # it heard us
     got += [s for s, _ in a.poll()]
     assert [s.seq for s in got] == list(range(1, 31))  # we heard all of it, in order
@@ -314,7 +315,7 @@ def test_unclosed_link_does_not_hang_exit(links):
         proc.wait()
         pytest.fail("interpreter hung at exit with an open PeerLink")
     assert proc.returncode == 0, err
-    assert json.loads(out.strip().splitlines()[-1]) == {"open": True}
+    assert report_of(out) == {"open": True}
 
 
 # --- area cells -------------------------------------------------------------------------------
