@@ -44,7 +44,8 @@ _NEVER = (-float("inf"), -1)  # before any (time, seq)
 
 
 class CheckedSignatures:
-    """The outcomes of the last ``capacity`` signature checks, by (public key, signed state)."""
+    """The outcomes of the last ``capacity`` signature checks, by (public key, swarm context and
+    signed state)."""
 
     def __init__(self, capacity: int = 4096):
         if capacity < 1:
@@ -157,7 +158,8 @@ class PeerVerifier:
 
     def _verify(self, payload: bytes, key: bytes) -> bool:
         checked = self._checked
-        if checked is not None and (known := checked.outcome(key, payload)) is not None:
+        signed = self._context + payload  # the swarm too: a state valid in one is not in another
+        if checked is not None and (known := checked.outcome(key, signed)) is not None:
             self._signature_checks_shared += 1
             return known
         self._signature_checks += 1
@@ -168,7 +170,7 @@ class PeerVerifier:
         except nacl.exceptions.CryptoError:  # forged or tampered, or a key that is no curve point
             valid = False
         if checked is not None:
-            checked.remember(key, payload, valid)
+            checked.remember(key, signed, valid)
         return valid
 
 

@@ -70,3 +70,13 @@ def test_the_oldest_outcomes_go_first_beyond_the_capacity():
 def test_a_capacity_below_one_is_refused():
     with pytest.raises(ValueError, match="capacity"):
         CheckedSignatures(capacity=0)
+
+
+def test_a_state_checked_in_one_swarm_is_checked_again_in_another():
+    checked = CheckedSignatures()
+    signed = _signed(_state())
+    PeerVerifier(ROSTER, SWARM, 2.0, 4, checked).admit([signed], NOW, Drops())
+    other = PeerVerifier(ROSTER, "other", 2.0, 4, checked)
+    drops = Drops()
+    assert other.admit([signed], NOW, drops) == [] and drops == {"bad_signature": 1}
+    assert other.stats()["signature_checks"] == 1
