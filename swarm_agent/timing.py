@@ -5,6 +5,9 @@ from __future__ import annotations
 import numpy as np
 
 
+SPEEDUP_SPAN_S = 1.0  # wall seconds over which the autopilot clock's rate is measured
+
+
 class TickTimer:
     """Keeps the last ``window`` ticks and the autopilot-clock rate (speedup) seen so far."""
 
@@ -14,15 +17,28 @@ class TickTimer:
         self._latency = np.zeros(window)
         self._n = 0
         self.deadline_misses = 0
-        self.speedup = 1.0  # autopilot seconds per wall second, smoothed
-        self._last_wall: float | None = None
+        self.speedup = 1.0  # autopilot seconds per wall second, until a first span is measured
+        self._span_wall_s: float | None = None  # when the span being measured began
+        self._span_autopilot_s = 0.0  # autopilot seconds observed since
+        self._spans = 0
 
     def observe_clock(self, autopilot_dt_s: float, wall_now_s: float) -> None:
-        if self._last_wall is not None and autopilot_dt_s > 0:
-            wall_dt = wall_now_s - self._last_wall
-            if wall_dt > 0:
-                self.speedup += 0.05 * (min(autopilot_dt_s / wall_dt, 1e3) - self.speedup)
-        self._last_wall = wall_now_s
+        """The autopilot's clock ran ``autopilot_dt_s`` from the last sample to the one read at
+        ``wall_now_s``. Its rate is measured over spans of at least SPEEDUP_SPAN_S of wall time,
+        not per sample: two samples read a fraction of a millisecond apart (a step's burst split
+        between two reads) would otherwise read as a rate of hundreds, and a rate so inflated
+        would hide an outage from the telemetry-gap failsafe, which scales by it."""
+        if self._span_wall_s is None:
+            self._span_wall_s = wall_now_s
+            return
+        if autopilot_dt_s > 0:  # a clock that went back (a reboot) is the agent's to judge
+            self._span_autopilot_s += autopilot_dt_s
+        wall_span_s = wall_now_s - self._span_wall_s
+        if wall_span_s >= SPEEDUP_SPAN_S:
+            rate = min(self._span_autopilot_s / wall_span_s, 1e3)
+            self.speedup = rate if self._spans == 0 else self.speedup + 0.5 * (rate - self.speedup)
+            self._spans += 1
+            self._span_wall_s, self._span_autopilot_s = wall_now_s, 0.0
 
     def record(self, compute_s: float, latency_s: float) -> None:
         k = self._n % self._compute.size
