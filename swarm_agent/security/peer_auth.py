@@ -158,10 +158,11 @@ class PeerVerifier:
 
     def _verify(self, payload: bytes, key: bytes) -> bool:
         checked = self._checked
-        signed = self._context + payload  # the swarm too: a state valid in one is not in another
-        if checked is not None and (known := checked.outcome(key, signed)) is not None:
-            self._signature_checks_shared += 1
-            return known
+        if checked is not None:
+            signed = self._context + payload  # the swarm too: a state valid in one is not in another
+            if (known := checked.outcome(key, signed)) is not None:
+                self._signature_checks_shared += 1
+                return known
         self._signature_checks += 1
         body, signature = payload[:PEER_STATE_SIZE], payload[PEER_STATE_SIZE:]
         try:
