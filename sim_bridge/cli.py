@@ -105,8 +105,15 @@ def cmd_run(args) -> int:
         agents_per_process=args.agents_per_process,
         autopilot=args.autopilot, arduplane=Path(args.arduplane) if args.arduplane else None,
         zenoh_router=_router_endpoint(args.zenoh_router), faults=tuple(faults),
+        backend=args.backend, scheduler=args.scheduler, nodes=args.nodes,
     )
-    with SwarmRun(Path(args.config), scenario, options, overrides=args.set) as run, RunView(args) as view:
+    if args.backend == "local" and (args.scheduler is not None or args.nodes is not None):
+        raise ConfigError(["--scheduler, --nodes: for --backend dask only"], "swarm run")
+    if args.backend == "dask":
+        from sim_bridge.cluster.run import ClusterRun as Run
+    else:
+        Run = SwarmRun
+    with Run(Path(args.config), scenario, options, overrides=args.set) as run, RunView(args) as view:
         if run.autopilot == "arduplane":
             if options.arduplane is None:
                 raise ConfigError(["--arduplane: the ArduPlane SITL binary is needed for autopilot 'arduplane' "
@@ -324,6 +331,12 @@ def build_parser() -> argparse.ArgumentParser:
                           "freeze:agent-3@20+10, freeze:sitl-3@20+2, cut:agent-3@20+10 (its peer link), "
                           "restart:router@20 (with --zenoh-router), starve:core@20+10, skew:sitl-3@20+10=5 "
                           "(its clock 5 s off)")
+    run.add_argument("--backend", choices=("local", "dask"), default="local",
+                     help="local: every process on this machine; dask: on a Dask cluster's workers (docs/cluster.md)")
+    run.add_argument("--scheduler", metavar="ADDRESS",
+                     help="dask: a running scheduler, e.g. tcp://10.0.0.5:8786 (default: a local cluster of --nodes)")
+    run.add_argument("--nodes", type=_positive_int, metavar="N",
+                     help="dask: how many workers fly aircraft (default: every worker; a local cluster has 2)")
     run.add_argument("--no-progress", action="store_true")
     run.add_argument("--no-plots", action="store_true")
     run.add_argument("--view", action="store_true", help="serve a live page of the swarm (docs/view.md)")

@@ -18,7 +18,6 @@ from __future__ import annotations
 import logging
 import math
 import os
-import queue
 import shutil
 import signal
 import subprocess
@@ -29,18 +28,21 @@ from pathlib import Path
 
 import numpy as np
 
-from sim_bridge.faults import FaultInjector, clock_skews, radio_outages
+from sim_bridge.agent_command import (agent_command, agent_groups, agent_host_command, agent_options,
+                                      agent_process_name, agents_session_name)
+from sim_bridge.faults import FaultInjector, clock_skews
 from sim_bridge.firmware_fleet import FirmwareFleet
 from sim_bridge.observer import SwarmObserver
-from sim_bridge.processes import Child, ProcessFailed, Supervisor
+from sim_bridge.processes import ROUTER_START_S, Child, ProcessFailed, Supervisor
 from sim_bridge.progress import Progress
 from sim_bridge.recording import RunRecord, RunRecorder
 from sim_bridge.sitl import launch
-from sim_bridge.sitl_command import process_name, sitl_command, sitl_groups, sitl_name
+from sim_bridge.sitl_command import sitl_command, sitl_groups, sitl_name
 from sim_bridge.swarm_config import SwarmOptions, swarm_sections
 from sim_bridge.view.live import write_attachment
 from swarm_agent.autopilots import arduplane
 from swarm_agent.messages import PeerStatus
+from swarm_agent.router import READY_LINE as ROUTER_READY
 from swarm_agent.config.scenario import Scenario
 from swarm_agent.config.zenoh_settings import ZenohSettings, write_zenoh_settings
 from swarm_agent.security.keys import generate_keys
@@ -50,7 +52,6 @@ from swarm_agent.security.tls import READERS, TRUTH_WRITER, client_tls, generate
 log = logging.getLogger(__name__)
 
 
-ROUTER_START_S = 15.0  # wall seconds for swarm-router to listen
 
 
 class NotReady(RuntimeError):
@@ -105,6 +106,10 @@ class SwarmRun:
 
     def child(self, name: str) -> Child:
         return self.processes.child(name)
+
+    def process_count(self) -> int:
+        """The run's processes: its children and the firmware's."""
+        return len(self.children) + len(self.fleet.aircraft if self.fleet else ())
 
     # --- start -------------------------------------------------------------------------
 
@@ -170,13 +175,10 @@ class SwarmRun:
 
     @property
     def agent_groups(self) -> list[list[int]]:
-        """The vehicle ids of each agent process, in id order, ``agents_per_process`` at most each."""
-        ids, k = sorted(v.id for v in self.scenario.vehicles), self.options.agents_per_process
-        return [ids[i:i + k] for i in range(0, len(ids), k)]
+        return agent_groups([v.id for v in self.scenario.vehicles], self.options.agents_per_process)
 
     def _agents_session_name(self, group: list[int]) -> str:
-        """``vehicle-<id>`` (its certificate's name) for one agent, ``agents-...`` for several."""
-        return vehicle_name(group[0]) if self.options.agents_per_process == 1 else process_name("agents", group)
+        return agents_session_name(group, self.options.agents_per_process)
 
     def _sessions(self, router: str | None, tls: bool) -> dict[str, ZenohSettings]:
         """Each session's settings by its name (``observer``, ``simulator``, ``vehicle-<id>`` or ``agents-...``):
@@ -217,15 +219,8 @@ class SwarmRun:
 
     def _spawn_router(self, name: str) -> None:
         child = self._router = self.processes.spawn(name, self._router_cmd)
-        deadline = time.monotonic() + ROUTER_START_S
-        while True:
-            try:
-                line = child.lines.get(timeout=max(0.0, deadline - time.monotonic()))
-            except queue.Empty:
-                raise ProcessFailed(f"the router did not start listening on {self.options.zenoh_router}:\n"
-                                    f"{child.tail()}") from None
-            if line.startswith("swarm-router listening"):
-                return
+        if not child.wait_line(ROUTER_READY, ROUTER_START_S):
+            raise ProcessFailed(f"the router did not start listening on {self.options.zenoh_router}:\n{child.tail()}")
 
     def ground_station_url(self, vid: int) -> str:
         """Where an operator's ground station connects to vehicle ``vid``'s autopilot: the
@@ -266,36 +261,14 @@ class SwarmRun:
         return {vid: a.companion_url for vid, a in self.fleet.aircraft.items()}
 
     def _start_agent(self, vid: int, mavlink_url: str, zenoh_file: Path) -> None:
-        cmd = [
-            self.options.python, "-m", "sim_bridge.sim_agent", "--config", str(self.config_path), "--vehicle", str(vid),
-            "--mavlink", mavlink_url, "--zenoh", str(zenoh_file), "--mission-start", repr(self.epoch_unix_s),
-            "--stats", str(self.out_logs / f"agent-{vid}.json"),
-        ]
-        if self._keys_dir is not None:
-            cmd += ["--peer-key", str(self._keys_dir / f"vehicle-{vid}.key"),
-                    "--peer-roster", str(self._keys_dir / "roster.toml")]
-        self.processes.spawn(f"agent-{vid}", cmd + self._agent_options())
+        cmd = agent_command(self.options.python, self.config_path, vid, mavlink_url, zenoh_file,
+                            self.epoch_unix_s, self.out_logs, self._keys_dir)
+        self.processes.spawn(agent_process_name([vid], 1), cmd + agent_options(self.options, self.overrides))
 
     def _start_agent_host(self, vids: list[int], endpoints: dict[int, str], zenoh_file: Path) -> None:
-        """One process for the agents of ``vids``: one Zenoh session, one thread (sim_bridge/agent_host.py)."""
-        cmd = [self.options.python, "-m", "sim_bridge.agent_host", "--config", str(self.config_path),
-               *(a for vid in vids for a in ("--agent", f"{vid}={endpoints[vid]}")),
-               "--zenoh", str(zenoh_file), "--mission-start", repr(self.epoch_unix_s), "--stats-dir", str(self.out_logs)]
-        if self._keys_dir is not None:
-            cmd += ["--peer-keys", str(self._keys_dir), "--peer-roster", str(self._keys_dir / "roster.toml")]
-        self.processes.spawn(process_name("agents", vids), cmd + self._agent_options())
-
-    def _agent_options(self) -> list[str]:
-        """What every agent process is told besides its vehicles: overrides, radio, outages."""
-        o, cmd = self.options, []
-        for item in self.overrides:
-            cmd += ["--set", item]
-        for flag, value in (("--loss", o.loss), ("--latency", o.latency_ms), ("--jitter", o.jitter_ms), ("--seed", o.seed)):
-            if value is not None:
-                cmd += [flag, str(value)]
-        for outage in radio_outages(list(o.faults)):
-            cmd += ["--radio-outage", outage]
-        return cmd
+        cmd = agent_host_command(self.options.python, self.config_path, {vid: endpoints[vid] for vid in vids},
+                                 zenoh_file, self.epoch_unix_s, self.out_logs, self._keys_dir)
+        self.processes.spawn(agent_process_name(vids, len(vids)), cmd + agent_options(self.options, self.overrides))
 
     # --- run ---------------------------------------------------------------------------
 
@@ -465,6 +438,6 @@ class SwarmRun:
             recorder.append(t, pos[j], heading[j], aux[j], desired, omega[j])
         return recorder.finish(
             wall_time_s=self.wall_time_s,
-            extra={"speedup": self.options.speedup, "processes": len(self.children) + len(self.fleet.aircraft if self.fleet else ()),
+            extra={"speedup": self.options.speedup, "processes": self.process_count(),
                    "observer_dropped": dict(self.observer.dropped), "autopilot": self.autopilot_description()},
         )

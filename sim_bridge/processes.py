@@ -22,6 +22,7 @@ class ProcessFailed(RuntimeError):
 # or network runtimes per process (Zenoh's defaults are sized for one session per machine).
 # A ZENOH_RUNTIME already in the environment wins.
 ZENOH_RUNTIME = "(rx:(worker_threads:1),acc:(handover:app),net:(handover:app))"
+ROUTER_START_S = 15.0  # wall seconds for a swarm-router child to listen
 
 
 
@@ -31,6 +32,17 @@ class Child:
     proc: subprocess.Popen
     log_path: Path
     lines: "queue.Queue[str]" = field(default_factory=queue.Queue)
+
+    def wait_line(self, prefix: str, timeout_s: float) -> bool:
+        """Whether the child printed a line starting with ``prefix`` within ``timeout_s`` wall seconds."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            try:
+                line = self.lines.get(timeout=max(0.0, deadline - time.monotonic()))
+            except queue.Empty:
+                return False
+            if line.startswith(prefix):
+                return True
 
     def tail(self, n: int = 25) -> str:
         try:

@@ -13,11 +13,14 @@ from swarm_agent.config.scenario import Scenario
 from swarm_agent.core.frames import phi_to_heading_cw_from_north
 
 
-def sitl_groups(scenario: Scenario, per_process: int) -> list[list[int]]:
-    """Vehicle ids in SITL processes: at most ``per_process`` each, one airspeed per process
-    (the SITL's cruise settings are per process), in id order."""
+def sitl_groups(scenario: Scenario, per_process: int, ids: Sequence[int] | None = None) -> list[list[int]]:
+    """Vehicle ids (the scenario's, or ``ids`` of them) in SITL processes: at most ``per_process``
+    each, one airspeed per process (the SITL's cruise settings are per process), in id order."""
     by_speed: dict[float, list[int]] = {}
+    chosen = None if ids is None else set(ids)
     for v in sorted(scenario.vehicles, key=lambda v: v.id):
+        if chosen is not None and v.id not in chosen:
+            continue
         by_speed.setdefault(v.params.speed_m_s, []).append(v.id)
     return [ids[k:k + per_process] for ids in by_speed.values() for k in range(0, len(ids), per_process)]
 

@@ -172,4 +172,7 @@ class SwarmOptions:
     arduplane: Path | None = None  # the ArduPlane SITL binary, for autopilot "arduplane"
     zenoh_router: str | None = None  # a router's listen endpoint: every session is its client (tls/: with access control)
     faults: tuple = ()  # sim_bridge.faults.Fault, injected at their simulated times
+    backend: str = "local"  # "local": every process here; "dask": on a Dask cluster's workers (sim_bridge/cluster)
+    scheduler: str | None = None  # dask: a running scheduler's address; None: a local cluster of ``nodes`` workers
+    nodes: int | None = None  # dask: how many workers fly aircraft (None: every worker; 2 for a local cluster)
 

@@ -4,6 +4,7 @@ Since Zenoh 1.9 routers do not relay between peers, so agents on other hosts con
 *clients* (``config/zenoh/client-router.toml``). A real ``zenohd`` serves the same purpose.
 
     swarm-router --listen tcp/0.0.0.0:7447
+    swarm-router --listen tcp/0.0.0.0:7447 --connect tcp/10.0.0.5:7447   (a second host's router)
     swarm-router --listen tls/0.0.0.0:7447 --credentials keys/ --swarm SWARM
 
 With ``--credentials`` (a directory made by ``swarm-keys generate --tls``) the router takes only
@@ -21,13 +22,18 @@ import sys
 import threading
 from pathlib import Path
 
+READY_LINE = "swarm-router listening"  # printed once it listens: what a launcher waits for
 
-def router_config(listen: list[str], credentials: Path | None = None, swarm_id: str | None = None):
+
+def router_config(listen: list[str], credentials: Path | None = None, swarm_id: str | None = None,
+                  connect: list[str] = ()):
     import zenoh
 
     conf = zenoh.Config()
     conf.insert_json5("mode", json.dumps("router"))
     conf.insert_json5("listen/endpoints", json.dumps(listen))
+    if connect:
+        conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
     conf.insert_json5("scouting/multicast/enabled", "false")
     conf.insert_json5("scouting/delay", "0")
     if credentials is not None:
@@ -50,6 +56,8 @@ def main(argv: list[str] | None = None) -> int:
 
     p = argparse.ArgumentParser(prog="swarm-router", description=__doc__.splitlines()[0])
     p.add_argument("--listen", action="append", default=[], help="endpoint, e.g. tcp/0.0.0.0:7447 (repeatable)")
+    p.add_argument("--connect", action="append", default=[],
+                   help="another router's endpoint: the two route between their clients (repeatable)")
     p.add_argument("--credentials", type=Path, help="TLS certificates and roster (swarm-keys generate --tls)")
     p.add_argument("--swarm", help="with --credentials: the swarm id its access control is for")
     args = p.parse_args(argv)
@@ -59,7 +67,7 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_CONFIG
     zenoh.init_log_from_env_or("error")
     try:
-        conf = router_config(listen, args.credentials, args.swarm)
+        conf = router_config(listen, args.credentials, args.swarm, args.connect)
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_CONFIG
@@ -68,7 +76,7 @@ def main(argv: list[str] | None = None) -> int:
         signal.signal(sig, lambda *_: stop.set())
     session = zenoh.open(conf)
     try:
-        print(f"swarm-router listening on {', '.join(listen)}", flush=True)
+        print(f"{READY_LINE} on {', '.join(listen)}", flush=True)
         # with a timeout: a signal that lands on one of Zenoh's threads only sets a flag, which
         # the main thread must come back to the interpreter to act on
         while not stop.wait(0.2):
