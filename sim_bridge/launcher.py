@@ -378,6 +378,10 @@ class SwarmRun:
             self.fleet.stop()
         self.processes.stop(("sitl",))
         self.processes.stop(("router",))
+        self._leave()
+
+    def _leave(self) -> None:
+        """Close the observer and remove the run's private directory (sockets, keys)."""
         if self.observer is not None:
             self.observer.close()
             self.observer = None

@@ -128,7 +128,7 @@ def _start_router(supervisor: Supervisor, host: str, upstream: str | None, index
     probe and the bind, hence three tries); its endpoint."""
     name = f"router-node{index}"
     for attempt in range(3):
-        endpoint = f"tcp/{host}:{_free_port(host)}"
+        endpoint = f"tcp/[{host}]:{_free_port(host)}" if ":" in host else f"tcp/{host}:{_free_port(host)}"
         cmd = [sys.executable, "-m", "swarm_agent.router", "--listen", endpoint]
         if upstream is not None:
             cmd += ["--connect", upstream]

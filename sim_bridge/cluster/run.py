@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import json
 import logging
-import shutil
 import sys
 import tempfile
 import threading
@@ -70,6 +69,7 @@ class ClusterRun(SwarmRun):
         self._workers: list[str] = []
         self._nodes: list[dict] = []  # per node: worker, host, vehicles, router, processes
         self._exits: dict[str, str] = {}  # child name -> report, from every node
+        self._reports = None  # the channel of the nodes' reports, once started
         self._beating = threading.Event()
         self._stopped = False
 
@@ -94,6 +94,7 @@ class ClusterRun(SwarmRun):
         self._client = self._connect()
         self._workers = self._choose_workers()
         scenario_toml, files = portable_scenario(self.config_path, self.overrides)
+        self._reports = self._channels.reports  # made once: each channel object is a call to the scheduler
         self._channels.heartbeat.set(0)
         threading.Thread(target=self._beat, name="cluster-heartbeat", daemon=True).start()
         for k, (worker, vids) in enumerate(zip(self._workers, place(ids, len(self._workers)))):
@@ -167,7 +168,7 @@ class ClusterRun(SwarmRun):
         while len(got) < len(self._futures):
             self._check_nodes()
             try:
-                report = self._channels.reports.get(timeout=0.5)
+                report = self._reports.get(timeout=0.5)
             except (TimeoutError, DaskTimeout):
                 if time.monotonic() > deadline:
                     waiting = sorted(set(range(len(self._futures))) - set(got))
@@ -200,9 +201,8 @@ class ClusterRun(SwarmRun):
         """As on one machine: a SITL that exits on any node ends the run, an agent's is reported;
         a node whose task ended before the run did ends it too."""
         self._check_nodes()
-        queue = self._channels.reports
-        while queue.qsize() > 0:
-            report = queue.get()
+        while self._reports.qsize() > 0:
+            report = self._reports.get()
             if report["kind"] == "exit":
                 self._exit(report)
 
@@ -240,12 +240,7 @@ class ClusterRun(SwarmRun):
                 self._client.close()
                 if self._local_cluster is not None:
                     self._local_cluster.close()
-        if self.observer is not None:
-            self.observer.close()
-            self.observer = None
-        if self._socket_dir is not None:
-            shutil.rmtree(self._socket_dir, ignore_errors=True)
-            self._socket_dir = None
+        self._leave()
 
     def _collect(self) -> None:
         from distributed import wait

@@ -12,7 +12,9 @@ import time
 
 import pytest
 
-from swarm_agent.exit_codes import EXIT_CONFIG
+from sim_bridge.cluster.run import check_cluster_options
+from sim_bridge.swarm_config import SwarmOptions
+from swarm_agent.exit_codes import EXIT_CONFIG, EXIT_PROCESS_FAILED
 from tests.conftest import ROOT
 from tests.sim_bridge.test_swarm_run import headon_variant
 
@@ -162,10 +164,40 @@ def test_a_node_stops_its_aircraft_when_the_launcher_dies(cluster, tmp_path):
             launcher.kill()
 
 
-def _node_processes() -> list[str]:
-    """The SITL and agent processes the cluster's nodes started (their files are under swarm-node*)."""
-    found = subprocess.run(["pgrep", "-f", "swarm-node[0-9]"], capture_output=True, text=True).stdout.split()
+def test_a_sitl_that_exits_on_a_node_ends_the_run_naming_its_node(cluster, tmp_path):
+    config = headon_variant(tmp_path, start_m=750.0, duration_s=600.0)
+    launcher = subprocess.Popen([sys.executable, "-m", "sim_bridge.cli", "run", str(config), "--out", str(tmp_path / "r"),
+                                 "--no-progress", "--no-plots", "--backend", "dask", "--scheduler", cluster],
+                                cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        for line in launcher.stderr:
+            if line.startswith("swarm ready"):
+                break
+        (sitl,) = _node_processes("sim_bridge.sitl.cli .*--sysid 2 ")
+        os.kill(int(sitl), signal.SIGKILL)
+        _, err = launcher.communicate(timeout=120)
+        assert launcher.returncode == EXIT_PROCESS_FAILED
+        assert "node 1: sitl-2 exited" in err
+        assert json.loads((tmp_path / "r" / "metrics.json").read_text())["duration_s"] < 600.0
+        assert not _node_processes()
+    finally:
+        if launcher.poll() is None:
+            launcher.kill()
+
+
+def _node_processes(pattern: str = "") -> list[str]:
+    """The SITL and agent processes the cluster's nodes started (their files are under
+    swarm-node*), whose command line also matches ``pattern``."""
+    found = subprocess.run(["pgrep", "-f", f"{pattern}.*swarm-node[0-9]" if pattern else "swarm-node[0-9]"],
+                           capture_output=True, text=True).stdout.split()
     return [pid for pid in found if int(pid) != os.getpid()]
+
+
+def test_what_the_cluster_backend_cannot_do_is_refused_by_option():
+    options = SwarmOptions(out_dir=ROOT, backend="dask", zenoh_router="tcp/127.0.0.1:7447", faults=("kill",), nodes=0)
+    rules = {v.rule for v in check_cluster_options(options, "arduplane")}
+    assert rules == {"cluster_faults", "cluster_autopilot", "cluster_router", "positive"}
+    assert check_cluster_options(SwarmOptions(out_dir=ROOT, backend="dask"), "ours") == []
 
 
 def test_faults_are_refused_on_the_cluster_backend_naming_the_option(tmp_path):
