@@ -11,6 +11,7 @@ Every host's clock must be synchronised (NTP, PTP): the epoch is a Unix time all
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import logging
 import sys
@@ -50,6 +51,9 @@ def check_cluster_options(options, autopilot: str) -> list[Violation]:
         out.append(Violation("cluster_router", "--zenoh-router: the dask backend starts a router on every node itself"))
     if options.nodes is not None and options.nodes < 1:
         out.append(Violation("positive", f"--nodes: must be >= 1, got {options.nodes}"))
+    if importlib.util.find_spec("distributed") is None:
+        out.append(Violation("cluster_extra", "--backend dask: needs Dask's distributed (pip install "
+                                              "'swarm-adapter[cluster]')"))
     return out
 
 
@@ -125,7 +129,10 @@ class ClusterRun(SwarmRun):
             self._local_cluster = LocalCluster(n_workers=self.options.nodes or 2, threads_per_worker=1, processes=True,
                                                host="127.0.0.1", dashboard_address=None)
             return Client(self._local_cluster)
-        return Client(self.options.scheduler, timeout=self.options.ready_timeout_s)
+        try:
+            return Client(self.options.scheduler, timeout=self.options.ready_timeout_s)
+        except (OSError, ValueError) as exc:  # unreachable, or not an address
+            raise ProcessFailed(f"--scheduler {self.options.scheduler}: cannot reach the Dask scheduler: {exc}") from None
 
     def _choose_workers(self) -> list[str]:
         """``--nodes`` workers (default: every worker the scheduler has), by address; never more

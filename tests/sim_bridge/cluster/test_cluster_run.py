@@ -206,6 +206,13 @@ def test_faults_are_refused_on_the_cluster_backend_naming_the_option(tmp_path):
     assert proc.returncode == EXIT_CONFIG and "--fault" in proc.stderr and not (tmp_path / "r").exists()
 
 
+def test_a_scheduler_that_cannot_be_reached_is_a_clear_error(tmp_path):
+    config = headon_variant(tmp_path, start_m=750.0, duration_s=30.0)
+    proc = _run(config, tmp_path / "r", "--backend", "dask", "--scheduler", "tcp://127.0.0.1:9", "--ready-timeout", "3")
+    assert proc.returncode == EXIT_PROCESS_FAILED
+    assert "--scheduler tcp://127.0.0.1:9: cannot reach the Dask scheduler" in proc.stderr and "Traceback" not in proc.stderr
+
+
 def test_cluster_options_are_refused_on_the_local_backend(tmp_path):
     config = headon_variant(tmp_path, start_m=750.0, duration_s=30.0)
     proc = _run(config, tmp_path / "r", "--nodes", "2")
