@@ -37,6 +37,7 @@ log = logging.getLogger(__name__)
 
 BACKENDS = ("local", "dask")
 HEARTBEAT_S = 2.0  # the launcher's heartbeat period; a node stops after NodePlan.launcher_silence_s without one
+POLL_S = 0.1  # how often the launcher looks for the nodes' reports while they start
 RESULT_TIMEOUT_S = 120.0  # wall seconds for the nodes to stop and return their logs
 
 
@@ -168,20 +169,19 @@ class ClusterRun(SwarmRun):
     def _await(self, kind: str) -> list[dict]:
         """One report of ``kind`` from every node (exits that come first are kept for
         check_children); a node whose task failed, or silence past the ready timeout, ends the run."""
-        from distributed import TimeoutError as DaskTimeout
-
         got: dict[int, dict] = {}
         deadline = time.monotonic() + self.options.ready_timeout_s
         while len(got) < len(self._futures):
             self._check_nodes()
-            try:
-                report = self._reports.get(timeout=0.5)
-            except (TimeoutError, DaskTimeout):
+            # polled, not a get with a timeout: the scheduler logs every get that times out as an error
+            if self._reports.qsize() == 0:
                 if time.monotonic() > deadline:
                     waiting = sorted(set(range(len(self._futures))) - set(got))
                     raise ProcessFailed(f"node(s) {waiting} sent no {kind!r} report within "
-                                        f"{self.options.ready_timeout_s:g} s") from None
+                                        f"{self.options.ready_timeout_s:g} s")
+                time.sleep(POLL_S)
                 continue
+            report = self._reports.get()
             if report["kind"] == "exit":
                 self._exit(report)
             elif report["kind"] == kind:
