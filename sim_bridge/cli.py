@@ -237,19 +237,21 @@ def cmd_design(args) -> int:
     from swarm_agent.core.margins import Conditions, check_margins, margins
     from swarm_agent.core.params import ControlGains
 
+    conditions = None
+    if args.control_rate is not None:
+        conditions = Conditions(1.0 / args.control_rate, args.turn_response, 0.0, args.peer_age)
     try:
         aircraft = [AircraftLimits.parse(spec) for spec in args.aircraft]
         design = design_swarm(
             aircraft, comm_range_m=args.range, safe_distance_m=args.safe_distance,
-            heading_gain_fraction=args.heading_gain_fraction, wind_m_s=args.wind,
+            heading_gain_fraction=args.heading_gain_fraction, wind_m_s=args.wind, margin_conditions=conditions,
         )
     except DesignError as exc:
         print(f"design impossible: {exc}", file=sys.stderr)
         return EXIT_CONFIG
     print(design.report())
     if args.control_rate is not None:
-        found = margins(design.geometry, ControlGains.of(list(design.vehicle_types.values())),
-                        Conditions(1.0 / args.control_rate, args.turn_response, 0.0, args.peer_age))
+        found = margins(design.geometry, ControlGains.of(list(design.vehicle_types.values())), conditions)
         print(f"Margins at {args.control_rate:g} Hz, a {args.turn_response:g} s turn response and peer states up to "
               f"{args.peer_age:g} s old ([margins] apply = true; docs/controller.md §10):")
         print("\n".join(found.report(design.geometry)))
@@ -350,7 +352,8 @@ def build_parser() -> argparse.ArgumentParser:
     design.add_argument("--wind", type=float, default=0.0, metavar="M_S",
                         help="design for a steady wind of this speed (docs/controller.md, \"In wind\"; default 0)")
     design.add_argument("--control-rate", type=float, metavar="HZ",
-                        help="report the margins (docs/controller.md §10) of an agent at this rate")
+                        help="report the margins (docs/controller.md §10) of an agent at this rate; without --range, "
+                             "the range is the smallest that leaves them a band")
     design.add_argument("--turn-response", type=float, default=0.58, metavar="S",
                         help="with --control-rate: the autopilot's roll dead time plus lag (default 0.58, ArduPlane's)")
     design.add_argument("--peer-age", type=float, default=0.5, metavar="S",

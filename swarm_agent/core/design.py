@@ -5,12 +5,17 @@ radio range and the separation to keep. The turn-rate limit is the coordinated-t
 the bank limit, omega-bar = g tan(bank) / V. Then:
 
 * ``k = f * omega-bar`` and ``r_phi`` the smallest radius with eq. 18 satisfied:
-  ``k + 3 (1 + pi)(v + v_d) / r_phi <= omega-bar``, so omega is never saturated;
+  ``k + 3 (1 + pi)(v + v_d) / r_phi <= omega-bar``, so omega is never saturated; for a loop
+  that acts ``T + tau + d`` late (the conditions of the margins), also ``k (T + tau + d) < 1/e``
+  and ``2 (T + tau + d)(v + v_a) / r_phi <= e* / 2``, ``cos e* = v_a / v`` (docs/controller.md
+  section 10), so that the margins bound the distance to the auxiliary;
 * ``r_B = r_phi``, the bound Theorem 4.1 proves for the vehicle-auxiliary distance;
 * ``kappa^o = 0.5 (v - v_d)``, ``kappa^alpha = 0.4 (v - v_d)``: eqs. 9 and 12 with 10 % of the
   speed margin kept back for wind and model error; ``gamma = (v_d + kappa^o) / 2``;
 * ``r^alpha = r + 2 max r_B``, ``R^alpha = R - 2 max r_B`` (Theorem 5.1), ``h^alpha`` midway.
-  Without a given range, R is the smallest that leaves ``R^alpha - r^alpha = 0.2 r^alpha``.
+  Without a given range, R is the smallest that leaves ``R^alpha - r^alpha = 0.2 r^alpha``; with
+  the conditions of a run given (``core.margins.Conditions``), the smallest that leaves that band
+  between the inflated ``r^alpha'`` and ``R^alpha'`` (docs/controller.md section 10).
 
 Designed for a steady wind ``w`` (``core/wind.py``), the ground speed is taken on its
 unfavourable side: omega-bar and eq. 18 at ``V + w``, the speed margin ``V - w - v_d``.
@@ -184,7 +189,10 @@ def _round_up(x: float, step: float = 0.1) -> float:
     return math.ceil(x / step - 1e-9) * step
 
 
-def design_vehicle(a: AircraftLimits, heading_gain_fraction: float = 0.2, wind_m_s: float = 0.0) -> VehicleParams:
+def design_vehicle(a: AircraftLimits, heading_gain_fraction: float = 0.2, wind_m_s: float = 0.0,
+                   late_s: float = 0.0) -> VehicleParams:
+    """``late_s``: how late the heading loop acts (T + tau + d); k is kept to at most 0.99 / (e late_s),
+    inside the bound's condition (``margins.check_margins``, ``margin_heading_loop``)."""
     if not 0 < heading_gain_fraction < 1:
         raise DesignError(f"heading gain fraction must be in (0, 1), got {heading_gain_fraction}")
     if not (math.isfinite(wind_m_s) and wind_m_s >= 0):
@@ -198,9 +206,17 @@ def design_vehicle(a: AircraftLimits, heading_gain_fraction: float = 0.2, wind_m
     fastest = v + wind_m_s
     w_bar = float(max_turn_rate_for_bank_limit(math.radians(a.bank_limit_deg), fastest, a.turn_efficiency))
     k = heading_gain_fraction * w_bar
+    if late_s > 0:
+        k = min(k, _R_PHI_MARGIN ** -1 * math.exp(-1.0) / late_s)
     r_phi = _round_up(_R_PHI_MARGIN * 3.0 * (1.0 + math.pi) * (fastest + vd) / (w_bar - k))
     spare = v - wind_m_s - vd
     kappa_o = 0.5 * spare
+    if late_s > 0:
+        # the heading error a late loop holds, 2 late (v + v_a) / r_phi, at most half of e*: the
+        # aircraft still closes on its auxiliary (margins.held_error_rad, margin_heading)
+        v_a = vd + 0.9 * spare
+        e_star = math.acos(v_a / fastest)
+        r_phi = max(r_phi, _round_up(_R_PHI_MARGIN * 4.0 * late_s * (fastest + v_a) / e_star))
     return VehicleParams(
         speed_m_s=v,
         turn_rate_limit_rad_s=w_bar,
@@ -214,6 +230,21 @@ def design_vehicle(a: AircraftLimits, heading_gain_fraction: float = 0.2, wind_m
     )
 
 
+def _range_for_margins(types: dict[str, VehicleParams], safe_distance_m: float, max_r_b: float, conditions) -> float:
+    """The smallest R (to the metre) whose inflated band R^alpha' - r^alpha' is 0.2 r^alpha':
+    R^alpha' - r^alpha' = R - (r + 4 max r_B' + aux_step + 2 peer_age) (``margins.needed_range_m``)."""
+    from swarm_agent.core.margins import check_margins, margins, needed_range_m
+    from swarm_agent.core.params import ControlGains
+
+    provisional = SwarmGeometry.with_defaults(safe_distance_m + 10.0 * max_r_b, safe_distance_m, max_r_b)
+    m = margins(provisional, ControlGains.of(list(types.values())), conditions)
+    unbounded = [p for p in check_margins(m) if p.rule != "margin_room"]
+    if unbounded:
+        raise DesignError("; ".join(map(str, unbounded)))
+    r_alpha = safe_distance_m + 2.0 * max(m.r_b_m) + m.terms_m["aux_step"] + m.terms_m["peer_age"]
+    return _round_up(needed_range_m(m, safe_distance_m) + _AUX_BAND_FRACTION * r_alpha, 1.0)
+
+
 def design_swarm(
     aircraft: list[AircraftLimits],
     *,
@@ -221,8 +252,11 @@ def design_swarm(
     comm_range_m: float | None = None,
     heading_gain_fraction: float = 0.2,
     wind_m_s: float = 0.0,
+    margin_conditions=None,
 ) -> SwarmDesign:
-    """Propose a parameter set, or raise DesignError naming the limit that makes it impossible."""
+    """Propose a parameter set, or raise DesignError naming the limit that makes it impossible.
+    ``margin_conditions`` (``core.margins.Conditions``): without a range, choose R so that the
+    margins for those conditions leave a band."""
     if not aircraft:
         raise DesignError("no aircraft given")
     names = [a.name for a in aircraft]
@@ -230,11 +264,15 @@ def design_swarm(
         raise DesignError(f"aircraft names must be unique, got {names}")
     if not (math.isfinite(safe_distance_m) and safe_distance_m > 0):
         raise DesignError(f"safe distance r must be > 0 m, got {safe_distance_m}")
-    types = {a.name: design_vehicle(a, heading_gain_fraction, wind_m_s) for a in aircraft}
+    late_s = 0.0 if margin_conditions is None else (
+        margin_conditions.control_period_s + margin_conditions.turn_lag_s + margin_conditions.turn_delay_s)
+    types = {a.name: design_vehicle(a, heading_gain_fraction, wind_m_s, late_s) for a in aircraft}
     widest = max(types, key=lambda n: types[n].r_b_m)
     max_r_b = types[widest].r_b_m
     r_alpha = safe_distance_m + 2 * max_r_b
-    if comm_range_m is None:
+    if comm_range_m is None and margin_conditions is not None:
+        comm_range_m = _range_for_margins(types, safe_distance_m, max_r_b, margin_conditions)
+    elif comm_range_m is None:
         comm_range_m = _round_up(r_alpha * (1 + _AUX_BAND_FRACTION) + 2 * max_r_b, 1.0)
     elif not comm_range_m - safe_distance_m > 4 * max_r_b:
         a = next(x for x in aircraft if x.name == widest)

@@ -58,6 +58,14 @@ def _assert_same_flight(reference, compiled):
         np.testing.assert_array_equal(getattr(compiled.tally, name), getattr(reference.tally, name), err_msg=name)
 
 
+# Table I's types with auxiliaries slower than their aircraft and a heading gain the lag allows
+# (docs/controller.md section 10), in a range that leaves the margins a band
+WITH_MARGIN_ROOM = ["swarm.comm_range_m=150.0", "swarm.R_alpha_m=120.0", "swarm.h_alpha_m=90.0",
+                    "vehicle_types.slow.kappa_alpha_m_s=0.05", "vehicle_types.slow.k_heading_rad_s=0.9",
+                    "vehicle_types.fast.kappa_alpha_m_s=0.03", "vehicle_types.fast.kappa_o_m_s=0.03",
+                    "vehicle_types.fast.k_heading_rad_s=0.9"]
+
+
 def _paper8(law: str = "eq23"):
     return replace(load_scenario(CONFIG / "paper8.toml"), law=law)
 
@@ -83,7 +91,8 @@ def test_the_samples_flown_compiled_are_the_numpy_engines():
 
 def test_a_lagging_turn_with_margins_applied_is_flown_compiled_as_in_numpy():
     model = BatchModel(turn_lag_s=0.3, substeps=3)
-    engines = _both([_paper8()], [RadioParams()], 0.02, model, MarginSettings(apply=True))
+    wide = load_scenario(CONFIG / "paper8.toml", WITH_MARGIN_ROOM)
+    engines = _both([wide], [RadioParams()], 0.02, model, MarginSettings(apply=True))
     assert kernel.covers(engines[1])
     _fly_both(engines, 5000)
     _assert_same_flight(*engines)

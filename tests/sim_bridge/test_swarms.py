@@ -133,7 +133,11 @@ def test_a_bad_batch_table_names_the_field(field, value):
 
 def test_with_margins_applied_the_controller_flies_the_inflated_radii_and_is_judged_by_them():
     from swarm_agent.core.margins import Conditions, MarginSettings, margins
-    headon = load_scenario(CONFIG / "headon2.toml")
+    # Table I's slow type with an auxiliary slower than its aircraft and a heading gain the lag
+    # allows (docs/controller.md section 10), in a range that leaves the margins a band
+    headon = load_scenario(CONFIG / "headon2.toml", [
+        "swarm.comm_range_m=150.0", "swarm.R_alpha_m=120.0", "swarm.h_alpha_m=90.0",
+        "vehicle_types.slow.kappa_alpha_m_s=0.05", "vehicle_types.slow.k_heading_rad_s=0.9"])
     radio = RadioParams(latency_s=0.1, loss_probability=0.2)
     swarm = Swarms([headon], [radio], 0.05, BatchModel(turn_lag_s=0.3), MarginSettings(apply=True, lost_states=2))
     expected = margins(headon.geometry, headon.gains(), Conditions(0.05, 0.3, 0.0, 0.1 + 3 * 0.05))

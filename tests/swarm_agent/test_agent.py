@@ -894,12 +894,15 @@ def _with_margins(scenario, **margins):
 
 
 def test_with_margins_applied_the_agent_flies_the_radii_inflated_for_its_period_turn_and_peer_age():
-    settings = AgentSettings.from_dict(SCENARIO.sections["agent"])
-    expected = margins(SCENARIO.geometry, SCENARIO.gains(),
+    # the margins need a longer range than the scenario's (docs/controller.md section 10)
+    wide = load_scenario(CONFIG / "sitl_headon.toml", ["swarm.comm_range_m=4000.0", "swarm.R_alpha_m=3300.0",
+                                                       "swarm.h_alpha_m=2000.0"])
+    settings = AgentSettings.from_dict(wide.sections["agent"])
+    expected = margins(wide.geometry, wide.gains(),
                        Conditions(1 / settings.control_rate_hz, settings.turn_response_s, 0.0, settings.peer_stale_after_s))
-    geometry = control_geometry(_with_margins(SCENARIO), settings)
-    assert geometry == expected.geometry and geometry.r_alpha_m > SCENARIO.geometry.r_alpha_m
-    assert control_geometry(SCENARIO, settings) == SCENARIO.geometry
+    geometry = control_geometry(_with_margins(wide), settings)
+    assert geometry == expected.geometry and geometry.r_alpha_m > wide.geometry.r_alpha_m
+    assert control_geometry(wide, settings) == wide.geometry
 
 
 def test_margins_that_leave_no_band_stop_the_agent_before_it_flies():
