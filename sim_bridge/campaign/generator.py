@@ -19,6 +19,9 @@ no later than ``meet_fraction_max`` of the duration:
 Where the drawn placement still starts two auxiliaries within r^alpha (converging, random
 waypoints), T is stretched by 25 % and the encounter drawn again, up to ``MAX_TRIES`` times.
 
+With ``[margins] apply`` the radii are those flown, r^alpha' and r_B' (``core.margins``): the
+auxiliaries start outside the inflated r^alpha', Theorem 5.1's premise for the radii flown.
+
 With ``silent_probability`` an encounter has, with that chance, one aircraft whose agent falls
 silent at a time within [T/2, T], as the tracks close (``[silence]``, ``sim_bridge.silence``).
 """
@@ -26,7 +29,7 @@ silent at a time within [T/2, T], as the tracks close (``[silence]``, ``sim_brid
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -34,6 +37,7 @@ import numpy as np
 from sim_bridge.campaign.spec import CampaignSpec
 from swarm_agent.config.errors import ConfigError, Violation
 from swarm_agent.config.scenario import Scenario, initial_state, scenario_from_dict
+from swarm_agent.core.params import check_initial_aux
 
 CLEARANCE = 1.1
 MAX_TRIES = 8
@@ -61,8 +65,9 @@ def draw_encounter(spec: CampaignSpec, seed: int, index: int) -> Encounter:
     types = [str(t) for t in rng.choice(spec.types, size=n)]
     speeds = np.array([spec.vehicle_types[t].desired_speed_m_s for t in types]) * rng.uniform(e.speed_fraction_min, 1.0, n)
     radio_seed = int(rng.integers(0, 2**31))
-    clearance = CLEARANCE * (spec.geometry.r_alpha_m + 2.0 * spec.max_r_b_m)
-    meet_s = _meet_time_s(geometry, n, speeds, clearance, spec.max_r_b_m)
+    r_alpha, max_r_b = _flown_radii(spec)
+    clearance = CLEARANCE * (r_alpha + 2.0 * max_r_b)
+    meet_s = _meet_time_s(geometry, n, speeds, clearance, max_r_b)
     latest = e.meet_fraction_max * spec.campaign.duration_s
     for _ in range(MAX_TRIES):
         if meet_s > latest:
@@ -71,10 +76,14 @@ def draw_encounter(spec: CampaignSpec, seed: int, index: int) -> Encounter:
         raw = _scenario_tables(spec, index, geometry, types, tracks, radio_seed, seed)
         scenario = scenario_from_dict(raw, raw["scenario"]["name"])
         try:
-            initial_state(scenario)
+            state = initial_state(scenario)
         except ConfigError as exc:
             if any(v.rule != "initial_aux_separation" for v in exc.violations):
                 raise
+            meet_s *= _STRETCH
+            continue
+        if r_alpha > spec.geometry.r_alpha_m and check_initial_aux(scenario.ids, state.aux_position_m,
+                                                                   replace(spec.geometry, r_alpha_m=r_alpha)):
             meet_s *= _STRETCH
             continue
         if e.silent_probability and rng.uniform() < e.silent_probability:
@@ -85,6 +94,22 @@ def draw_encounter(spec: CampaignSpec, seed: int, index: int) -> Encounter:
         f"encounter {index} ({geometry}, {n} aircraft) needs its tracks to meet at {meet_s:.0f} s to start them apart, "
         f"later than encounters.meet_fraction_max x campaign.duration_s = {latest:.0f} s: a longer duration, fewer "
         "aircraft or a smaller r_B would make it possible"))], "campaign spec")
+
+
+def _flown_radii(spec: CampaignSpec) -> tuple[float, float]:
+    """(r^alpha, max r_B) the controller flies: the spec's, or with ``[margins] apply`` the inflated
+    ones (those that leave no band are refused where the encounter is flown, ``Swarms``)."""
+    if not spec.margins.apply:
+        return spec.geometry.r_alpha_m, spec.max_r_b_m
+    from sim_bridge.swarms import batch_conditions
+    from swarm_agent.core.margins import check_margins, margins
+    from swarm_agent.core.params import ControlGains
+
+    found = margins(spec.geometry, ControlGains.of(list(spec.vehicle_types.values())),
+                    batch_conditions(spec.step_s, spec.batch, spec.radio, spec.margins))
+    if check_margins(found):
+        return spec.geometry.r_alpha_m, spec.max_r_b_m
+    return found.geometry.r_alpha_m, max(found.r_b_m)
 
 
 def _meet_time_s(geometry: str, n: int, speeds: np.ndarray, clearance: float, max_r_b: float) -> float:

@@ -45,32 +45,38 @@ def test_a_turn_that_lags_far_behind_its_command_takes_aircraft_beyond_r_b_and_i
 
 
 def _bot_spec(overrides: list[str]):
-    """A vehicle designed to meet eq. 18 (swarm-sim design --aircraft bot:speed=2,bank=45
-    --safe-distance 4 --range 80), so that Theorem 4.1's premise holds and only what the margins
-    cover can take an aircraft beyond r_B."""
+    """A vehicle designed for the margins of a 20 Hz loop, a 0.6 s turn response and peer states up
+    to 0.65 s old (swarm-sim design --aircraft bot:speed=2,bank=15 --safe-distance 10 --control-rate 20
+    --turn-response 0.6 --peer-age 0.65): it meets eq. 18 and the margins' conditions, and its range
+    leaves the inflated radii a band."""
     import tomllib
     from dataclasses import asdict
 
     from sim_bridge.campaign.spec import spec_from_dict
+    from swarm_agent.config.scenario import apply_overrides
     from swarm_agent.core.design import AircraftLimits, design_swarm
-    design = design_swarm([AircraftLimits("bot", 2.0, 45.0)], safe_distance_m=4.0, comm_range_m=80.0)
+    from swarm_agent.core.margins import Conditions
+    design = design_swarm([AircraftLimits("bot", 2.0, 15.0)], safe_distance_m=10.0,
+                          margin_conditions=Conditions(0.05, 0.6, 0.0, 0.65))
     raw = tomllib.loads(SPEC.read_text())
     raw["swarm"] = asdict(design.geometry)
     raw["vehicle_types"] = {"bot": asdict(design.vehicle_types["bot"])}
-    raw["encounters"].update(types=["bot"], aircraft_min=6, geometries=["crossing", "converging"])
-    from swarm_agent.config.scenario import apply_overrides
+    raw["campaign"]["duration_s"] = 1800.0  # the starts are r^alpha' + 2 r_B' apart: they meet late
+    raw["encounters"].update(types=["bot"], aircraft_min=4, aircraft_max=6, geometries=["crossing", "converging"])
     apply_overrides(raw, overrides)
     return spec_from_dict(raw)
 
 
-def test_with_margins_a_designed_vehicle_with_a_slow_turn_and_a_late_lossy_radio_keeps_separation():
-    degraded = ["campaign.duration_s=300", "batch.turn_lag_s=0.3", "batch.turn_delay_s=0.3",
-                "radio.latency_s=0.3", "radio.loss_probability=0.3"]
-    without = fly_chunk(_bot_spec(degraded), 0, range(8))
-    with_margins = fly_chunk(_bot_spec([*degraded, "margins.apply=true"]), 0, range(8))
-    assert max(o.max_aux_offset_ratio for o in without) > 1.0 + 1e-9  # beyond r_B: outside the paper's model
-    assert all(o.separation_loss_steps == 0 and o.aux_violation_steps == 0 for o in with_margins)
-    assert max(o.max_aux_offset_ratio for o in with_margins) < max(o.max_aux_offset_ratio for o in without)
+@pytest.mark.parametrize("degraded", [
+    ["batch.turn_lag_s=0.3", "batch.turn_delay_s=0.3"],
+    ["radio.latency_s=0.5", "radio.loss_probability=0.5"],
+    ["batch.turn_lag_s=0.3", "batch.turn_delay_s=0.3", "radio.latency_s=0.3", "radio.loss_probability=0.3"],
+], ids=["slow_turn", "late_lossy_radio", "both"])
+def test_with_margins_a_designed_vehicle_with_a_slow_turn_or_a_late_lossy_radio_stays_within_every_bound(degraded):
+    outcomes = fly_chunk(_bot_spec([*degraded, "margins.apply=true"]), 0, range(2))
+    assert all(o.excursions == 0 and o.max_aux_offset_ratio <= 1.0 for o in outcomes)  # within r_B'
+    assert all(o.separation_loss_steps == 0 and o.aux_violation_steps == 0 for o in outcomes)
+    assert all(o.min_separation_m is not None for o in outcomes)  # they did meet
 
 
 def test_within_the_speed_budget_every_crossing_is_back_on_track_sooner_than_with_eq23():
