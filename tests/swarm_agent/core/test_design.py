@@ -96,3 +96,26 @@ def test_design_reports_the_margins_of_an_agent_at_its_rate(capsys):
     assert all(term in out for term in ("control_period", "turn_response", "aux_step", "peer_age"))
     # (22 + 20.9) m/s x 0.58 s
     assert "turn_response      24.8820 m" in out
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.floats(1.0, 30.0), st.floats(10.0, 60.0), st.floats(0.02, 0.2), st.floats(0.0, 1.0), st.floats(0.0, 1.0))
+def test_designed_for_the_margins_of_a_late_loop_a_vehicle_has_a_bound_and_a_band(v, bank, period, turn, age):
+    from swarm_agent.core.margins import Conditions, check_margins, margins
+    from swarm_agent.core.params import ControlGains
+    c = Conditions(period, turn, 0.0, age)
+    design = design_swarm([AircraftLimits("a", v, bank)], safe_distance_m=10.0, margin_conditions=c)
+    m = margins(design.geometry, ControlGains.of(list(design.vehicle_types.values())), c)
+    assert check_margins(m) == []  # k (T + tau + d) <= 1/e, e_h < e*, and the band is open
+    g = m.geometry
+    assert g.R_alpha_m - g.r_alpha_m >= 0.2 * g.r_alpha_m - 1e-6
+
+
+def test_design_with_margins_chooses_the_range_the_inflated_band_needs(capsys):
+    assert main(["design", "--aircraft", "bot:speed=2,bank=15", "--safe-distance", "10", "--control-rate", "20",
+                 "--turn-response", "0.6", "--peer-age", "0.65"]) == 0
+    out = capsys.readouterr().out
+    assert "heading_recovery" in out and "R = 424.0 m" in out and "r_phi = r_B = 52.0 m" in out
+    assert main(["design", "--aircraft", "bot:speed=2,bank=15", "--safe-distance", "10", "--range", "250",
+                 "--control-rate", "20", "--turn-response", "0.6", "--peer-age", "0.65"]) == 2
+    assert "margin_room" in capsys.readouterr().err
