@@ -8,9 +8,11 @@ r^alpha flown):
   (``margin_heading``): no bound exists for a loop that acts late;
 * a vehicle from ``swarm-sim design --aircraft bot:speed=2,bank=15 --safe-distance 10
   --control-rate 20 --turn-response 0.6 --peer-age 0.65``, in dense crossings (6-8 aircraft,
-  crossing and converging) of 2,500 s, with its 0.6 s turn response or the paper's instant one.
+  crossing and converging) of 2,500 s, with its 0.6 s turn response or the paper's instant one;
+* ``eq18``: the same aircraft designed by eq. 18 alone (``--range 400``, without ``--control-rate``:
+  r_phi = r_B = 43 m, the range long enough for the margins' band), in the same crossings.
 
-    python -m benchmarks.campaign_margins [--encounters N] [--vehicles table_i,designed] [--workers W] [--out DIR]
+    python -m benchmarks.campaign_margins [--encounters N] [--vehicles table_i,designed,eq18] [--workers W] [--out DIR]
 """
 
 from __future__ import annotations
@@ -30,15 +32,21 @@ ROOT = Path(__file__).resolve().parent.parent
 SPEC = ROOT / "config" / "campaign" / "paper_types.toml"
 RADIOS = ((0.0, 0.0), (0.1, 0.0), (0.5, 0.0), (0.0, 0.5), (0.5, 0.5))  # latency s, loss
 TURNS = {"table_i": ((0.0, 0.0), (0.05, 0.05)),  # lag, dead time: the paper's, a small vehicle's
-         "designed": ((0.0, 0.0), (0.3, 0.3))}  # the paper's, the one designed for
+         "designed": ((0.0, 0.0), (0.3, 0.3)),  # the paper's, the one designed for
+         "eq18": ((0.0, 0.0), (0.3, 0.3))}
 
 
-def designed_spec(overrides: list[str]):
-    """The designed vehicle's campaign: paper_types.toml's tables with its vehicle and radii."""
+def designed_spec(overrides: list[str], for_margins: bool = True):
+    """The designed vehicle's campaign: paper_types.toml's tables with its vehicle and radii;
+    designed for the margins of a 20 Hz loop, a 0.6 s turn response and 0.65 s old peer states,
+    or by eq. 18 alone at R = 400 m."""
     from swarm_agent.core.design import AircraftLimits, design_swarm
     from swarm_agent.core.margins import Conditions
-    design = design_swarm([AircraftLimits("bot", 2.0, 15.0)], safe_distance_m=10.0,
-                          margin_conditions=Conditions(0.05, 0.6, 0.0, 0.65))
+    if for_margins:
+        design = design_swarm([AircraftLimits("bot", 2.0, 15.0)], safe_distance_m=10.0,
+                              margin_conditions=Conditions(0.05, 0.6, 0.0, 0.65))
+    else:
+        design = design_swarm([AircraftLimits("bot", 2.0, 15.0)], safe_distance_m=10.0, comm_range_m=400.0)
     raw = tomllib.loads(SPEC.read_text())
     raw["swarm"] = asdict(design.geometry)
     raw["vehicle_types"] = {"bot": asdict(design.vehicle_types["bot"])}
@@ -51,7 +59,7 @@ def designed_spec(overrides: list[str]):
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--encounters", type=int, default=1000)
-    p.add_argument("--vehicles", default="table_i,designed")
+    p.add_argument("--vehicles", default="table_i,designed,eq18")
     p.add_argument("--workers", type=int, default=0, help="worker processes (0: one per core)")
     p.add_argument("--out", type=Path, default=None)
     args = p.parse_args(argv)
@@ -65,7 +73,7 @@ def main(argv: list[str] | None = None) -> int:
                 for apply in (False, True):
                     overrides = [f"radio.latency_s={latency}", f"radio.loss_probability={loss}", f"batch.turn_lag_s={lag}",
                                  f"batch.turn_delay_s={delay}", f"margins.apply={'true' if apply else 'false'}"]
-                    spec = load_spec(SPEC, overrides) if vehicle == "table_i" else designed_spec(overrides)
+                    spec = load_spec(SPEC, overrides) if vehicle == "table_i" else designed_spec(overrides, vehicle == "designed")
                     name = f"{vehicle}-lat{latency:g}-loss{loss:g}-lag{lag:g}-{'on' if apply else 'off'}"
                     row = f"| {vehicle} | {1e3 * latency:.0f} | {loss:g} | {lag + delay:g} | {'on' if apply else 'off'}"
                     try:
