@@ -13,7 +13,8 @@ kappa_alpha``, the bound on an auxiliary's speed (eqs. 9, 12, 23), and ``v`` the
   with any heading error ``|e| <= pi``, not the ``e = 0`` Theorem 4.1 assumes. Outside ``r_phi``
   eq. 14 (unsaturated, eq. 18) gives ``e' = -k e / (1 + |e|)`` and ``D' <= v_a - v cos e``, so
   ``D`` grows by at most ``G = int_{e*}^{pi} (v_a - v cos e)(1 + e) / (k e) de`` with
-  ``cos e* = v_a / v`` (``heading_recovery_m``);
+  ``cos e* = v_a / v`` (``heading_recovery_m``); a loop that acts ``T + tau + d`` late may hold
+  ``e_h`` more (``held_error_rad``), which ``G`` then includes;
 * ``control_period`` ``(v + v_a) T`` and ``turn_response`` ``(v + v_a)(tau + d)``: for that long
   an aircraft and its auxiliary may move apart at their speeds' sum before the heading law
   acts on it, so each aircraft is kept within ``r_B' = max(r_B, r_phi + G) + both`` of its
@@ -29,17 +30,16 @@ heard); ``h^alpha`` stays where it is, or midway if the band moved past it.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
+
+import numpy as np
 
 from swarm_agent.config.errors import Violation, settings_from_dict
 from swarm_agent.core.params import ControlGains, SwarmGeometry
 
-import math
-
-import numpy as np
-
 TERMS = ("heading_recovery", "control_period", "turn_response", "aux_step", "peer_age")
-_QUADRATURE_POINTS = 4096  # midpoint rule on [e*, pi]: the integrand is smooth there, error ~1e-7 of G
+_QUADRATURE_POINTS = 4096  # midpoint rule on [e* - e_h, pi], where the integrand is smooth
 
 
 @dataclass(frozen=True)
@@ -128,8 +128,8 @@ def margins(geometry: SwarmGeometry, gains: ControlGains, c: Conditions) -> Marg
     h_alpha = geometry.h_alpha_m if r_alpha < geometry.h_alpha_m < big_alpha else 0.5 * (r_alpha + big_alpha)
     inflated = replace(geometry, r_alpha_m=r_alpha, R_alpha_m=big_alpha, h_alpha_m=h_alpha)
     loop = gains.k_heading_rad_s * late_s
-    return Margins(terms, tuple(float(x) for x in r_b), inflated, float(loop.max()), float((held - np.arccos(
-        np.clip(v_a / v, -1.0, 1.0))).max()))
+    excess = np.where(held > 0.0, held - np.arccos(np.clip(v_a / v, -1.0, 1.0)), -np.inf)
+    return Margins(terms, tuple(float(x) for x in r_b), inflated, float(loop.max()), float(excess.max()))
 
 
 def check_margins(m: Margins) -> list[Violation]:
