@@ -72,6 +72,10 @@ def test_an_auxiliary_as_fast_as_its_aircraft_with_a_late_loop_has_no_bound():
     m = margins(PAPER8.geometry, PAPER8.gains(), Conditions(0.05))
     assert math.isinf(m.terms_m["heading_recovery"])
     assert "margin_heading" in [p.rule for p in check_margins(m)]
+    # with the paper's instant loop no error is held and G is finite (the integrand vanishes as e^2)
+    ideal = margins(PAPER8.geometry, PAPER8.gains(), Conditions(0.0))
+    assert math.isfinite(ideal.terms_m["heading_recovery"])
+    assert "margin_heading" not in [p.rule for p in check_margins(ideal)]
 
 
 def test_a_loop_acting_later_than_1_over_e_k_has_no_bound():
