@@ -100,3 +100,20 @@ def test_the_last_time_two_desired_points_were_within_h_alpha_is_recorded():
              if np.hypot(*np.subtract(*tracks.evaluate(t)[0])) <= spec.geometry.h_alpha_m]
     (outcome,) = fly_encounters(spec, [encounter])
     assert close and outcome.tracks_close_s == pytest.approx(close[-1])
+
+
+def test_table_i_types_refuse_the_margins_where_their_auxiliaries_are_as_fast_as_they_are():
+    from swarm_agent.config.errors import ConfigError
+
+    spec = load_spec(SPEC, ["margins.apply=true"])
+    with pytest.raises(ConfigError) as refused:
+        fly_encounters(spec, [draw_encounter(spec, 0, 0)])
+    assert "margin_heading" in {v.rule for v in refused.value.violations}
+
+
+def test_the_shipped_margins_spec_keeps_every_inflated_bound_on_table_i_types():
+    spec = load_spec(CONFIG / "campaign" / "paper_types_margins.toml")
+    assert spec.margins.apply
+    outcomes = fly_chunk(spec, 0, range(24))
+    assert not any(o.separation_loss_steps or o.aux_violation_steps or o.excursions for o in outcomes)
+    assert max(o.max_aux_offset_ratio for o in outcomes) < 1.0
