@@ -21,6 +21,10 @@ from swarm_agent.core.frames import wrap_pi, wrapped_pi
 from swarm_agent.core.params import ControlGains, SwarmGeometry
 
 TRACKING_LAWS = ("eq23", "eq9", "budget")
+# The budget law's rotation turns the other way round the threats where the candidate and the
+# desired point both lead that way by more than this sine, 30 degrees off the threats' gradient
+# (docs/controller.md section 11).
+OTHER_WAY_SIN = 0.5
 
 # Inside the avoidance radius the printed formula gives A = 0 and no gradient, which would
 # switch repulsion off exactly where it is needed most. The auxiliaries never get there
@@ -111,18 +115,28 @@ def tracking_candidate(target_x, target_y, desired_x, desired_y, desired_vx, des
     return desired_vx - kappa_o * ex, desired_vy - kappa_o * ey
 
 
-def rotated_tracking(track_x, track_y, cx, cy, gamma, law):
+def rotated_tracking(track_x, track_y, cx, cy, gamma, law, toward_x, toward_y):
     """u^o of eq. 23 and whether its rotation is active: gamma [-c_2, c_1] / |c| where the
-    candidate closes on a threat (c . candidate >= 0), the tracking candidate elsewhere; with
-    ``law = "budget"`` the rotation moves at the candidate's own component along it where that
-    is faster than gamma."""
+    candidate closes on a threat (c . candidate >= 0), the tracking candidate elsewhere.
+
+    With ``law = "budget"`` (docs/controller.md section 11) the rotation moves at the
+    candidate's own component along it where that is faster than gamma, and it turns the other
+    way, along -[-c_2, c_1], where both the candidate and the way to the desired point
+    (``toward`` = z^d - z^o) lead round the threats that way by more than ``OTHER_WAY_SIN``
+    of their length: the target then goes round the side its desired point lies on instead of
+    the long way. Either way c . u^o = 0 and |u^o| = max(gamma, |candidate . [-c_2, c_1]| / |c|)."""
     c_norm = np.hypot(cx, cy)
     avoiding = (c_norm > 0.0) & (cx * track_x + cy * track_y >= 0.0)
     inv_c = 1.0 / (c_norm + (c_norm == 0.0))
     speed = gamma
     if law == "budget":
-        # the candidate's component along [-c_2, c_1] where it beats gamma
-        speed = np.maximum(speed, (cx * track_y - cy * track_x) * inv_c)
+        along = (cx * track_y - cy * track_x) * inv_c  # the candidate's component along [-c_2, c_1]
+        toward = (cx * toward_y - cy * toward_x) * inv_c  # and the desired point's
+        other_way = (along < -OTHER_WAY_SIN * np.hypot(track_x, track_y)) & (
+            toward < -OTHER_WAY_SIN * np.hypot(toward_x, toward_y))
+        side = 1.0 - 2.0 * other_way
+        # the candidate's pace along the way taken where that beats gamma
+        speed = side * np.maximum(speed, side * along)
     rotate_scale = avoiding * speed * inv_c
     keep = 1.0 - avoiding
     return keep * track_x - rotate_scale * cy, keep * track_y + rotate_scale * cx, avoiding
@@ -143,7 +157,8 @@ def auxiliary_velocities(target_x, target_y, aux_x, aux_y, desired_x, desired_y,
     track_x, track_y = tracking_candidate(target_x, target_y, desired_x, desired_y, desired_vx, desired_vy,
                                           kappa_o, desired_speed, sigma, law)
     if law != "eq9":
-        uo_x, uo_y, avoiding = rotated_tracking(track_x, track_y, cx, cy, gamma, law)
+        uo_x, uo_y, avoiding = rotated_tracking(track_x, track_y, cx, cy, gamma, law,
+                                                desired_x - target_x, desired_y - target_y)
     else:
         uo_x, uo_y, avoiding = faded_tracking(track_x, track_y, detection_sum, sigma_h_value)
     # dV_i/dz^alpha_i of eq. 13, then eq. 12.
@@ -173,10 +188,11 @@ def auxiliary_command(
 ) -> AuxiliaryCommand:
     """u^o_i (eq. 9, 23, or 23 within the speed budget) and u^alpha_i (eqs. 12-13) for every row.
 
-    ``law = "budget"`` is eq. 23 with two changes that keep its safety conditions, c . u^o <= 0
+    ``law = "budget"`` is eq. 23 with three changes that keep its safety conditions, c . u^o <= 0
     and |u^o| <= v^d + kappa^o (docs/controller.md section 11): the tracking candidate closes
-    on z^d at kappa^o plus the speed the desired track leaves unused, and the rotation moves at
-    the candidate's own component along it wherever that is faster than gamma.
+    on z^d at kappa^o plus the speed the desired track leaves unused, the rotation moves at
+    the candidate's own component along it wherever that is faster than gamma, and it turns
+    the other way round the threats where the candidate and the desired point both lead that way.
 
     ``target`` z^o, ``aux_position`` z^alpha, ``desired_*`` z^d and z^d-dot, all (N, 2).
     ``receiver`` (M,) int rows and ``neighbour_aux`` (M, 2): the links heard this step.
