@@ -136,7 +136,8 @@ def _gains(swarms):
 def _radii(swarms):
     geo = swarms.geometry
     return (float(swarms.search.range_m), float(swarms.track_search.range_m), float(geo.r_alpha_m),
-            float(geo.h_alpha_m), float(geo.R_alpha_m), float(geo.sigma), float(control.sigma_h(geo)))
+            float(geo.h_alpha_m), float(geo.R_alpha_m), float(geo.sigma), float(control.sigma_h(geo)),
+            control.other_way_gradient(geo))
 
 
 def _tally(tally):
@@ -253,13 +254,13 @@ def _control_rows(state, desired, desired_dot, cx, cy, detection, gains, radii, 
     """``control_step`` row by row: u^o, u^alpha, avoiding and the saturated omega into ``out``."""
     position, heading, aux, target = state[0], state[1], state[2], state[3]
     speed, limit, desired_speed, r_phi, kappa_o, kappa_alpha, k_heading, gamma = gains
-    sigma, sigma_h_value = radii[5], radii[6]
+    sigma, sigma_h_value, other_way_below = radii[5], radii[6], radii[7]
     uo_x, uo_y, ua_x, ua_y, omega, avoiding = out
     for i in range(len(position)):
         uo_x[i], uo_y[i], ua_x[i], ua_y[i], avoiding[i] = control.auxiliary_velocities(
             target[i, 0], target[i, 1], aux[i, 0], aux[i, 1], desired[i, 0], desired[i, 1],
             desired_dot[i, 0], desired_dot[i, 1], cx[i], cy[i], detection[i], kappa_o[i], kappa_alpha[i],
-            gamma[i], desired_speed[i], sigma, sigma_h_value, law)
+            gamma[i], desired_speed[i], sigma, sigma_h_value, other_way_below, law)
         omega[i] = control.turn_rate(position[i, 0], position[i, 1], heading[i], aux[i, 0], aux[i, 1],
                                      ua_x[i], ua_y[i], speed[i], r_phi[i], k_heading[i], limit[i])[0]
 

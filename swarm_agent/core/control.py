@@ -21,10 +21,12 @@ from swarm_agent.core.frames import wrap_pi, wrapped_pi
 from swarm_agent.core.params import ControlGains, SwarmGeometry
 
 TRACKING_LAWS = ("eq23", "eq9", "budget")
-# The budget law's rotation turns the other way round the threats where the candidate and the
-# desired point both lead that way by more than this sine, 30 degrees off the threats' gradient
-# (docs/controller.md section 11).
-OTHER_WAY_SIN = 0.5
+# The budget law's rotation turns the other way round the threats where the candidate grazes them
+# that way: it and the desired point lead that way by more than this sine (60 degrees off the
+# threats' gradient), and the threats are no nearer than one neighbour this share of the way from
+# h^alpha into [r^alpha, h^alpha] (docs/controller.md section 11).
+OTHER_WAY_SIN = 0.87
+OTHER_WAY_DEPTH = 0.25
 
 # Inside the avoidance radius the printed formula gives A = 0 and no gradient, which would
 # switch repulsion off exactly where it is needed most. The auxiliaries never get there
@@ -73,6 +75,14 @@ def avoidance_gradient(v: np.ndarray, w: np.ndarray, a: float, b: float) -> np.n
     return avoidance_gradient_coeff(d2, a, b)[..., None] * d
 
 
+def other_way_gradient(geometry: SwarmGeometry) -> float:
+    """|c| of one neighbour ``OTHER_WAY_DEPTH`` of the way from h^alpha toward r^alpha: the
+    budget law's rotation may turn the other way round weaker threats only."""
+    r, h = geometry.r_alpha_m, geometry.h_alpha_m
+    d = h - OTHER_WAY_DEPTH * (h - r)
+    return float(-avoidance_gradient_coeff(d * d, r, h) * d)
+
+
 def sigma_h(geometry: SwarmGeometry) -> float:
     """sigma_h of eq. 9: the value of A(., ., r^alpha, R^alpha) at distance h^alpha."""
     h2, big2, small2 = geometry.h_alpha_m**2, geometry.R_alpha_m**2, geometry.r_alpha_m**2
@@ -115,16 +125,17 @@ def tracking_candidate(target_x, target_y, desired_x, desired_y, desired_vx, des
     return desired_vx - kappa_o * ex, desired_vy - kappa_o * ey
 
 
-def rotated_tracking(track_x, track_y, cx, cy, gamma, law, toward_x, toward_y):
+def rotated_tracking(track_x, track_y, cx, cy, gamma, law, toward_x, toward_y, other_way_below):
     """u^o of eq. 23 and whether its rotation is active: gamma [-c_2, c_1] / |c| where the
     candidate closes on a threat (c . candidate >= 0), the tracking candidate elsewhere.
 
     With ``law = "budget"`` (docs/controller.md section 11) the rotation moves at the
     candidate's own component along it where that is faster than gamma, and it turns the other
-    way, along -[-c_2, c_1], where both the candidate and the way to the desired point
-    (``toward`` = z^d - z^o) lead round the threats that way by more than ``OTHER_WAY_SIN``
-    of their length: the target then goes round the side its desired point lies on instead of
-    the long way. Either way c . u^o = 0 and |u^o| = max(gamma, |candidate . [-c_2, c_1]| / |c|)."""
+    way, along -[-c_2, c_1], where the candidate grazes the threats that way: both the
+    candidate and the way to its desired point (``toward`` = z^d - z^o) lead round them that
+    way by more than ``OTHER_WAY_SIN`` of their length, and the threats are weak, |c| below
+    ``other_way_below`` (``other_way_gradient``). Either way c . u^o = 0 and
+    |u^o| = max(gamma, |candidate . [-c_2, c_1]| / |c|)."""
     c_norm = np.hypot(cx, cy)
     avoiding = (c_norm > 0.0) & (cx * track_x + cy * track_y >= 0.0)
     inv_c = 1.0 / (c_norm + (c_norm == 0.0))
@@ -132,11 +143,10 @@ def rotated_tracking(track_x, track_y, cx, cy, gamma, law, toward_x, toward_y):
     if law == "budget":
         along = (cx * track_y - cy * track_x) * inv_c  # the candidate's component along [-c_2, c_1]
         toward = (cx * toward_y - cy * toward_x) * inv_c  # and the desired point's
-        other_way = (along < -OTHER_WAY_SIN * np.hypot(track_x, track_y)) & (
+        other_way = (c_norm < other_way_below) & (along < -OTHER_WAY_SIN * np.hypot(track_x, track_y)) & (
             toward < -OTHER_WAY_SIN * np.hypot(toward_x, toward_y))
         side = 1.0 - 2.0 * other_way
-        # the candidate's pace along the way taken where that beats gamma
-        speed = side * np.maximum(speed, side * along)
+        speed = side * np.maximum(gamma, side * along)  # at the candidate's pace where it beats gamma
     rotate_scale = avoiding * speed * inv_c
     keep = 1.0 - avoiding
     return keep * track_x - rotate_scale * cy, keep * track_y + rotate_scale * cx, avoiding
@@ -151,14 +161,14 @@ def faded_tracking(track_x, track_y, detection_sum, sigma_h_value):
 
 def auxiliary_velocities(target_x, target_y, aux_x, aux_y, desired_x, desired_y, desired_vx, desired_vy,
                          cx, cy, detection_sum, kappa_o, kappa_alpha, gamma, desired_speed,
-                         sigma, sigma_h_value, law):
+                         sigma, sigma_h_value, other_way_below, law):
     """(u^o_x, u^o_y, u^alpha_x, u^alpha_y, avoiding) of eqs. 9 or 23 and 12-13, row-wise, from
     the threat gradient c_i and (eq. 9 only) the sum of A(., ., r^alpha, R^alpha) over the links."""
     track_x, track_y = tracking_candidate(target_x, target_y, desired_x, desired_y, desired_vx, desired_vy,
                                           kappa_o, desired_speed, sigma, law)
     if law != "eq9":
         uo_x, uo_y, avoiding = rotated_tracking(track_x, track_y, cx, cy, gamma, law,
-                                                desired_x - target_x, desired_y - target_y)
+                                                desired_x - target_x, desired_y - target_y, other_way_below)
     else:
         uo_x, uo_y, avoiding = faded_tracking(track_x, track_y, detection_sum, sigma_h_value)
     # dV_i/dz^alpha_i of eq. 13, then eq. 12.
@@ -192,7 +202,7 @@ def auxiliary_command(
     and |u^o| <= v^d + kappa^o (docs/controller.md section 11): the tracking candidate closes
     on z^d at kappa^o plus the speed the desired track leaves unused, the rotation moves at
     the candidate's own component along it wherever that is faster than gamma, and it turns
-    the other way round the threats where the candidate and the desired point both lead that way.
+    the other way round weak threats where the candidate and the desired point graze them that way.
 
     ``target`` z^o, ``aux_position`` z^alpha, ``desired_*`` z^d and z^d-dot, all (N, 2).
     ``receiver`` (M,) int rows and ``neighbour_aux`` (M, 2): the links heard this step.
@@ -215,7 +225,7 @@ def auxiliary_command(
         target[:, 0], target[:, 1], ax, ay, desired_position[:, 0], desired_position[:, 1],
         desired_velocity[:, 0], desired_velocity[:, 1], cx, cy, detection_sum,
         gains.kappa_o_m_s, gains.kappa_alpha_m_s, gains.gamma_m_s, gains.desired_speed_m_s,
-        geometry.sigma, sigma_h(geometry), law,
+        geometry.sigma, sigma_h(geometry), other_way_gradient(geometry), law,
     )
     return AuxiliaryCommand(_pairs(uo_x, uo_y), _pairs(ua_x, ua_y), _pairs(cx, cy), avoiding)
 

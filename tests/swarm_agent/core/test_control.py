@@ -1,6 +1,7 @@
 """The controller's math (docs/controller.md, sections 2-5) as properties."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -208,6 +209,85 @@ def test_budget_closes_at_kappa_o_on_a_track_at_full_speed():
         gains=gains_of(PAPER_SLOW), geometry=GEOMETRY, law=law,
     ) for law in ("eq23", "budget")]
     assert np.array_equal(laws[0].target_velocity, laws[1].target_velocity)
+
+
+def _bound_gamma(vehicle):
+    return replace(vehicle, gamma_m_s=vehicle.desired_speed_m_s + vehicle.kappa_o_m_s)
+
+
+def _grazing(law, threat_distance, desired_position=(1e3, 1.0), desired_velocity=(1.0, 0.0)):
+    # threat due north, candidate east and a hair north of it: it grazes the threat on the side
+    # that eq. 23's rotation, west, turns away from
+    return _one_threat(law, list(desired_velocity), threat=(0.0, threat_distance), vehicle=_bound_gamma(PAPER_SLOW),
+                       desired_position=desired_position)
+
+
+def test_budget_turns_the_way_a_grazing_candidate_leads_round_a_weak_threat():
+    gamma = PAPER_SLOW.desired_speed_m_s + PAPER_SLOW.kappa_o_m_s
+    budget, eq23 = _grazing("budget", 21.9), _grazing("eq23", 21.9)
+    assert budget.avoiding[0] and eq23.avoiding[0]
+    assert np.allclose(eq23.target_velocity[0], [-gamma, 0.0])  # the long way round, back along the track
+    assert np.allclose(budget.target_velocity[0], [gamma, 0.0])  # on along it, still not toward the threat
+
+
+def test_budget_keeps_eq23s_way_round_a_near_threat():
+    gamma = PAPER_SLOW.desired_speed_m_s + PAPER_SLOW.kappa_o_m_s
+    near = GEOMETRY.h_alpha_m - 0.5 * (GEOMETRY.h_alpha_m - GEOMETRY.r_alpha_m)
+    assert np.allclose(_grazing("budget", near).target_velocity[0], [-gamma, 0.0])
+
+
+def test_budget_keeps_eq23s_way_where_the_desired_point_lies_the_other_way():
+    # the candidate leads east only because its track's velocity does; the desired point is west
+    gamma = PAPER_SLOW.desired_speed_m_s + PAPER_SLOW.kappa_o_m_s
+    cmd = _grazing("budget", 21.9, desired_position=(-1e3, 1.0), desired_velocity=(1.0, 0.0))
+    assert cmd.avoiding[0]
+    assert np.allclose(cmd.target_velocity[0], [-gamma, 0.0])
+
+
+def test_the_other_way_gradient_is_one_neighbours_at_its_depth():
+    g = GEOMETRY
+    d = g.h_alpha_m - control.OTHER_WAY_DEPTH * (g.h_alpha_m - g.r_alpha_m)
+    grad = control.avoidance_gradient(np.array([d, 0.0]), np.zeros(2), g.r_alpha_m, g.h_alpha_m)
+    assert control.other_way_gradient(g) == pytest.approx(np.hypot(*grad))
+
+
+speed = st.floats(0.0, 50.0)
+heading = st.floats(-math.pi, math.pi)
+
+
+@settings(max_examples=500)
+@given(speed, heading, st.floats(-12.0, 6.0), heading, st.floats(0.0, 1e4), heading, st.floats(0.0, 60.0),
+       st.floats(-9.0, 3.0))
+def test_budget_rotation_keeps_theorem_61s_two_conditions(track_speed, track_dir, log_c, c_dir, toward_m, toward_dir,
+                                                          gamma, log_below):
+    # c . u^o <= 0 and |u^o| <= max(gamma, |candidate|) <= v^d + kappa^o, whichever way it turns
+    track, c, toward = track_speed * _unit(track_dir), 10.0**log_c * _unit(c_dir), toward_m * _unit(toward_dir)
+    ux, uy, avoiding = control.rotated_tracking(track[0], track[1], c[0], c[1], gamma, "budget",
+                                                toward[0], toward[1], 10.0**log_below)
+    u = np.array([ux, uy])
+    assert np.dot(u, c) <= (1e-9 * np.linalg.norm(u) + 1e-15) * np.linalg.norm(c)
+    assert np.linalg.norm(u) <= max(gamma, track_speed) * (1.0 + 1e-12) + 1e-12
+    if avoiding:  # along the threats' level set, never off it toward them
+        assert abs(np.dot(u, c)) <= (1e-9 * np.linalg.norm(u) + 1e-15) * np.linalg.norm(c)
+
+
+@settings(max_examples=300)
+@given(st.integers(1, 4), st.sampled_from([PAPER_SLOW, PAPER_FAST]), st.data())
+def test_budget_target_keeps_both_conditions_among_weak_threats(k, vehicle, data):
+    # neighbours in the shallow band, where the rotation may turn the other way
+    g, vehicle = GEOMETRY, _bound_gamma(vehicle)
+    own = data.draw(point)
+    band = st.floats(g.h_alpha_m - control.OTHER_WAY_DEPTH * (g.h_alpha_m - g.r_alpha_m), g.h_alpha_m)
+    neighbours = np.array([own + data.draw(band) * _unit(data.draw(heading)) for _ in range(k)])
+    cmd = control.auxiliary_command(
+        target=data.draw(point)[None], aux_position=own[None], desired_position=data.draw(point)[None],
+        desired_velocity=_unit(data.draw(angle))[None] * vehicle.desired_speed_m_s * data.draw(st.floats(0.0, 1.0)),
+        receiver=np.zeros(k, dtype=int), neighbour_aux=neighbours, gains=gains_of(vehicle), geometry=g, law="budget",
+    )
+    u, c = cmd.target_velocity[0], cmd.threat_gradient[0]
+    assert np.dot(u, c) <= 1e-9 * np.linalg.norm(u) * np.linalg.norm(c)
+    assert np.linalg.norm(u) <= (vehicle.desired_speed_m_s + vehicle.kappa_o_m_s) * (1.0 + 1e-12)
+    assert np.linalg.norm(cmd.aux_velocity[0]) <= vehicle.speed_m_s + 1e-9
 
 
 def test_eq9_stops_tracking_inside_h_alpha():
