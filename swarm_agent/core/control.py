@@ -26,7 +26,7 @@ TRACKING_LAWS = ("eq23", "eq9", "budget")
 # threats' gradient), and the threats are no nearer than one neighbour this share of the way from
 # h^alpha into [r^alpha, h^alpha] (docs/controller.md section 11).
 OTHER_WAY_SIN = 0.87
-OTHER_WAY_DEPTH = 0.25
+OTHER_WAY_DEPTH = 0.1
 
 # Inside the avoidance radius the printed formula gives A = 0 and no gradient, which would
 # switch repulsion off exactly where it is needed most. The auxiliaries never get there
