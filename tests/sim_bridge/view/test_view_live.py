@@ -69,7 +69,13 @@ def _publish(session, t: float, east: float) -> None:
 def test_a_viewer_of_the_observers_session_draws_an_aircraft_at_its_truth(swarm):
     session, source = swarm
     token = session.liveliness().declare_token(alive_key(SWARM, 1))
-    frame = _wait(lambda: (_publish(session, 3.0, 250.0), source.frame())[1], "a frame")
+
+    def drawn():  # its truth and its state come on two keys: a frame may have one before the other
+        _publish(session, 3.0, 250.0)
+        f = source.frame()
+        return f if f and f.aircraft and f.aircraft[0].aux_x_m is not None else None
+
+    frame = _wait(drawn, "a frame with its truth and its state")
     (a,) = frame.aircraft
     assert (a.x_m, a.aux_x_m, a.sample_t_s, frame.t_s) == (250.0, 255.0, 3.0, 3.0)
     _wait(lambda: not source.frame().aircraft[0].flags.ghost, "the token heard")
