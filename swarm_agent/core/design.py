@@ -264,8 +264,7 @@ def design_swarm(
         raise DesignError(f"aircraft names must be unique, got {names}")
     if not (math.isfinite(safe_distance_m) and safe_distance_m > 0):
         raise DesignError(f"safe distance r must be > 0 m, got {safe_distance_m}")
-    late_s = 0.0 if margin_conditions is None else (
-        margin_conditions.control_period_s + margin_conditions.turn_lag_s + margin_conditions.turn_delay_s)
+    late_s = 0.0 if margin_conditions is None else margin_conditions.late_s
     types = {a.name: design_vehicle(a, heading_gain_fraction, wind_m_s, late_s) for a in aircraft}
     widest = max(types, key=lambda n: types[n].r_b_m)
     max_r_b = types[widest].r_b_m

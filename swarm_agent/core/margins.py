@@ -51,6 +51,11 @@ class Conditions:
     turn_delay_s: float = 0.0  # d
     peer_age_s: float = 0.0  # A: the oldest neighbour state still used
 
+    @property
+    def late_s(self) -> float:
+        """T + tau + d: how late the heading loop acts on what it computes."""
+        return self.control_period_s + self.turn_lag_s + self.turn_delay_s
+
 
 @dataclass(frozen=True)
 class Margins:
@@ -111,7 +116,7 @@ def heading_recovery_m(speed_m_s, aux_speed_m_s, k_heading_rad_s, error_rad=math
 def margins(geometry: SwarmGeometry, gains: ControlGains, c: Conditions) -> Margins:
     v = gains.speed_m_s
     v_a = gains.desired_speed_m_s + gains.kappa_o_m_s + gains.kappa_alpha_m_s
-    late_s = c.control_period_s + c.turn_lag_s + c.turn_delay_s
+    late_s = c.late_s
     held = held_error_rad(v, v_a, gains.r_phi_m, late_s)
     # Theorem 4.1 with eq. 15's jump and the error a late loop holds
     reach = gains.r_phi_m + heading_recovery_m(v, v_a, gains.k_heading_rad_s, math.pi, held)
