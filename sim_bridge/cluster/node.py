@@ -75,8 +75,8 @@ class Channels:
 
 
 def fly_node(plan: NodePlan) -> dict:
-    """The node's part of the run, start to end: ``{"node", "host", "processes", "files",
-    "abandoned"}``, ``files`` its logs by name."""
+    """The node's part of the run, start to end: ``{"node", "host", "files", "abandoned"}``,
+    ``files`` its logs by name."""
     from distributed import get_worker
 
     host = urlsplit(get_worker().address).hostname
@@ -102,8 +102,7 @@ def fly_node(plan: NodePlan) -> dict:
         supervisor.stop(("agent", "sitl", "router"))
         files = {p.name: p.read_bytes() for p in sorted(logs.iterdir()) if p.is_file()}
         shutil.rmtree(base, ignore_errors=True)
-    return {"node": plan.index, "host": host, "processes": len(supervisor.children), "files": files,
-            "abandoned": abandoned}
+    return {"node": plan.index, "host": host, "files": files, "abandoned": abandoned}
 
 
 def _write_files(base: Path, plan: NodePlan) -> None:
