@@ -13,7 +13,7 @@ import tempfile
 from pathlib import Path
 
 from sim_bridge.agent_stops import STOPS, fly_with_an_agent_stopped, plot_agent_stop
-from sim_bridge.arduplane_firmware import check_binary
+from benchmarks.firmware_option import add_arduplane_option, arduplane_path
 
 ROOT = Path(__file__).resolve().parents[1]
 RUNS = {"ours": (ROOT / "config" / "sitl_headon.toml", 330.0),
@@ -23,11 +23,11 @@ SPEEDUP = 10.0
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--arduplane", type=Path, default=ROOT / "../shared/ardupilot/arduplane")
+    add_arduplane_option(p)
     p.add_argument("--out", type=Path, default=None, help="where the runs go (default: a temporary directory)")
     p.add_argument("--figure", type=Path, default=ROOT / "docs" / "figures" / "agent_stops.png")
     args = p.parse_args(argv)
-    binary = check_binary(args.arduplane.resolve())
+    binary = arduplane_path(p, args)
     out = args.out or Path(tempfile.mkdtemp(prefix="agent-stops-"))
 
     runs = []

@@ -18,6 +18,8 @@ import sys
 import time
 from pathlib import Path
 
+from benchmarks.firmware_option import add_arduplane_option, arduplane_path
+
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_SCENARIOS = ("arduplane_headon2:10", "arduplane_crossing4:5")
 
@@ -79,15 +81,16 @@ def table(results: list[dict]) -> str:
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--arduplane", required=True, type=Path)
+    add_arduplane_option(p)
     p.add_argument("--out", required=True, type=Path)
     p.add_argument("--scenario", action="append", metavar="NAME:SPEEDUP")
     args = p.parse_args(argv)
+    binary = arduplane_path(p, args)
     results = []
     for item in args.scenario or DEFAULT_SCENARIOS:
         name, _, speedup = item.partition(":")
         for autopilot in ("arduplane", "ours"):
-            results.append(fly(name, autopilot, float(speedup or 10), args.out / f"{name}-{autopilot}", args.arduplane))
+            results.append(fly(name, autopilot, float(speedup or 10), args.out / f"{name}-{autopilot}", binary))
             print(f"{name} on {autopilot}: done in {results[-1]['run_wall_s']:.0f} s", file=sys.stderr, flush=True)
     (args.out / "side_by_side.json").write_text(json.dumps(results, indent=2))
     print(table(results))

@@ -23,6 +23,7 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from benchmarks.firmware_option import add_arduplane_option, arduplane_path
 from sim_bridge.arduplane_firmware import FirmwareOptions, FirmwareSitl, bring_up, free_instance
 
 TICKS = os.sysconf("SC_CLK_TCK")
@@ -93,14 +94,15 @@ def measure(binary: Path, n: int, speedup: float, window_s: float, log_dir: Path
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--arduplane", required=True, type=Path)
+    add_arduplane_option(p)
     p.add_argument("--window", type=float, default=15.0, help="wall seconds measured per case")
     p.add_argument("--json", type=Path)
     args = p.parse_args(argv)
+    binary = arduplane_path(p, args)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for n, speedup in CASES:
-            rows.append(measure(args.arduplane, n, speedup, args.window, Path(tmp)))
+            rows.append(measure(binary, n, speedup, args.window, Path(tmp)))
             r = rows[-1]
             print(f"{n} aircraft at x{speedup:g}: reached x{r['speedup_reached_min']:.2f}..x{r['speedup_reached_max']:.2f} "
                   f"({r['speedup_reached_min'] / speedup:.2f} of asked), CPU {r['cpu_per_instance_pct']:.1f} % of a core "

@@ -22,6 +22,7 @@ from pathlib import Path
 
 from pymavlink import mavutil
 
+from benchmarks.firmware_option import add_arduplane_option, arduplane_path
 from sim_bridge.arduplane_firmware import GCS_COMPONENT, GCS_SYSTEM, FirmwareOptions, FirmwareSitl, bring_up, free_instance
 from sim_bridge.calibration import Trace, fit, fly_steps
 from sim_bridge.sitl import launch
@@ -97,13 +98,14 @@ def figure(traces: dict[str, Trace], path: Path) -> None:
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--arduplane", required=True, type=Path)
+    add_arduplane_option(p)
     p.add_argument("--speedup", type=float, default=10.0)
     p.add_argument("--figure", type=Path)
     p.add_argument("--json", type=Path)
     args = p.parse_args(argv)
+    binary = arduplane_path(p, args)
     with tempfile.TemporaryDirectory() as tmp:
-        traces = {"firmware": fly_firmware(args.arduplane, args.speedup, Path(tmp)),
+        traces = {"firmware": fly_firmware(binary, args.speedup, Path(tmp)),
                   "ours": fly_ours(args.speedup, Path(tmp))}
     fits = {name: fit(tr).as_dict() for name, tr in traces.items()}
     defaults = ModelParams()

@@ -20,6 +20,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+from benchmarks.firmware_option import add_arduplane_option, arduplane_path
+
 ROOT = Path(__file__).resolve().parent.parent
 CALM_DESIGN = ROOT / "config" / "arduplane_headon2.toml"
 WIND_DESIGN = ROOT / "config" / "arduplane_headon2_wind.toml"  # designed for 6.6 m/s
@@ -55,13 +57,14 @@ def fly(scenario: Path, autopilot: str, wind_m_s: float, turbulence_m_s: float, 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--arduplane", type=Path, default=ROOT / "../shared/ardupilot/arduplane")
+    add_arduplane_option(p)
     p.add_argument("--out", type=Path, default=None)
     p.add_argument("--wind", type=float, default=0.3 * 22.0, help="m/s (default 30 %% of the 22 m/s airspeed)")
     p.add_argument("--turbulence", type=float, default=2.0, help="SIM_WIND_TURB, m/s (default 2)")
     p.add_argument("--duration", type=float, default=600.0,
                    help="simulated seconds of each run of the calm design (the wind design flies its 1300 s)")
     args = p.parse_args(argv)
+    binary = arduplane_path(p, args)
     out = args.out or Path(tempfile.mkdtemp(prefix="wind-"))
     rows = []
     for autopilot in ("arduplane", "ours"):
@@ -70,7 +73,7 @@ def main(argv: list[str] | None = None) -> int:
         for scenario, wind, turbulence, duration in runs:
             print(f"{autopilot}, {scenario.stem}, wind {wind:g} m/s, turbulence {turbulence:g} m/s ...", flush=True)
             rows.append(fly(scenario, autopilot, wind, turbulence, duration,
-                            out / f"{autopilot}-{scenario.stem}-{wind:g}-{turbulence:g}", args.arduplane.resolve()))
+                            out / f"{autopilot}-{scenario.stem}-{wind:g}-{turbulence:g}", binary))
     print("| design | autopilot | wind (m/s) | turbulence (m/s) | min separation (m) | min aux distance (m) | largest aircraft–aux (m) | r_B (m) "
           "| peak tracking error (m) | turn-rate tracking rms (rad/s) |")
     print("|---|---|---|---|---|---|---|---|---|---|")

@@ -61,10 +61,13 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
 BASE_PORT = 5760  # SERIAL0 of instance 0; instance I adds 10·I
 DEFAULTS_NAME = "plane.parm"  # the model's defaults, looked for beside the binary
+SITL_ENV = "ARDUPLANE_SITL"  # the firmware's path where no --arduplane is given
+DEFAULTS_ENV = "ARDUPLANE_DEFAULTS"  # its model's defaults where they are not beside it
 GCS_SYSTEM = 255  # a ground station's system id (SYSID_MYGCS)
 GCS_COMPONENT = mavlink.MAV_COMP_ID_MISSIONPLANNER
-BUILD_HINT = ("build one in an ArduPilot checkout with `./waf configure --board sitl && ./waf plane` "
-              "(build/sitl/bin/arduplane), or download one of ArduPilot's published SITL builds")
+WHAT_TO_GIVE = (f"give --arduplane PATH or set {SITL_ENV} to an ArduPlane 4.6.x SITL executable, as ArduPilot's "
+                "own SITL documentation describes")
+DEFAULTS_TO_GIVE = f"put the model's {DEFAULTS_NAME} beside the executable or set {DEFAULTS_ENV} to its path"
 
 TAKEOFF = mavlink.PLANE_MODE_TAKEOFF  # 13
 GUIDED = mavlink.PLANE_MODE_GUIDED  # 15
@@ -86,11 +89,11 @@ class FirmwareError(RuntimeError):
 
 
 class FirmwareNotFound(FirmwareError):
-    """No executable firmware at the path given."""
+    """No executable firmware, or no defaults file for it, at the path given."""
 
-    def __init__(self, path: Path, problem: str) -> None:
+    def __init__(self, path: Path, problem: str, remedy: str = WHAT_TO_GIVE) -> None:
         self.path = path
-        super().__init__(f"ArduPlane SITL firmware {problem}: {path}; {BUILD_HINT}")
+        super().__init__(f"ArduPlane SITL {problem}: {path}; {remedy}")
 
 
 class FirmwareExited(FirmwareError):
@@ -144,7 +147,7 @@ class FirmwareOptions:
     speedup: float = 1.0
     home: Home = Home(51.5, -0.1, 50.0, 0.0)
     sysid: int | None = None  # SYSID_THISMAV; None: the firmware's (1)
-    defaults: Path | None = None  # None: plane.parm beside the binary
+    defaults: Path | None = None  # None: $ARDUPLANE_DEFAULTS, else plane.parm beside the binary
     wipe: bool = True  # -w: start from the defaults, not from a stored eeprom
     model: str = "plane"
     start_time_unix_s: int | None = None  # --start-time: UTC at boot (None: the wall clock at boot)
@@ -160,7 +163,9 @@ class FirmwareOptions:
         return BASE_PORT + 2 + 10 * self.instance
 
     def defaults_path(self) -> Path:
-        return Path(self.defaults) if self.defaults is not None else Path(self.binary).parent / DEFAULTS_NAME
+        if self.defaults is not None:
+            return Path(self.defaults)
+        return Path(os.environ.get(DEFAULTS_ENV) or Path(self.binary).parent / DEFAULTS_NAME)
 
     def command(self) -> list[str]:
         cmd = [str(Path(self.binary).resolve()), "--model", self.model, "--speedup", f"{self.speedup:g}",
@@ -201,12 +206,21 @@ def check_binary(path: Path) -> Path:
     """``path`` if it is an executable file, else :class:`FirmwareNotFound`."""
     path = Path(path)
     if not path.exists():
-        raise FirmwareNotFound(path, "not found")
+        raise FirmwareNotFound(path, "firmware not found")
     if not path.is_file():
-        raise FirmwareNotFound(path, "is not a file")
+        raise FirmwareNotFound(path, "firmware is not a file")
     if not os.access(path, os.X_OK):
-        raise FirmwareNotFound(path, "is not executable")
+        raise FirmwareNotFound(path, "firmware is not executable")
     return path
+
+
+def check_firmware(options: FirmwareOptions) -> FirmwareOptions:
+    """``options`` if its executable runs and its defaults file is there, else
+    :class:`FirmwareNotFound` naming the path."""
+    check_binary(options.binary)
+    if not options.defaults_path().is_file():
+        raise FirmwareNotFound(options.defaults_path(), "defaults file not found", DEFAULTS_TO_GIVE)
+    return options
 
 
 class FirmwareSitl:
@@ -227,10 +241,7 @@ class FirmwareSitl:
         return f"tcp:127.0.0.1:{self.options.port}"
 
     def start(self) -> "FirmwareSitl":
-        check_binary(self.options.binary)
-        defaults = self.options.defaults_path()
-        if not defaults.is_file():
-            raise FirmwareNotFound(defaults, "defaults file not found")
+        check_firmware(self.options)
         if self._own_workdir:
             self.workdir = Path(tempfile.mkdtemp(prefix=f"arduplane-{self.options.instance}-"))
         if self.log_path is None:

@@ -8,7 +8,7 @@ import os
 import sys
 from pathlib import Path
 
-from sim_bridge.arduplane_firmware import FirmwareError
+from sim_bridge.arduplane_firmware import DEFAULTS_ENV, SITL_ENV, FirmwareError
 from sim_bridge.radio import add_radio_overrides, radio_with_overrides
 from sim_bridge.run_index import INDEX_NAME
 from sim_bridge.swarm_config import AUTOPILOTS
@@ -24,7 +24,6 @@ from swarm_agent.exit_codes import (
 )
 
 
-ARDUPLANE_ENV = "ARDUPLANE_SITL"  # where swarm-sim run finds the firmware without --arduplane
 
 
 def cmd_batch(args) -> int:
@@ -79,7 +78,8 @@ def _positive_int(text: str) -> int:
 
 
 def cmd_run(args) -> int:
-    from sim_bridge.arduplane_firmware import BringUpRefused, BringUpTimeout, FirmwareNotFound, check_binary
+    from sim_bridge.arduplane_firmware import (BringUpRefused, BringUpTimeout, FirmwareNotFound, FirmwareOptions,
+                                               check_firmware)
     from sim_bridge.faults import check_faults, parse_fault
     from sim_bridge.launcher import NotReady, SwarmRun
     from sim_bridge.processes import ProcessFailed
@@ -116,10 +116,10 @@ def cmd_run(args) -> int:
     with Run(Path(args.config), scenario, options, overrides=args.set) as run, RunView(args) as view:
         if run.autopilot == "arduplane":
             if options.arduplane is None:
-                raise ConfigError(["--arduplane: the ArduPlane SITL binary is needed for autopilot 'arduplane' "
-                                   f"(or set {ARDUPLANE_ENV})"], "swarm run")
+                raise ConfigError(["--arduplane: the ArduPlane SITL executable is needed for autopilot 'arduplane' "
+                                   f"(or set {SITL_ENV})"], "swarm run")
             try:
-                check_binary(options.arduplane)
+                check_firmware(FirmwareOptions(options.arduplane))
             except FirmwareNotFound as exc:
                 raise ConfigError([f"--arduplane: {exc}"], "swarm run") from None
         _print_warnings([*scenario.warnings, *initial.warnings, *run.warnings], sys.stderr)
@@ -321,9 +321,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--autopilot", choices=AUTOPILOTS,
                      help="who flies the aircraft: our SITL or the real ArduPlane SITL firmware (default: the "
                           "scenario's [sitl] autopilot, else ours)")
-    run.add_argument("--arduplane", default=os.environ.get(ARDUPLANE_ENV), metavar="PATH",
-                     help=f"the ArduPlane SITL binary, with its model's defaults (plane.parm) beside it "
-                          f"(default: ${ARDUPLANE_ENV})")
+    run.add_argument("--arduplane", default=os.environ.get(SITL_ENV), metavar="PATH",
+                     help=f"an ArduPlane 4.6.x SITL executable (default: ${SITL_ENV}); its model's defaults "
+                          f"(plane.parm) are ${DEFAULTS_ENV}, else the plane.parm beside it")
     run.add_argument("--zenoh-router", metavar="ENDPOINT",
                      help="start a router listening here and make every session its client, as across hosts, so "
                           "that other sessions can attach (tcp/127.0.0.1:7447; tls/...: mutual TLS and access "

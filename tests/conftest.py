@@ -2,9 +2,27 @@ import os
 import sys
 from pathlib import Path
 
+import pytest
+
 os.environ.setdefault("MAVLINK20", "1")  # before any pymavlink import (MAVLink 2 framing)
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG = ROOT / "config"
 sys.path.insert(0, str(ROOT))
+
+
+def pytest_configure(config):
+    from tests.firmware import find_defaults
+
+    find_defaults()
+
+
+def pytest_collection_modifyitems(config, items):
+    from tests.firmware import SKIP_REASON, enabled
+
+    if not enabled():
+        skip = pytest.mark.skip(reason=SKIP_REASON)
+        for item in items:
+            if item.get_closest_marker("firmware"):
+                item.add_marker(skip)

@@ -19,7 +19,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from sim_bridge.arduplane_firmware import FirmwareOptions, FirmwareSitl, free_instance
 from sim_bridge.sitl import launch
-from tests.firmware import firmware_binary
+from tests.firmware import ARDUPLANE, firmware_binary
 from tests.sim_bridge.sitl.sitl_harness import SitlProcess
 
 SYSID = 3
@@ -27,7 +27,7 @@ SPEEDUP = 10.0
 COMPANION = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER
 REQUEST = mavlink.MAVLink_command_long_message(SYSID, mavlink.MAV_COMP_ID_AUTOPILOT1, mavlink.MAV_CMD_REQUEST_MESSAGE,
                                                0, mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0)
-AUTOPILOTS = ["arduplane", "our_sitl"]
+AUTOPILOTS = [ARDUPLANE, "our_sitl"]
 WALL_CAP_S = 30.0
 
 

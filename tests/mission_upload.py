@@ -10,11 +10,11 @@ from pathlib import Path
 from sim_bridge.arduplane_firmware import FirmwareOptions, FirmwareSitl, Home, free_instance
 from sim_bridge.sitl.launch import command
 from swarm_agent.core.frames import GeoOrigin
-from tests.firmware import firmware_binary
+from tests.firmware import ARDUPLANE, firmware_binary
 from tests.mavproxy import MavProxy
 from tests.sim_bridge.sitl.sitl_harness import SitlProcess
 
-AUTOPILOTS = ["arduplane", "our_sitl"]
+AUTOPILOTS = [ARDUPLANE, "our_sitl"]
 
 
 @contextlib.contextmanager

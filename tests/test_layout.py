@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import ast
 import re
+import subprocess
 
 import pytest
 
@@ -53,11 +54,30 @@ def test_every_design_note_cited_exists():
     assert not [f"{p.relative_to(ROOT)} cites {m}" for p, m in cited if not (ROOT / m).is_file()]
 
 
-# The one pointer outside: where the tests find the reference ArduPlane firmware beside the checkout.
+# The one pointer outside, in the tests only: where a checkout with the project's shared files
+# beside it finds the firmware's defaults (tests/firmware.py).
 FIRMWARE_LOCATION = ROOT / "tests" / "firmware.py"
 
 
-def test_nothing_points_outside_the_repository_but_the_firmware_location():
+def test_nothing_points_outside_the_repository_but_the_tests_firmware_defaults():
     outside = re.compile(r"\.\./shared|\b(CONTROLLER|ZENOH|MAVLINK|RUN_OUTPUT|ARCHITECTURE|ARDUPLANE_AUDIT)\.md")
     assert not [str(p.relative_to(ROOT)) for p in _sources()
                 if p not in (ROOT / "tests" / "test_layout.py", FIRMWARE_LOCATION) and outside.search(p.read_text())]
+
+
+def _tracked_files():
+    listed = subprocess.run(["git", "ls-files", "-z"], cwd=ROOT, capture_output=True, check=True).stdout
+    return [ROOT / name for name in listed.decode().split("\0") if name and (ROOT / name).is_file()]
+
+
+def test_no_file_outside_the_tests_names_the_shared_folder():
+    assert not [str(p.relative_to(ROOT)) for p in _tracked_files()
+                if not p.relative_to(ROOT).parts[0] == "tests" and b"../shared" in p.read_bytes()]
+
+
+# ArduPilot's build tool, spelt so that this file does not name it either
+BUILD_TOOL = bytes.fromhex("776166")
+
+
+def test_nothing_says_how_to_build_the_firmware():
+    assert not [str(p.relative_to(ROOT)) for p in _tracked_files() if BUILD_TOOL in p.read_bytes()]

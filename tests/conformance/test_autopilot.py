@@ -14,8 +14,9 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from tests.conformance.autopilot_client import metres
 from tests.conformance.conftest import HOME
+from tests.firmware import ARDUPLANE
 
-BOTH = ["arduplane", "our_sitl"]
+BOTH = [ARDUPLANE, "our_sitl"]
 ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
 DENIED = mavlink.MAV_RESULT_DENIED
 FAILED = mavlink.MAV_RESULT_FAILED

@@ -3,7 +3,9 @@
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-BOTH = ["arduplane", "our_sitl"]
+from tests.firmware import ARDUPLANE
+
+BOTH = [ARDUPLANE, "our_sitl"]
 
 
 @pytest.mark.parametrize("booted", BOTH, indirect=True)

@@ -14,8 +14,9 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from tests.conformance.autopilot_client import metres
 from tests.conformance.conftest import SYSID
+from tests.firmware import ARDUPLANE
 
-BOTH = ["arduplane", "our_sitl"]
+BOTH = [ARDUPLANE, "our_sitl"]
 ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
 GUIDED = mavlink.PLANE_MODE_GUIDED
 LOITER = mavlink.PLANE_MODE_LOITER

@@ -8,8 +8,9 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from sim_bridge.sitl.mission import CAPACITY
 from tests.conformance.conftest import HOME
+from tests.firmware import ARDUPLANE
 
-BOTH = ["arduplane", "our_sitl"]
+BOTH = [ARDUPLANE, "our_sitl"]
 AUTOPILOT = mavlink.MAV_COMP_ID_AUTOPILOT1
 HOME_LAT, HOME_LON, HOME_ALT = (float(v) for v in HOME.split(","))
 REQUESTS = ("MISSION_REQUEST", "MISSION_REQUEST_INT")

@@ -18,7 +18,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from sim_bridge.arduplane_firmware import FirmwareOptions, FirmwareSitl, free_instance
 from tests.conformance.autopilot_client import AutopilotClient, Timeout
 from tests.conformance.conftest import SPEEDUP, SYSID, start_our_sitl
-from tests.firmware import firmware_binary
+from tests.firmware import ARDUPLANE, firmware_binary
 from tests.keyed_autopilot import AUTOPILOTS, KeyedAutopilot
 
 COMPANION = 191  # MAV_COMP_ID_ONBOARD_COMPUTER
@@ -50,7 +50,7 @@ def _our_sitl(log_dir):
     return start_our_sitl(log_dir, ["--ground-start"], source_system=SYSID, source_component=COMPANION)
 
 
-@pytest.fixture(params=["arduplane", "our_sitl"])
+@pytest.fixture(params=[ARDUPLANE, "our_sitl"])
 def companion(request, tmp_path):
     conn, stop = {"arduplane": _arduplane, "our_sitl": _our_sitl}[request.param](tmp_path)
     client = AutopilotClient(conn, SYSID)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
+from tests.firmware import ARDUPLANE
 
 ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
 
@@ -17,7 +18,7 @@ def _set(autopilot, name: str, value: float) -> None:
     assert echo.param_value == pytest.approx(value)
 
 
-@pytest.mark.parametrize("autopilot", ["arduplane", "our_sitl"], indirect=True)
+@pytest.mark.parametrize("autopilot", [ARDUPLANE, "our_sitl"], indirect=True)
 def test_the_wind_is_reported_from_where_it_comes_at_its_speed(autopilot):
     assert autopilot.command_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_WIND, 2e5) == ACCEPTED
     _set(autopilot, "SIM_WIND_DIR", 45.0)  # from the north-east

@@ -13,7 +13,7 @@ import pytest
 from sim_bridge.agent_stops import fly_with_an_agent_stopped
 from swarm_agent.autopilots import arduplane
 from tests.conftest import CONFIG
-from tests.firmware import firmware_binary
+from tests.firmware import ARDUPLANE, firmware_binary
 
 SPEEDUP = 10.0
 RUNS = {"ours": (CONFIG / "sitl_headon.toml", 330.0), "arduplane": (CONFIG / "arduplane_headon2.toml", 280.0)}
@@ -31,7 +31,7 @@ def _assert_separation_kept(run) -> None:
     assert run.metrics["min_vehicle_distance_m"] > run.safe_distance_m
 
 
-@pytest.mark.parametrize("autopilot", ["ours", "arduplane"])
+@pytest.mark.parametrize("autopilot", ["ours", ARDUPLANE])
 def test_a_killed_agents_aircraft_loiters_where_its_ghost_says_and_the_other_keeps_clear(tmp_path, autopilot):
     run = _fly(tmp_path, autopilot, "kill")
     assert "agent-2" in run.failures and "exited" in run.failures["agent-2"]
@@ -48,7 +48,7 @@ def test_a_killed_agents_aircraft_loiters_where_its_ghost_says_and_the_other_kee
     assert run.clearance_m(1) > run.safe_distance_m
 
 
-@pytest.mark.parametrize("autopilot", ["ours", "arduplane"])
+@pytest.mark.parametrize("autopilot", ["ours", ARDUPLANE])
 def test_a_frozen_agent_lets_its_aircraft_loiter_and_then_commands_again(tmp_path, autopilot):
     run = _fly(tmp_path, autopilot, "freeze")
     assert not run.failures

@@ -1,7 +1,8 @@
 """The real ArduPlane SITL firmware: started, brought up to GUIDED in the air, stopped.
 
 One aircraft is brought up once for the module at --speedup 10 (about 3 s of wall time); the
-others only boot. Bounds are on the autopilot's own time; wall clocks only cap the waits.
+others only boot. Bounds are on the autopilot's own time; wall clocks only cap the waits. The
+tests marked ``firmware`` fly it (tests/firmware.py); the rest need no firmware.
 """
 
 from __future__ import annotations
@@ -25,19 +26,44 @@ from sim_bridge.arduplane_firmware import (
     bring_up,
     free_instance,
 )
-from tests.firmware import FIRMWARE, firmware_binary
+from tests.firmware import firmware_binary
 
 SPEEDUP = 10.0
 SYSID = 7
 
 
-def test_a_missing_binary_is_named_with_how_to_get_one(tmp_path):
+def _plane_parm(directory: Path) -> Path:
+    """A defaults file for a stand-in executable that never reads it."""
+    path = directory / "plane.parm"
+    path.write_text("AIRSPEED_CRUISE 22\n")
+    return path
+
+
+def test_a_missing_binary_is_named_with_the_option_and_the_variable_that_give_one(tmp_path):
     missing = tmp_path / "no" / "arduplane"
     with pytest.raises(FirmwareNotFound) as err:
         FirmwareSitl(FirmwareOptions(missing)).start()
     assert str(missing) in str(err.value)
-    assert "./waf configure --board sitl && ./waf plane" in str(err.value)
+    assert "--arduplane" in str(err.value) and "ARDUPLANE_SITL" in str(err.value)
+    assert "ArduPlane 4.6.x SITL executable" in str(err.value)
     assert err.value.path == missing
+
+
+def test_a_missing_defaults_file_is_named_with_the_variable_that_gives_one(tmp_path, monkeypatch):
+    monkeypatch.delenv("ARDUPLANE_DEFAULTS", raising=False)
+    with pytest.raises(FirmwareNotFound) as err:
+        FirmwareSitl(FirmwareOptions(Path("/bin/true"))).start()
+    assert err.value.path == Path("/bin/plane.parm")
+    assert "defaults file not found" in str(err.value) and "ARDUPLANE_DEFAULTS" in str(err.value)
+
+
+def test_the_defaults_come_from_the_variable_before_the_file_beside_the_binary(tmp_path, monkeypatch):
+    monkeypatch.setenv("ARDUPLANE_DEFAULTS", str(tmp_path / "elsewhere.parm"))
+    assert FirmwareOptions(Path("/opt/ap/arduplane")).defaults_path() == tmp_path / "elsewhere.parm"
+    explicit = tmp_path / "given.parm"
+    assert FirmwareOptions(Path("/opt/ap/arduplane"), defaults=explicit).defaults_path() == explicit
+    monkeypatch.delenv("ARDUPLANE_DEFAULTS")
+    assert FirmwareOptions(Path("/opt/ap/arduplane")).defaults_path() == Path("/opt/ap/plane.parm")
 
 
 def test_a_binary_that_cannot_be_executed_is_refused(tmp_path):
@@ -48,11 +74,8 @@ def test_a_binary_that_cannot_be_executed_is_refused(tmp_path):
         FirmwareSitl(FirmwareOptions(plain)).start()
 
 
-def test_the_firmware_is_where_the_tests_look():
-    assert firmware_binary() == FIRMWARE.resolve()  # FirmwareNotFound (a failure) if it is not there
-
-
-def test_the_command_line():
+def test_the_command_line(monkeypatch):
+    monkeypatch.delenv("ARDUPLANE_DEFAULTS", raising=False)
     binary = Path("/opt/ap/arduplane")
     cmd = FirmwareOptions(binary, instance=3, speedup=5, sysid=9).command()
     assert cmd[0] == str(binary)
@@ -67,7 +90,7 @@ def test_the_command_line():
 
 
 def test_a_firmware_that_exits_is_reported_with_its_log(tmp_path):
-    sitl = FirmwareSitl(FirmwareOptions(Path("/bin/false"), defaults=FIRMWARE.parent / "plane.parm"),
+    sitl = FirmwareSitl(FirmwareOptions(Path("/bin/false"), defaults=_plane_parm(tmp_path)),
                         log_path=tmp_path / "false.log").start()
     try:
         with pytest.raises(FirmwareExited, match="exited with status 1"):
@@ -80,7 +103,7 @@ def test_a_firmware_that_exits_is_reported_with_its_log(tmp_path):
 def test_a_working_directory_given_is_kept_after_the_stop(tmp_path):
     workdir = tmp_path / "aircraft"
     workdir.mkdir()
-    sitl = FirmwareSitl(FirmwareOptions(Path("/bin/false"), defaults=FIRMWARE.parent / "plane.parm"),
+    sitl = FirmwareSitl(FirmwareOptions(Path("/bin/false"), defaults=_plane_parm(tmp_path)),
                         log_path=tmp_path / "false.log", workdir=workdir).start()
     sitl.proc.wait(timeout=30)
     sitl.stop()
@@ -100,6 +123,7 @@ def _processes_in_group(pgid: int) -> list[int]:
     return out
 
 
+@pytest.mark.firmware
 def test_a_step_that_overruns_names_itself_and_stop_leaves_nothing(tmp_path):
     sitl = FirmwareSitl(FirmwareOptions(firmware_binary(), instance=free_instance(20), speedup=SPEEDUP),
                         log_path=tmp_path / "arduplane.log").start()
@@ -136,6 +160,7 @@ def airborne(tmp_path_factory):
         sitl.stop()
 
 
+@pytest.mark.firmware
 def test_brought_up_to_guided_in_the_air(airborne):
     _, _, up = airborne
     assert [p.name for p in up.phases] == ["heartbeat", "streams", "ready", "takeoff", "arm", "climb", "guided"]
@@ -149,6 +174,7 @@ def test_brought_up_to_guided_in_the_air(airborne):
     assert 10_000 <= up.first_ms["prearm"] <= 60_000
 
 
+@pytest.mark.firmware
 def test_the_bring_up_sets_its_parameters_over_mavlink(airborne):
     _, conn, _ = airborne
     conn.mav.param_request_read_send(SYSID, mavlink.MAV_COMP_ID_AUTOPILOT1, b"WP_LOITER_RAD", -1)
@@ -158,6 +184,7 @@ def test_the_bring_up_sets_its_parameters_over_mavlink(airborne):
     assert m is not None and m.param_value == 90.0
 
 
+@pytest.mark.firmware
 def test_heartbeat_identity(airborne):
     _, _, up = airborne
     hb = up.last["HEARTBEAT"]
@@ -167,6 +194,7 @@ def test_heartbeat_identity(airborne):
     assert hb.autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
 
 
+@pytest.mark.firmware
 def test_system_time_carries_utc_once_the_gps_has_time(airborne):
     _, _, up = airborne
     assert up.first_ms["utc"] >= up.first_ms["gps_3d_fix"] > 0  # no UTC before the GPS has time
@@ -175,6 +203,7 @@ def test_system_time_carries_utc_once_the_gps_has_time(airborne):
     assert abs(boot_utc_s - time.time()) < 86400.0  # the firmware's clock is UTC, not a count from zero
 
 
+@pytest.mark.firmware
 def test_it_stays_guided_and_streams_positions(airborne):
     sitl, conn, up = airborne
     positions, deadline = [], time.monotonic() + 30.0

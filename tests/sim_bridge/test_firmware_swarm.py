@@ -5,6 +5,7 @@ import json
 import math
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -70,7 +71,7 @@ def test_the_version_is_read_from_autopilot_version():
 
 def test_each_aircraft_takes_off_from_its_initial_position_facing_its_initial_heading():
     scenario = load_scenario(CONFIG / "arduplane_headon2.toml")
-    options = aircraft_options(scenario, 2, firmware_binary(), 7, speedup=5.0, start_time_unix_s=1_800_000_000)
+    options = aircraft_options(scenario, 2, Path("/opt/ap/arduplane"), 7, speedup=5.0, start_time_unix_s=1_800_000_000)
     east, north, _ = geodetic_to_enu(options.home.lat_deg, options.home.lon_deg, options.home.alt_m, scenario.origin)
     assert (float(east), float(north)) == pytest.approx(scenario.vehicle(2).initial_position_m, abs=0.01)
     assert options.home.heading_deg == pytest.approx(270.0)  # phi = pi: west
@@ -92,6 +93,7 @@ def test_the_firmware_autopilot_without_a_binary_is_a_config_error(tmp_path, mon
     assert "--arduplane" in proc.stderr
 
 
+@pytest.mark.firmware
 def test_two_real_arduplanes_fly_the_head_on_encounter_and_keep_separation(tmp_path):
     out = tmp_path / "run"
     proc = subprocess.run(

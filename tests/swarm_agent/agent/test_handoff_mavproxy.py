@@ -20,7 +20,7 @@ from swarm_agent.config.scenario import load_scenario  # noqa: E402
 from swarm_agent.core.frames import enu_to_geodetic  # noqa: E402
 from swarm_agent.messages import PeerStatus  # noqa: E402
 from tests.conftest import CONFIG  # noqa: E402
-from tests.firmware import firmware_binary  # noqa: E402
+from tests.firmware import ARDUPLANE, firmware_binary  # noqa: E402
 from tests.mavproxy import MavProxy  # noqa: E402
 from tests.swarm_agent.agent.conftest import wait_until  # noqa: E402
 
@@ -34,7 +34,7 @@ def _not_commanding(run) -> bool:
     return state is not None and bool(state.status & PeerStatus.NOT_COMMANDING)
 
 
-@pytest.mark.parametrize("autopilot", ["ours", "arduplane"])
+@pytest.mark.parametrize("autopilot", ["ours", ARDUPLANE])
 def test_mavproxys_go_to_is_never_overridden_and_the_agent_commands_again_only_when_handed_back(tmp_path, autopilot):
     config, loiter_m = RUNS[autopilot]
     scenario = load_scenario(config)

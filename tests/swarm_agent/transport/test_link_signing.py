@@ -65,6 +65,7 @@ def test_a_link_with_the_autopilots_key_is_heard_and_its_commands_taken(autopilo
         link.close()
 
 
+@pytest.mark.firmware
 def test_the_firmware_in_flight_engages_and_banks_as_the_signed_link_asks(tmp_path):
     autopilot = _keyed(KeyedAutopilot("arduplane", tmp_path).start())
     ground = autopilot.client(autopilot.trusted, source_component=mavlink.MAV_COMP_ID_MISSIONPLANNER)
