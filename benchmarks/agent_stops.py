@@ -12,8 +12,8 @@ import argparse
 import tempfile
 from pathlib import Path
 
-from sim_bridge.agent_stops import STOPS, fly_with_an_agent_stopped, plot_agent_stop
 from benchmarks.firmware_option import add_arduplane_option, arduplane_path
+from sim_bridge.swarm.agent_stops import STOPS, fly_with_an_agent_stopped, plot_agent_stop
 
 ROOT = Path(__file__).resolve().parents[1]
 RUNS = {"ours": (ROOT / "config" / "sitl_headon.toml", 330.0),

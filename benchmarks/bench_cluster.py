@@ -21,9 +21,9 @@ import time
 from pathlib import Path
 
 from sim_bridge.cluster.run import ClusterRun
-from sim_bridge.launcher import SwarmRun
-from sim_bridge.run_files import write_run_output
-from sim_bridge.swarm_config import SwarmOptions
+from sim_bridge.output.run_files import write_run_output
+from sim_bridge.swarm.launcher import SwarmRun
+from sim_bridge.swarm.options import SwarmOptions
 from swarm_agent.config.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent

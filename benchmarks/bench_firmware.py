@@ -24,7 +24,7 @@ from pathlib import Path
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from benchmarks.firmware_option import add_arduplane_option, arduplane_path
-from sim_bridge.arduplane_firmware import FirmwareOptions, FirmwareSitl, bring_up, free_instance
+from sim_bridge.firmware.process import FirmwareOptions, FirmwareSitl, bring_up, free_instance
 
 TICKS = os.sysconf("SC_CLK_TCK")
 CASES = ((1, 1.0), (1, 5.0), (1, 10.0), (2, 10.0), (2, 20.0), (2, 40.0), (4, 10.0), (4, 20.0))

@@ -9,8 +9,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from sim_bridge.batch import simulate
-from sim_bridge.run_files import write_run_output
+from sim_bridge.batch.simulate import simulate
+from sim_bridge.output.run_files import write_run_output
 from swarm_agent.config.scenario import load_scenario
 
 CONFIG = Path(__file__).resolve().parent.parent / "config" / "paper8.toml"

@@ -27,8 +27,8 @@ import threading
 import time
 from pathlib import Path
 
-from sim_bridge.launcher import SwarmRun
-from sim_bridge.swarm_config import SwarmOptions
+from sim_bridge.swarm.launcher import SwarmRun
+from sim_bridge.swarm.options import SwarmOptions
 from swarm_agent.config.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent

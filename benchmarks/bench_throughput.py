@@ -10,8 +10,8 @@ velocity toward the aircraft's desired point, as a user of pyrvo would set it.
 
 Two RVO2 figures are printed: its C++ ``do_step`` alone, and the whole step as driven from
 Python (preferred velocities in, positions out, one call per agent: pyrvo has no array API).
-Ours is the whole step of ``sim_bridge.batch`` as it flies an ideal radio, on the compiled
-kernel (``sim_bridge.kernel``): desired tracks, neighbour search, controller for every aircraft,
+Ours is the whole step of ``sim_bridge.batch.simulate`` as it flies an ideal radio, on the compiled
+kernel (``sim_bridge.batch.kernel``): desired tracks, neighbour search, controller for every aircraft,
 integration and the step-exact safety tally. The kernel's first call in a process is timed
 apart: with an empty numba cache (its compilation) and with the cache written (loading it).
 """
@@ -28,7 +28,7 @@ import time
 import numpy as np
 
 from benchmarks.swarms import COMM_RANGE_M, SAFE_DISTANCE_M, TABLE_I_SLOW, dense_swarm
-from sim_bridge.batch import simulate
+from sim_bridge.batch.simulate import simulate
 from swarm_agent.config.scenario import initial_state
 
 DT_S = 0.01
@@ -52,7 +52,7 @@ _FIRST_CALL = """
 import time
 started = time.perf_counter()
 from benchmarks.swarms import dense_swarm
-from sim_bridge.batch import simulate
+from sim_bridge.batch.simulate import simulate
 simulate(dense_swarm(8), duration_s=0.05, record=False)
 print(time.perf_counter() - started)
 """

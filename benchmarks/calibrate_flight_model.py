@@ -1,5 +1,5 @@
 """Our SITL's flight model against the real ArduPlane firmware: the same steps flown by both, the
-model's parameters fitted to each (sim_bridge.calibration), side by side.
+model's parameters fitted to each (sim_bridge.firmware.calibration), side by side.
 
     python -m benchmarks.calibrate_flight_model --arduplane PATH [--speedup 10] [--figure F] [--json F]
 
@@ -23,8 +23,8 @@ from pathlib import Path
 from pymavlink import mavutil
 
 from benchmarks.firmware_option import add_arduplane_option, arduplane_path
-from sim_bridge.arduplane_firmware import GCS_COMPONENT, GCS_SYSTEM, FirmwareOptions, FirmwareSitl, bring_up, free_instance
-from sim_bridge.calibration import Trace, fit, fly_steps
+from sim_bridge.firmware.calibration import Trace, fit, fly_steps
+from sim_bridge.firmware.process import GCS_COMPONENT, GCS_SYSTEM, FirmwareOptions, FirmwareSitl, bring_up, free_instance
 from sim_bridge.sitl import launch
 from sim_bridge.sitl.model import ModelParams
 

@@ -8,7 +8,7 @@ import argparse
 import os
 from pathlib import Path
 
-from sim_bridge.arduplane_firmware import DEFAULTS_ENV, SITL_ENV, FirmwareNotFound, FirmwareOptions, check_firmware
+from sim_bridge.firmware.process import DEFAULTS_ENV, SITL_ENV, FirmwareNotFound, FirmwareOptions, check_firmware
 
 
 def add_arduplane_option(parser: argparse.ArgumentParser) -> None:

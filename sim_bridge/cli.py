@@ -8,10 +8,10 @@ import os
 import sys
 from pathlib import Path
 
-from sim_bridge.arduplane_firmware import DEFAULTS_ENV, SITL_ENV, FirmwareError
+from sim_bridge.firmware.process import DEFAULTS_ENV, SITL_ENV, FirmwareError
+from sim_bridge.output.run_index import INDEX_NAME
 from sim_bridge.radio import add_radio_overrides, radio_with_overrides
-from sim_bridge.run_index import INDEX_NAME
-from sim_bridge.swarm_config import AUTOPILOTS
+from sim_bridge.swarm.options import AUTOPILOTS
 from sim_bridge.view.command import add_server_arguments, add_view_parser
 from swarm_agent.config.errors import ConfigError
 from swarm_agent.exit_codes import (
@@ -27,8 +27,8 @@ from swarm_agent.exit_codes import (
 
 
 def cmd_batch(args) -> int:
-    from sim_bridge.batch import simulate
-    from sim_bridge.run_files import write_run_output
+    from sim_bridge.batch.simulate import simulate
+    from sim_bridge.output.run_files import write_run_output
     from swarm_agent.config.scenario import initial_state, load_scenario
 
     scenario = load_scenario(args.config, args.set)
@@ -78,13 +78,13 @@ def _positive_int(text: str) -> int:
 
 
 def cmd_run(args) -> int:
-    from sim_bridge.arduplane_firmware import (BringUpRefused, BringUpTimeout, FirmwareNotFound, FirmwareOptions,
+    from sim_bridge.firmware.process import (BringUpRefused, BringUpTimeout, FirmwareNotFound, FirmwareOptions,
                                                check_firmware)
-    from sim_bridge.faults import check_faults, parse_fault
-    from sim_bridge.launcher import NotReady, SwarmRun
-    from sim_bridge.processes import ProcessFailed
-    from sim_bridge.swarm_config import SwarmOptions
-    from sim_bridge.run_files import write_run_output
+    from sim_bridge.swarm.faults import check_faults, parse_fault
+    from sim_bridge.swarm.launcher import NotReady, SwarmRun
+    from sim_bridge.swarm.processes import ProcessFailed
+    from sim_bridge.swarm.options import SwarmOptions
+    from sim_bridge.output.run_files import write_run_output
     from sim_bridge.view.command import RunView
     from swarm_agent.config.scenario import initial_state, load_scenario
 
@@ -203,10 +203,10 @@ def _summary(m: dict, out: Path) -> str:
 
 
 def cmd_check(args) -> int:
-    from sim_bridge.batch import batch_model, margin_settings
+    from sim_bridge.batch.simulate import batch_model, margin_settings
     from sim_bridge.radio import RadioParams
-    from sim_bridge.swarm_config import swarm_sections
-    from sim_bridge.swarms import batch_conditions
+    from sim_bridge.swarm.options import swarm_sections
+    from sim_bridge.batch.engine import batch_conditions
     from swarm_agent.config.scenario import initial_state, load_scenario
     from swarm_agent.core.margins import check_margins, margins
 

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from sim_bridge.arduplane_firmware import DEFAULTS_ENV, DEFAULTS_NAME, SITL_ENV, check_binary
+from sim_bridge.firmware.process import DEFAULTS_ENV, DEFAULTS_NAME, SITL_ENV, check_binary
 from tests.conftest import ROOT
 
 SKIP_REASON = (f"firmware tier: set {SITL_ENV} to an ArduPlane 4.6.x SITL executable to fly these "

@@ -17,7 +17,7 @@ from pathlib import Path
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from sim_bridge.arduplane_firmware import FirmwareOptions, FirmwareSitl, free_instance
+from sim_bridge.firmware.process import FirmwareOptions, FirmwareSitl, free_instance
 from sim_bridge.sitl import launch
 from tests.firmware import ARDUPLANE, firmware_binary
 from tests.sim_bridge.sitl.sitl_harness import SitlProcess

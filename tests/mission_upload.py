@@ -7,7 +7,7 @@ from __future__ import annotations
 import contextlib
 from pathlib import Path
 
-from sim_bridge.arduplane_firmware import FirmwareOptions, FirmwareSitl, Home, free_instance
+from sim_bridge.firmware.process import FirmwareOptions, FirmwareSitl, Home, free_instance
 from sim_bridge.sitl.launch import command
 from swarm_agent.core.frames import GeoOrigin
 from tests.firmware import ARDUPLANE, firmware_binary

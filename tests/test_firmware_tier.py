@@ -10,7 +10,7 @@ import sys
 from tests.conftest import ROOT
 from tests.firmware import SKIP_REASON
 
-ONE_FIRMWARE_TEST = "tests/sim_bridge/test_firmware.py::test_heartbeat_identity"
+ONE_FIRMWARE_TEST = "tests/sim_bridge/firmware/test_process.py::test_heartbeat_identity"
 ONE_PARAMETRISED = "tests/conformance/test_autopilot.py::test_an_unknown_command_is_unsupported"
 
 

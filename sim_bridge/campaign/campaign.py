@@ -7,7 +7,7 @@ processes or a Dask cluster, then write what it found (docs/campaign.md):
     DIR/report.md, DIR/campaign.png, DIR/index.html (the report, for a browser)
 
 Progress goes to standard error: a bar on a terminal, a line every few seconds in a log
-(``sim_bridge/progress.py``).
+(``sim_bridge/output/progress.py``).
 """
 
 from __future__ import annotations
@@ -28,8 +28,8 @@ from sim_bridge.campaign.report import plot_campaign, report_blocks, write_repor
 from sim_bridge.campaign.results import SCHEMA_VERSION, summarise, to_replay, write_table
 from sim_bridge.campaign.runner import Outcome, fly_chunk
 from sim_bridge.campaign.spec import CampaignSpec
-from sim_bridge.progress import Progress
-from sim_bridge.run_index import write_campaign_index
+from sim_bridge.output.progress import Progress
+from sim_bridge.output.run_index import write_campaign_index
 
 
 BACKENDS = ("local", "dask")

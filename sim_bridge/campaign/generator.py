@@ -23,7 +23,7 @@ With ``[margins] apply`` the radii are those flown, r^alpha' and r_B' (``core.ma
 auxiliaries start outside the inflated r^alpha', Theorem 5.1's premise for the radii flown.
 
 With ``silent_probability`` an encounter has, with that chance, one aircraft whose agent falls
-silent at a time within [T/2, T], as the tracks close (``[silence]``, ``sim_bridge.silence``).
+silent at a time within [T/2, T], as the tracks close (``[silence]``, ``sim_bridge.batch.silence``).
 """
 
 from __future__ import annotations
@@ -101,7 +101,7 @@ def _flown_radii(spec: CampaignSpec) -> tuple[float, float]:
     ones (those that leave no band are refused where the encounter is flown, ``Swarms``)."""
     if not spec.margins.apply:
         return spec.geometry.r_alpha_m, spec.max_r_b_m
-    from sim_bridge.swarms import batch_conditions
+    from sim_bridge.batch.engine import batch_conditions
     from swarm_agent.core.margins import check_margins, margins
     from swarm_agent.core.params import ControlGains
 

@@ -1,4 +1,4 @@
-"""Fly a campaign's encounters, a chunk at a time in one set of arrays (``sim_bridge.swarms``),
+"""Fly a campaign's encounters, a chunk at a time in one set of arrays (``sim_bridge.batch.engine``),
 and say of each what a user must know: was separation kept, did its conflicts resolve, when was
 every aircraft back on its track.
 
@@ -13,9 +13,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from sim_bridge.batch.engine import Swarms
 from sim_bridge.campaign.generator import Encounter, draw_encounter
 from sim_bridge.campaign.spec import CampaignSpec
-from sim_bridge.swarms import Swarms
 
 _EDGE = 1e-9  # round-off allowed on the bounds that Remark 4.1 and Theorem 4.1 sit on
 DEADLOCK_WINDOW_S = 1.0  # avoiding this close to the end: the conflict is not resolved

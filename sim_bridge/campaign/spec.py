@@ -15,8 +15,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
+from sim_bridge.batch.engine import BatchModel
 from sim_bridge.radio import RadioParams
-from sim_bridge.swarms import BatchModel
 from swarm_agent.config.errors import ConfigError, Violation, settings_from_dict
 from swarm_agent.config.scenario import apply_overrides
 from swarm_agent.core.control import TRACKING_LAWS

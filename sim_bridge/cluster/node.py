@@ -24,13 +24,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from urllib.parse import urlsplit
 
-from sim_bridge.agent_command import (agent_command, agent_groups, agent_host_command, agent_process_name,
-                                      agents_session_name)
 from sim_bridge.cluster.plan import SCENARIO_FILE, NodePlan
-from sim_bridge.processes import ROUTER_START_S, ProcessFailed, Supervisor
 from sim_bridge.sitl import launch
-from sim_bridge.sitl_command import sitl_command, sitl_groups, sitl_name
-from sim_bridge.swarm_config import swarm_sections
+from sim_bridge.swarm.agent_command import (agent_command, agent_groups, agent_host_command, agent_process_name,
+                                      agents_session_name)
+from sim_bridge.swarm.options import swarm_sections
+from sim_bridge.swarm.processes import ROUTER_START_S, ProcessFailed, Supervisor
+from sim_bridge.swarm.sitl_command import sitl_command, sitl_groups, sitl_name
 from swarm_agent.config.scenario import load_scenario
 from swarm_agent.config.zenoh_settings import ZenohSettings, write_zenoh_settings
 from swarm_agent.router import READY_LINE as ROUTER_READY

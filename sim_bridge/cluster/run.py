@@ -21,12 +21,12 @@ import time
 import uuid
 from pathlib import Path
 
-from sim_bridge.agent_command import agent_options
 from sim_bridge.cluster.node import Channels, fly_node
 from sim_bridge.cluster.plan import NodePlan, place, portable_scenario
-from sim_bridge.launcher import SwarmRun
-from sim_bridge.observer import SwarmObserver
-from sim_bridge.processes import ProcessFailed
+from sim_bridge.swarm.agent_command import agent_options
+from sim_bridge.swarm.launcher import SwarmRun
+from sim_bridge.swarm.observer import SwarmObserver
+from sim_bridge.swarm.processes import ProcessFailed
 from swarm_agent.config.errors import ConfigError, Violation
 from swarm_agent.config.scenario import Scenario
 from swarm_agent.config.zenoh_settings import ZenohSettings

@@ -11,14 +11,12 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 from sim_bridge.sitl import streams, telemetry
+from sim_bridge.sitl.handler_context import HandlerContext
 from sim_bridge.sitl.transport import mavlink
 from swarm_agent.autopilots import arduplane
 
-if TYPE_CHECKING:
-    from sim_bridge.sitl.vehicle import Vehicle
 
 ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
 DENIED = mavlink.MAV_RESULT_DENIED
@@ -63,7 +61,7 @@ def _is_integer(v: float) -> bool:
     return math.isfinite(v) and float(v).is_integer()
 
 
-def _arm_disarm(v: "Vehicle", c: Command) -> int:
+def _arm_disarm(v: HandlerContext, c: Command) -> int:
     if not _finite(c.param1, c.param2):
         return DENIED
     if c.param1 == 1.0:
@@ -74,7 +72,7 @@ def _arm_disarm(v: "Vehicle", c: Command) -> int:
     return DENIED
 
 
-def _do_set_mode(v: "Vehicle", c: Command) -> int:
+def _do_set_mode(v: HandlerContext, c: Command) -> int:
     if not (_is_integer(c.param1) and _is_integer(c.param2)):
         return DENIED
     if not int(c.param1) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED or not 0 <= c.param2 < 2**32:
@@ -82,7 +80,7 @@ def _do_set_mode(v: "Vehicle", c: Command) -> int:
     return ACCEPTED if v.flight.set_mode(int(c.param2), "GCS command") else FAILED
 
 
-def _guided_change_heading(v: "Vehicle", c: Command) -> int:
+def _guided_change_heading(v: HandlerContext, c: Command) -> int:
     # ArduPlane's order: the mode (FAILED), the heading range, the heading type (as an integer)
     if not v.flight.in_guided():
         return FAILED
@@ -97,7 +95,7 @@ def _guided_change_heading(v: "Vehicle", c: Command) -> int:
     return ACCEPTED
 
 
-def _guided_change_speed(v: "Vehicle", c: Command) -> int:
+def _guided_change_speed(v: HandlerContext, c: Command) -> int:
     # ArduPlane's order: the mode (FAILED), the speed type (as an integer), the airspeed range
     if not v.flight.in_guided():
         return FAILED
@@ -112,7 +110,7 @@ def _guided_change_speed(v: "Vehicle", c: Command) -> int:
     return ACCEPTED
 
 
-def alt_amsl(v: "Vehicle", frame: int, z: float) -> float | None:
+def alt_amsl(v: HandlerContext, frame: int, z: float) -> float | None:
     """An altitude in a global frame above mean sea level (None: a frame not taken)."""
     if frame in (mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_FRAME_GLOBAL_INT):
         return z
@@ -121,7 +119,7 @@ def alt_amsl(v: "Vehicle", frame: int, z: float) -> float | None:
     return None
 
 
-def _guided_change_altitude(v: "Vehicle", c: Command) -> int:
+def _guided_change_altitude(v: HandlerContext, c: Command) -> int:
     # ArduPlane's order: the mode (FAILED), z (0 and -1 refused), the frame; param3's magnitude
     # is the climb rate (0: as fast as it can)
     if not v.flight.in_guided():
@@ -135,7 +133,7 @@ def _guided_change_altitude(v: "Vehicle", c: Command) -> int:
     return ACCEPTED
 
 
-def _do_change_speed(v: "Vehicle", c: Command) -> int:
+def _do_change_speed(v: HandlerContext, c: Command) -> int:
     if not _finite(c.param1, c.param2):
         return DENIED
     if c.param1 not in (mavlink.SPEED_TYPE_AIRSPEED, mavlink.SPEED_TYPE_GROUNDSPEED):
@@ -151,7 +149,7 @@ def _do_change_speed(v: "Vehicle", c: Command) -> int:
     return ACCEPTED
 
 
-def _do_reposition(v: "Vehicle", c: Command) -> int:
+def _do_reposition(v: HandlerContext, c: Command) -> int:
     if not _finite(c.param2, float(c.x), float(c.y)):
         return DENIED
     lat, lon = float(c.x) / 1e7, float(c.y) / 1e7
@@ -170,20 +168,20 @@ def _do_reposition(v: "Vehicle", c: Command) -> int:
     return ACCEPTED
 
 
-def _rtl(v: "Vehicle", c: Command) -> int:
+def _rtl(v: HandlerContext, c: Command) -> int:
     return ACCEPTED if v.flight.set_mode(arduplane.MODE_NUMBERS["RTL"], "GCS command") else FAILED
 
 
-def _loiter_unlim(v: "Vehicle", c: Command) -> int:
+def _loiter_unlim(v: HandlerContext, c: Command) -> int:
     return ACCEPTED if v.flight.set_mode(arduplane.MODE_NUMBERS["LOITER"], "GCS command") else FAILED
 
 
-def _get_home_position(v: "Vehicle", c: Command) -> int:
+def _get_home_position(v: HandlerContext, c: Command) -> int:
     v.after_ack(lambda: v.send_message_by_id(mavlink.MAVLINK_MSG_ID_HOME_POSITION))
     return ACCEPTED
 
 
-def _request_autopilot_capabilities(v: "Vehicle", c: Command) -> int:
+def _request_autopilot_capabilities(v: HandlerContext, c: Command) -> int:
     if c.param1 != 1.0:
         return DENIED if not math.isfinite(c.param1) else ACCEPTED
     v.after_ack(lambda: v.send_message_by_id(mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION))
@@ -196,7 +194,7 @@ def _msg_id(value: float) -> int | None:
     return int(value)
 
 
-def _request_message(v: "Vehicle", c: Command) -> int:
+def _request_message(v: HandlerContext, c: Command) -> int:
     msg_id = _msg_id(c.param1)
     if msg_id is None or not telemetry.can_build(msg_id):
         return DENIED
@@ -204,7 +202,7 @@ def _request_message(v: "Vehicle", c: Command) -> int:
     return ACCEPTED
 
 
-def _set_message_interval(v: "Vehicle", c: Command) -> int:
+def _set_message_interval(v: HandlerContext, c: Command) -> int:
     """As ArduPilot's GCS_MAVLINK::set_message_interval: param2 truncated to whole microseconds
     (−1 off, 0 default, other negatives DENIED), then to whole milliseconds (at least 1, at most
     60 s); an interval under streams.MIN_INTERVAL_MS (faster than 40 Hz) is DENIED and the rate
@@ -231,7 +229,7 @@ def _set_message_interval(v: "Vehicle", c: Command) -> int:
     return ACCEPTED
 
 
-def _get_message_interval(v: "Vehicle", c: Command) -> int:
+def _get_message_interval(v: HandlerContext, c: Command) -> int:
     msg_id = _msg_id(c.param1)
     if msg_id is None or msg_id > 0xFFFF:  # MESSAGE_INTERVAL's id is 16 bits (ArduPilot: DENIED)
         return DENIED
@@ -239,7 +237,7 @@ def _get_message_interval(v: "Vehicle", c: Command) -> int:
     return ACCEPTED
 
 
-HANDLERS: dict[int, Callable[["Vehicle", Command], int]] = {
+HANDLERS: dict[int, Callable[[HandlerContext, Command], int]] = {
     mavlink.MAV_CMD_COMPONENT_ARM_DISARM: _arm_disarm,
     mavlink.MAV_CMD_DO_SET_MODE: _do_set_mode,
     mavlink.MAV_CMD_GUIDED_CHANGE_HEADING: _guided_change_heading,
@@ -257,7 +255,7 @@ HANDLERS: dict[int, Callable[["Vehicle", Command], int]] = {
 }
 
 
-def execute(v: "Vehicle", c: Command) -> int:
+def execute(v: HandlerContext, c: Command) -> int:
     """Run a command; returns the MAV_RESULT for its COMMAND_ACK."""
     handler = HANDLERS.get(c.command)
     if handler is None:

@@ -2,17 +2,13 @@
 default value ArduPlane 4.6.3's SITL reports with its ``plane`` model's defaults (plane.parm),
 kept in ``arduplane_params.csv`` beside this module (name, MAV_PARAM_TYPE, value; in the
 firmware's index order). Our SITL's own parameters come first and win; the rest are stored and
-reported, and change nothing in the flight model.
-
-    python -m sim_bridge.sitl.firmware_params --arduplane PATH     # read them again from a build
+reported, and change nothing in the flight model. ``python -m sim_bridge.firmware.parameters``
+reads them again from a build.
 """
 
 from __future__ import annotations
 
-import argparse
 import csv
-import sys
-import time
 from functools import cache
 from pathlib import Path
 
@@ -24,47 +20,3 @@ def firmware_params() -> tuple[tuple[str, int, float], ...]:
     """(name, MAV_PARAM_TYPE, value) of every firmware parameter, in its index order."""
     with open(TABLE, newline="") as f:
         return tuple((name, int(kind), float(value)) for name, kind, value in csv.reader(f))
-
-
-def capture(binary: Path, out: Path = TABLE, wall_s: float = 120.0) -> int:
-    """Boot the firmware, list its parameters (PARAM_REQUEST_LIST, missing indices asked again
-    by index) and write them to ``out``; returns how many."""
-    from sim_bridge.arduplane_firmware import FirmwareOptions, FirmwareSitl, free_instance
-
-    with FirmwareSitl(FirmwareOptions(binary, instance=free_instance(80), speedup=10.0)) as sitl:
-        conn = sitl.connect()
-        conn.wait_heartbeat(timeout=30)
-        conn.mav.param_request_list_send(1, 1)
-        found: dict[int, tuple[str, int, float]] = {}
-        count = None
-        deadline = time.monotonic() + wall_s
-        last_ask = time.monotonic()
-        while time.monotonic() < deadline and (count is None or len(found) < count):
-            m = conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=1.0)
-            if m is not None:
-                count = m.param_count
-                found[m.param_index] = (m.param_id, m.param_type, m.param_value)
-            elif count is not None and time.monotonic() - last_ask > 1.0:
-                for index in (i for i in range(count) if i not in found):
-                    conn.mav.param_request_read_send(1, 1, b"", index)
-                last_ask = time.monotonic()
-        if count is None or len(found) < count:
-            raise RuntimeError(f"read {len(found)} of {count} parameters")
-    with open(out, "w", newline="") as f:
-        writer = csv.writer(f, lineterminator="\n")
-        for index in range(count):
-            name, kind, value = found[index]
-            writer.writerow([name, kind, repr(float(value))])
-    return count
-
-
-def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description="read the firmware's parameters into " + TABLE.name)
-    p.add_argument("--arduplane", required=True, type=Path)
-    args = p.parse_args(argv)
-    print(f"{capture(args.arduplane)} parameters written to {TABLE}")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -13,14 +13,12 @@ in GUIDED it moves the target point, as a DO_REPOSITION does; elsewhere it is an
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import TYPE_CHECKING
 
 from sim_bridge.sitl.commands import alt_amsl
+from sim_bridge.sitl.handler_context import HandlerContext
 from sim_bridge.sitl.mission import CAPACITY, StoredItem
 from sim_bridge.sitl.transport import mavlink
 
-if TYPE_CHECKING:
-    from sim_bridge.sitl.vehicle import Vehicle
 
 _FTP_NAK = 129
 _FTP_OPEN_FILE_RO = 4
@@ -34,17 +32,17 @@ def _param_name(raw) -> str:
     return raw.split("\0", 1)[0]
 
 
-def _send_param(v: "Vehicle", idx: int) -> None:
+def _send_param(v: HandlerContext, idx: int) -> None:
     p = v.params.at(idx)
     v.send(v.enc.param_value_encode(p.name.encode(), p.current(), p.mav_type, len(v.params), idx))
 
 
-def _param_request_list(v: "Vehicle", msg) -> None:
+def _param_request_list(v: HandlerContext, msg) -> None:
     for i in range(len(v.params)):
         _send_param(v, i)
 
 
-def _param_request_read(v: "Vehicle", msg) -> None:
+def _param_request_read(v: HandlerContext, msg) -> None:
     idx = msg.param_index if msg.param_index >= 0 else v.params.index_of(_param_name(msg.param_id))
     if idx is None or v.params.at(idx) is None:
         v.counter.count("bad_param", f"PARAM_REQUEST_READ {msg.param_id!r}/{msg.param_index}")
@@ -52,7 +50,7 @@ def _param_request_read(v: "Vehicle", msg) -> None:
     _send_param(v, idx)
 
 
-def _param_set(v: "Vehicle", msg) -> None:
+def _param_set(v: HandlerContext, msg) -> None:
     name = _param_name(msg.param_id)
     reason = v.params.set(name, float(msg.param_value))
     if reason is not None:
@@ -63,23 +61,23 @@ def _param_set(v: "Vehicle", msg) -> None:
         _send_param(v, idx)  # the PARAM_VALUE is the acknowledgement (old value if refused)
 
 
-def _mission_request_list(v: "Vehicle", msg) -> None:
+def _mission_request_list(v: HandlerContext, msg) -> None:
     count = v.mission.count if msg.mission_type == mavlink.MAV_MISSION_TYPE_MISSION else 0
     v.send(v.enc.mission_count_encode(msg.get_srcSystem(), msg.get_srcComponent(), count, msg.mission_type))
 
 
-def _mission_ack(v: "Vehicle", msg, result: int) -> None:
+def _mission_ack(v: HandlerContext, msg, result: int) -> None:
     v.send(v.enc.mission_ack_encode(msg.get_srcSystem(), msg.get_srcComponent(), result,
                                     getattr(msg, "mission_type", 0)))
 
 
-def _request_item(v: "Vehicle") -> None:
+def _request_item(v: HandlerContext) -> None:
     """Ask the uploading ground station for the next item, with MISSION_REQUEST as ArduPlane does."""
     up = v.mission.upload
     v.send(v.enc.mission_request_encode(up.system, up.component, up.next_seq, mavlink.MAV_MISSION_TYPE_MISSION))
 
 
-def _mission_count(v: "Vehicle", msg) -> None:
+def _mission_count(v: HandlerContext, msg) -> None:
     if msg.mission_type != mavlink.MAV_MISSION_TYPE_MISSION:
         _mission_ack(v, msg, mavlink.MAV_MISSION_NO_SPACE)  # no fence, no rally points
         return
@@ -95,13 +93,13 @@ def _mission_count(v: "Vehicle", msg) -> None:
     _request_item(v)
 
 
-def _mission_clear_all(v: "Vehicle", msg) -> None:
+def _mission_clear_all(v: HandlerContext, msg) -> None:
     if msg.mission_type == mavlink.MAV_MISSION_TYPE_MISSION:
         v.mission.clear()
     _mission_ack(v, msg, mavlink.MAV_MISSION_ACCEPTED)
 
 
-def mission_upload_step(v: "Vehicle") -> None:
+def mission_upload_step(v: HandlerContext) -> None:
     """Ask again for the item an upload waits for, or end the upload as timed out."""
     up = v.mission.upload
     due = v.mission.due(v.clock.sim_s)
@@ -112,7 +110,7 @@ def mission_upload_step(v: "Vehicle") -> None:
                                         mavlink.MAV_MISSION_TYPE_MISSION))
 
 
-def _mission_request(v: "Vehicle", msg) -> None:
+def _mission_request(v: HandlerContext, msg) -> None:
     """Item ``seq`` as MISSION_ITEM_INT or MISSION_ITEM as asked: item 0 is home (a NAV_WAYPOINT,
     MAV_FRAME_GLOBAL, altitude above mean sea level); beyond the mission, MAV_MISSION_ERROR."""
     if msg.mission_type != mavlink.MAV_MISSION_TYPE_MISSION or not 0 <= msg.seq <= len(v.mission.items):
@@ -135,7 +133,7 @@ def _mission_request(v: "Vehicle", msg) -> None:
 GUIDED_GO_TO = 2  # MISSION_ITEM(_INT).current: "a guided mode waypoint, not for the mission"
 
 
-def _mission_item(v: "Vehicle", msg) -> None:
+def _mission_item(v: HandlerContext, msg) -> None:
     if msg.current != GUIDED_GO_TO:  # an item of the upload under way; with none, nothing takes it
         if v.mission.upload is not None and msg.mission_type == mavlink.MAV_MISSION_TYPE_MISSION:
             _upload_item(v, msg)
@@ -150,7 +148,7 @@ def _mission_item(v: "Vehicle", msg) -> None:
     _mission_ack(v, msg, mavlink.MAV_MISSION_ACCEPTED)
 
 
-def _upload_item(v: "Vehicle", msg) -> None:
+def _upload_item(v: HandlerContext, msg) -> None:
     result = v.mission.take(msg, v.clock.sim_s)
     if result is None:
         _request_item(v)
@@ -160,12 +158,12 @@ def _upload_item(v: "Vehicle", msg) -> None:
         v.statustext(mavlink.MAV_SEVERITY_INFO, "Flight plan received")
 
 
-def _timesync(v: "Vehicle", msg) -> None:
+def _timesync(v: HandlerContext, msg) -> None:
     if msg.tc1 == 0:
         v.send(v.enc.timesync_encode(int(v.clock.sim_s * 1e9), msg.ts1))
 
 
-def _file_transfer_protocol(v: "Vehicle", msg) -> None:
+def _file_transfer_protocol(v: HandlerContext, msg) -> None:
     p = bytes(msg.payload)
     seq = (p[0] | (p[1] << 8)) if len(p) >= 2 else 0
     session, opcode = (p[2], p[3]) if len(p) >= 4 else (0, 0)
@@ -176,7 +174,7 @@ def _file_transfer_protocol(v: "Vehicle", msg) -> None:
                                                list(reply.ljust(251, b"\0"))))
 
 
-HANDLERS: dict[int, Callable[["Vehicle", object], None]] = {
+HANDLERS: dict[int, Callable[[HandlerContext, object], None]] = {
     mavlink.MAVLINK_MSG_ID_PARAM_REQUEST_LIST: _param_request_list,
     mavlink.MAVLINK_MSG_ID_PARAM_REQUEST_READ: _param_request_read,
     mavlink.MAVLINK_MSG_ID_PARAM_SET: _param_set,

@@ -14,7 +14,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from sim_bridge.recording import RunRecord
+from sim_bridge.output.recording import RunRecord
 from sim_bridge.sitl.truth import TruthState
 from swarm_agent.messages import PeerState, PeerStatus
 

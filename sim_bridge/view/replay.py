@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-from sim_bridge.recording import RunRecord
+from sim_bridge.output.recording import RunRecord
 from sim_bridge.view.frames import Frame, frame_from_record, sample_index, scene_from_record
 
 MAX_RATE = 1000.0  # simulated seconds per wall second the page may ask for
@@ -112,9 +112,9 @@ def load_replay(path: str | Path, encounter: str | None = None) -> RunRecord:
     """The record to replay at ``path``: a run directory (``metrics.json``, ``timeseries.csv``),
     a scenario TOML (a campaign's saved encounter, flown now by the batch simulator), or a
     campaign directory with ``encounter`` naming one of ``encounters/*.toml``."""
-    from sim_bridge.batch import simulate
+    from sim_bridge.batch.simulate import simulate
     from sim_bridge.radio import RadioParams
-    from sim_bridge.run_files import load_run
+    from sim_bridge.output.run_files import load_run
     from swarm_agent.config.scenario import load_scenario
 
     path = Path(path)

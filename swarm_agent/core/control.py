@@ -97,7 +97,7 @@ def sigma_h(geometry: SwarmGeometry) -> float:
 #
 # The row-wise laws (``auxiliary_velocities``, ``turn_rate``) take floats or float arrays and
 # use arithmetic and NumPy ufuncs alone: the batch simulator's compiled kernel
-# (``sim_bridge.kernel``) compiles these very functions with numba and calls them row by row.
+# (``sim_bridge.batch.kernel``) compiles these very functions with numba and calls them row by row.
 
 
 def _pairs(x: np.ndarray, y: np.ndarray) -> np.ndarray:

@@ -1,5 +1,5 @@
 """The autopilots the conformance tests run against, each brought to GUIDED in the air once per
-test module: ``arduplane``, the real ArduPlane 4.6.3 SITL firmware (sim_bridge.arduplane_firmware),
+test module: ``arduplane``, the real ArduPlane 4.6.3 SITL firmware (sim_bridge.firmware.process),
 and ``our_sitl``, our stand-in (sim_bridge.sitl) from its ground start with the firmware's
 ``plane.parm`` limits, both at speed-up 10 and both by the same bring-up (ground start, pre-arm,
 TAKEOFF, arm, climb, GUIDED), whose record is the client's ``bring_up``.
@@ -17,7 +17,7 @@ import threading
 import pytest
 from pymavlink import mavutil
 
-from sim_bridge.arduplane_firmware import (
+from sim_bridge.firmware.process import (
     GCS_COMPONENT,
     GCS_SYSTEM,
     FirmwareOptions,
@@ -26,8 +26,8 @@ from sim_bridge.arduplane_firmware import (
     free_instance,
 )
 from sim_bridge.sitl import launch
-from tests.conftest import ROOT
 from tests.conformance.autopilot_client import AutopilotClient
+from tests.conftest import ROOT
 from tests.firmware import firmware_binary
 
 SPEEDUP = 10.0

@@ -15,7 +15,7 @@ import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from sim_bridge.arduplane_firmware import FirmwareOptions, FirmwareSitl, free_instance
+from sim_bridge.firmware.process import FirmwareOptions, FirmwareSitl, free_instance
 from tests.conformance.autopilot_client import AutopilotClient, Timeout
 from tests.conformance.conftest import SPEEDUP, SYSID, start_our_sitl
 from tests.firmware import ARDUPLANE, firmware_binary

@@ -25,10 +25,10 @@ from pathlib import Path
 
 import atheris
 
-from sim_bridge.batch import batch_model, margin_settings
+from sim_bridge.batch.silence import Silence
+from sim_bridge.batch.simulate import batch_model, margin_settings
 from sim_bridge.campaign.spec import load_spec, spec_from_dict
-from sim_bridge.silence import Silence
-from sim_bridge.swarm_config import swarm_sections
+from sim_bridge.swarm.options import swarm_sections
 from swarm_agent.config.errors import ConfigError
 from swarm_agent.config.scenario import initial_state, load_scenario, scenario_from_dict
 from swarm_agent.config.zenoh_settings import (ZenohSettingsError, build_zenoh_config, load_zenoh_settings,

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from sim_bridge.recording import RunRecord
+from sim_bridge.output.recording import RunRecord
 
 PARAMS = {
     "R_m": 40,

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
+from sim_bridge.batch.engine import BatchModel, Swarms
 from sim_bridge.radio import RadioParams
-from sim_bridge.swarms import BatchModel, Swarms
 from swarm_agent.config.scenario import scenario_from_dict
 
 DATA = Path(__file__).parent / "data"

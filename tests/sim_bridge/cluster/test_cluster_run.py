@@ -13,7 +13,7 @@ import time
 import pytest
 
 from sim_bridge.cluster.run import check_cluster_options
-from sim_bridge.swarm_config import SwarmOptions
+from sim_bridge.swarm.options import SwarmOptions
 from swarm_agent.exit_codes import EXIT_CONFIG, EXIT_PROCESS_FAILED
 from tests.conftest import ROOT
 from tests.sim_bridge.test_swarm_run import headon_variant

@@ -22,8 +22,8 @@ import numpy as np
 import pytest
 from tornado.websocket import websocket_connect
 
-from sim_bridge.batch import simulate
-from sim_bridge.run_files import load_run, write_run_output
+from sim_bridge.batch.simulate import simulate
+from sim_bridge.output.run_files import load_run, write_run_output
 from swarm_agent.config.scenario import load_scenario
 from tests.conftest import CONFIG, ROOT
 from tests.sim_bridge.view.browser import colour_near, held_screenshot, page_at, project, require_chromium, wait_for_frame

@@ -10,9 +10,10 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from sim_bridge.observer import SwarmObserver
 from sim_bridge.sitl.truth import TruthState
-from sim_bridge.view.live import Attachment, AttachError, LiveSource, open_observer, write_attachment
+from sim_bridge.swarm.attachment import Attachment, AttachError, write_attachment
+from sim_bridge.swarm.observer import SwarmObserver
+from sim_bridge.view.live import LiveSource, open_observer
 from swarm_agent.config.scenario import load_scenario
 from swarm_agent.config.zenoh_settings import ZenohSettings, build_zenoh_config
 from swarm_agent.messages import PeerState, alive_key, encode_peer_state, state_key, truth_key

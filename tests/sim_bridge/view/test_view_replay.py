@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from sim_bridge.batch import simulate
-from sim_bridge.run_files import write_run_output
+from sim_bridge.batch.simulate import simulate
+from sim_bridge.output.run_files import write_run_output
 from sim_bridge.view.replay import ReplayError, ReplaySource, load_replay
 from swarm_agent.config.scenario import load_scenario
 from tests.conftest import CONFIG

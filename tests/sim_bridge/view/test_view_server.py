@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from tornado.websocket import websocket_connect
 
-from sim_bridge.recording import RunRecorder
+from sim_bridge.output.recording import RunRecorder
 from sim_bridge.view.replay import ReplaySource
 from sim_bridge.view.server import ServerSettings, ViewServer
 from tests.sim_bridge.records import PARAMS, head_on

@@ -30,9 +30,9 @@ import pytest
 
 os.environ.setdefault("MAVLINK20", "1")
 
-from sim_bridge.observer import SwarmObserver  # noqa: E402
-from sim_bridge.sitl_command import sitl_command  # noqa: E402
-from sim_bridge.swarm_config import SitlSettings  # noqa: E402
+from sim_bridge.swarm.observer import SwarmObserver  # noqa: E402
+from sim_bridge.swarm.options import SitlSettings  # noqa: E402
+from sim_bridge.swarm.sitl_command import sitl_command  # noqa: E402
 from swarm_agent.config.zenoh_settings import ZenohSettings  # noqa: E402
 from tests.sim_bridge.sitl.sitl_harness import Client, SitlProcess  # noqa: E402
 
@@ -84,7 +84,7 @@ def write_scenario(path: Path, vehicles: list[dict], name: str = "agent_test", *
 
 def sitl_args(scenario, vehicle_id: int, settings, speedup: float, epoch: float, observer_endpoint: str | None,
               extra=()) -> list[str]:
-    """The launcher's SITL command for one vehicle of a scenario (sim_bridge.sitl_command), with
+    """The launcher's SITL command for one vehicle of a scenario (sim_bridge.swarm.sitl_command), with
     ``extra`` arguments after it; its endpoint is left to SitlProcess (or to ``extra``)."""
     # 10 s, not ArduPlane's 3 s: at speed-up 10 on a loaded machine a SITL that falls behind its
     # clock catches up in a burst faster than any agent can answer (0.3 s wall is too tight);

@@ -13,8 +13,8 @@ import pytest
 
 pytest.importorskip("MAVProxy")
 
-from sim_bridge.launcher import SwarmRun  # noqa: E402
-from sim_bridge.swarm_config import SwarmOptions  # noqa: E402
+from sim_bridge.swarm.launcher import SwarmRun  # noqa: E402
+from sim_bridge.swarm.options import SwarmOptions  # noqa: E402
 from swarm_agent.autopilots import arduplane  # noqa: E402
 from swarm_agent.config.scenario import load_scenario  # noqa: E402
 from swarm_agent.core.frames import enu_to_geodetic  # noqa: E402

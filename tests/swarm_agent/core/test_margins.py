@@ -11,11 +11,11 @@ from swarm_agent.config.errors import ConfigError
 from swarm_agent.config.scenario import load_scenario
 import numpy as np
 
-from sim_bridge.swarms import lagged_arcs, unicycle_arc
+from sim_bridge.batch.motion import lagged_arcs, unicycle_arc
 from swarm_agent.core.control import turn_rate
 from swarm_agent.core.design import AircraftLimits, design_swarm
-from swarm_agent.core.params import ControlGains
 from swarm_agent.core.margins import TERMS, Conditions, MarginSettings, check_margins, heading_recovery_m, held_error_rad, margins
+from swarm_agent.core.params import ControlGains
 from tests.conftest import CONFIG
 
 PAPER8 = load_scenario(CONFIG / "paper8.toml")

@@ -15,7 +15,7 @@ import time
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from sim_bridge.arduplane_firmware import bring_up
+from sim_bridge.firmware.process import bring_up
 from swarm_agent.autopilots.arduplane import ArduPlane
 from swarm_agent.autopilots.base import AutopilotError, ErrorKind
 from swarm_agent.core.frames import GeoOrigin

@@ -1,0 +1,341 @@
+"""The batch simulator's compiled engine: many steps of ``Swarms`` in one numba call.
+
+Nothing of the paper's controller is restated here. numba compiles the row-wise laws of
+``swarm_agent.core.control`` (``auxiliary_velocities``: eqs. 9/23 and 12-13; ``turn_rate``:
+eqs. 14-17; ``euler_step``) and the flight of ``sim_bridge.batch.motion`` (``unicycle_arc``: eq. 1;
+``lagged_arcs``), the very functions the agent and the NumPy engine call on arrays, and the
+kernel calls them row by row on floats. What the kernel adds is what the NumPy engine does with
+array calls around them: the candidate pairs filtered to range, the links' sums c_i (eq. 5),
+the step-exact tally of ``SwarmTally`` and the samples.
+
+Python keeps what changes seldom: the desired tracks are evaluated for a run of steps at once,
+and the k-d tree candidates (``NeighbourSearch``) are rebuilt between runs, each run ending
+where a candidate list runs out. The results are the NumPy engine's, step by step
+(tests/sim_bridge/batch/test_kernel.py).
+
+numba's cache (``cache=True``) checks only the source file of the function it compiled, not
+those of the functions compiled into it; the cache is therefore kept in a directory named after
+the sources of all of them, so that an edit to the controller is never flown stale.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import os
+import sys
+from pathlib import Path
+
+import numba
+import numpy as np
+from numba.extending import register_jitable
+
+from sim_bridge.batch import motion
+from swarm_agent.core import control, frames
+
+_COMPILED_IN = (
+    frames.wrapped_pi,
+    control._clamped_d2, control._normalise, control._shape,
+    control.avoidance_gradient_coeff, control.avoidance_of_squared,
+    control.tracking_candidate, control.rotated_tracking, control.faded_tracking,
+    control.auxiliary_velocities, control.turn_rate, control.euler_step,
+    motion.unicycle_arc, motion.lagged_arcs,
+)
+for _function in _COMPILED_IN:
+    register_jitable(error_model="numpy")(_function)
+
+_STEPS_PER_CALL_TIMES_ROWS = 1 << 18  # the desired tracks of one call: 8 MB
+# Swarms with at most this many pairs per aircraft take every pair within a swarm as the
+# candidates, at every step: cheaper than rebuilding k-d tree candidates, and the same pairs
+# within range in the same order.
+_EVERY_PAIR_PER_ROW = 8
+
+
+def _sources_digest() -> str:
+    digest = hashlib.sha256()
+    for module in (frames, control, motion, sys.modules[__name__]):
+        digest.update(Path(module.__file__).read_bytes())
+    return digest.hexdigest()[:16]
+
+
+@contextlib.contextmanager
+def _cache_named_after_sources():
+    base = numba.config.CACHE_DIR or str(Path(__file__).parent / "__pycache__")
+    previous = numba.config.CACHE_DIR
+    numba.config.CACHE_DIR = os.path.join(base, f"kernel-{_sources_digest()}")
+    try:
+        yield
+    finally:
+        numba.config.CACHE_DIR = previous
+
+
+# --- Python side: runs of steps ----------------------------------------------------------
+
+
+def covers(swarms) -> bool:
+    """Whether the kernel flies this model: an ideal radio heard at every step, no turn dead time
+    (the turn lag it flies), still air, no agent falling silent. The NumPy engine flies the rest."""
+    return (swarms.view is None and swarms._delay_steps == 0 and swarms.air is None
+            and not swarms.may_fall_silent)
+
+
+def fly(swarms, steps: int, sample_every: int = 0, on_sample=None) -> None:
+    """``Swarms.fly`` on the kernel: runs of steps, each as long as its candidate pairs hold."""
+    n = len(swarms.position)
+    state = tuple(np.array(x, dtype=float) for x in
+                  (swarms.position, swarms.heading, swarms.aux, swarms.target, swarms.turn_rate))
+    every_pair = _every_pair_if_few(swarms.tally.first_row, n)
+    end = swarms.step_index + steps
+    while swarms.step_index < end:
+        first = swarms.step_index
+        run = min(end - first, max(1, _STEPS_PER_CALL_TIMES_ROWS // n))
+        run, pairs, track_pairs, desired, desired_dot = _run_inputs(swarms, state[0], run, every_pair)
+        samples = _sample_buffers(first, run, sample_every, n)
+        _fly_run(first, run, swarms.dt_s, desired, desired_dot, state, _gains(swarms), _radii(swarms),
+                 swarms.law, (float(swarms.model.turn_lag_s), int(swarms.model.substeps)),
+                 pairs, track_pairs, swarms.group, _tally(swarms.tally), sample_every, samples)
+        swarms.search.spend(run)
+        swarms.track_search.spend(run)
+        swarms.step_index += run
+        if on_sample is not None:
+            for sample in zip(*samples):
+                on_sample(*sample)
+    swarms.position, swarms.heading, swarms.aux, swarms.target, swarms.turn_rate = state
+
+
+def _run_inputs(swarms, position, run, every_pair):
+    """(run, aircraft pairs, desired-point pairs, z^d, z^d-dot) for a run of at most ``run`` steps
+    from now: on every pair of a swarm if given, on the k-d tree candidates while they hold otherwise."""
+    first = swarms.step_index
+    if every_pair is None:
+        a, b, fresh = swarms.search.candidates(position)
+        run = min(run, fresh, swarms.track_search.steps_to_hold())
+    desired, desired_dot = swarms.tracks.evaluate(np.arange(first, first + run) * swarms.dt_s)
+    if every_pair is not None:
+        return run, every_pair, every_pair, desired, desired_dot
+    return run, (a, b), swarms.track_search.candidates(desired[0])[:2], desired, desired_dot
+
+
+def _every_pair_if_few(first_row: np.ndarray, n: int):
+    """Every pair i < j of rows of one swarm, sorted by row (as ``NeighbourSearch`` gives them), if
+    there are at most ``_EVERY_PAIR_PER_ROW`` per row; None otherwise."""
+    sizes = np.diff(np.append(first_row, n))
+    if int((sizes * (sizes - 1) // 2).sum()) > _EVERY_PAIR_PER_ROW * n:
+        return None
+    pairs = [np.triu_indices(size, 1) for size in sizes]
+    return (np.concatenate([i + start for start, (i, _) in zip(first_row, pairs)]).astype(np.intp),
+            np.concatenate([j + start for start, (_, j) in zip(first_row, pairs)]).astype(np.intp))
+
+
+def _gains(swarms):
+    g = swarms.gains
+    return (g.speed_m_s, g.turn_rate_limit_rad_s, g.desired_speed_m_s, g.r_phi_m, g.kappa_o_m_s,
+            g.kappa_alpha_m_s, g.k_heading_rad_s, g.gamma_m_s)
+
+
+def _radii(swarms):
+    geo = swarms.geometry
+    return (float(swarms.search.range_m), float(swarms.track_search.range_m), float(geo.r_alpha_m),
+            float(geo.h_alpha_m), float(geo.R_alpha_m), float(geo.sigma), float(control.sigma_h(geo)),
+            control.other_way_gradient(geo))
+
+
+def _tally(tally):
+    return (tally.min_vehicle_m, tally.min_vehicle_t_s, tally.min_aux_m, tally.separation_violations,
+            tally.aux_violations, tally.max_aux_offset_m, tally.peak_tracking_error_m, tally.last_off_track_s,
+            tally.last_avoiding_s, tally.tracks_close_s, float(tally.r_m), float(tally.r_alpha_m),
+            np.asarray(tally.r_b_m, dtype=float))
+
+
+def _sample_buffers(first: int, run: int, sample_every: int, n: int):
+    """(t, position, heading, aux, desired, turn rate) for the run's steps that are sampled."""
+    count = 0 if sample_every == 0 else len(range(-first % sample_every, run, sample_every))
+    return (np.empty(count), np.empty((count, n, 2)), np.empty((count, n)), np.empty((count, n, 2)),
+            np.empty((count, n, 2)), np.empty((count, n)))
+
+
+# --- Compiled side: one run --------------------------------------------------------------
+
+
+@numba.njit(error_model="numpy", inline="always")
+def _near_pairs(position, a, b, range_m, near_a, near_b, near_d2):
+    """The candidates within range, in their order (``NeighbourSearch.pairs``); their count."""
+    m = 0
+    limit = range_m * range_m
+    for k in range(len(a)):
+        dx = position[a[k], 0] - position[b[k], 0]
+        dy = position[a[k], 1] - position[b[k], 1]
+        d2 = dx * dx + dy * dy
+        if d2 <= limit:
+            near_a[m], near_b[m], near_d2[m] = a[k], b[k], d2
+            m += 1
+    return m
+
+
+@numba.njit(error_model="numpy", inline="always")
+def _tally_rows(t_s, position, aux, desired, tally):
+    """``SwarmTally.update``, per aircraft: |z - z^alpha| and |z - z^d|."""
+    max_aux_offset, peak_error, last_off_track, r_b = tally[5], tally[6], tally[7], tally[12]
+    for i in range(len(position)):
+        offset = np.hypot(position[i, 0] - aux[i, 0], position[i, 1] - aux[i, 1])
+        max_aux_offset[i] = np.maximum(max_aux_offset[i], offset)
+        error = np.hypot(position[i, 0] - desired[i, 0], position[i, 1] - desired[i, 1])
+        peak_error[i] = np.maximum(peak_error[i], error)
+        if error > r_b[i]:
+            last_off_track[i] = t_s
+
+
+@numba.njit(error_model="numpy", inline="always")
+def _tally_swarm(t_s, g, nearest_d2, nearest_aux_d2, tally):
+    """``SwarmTally.update``, per swarm: its closest pair of aircraft and of auxiliaries this step."""
+    min_vehicle, min_vehicle_t, min_aux, separation, aux_violations = tally[0], tally[1], tally[2], tally[3], tally[4]
+    nearest = np.sqrt(nearest_d2)
+    nearest_aux = np.sqrt(nearest_aux_d2)
+    if nearest < min_vehicle[g]:
+        min_vehicle[g] = nearest
+        min_vehicle_t[g] = t_s
+    min_aux[g] = np.minimum(min_aux[g], nearest_aux)
+    separation[g] += nearest < tally[10]
+    aux_violations[g] += nearest_aux < tally[11]
+
+
+@numba.njit(error_model="numpy", inline="always")
+def _tally_pairs(t_s, aux, group, near_a, near_b, near_d2, m, tally):
+    """``SwarmTally.update`` over the pairs within range, which come sorted by row, so by swarm."""
+    k = 0
+    while k < m:
+        g = group[near_a[k]]
+        nearest_d2 = np.inf
+        nearest_aux_d2 = np.inf
+        while k < m and group[near_a[k]] == g:
+            dx = aux[near_a[k], 0] - aux[near_b[k], 0]
+            dy = aux[near_a[k], 1] - aux[near_b[k], 1]
+            nearest_d2 = min(nearest_d2, near_d2[k])
+            nearest_aux_d2 = min(nearest_aux_d2, dx * dx + dy * dy)
+            k += 1
+        _tally_swarm(t_s, g, nearest_d2, nearest_aux_d2, tally)
+
+
+@numba.njit(error_model="numpy", inline="always")
+def _tracks_close(t_s, desired, ta, tb, range_m, group, tracks_close_s):
+    """``SwarmTally.tracks_close``: a swarm's desired points within h^alpha of each other."""
+    limit = range_m * range_m
+    for k in range(len(ta)):
+        dx = desired[ta[k], 0] - desired[tb[k], 0]
+        dy = desired[ta[k], 1] - desired[tb[k], 1]
+        if dx * dx + dy * dy <= limit:
+            tracks_close_s[group[ta[k]]] = t_s
+
+
+@numba.njit(error_model="numpy", inline="always")
+def _link_sums(aux, near_a, near_b, m, radii, law, cx, cy, detection):
+    """c_i = sum_j dA(z^a_i, z^a_j, r^a, h^a)/dz^a_i (eq. 5) and, for eq. 9, sum_j A(., ., r^a, R^a),
+    summed in the NumPy engine's link order: every pair's first row, then every pair's second."""
+    r_alpha, h_alpha, big_alpha = radii[2], radii[3], radii[4]
+    cx[:] = 0.0
+    cy[:] = 0.0
+    detection[:] = 0.0
+    fades = law == "eq9"
+    for side in range(2):
+        for k in range(m):
+            i, j = (near_a[k], near_b[k]) if side == 0 else (near_b[k], near_a[k])
+            ox = aux[i, 0] - aux[j, 0]
+            oy = aux[i, 1] - aux[j, 1]
+            d2 = ox * ox + oy * oy
+            coeff = control.avoidance_gradient_coeff(d2, r_alpha, h_alpha)
+            cx[i] += coeff * ox
+            cy[i] += coeff * oy
+            if fades:
+                detection[i] += control.avoidance_of_squared(d2, r_alpha, big_alpha)
+
+
+@numba.njit(error_model="numpy", inline="always")
+def _control_rows(state, desired, desired_dot, cx, cy, detection, gains, radii, law, out):
+    """``control_step`` row by row: u^o, u^alpha, avoiding and the saturated omega into ``out``."""
+    position, heading, aux, target = state[0], state[1], state[2], state[3]
+    speed, limit, desired_speed, r_phi, kappa_o, kappa_alpha, k_heading, gamma = gains
+    sigma, sigma_h_value, other_way_below = radii[5], radii[6], radii[7]
+    uo_x, uo_y, ua_x, ua_y, omega, avoiding = out
+    for i in range(len(position)):
+        uo_x[i], uo_y[i], ua_x[i], ua_y[i], avoiding[i] = control.auxiliary_velocities(
+            target[i, 0], target[i, 1], aux[i, 0], aux[i, 1], desired[i, 0], desired[i, 1],
+            desired_dot[i, 0], desired_dot[i, 1], cx[i], cy[i], detection[i], kappa_o[i], kappa_alpha[i],
+            gamma[i], desired_speed[i], sigma, sigma_h_value, other_way_below, law)
+        omega[i] = control.turn_rate(position[i, 0], position[i, 1], heading[i], aux[i, 0], aux[i, 1],
+                                     ua_x[i], ua_y[i], speed[i], r_phi[i], k_heading[i], limit[i])[0]
+
+
+@numba.njit(error_model="numpy", inline="always")
+def _advance_rows(state, out, speed, dt_s, model):
+    """``Swarms.advance``: z^o, z^alpha by Euler, the aircraft along eq. 1 on the held omega."""
+    position, heading, aux, target, turn_rate = state
+    uo_x, uo_y, ua_x, ua_y, omega, _ = out
+    turn_lag_s, substeps = model
+    for i in range(len(position)):
+        target[i, 0] = control.euler_step(target[i, 0], uo_x[i], dt_s)
+        target[i, 1] = control.euler_step(target[i, 1], uo_y[i], dt_s)
+        aux[i, 0] = control.euler_step(aux[i, 0], ua_x[i], dt_s)
+        aux[i, 1] = control.euler_step(aux[i, 1], ua_y[i], dt_s)
+        if turn_lag_s == 0.0:
+            turn_rate[i] = omega[i]
+            position[i, 0], position[i, 1], heading[i] = motion.unicycle_arc(
+                position[i, 0], position[i, 1], heading[i], speed[i], omega[i], dt_s)
+        else:
+            position[i, 0], position[i, 1], heading[i], turn_rate[i] = motion.lagged_arcs(
+                position[i, 0], position[i, 1], heading[i], turn_rate[i], omega[i], speed[i], dt_s,
+                turn_lag_s, substeps)
+
+
+@numba.njit(error_model="numpy", inline="always")
+def _sample(slot, t_s, state, desired, omega, samples):
+    t, position, heading, aux, desired_out, turn_rate = samples
+    t[slot] = t_s
+    position[slot] = state[0]
+    heading[slot] = state[1]
+    aux[slot] = state[2]
+    desired_out[slot] = desired
+    turn_rate[slot] = omega
+
+
+@numba.njit(error_model="numpy")
+def _fly_steps(first, steps, dt_s, desired, desired_dot, state, gains, radii, law, model, pairs, track_pairs,
+               group, tally, sample_every, samples):
+    """``steps`` steps from step ``first``: control (tallied, sampled) then advance, as
+    ``Swarms.control`` and ``Swarms.advance`` do."""
+    n = len(state[0])
+    a, b = pairs
+    near_a, near_b, near_d2 = np.empty_like(a), np.empty_like(b), np.empty(len(a))
+    cx, cy, detection = np.empty(n), np.empty(n), np.empty(n)
+    out = (np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n, dtype=np.bool_))
+    slot = 0
+    for j in range(steps):
+        t_s = (first + j) * dt_s
+        m = _near_pairs(state[0], a, b, radii[0], near_a, near_b, near_d2)
+        _tally_rows(t_s, state[0], state[2], desired[j], tally)
+        _tally_pairs(t_s, state[2], group, near_a, near_b, near_d2, m, tally)
+        _tracks_close(t_s, desired[j], track_pairs[0], track_pairs[1], radii[1], group, tally[9])
+        _link_sums(state[2], near_a, near_b, m, radii, law, cx, cy, detection)
+        _control_rows(state, desired[j], desired_dot[j], cx, cy, detection, gains, radii, law, out)
+        for i in range(n):
+            if out[5][i]:
+                tally[8][i] = t_s
+        if sample_every > 0 and (first + j) % sample_every == 0:
+            _sample(slot, t_s, state, desired[j], out[4], samples)
+            slot += 1
+        _advance_rows(state, out, gains[0], dt_s, model)
+
+
+with _cache_named_after_sources():
+    @numba.njit(cache=True, error_model="numpy")
+    def _fly_run(first, steps, dt_s, desired, desired_dot, state, gains, radii, law, model, pairs, track_pairs,
+                 group, tally, sample_every, samples):
+        """``_fly_steps`` compiled once for each law, its law a constant there (``control.TRACKING_LAWS``)."""
+        if law == "eq23":
+            _fly_steps(first, steps, dt_s, desired, desired_dot, state, gains, radii, "eq23", model, pairs,
+                       track_pairs, group, tally, sample_every, samples)
+        elif law == "eq9":
+            _fly_steps(first, steps, dt_s, desired, desired_dot, state, gains, radii, "eq9", model, pairs,
+                       track_pairs, group, tally, sample_every, samples)
+        else:
+            _fly_steps(first, steps, dt_s, desired, desired_dot, state, gains, radii, "budget", model, pairs,
+                       track_pairs, group, tally, sample_every, samples)

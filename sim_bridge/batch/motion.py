@@ -1,0 +1,45 @@
+"""How the batch simulator's aircraft move over one step: eq. 1, the unicycle at constant speed,
+flown exactly for a turn rate held over the step, directly or through a first-order turn lag.
+Plain arithmetic on floats or arrays, so that the NumPy engine calls it on arrays and the
+compiled kernel compiles the same functions."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from swarm_agent.core.frames import wrapped_pi
+
+
+def advance_unicycle(position, heading_rad, speed_m_s, turn_rate_rad_s, dt_s):
+    """Exact solution of eq. 1 over dt for a constant turn rate (``unicycle_arc`` of (N, 2) positions)."""
+    moved = np.empty_like(position)
+    moved[:, 0], moved[:, 1], heading = unicycle_arc(position[:, 0], position[:, 1], heading_rad, speed_m_s,
+                                                     turn_rate_rad_s, dt_s)
+    return moved, heading
+
+
+def unicycle_arc(x, y, heading_rad, speed_m_s, turn_rate_rad_s, dt_s):
+    """Exact solution of eq. 1 over dt for a constant turn rate, for floats or arrays.
+
+    The arc's chord has length v dt sin(h)/h along the mid-step heading phi + h, h = omega dt / 2
+    (a straight line when omega = 0, where sinc is 1).
+    """
+    half_turn = 0.5 * dt_s * turn_rate_rad_s
+    chord = speed_m_s * dt_s * np.sinc(half_turn / np.pi)
+    mid = heading_rad + half_turn
+    return x + chord * np.cos(mid), y + chord * np.sin(mid), wrapped_pi(heading_rad + 2.0 * half_turn)
+
+
+def lagged_arcs(x, y, heading_rad, turn_rate_rad_s, command_rad_s, speed_m_s, dt_s, turn_lag_s, substeps):
+    """One step of eq. 1 with the turn rate relaxing to its command (first-order lag ``turn_lag_s``):
+    each of ``substeps`` flies the arc of its mean rate. (x, y, heading, turn rate) after it."""
+    h = dt_s / substeps
+    keep = math.exp(-h / turn_lag_s)
+    mean_share = turn_lag_s / h * (1.0 - keep)
+    for _ in range(substeps):
+        mean = command_rad_s + (turn_rate_rad_s - command_rad_s) * mean_share
+        x, y, heading_rad = unicycle_arc(x, y, heading_rad, speed_m_s, mean, h)
+        turn_rate_rad_s = command_rad_s + (turn_rate_rad_s - command_rad_s) * keep
+    return x, y, heading_rad, turn_rate_rad_s

@@ -1,0 +1,126 @@
+"""The launcher's view of a swarm over real Zenoh sessions: truth, shared states, liveliness."""
+
+from __future__ import annotations
+
+import json
+import socket
+import time
+
+import pytest
+import zenoh
+
+from sim_bridge.sitl.truth import TruthState
+from sim_bridge.swarm.observer import SwarmObserver
+from swarm_agent.config.zenoh_settings import ZenohSettings
+from swarm_agent.messages import (
+    PeerState,
+    alive_key,
+    alive_prefix,
+    area_state_key,
+    encode_peer_state,
+    state_key,
+    truth_key,
+)
+
+SWARM = "obs"
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _wait(pred, what: str, timeout_s: float = 10.0):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        value = pred()
+        if value:
+            return value
+        time.sleep(0.02)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+@pytest.fixture
+def swarm():
+    """An observer listening on loopback and a raw session (a stand-in swarm) connected to it."""
+    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    observer = SwarmObserver(ZenohSettings(mode="peer", listen=(endpoint,)), SWARM).open()
+    conf = zenoh.Config()
+    conf.insert_json5("mode", json.dumps("peer"))
+    conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    session = zenoh.open(conf)
+    try:
+        yield observer, session
+    finally:
+        session.close()
+        observer.close()
+
+
+def _truth(sysid: int, t: float) -> TruthState:
+    return TruthState(sysid, 15, True, t, -35.0, 149.0, 10.0 * t, 5.0, 584.0, 0.0, 1.5, 0.0, 12.0, 12.0, 12.0,
+                      0.0, 0.0)
+
+
+def _state(vid: int, seq: int) -> PeerState:
+    return PeerState(vid, seq, float(seq), (1.0 * seq, 2.0), (3.0, 4.0), 0.5, 12.0)
+
+
+def _put_until_heard(session, key: str, payload: bytes, heard) -> None:
+    """Zenoh routes a put only once the two sessions have met: repeat until the observer has it."""
+    deadline = time.monotonic() + 10.0
+    while not heard():
+        assert time.monotonic() < deadline, f"nothing heard on {key}"
+        session.put(key, payload)
+        time.sleep(0.05)
+
+
+def test_truth_samples_are_kept_in_order_per_aircraft(swarm):
+    observer, session = swarm
+    _put_until_heard(session, truth_key(SWARM, 3), _truth(3, 0.0).encode(), lambda: observer.latest_truth(3))
+    session.put(truth_key(SWARM, 3), _truth(3, 1.0).encode())
+    session.put(truth_key(SWARM, 4), _truth(4, 1.0).encode())
+    _wait(lambda: observer.latest_truth(4), "truth of aircraft 4")
+    assert observer.latest_truth(3).sim_time_s == 1.0
+    assert [s.sim_time_s for s in observer.truth()[3]][-2:] == [0.0, 1.0]
+
+
+def test_states_are_heard_with_and_without_area_cells(swarm):
+    observer, session = swarm
+    _put_until_heard(session, state_key(SWARM, 2), encode_peer_state(_state(2, 1)), lambda: observer.latest_state(2))
+    session.put(area_state_key(SWARM, (-1, 3), 5), encode_peer_state(_state(5, 7)))
+    assert _wait(lambda: observer.latest_state(5), "a state keyed by its area cell") == _state(5, 7)
+    assert observer.states()[2][-1] == _state(2, 1)
+
+
+def test_undecodable_truth_and_states_are_counted_and_dropped(swarm):
+    observer, session = swarm
+    _put_until_heard(session, state_key(SWARM, 2), encode_peer_state(_state(2, 1)), lambda: observer.latest_state(2))
+    session.put(truth_key(SWARM, 3), b"\x09short")
+    session.put(state_key(SWARM, 2), b"XXXX" + encode_peer_state(_state(2, 2))[4:])
+    def dropped():
+        observer.truth(), observer.states()  # readers decode what arrived
+        return observer.dropped["truth"] and observer.dropped["magic"]
+
+    _wait(dropped, "both drops counted")
+    assert observer.latest_truth(3) is None
+    assert observer.latest_state(2) == _state(2, 1)
+
+
+def test_liveliness_tokens_come_and_go(swarm):
+    observer, session = swarm
+    token = session.liveliness().declare_token(alive_key(SWARM, 6))
+    _wait(lambda: 6 in observer.alive(), "vehicle 6 alive")
+    token.undeclare()
+    _wait(lambda: 6 not in observer.alive(), "vehicle 6 gone")
+
+
+def test_a_liveliness_token_that_names_no_vehicle_is_counted(swarm):
+    observer, session = swarm
+    token = session.liveliness().declare_token(f"{alive_prefix(SWARM)}nine")
+    try:
+        _wait(lambda: observer.dropped["alive_key"], "the bad token counted")
+        assert observer.alive() == frozenset()
+    finally:
+        token.undeclare()
