@@ -8,7 +8,7 @@ Constant-airspeed coordinated-turn kinematics in the local East-North frame:
   clockwise; ``turn_efficiency`` eta = 1 is the coordinated turn);
 
 The defaults are fitted to ArduPilot's own SITL ``plane`` model flown by ArduPlane 4.6.3
-(benchmarks/calibrate_flight_model.py; the fit and its residuals are in the README).
+(benchmarks/calibrate_flight_model.py; the fit and its residuals are in docs/flying.md).
 * ground velocity = airspeed along the heading + constant wind + turbulence (``Turbulence``);
 * airspeed and altitude move towards their targets at bounded rates and are then held.
 
