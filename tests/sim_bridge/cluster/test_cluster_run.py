@@ -16,7 +16,7 @@ from sim_bridge.cluster.run import check_cluster_options
 from sim_bridge.swarm.options import SwarmOptions
 from swarm_agent.exit_codes import EXIT_CONFIG, EXIT_PROCESS_FAILED
 from tests.conftest import ROOT
-from tests.sim_bridge.test_swarm_run import headon_variant
+from tests.sim_bridge.swarm.test_swarm_run import headon_variant
 
 SUBNET = "10.232.7"
 LAUNCHER_IP = f"{SUBNET}.1"

@@ -16,7 +16,7 @@ import pytest
 from sim_bridge.swarm.faults import Fault, check_faults, clock_skews, parse_fault, radio_outages
 from swarm_agent.config.errors import ConfigError
 from tests.conftest import ROOT
-from tests.sim_bridge.test_swarm_run import headon_variant
+from tests.sim_bridge.swarm.test_swarm_run import headon_variant
 
 IDS = (1, 2)
 

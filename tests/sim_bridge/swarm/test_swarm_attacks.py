@@ -29,7 +29,7 @@ from swarm_agent.config.scenario import load_scenario
 from swarm_agent.messages import PEER_STATE_SIZE
 from swarm_agent.security.tls import client_tls
 from tests.sim_bridge.rogue import Rogue
-from tests.sim_bridge.test_swarm_run import headon_variant
+from tests.sim_bridge.swarm.test_swarm_run import headon_variant
 
 DURATION_S = 30.0
 SPEEDUP = 5.0
