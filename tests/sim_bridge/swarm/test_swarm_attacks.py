@@ -11,7 +11,7 @@ The floods of 10,000 states a second are held to what the defences decide, not t
 rate: Zenoh's receive path costs about 70 us of CPU per sample in every session that receives
 it, so on this one 2-core machine the flood alone costs each receiving session most of a core
 before any of our code sees it, and the rogue and the router share the cores with the swarm
-(measured on a quiet machine: README, "Security and faults")."""
+(measured on a quiet machine: docs/security.md, "Attacks, measured")."""
 
 from __future__ import annotations
 
