@@ -10,7 +10,7 @@ import pytest
 from sim_bridge.agents import agent_host
 from swarm_agent.exit_codes import EXIT_CONFIG
 from tests.conftest import CONFIG, ROOT
-from tests.sim_bridge.test_swarm_run import headon_variant
+from tests.sim_bridge.swarm.test_swarm_run import headon_variant
 
 IDS = (1, 2)
 
