@@ -1,4 +1,9 @@
-"""Exit status of the project's programs, one meaning each (scripts and CI branch on them)."""
+"""Exit status of the project's programs, one meaning each (scripts and CI branch on them), and
+how a program says why it ends with one."""
+
+from __future__ import annotations
+
+import sys
 
 EXIT_OK = 0  # done; for swarm-sim: the run completed with no separation violation
 EXIT_CONFIG = 2  # configuration refused (argparse also exits 2 on bad arguments)
@@ -7,3 +12,10 @@ EXIT_AUTOPILOT = 4  # swarm-agent: the autopilot refused a start-up command or n
 EXIT_PROCESS_FAILED = 4  # swarm-sim: a SITL or agent process died (multi-process runs)
 EXIT_NOT_READY = 5  # swarm-sim: the swarm was not ready in time (multi-process runs)
 EXIT_INTERRUPTED = 130  # stopped by Ctrl-C / SIGINT (the shell convention, 128 + 2)
+
+
+def failed(error: BaseException, code: int = EXIT_CONFIG) -> int:
+    """``error: <error>`` on standard error, and ``code``, the exit status that says what failed."""
+    print(f"error: {error}", file=sys.stderr)
+    return code
+

@@ -12,14 +12,14 @@ import argparse
 import sys
 
 from sim_bridge.radio import LiveRadio, add_radio_overrides, radio_with_overrides
-from swarm_agent import cli
+from swarm_agent import daemon
 from swarm_agent.agent import check_peer_area_cells
 from swarm_agent.config.agent_settings import AgentSettings
 
 
-def build_parser():
-    parser = cli.build_parser()
-    parser.prog = "sim-agent"
+def build_parser() -> argparse.ArgumentParser:
+    """swarm-agent's options (``swarm_agent.daemon.add_agent_arguments``) and the radio's."""
+    parser = daemon.add_agent_arguments(argparse.ArgumentParser(prog="sim-agent", description=__doc__.splitlines()[0]))
     add_radio_overrides(parser)
     parser.add_argument("--radio-outage", action="append", default=[], type=outage, metavar="VID:START+DURATION",
                         help="vehicle VID's link is dead for DURATION s from START s after --mission-start: it "
@@ -46,7 +46,7 @@ def radio_for(scenario, vehicle_id, args) -> LiveRadio:
 
 
 def main(argv: list[str] | None = None) -> int:
-    return cli.main(argv, peer_filter_factory=radio_for, parser=build_parser())
+    return daemon.serve(build_parser().parse_args(argv), peer_filter_factory=radio_for)
 
 
 if __name__ == "__main__":

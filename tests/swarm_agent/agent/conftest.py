@@ -7,7 +7,7 @@ config/sitl_headon.toml):
   agent's mission start (trajectory time = simulated time) and ground truth on Zenoh;
 * a ``SwarmObserver`` (the launcher's) listening on a free port, to which the SITL and the
   agent connect: it records the truth and every state the agent shares;
-* the ``Agent``, driven by ``swarm_agent.cli.run`` (the daemon's own loop, reconnection
+* the ``Agent``, driven by ``swarm_agent.daemon.run`` (the daemon's own loop, reconnection
   included) in a thread. Each ``run_once`` holds ``Flight.lock`` so that a test can look at
   the agent's state between ticks (``Flight.inspect``).
 
@@ -194,7 +194,7 @@ class Flight:
         return client
 
     def _loop(self) -> None:
-        from swarm_agent import cli
+        from swarm_agent import daemon
 
         agent = self.agent
         unlocked = agent.run_once
@@ -206,7 +206,7 @@ class Flight:
 
         agent.run_once = run_once
         try:
-            cli.run(agent, self.stop_event)
+            daemon.run(agent, self.stop_event)
         except BaseException as exc:  # reported by describe() and by the fixture
             self.errors.append(exc)
             raise
@@ -223,7 +223,7 @@ class Flight:
 
 def make_agent(scenario, vehicle_id: int, settings, mavlink_url: str, zenoh_settings: ZenohSettings,
                peer_filter=None):
-    """Agent, ArduPlane and PeerLink wired as swarm_agent.cli.main does (not started)."""
+    """Agent, ArduPlane and PeerLink wired as swarm_agent.daemon.serve does (not started)."""
     from swarm_agent.agent import Agent
     from swarm_agent.autopilots.arduplane import ArduPlane
     from swarm_agent.transport.mavlink_link import AutopilotSettings

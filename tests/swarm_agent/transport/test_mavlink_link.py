@@ -284,7 +284,7 @@ def test_a_new_connection_forgets_the_time_base_of_the_old_one():
 
 
 def test_at_start_up_the_agent_waits_for_an_autopilot_that_is_not_listening_yet():
-    from swarm_agent.cli import open_autopilot
+    from swarm_agent.daemon import open_autopilot
 
     port = _closed_port()
     server = socket.socket()
@@ -305,7 +305,7 @@ def test_at_start_up_the_agent_waits_for_an_autopilot_that_is_not_listening_yet(
 
 
 def test_a_stop_request_ends_the_start_up_wait():
-    from swarm_agent.cli import open_autopilot
+    from swarm_agent.daemon import open_autopilot
 
     stop = threading.Event()
     stop.set()
@@ -542,7 +542,7 @@ def test_a_refused_connection_and_a_silent_autopilot_are_no_link():
 
 
 def test_swarm_agent_exits_4_on_an_autopilot_error(monkeypatch, capsys, tmp_path):
-    from swarm_agent import cli
+    from swarm_agent import cli, daemon
     from swarm_agent.exit_codes import EXIT_AUTOPILOT
     from swarm_agent.transport.peers import PeerLink
     from tests.conftest import CONFIG
@@ -550,7 +550,7 @@ def test_swarm_agent_exits_4_on_an_autopilot_error(monkeypatch, capsys, tmp_path
     def refused(self, timeout_s):
         raise AutopilotError(ErrorKind.REFUSED, "DO_SET_MODE GUIDED (1, 15): autopilot answered MAV_RESULT_DENIED")
 
-    monkeypatch.setattr(cli.signal, "signal", lambda *_: None)  # the test process keeps its own handlers
+    monkeypatch.setattr(daemon.signal, "signal", lambda *_: None)  # the test process keeps its own handlers
     monkeypatch.setattr(PeerLink, "open", lambda self: self)
     monkeypatch.setattr(PeerLink, "close", lambda self: None)
     monkeypatch.setattr(ArduPlane, "open", lambda self: None)
