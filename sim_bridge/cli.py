@@ -21,6 +21,7 @@ from swarm_agent.exit_codes import (
     EXIT_OK,
     EXIT_PROCESS_FAILED,
     EXIT_SEPARATION_VIOLATION,
+    run_subcommand,
 )
 
 
@@ -378,12 +379,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    try:
-        return args.func(args)
-    except ConfigError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return EXIT_CONFIG
+    return run_subcommand(build_parser(), argv)
 
 
 if __name__ == "__main__":

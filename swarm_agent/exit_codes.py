@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import sys
 
+from swarm_agent.config.errors import ConfigError
+
 EXIT_OK = 0  # done; for swarm-sim: the run completed with no separation violation
 EXIT_CONFIG = 2  # configuration refused (argparse also exits 2 on bad arguments)
 EXIT_SEPARATION_VIOLATION = 3  # swarm-sim: a pair came closer than r, or auxiliaries closer than r_alpha
@@ -19,3 +21,13 @@ def failed(error: BaseException, code: int = EXIT_CONFIG) -> int:
     print(f"error: {error}", file=sys.stderr)
     return code
 
+
+def run_subcommand(parser, argv: list[str] | None) -> int:
+    """A program of subcommands (``swarm-sim``, ``swarm-keys``): ``argv`` parsed, the subcommand
+    it names run (the ``func`` its parser set), a refused configuration printed and answered
+    EXIT_CONFIG."""
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except ConfigError as exc:
+        return failed(exc)

@@ -19,7 +19,7 @@ import sys
 from pathlib import Path
 
 from swarm_agent.config.errors import ConfigError
-from swarm_agent.exit_codes import EXIT_CONFIG, EXIT_OK
+from swarm_agent.exit_codes import EXIT_OK, run_subcommand
 from swarm_agent.messages import MAX_VEHICLE_ID
 from swarm_agent.security.keys import Roster, generate_keys, load_roster
 
@@ -92,12 +92,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    try:
-        return args.func(args)
-    except ConfigError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return EXIT_CONFIG
+    return run_subcommand(build_parser(), argv)
 
 
 if __name__ == "__main__":
