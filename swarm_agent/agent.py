@@ -272,6 +272,29 @@ class Agent:
     # --- one tick ----------------------------------------------------------------------
 
     def on_telemetry(self, telemetry: Telemetry, received_wall_s: float) -> Setpoint | None:
+        """One tick on a new position sample: take it in; follow the mode (hand off, resume,
+        engage); if commanding, advance z^o and z^alpha, run the controller, send the setpoint
+        and keep the loiter point under the aircraft; share our state; time the tick. The
+        setpoint sent, or None when not commanding."""
+        previous = self._take_sample(telemetry, received_wall_s)
+        if not self._commands_this_tick(telemetry):
+            self._publish(telemetry)
+            return None
+        started = self.wall()
+        self._advance_auxiliary(previous, telemetry)
+        out = self._control(telemetry)
+        setpoint = self._setpoint(telemetry, float(out.turn_rate_rad_s[0]))
+        self.autopilot.send_setpoint(setpoint)
+        sent = self.wall()  # telemetry-to-setpoint ends here; sharing our state comes after
+        self._keep_loiter_point(telemetry)
+        self._publish(telemetry)
+        self.timer.record(compute_s=sent - started, latency_s=sent - received_wall_s)
+        return setpoint
+
+    def _take_sample(self, telemetry: Telemetry, received_wall_s: float) -> Telemetry | None:
+        """The sample becomes the newest: its wind is watched against the margin, and the gap
+        since the previous one times the autopilot's clock and may be an outage. The previous
+        sample (None: this is the first)."""
         previous = self.telemetry
         self.telemetry, self.telemetry_wall_s = telemetry, received_wall_s
         for w in self.wind.observe(math.hypot(*telemetry.wind_en_m_s)):
@@ -279,14 +302,22 @@ class Agent:
             log.warning("%s", w)
         if previous is not None:
             self.timer.observe_clock(telemetry.swarm_time_s - previous.swarm_time_s, received_wall_s)
-            gap_s = telemetry.swarm_time_s - previous.swarm_time_s
-            outage_s = max(MAX_TICK_PERIODS / self.settings.control_rate_hz,
-                           self.settings.telemetry_timeout_s * self.timer.speedup)
-            if self.phase is Phase.ENGAGED and gap_s > outage_s:
-                # the agent was away (frozen, starved) for longer than its telemetry timeout while
-                # the autopilot flew on: an outage, however fresh this sample looks on the wall clock
-                self.counters["telemetry_gaps"] += 1
-                self._enter(Phase.TELEMETRY_STALE, f"{gap_s:.2f} s of the autopilot's time since the last position")
+            self._watch_gap(telemetry.swarm_time_s - previous.swarm_time_s)
+        return previous
+
+    def _watch_gap(self, gap_s: float) -> None:
+        """Engaged, a gap in the autopilot's time longer than the telemetry timeout is an outage."""
+        outage_s = max(MAX_TICK_PERIODS / self.settings.control_rate_hz,
+                       self.settings.telemetry_timeout_s * self.timer.speedup)
+        if self.phase is Phase.ENGAGED and gap_s > outage_s:
+            # the agent was away (frozen, starved) for longer than its telemetry timeout while
+            # the autopilot flew on: an outage, however fresh this sample looks on the wall clock
+            self.counters["telemetry_gaps"] += 1
+            self._enter(Phase.TELEMETRY_STALE, f"{gap_s:.2f} s of the autopilot's time since the last position")
+
+    def _commands_this_tick(self, telemetry: Telemetry) -> bool:
+        """Follow the mode: out of GUIDED, hand off; in GUIDED and not engaged, resume or engage;
+        a GUIDED target point moved by someone else, hand off. Whether the agent commands now."""
         if not telemetry.guided:
             # fresh telemetry also ends TELEMETRY_STALE: out of GUIDED that is an operator's
             # handoff, not stale telemetry any more
@@ -294,26 +325,31 @@ class Agent:
                 self._hand_off(f"mode is {telemetry.mode_name}")
             self.target = self.aux = None
         elif self.phase is not Phase.ENGAGED and not self._resume(telemetry) and not self._engage(telemetry):
-            self._publish(telemetry)
-            return None
+            return False
         if self.aux is None:
-            self._publish(telemetry)
-            return None
+            return False
         if not self.loiter.observe(self.autopilot.guided_target):
             self._hand_off("its GUIDED target point was moved by someone else")
-            self._publish(telemetry)
-            return None
+            return False
+        return True
 
-        started = self.wall()
-        if previous is not None and self.last_output is not None:
-            dt = telemetry.swarm_time_s - previous.swarm_time_s
-            if 0.0 < dt < MAX_TICK_PERIODS / self.settings.control_rate_hz:
-                self.target, self.aux = advance_auxiliary(self.target, self.aux, self.last_output, dt)
-                error = telemetry.turn_rate_rad_s - float(self.last_output.turn_rate_rad_s[0])
-                self._turn_rate_error_sq_sum += error * error
-                self._turn_rate_error_n += 1
-            else:
-                self.counters["bad_dt"] += 1
+    def _advance_auxiliary(self, previous: Telemetry | None, telemetry: Telemetry) -> None:
+        """z^o and z^alpha forward by the previous tick's u^o, u^alpha over the autopilot's dt
+        (``control.advance_auxiliary``), and the turn rate flown against the one commanded; a dt
+        out of range is counted and nothing moves."""
+        if previous is None or self.last_output is None:
+            return
+        dt = telemetry.swarm_time_s - previous.swarm_time_s
+        if 0.0 < dt < MAX_TICK_PERIODS / self.settings.control_rate_hz:
+            self.target, self.aux = advance_auxiliary(self.target, self.aux, self.last_output, dt)
+            error = telemetry.turn_rate_rad_s - float(self.last_output.turn_rate_rad_s[0])
+            self._turn_rate_error_sq_sum += error * error
+            self._turn_rate_error_n += 1
+        else:
+            self.counters["bad_dt"] += 1
+
+    def _control(self, telemetry: Telemetry):
+        """``control_step`` on one row: z^d and its rate at the mission's t, the neighbours in view."""
         t = telemetry.swarm_time_s - self.mission_start_s
         desired, desired_dot = self.tracks.evaluate(t)
         view = self.table.neighbours(telemetry.swarm_time_s, telemetry.position_m)
@@ -324,13 +360,7 @@ class Agent:
             self.gains, self.geometry, self.scenario.law, np.array([telemetry.ground_speed_m_s]),
         )
         self.last_output = out
-        setpoint = self._setpoint(telemetry, float(out.turn_rate_rad_s[0]))
-        self.autopilot.send_setpoint(setpoint)
-        sent = self.wall()  # telemetry-to-setpoint ends here; sharing our state comes after
-        self._keep_loiter_point(telemetry)
-        self._publish(telemetry)
-        self.timer.record(compute_s=sent - started, latency_s=sent - received_wall_s)
-        return setpoint
+        return out
 
     def _resume(self, telemetry: Telemetry) -> bool:
         """After a telemetry or link outage in GUIDED: carry on with the same auxiliary if the
