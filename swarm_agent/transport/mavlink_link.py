@@ -285,71 +285,112 @@ class AutopilotLink(abc.ABC):
             self.counters[dropped.reason] += 1
             return None
 
+    # the autopilot's messages that the link takes in, by type, and the method that takes each
+    # (GLOBAL_POSITION_INT is _handle's answer)
+    _TAKE = {
+        "HEARTBEAT": "_take_heartbeat",
+        "COMMAND_ACK": "_take_ack",
+        "PARAM_VALUE": "_take_param_value",
+        "MISSION_COUNT": "_take_mission_answer",
+        "MISSION_ITEM_INT": "_take_mission_answer",
+        "MISSION_ACK": "_take_mission_answer",
+        "SYSTEM_TIME": "_take_system_time",
+        "ATTITUDE": "_take_attitude",
+        "WIND": "_take_wind",
+        "POSITION_TARGET_GLOBAL_INT": "_take_guided_target",
+    }
+
     def _handle(self, msg):
         """Take in one message; a GLOBAL_POSITION_INT comes back (with the time base and status
         of now) for ``_telemetry``, once the ATTITUDE of its instant may have been read too."""
         kind = msg.get_type()
         if kind == "BAD_DATA":
-            if msg.reason == "Invalid signature" and self.settings.signing_key is not None:
-                self.counters["bad_signature"] += 1
-                self.signature_fault = signature_fault(msg.data, self.settings.signing_key)
-            else:
-                self.counters["bad_data"] += 1
+            self._count_bad_data(msg)
             return None
         if kind == "COMMAND_LONG":  # from a ground station (its own system id), routed to us
-            command = codec.operator_command(msg, self.settings.system_id, self.settings.component_id)
-            if command is None:
-                self.counters["commands_for_others"] += 1
-            else:
-                self._operator_commands.append(command)
+            self._take_operator_command(msg)
             return None
         if msg.get_srcSystem() != self.settings.system_id:
             self.counters["other_system"] += 1
             return None
-        if kind == "HEARTBEAT":
-            if codec.is_autopilot_heartbeat(msg):
-                self.last_heartbeat_wall_s = time.monotonic()
-                self.status = self.heartbeat_status(msg)
-        elif kind == "COMMAND_ACK":
-            if not codec.ack_is_for(msg, self.settings.component_id):  # a GCS's, on a shared link
-                self.counters["acks_for_others"] += 1
-                return None
-            self._acks[msg.command] = msg.result
-            answers = self.answers.get(msg.command)
-            if answers is not None:
-                answers.append(msg.result)
-        elif kind == "PARAM_VALUE":
-            self._params[codec.param_name(msg)] = msg.param_value
-        elif kind in ("MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ACK"):
-            if codec.is_mission_answer_for(msg, self.settings.component_id):
-                key = "count" if kind == "MISSION_COUNT" else "ack" if kind == "MISSION_ACK" else msg.seq
-                self._mission[key] = msg
-            else:
-                self.counters["mission_for_others"] += 1
-        elif kind == "SYSTEM_TIME":
-            offset = codec.boot_to_swarm_s(msg)
-            if offset is not None:
-                self._boot_to_swarm_s = offset
-        elif kind == "ATTITUDE":
-            yaw_rate = codec.euler_yaw_rate_rad_s(msg)
-            if yaw_rate is None:
-                self.counters["bad_attitude"] += 1
-            else:
-                self._add_attitude(msg.time_boot_ms, yaw_rate)
-        elif kind == "WIND":
-            wind = codec.wind_en_m_s(msg)
-            if wind is not None and all(map(math.isfinite, wind)):
-                self.wind_en_m_s = wind
-            else:
-                self.counters["bad_wind"] += 1
-        elif kind == "POSITION_TARGET_GLOBAL_INT":
-            target = codec.guided_target(msg, self.origin, self._boot_to_swarm_s)
-            if target is not None and (self.guided_target is None
-                                       or target.swarm_time_s >= self.guided_target.swarm_time_s):
-                self.guided_target = target
-        elif kind == "GLOBAL_POSITION_INT":
+        if kind == "GLOBAL_POSITION_INT":
             return msg, self._boot_to_swarm_s, self.status
+        take = self._TAKE.get(kind)
+        if take is not None:
+            getattr(self, take)(msg)
         return None
+
+    def _count_bad_data(self, msg) -> None:
+        """A frame pymavlink refused: one that failed our signing key (and why), or garbage."""
+        if msg.reason == "Invalid signature" and self.settings.signing_key is not None:
+            self.counters["bad_signature"] += 1
+            self.signature_fault = signature_fault(msg.data, self.settings.signing_key)
+        else:
+            self.counters["bad_data"] += 1
+
+    def _take_operator_command(self, msg) -> None:
+        """A COMMAND_LONG for the agent, kept for the loop; one for someone else, counted."""
+        command = codec.operator_command(msg, self.settings.system_id, self.settings.component_id)
+        if command is None:
+            self.counters["commands_for_others"] += 1
+        else:
+            self._operator_commands.append(command)
+
+    def _take_heartbeat(self, msg) -> None:
+        """The autopilot's own HEARTBEAT: the link is alive, and what it says of the mode."""
+        if codec.is_autopilot_heartbeat(msg):
+            self.last_heartbeat_wall_s = time.monotonic()
+            self.status = self.heartbeat_status(msg)
+
+    def _take_ack(self, msg) -> None:
+        """A COMMAND_ACK for us: the command's result, and one more answer to a request sent
+        without waiting; one for a ground station on a shared link, counted."""
+        if not codec.ack_is_for(msg, self.settings.component_id):
+            self.counters["acks_for_others"] += 1
+            return
+        self._acks[msg.command] = msg.result
+        answers = self.answers.get(msg.command)
+        if answers is not None:
+            answers.append(msg.result)
+
+    def _take_param_value(self, msg) -> None:
+        self._params[codec.param_name(msg)] = msg.param_value
+
+    def _take_mission_answer(self, msg) -> None:
+        """MISSION_COUNT, MISSION_ITEM_INT or MISSION_ACK of our mission download; another's, counted."""
+        if not codec.is_mission_answer_for(msg, self.settings.component_id):
+            self.counters["mission_for_others"] += 1
+            return
+        kind = msg.get_type()
+        self._mission["count" if kind == "MISSION_COUNT" else "ack" if kind == "MISSION_ACK" else msg.seq] = msg
+
+    def _take_system_time(self, msg) -> None:
+        """The autopilot's UTC against its boot time: the time base of its positions."""
+        offset = codec.boot_to_swarm_s(msg)
+        if offset is not None:
+            self._boot_to_swarm_s = offset
+
+    def _take_attitude(self, msg) -> None:
+        """The yaw rate at the ATTITUDE's instant, for the position of that instant."""
+        yaw_rate = codec.euler_yaw_rate_rad_s(msg)
+        if yaw_rate is None:
+            self.counters["bad_attitude"] += 1
+        else:
+            self._add_attitude(msg.time_boot_ms, yaw_rate)
+
+    def _take_wind(self, msg) -> None:
+        wind = codec.wind_en_m_s(msg)
+        if wind is not None and all(map(math.isfinite, wind)):
+            self.wind_en_m_s = wind
+        else:
+            self.counters["bad_wind"] += 1
+
+    def _take_guided_target(self, msg) -> None:
+        """POSITION_TARGET_GLOBAL_INT: the GUIDED target point, unless older than the one held."""
+        target = codec.guided_target(msg, self.origin, self._boot_to_swarm_s)
+        if target is not None and (self.guided_target is None
+                                   or target.swarm_time_s >= self.guided_target.swarm_time_s):
+            self.guided_target = target
 
     def operator_commands(self) -> list[OperatorCommand]:
         out, self._operator_commands = self._operator_commands, []
