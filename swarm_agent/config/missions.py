@@ -109,15 +109,11 @@ def plan_items(text: str, source: str) -> list[MissionItem]:
         raise refuse(source, "file", "mission_format", f"neither a '{WAYPOINTS_HEADER}' file nor JSON: {exc}") from None
     if not isinstance(plan, dict) or plan.get("fileType") != "Plan":
         raise refuse(source, "fileType", "plan_version", "a .plan has \"fileType\": \"Plan\"")
-    if plan.get("version") != PLAN_VERSION:
-        raise refuse(source, "version", "plan_version",
-                     f"version {plan.get('version')!r}: only version {PLAN_VERSION} is read")
+    _require_version(plan, PLAN_VERSION, source, "version", "version")
     mission = plan.get("mission")
     if not isinstance(mission, dict):
         raise refuse(source, "mission", "plan_mission", "a .plan needs a \"mission\" object")
-    if mission.get("version") != PLAN_MISSION_VERSION:
-        raise refuse(source, "mission.version", "plan_version",
-                     f"mission version {mission.get('version')!r}: only version {PLAN_MISSION_VERSION} is read")
+    _require_version(mission, PLAN_MISSION_VERSION, source, "mission.version", "mission version")
     raw_items = mission.get("items")
     if not isinstance(raw_items, list):
         raise refuse(source, "mission.items", "plan_mission", "must be a list of items")
@@ -133,6 +129,12 @@ def plan_items(text: str, source: str) -> list[MissionItem]:
     if problems:
         raise MissionError(problems, source)
     return items
+
+
+def _require_version(table: dict, version: int, source: str, key: str, label: str) -> None:
+    """``table``'s ``"version"`` is ``version``, the only one read; else refused, at ``key``."""
+    if table.get("version") != version:
+        raise refuse(source, key, "plan_version", f"{label} {table.get('version')!r}: only version {version} is read")
 
 
 def _plan_item(raw, where: str, seq: int) -> MissionItem | MissionViolation:
