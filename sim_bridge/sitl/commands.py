@@ -103,10 +103,15 @@ def _guided_change_speed(v: HandlerContext, c: Command) -> int:
         return DENIED
     if int(c.param1) != mavlink.SPEED_TYPE_AIRSPEED:
         return DENIED
+    return _set_airspeed(v, c.param2)
+
+
+def _set_airspeed(v: HandlerContext, airspeed_m_s: float) -> int:
+    """A target airspeed within the autopilot's range (DENIED outside it)."""
     lo, hi = v.flight.airspeed_range()
-    if not lo <= c.param2 <= hi:
+    if not lo <= airspeed_m_s <= hi:
         return DENIED
-    v.flight.set_target_airspeed(c.param2)
+    v.flight.set_target_airspeed(airspeed_m_s)
     return ACCEPTED
 
 
@@ -142,11 +147,7 @@ def _do_change_speed(v: HandlerContext, c: Command) -> int:
         if c.param2 == -2.0:
             v.flight.set_target_airspeed(v.params.value("AIRSPEED_CRUISE"))
         return ACCEPTED
-    lo, hi = v.flight.airspeed_range()
-    if not lo <= c.param2 <= hi:
-        return DENIED
-    v.flight.set_target_airspeed(c.param2)
-    return ACCEPTED
+    return _set_airspeed(v, c.param2)
 
 
 def _do_reposition(v: HandlerContext, c: Command) -> int:
