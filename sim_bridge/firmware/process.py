@@ -382,21 +382,31 @@ class _Watch:
               seen: Callable[[], str]):
         """The first message for which ``done`` holds, within ``sim_s`` of autopilot time (None:
         no bound but the wall) and ``wall_s`` of wall time."""
-        wall_end = time.monotonic() + wall_s
         sim_start = self.state.sim_ms or None  # unknown until the first timestamped message
-        while True:
-            if self.proc is not None and not self.proc.alive():
-                raise self.proc._exited()
-            m = self._recv()
+
+        def out_of_wall_time() -> BringUpTimeout:
+            waited = (self.state.sim_ms - (sim_start or self.state.sim_ms)) / 1000.0
+            return BringUpTimeout(step, f"{wall_s:g} s of wall time ({waited:.1f} s of autopilot time)", seen())
+
+        for m in self.received(self._recv, wall_s, out_of_wall_time):
             if m is not None and done(m):
                 return m
             if sim_start is None:
                 sim_start = self.state.sim_ms or None
             elif sim_s is not None and (self.state.sim_ms - sim_start) / 1000.0 > sim_s:
                 raise BringUpTimeout(step, f"{sim_s:g} s of autopilot time", seen())
+
+    def received(self, receive: Callable[[], object], wall_s: float, out_of_wall_time: Callable[[], Exception]):
+        """What ``receive()`` gives (None: nothing within its timeout), one at a time, for up to
+        ``wall_s`` of wall time, then ``out_of_wall_time()`` raised; the process's exit is raised
+        as soon as it is seen."""
+        wall_end = time.monotonic() + wall_s
+        while True:
+            if self.proc is not None and not self.proc.alive():
+                raise self.proc._exited()
+            yield receive()
             if time.monotonic() > wall_end:
-                waited = (self.state.sim_ms - (sim_start or self.state.sim_ms)) / 1000.0
-                raise BringUpTimeout(step, f"{wall_s:g} s of wall time ({waited:.1f} s of autopilot time)", seen())
+                raise out_of_wall_time()
 
 
 def _describe(state: BringUp, *types: str) -> str:
@@ -469,18 +479,28 @@ def bring_up(conn, *, sysid: int | None = None, process: FirmwareSitl | None = N
               and m.type != mavlink.MAV_TYPE_GCS)
         return ok
 
-    if sysid is None:  # learn it from the first heartbeat
-        wall_end = time.monotonic() + bounds.heartbeat_wall_s
-        while True:
-            if process is not None and not process.alive():
-                raise process._exited()
-            m = conn.recv_match(type="HEARTBEAT", blocking=True, timeout=0.2)
+    def commanded(step: str, command: int, params, done: Callable[[object], object]) -> None:
+        """``command`` sent and accepted, then the autopilot's HEARTBEAT for which ``done`` holds."""
+        _command(conn, watch, state, step, command, params, bounds)
+        watch.until(step, lambda m: autopilot_heartbeat(m) and done(m), bounds.command_sim_s, bounds.wall_cap_s,
+                    lambda: _describe(state, "HEARTBEAT"))
+
+    def set_mode(step: str, mode: int) -> None:
+        commanded(step, mavlink.MAV_CMD_DO_SET_MODE, (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, mode),
+                  lambda m: m.custom_mode == mode)
+
+    if sysid is None:  # learn it from the first heartbeat, of any system
+        def any_heartbeat():
+            return conn.recv_match(type="HEARTBEAT", blocking=True, timeout=0.2)
+
+        def no_heartbeat() -> BringUpTimeout:
+            return BringUpTimeout("heartbeat", f"{bounds.heartbeat_wall_s:g} s of wall time", "no HEARTBEAT")
+
+        for m in watch.received(any_heartbeat, bounds.heartbeat_wall_s, no_heartbeat):
             if m is not None and autopilot_heartbeat(m):
                 state.sysid = m.get_srcSystem()
                 state.last["HEARTBEAT"] = m
                 break
-            if time.monotonic() > wall_end:
-                raise BringUpTimeout("heartbeat", f"{bounds.heartbeat_wall_s:g} s of wall time", "no HEARTBEAT")
     else:
         watch.until("heartbeat", autopilot_heartbeat, None, bounds.heartbeat_wall_s, lambda: "no HEARTBEAT")
     phase("heartbeat")
@@ -497,15 +517,11 @@ def bring_up(conn, *, sysid: int | None = None, process: FirmwareSitl | None = N
     state.takeoff_alt_m = param_value(conn, watch, state, "TKOFF_ALT", bounds)
     phase("ready")
 
-    _command(conn, watch, state, "TAKEOFF", mavlink.MAV_CMD_DO_SET_MODE,
-             (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, TAKEOFF), bounds)
-    watch.until("TAKEOFF", lambda m: autopilot_heartbeat(m) and m.custom_mode == TAKEOFF, bounds.command_sim_s,
-                bounds.wall_cap_s, lambda: _describe(state, "HEARTBEAT"))
+    set_mode("TAKEOFF", TAKEOFF)
     phase("takeoff")
 
-    _command(conn, watch, state, "arm", mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1,), bounds)
-    watch.until("arm", lambda m: autopilot_heartbeat(m) and m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED,
-                bounds.command_sim_s, bounds.wall_cap_s, lambda: _describe(state, "HEARTBEAT"))
+    commanded("arm", mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1,),
+              lambda m: m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
     phase("arm")
 
     target_mm = climb_fraction * state.takeoff_alt_m * 1000.0
@@ -513,9 +529,6 @@ def bring_up(conn, *, sysid: int | None = None, process: FirmwareSitl | None = N
                 bounds.climb_sim_s, bounds.wall_cap_s, lambda: _describe(state, "HEARTBEAT", "GLOBAL_POSITION_INT"))
     phase("climb")
 
-    _command(conn, watch, state, "GUIDED", mavlink.MAV_CMD_DO_SET_MODE,
-             (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, GUIDED), bounds)
-    watch.until("GUIDED", lambda m: autopilot_heartbeat(m) and m.custom_mode == GUIDED, bounds.command_sim_s,
-                bounds.wall_cap_s, lambda: _describe(state, "HEARTBEAT"))
+    set_mode("GUIDED", GUIDED)
     phase("guided")
     return state
