@@ -162,6 +162,48 @@ def control_geometry(scenario: Scenario, settings: AgentSettings) -> SwarmGeomet
 
 
 class Agent:
+    """One aircraft's agent: the paper's controller flown beside its autopilot, its state shared
+    with its peers (docs/architecture.md, "Data flow" and "One agent tick").
+
+    **What it owns.** The autopilot (``Autopilot``; ArduPlane over MAVLink, docs/mavlink.md), the
+    peer link (``PeerLink``, docs/zenoh.md) and the peer filter in front of its neighbour table
+    (``NeighbourTable``: staleness, ghosts); the target z^o and the auxiliary z^alpha (eq. 8), the
+    desired track z^d (``DesiredTracks``: the scenario's, or the autopilot's mission, docs/mavlink.md
+    "Missions"), the gains and the radii it flies with (``control_geometry``: the scenario's, or
+    inflated by ``[margins]``, docs/controller.md §10); the commands sent without waiting
+    (``Requests``), the GUIDED target point kept under the aircraft (``LoiterPoint``), the wind
+    watch (docs/controller.md §9), the tick timing and the counters (``stats()``).
+
+    **Phases** (``Phase``; each change logged once and counted ``phase_<name>``, sent to the
+    autopilot in the companion HEARTBEAT and to the peers as status flags): WAITING for GUIDED;
+    ENGAGED, commanding; NOT_COMMANDING, handed off to an operator until handed back;
+    TELEMETRY_STALE; LINK_LOST. Speed and altitude are asked for at every engagement.
+
+    **Start-up** (``start``, docs/mavlink.md "Start-up"): a heartbeat, the streams, the mission
+    as the track where the scenario says so, the autopilot's envelope (``check_envelope``) and
+    what the aircraft does should the agent fall silent (the ghost margin); then GUIDED, arming,
+    speed and altitude as ``[agent] engage`` and ``arm`` say.
+
+    **The loop** (``run_once``, driven by ``swarm_agent/daemon.py``): read the autopilot, drain
+    the peers into the table, answer operator commands, tick on the newest position, watch the
+    stream rate, run the failsafes, publish while silent, heartbeat once a wall second.
+
+    **A tick** (``on_telemetry``): take the sample (wind, the autopilot's clock, gaps); follow
+    the mode (hand off out of GUIDED; after an outage resume the same auxiliary within r_B,
+    Theorem 4.1; else engage with z^alpha placed by Remark 4.1, docs/controller.md §5); advance
+    z^o, z^alpha by forward Euler over the autopilot's dt (``control.advance_auxiliary``); one
+    row of ``control_step`` (eqs. 9 or 23 and 12-13, then the heading law, eqs. 14-17,
+    docs/controller.md §3-4); the course rate as a bank in the reported wind (docs/mavlink.md
+    "Wind"); the loiter point; our state published at the publish rate. Every dt is the
+    autopilot's; failsafe timers run on the wall clock.
+
+    **Failsafes** (the module's docstring; timings in docs/mavlink.md "Failsafe timings"): the
+    link lost (LINK_LOST, the last state published, reconnection by ``daemon.Reconnection``);
+    own telemetry stale (TELEMETRY_STALE, no more setpoints); the agent itself stopping (the
+    loiter point, docs/mavlink.md "When the agent stops"); an operator handoff (NOT_COMMANDING,
+    docs/mavlink.md "Operator handoff"); silent peers (ghosts, docs/zenoh.md "Neighbour table").
+    """
+
     def __init__(self, scenario: Scenario, vehicle_id: int, settings: AgentSettings,
                  autopilot: Autopilot, peers, peer_filter: PeerFilter | None = None,
                  wall_clock=time.monotonic):

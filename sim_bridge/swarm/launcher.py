@@ -65,7 +65,53 @@ def local_endpoint(socket_dir: Path, name: str) -> str:
 
 
 class SwarmRun:
-    """One run. Use as a context manager: leaving it stops every child process."""
+    """One multi-process run of a scenario (``swarm-sim run``; docs/architecture.md, "A swarm
+    run"). Use as a context manager: leaving it stops every child process.
+
+    Made, it has started nothing: ``[agent]``, ``[sitl]`` and ``[security]`` are validated
+    (``swarm_sections``, the warnings kept in ``warnings``) and the duration fixed.
+
+    **Start** (``start``), every process by ``subprocess`` (``Supervisor``, each one's output in
+    ``logs/``), in this order:
+
+    1. with ``[security] peer_auth`` on (or a ``tls/`` router) a key per aircraft made for the
+       run, and for ``tls/`` the router's certificates, in a private temporary directory that
+       also holds the local mesh's Unix-domain sockets;
+    2. with ``--zenoh-router``, ``swarm-router``, waited for until it listens;
+    3. the observer's session (``SwarmObserver``: truth, states, liveliness; with peer_auth on
+       it records only states that verify), listening for the local mesh (``_sessions``) or a
+       client of the router;
+    4. the autopilots: our SITL processes (``sitl_groups``: one per aircraft, or up to K of one
+       speed with ``--aircraft-per-sitl``), all given one start epoch ``lead_s`` of wall time
+       ahead and each waited for until it prints a ready line per aircraft
+       (``sim_bridge/sitl/launch.py``); or the real firmware (``FirmwareFleet``), one process per
+       aircraft brought up to GUIDED in the air, the epoch then ``lead_s`` after the last got
+       there, its ground truth (SIM_STATE) fed to the observer;
+    5. the agents, with the epoch as their mission start: one ``sim_bridge.agents.sim_agent`` per
+       aircraft, or one ``sim_bridge.agents.agent_host`` per K (``--agents-per-process``);
+    6. ``logs/view.json``, what a viewer needs to attach (``write_attachment``).
+
+    **Readiness** (``wait_ready``, within ``ready_timeout_s`` of wall time): every aircraft has
+    ground truth and is in GUIDED, every agent holds its liveliness token and shares states
+    without NOT_COMMANDING; ``missing()`` names what is not yet so (``NotReady`` at the deadline),
+    and a child that exits first ends the wait (``ProcessFailed``).
+
+    **Flight** (``fly``): until the run's simulated time (``sim_time_s``: the earliest of the
+    SITLs' latest truth) reaches the duration, injecting the faults at their times
+    (``FaultInjector``). A SITL that dies ends the run (``ProcessFailed``); an agent that dies is
+    reported and the run goes on, its aircraft loitering (``failures``).
+
+    **Record** (``record``): the observer's truth and the commanding agents' auxiliaries
+    resampled on one simulated-time grid (``RunRecord``, docs/run-output.md).
+
+    **Stop** (``stop``): what a fault froze thawed; then the agents, the firmware
+    (``FirmwareFleet.stop``), our SITLs and the router, in that order, so that no SITL loiters
+    under a live agent: each group SIGTERMed and SIGKILLed after 10 s (``Supervisor.stop``);
+    then the observer closed and the private directory removed.
+
+    ``ClusterRun`` (``sim_bridge/cluster/run.py``) is a SwarmRun whose processes are a Dask
+    cluster's nodes' (docs/cluster.md).
+    """
 
     def __init__(self, config_path: Path, scenario: Scenario, options: SwarmOptions, overrides=()):
         self.config_path = Path(config_path)

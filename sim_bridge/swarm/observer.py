@@ -27,6 +27,29 @@ from swarm_agent.security.peer_auth import PeerVerifier
 
 
 class SwarmObserver:
+    """A Zenoh session that watches a swarm without taking part in it: the launcher's recorder
+    (``SwarmRun``, docs/architecture.md "A swarm run") and a live viewer's source
+    (``sim_bridge/view/live.py``, docs/view.md).
+
+    ``open()`` declares three subscribers on ``swarm_id``'s keys (``swarm_agent.messages``,
+    docs/zenoh.md "Keys"): the SITLs' ground truth (``TruthState``, docs/zenoh.md "Ground
+    truth"), every state the agents share (with or without area cells) and the agents'
+    liveliness tokens (with history: tokens declared before it opened count too). ``add_truth``
+    takes ground truth that comes another way, the real firmware's SIM_STATE
+    (``sim_bridge/firmware/truth.py``).
+
+    Every sample is kept, for the record. The callbacks only append the payload, without
+    decoding it or calling Zenoh (in a 50-aircraft swarm that is 2,000 a second); the readers
+    (``truth``, ``states``, ``latest_truth``, ``latest_state``, ``alive``) decode what is new
+    under the lock, once, and return copies. What does not decode is counted in ``dropped`` by
+    reason. With a ``verifier`` (``[security] peer_auth`` on) only states signed by their own
+    vehicle's key in the roster, each newer than the last, are recorded (``PeerVerifier.admit``
+    one state at a time, its time window skipped); the others are counted in ``dropped`` too.
+
+    The launcher reads it for readiness (``latest_truth``, ``latest_state``, ``alive``), for the
+    run's simulated time (the SITLs' latest truth) and for the record (``truth``, ``states``).
+    """
+
     def __init__(self, settings: ZenohSettings, swarm_id: str, verifier: PeerVerifier | None = None):
         self.settings = settings
         self.swarm_id = swarm_id
