@@ -15,7 +15,9 @@ where a candidate list runs out. The results are the NumPy engine's, step by ste
 
 numba's cache (``cache=True``) checks only the source file of the function it compiled, not
 those of the functions compiled into it; the cache is therefore kept in a directory named after
-the sources of all of them, so that an edit to the controller is never flown stale.
+the sources of all of them, so that an edit to the controller is never flown stale. Compiling
+takes tens of seconds, once: every later run loads the kernel from the cache, and
+``compilation_reported`` tells a run's progress when it is compiled instead.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from pathlib import Path
 
 import numba
 import numpy as np
+from numba.core import event
 from numba.extending import register_jitable
 
 from sim_bridge.batch import motion
@@ -67,6 +70,30 @@ def _cache_named_after_sources():
         yield
     finally:
         numba.config.CACHE_DIR = previous
+
+
+@contextlib.contextmanager
+def compilation_reported(started, finished):
+    """Within it, ``started()`` when numba begins to compile the kernel (for a new set of
+    argument types: the first run with an empty cache) and ``finished()`` once it has; nothing
+    when it loads the kernel from its cache."""
+    with event.install_listener("numba:compile", _Compilation(started, finished)):
+        yield
+
+
+class _Compilation(event.Listener):
+    """numba's compile events of the kernel itself (not of the functions compiled into it)."""
+
+    def __init__(self, started, finished):
+        self._started, self._finished = started, finished
+
+    def on_start(self, ev) -> None:
+        if ev.data["dispatcher"] is _fly_run:
+            self._started()
+
+    def on_end(self, ev) -> None:
+        if ev.data["dispatcher"] is _fly_run:
+            self._finished()
 
 
 # --- Python side: runs of steps ----------------------------------------------------------

@@ -6,6 +6,7 @@ every step is tallied for separation, a time series is sampled for the figures.
 
 from __future__ import annotations
 
+import contextlib
 import time
 from dataclasses import dataclass, field
 
@@ -19,6 +20,7 @@ from swarm_agent.config.scenario import Scenario
 from swarm_agent.core.margins import MarginSettings
 
 _PROGRESS_STEPS = 500  # steps flown between updates of the progress
+COMPILING = "compiling the batch kernel (once: numba caches it)"
 
 
 @dataclass
@@ -66,11 +68,12 @@ def simulate(
     bar = Progress(steps, f"{scenario.name} batch", "step") if progress and steps > 0 else None
     on_sample = None if recorder is None else recorder.append
     started = time.perf_counter()
-    while swarm.step_index < steps:
-        flown = min(steps - swarm.step_index, _PROGRESS_STEPS if bar is not None else steps)
-        swarm.fly(flown, sample_every, on_sample)
-        if bar is not None:
-            bar.update_to(swarm.step_index)
+    with _compilation_shown(bar):
+        while swarm.step_index < steps:
+            flown = min(steps - swarm.step_index, _PROGRESS_STEPS if bar is not None else steps)
+            swarm.fly(flown, sample_every, on_sample)
+            if bar is not None:
+                bar.update_to(swarm.step_index)
     desired, out = swarm.control()  # the last step is tallied, not flown
     if recorder is not None and steps % sample_every == 0:
         recorder.append(swarm.t_s, swarm.position, swarm.heading, swarm.aux, desired, out.turn_rate_rad_s)
@@ -95,6 +98,16 @@ def simulate(
             extra={"radio": {**_radio_summary(radio, swarm.comm_range_m), **radio_stats}, "steps": steps},
         )
     return BatchResult(run, radio_stats)
+
+
+def _compilation_shown(bar: Progress | None):
+    """While flying: the progress paused, saying so, while numba compiles the kernel
+    (``kernel.compilation_reported``), its time left estimated from the flying after."""
+    if bar is None:
+        return contextlib.nullcontext()
+    from sim_bridge.batch import kernel
+
+    return kernel.compilation_reported(lambda: bar.pause(COMPILING), bar.resume)
 
 
 def _radio_summary(radio: RadioParams, comm_range_m: float) -> dict:

@@ -6,6 +6,13 @@ plain line every ``period_s`` seconds of wall time, and a last one when the work
 
     paper8 swarm: 120/400 sim s (30 %), 45 s elapsed, about 105 s left
     paper8 swarm: 400/400 sim s (100 %), done in 150 s
+
+Work that first waits on something else (the batch kernel compiled, say) says so at once with
+:meth:`Progress.pause`; after :meth:`Progress.resume` the time left is estimated from the work
+done since, not from a wait that will not come again:
+
+    paper8 batch: 0/60000 step (0 %), compiling the batch kernel (once: numba caches it)
+    paper8 batch: 500/60000 step (1 %), 25 s elapsed, about 1 s left
 """
 
 from __future__ import annotations
@@ -38,6 +45,7 @@ class Progress:
         self._clock = clock
         self._started = clock()
         self._last_line = self._started
+        self._pace_from = (self._started, 0.0)  # (time, work done) the time left is estimated from
         self._closed = False
         self._bar = None
         if is_terminal(self._stream):
@@ -56,6 +64,22 @@ class Progress:
             self._last_line = now
             self._line(now)
 
+    def pause(self, why: str) -> None:
+        """The work waits, for ``why``: said at once (a line in a log, beside the bar on a terminal)."""
+        now = self._clock()
+        if self._bar is not None:
+            self._bar.set_postfix_str(why)
+        else:
+            self._last_line = now
+            self._line(now, why)
+
+    def resume(self) -> None:
+        """The work goes on: the time left is estimated from what is done from now on."""
+        self._pace_from = (self._clock(), self.done)
+        if self._bar is not None:
+            self._bar.set_postfix_str("")
+            self._bar.unpause()  # its rate, too, from now on
+
     def close(self) -> None:
         if self._closed:
             return
@@ -65,14 +89,18 @@ class Progress:
         else:
             self._line(self._clock())
 
-    def _line(self, now: float) -> None:
+    def _line(self, now: float, why: str | None = None) -> None:
         elapsed = now - self._started
         head = (f"{self.name}: {self.done:.0f}/{self.total:.0f} {self.unit} "
                 f"({100.0 * self.done / self.total:.0f} %)")
-        if self._closed:
+        since_s, done_then = self._pace_from
+        if why is not None:
+            tail = why
+        elif self._closed:
             tail = f"done in {elapsed:.0f} s" if self.done >= self.total else f"stopped after {elapsed:.0f} s"
-        elif self.done > 0:
-            tail = f"{elapsed:.0f} s elapsed, about {elapsed / self.done * (self.total - self.done):.0f} s left"
+        elif self.done > done_then:
+            left = (now - since_s) / (self.done - done_then) * (self.total - self.done)
+            tail = f"{elapsed:.0f} s elapsed, about {left:.0f} s left"
         else:
             tail = f"{elapsed:.0f} s elapsed"
         print(f"{head}, {tail}", file=self._stream, flush=True)

@@ -12,6 +12,9 @@ flights below have no such weave.
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 from dataclasses import replace
 
 import numpy as np
@@ -19,12 +22,13 @@ import pytest
 
 from sim_bridge.batch import kernel
 from sim_bridge.batch.engine import BatchModel, Swarms
+from sim_bridge.batch.simulate import COMPILING
 from sim_bridge.campaign.generator import draw_encounter
 from sim_bridge.campaign.spec import load_spec
 from sim_bridge.radio import RadioParams
 from swarm_agent.config.scenario import load_scenario
 from swarm_agent.core.margins import MarginSettings
-from tests.conftest import CONFIG
+from tests.conftest import CONFIG, ROOT
 
 TOLERANCE = 1e-9
 STATE = ("position", "heading", "aux", "target", "turn_rate")
@@ -126,3 +130,22 @@ def test_what_the_kernel_does_not_model_is_flown_by_the_numpy_engine():
     assert not kernel.covers(lossy) and not kernel.covers(delayed)
     lossy.fly(20)
     assert lossy.step_index == 20
+
+
+def test_a_batch_run_says_once_that_it_compiles_the_kernel_and_the_next_loads_it_from_the_cache(tmp_path):
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba")}  # empty: the kernel is compiled
+
+    def progress_lines(out: str) -> list[str]:
+        done = subprocess.run(
+            [sys.executable, "-m", "sim_bridge.cli", "batch", "config/paper8.toml", "--out", str(tmp_path / out),
+             "--duration", "20", "--no-plots"], cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
+        assert done.returncode == 0, done.stderr
+        return [line for line in done.stderr.splitlines() if line.startswith("paper8 batch:")]
+
+    first = progress_lines("first")
+    assert first[0] == f"paper8 batch: 0/2000 step (0 %), {COMPILING}"
+    assert [COMPILING in line for line in first].count(True) == 1
+    assert first[-1].startswith("paper8 batch: 2000/2000 step (100 %), done in")
+    second = progress_lines("second")
+    assert not [line for line in second if COMPILING in line]
+    assert second[-1].startswith("paper8 batch: 2000/2000 step (100 %), done in")

@@ -63,6 +63,39 @@ def test_a_job_stopped_early_says_so():
     assert log.getvalue() == "paper8 swarm: 120/400 sim s (30 %), stopped after 5 s\n"
 
 
+def test_a_pause_is_said_at_once_and_the_time_left_counts_only_the_work_after_it():
+    progress, clock, log = _log_progress()
+    progress.pause("compiling the kernel")
+    clock.now_s = 20.0
+    progress.resume()
+    clock.now_s = 30.0
+    progress.update_to(100.0)  # 100 in the 10 s since the pause ended: 300 more take 30 s
+    assert log.getvalue().splitlines() == ["paper8 swarm: 0/400 sim s (0 %), compiling the kernel",
+                                           "paper8 swarm: 100/400 sim s (25 %), 30 s elapsed, about 30 s left"]
+
+
+def test_no_time_left_is_guessed_before_work_is_done_after_a_pause():
+    progress, clock, log = _log_progress()
+    clock.now_s = 5.0
+    progress.update_to(50.0)
+    progress.pause("compiling the kernel")
+    clock.now_s = 20.0
+    progress.resume()
+    progress.update_to(50.0)
+    assert log.getvalue().splitlines()[-1] == "paper8 swarm: 50/400 sim s (12 %), 20 s elapsed"
+
+
+def test_a_terminal_shows_a_pause_beside_its_bar():
+    clock, terminal = Clock(), Terminal()
+    progress = Progress(400.0, "paper8 swarm", "sim s", stream=terminal, period_s=10.0, clock=clock)
+    progress.pause("compiling the kernel")
+    assert "compiling the kernel" in terminal.getvalue()
+    progress.resume()
+    progress.update_to(400.0)
+    progress.close()
+    assert "elapsed" not in terminal.getvalue()
+
+
 def test_progress_never_goes_back_nor_past_its_total():
     progress, _, _ = _log_progress()
     progress.update_to(300.0)
