@@ -30,10 +30,20 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 from swarm_agent.config.errors import ConfigError
 from swarm_agent.exit_codes import EXIT_AUTOPILOT, EXIT_OK, failed
+
+if TYPE_CHECKING:
+    from swarm_agent.agent import Agent
+    from swarm_agent.autopilots.base import Autopilot
+    from swarm_agent.config.agent_settings import AgentSettings
+    from swarm_agent.config.scenario import Scenario
+    from swarm_agent.config.zenoh_settings import ZenohSettings
+    from swarm_agent.peer_filter import PeerFilter
+    from swarm_agent.security.peer_auth import PeerSigner, PeerVerifier
+    from swarm_agent.transport.peers import PeerLink
 
 log = logging.getLogger("swarm_agent")
 LOG_FORMAT = "%(asctime)s %(name)s %(levelname)s %(message)s"
@@ -177,8 +187,8 @@ class AgentPlan:
     vehicle_id: int
     mavlink_url: str
     system_id: int
-    signer: object = None
-    verifier: object = None
+    signer: PeerSigner | None = None
+    verifier: PeerVerifier | None = None
     stats_path: Path | None = None
 
 
@@ -188,11 +198,11 @@ class AgentProcess:
     key its agents share, its agents, its Zenoh settings (with ``shared_session`` one session
     for all its agents, else one each) and the name its log lines give it (``vehicle 3``)."""
 
-    scenario: object
-    settings: object
+    scenario: Scenario
+    settings: AgentSettings
     signing_key: bytes | None
     agents: tuple[AgentPlan, ...]
-    zenoh: object
+    zenoh: ZenohSettings
     name: str
     shared_session: bool = False
 
@@ -203,9 +213,9 @@ class FlyingAgent:
     once both are open."""
 
     plan: AgentPlan
-    autopilot: object
-    peers: object
-    agent: object = None
+    autopilot: Autopilot
+    peers: PeerLink
+    agent: Agent | None = None
 
     @property
     def vehicle_id(self) -> int:
@@ -220,7 +230,8 @@ class FlyingAgent:
 
 
 def fly_agents(process: AgentProcess, stop: threading.Event, fly: Callable[[list[FlyingAgent], threading.Event], None],
-               peer_filter_for: Callable[[int], object] | None = None, logger: logging.Logger = log) -> int:
+               peer_filter_for: Callable[[int], PeerFilter | None] | None = None,
+               logger: logging.Logger = log) -> int:
     """Every agent of ``process`` opened (``open_agent``) and started together (``start_agents``),
     then ``fly(agents, stop)``; whatever happens, each agent's statistics written and its links
     closed. ``peer_filter_for(vehicle_id)``: what stands between that agent's peer subscription
@@ -258,7 +269,8 @@ def fly_agents(process: AgentProcess, stop: threading.Event, fly: Callable[[list
     return EXIT_OK
 
 
-def open_agent(scenario, settings, agent: FlyingAgent, peer_filter_for, stop: threading.Event) -> None:
+def open_agent(scenario: Scenario, settings: AgentSettings, agent: FlyingAgent,
+               peer_filter_for: Callable[[int], PeerFilter | None] | None, stop: threading.Event) -> None:
     """``agent``'s peer link opened, its autopilot connected (``open_autopilot``), its ``Agent``
     built on them (not started)."""
     from swarm_agent.agent import Agent
