@@ -58,12 +58,13 @@ def links():
     endpoint = f"tcp/127.0.0.1:{port}"
 
     def make(vehicle_id: int, *, swarm: str = SWARM, accept=None, inbox_size: int = 1024,
-             area_cell_m: float = 0.0) -> PeerLink:
+             area_cell_m: float = 0.0, session=None) -> PeerLink:
         if opened:
             settings = ZenohSettings(connect=[endpoint], extra_json5=PATIENT)
         else:
             settings = ZenohSettings(listen=[endpoint], extra_json5=PATIENT)
-        link = PeerLink(settings, swarm, vehicle_id, accept=accept, inbox_size=inbox_size, area_cell_m=area_cell_m)
+        link = PeerLink(None if session else settings, swarm, vehicle_id, accept=accept, inbox_size=inbox_size,
+                        area_cell_m=area_cell_m, session=session)
         opened.append(link)
         return link.open()
 
@@ -390,21 +391,31 @@ def test_area_cells_follow_the_receiver_as_it_moves(links):
     assert a.wait_for_peers([2], 5.0)
     a.publish(_at(1, 1, 100.0, 100.0))
     b.publish(_at(2, 1, 3500.0, 100.0))  # cell (3, 0): out of a's cells
-    time.sleep(0.1)
-    assert a.poll() == []
+    # the sentinel: b again, now in a's cells, on the same link: what b sent before is in by then
+    heard = _until_heard(a, b, 2, (900.0, 100.0))
+    assert heard and {s.position_m for s in heard} == {(900.0, 100.0)}
     a.publish(_at(1, 2, 2500.0, 100.0))  # a moves to (2, 0): b's cell is now next to it
     assert _until_heard(a, b, 2, (3500.0, 100.0))
     assert a.stats()["dropped"] == dict.fromkeys(DROP_REASONS, 0)
 
 
-def test_area_cells_off_and_on_do_not_mix(links):
+def test_area_cells_off_and_on_do_not_mix(links, raw_session):
     """A swarm uses cells everywhere or nowhere: the keys differ, so the two never meet."""
-    a, b = links(1), links(2, area_cell_m=CELL_M)
+    a = links(1)
+    session = raw_session()  # b's, so that the sentinel below takes the same link as b's states
+    b = links(2, area_cell_m=CELL_M, session=session)
     assert a.wait_for_peers([2], 5.0)
     for seq in range(1, 20):
         b.publish(_at(2, seq, 0.0, 0.0))
-        time.sleep(0.01)
-    assert a.poll() == []
+    # the sentinel: a state under the key without a cell, put after b's on b's session
+    seqs = iter(range(100, 10_000))
+    deadline = time.monotonic() + 5.0
+    got = []
+    while not got:
+        assert time.monotonic() < deadline, "the sentinel never arrived"
+        session.put(state_key(SWARM, 2), encode_peer_state(_at(2, next(seqs), 0.0, 0.0)))
+        got = [s for s, _ in _wait(a.poll, timeout_s=0.05)]
+    assert all(s.seq >= 100 for s in got)  # only sentinels: b's states under a cell never came
 
 
 @pytest.mark.parametrize("bad", [-1.0, math.inf, math.nan, True, "1000"])
