@@ -123,9 +123,12 @@ def test_revoked_unknown_and_reading_clients_publish_nothing(router, name):
     _heard(inbox, v2, state_key(SWARM, 2))
     other = router(name)
     for vid in (1, 2, 3, 4):
-        other.put(state_key(SWARM, vid), b"forged")
-    time.sleep(0.2)  # the forgeries are sent before the sentinel, on another connection
-    v2.put(state_key(SWARM, 2), b"sentinel")
+        other.put(state_key(SWARM, vid), b"forged", congestion_control=zenoh.CongestionControl.BLOCK)
+    # a query after them on the same connection, answered (refused or not) by the router: once
+    # its final reply is back, the router has passed on or dropped the forgeries before it
+    replies = list(other.get(state_key(SWARM, 1), timeout=10.0))
+    assert all(r.ok is not None for r in replies), "the router never answered the query"
+    v2.put(state_key(SWARM, 2), b"sentinel")  # so anything it passed on is in the inbox first
     assert inbox.until(state_key(SWARM, 2)) == [(state_key(SWARM, 2), b"sentinel")]
 
 
