@@ -12,7 +12,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from swarm_agent.autopilots.arduplane import ArduPlane
-from swarm_agent.autopilots.base import AutopilotError, ErrorKind
+from swarm_agent.autopilots.base import AutopilotError, CommandRequest, ErrorKind
 from swarm_agent.transport.mavlink_link import AutopilotSettings, mavlink
 from swarm_agent.core.frames import GeoOrigin
 
@@ -336,6 +336,17 @@ class _Autopilot:
             if msg is not None and msg.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
                 self.requests.append(int(msg.param1))
 
+    def read_requests_until(self, command: int, timeout_s: float = 10.0) -> bool:
+        """Read the stream requests sent before a COMMAND_LONG ``command`` (a sentinel sent after them)."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            msg = self.conn.recv_match(type="COMMAND_LONG", blocking=True, timeout=0.1)
+            if msg is not None and msg.command == command:
+                return True
+            if msg is not None and msg.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
+                self.requests.append(int(msg.param1))
+        return False
+
     def answer(self, result: int, count: int = 3):
         for _ in range(count):
             self.conn.mav.command_ack_send(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, result)
@@ -402,12 +413,15 @@ def test_stream_requests_all_accepted_are_not_asked_again(reconnected):
     agent, autopilot, clock = reconnected
     agent.check_failsafes()
     autopilot.read_requests(5)
-    autopilot.answer(mavlink.MAV_RESULT_ACCEPTED)
+    autopilot.answer(mavlink.MAV_RESULT_ACCEPTED, count=5)
     _answers_read(agent, 5)
     for _ in range(3):
         clock.now_s += 5.0
         agent.check_failsafes()
-    autopilot.read_requests(6, timeout_s=0.5)
+    # the sentinel: another command on the same link, sent after any request asked again
+    agent.autopilot.send_requests((CommandRequest(mavlink.MAV_CMD_REQUEST_MESSAGE,
+                                                  (mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION,)),))
+    assert autopilot.read_requests_until(mavlink.MAV_CMD_REQUEST_MESSAGE)
     assert len(autopilot.requests) == 5 and agent.counters["stream_requests_failed"] == 0
 
 
