@@ -63,12 +63,19 @@ def test_a_connection_that_hangs_is_given_up_after_the_connect_timeout():
     assert outcome and "timed out" in outcome[0]
 
 
-def test_polling_without_a_link_waits_its_timeout_instead_of_spinning():
+def test_polling_without_a_link_waits_its_timeout_instead_of_spinning(monkeypatch):
     link = _link()
-    started = time.monotonic()
+    waits, sleep, here = [], time.sleep, threading.current_thread()
+
+    def recorded_sleep(seconds):
+        if threading.current_thread() is here:
+            waits.append(seconds)
+        sleep(seconds)
+
+    monkeypatch.setattr(time, "sleep", recorded_sleep)
     for _ in range(10):
         assert link.poll(timeout_s=0.02) == []
-    assert time.monotonic() - started >= 10 * 0.02  # a loop retrying the link keeps its pace
+    assert waits == [0.02] * 10  # a loop retrying the link keeps its pace
 
 
 
