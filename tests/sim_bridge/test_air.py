@@ -67,6 +67,7 @@ WINDY = ["batch.wind_speed_m_s=0.3", "batch.wind_from_deg=200", "batch.wind_turb
          "campaign.duration_s=300"]
 
 
+@pytest.mark.slow
 def test_an_encounter_in_wind_and_gusts_flown_in_a_chunk_has_the_outcome_it_has_alone():
     spec = load_spec(SPEC, WINDY)
     chunk = fly_chunk(spec, 2, range(4))
@@ -79,6 +80,7 @@ def _crossings_in_wind(wind_m_s, *types):
     return fly_chunk(spec, 0, range(6))
 
 
+@pytest.mark.slow
 def test_in_a_wind_within_their_speed_margin_aircraft_stay_within_r_b_and_apart():
     # v^d + kappa^o + kappa^alpha <= v - w (docs/controller.md section 9): 1.30 <= 1.35 and 1.79 <= 1.85
     outcomes = _crossings_in_wind(0.15, "vehicle_types.slow.desired_speed_m_s=0.8", "vehicle_types.fast.desired_speed_m_s=1.6",
@@ -86,6 +88,7 @@ def test_in_a_wind_within_their_speed_margin_aircraft_stay_within_r_b_and_apart(
     assert not any(o.failed for o in outcomes)
 
 
+@pytest.mark.slow
 def test_table_i_with_no_speed_margin_leaves_r_b_in_a_wind():
     outcomes = _crossings_in_wind(0.3, "vehicle_types.slow.gamma_m_s=0.675", "vehicle_types.fast.gamma_m_s=0.97")
     assert sum(o.excursions for o in outcomes) > 0

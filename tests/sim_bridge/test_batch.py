@@ -67,6 +67,7 @@ def test_headon_pair_turns_clockwise_around_each_other():
     assert record.position_m[k, 0, 1] > 0 > record.position_m[k, 1, 1]
 
 
+@pytest.mark.slow
 def test_simulation_is_deterministic():
     scenario = load_scenario(CONFIG / "paper8.toml")
     radio = RadioParams(loss_probability=0.2, latency_s=0.05, jitter_s=0.03, seed=11)
@@ -76,6 +77,7 @@ def test_simulation_is_deterministic():
     assert np.array_equal(a.aux_position_m, b.aux_position_m)
 
 
+@pytest.mark.slow
 def test_radio_seed_changes_the_run():
     scenario = load_scenario(CONFIG / "headon2.toml")
     runs = [
@@ -85,6 +87,7 @@ def test_radio_seed_changes_the_run():
     assert not np.array_equal(runs[0].aux_position_m, runs[1].aux_position_m)
 
 
+@pytest.mark.slow
 def test_lossy_delayed_links_still_keep_headon_separation():
     scenario = load_scenario(CONFIG / "headon2.toml")
     radio = RadioParams(loss_probability=0.3, latency_s=0.1, jitter_s=0.05, seed=3)
@@ -100,6 +103,7 @@ def test_heterogeneous_crossing_keeps_separation_and_converges():
     assert metrics["all_converged"]
 
 
+@pytest.mark.slow
 def test_batch_cli_writes_the_whole_run_output(tmp_path):
     out = tmp_path / "run"
     code = main(["batch", str(CONFIG / "paper8.toml"), "--out", str(out), "--duration", "30", "--no-progress",

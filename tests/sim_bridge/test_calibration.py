@@ -18,6 +18,7 @@ from sim_bridge.sitl import launch
 from tests.conftest import ROOT
 
 
+@pytest.mark.slow
 @settings(max_examples=15, deadline=None)
 @given(tau=st.floats(0.1, 1.5), delay=st.sampled_from([0.0, 0.1, 0.2, 0.3]))
 def test_a_first_order_lag_with_dead_time_is_recovered(tau, delay):
@@ -35,6 +36,7 @@ def test_the_largest_rate_of_a_ramp_is_its_slope():
     assert largest_rate(t, y) == pytest.approx(2.5, rel=0.02)
 
 
+@pytest.mark.slow
 def test_flown_through_our_sitl_the_fit_finds_the_parameters_it_was_started_with(tmp_path):
     cmd = launch.command(["--speedup", "10", "--sysid", "1", "--endpoint", launch.FREE_LOOPBACK_ENDPOINT,
                           "--airspeed", "22", "--airspeed-min", "10", "--airspeed-max", "30", "--bank-limit-deg", "65",

@@ -70,6 +70,7 @@ def _paper8(law: str = "eq23"):
     return replace(load_scenario(CONFIG / "paper8.toml"), law=law)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("law", ["eq23", "eq9", "budget"])
 def test_paper8_flown_compiled_matches_the_numpy_engine_through_the_crossing(law):
     scenario = _paper8(law)
@@ -89,6 +90,7 @@ def test_the_samples_flown_compiled_are_the_numpy_engines():
             np.testing.assert_allclose(x, y, rtol=0, atol=TOLERANCE)
 
 
+@pytest.mark.slow
 def test_a_lagging_turn_with_margins_applied_is_flown_compiled_as_in_numpy():
     model = BatchModel(turn_lag_s=0.3, substeps=3)
     wide = load_scenario(CONFIG / "paper8.toml", WITH_MARGIN_ROOM)
@@ -98,6 +100,7 @@ def test_a_lagging_turn_with_margins_applied_is_flown_compiled_as_in_numpy():
     _assert_same_flight(*engines)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("law", ["eq23", "budget"])
 def test_campaign_encounters_flown_together_compiled_match_the_numpy_engine(law):
     spec = load_spec(CONFIG / "campaign" / "paper_types.toml", [f'campaign.law="{law}"'])

@@ -63,6 +63,7 @@ def test_each_figure_is_fast_for_a_long_eight_vehicle_run(tmp_path, draw):
     assert_png(tmp_path / "f.png")
 
 
+@pytest.mark.slow
 def test_figures_for_a_thousand_vehicles_take_reasonable_time(tmp_path):
     rec = crossing(1000, k=40)
     write_run_output(rec, tmp_path, plots=True)
@@ -70,6 +71,7 @@ def test_figures_for_a_thousand_vehicles_take_reasonable_time(tmp_path):
         assert_png(tmp_path / name)
 
 
+@pytest.mark.slow
 def test_single_vehicle_and_single_sample_records_still_plot(tmp_path):
     one = crossing(1)
     write_run_output(one, tmp_path / "one")

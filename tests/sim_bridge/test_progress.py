@@ -87,6 +87,7 @@ def test_work_of_no_size_is_refused():
         Progress(0, "empty", "step")
 
 
+@pytest.mark.slow
 def test_a_batch_run_writing_to_a_file_logs_lines_not_a_bar(tmp_path):
     done = subprocess.run(
         [sys.executable, "-m", "sim_bridge.cli", "batch", "config/paper8.toml", "--out", str(tmp_path),

@@ -74,6 +74,7 @@ def test_a_silence_naming_no_vehicle_of_the_scenario_is_refused():
     assert "silence.ids" in str(err.value)
 
 
+@pytest.mark.slow
 def test_campaign_encounters_with_a_silent_aircraft_keep_separation():
     spec = load_spec(CONFIG / "campaign" / "paper_types.toml", [
         "encounters.silent_probability=1.0", 'encounters.types=["slow"]', "campaign.duration_s=300",

@@ -13,6 +13,8 @@ import pytest
 
 from tests.conftest import CONFIG, ROOT
 
+pytestmark = pytest.mark.slow
+
 SPEC = CONFIG / "campaign" / "paper_types.toml"
 ENCOUNTERS = 300
 

@@ -7,6 +7,7 @@ import tomllib
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from sim_bridge.radio import RadioParams
 from sim_bridge.swarms import BatchModel, Swarms
@@ -24,6 +25,7 @@ def _fly(name: str, law: str) -> Swarms:
     return swarm
 
 
+@pytest.mark.slow
 def test_the_fixedwing_cluster_of_encounter_267_resolves_and_every_aircraft_gets_back_on_track():
     # six fixed-wings on random waypoints: their tracks are h^alpha apart from 3526 s on, but with
     # eq. 23's sense alone aircraft 1, pinned between neighbours it grazed, fell 20 km behind its track

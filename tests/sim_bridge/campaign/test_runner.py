@@ -16,6 +16,7 @@ from tests.conftest import CONFIG
 SPEC = CONFIG / "campaign" / "paper_types.toml"
 
 
+@pytest.mark.slow
 def test_an_encounter_flown_in_a_chunk_has_the_outcome_it_has_alone():
     spec = load_spec(SPEC, ["campaign.duration_s=300", "radio.loss_probability=0.2", "radio.latency_s=0.1"])
     chunk = fly_chunk(spec, 4, range(10, 16))
@@ -35,6 +36,7 @@ def test_on_crossings_the_paper_gamma_deadlocks_most_and_gamma_at_its_bound_reso
     assert not any(o.failed for o in paper + bound)
 
 
+@pytest.mark.slow
 def test_a_turn_that_lags_far_behind_its_command_takes_aircraft_beyond_r_b_and_is_counted():
     spec = load_spec(SPEC, ["batch.turn_delay_s=3.0", "batch.turn_lag_s=1.0", "encounters.aircraft_min=6",
                             'encounters.geometries=["crossing"]'])
@@ -67,6 +69,7 @@ def _bot_spec(overrides: list[str]):
     return spec_from_dict(raw)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("degraded", [
     ["batch.turn_lag_s=0.3", "batch.turn_delay_s=0.3"],
     ["radio.latency_s=0.5", "radio.loss_probability=0.5"],

@@ -153,6 +153,7 @@ def _worst_cases(n, seed, delay_s):
     return v, v_a, k, e0, rng.uniform(5.0, 200.0, n)
 
 
+@pytest.mark.slow
 def test_the_heading_recovery_is_what_the_worst_manoeuvre_gains_beyond_r_phi():
     v, v_a, k, e0, r_phi = _worst_cases(48, 0, 0.0)
     bound = heading_recovery_m(v, v_a, k, e0)
