@@ -221,6 +221,7 @@ def _airspeed(autopilot, seconds: float) -> float:
     return sum(m.airspeed for m in huds[-5:]) / len(huds[-5:])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("autopilot", BOTH, indirect=True)
 def test_a_mode_change_forgets_the_guided_airspeed(autopilot):
     assert autopilot.command_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_VFR_HUD, 1e6 / 4) == ACCEPTED
@@ -244,6 +245,7 @@ def test_a_roll_setpoint_lapses_3_s_after_the_last_one(autopilot):
     autopilot.fresh_guided()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("autopilot", BOTH, indirect=True)
 def test_a_guided_heading_never_lapses(autopilot):
     autopilot.fresh_guided()
@@ -259,6 +261,7 @@ def test_a_guided_heading_never_lapses(autopilot):
     autopilot.fresh_guided()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("autopilot", BOTH, indirect=True)
 def test_when_roll_setpoints_stop_it_stays_guided_and_goes_back_towards_its_guided_point(autopilot):
     autopilot.fresh_guided()

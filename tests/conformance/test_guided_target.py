@@ -58,6 +58,7 @@ def test_the_guided_target_is_reported_and_is_where_guided_was_entered(autopilot
     assert metres(target, entry) < 30.0  # the position when GUIDED began, up to a second earlier
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("autopilot", BOTH, indirect=True)
 def test_a_reposition_moves_the_target_and_leaves_a_roll_stream_alone(autopilot):
     _fresh_guided(autopilot)

@@ -108,6 +108,7 @@ def test_after_setup_signing_only_commands_signed_with_the_key_are_taken(compani
     assert heartbeat._signed  # and what it sends is signed
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", AUTOPILOTS)
 def test_the_key_is_kept_across_a_restart(kind, tmp_path):
     autopilot = KeyedAutopilot(kind, tmp_path).start()

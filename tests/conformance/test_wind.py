@@ -7,6 +7,8 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from tests.firmware import ARDUPLANE
 
+pytestmark = pytest.mark.slow
+
 ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
 
 

@@ -66,6 +66,7 @@ def test_a_rotation_on_the_companions_link_is_signed_with_the_old_key_and_retire
     assert _answered(autopilot, new)
 
 
+@pytest.mark.slow
 def test_a_key_not_taken_is_an_autopilot_error_and_kept_beside_the_key_file(autopilot, tmp_path, capsys):
     keyed = tmp_path / "aircraft.key"
     assert _setup(autopilot.trusted, keyed) == EXIT_OK

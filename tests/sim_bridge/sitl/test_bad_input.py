@@ -6,6 +6,7 @@ import hashlib
 import math
 import random
 
+import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
@@ -57,6 +58,7 @@ def test_truncated_packet_then_valid_one_resynchronises(sitl):
     assert c.param_get("STAT_RX_BADCRC") >= 1
 
 
+@pytest.mark.slow
 def test_truncated_packet_alone_is_expired_and_counted(sitl):
     import time
 

@@ -42,6 +42,7 @@ def test_mavproxy_guided_arm_and_position(sitl_factory, tmp_path):
         mp.stop()
 
 
+@pytest.mark.slow
 def test_mavproxy_signing_setup_keys_our_sitl_for_mavproxy_and_the_agent_not_for_the_unsigned(sitl_factory, tmp_path):
     proc = sitl_factory("--speedup", "5", "--sysid", "1")
     mp = MavProxy(proc.port(), tmp_path)

@@ -95,6 +95,7 @@ def test_change_heading_outside_guided_fails(sitl):
     assert _turn_to(c, 90, 5) == mavlink.MAV_RESULT_FAILED
 
 
+@pytest.mark.slow
 def test_change_heading_turns_short_way_within_limit_and_settles(sitl_factory):
     proc = sitl_factory("--speedup", "20", "--guided-timeout", "0", "--heading-deg", "0", "--airspeed", "20")
     c = proc.connect()
@@ -151,6 +152,7 @@ def test_a_mode_change_forgets_the_guided_speed_and_altitude_as_arduplane_does(s
     c.wait(lambda m: m.get_type() == "VFR_HUD" and abs(m.airspeed - 20) < 0.1, 20, "cruise airspeed 20 again")
 
 
+@pytest.mark.slow
 def test_bank_setpoint_gives_the_turn_of_the_fitted_airframe(sitl_factory):
     proc = sitl_factory("--speedup", "5", "--airspeed", "20")
     c = proc.connect()
@@ -178,6 +180,7 @@ def test_bank_setpoint_gives_the_turn_of_the_fitted_airframe(sitl_factory):
         assert abs(settled[-1].yawspeed - expected * math.cos(b)) < 0.02 * abs(expected)
 
 
+@pytest.mark.slow
 def test_a_lapsed_bank_stream_flies_back_to_the_guided_point_still_guided_and_silently(sitl_factory):
     proc = sitl_factory("--speedup", "10", "--guided-timeout", "2")
     c = proc.connect()
@@ -206,6 +209,7 @@ def test_a_lapsed_bank_stream_flies_back_to_the_guided_point_still_guided_and_si
     assert c.last["ATTITUDE"].roll <= math.radians(45.01)
 
 
+@pytest.mark.slow
 def test_stream_rates_follow_requests(sitl):
     _, c = sitl
     c.sleep_sim(1.0)
@@ -281,6 +285,7 @@ def test_speedup_runs_sim_time_faster(sitl_factory):
     assert sim_s == sorted(sim_s) and sim_s[-1] > sim_s[0]
 
 
+@pytest.mark.slow
 def test_shared_start_epoch(sitl_factory):
     import time
 
@@ -374,6 +379,7 @@ def test_mode_names_as_pymavlink_reads_them(sitl):
     assert MODE_NUMBERS["GUIDED"] == mavlink.PLANE_MODE_GUIDED
 
 
+@pytest.mark.slow
 def test_reposition_switches_to_guided_and_flies_to_the_point(sitl):
     _, c = sitl
     c.set_interval(mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 5)

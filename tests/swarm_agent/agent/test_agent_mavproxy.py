@@ -25,6 +25,8 @@ from tests.swarm_agent.agent.conftest import GUIDED_TIMEOUT_S, PYTHON, REPO, VEH
 from tests.mavproxy import MavProxy  # noqa: E402
 from tests.sim_bridge.sitl.sitl_harness import SitlProcess, mavlink  # noqa: E402
 
+pytestmark = pytest.mark.slow
+
 SPEEDUP = 5.0
 CRUISE_M_S = 10.0  # the SITL's own cruise airspeed; the scenario flies at 12 m/s
 

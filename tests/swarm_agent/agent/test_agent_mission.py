@@ -50,6 +50,7 @@ def autopilot_and_agent(tmp_path):
     sitl.stop()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("autopilot", AUTOPILOTS)
 def test_the_agent_takes_its_track_from_the_mission_mavproxy_loaded_into_its_autopilot(autopilot, tmp_path):
     scenario = load_scenario(write_scenario(tmp_path / "scenario.toml", [VEHICLE]))
@@ -84,6 +85,7 @@ def test_the_agent_refuses_to_engage_when_its_autopilot_has_no_mission(autopilot
         gcs.close()
 
 
+@pytest.mark.slow
 def test_swarm_agent_exits_2_naming_the_rule_when_its_autopilot_has_no_mission(autopilot_and_agent, tmp_path):
     sitl, _, _ = autopilot_and_agent
     generate_keys([1], tmp_path / "keys")

@@ -35,6 +35,7 @@ def tracking_errors(f, t_from: float):
     return out
 
 
+@pytest.mark.slow
 def test_agent_switches_to_guided_and_streams_setpoints(flight):
     f = flight(speedup=2.0)
     gcs = f.gcs()
@@ -69,6 +70,7 @@ def test_agent_switches_to_guided_and_streams_setpoints(flight):
 
 
 
+@pytest.mark.slow
 def test_an_agent_signing_with_its_aircrafts_key_flies_while_unsigned_commands_are_dropped(flight, tmp_path):
     key = bytes(range(7, 39))
     write_key_file(tmp_path / "aircraft.key", key)
@@ -84,6 +86,7 @@ def test_an_agent_signing_with_its_aircrafts_key_flies_while_unsigned_commands_a
     assert f.setpoints() > n0 and f.agent.phase.name == "ENGAGED"
     assert f.inspect(lambda a: a.autopilot.counters["bad_signature"]) == 0
 
+@pytest.mark.slow
 def test_single_aircraft_follows_its_straight_track(flight):
     """Batch reference (swarm-sim batch, same scenario): error last exceeds r_B at t = 80 s."""
     f = flight(speedup=10.0)
@@ -135,6 +138,7 @@ NORTHBOUND = {"id": 1, "initial_heading_rad": math.pi / 2,
               "trajectory": {"kind": "line", "start_m": [0.0, 0.0], "velocity_m_s": [0.0, 6.0]}}
 
 
+@pytest.mark.slow
 def test_northbound_aircraft_has_phi_half_pi_and_increasing_north(flight):
     """Agent telemetry (GLOBAL_POSITION_INT + ATTITUDE -> East-North, phi CCW from east) vs the truth.
 

@@ -53,6 +53,7 @@ def published(f) -> int:
 # --- operator leaves GUIDED ----------------------------------------------------------------
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mode", ["FBWA", "LOITER"])
 def test_operator_mode_stops_commanding_and_shares_vehicle_position(flight, mode):
     f = flight(speedup=5.0)
@@ -98,6 +99,7 @@ def _wait_airspeed(f, airspeed_m_s: float, what: str) -> None:
 CRUISE_M_S = 10.0  # the SITL's AIRSPEED_CRUISE in these tests; the scenario's speed is 12 m/s
 
 
+@pytest.mark.slow
 def test_back_in_guided_the_agent_asks_again_for_the_speed_the_autopilot_forgot(flight):
     """ArduPlane resets its guided speed and altitude at every mode change: flown at its cruise
     airspeed, the aircraft would break the controller's constant speed V."""
@@ -116,6 +118,7 @@ def test_back_in_guided_the_agent_asks_again_for_the_speed_the_autopilot_forgot(
     assert f.inspect(lambda a: a.counters["speed_altitude_requests_failed"]) == 0
 
 
+@pytest.mark.slow
 def test_an_agent_left_to_wait_for_guided_starts_and_engages_when_an_operator_selects_it(flight):
     f = flight(speedup=5.0, agent={"engage": "wait"}, sitl_extra=("--airspeed", str(CRUISE_M_S)))
     f.sleep_sim(2.0)
@@ -128,6 +131,7 @@ def test_an_agent_left_to_wait_for_guided_starts_and_engages_when_an_operator_se
 # --- own telemetry stale -------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_stale_telemetry_stops_commanding_and_the_aircraft_loiters_at_the_shared_loiter_point(flight):
     f = flight(speedup=5.0)
     f.wait_phase("ENGAGED")
@@ -171,6 +175,7 @@ def test_stale_telemetry_stops_commanding_and_the_aircraft_loiters_at_the_shared
 # --- autopilot link lost -------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_frozen_autopilot_link_lost_then_recovered(flight):
     f = flight(speedup=5.0)
     f.wait_phase("ENGAGED")
@@ -201,6 +206,7 @@ def test_frozen_autopilot_link_lost_then_recovered(flight):
     assert not f.states()[-1].status & FLAGS
 
 
+@pytest.mark.slow
 def test_autopilot_restarted_on_same_port_is_reconnected(flight):
     """Kill the SITL, wait, start a new one on the same port: the agent keeps retrying and engages."""
     port = free_port()
@@ -291,6 +297,7 @@ def fake_peer():
         p.close()
 
 
+@pytest.mark.slow
 def test_stale_peer_becomes_a_ghost_at_its_vehicle_position_until_heard(flight, fake_peer):
     f = flight(speedup=5.0)
     f.wait_phase("ENGAGED")
@@ -318,6 +325,7 @@ def test_stale_peer_becomes_a_ghost_at_its_vehicle_position_until_heard(flight, 
     assert f.inspect(lambda a: a.phase.name) == "ENGAGED"
 
 
+@pytest.mark.slow
 def test_departed_peer_stays_a_ghost_and_a_restart_revives_it(flight, fake_peer):
     f = flight(speedup=5.0)
     f.wait_phase("ENGAGED")
@@ -356,6 +364,7 @@ def _good(vid=2, seq=1, t=0.0, pos=(-1200.0, 900.0), **kw) -> bytes:
     return encode_peer_state(PeerState(vid, seq, t, pos, kw.get("aux", pos), 0.0, 12.0, kw.get("status", 0)))
 
 
+@pytest.mark.slow
 def test_bad_peer_payloads_are_dropped_and_counted_while_flying(flight):
     f = flight(speedup=5.0)
     f.wait_phase("ENGAGED")
@@ -478,6 +487,7 @@ def test_a_key_file_others_may_read_stops_the_agent_with_exit_2(tmp_path):
 # --- streams set lower by someone else -----------------------------------------------------
 
 
+@pytest.mark.slow
 def test_positions_slowed_by_a_ground_station_are_asked_for_again_at_the_control_rate(flight):
     f = flight(speedup=5.0)
     f.wait_phase("ENGAGED")

@@ -24,6 +24,8 @@ from tests.firmware import ARDUPLANE, firmware_binary  # noqa: E402
 from tests.mavproxy import MavProxy  # noqa: E402
 from tests.swarm_agent.agent.conftest import wait_until  # noqa: E402
 
+pytestmark = pytest.mark.slow
+
 SPEEDUP = 5.0
 RUNS = {"ours": (CONFIG / "sitl_headon.toml", 80.0), "arduplane": (CONFIG / "arduplane_headon2.toml", 95.0)}  # loiter flown
 GO_TO_NORTH_M = 600.0

@@ -189,6 +189,7 @@ def test_out_of_order_release_is_sorted_by_arrival_and_the_table_keeps_the_newes
 # --- through a running agent ---------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_agent_with_live_radio_hears_a_peer_only_within_range(flight):
     from tests.swarm_agent.agent.test_failsafes import FakePeer
 

@@ -106,6 +106,7 @@ def test_a_second_clients_command_not_signed_with_the_key_is_refused_while_the_l
         link.close()
 
 
+@pytest.mark.slow
 def test_a_link_with_another_key_fails_at_start_up_with_bad_signature(autopilot):
     link = _link(_keyed(autopilot), WRONG_KEY)
     try:
@@ -117,6 +118,7 @@ def test_a_link_with_another_key_fails_at_start_up_with_bad_signature(autopilot)
     assert "signed with another key than ours" in str(raised.value)
 
 
+@pytest.mark.slow
 def test_a_link_that_signs_fails_at_start_up_when_the_autopilot_has_no_key(autopilot):
     link = _link(autopilot, KEY)
     try:
@@ -128,6 +130,7 @@ def test_a_link_that_signs_fails_at_start_up_when_the_autopilot_has_no_key(autop
     assert "not signed, while we sign" in str(raised.value)
 
 
+@pytest.mark.slow
 def test_a_link_to_an_autopilot_whose_signatures_are_behind_its_clock_fails_saying_so():
     """An autopilot, signing with our key, whose clock is two minutes behind ours (one without GPS
     time yet resumes where it last saved its clock): pymavlink takes no new stream a minute behind."""

@@ -33,6 +33,7 @@ def uploaded(request, tmp_path):
         yield url
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("uploaded", AUTOPILOTS, indirect=True)
 def test_a_mission_loaded_by_mavproxy_downloads_to_the_agent_as_its_waypoints(uploaded):
     link = ArduPlane(AutopilotSettings(url=uploaded, system_id=1), CMAC)
