@@ -28,6 +28,7 @@ def test_the_targets_seeds_are_in_its_corpus(target):
     assert seeds and all((CORPUS / target / seed_name(data)).is_file() for data in seeds)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("target", sorted(TARGETS))
 def test_a_short_fuzzing_run_breaks_no_contract(target, tmp_path):
     pytest.importorskip("atheris")

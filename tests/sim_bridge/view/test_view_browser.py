@@ -84,6 +84,7 @@ def test_the_browser_is_there():
     assert require_chromium().is_file()
 
 
+@pytest.mark.slow
 def test_a_replayed_run_shows_its_aircraft_where_the_record_puts_them_and_moving(tmp_path):
     scenario = load_scenario(CONFIG / "crossing4.toml")
     out = tmp_path / "crossing4"
@@ -128,6 +129,7 @@ def live_run(tmp_path_factory):
             proc.wait(120)
 
 
+@pytest.mark.slow
 def test_a_viewer_attached_to_a_running_swarm_gets_its_aircraft_with_verified_states(live_run):
     out, _, run = live_run
     view = subprocess.Popen([sys.executable, "-m", "sim_bridge.cli", "view", "--live", str(out), "--port", "0"],
@@ -155,6 +157,7 @@ def test_a_viewer_attached_to_a_running_swarm_gets_its_aircraft_with_verified_st
     assert [a["id"] for a in frame["aircraft"]] == [1, 2] and frame["t_s"] > 0
 
 
+@pytest.mark.slow
 def test_a_live_run_shows_its_aircraft_where_their_truth_puts_them_and_moving(live_run, tmp_path):
     out, url, run = live_run
     with page_at(url) as page:

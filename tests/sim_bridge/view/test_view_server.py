@@ -141,6 +141,7 @@ def _silent_client(port: int) -> socket.socket:
     return sock
 
 
+@pytest.mark.slow
 def test_a_client_that_never_reads_loses_frames_and_blocks_no_one():
     source = ReplaySource(crowd(), rate=10.0)
     source.control({"command": "play"})
