@@ -7,8 +7,12 @@ import os
 import subprocess
 import sys
 
+import pytest
+
 from tests.conftest import ROOT
 from tests.firmware import SKIP_REASON
+
+pytestmark = pytest.mark.slow
 
 ONE_FIRMWARE_TEST = "tests/sim_bridge/test_firmware.py::test_heartbeat_identity"
 ONE_PARAMETRISED = "tests/conformance/test_autopilot.py::test_an_unknown_command_is_unsupported"

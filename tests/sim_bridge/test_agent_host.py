@@ -34,18 +34,21 @@ def shared_run(tmp_path_factory):
     return tmp / "run", agents, metrics
 
 
+@pytest.mark.slow
 def test_agents_sharing_a_process_fly_the_head_on_conflict_clear(shared_run):
     _, agents, metrics = shared_run
     assert metrics["separation_violations"] == 0 and metrics["min_vehicle_distance_m"] < metrics["params"]["R_m"]
     assert all(agents[vid]["phase"] == "ENGAGED" for vid in IDS)
 
 
+@pytest.mark.slow
 def test_the_process_has_one_log_and_each_agent_its_own_statistics(shared_run):
     out, agents, _ = shared_run
     assert (out / "logs" / "agents-1-2.log").exists() and not (out / "logs" / "agent-1.log").exists()
     assert [agents[vid]["vehicle_id"] for vid in IDS] == list(IDS)
 
 
+@pytest.mark.slow
 def test_agents_of_one_process_hear_each_other_only_through_zenoh_and_signed(shared_run):
     _, agents, _ = shared_run
     for vid in IDS:
@@ -55,6 +58,7 @@ def test_agents_of_one_process_hear_each_other_only_through_zenoh_and_signed(sha
         assert peers["dropped"]["own_id"] == 0 and peers["dropped"]["bad_signature"] == 0
 
 
+@pytest.mark.slow
 def test_each_agent_sets_its_own_echo_aside(shared_run):
     _, agents, _ = shared_run
     for vid in IDS:
@@ -62,6 +66,7 @@ def test_each_agent_sets_its_own_echo_aside(shared_run):
         assert peers["published"] - 5 <= peers["echoed"] <= peers["published"]
 
 
+@pytest.mark.slow
 def test_a_frozen_sitl_is_an_outage_for_its_own_agent_only(tmp_path):
     agents, _ = fly_shared(tmp_path, "--fault", "freeze:sitl-1@8+5")
     one, two = agents[1]["counters"], agents[2]["counters"]
@@ -70,6 +75,7 @@ def test_a_frozen_sitl_is_an_outage_for_its_own_agent_only(tmp_path):
     assert two.get("phase_telemetry_stale", 0) + two.get("phase_link_lost", 0) == 0
 
 
+@pytest.mark.slow
 def test_a_run_with_agents_sharing_processes_behind_a_tls_router_is_refused(tmp_path):
     proc = subprocess.run(
         [sys.executable, "-m", "sim_bridge.cli", "run", str(CONFIG / "sitl_headon.toml"), "--out", str(tmp_path / "r"),

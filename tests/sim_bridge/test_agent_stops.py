@@ -15,6 +15,8 @@ from swarm_agent.autopilots import arduplane
 from tests.conftest import CONFIG
 from tests.firmware import ARDUPLANE, firmware_binary
 
+pytestmark = pytest.mark.slow
+
 SPEEDUP = 10.0
 RUNS = {"ours": (CONFIG / "sitl_headon.toml", 330.0), "arduplane": (CONFIG / "arduplane_headon2.toml", 280.0)}
 

@@ -92,6 +92,7 @@ def fly(tmp_path, *faults: str, router: bool = False):
     return agents, report, proc.stdout
 
 
+@pytest.mark.slow
 def test_a_killed_agents_aircraft_becomes_a_ghost_to_the_others(tmp_path):
     agents, report, _ = fly(tmp_path, "kill:agent-2@10")
     assert 2 not in agents  # no statistics: it was killed
@@ -99,6 +100,7 @@ def test_a_killed_agents_aircraft_becomes_a_ghost_to_the_others(tmp_path):
     assert report["kill:agent-2@10"]["applied_s"] >= 10 and report["kill:agent-2@10"]["recovery_s"] is None
 
 
+@pytest.mark.slow
 def test_a_killed_sitl_leaves_its_agent_with_the_link_lost_and_its_aircraft_a_ghost(tmp_path):
     agents, report, _ = fly(tmp_path, "kill:sitl-2@10")
     assert agents[2]["phase"] == "LINK_LOST"
@@ -106,6 +108,7 @@ def test_a_killed_sitl_leaves_its_agent_with_the_link_lost_and_its_aircraft_a_gh
     assert report["kill:sitl-2@10"]["recovery_s"] is None
 
 
+@pytest.mark.slow
 def test_a_frozen_agent_stops_commanding_on_its_telemetry_gap_and_engages_again(tmp_path):
     agents, report, stdout = fly(tmp_path, "freeze:agent-1@8+4")
     assert agents[1]["counters"]["phase_telemetry_stale"] >= 1 and agents[1]["phase"] == "ENGAGED"
@@ -114,6 +117,7 @@ def test_a_frozen_agent_stops_commanding_on_its_telemetry_gap_and_engages_again(
     assert "fault freeze:agent-1@8+4: applied at" in stdout
 
 
+@pytest.mark.slow
 def test_a_frozen_sitl_is_a_telemetry_outage_its_agent_recovers_from(tmp_path):
     agents, report, _ = fly(tmp_path, "freeze:sitl-1@8+5")
     assert agents[1]["counters"].get("phase_telemetry_stale", 0) + agents[1]["counters"].get("phase_link_lost", 0) >= 1
@@ -121,6 +125,7 @@ def test_a_frozen_sitl_is_a_telemetry_outage_its_agent_recovers_from(tmp_path):
     assert report["freeze:sitl-1@8+5"]["recovery_s"] is not None
 
 
+@pytest.mark.slow
 def test_a_cut_peer_link_makes_each_a_ghost_to_the_other_until_it_is_back(tmp_path):
     agents, report, _ = fly(tmp_path, "cut:agent-2@10+5")
     for vid in IDS:
@@ -129,6 +134,7 @@ def test_a_cut_peer_link_makes_each_a_ghost_to_the_other_until_it_is_back(tmp_pa
     assert report["cut:agent-2@10+5"]["recovery_s"] is not None
 
 
+@pytest.mark.slow
 def test_after_a_router_restart_the_states_flow_again(tmp_path):
     agents, report, _ = fly(tmp_path, "restart:router@10", router=True)
     assert report["restart:router@10"]["recovery_s"] is not None
@@ -136,12 +142,14 @@ def test_after_a_router_restart_the_states_flow_again(tmp_path):
         assert agents[vid]["phase"] == "ENGAGED"
 
 
+@pytest.mark.slow
 def test_a_starved_core_leaves_the_swarm_flying(tmp_path):
     agents, report, _ = fly(tmp_path, "starve:core@5+15")
     assert report["starve:core@5+15"]["recovery_s"] is not None
     assert all(agents[vid]["phase"] == "ENGAGED" for vid in IDS)
 
 
+@pytest.mark.slow
 def test_a_clock_skewed_beyond_the_window_makes_each_a_ghost_to_the_other_until_it_is_right_again(tmp_path):
     agents, report, _ = fly(tmp_path, "skew:sitl-2@8+8=5")
     for vid in IDS:  # each refuses the other's states: 5 s off its own time, beyond the 2 s window

@@ -84,6 +84,7 @@ def test_an_unknown_autopilot_is_refused_by_name():
     assert violation.rule == "autopilot" and "sitl.autopilot" in violation.message
 
 
+@pytest.mark.slow
 def test_the_firmware_autopilot_without_a_binary_is_a_config_error(tmp_path, monkeypatch):
     monkeypatch.delenv("ARDUPLANE_SITL", raising=False)
     proc = subprocess.run([sys.executable, "-m", "sim_bridge.cli", "run", str(CONFIG / "arduplane_headon2.toml"),

@@ -31,6 +31,8 @@ from swarm_agent.security.tls import client_tls
 from tests.sim_bridge.rogue import Rogue
 from tests.sim_bridge.test_swarm_run import headon_variant
 
+pytestmark = pytest.mark.slow
+
 DURATION_S = 30.0
 SPEEDUP = 5.0
 SAFE_DISTANCE_M = 20.0  # config/sitl_headon.toml

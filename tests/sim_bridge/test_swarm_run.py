@@ -40,6 +40,7 @@ trajectory = {{ kind = "line", start_m = [{start_m}, 0.0], velocity_m_s = [-6.0,
     return path
 
 
+@pytest.mark.slow
 def test_short_swarm_run_gets_ready_stays_separated_and_writes_the_run_output(tmp_path):
     out = tmp_path / "run"
     proc = subprocess.run(
@@ -70,6 +71,7 @@ def test_sitl_process_names_say_which_aircraft_they_fly():
     assert [sitl_name(ids) for ids in ([4], [3, 4, 5], [1, 5])] == ["sitl-4", "sitl-3-5", "sitl-1_5"]
 
 
+@pytest.mark.slow
 def test_shared_sitl_process_and_area_cells_fly_the_head_on_conflict_clear(tmp_path):
     """Both aircraft in one SITL process; peers keyed by 1.6 km area cells, so that the agents,
     4 km apart (cells -2 and 1), hear each other only from when their cells touch."""
@@ -99,6 +101,7 @@ def test_area_cells_too_small_for_the_radio_range_are_refused_before_anything_st
     assert not (tmp_path / "run").exists()
 
 
+@pytest.mark.slow
 def test_the_local_mesh_runs_on_unix_sockets_that_are_removed_after_the_run(tmp_path):
     import tomllib
 
@@ -116,6 +119,7 @@ def test_the_local_mesh_runs_on_unix_sockets_that_are_removed_after_the_run(tmp_
     assert not socket_dir.exists()
 
 
+@pytest.mark.slow
 def test_a_swarm_run_signs_and_checks_every_state_with_keys_made_for_it_and_removed_after(tmp_path):
     config = headon_variant(tmp_path, start_m=1500.0, duration_s=3.0)
     run = SwarmRun(config, load_scenario(config), SwarmOptions(out_dir=tmp_path / "run", speedup=5.0, progress=False))
@@ -135,6 +139,7 @@ def test_a_swarm_run_signs_and_checks_every_state_with_keys_made_for_it_and_remo
         assert {reason: peers["dropped"][reason] for reason in refused} == dict.fromkeys(refused, 0)
 
 
+@pytest.mark.slow
 def test_not_ready_in_time_names_what_is_missing(tmp_path):
     scenario = load_scenario(CONFIG / "sitl_headon.toml")
     options = SwarmOptions(out_dir=tmp_path / "run", speedup=1.0, ready_timeout_s=0.5, lead_s=5.0, progress=False)
@@ -145,6 +150,7 @@ def test_not_ready_in_time_names_what_is_missing(tmp_path):
     assert "vehicle 2" in str(info.value)
 
 
+@pytest.mark.slow
 def test_a_bank_limit_the_agents_would_refuse_is_refused_before_anything_starts(tmp_path):
     out = tmp_path / "run"
     proc = subprocess.run(
@@ -161,6 +167,7 @@ def _child_pids(pid: int) -> list[int]:
     return [int(c) for c in Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
 
 
+@pytest.mark.slow
 def test_an_agent_dying_mid_run_ends_swarm_sim_with_status_4_and_its_log(tmp_path):
     out = tmp_path / "run"
     launcher = subprocess.Popen(
@@ -185,6 +192,7 @@ def test_an_agent_dying_mid_run_ends_swarm_sim_with_status_4_and_its_log(tmp_pat
     assert (out / "metrics.json").exists()  # what was recorded is still written
 
 
+@pytest.mark.slow
 def test_ctrl_c_on_the_launcher_leaves_no_process_behind(tmp_path):
     out = tmp_path / "run"
     stderr_path = tmp_path / "launcher.err"
@@ -242,6 +250,7 @@ def _alive(pid: int) -> bool:
     return state != "Z"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("endpoint", ["udp/127.0.0.1:7447", "tcp/127.0.0.1", "router"])
 def test_a_zenoh_router_endpoint_that_is_not_tcp_or_tls_with_a_port_is_refused_before_anything_starts(tmp_path, endpoint):
     proc = subprocess.run(
@@ -253,6 +262,7 @@ def test_a_zenoh_router_endpoint_that_is_not_tcp_or_tls_with_a_port_is_refused_b
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.slow
 def test_with_a_router_every_session_is_its_client(tmp_path):
     import tomllib
 

@@ -14,6 +14,8 @@ from swarm_agent.config.scenario import load_scenario
 from swarm_agent.exit_codes import EXIT_CONFIG
 from tests.conftest import CONFIG, ROOT
 
+pytestmark = pytest.mark.slow
+
 MISSIONS_SCENARIO = CONFIG / "sitl_headon_missions.toml"
 
 

@@ -110,6 +110,7 @@ def runs(cluster, tmp_path_factory):
     return tmp / "cluster", tmp / "local"
 
 
+@pytest.mark.slow
 def test_each_node_flies_its_share_of_the_aircraft_from_its_own_address(runs):
     nodes = json.loads((runs[0] / "logs" / "cluster.json").read_text())["nodes"]
     assert sorted(node["host"] for node in nodes) == sorted(NODE_IPS)
@@ -118,6 +119,7 @@ def test_each_node_flies_its_share_of_the_aircraft_from_its_own_address(runs):
     assert not any(node["abandoned"] for node in nodes)
 
 
+@pytest.mark.slow
 def test_a_cluster_run_writes_the_run_output_of_one_machine(runs):
     on_cluster, here = runs
     assert sorted(p.name for p in on_cluster.iterdir()) == sorted(p.name for p in here.iterdir())
@@ -128,6 +130,7 @@ def test_a_cluster_run_writes_the_run_output_of_one_machine(runs):
         assert m["min_vehicle_distance_m"] < m["params"]["R_m"]  # they met: the encounter was flown
 
 
+@pytest.mark.slow
 def test_every_node_brings_back_the_logs_of_its_processes(runs):
     logs = runs[0] / "logs"
     for vid in (1, 2):
@@ -135,6 +138,7 @@ def test_every_node_brings_back_the_logs_of_its_processes(runs):
     assert {p.name for p in logs.glob("router-node*.log")} == {"router-node0.log", "router-node1.log"}
 
 
+@pytest.mark.slow
 def test_agents_on_different_nodes_hear_each_other_signed(runs):
     for vid in (1, 2):
         agent = json.loads((runs[0] / "logs" / f"agent-{vid}.json").read_text())
@@ -143,6 +147,7 @@ def test_agents_on_different_nodes_hear_each_other_signed(runs):
         assert agent["peers"]["dropped"]["bad_signature"] == 0
 
 
+@pytest.mark.slow
 def test_a_node_stops_its_aircraft_when_the_launcher_dies(cluster, tmp_path):
     config = headon_variant(tmp_path, start_m=750.0, duration_s=600.0)
     launcher = subprocess.Popen([sys.executable, "-m", "sim_bridge.cli", "run", str(config), "--out", str(tmp_path / "r"),
@@ -164,6 +169,7 @@ def test_a_node_stops_its_aircraft_when_the_launcher_dies(cluster, tmp_path):
             launcher.kill()
 
 
+@pytest.mark.slow
 def test_a_sitl_that_exits_on_a_node_ends_the_run_naming_its_node(cluster, tmp_path):
     config = headon_variant(tmp_path, start_m=750.0, duration_s=600.0)
     launcher = subprocess.Popen([sys.executable, "-m", "sim_bridge.cli", "run", str(config), "--out", str(tmp_path / "r"),
@@ -200,12 +206,14 @@ def test_what_the_cluster_backend_cannot_do_is_refused_by_option():
     assert check_cluster_options(SwarmOptions(out_dir=ROOT, backend="dask"), "ours") == []
 
 
+@pytest.mark.slow
 def test_faults_are_refused_on_the_cluster_backend_naming_the_option(tmp_path):
     config = headon_variant(tmp_path, start_m=750.0, duration_s=30.0)
     proc = _run(config, tmp_path / "r", "--backend", "dask", "--fault", "kill:agent-1@5")
     assert proc.returncode == EXIT_CONFIG and "--fault" in proc.stderr and not (tmp_path / "r").exists()
 
 
+@pytest.mark.slow
 def test_a_scheduler_that_cannot_be_reached_is_a_clear_error(tmp_path):
     config = headon_variant(tmp_path, start_m=750.0, duration_s=30.0)
     proc = _run(config, tmp_path / "r", "--backend", "dask", "--scheduler", "tcp://127.0.0.1:9", "--ready-timeout", "3")
@@ -213,6 +221,7 @@ def test_a_scheduler_that_cannot_be_reached_is_a_clear_error(tmp_path):
     assert "--scheduler tcp://127.0.0.1:9: cannot reach the Dask scheduler" in proc.stderr and "Traceback" not in proc.stderr
 
 
+@pytest.mark.slow
 def test_cluster_options_are_refused_on_the_local_backend(tmp_path):
     config = headon_variant(tmp_path, start_m=750.0, duration_s=30.0)
     proc = _run(config, tmp_path / "r", "--nodes", "2")
