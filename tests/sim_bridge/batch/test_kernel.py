@@ -135,6 +135,7 @@ def test_what_the_kernel_does_not_model_is_flown_by_the_numpy_engine():
     assert lossy.step_index == 20
 
 
+@pytest.mark.slow  # compiles the kernel afresh: 20-25 s
 def test_a_batch_run_says_once_that_it_compiles_the_kernel_and_the_next_loads_it_from_the_cache(tmp_path):
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba")}  # empty: the kernel is compiled
 
