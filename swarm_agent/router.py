@@ -16,36 +16,12 @@ router"); a revoked vehicle gets no permission at all.
 from __future__ import annotations
 
 import argparse
-import json
 import signal
 import sys
 import threading
 from pathlib import Path
 
-READY_LINE = "swarm-router listening"  # printed once it listens: what a launcher waits for
-
-
-def router_config(listen: list[str], credentials: Path | None = None, swarm_id: str | None = None,
-                  connect: list[str] = ()):
-    import zenoh
-
-    conf = zenoh.Config()
-    conf.insert_json5("mode", json.dumps("router"))
-    conf.insert_json5("listen/endpoints", json.dumps(listen))
-    if connect:
-        conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
-    conf.insert_json5("scouting/multicast/enabled", "false")
-    conf.insert_json5("scouting/delay", "0")
-    if credentials is not None:
-        from swarm_agent.security.keys import load_roster
-        from swarm_agent.security.tls import access_control, router_tls
-
-        for key, value in router_tls(credentials).items():
-            conf.insert_json5(key, json.dumps(value))
-        roster = load_roster(credentials / "roster.toml")
-        conf.insert_json5("access_control", json.dumps(access_control(swarm_id, set(roster.public_keys) - roster.revoked)))
-    return conf
-
+from swarm_agent.transport.zenoh_router import READY_LINE, router_config
 
 def main(argv: list[str] | None = None) -> int:
     import zenoh

@@ -182,3 +182,12 @@ def test_the_rooms_of_sim_bridge_depend_one_way():
     for module, imported in _import_graph().items():
         rooms.setdefault(room(module), set()).update(room(m) for m in imported if room(m) != room(module))
     assert _cycle(rooms) == []
+
+
+# The command-line programs (pyproject.toml's [project.scripts]): thin, on top, imported by nothing.
+PROGRAMS = {"sim_bridge.cli", "sim_bridge.sitl.cli", "swarm_agent.cli", "swarm_agent.router", "swarm_agent.security.cli"}
+
+
+def test_no_program_is_imported_as_a_library():
+    assert not {(module, imported) for module, imports in _import_graph().items()
+                for imported in imports & PROGRAMS}

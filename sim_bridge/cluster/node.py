@@ -33,8 +33,8 @@ from sim_bridge.swarm.processes import ROUTER_START_S, ProcessFailed, Supervisor
 from sim_bridge.swarm.sitl_command import sitl_command, sitl_groups, sitl_name
 from swarm_agent.config.scenario import load_scenario
 from swarm_agent.config.zenoh_settings import ZenohSettings, write_zenoh_settings
-from swarm_agent.router import READY_LINE as ROUTER_READY
 from swarm_agent.security.keys import write_private
+from swarm_agent.transport.zenoh_router import READY_LINE as ROUTER_READY
 
 POLL_S = 0.5  # how often the node looks at its children and the launcher's stop
 

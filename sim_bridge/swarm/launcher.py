@@ -44,10 +44,10 @@ from swarm_agent.autopilots import arduplane
 from swarm_agent.config.scenario import Scenario
 from swarm_agent.config.zenoh_settings import ZenohSettings, write_zenoh_settings
 from swarm_agent.messages import PeerStatus
-from swarm_agent.router import READY_LINE as ROUTER_READY
 from swarm_agent.security.keys import generate_keys
 from swarm_agent.security.peer_auth import PeerVerifier
 from swarm_agent.security.tls import READERS, TRUTH_WRITER, client_tls, generate_tls, vehicle_name
+from swarm_agent.transport.zenoh_router import READY_LINE as ROUTER_READY
 
 log = logging.getLogger(__name__)
 
