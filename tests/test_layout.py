@@ -191,3 +191,15 @@ PROGRAMS = {"sim_bridge.cli", "sim_bridge.sitl.cli", "swarm_agent.cli", "swarm_a
 def test_no_program_is_imported_as_a_library():
     assert not {(module, imported) for module, imports in _import_graph().items()
                 for imported in imports & PROGRAMS}
+
+
+NOTES = sorted(p for p in (ROOT / "docs").glob("*.md") if p.name != "README.md")
+
+
+@pytest.mark.parametrize("note", NOTES, ids=lambda p: p.name)
+def test_every_note_is_indexed_and_lists_its_sections(note):
+    assert f"({note.name})" in (ROOT / "docs" / "README.md").read_text()
+    text = note.read_text()
+    sections = re.findall(r"^## (.+)$", text, re.M)
+    contents = text.split("\n## ", 1)[0]
+    assert not [s for s in sections if f"[{s}]" not in contents], "a section missing from the note's contents list"
