@@ -91,8 +91,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _r_alpha_used(spec) -> float:
-    from sim_bridge.campaign.generator import draw_encounter
     from sim_bridge.batch.engine import Swarms
+    from sim_bridge.campaign.generator import draw_encounter
     e = draw_encounter(spec, 0, 0)
     return Swarms([e.scenario], [spec.radio], spec.step_s, spec.batch, spec.margins).geometry.r_alpha_m
 

@@ -25,8 +25,6 @@ from swarm_agent.exit_codes import (
 )
 
 
-
-
 def cmd_batch(args) -> int:
     from sim_bridge.batch.simulate import simulate
     from sim_bridge.output.run_files import write_run_output
@@ -81,11 +79,11 @@ def _positive_int(text: str) -> int:
 def cmd_run(args) -> int:
     from sim_bridge.firmware.process import (BringUpRefused, BringUpTimeout, FirmwareNotFound, FirmwareOptions,
                                                check_firmware)
+    from sim_bridge.output.run_files import write_run_output
     from sim_bridge.swarm.faults import check_faults, parse_fault
     from sim_bridge.swarm.launcher import NotReady, SwarmRun
-    from sim_bridge.swarm.processes import ProcessFailed
     from sim_bridge.swarm.options import SwarmOptions
-    from sim_bridge.output.run_files import write_run_output
+    from sim_bridge.swarm.processes import ProcessFailed
     from sim_bridge.view.command import RunView
     from swarm_agent.config.scenario import initial_state, load_scenario
 
@@ -204,10 +202,10 @@ def _summary(m: dict, out: Path) -> str:
 
 
 def cmd_check(args) -> int:
+    from sim_bridge.batch.engine import batch_conditions
     from sim_bridge.batch.simulate import batch_model, margin_settings
     from sim_bridge.radio import RadioParams
     from sim_bridge.swarm.options import swarm_sections
-    from sim_bridge.batch.engine import batch_conditions
     from swarm_agent.config.scenario import initial_state, load_scenario
     from swarm_agent.core.margins import check_margins, margins
 

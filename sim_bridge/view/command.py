@@ -39,8 +39,8 @@ def add_view_parser(sub) -> None:
 
 
 def _explicit_attachment(args):
-    from sim_bridge.swarm.options import swarm_sections
     from sim_bridge.swarm.attachment import Attachment, AttachError
+    from sim_bridge.swarm.options import swarm_sections
     from swarm_agent.config.scenario import load_scenario
 
     if (args.connect is None) == (args.zenoh is None):
@@ -73,8 +73,8 @@ def _stats_line(stats: dict) -> str:
 
 
 def cmd_view(args) -> int:
-    from sim_bridge.swarm.options import swarm_sections
     from sim_bridge.swarm.attachment import Attachment, AttachError
+    from sim_bridge.swarm.options import swarm_sections
     from sim_bridge.view.live import LiveSource, open_observer
     from sim_bridge.view.replay import ReplayError, ReplaySource, load_replay
     from sim_bridge.view.server import ServerError

@@ -113,8 +113,8 @@ def load_replay(path: str | Path, encounter: str | None = None) -> RunRecord:
     a scenario TOML (a campaign's saved encounter, flown now by the batch simulator), or a
     campaign directory with ``encounter`` naming one of ``encounters/*.toml``."""
     from sim_bridge.batch.simulate import simulate
-    from sim_bridge.radio import RadioParams
     from sim_bridge.output.run_files import load_run
+    from sim_bridge.radio import RadioParams
     from swarm_agent.config.scenario import load_scenario
 
     path = Path(path)

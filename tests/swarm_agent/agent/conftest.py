@@ -226,9 +226,9 @@ def make_agent(scenario, vehicle_id: int, settings, mavlink_url: str, zenoh_sett
     """Agent, ArduPlane and PeerLink wired as swarm_agent.daemon.serve does (not started)."""
     from swarm_agent.agent import Agent
     from swarm_agent.autopilots.arduplane import ArduPlane
-    from swarm_agent.transport.mavlink_link import AutopilotSettings
     from swarm_agent.config.signing_key import read_key_file
     from swarm_agent.core.frames import GeoOrigin
+    from swarm_agent.transport.mavlink_link import AutopilotSettings
     from swarm_agent.transport.peers import PeerLink
 
     o = scenario.origin

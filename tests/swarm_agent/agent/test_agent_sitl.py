@@ -196,13 +196,13 @@ def test_northbound_aircraft_has_phi_half_pi_and_increasing_north(flight):
 
 def test_right_bank_gives_negative_turn_rate(flight, tmp_path):
     """Positive bank (right wing down) through the agent's autopilot link: omega < 0, phi falls."""
-    from swarm_agent.autopilots.arduplane import ArduPlane
-    from swarm_agent.transport.mavlink_link import AutopilotSettings
     from sim_bridge.sitl.model import ModelParams
-    from swarm_agent.core.frames import GeoOrigin, bank_for_turn_rate
-    from tests.swarm_agent.agent.conftest import ORIGIN, SitlProcess, sitl_args
+    from swarm_agent.autopilots.arduplane import ArduPlane
     from swarm_agent.config.agent_settings import AgentSettings
     from swarm_agent.config.scenario import load_scenario
+    from swarm_agent.core.frames import GeoOrigin, bank_for_turn_rate
+    from swarm_agent.transport.mavlink_link import AutopilotSettings
+    from tests.swarm_agent.agent.conftest import ORIGIN, SitlProcess, sitl_args
     import time
 
     path = write_scenario(tmp_path / "north.toml", [NORTHBOUND])

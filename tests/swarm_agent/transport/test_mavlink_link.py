@@ -375,8 +375,8 @@ def reconnected():
     from swarm_agent.config.scenario import load_scenario
     from tests.conftest import CONFIG
 
-    from swarm_agent.transport.peers import PeerLink
     from swarm_agent.config.zenoh_settings import ZenohSettings
+    from swarm_agent.transport.peers import PeerLink
 
     autopilot = _Autopilot()
     link = ArduPlane(AutopilotSettings(url=f"tcp:127.0.0.1:{autopilot.port}", system_id=1), GeoOrigin(47.0, 8.0))
