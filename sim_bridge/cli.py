@@ -14,6 +14,7 @@ from sim_bridge.radio import add_radio_overrides, radio_with_overrides
 from sim_bridge.swarm.options import AUTOPILOTS
 from sim_bridge.view.command import add_server_arguments, add_view_parser
 from swarm_agent.config.errors import ConfigError
+from swarm_agent.core.params import HEADING_LAWS
 from swarm_agent.exit_codes import (
     EXIT_CONFIG,
     EXIT_INTERRUPTED,
@@ -215,7 +216,7 @@ def cmd_check(args) -> int:
     margin = margin_settings(scenario)
     radio = RadioParams.from_dict(dict(scenario.sections.get("radio", {})))
     found = margins(scenario.geometry, scenario.gains(),
-                    batch_conditions(scenario.step_s, batch_model(scenario), radio, margin))
+                    batch_conditions(scenario.step_s, batch_model(scenario), radio, margin), scenario.heading_law)
     if margin.apply and check_margins(found):
         raise ConfigError(check_margins(found), f"{args.config} [margins]")
     print(f"{args.config}: {scenario.name}, {len(scenario.vehicles)} vehicles, accepted")
@@ -251,13 +252,15 @@ def cmd_design(args) -> int:
         design = design_swarm(
             aircraft, comm_range_m=args.range, safe_distance_m=args.safe_distance,
             heading_gain_fraction=args.heading_gain_fraction, wind_m_s=args.wind, margin_conditions=conditions,
+            heading_law=args.heading_law,
         )
     except DesignError as exc:
         print(f"design impossible: {exc}", file=sys.stderr)
         return EXIT_CONFIG
     print(design.report())
     if args.control_rate is not None:
-        found = margins(design.geometry, ControlGains.of(list(design.vehicle_types.values())), conditions)
+        found = margins(design.geometry, ControlGains.of(list(design.vehicle_types.values())), conditions,
+                        design.heading_law)
         print(f"Margins at {args.control_rate:g} Hz, a {args.turn_response:g} s turn response and peer states up to "
               f"{args.peer_age:g} s old ([margins] apply = true; docs/controller.md §10):")
         print("\n".join(found.report(design.geometry)))
@@ -361,6 +364,9 @@ def build_parser() -> argparse.ArgumentParser:
     design.add_argument("--safe-distance", type=float, required=True, help="minimum separation r in m")
     design.add_argument("--heading-gain-fraction", type=float, default=0.2,
                         help="share of the turn-rate limit given to the heading gain k (default 0.2)")
+    design.add_argument("--heading-law", choices=HEADING_LAWS, default="eq15",
+                        help="the heading law the parameters are for ([scenario] heading_law; default eq15, the "
+                             "paper's; standoff: docs/controller.md section 12)")
     design.add_argument("--wind", type=float, default=0.0, metavar="M_S",
                         help="design for a steady wind of this speed (docs/controller.md, \"In wind\"; default 0)")
     design.add_argument("--control-rate", type=float, metavar="HZ",

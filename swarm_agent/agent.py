@@ -154,7 +154,8 @@ def control_geometry(scenario: Scenario, settings: AgentSettings) -> SwarmGeomet
     if not margin.apply:
         return scenario.geometry
     found = margins(scenario.geometry, scenario.gains(),
-                    Conditions(1.0 / settings.control_rate_hz, settings.turn_response_s, 0.0, settings.peer_stale_after_s))
+                    Conditions(1.0 / settings.control_rate_hz, settings.turn_response_s, 0.0, settings.peer_stale_after_s),
+                    scenario.heading_law)
     problems = check_margins(found)
     if problems:
         raise ConfigError(problems, "[margins]")
@@ -243,7 +244,8 @@ class Agent:
         self.authority = True
         self.loiter = LoiterPoint(settings.reposition_period_s, fresh_s=max(1.5 / settings.control_rate_hz, 0.1))
         self._setpoint_loss: SetpointLoss | None = None  # what the autopilot does once setpoints stop (start-up)
-        self.wind = WindWatch(f"vehicle {vehicle_id}", spec.params, math.radians(settings.bank_limit_deg), settings.turn_efficiency)
+        self.wind = WindWatch(f"vehicle {vehicle_id}", spec.params, math.radians(settings.bank_limit_deg),
+                              settings.turn_efficiency, heading_law=scenario.heading_law)
 
     # --- phases ------------------------------------------------------------------------
 
@@ -400,6 +402,7 @@ class Agent:
             position, np.array([telemetry.course_ccw_from_east_rad]), self.target, self.aux, desired, desired_dot,
             np.zeros(len(view.vehicle_ids), dtype=np.intp), view.aux_position_m,
             self.gains, self.geometry, self.scenario.law, np.array([telemetry.ground_speed_m_s]),
+            self.scenario.heading_law,
         )
         self.last_output = out
         return out
@@ -424,7 +427,8 @@ class Agent:
         if not self.authority:
             return False
         position = np.array([telemetry.position_m])
-        aux, matched = initial_aux_position(position, np.array([telemetry.course_ccw_from_east_rad]), self.gains)
+        aux, matched = initial_aux_position(position, np.array([telemetry.course_ccw_from_east_rad]), self.gains,
+                                            self.scenario.heading_law)
         view = self.table.neighbours(telemetry.swarm_time_s, telemetry.position_m)
         if len(view.vehicle_ids):
             d = np.hypot(*(view.aux_position_m - aux[0]).T)

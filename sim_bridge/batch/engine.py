@@ -211,7 +211,7 @@ class SwarmTally:
 class Swarms:
     """The scenarios' aircraft in one set of arrays. ``control`` computes a step's commands at
     its time, ``advance`` flies them for one step. Every scenario must share the geometry and
-    law (a campaign's encounters do); ``radios`` may differ only in their seed.
+    laws (a campaign's encounters do); ``radios`` may differ only in their seed.
 
     With ``margin.apply`` the controller flies with the radii inflated for this step, turn
     response and radio (``core.margins``); an aircraft's distance to its auxiliary is then judged
@@ -226,12 +226,13 @@ class Swarms:
                  compiled: bool = True):
         first = scenarios[0]
         for sc in scenarios[1:]:
-            if sc.geometry != first.geometry or sc.law != first.law:
-                raise ValueError(f"scenario {sc.name!r}: every swarm flown together needs the same geometry and law")
+            if sc.geometry != first.geometry or sc.law != first.law or sc.heading_law != first.heading_law:
+                raise ValueError(f"scenario {sc.name!r}: every swarm flown together needs the same geometry and laws")
         radio = radios[0]
         if any(_without_seed(r) != _without_seed(radio) for r in radios):
             raise ValueError("every swarm flown together needs the same radio but for its seed")
         self.geometry, self.law, self.dt_s, self.model = first.geometry, first.law, dt_s, model
+        self.heading_law = first.heading_law
         vehicles = [v for sc in scenarios for v in sc.vehicles]
         sizes = [len(sc.vehicles) for sc in scenarios]
         self.group = np.repeat(np.arange(len(scenarios)), sizes)
@@ -268,7 +269,7 @@ class Swarms:
                                             group=self.group)
         r_b_bound, aux_bound = self.gains.r_b_m, first.geometry.r_alpha_m
         if margin.apply:
-            found = margins(first.geometry, self.gains, batch_conditions(dt_s, model, radio, margin))
+            found = margins(first.geometry, self.gains, batch_conditions(dt_s, model, radio, margin), self.heading_law)
             problems = check_margins(found)
             if problems:
                 raise ConfigError(problems, f"scenario {first.name!r} margins")
@@ -308,7 +309,7 @@ class Swarms:
             course, ground_speed = self.air.course(self.heading, self.gains.speed_m_s)
         self._course, self._ground_speed = course, ground_speed
         out = control_step(self.position, course, self.target, self.aux, desired, desired_dot,
-                           receiver, heard_aux, self.gains, self.geometry, self.law, ground_speed)
+                           receiver, heard_aux, self.gains, self.geometry, self.law, ground_speed, self.heading_law)
         self.tally.avoided(t, out.avoiding & ~self.silent)
         return desired, out
 

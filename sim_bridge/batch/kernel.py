@@ -38,7 +38,7 @@ from swarm_agent.core import control, frames
 
 _COMPILED_IN = (
     frames.wrapped_pi,
-    control._clamped_d2, control._normalise, control._shape,
+    control._clamped_d2, control._normalise, control._shape, control._standoff_offset,
     control.avoidance_gradient_coeff, control.avoidance_of_squared,
     control.tracking_candidate, control.rotated_tracking, control.faded_tracking,
     control.auxiliary_velocities, control.turn_rate, control.euler_step,
@@ -119,8 +119,9 @@ def fly(swarms, steps: int, sample_every: int = 0, on_sample=None) -> None:
         run, pairs, track_pairs, desired, desired_dot = _run_inputs(swarms, state[0], run, every_pair)
         samples = _sample_buffers(first, run, sample_every, n)
         _fly_run(first, run, swarms.dt_s, desired, desired_dot, state, _gains(swarms), _radii(swarms),
-                 swarms.law, (float(swarms.model.turn_lag_s), int(swarms.model.substeps)),
-                 pairs, track_pairs, swarms.group, _tally(swarms.tally), sample_every, samples)
+                 swarms.law, swarms.heading_law == "standoff",
+                 (float(swarms.model.turn_lag_s), int(swarms.model.substeps)), pairs, track_pairs, swarms.group,
+                 _tally(swarms.tally), sample_every, samples)
         swarms.search.spend(run)
         swarms.track_search.spend(run)
         swarms.step_index += run
@@ -277,7 +278,7 @@ def _link_sums(aux, near_a, near_b, m, radii, law, cx, cy, detection):
 
 
 @numba.njit(error_model="numpy", inline="always")
-def _control_rows(state, desired, desired_dot, cx, cy, detection, gains, radii, law, out):
+def _control_rows(state, desired, desired_dot, cx, cy, detection, gains, radii, law, standoff, out):
     """``control_step`` row by row: u^o, u^alpha, avoiding and the saturated omega into ``out``."""
     position, heading, aux, target = state[0], state[1], state[2], state[3]
     speed, limit, desired_speed, r_phi, kappa_o, kappa_alpha, k_heading, gamma = gains
@@ -289,7 +290,7 @@ def _control_rows(state, desired, desired_dot, cx, cy, detection, gains, radii, 
             desired_dot[i, 0], desired_dot[i, 1], cx[i], cy[i], detection[i], kappa_o[i], kappa_alpha[i],
             gamma[i], desired_speed[i], sigma, sigma_h_value, other_way_below, law)
         omega[i] = control.turn_rate(position[i, 0], position[i, 1], heading[i], aux[i, 0], aux[i, 1],
-                                     ua_x[i], ua_y[i], speed[i], r_phi[i], k_heading[i], limit[i])[0]
+                                     ua_x[i], ua_y[i], speed[i], r_phi[i], k_heading[i], limit[i], standoff)[0]
 
 
 @numba.njit(error_model="numpy", inline="always")
@@ -325,7 +326,8 @@ def _sample(slot, t_s, state, desired, omega, samples):
 
 
 @numba.njit(error_model="numpy")
-def _fly_steps(first, steps, dt_s, desired, desired_dot, state, gains, radii, law, model, pairs, track_pairs,
+def _fly_steps(first, steps, dt_s, desired, desired_dot, state, gains, radii, law, standoff, model, pairs,
+               track_pairs,
                group, tally, sample_every, samples):
     """``steps`` steps from step ``first``: control (tallied, sampled) then advance, as
     ``Swarms.control`` and ``Swarms.advance`` do."""
@@ -342,7 +344,7 @@ def _fly_steps(first, steps, dt_s, desired, desired_dot, state, gains, radii, la
         _tally_pairs(t_s, state[2], group, near_a, near_b, near_d2, m, tally)
         _tracks_close(t_s, desired[j], track_pairs[0], track_pairs[1], radii[1], group, tally[9])
         _link_sums(state[2], near_a, near_b, m, radii, law, cx, cy, detection)
-        _control_rows(state, desired[j], desired_dot[j], cx, cy, detection, gains, radii, law, out)
+        _control_rows(state, desired[j], desired_dot[j], cx, cy, detection, gains, radii, law, standoff, out)
         for i in range(n):
             if out[5][i]:
                 tally[8][i] = t_s
@@ -354,15 +356,16 @@ def _fly_steps(first, steps, dt_s, desired, desired_dot, state, gains, radii, la
 
 with _cache_named_after_sources():
     @numba.njit(cache=True, error_model="numpy")
-    def _fly_run(first, steps, dt_s, desired, desired_dot, state, gains, radii, law, model, pairs, track_pairs,
-                 group, tally, sample_every, samples):
-        """``_fly_steps`` compiled once for each law, its law a constant there (``control.TRACKING_LAWS``)."""
+    def _fly_run(first, steps, dt_s, desired, desired_dot, state, gains, radii, law, standoff, model, pairs,
+                 track_pairs, group, tally, sample_every, samples):
+        """``_fly_steps`` compiled once for each tracking law, its law a constant there
+        (``control.TRACKING_LAWS``); ``standoff`` is ``heading_law == "standoff"``."""
         if law == "eq23":
-            _fly_steps(first, steps, dt_s, desired, desired_dot, state, gains, radii, "eq23", model, pairs,
-                       track_pairs, group, tally, sample_every, samples)
+            _fly_steps(first, steps, dt_s, desired, desired_dot, state, gains, radii, "eq23", standoff, model,
+                       pairs, track_pairs, group, tally, sample_every, samples)
         elif law == "eq9":
-            _fly_steps(first, steps, dt_s, desired, desired_dot, state, gains, radii, "eq9", model, pairs,
-                       track_pairs, group, tally, sample_every, samples)
+            _fly_steps(first, steps, dt_s, desired, desired_dot, state, gains, radii, "eq9", standoff, model,
+                       pairs, track_pairs, group, tally, sample_every, samples)
         else:
-            _fly_steps(first, steps, dt_s, desired, desired_dot, state, gains, radii, "budget", model, pairs,
-                       track_pairs, group, tally, sample_every, samples)
+            _fly_steps(first, steps, dt_s, desired, desired_dot, state, gains, radii, "budget", standoff, model,
+                       pairs, track_pairs, group, tally, sample_every, samples)

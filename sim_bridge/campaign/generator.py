@@ -106,7 +106,7 @@ def _flown_radii(spec: CampaignSpec) -> tuple[float, float]:
     from swarm_agent.core.params import ControlGains
 
     found = margins(spec.geometry, ControlGains.of(list(spec.vehicle_types.values())),
-                    batch_conditions(spec.step_s, spec.batch, spec.radio, spec.margins))
+                    batch_conditions(spec.step_s, spec.batch, spec.radio, spec.margins), spec.campaign.heading_law)
     if check_margins(found):
         return spec.geometry.r_alpha_m, spec.max_r_b_m
     return found.geometry.r_alpha_m, max(found.r_b_m)
@@ -188,6 +188,7 @@ def _scenario_tables(spec: CampaignSpec, index: int, geometry: str, types: list[
     c = spec.campaign
     return {
         "scenario": {"name": f"{c.name}-{index:06d}", "duration_s": c.duration_s, "step_s": spec.step_s, "law": c.law,
+                     "heading_law": c.heading_law,
                      "description": f"{geometry}, {len(types)} aircraft: encounter {index} of campaign {c.name!r}, seed {seed}"},
         "swarm": dict(spec.raw["swarm"]),
         "vehicle_types": {t: dict(spec.raw["vehicle_types"][t]) for t in sorted(set(types))},

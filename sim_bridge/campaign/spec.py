@@ -21,7 +21,14 @@ from swarm_agent.config.errors import ConfigError, Violation, settings_from_dict
 from swarm_agent.config.scenario import apply_overrides
 from swarm_agent.core.control import TRACKING_LAWS
 from swarm_agent.core.margins import MarginSettings
-from swarm_agent.core.params import VEHICLE_FIELDS, SwarmGeometry, VehicleParams, check_geometry, check_vehicle
+from swarm_agent.core.params import (
+    HEADING_LAWS,
+    VEHICLE_FIELDS,
+    SwarmGeometry,
+    VehicleParams,
+    check_geometry,
+    check_vehicle,
+)
 
 GEOMETRIES = ("crossing", "head_on", "overtaking", "converging", "random_waypoints")
 MAX_AIRCRAFT = 16
@@ -38,6 +45,7 @@ class CampaignSettings:
     duration_s: float = 600.0  # of each encounter
     control_rate_hz: float = 20.0  # the agent's: the step, the turn rate held between ticks
     law: str = "eq23"
+    heading_law: str = "eq15"  # params.HEADING_LAWS
     chunk_encounters: int = 250  # encounters flown in one set of arrays; fixed, so results do not depend on workers
     settle_fraction: float = 0.25  # liveness is judged where the desired tracks are h^alpha apart over this last share
 
@@ -55,6 +63,9 @@ class CampaignSettings:
             out.append(Violation("fraction", f"{where}.settle_fraction: must be a number in (0, 1), got {self.settle_fraction!r}"))
         if self.law not in TRACKING_LAWS:
             out.append(Violation("law", f"{where}.law: must be one of {TRACKING_LAWS}, got {self.law!r}"))
+        if self.heading_law not in HEADING_LAWS:
+            out.append(Violation("heading_law", f"{where}.heading_law: must be one of {HEADING_LAWS}, "
+                                                f"got {self.heading_law!r}"))
         if not _integer(self.chunk_encounters) or self.chunk_encounters < 1:
             out.append(Violation("positive", f"{where}.chunk_encounters: must be an integer >= 1, got {self.chunk_encounters!r}"))
         return out

@@ -125,7 +125,8 @@ def swarm_sections(scenario: Scenario) -> SwarmSections:
                     else orbit_radius_m(sitl.loiter_radius_m, airspeed, bank_limit_rad, sitl.turn_efficiency))
         warnings += check_ghost_margin(scenario.geometry, max_r_b_m, who, ground_speed, lapse_s,
                                        agent.reposition_period_s, loiter_m, turn_m)
-        warnings += check_wind(who, v.params, sitl.wind_speed_m_s, bank_limit_rad, agent.turn_efficiency)
+        warnings += check_wind(who, v.params, sitl.wind_speed_m_s, bank_limit_rad, agent.turn_efficiency,
+                               scenario.heading_law)
     return SwarmSections(agent, radio, sitl, security, tuple(warnings))
 
 

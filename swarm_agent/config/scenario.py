@@ -29,6 +29,7 @@ from swarm_agent.core.control import TRACKING_LAWS
 from swarm_agent.core.frames import CMAC, GeoOrigin
 from swarm_agent.core.missions import MissionError, MissionViolation
 from swarm_agent.core.params import (
+    HEADING_LAWS,
     VEHICLE_FIELDS,
     ControlGains,
     SwarmGeometry,
@@ -41,7 +42,7 @@ from swarm_agent.messages import MAX_ABS_COORDINATE_M, MAX_VEHICLE_ID
 
 OWNED_SECTIONS = ("radio", "agent", "sitl", "batch", "margins", "silence", "security")
 _TOP_KEYS = {"scenario", "swarm", "origin", "vehicle_types", "vehicles", *OWNED_SECTIONS}
-_SCENARIO_KEYS = {"name", "description", "duration_s", "step_s", "law"}
+_SCENARIO_KEYS = {"name", "description", "duration_s", "step_s", "law", "heading_law"}
 _SWARM_KEYS = {"comm_range_m", "safe_distance_m", "r_alpha_m", "R_alpha_m", "h_alpha_m", "sigma"}
 _VEHICLE_KEYS = {"id", "type", "trajectory", "initial_position_m", "initial_heading_rad", *VEHICLE_FIELDS}
 
@@ -83,6 +84,7 @@ class Scenario:
     origin: GeoOrigin
     sections: Mapping[str, Any] = field(default_factory=dict)
     warnings: tuple[Violation, ...] = ()
+    heading_law: str = "eq15"  # control.HEADING_LAWS: eq. 15 or the standoff law (docs/controller.md section 12)
 
     @property
     def ids(self) -> np.ndarray:
@@ -116,6 +118,7 @@ class Scenario:
         return {
             "R_m": g.comm_range_m, "r_m": g.safe_distance_m, "r_alpha_m": g.r_alpha_m,
             "R_alpha_m": g.R_alpha_m, "h_alpha_m": g.h_alpha_m, "sigma": g.sigma, "law": self.law,
+            "heading_law": self.heading_law,
         }
 
 
@@ -251,6 +254,11 @@ def scenario_from_dict(raw: Mapping[str, Any], source: str = "scenario") -> Scen
     law = meta.get("law", "eq23")
     if law not in TRACKING_LAWS:
         problems.append(Violation("law", f"scenario.law: must be one of {TRACKING_LAWS}, got {law!r}"))
+    heading_law = meta.get("heading_law", "eq15")
+    if heading_law not in HEADING_LAWS:
+        problems.append(Violation("heading_law", f"scenario.heading_law: must be one of {HEADING_LAWS}, "
+                                                 f"got {heading_law!r}"))
+        heading_law = "eq15"  # the rules below are still checked, against the paper's law
 
     origin_raw = _table(raw, "origin", problems, required=False)
     _unknown(origin_raw, {"lat_deg", "lon_deg", "alt_m"}, "origin", problems)
@@ -277,7 +285,7 @@ def scenario_from_dict(raw: Mapping[str, Any], source: str = "scenario") -> Scen
     problems += check_geometry(geometry, max_r_b)
     for v in vehicles:
         speed = v.mission.speed_m_s if v.trajectory is None else v.trajectory.max_speed_m_s()
-        problems += check_vehicle(f"vehicles[id={v.id}]", v.params, speed)
+        problems += check_vehicle(f"vehicles[id={v.id}]", v.params, speed, heading_law)
 
     refusals, warnings = split(problems)
     if refusals:
@@ -293,6 +301,7 @@ def scenario_from_dict(raw: Mapping[str, Any], source: str = "scenario") -> Scen
         origin=origin,
         sections={k: raw[k] for k in OWNED_SECTIONS if k in raw},
         warnings=tuple(warnings),
+        heading_law=heading_law,
     )
 
 
@@ -407,7 +416,7 @@ def initial_state(scenario: Scenario) -> InitialState:
 
     position = np.array([v.initial_position_m for v in scenario.vehicles], dtype=float)
     heading = np.array([v.initial_heading_rad for v in scenario.vehicles], dtype=float)
-    aux, matched = initial_aux_position(position, heading, scenario.gains())
+    aux, matched = initial_aux_position(position, heading, scenario.gains(), scenario.heading_law)
     problems = check_initial_aux(scenario.ids, aux, scenario.geometry)
     if problems:
         raise ConfigError(problems, f"scenario {scenario.name!r} initial state")

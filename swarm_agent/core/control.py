@@ -18,9 +18,13 @@ from typing import NamedTuple
 import numpy as np
 
 from swarm_agent.core.frames import wrap_pi, wrapped_pi
-from swarm_agent.core.params import ControlGains, SwarmGeometry
+from swarm_agent.core.params import HEADING_LAWS, ControlGains, SwarmGeometry
 
 TRACKING_LAWS = ("eq23", "eq9", "budget")
+# The standoff law's inner radius, as a share of r_phi: inside it the aircraft heads straight away
+# from its auxiliary. At 1/6 its guidance field's gradient is at most 6 / r_phi
+# (params.HEADING_RATE_FACTOR; docs/controller.md section 12).
+STANDOFF_INNER = 1.0 / 6.0
 # The budget law's rotation turns the other way round the threats where the candidate grazes them
 # that way: it and the desired point lead that way by more than this sine (60 degrees off the
 # threats' gradient), and the threats are no nearer than one neighbour this share of the way from
@@ -230,7 +234,7 @@ def auxiliary_command(
     return AuxiliaryCommand(_pairs(uo_x, uo_y), _pairs(ua_x, ua_y), _pairs(cx, cy), avoiding)
 
 
-# --- Heading control (eqs. 14-17) --------------------------------------------------------
+# --- Heading control (eqs. 14-17, and the standoff law) --------------------------------------------------------
 
 
 def _shape(distance_m, r_phi_m):
@@ -240,17 +244,31 @@ def _shape(distance_m, r_phi_m):
     return 1.0 + u * u * u / r3, 3.0 * u * u / r3
 
 
-def aux_heading(position: np.ndarray, aux_position: np.ndarray, r_phi_m: np.ndarray) -> np.ndarray:
-    """phi^alpha_i of eq. 15."""
+def _standoff_offset(distance_m, r_phi_m):
+    """psi(D) of the standoff law and its slope dpsi/dD (docs/controller.md section 12): 0 from
+    r_phi out, pi from r_phi/6 in, and between them pi S(x), S(x) = 3x^2 - 2x^3, x = (r_phi - D) /
+    (5 r_phi / 6): continuous with its slope at both ends."""
+    width = (1.0 - STANDOFF_INNER) * r_phi_m
+    x = np.minimum(np.maximum((r_phi_m - distance_m) / width, 0.0), 1.0)
+    return np.pi * x * x * (3.0 - 2.0 * x), -6.0 * np.pi * x * (1.0 - x) / width
+
+
+def aux_heading(position: np.ndarray, aux_position: np.ndarray, r_phi_m: np.ndarray,
+                heading_law: str = "eq15") -> np.ndarray:
+    """phi^alpha_i of eq. 15, or of the standoff law: theta + psi(D) (docs/controller.md section 12)."""
     rx = aux_position[:, 0] - position[:, 0]
     ry = aux_position[:, 1] - position[:, 1]
-    return np.arctan2(ry, rx) * _shape(np.hypot(rx, ry), r_phi_m)[0]
+    theta, distance = np.arctan2(ry, rx), np.hypot(rx, ry)
+    if heading_law == "standoff":
+        return wrap_pi(theta + _standoff_offset(distance, r_phi_m)[0])
+    return theta * _shape(distance, r_phi_m)[0]
 
 
 def turn_rate(x, y, heading_rad, aux_x, aux_y, aux_vx, aux_vy, speed_m_s, r_phi_m, k_heading_rad_s,
-              turn_rate_limit_rad_s):
-    """(omega saturated to +-omega-bar, omega of eq. 14, phi^alpha of eq. 15, wrap(phi^alpha - phi)),
-    row-wise, with the exact phi^alpha-dot of eqs. 16-17 for an aircraft at ``speed_m_s``."""
+              turn_rate_limit_rad_s, standoff):
+    """(omega saturated to +-omega-bar, omega of eq. 14, phi^alpha, wrap(phi^alpha - phi)), row-wise,
+    with the exact phi^alpha-dot for an aircraft at ``speed_m_s``: of eq. 15 (eqs. 16-17), or of
+    the standoff law where ``standoff`` (``heading_law == "standoff"``, docs/controller.md section 12)."""
     rx = aux_x - x
     ry = aux_y - y
     rdx = aux_vx - speed_m_s * np.cos(heading_rad)  # x-tilde-dot
@@ -261,11 +279,14 @@ def turn_rate(x, y, heading_rad, aux_x, aux_y, aux_vx, aux_vy, speed_m_s, r_phi_
     theta = np.arctan2(ry, rx)
     theta_dot = (rx * rdy - ry * rdx) / (safe_d * safe_d)  # eq. 16
     d_dot = (rx * rdx + ry * rdy) / safe_d
-    shape, shape_slope = _shape(distance, r_phi_m)
-    shape_dot = shape_slope * d_dot
-
-    phi_alpha = theta * shape  # eq. 15
-    phi_alpha_dot = theta_dot * shape + theta * shape_dot  # eq. 17 (eq. 16 where u = 0)
+    if standoff:
+        offset, offset_slope = _standoff_offset(distance, r_phi_m)
+        phi_alpha = wrapped_pi(theta + offset)
+        phi_alpha_dot = theta_dot + offset_slope * d_dot
+    else:
+        shape, shape_slope = _shape(distance, r_phi_m)
+        phi_alpha = theta * shape  # eq. 15
+        phi_alpha_dot = theta_dot * shape + theta * shape_slope * d_dot  # eq. 17 (eq. 16 where u = 0)
     error = wrapped_pi(phi_alpha - heading_rad)
     omega = k_heading_rad_s * error / (1.0 + np.abs(error)) + phi_alpha_dot  # eq. 14
     limit = turn_rate_limit_rad_s
@@ -286,17 +307,21 @@ def heading_command(
     aux_velocity: np.ndarray,
     gains: ControlGains,
     ground_speed_m_s: np.ndarray | None = None,
+    heading_law: str = "eq15",
 ) -> HeadingCommand:
-    """omega_i of eq. 14 with the exact phi^alpha-dot of eqs. 16-17, saturated to +-omega-bar.
+    """omega_i of eq. 14 with the exact phi^alpha-dot of eqs. 16-17 (or of the standoff law,
+    ``heading_law = "standoff"``), saturated to +-omega-bar.
 
     ``heading_rad`` is the course; the aircraft moves along it at ``ground_speed_m_s``, the
     paper's constant v (``gains.speed_m_s``) when not given: in wind an aircraft's ground speed
     varies with its course, and phi^alpha-dot must use the one it has."""
+    if heading_law not in HEADING_LAWS:
+        raise ValueError(f"heading_law must be one of {HEADING_LAWS}, got {heading_law!r}")
     v = gains.speed_m_s if ground_speed_m_s is None else ground_speed_m_s
     return HeadingCommand(*turn_rate(
         position[:, 0], position[:, 1], heading_rad, aux_position[:, 0], aux_position[:, 1],
         aux_velocity[:, 0], aux_velocity[:, 1], v, gains.r_phi_m, gains.k_heading_rad_s,
-        gains.turn_rate_limit_rad_s,
+        gains.turn_rate_limit_rad_s, heading_law == "standoff",
     ))
 
 
@@ -304,16 +329,20 @@ def heading_command(
 
 
 def initial_aux_position(
-    position: np.ndarray, heading_rad: np.ndarray, gains: ControlGains
+    position: np.ndarray, heading_rad: np.ndarray, gains: ControlGains, heading_law: str = "eq15"
 ) -> tuple[np.ndarray, np.ndarray]:
     """z^alpha_i(0) per Remark 4.1, so that phi^alpha_i(0) = phi_i(0).
 
-    Placed at D0 = min(r_B, r_phi) in direction theta0 = phi(0) / s(D0). Returns the positions
-    and a boolean per row telling whether phi^alpha(0) = phi(0) was reachable (|theta0| <= pi);
-    where it is not, theta0 is clipped to +-pi and the heading loop absorbs the rest.
+    Placed at D0 = min(r_B, r_phi) in direction theta0 = phi(0) / s(D0) under eq. 15, theta0 =
+    phi(0) - psi(D0) under the standoff law. Returns the positions and a boolean per row telling
+    whether phi^alpha(0) = phi(0) was reachable: always under the standoff law, where |theta0| <= pi
+    under eq. 15; where it is not, theta0 is clipped to +-pi and the heading loop absorbs the rest.
     """
     d0 = np.minimum(gains.r_b_m, gains.r_phi_m)
-    theta0 = wrap_pi(heading_rad) / _shape(d0, gains.r_phi_m)[0]
+    if heading_law == "standoff":
+        theta0 = wrap_pi(heading_rad - _standoff_offset(d0, gains.r_phi_m)[0])
+    else:
+        theta0 = wrap_pi(heading_rad) / _shape(d0, gains.r_phi_m)[0]
     exact = np.abs(theta0) <= np.pi
     theta0 = np.clip(theta0, -np.pi, np.pi)
     aux = position + d0[:, None] * np.stack((np.cos(theta0), np.sin(theta0)), axis=1)
@@ -344,14 +373,16 @@ def control_step(
     geometry: SwarmGeometry,
     law: str = "eq23",
     ground_speed_m_s: np.ndarray | None = None,
+    heading_law: str = "eq15",
 ) -> ControlOutput:
     """Auxiliary command then heading command: everything a vehicle computes in one tick
-    (``ground_speed_m_s`` as ``heading_command`` takes it)."""
+    (``ground_speed_m_s`` and ``heading_law`` as ``heading_command`` takes them)."""
     aux = auxiliary_command(
         target, aux_position, desired_position, desired_velocity,
         receiver, neighbour_aux, gains, geometry, law,
     )
-    heading = heading_command(position, heading_rad, aux_position, aux.aux_velocity, gains, ground_speed_m_s)
+    heading = heading_command(position, heading_rad, aux_position, aux.aux_velocity, gains, ground_speed_m_s,
+                              heading_law)
     return ControlOutput(
         heading.turn_rate_rad_s, aux.target_velocity, aux.aux_velocity, aux.avoiding, heading
     )

@@ -8,7 +8,8 @@ and through a lag ``tau``, and a neighbour's auxiliary is up to ``A`` old (laten
 the publication period and the states lost in a row). With ``v_a = v_d + kappa_o +
 kappa_alpha``, the bound on an auxiliary's speed (eqs. 9, 12, 23), and ``v`` the aircraft's:
 
-* ``heading_recovery`` ``max(0, r_phi + G - r_B)``: eq. 15's ``phi^alpha = theta s(D)`` jumps by
+* ``heading_recovery`` ``max(0, r_phi + G - r_B)`` (``max(0, r_phi - r_B)`` under the standoff
+  law, which has no branch cut: docs/controller.md section 12): eq. 15's ``phi^alpha = theta s(D)`` jumps by
   ``2 pi s(D)`` where ``theta`` crosses +-pi inside ``r_phi``, so an aircraft may leave ``r_phi``
   with any heading error ``|e| <= pi``, not the ``e = 0`` Theorem 4.1 assumes. Outside ``r_phi``
   eq. 14 (unsaturated, eq. 18) gives ``e' = -k e / (1 + |e|)`` and ``D' <= v_a - v cos e``, so
@@ -113,13 +114,18 @@ def heading_recovery_m(speed_m_s, aux_speed_m_s, k_heading_rad_s, error_rad=math
     return float(out) if out.ndim == 0 else out
 
 
-def margins(geometry: SwarmGeometry, gains: ControlGains, c: Conditions) -> Margins:
+def margins(geometry: SwarmGeometry, gains: ControlGains, c: Conditions, heading_law: str = "eq15") -> Margins:
+    """The terms, r_B' and the inflated radii for these conditions. Under the standoff law
+    (docs/controller.md section 12) no branch cut throws the heading error at r_phi, and
+    ``heading_recovery`` is only what r_phi exceeds r_B by."""
     v = gains.speed_m_s
     v_a = gains.desired_speed_m_s + gains.kappa_o_m_s + gains.kappa_alpha_m_s
     late_s = c.late_s
     held = held_error_rad(v, v_a, gains.r_phi_m, late_s)
-    # Theorem 4.1 with eq. 15's jump and the error a late loop holds
-    reach = gains.r_phi_m + heading_recovery_m(v, v_a, gains.k_heading_rad_s, math.pi, held)
+    if heading_law == "standoff":
+        reach = gains.r_phi_m
+    else:  # Theorem 4.1 with eq. 15's jump and the error a late loop holds
+        reach = gains.r_phi_m + heading_recovery_m(v, v_a, gains.k_heading_rad_s, math.pi, held)
     per_aircraft = {"heading_recovery": np.maximum(0.0, reach - gains.r_b_m),
                     "control_period": (v + v_a) * c.control_period_s,
                     "turn_response": (v + v_a) * (c.turn_lag_s + c.turn_delay_s)}

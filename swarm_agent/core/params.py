@@ -19,6 +19,12 @@ from swarm_agent.config.errors import Violation
 # Comparisons on the edge of a rule (Table I sits on several) tolerate float round-off.
 RULE_TOLERANCE = 1e-9
 
+# The heading laws (``scenario.heading_law``, ``core.control``) and the bound each puts on
+# |phi^alpha-dot| r_phi / (relative speed): eq. 18's 3 (1 + pi) for eq. 15, 6 for the standoff
+# law (docs/controller.md sections 4 and 12).
+HEADING_LAWS = ("eq15", "standoff")
+HEADING_RATE_FACTOR = {"eq15": 3.0 * (1.0 + math.pi), "standoff": 6.0}
+
 
 @dataclass(frozen=True)
 class VehicleParams:
@@ -145,8 +151,10 @@ def check_geometry(geometry: SwarmGeometry, max_r_b_m: float) -> list[Violation]
 MAX_VEHICLE_PARAMETER = 1e6  # nothing comes near it or its inverse; far beyond, r_phi**3 overflows or vanishes
 
 
-def check_vehicle(name: str, p: VehicleParams, max_track_speed_m_s: float | None) -> list[Violation]:
-    """The per-vehicle rules: positivity, speed margins (section II-B), gains (eqs. 9, 12, 18, 23)."""
+def check_vehicle(name: str, p: VehicleParams, max_track_speed_m_s: float | None,
+                  heading_law: str = "eq15") -> list[Violation]:
+    """The per-vehicle rules: positivity, speed margins (section II-B), gains (eqs. 9, 12, 18 or
+    its standoff form, 23)."""
     out: list[Violation] = []
     for field_name in VEHICLE_FIELDS:
         value = getattr(p, field_name)
@@ -180,20 +188,42 @@ def check_vehicle(name: str, p: VehicleParams, max_track_speed_m_s: float | None
         out.append(Violation(
             "gamma", f"{name}: needs 0 < gamma <= v_d + kappa_o = {_fmt(vd + p.kappa_o_m_s)}, got gamma={_fmt(p.gamma_m_s)}"
         ))
-    needed = heading_rate_budget(p)
+    needed = heading_rate_budget(p, heading_law)
     if needed > p.turn_rate_limit_rad_s + RULE_TOLERANCE:
         out.append(Violation(
             "turn_rate_budget",
-            f"{name}: eq. 18 needs k + 3(1+pi)(v+v_d)/r_phi = {_fmt(needed)} <= omega_bar="
-            f"{_fmt(p.turn_rate_limit_rad_s)}; omega will be saturated",
+            f"{name}: {heading_rate_rule(heading_law)} needs {heading_rate_formula(heading_law)} = {_fmt(needed)} "
+            f"<= omega_bar={_fmt(p.turn_rate_limit_rad_s)}; omega will be saturated",
             severity="warn",
         ))
     return out
 
 
-def heading_rate_budget(p: VehicleParams) -> float:
-    """Left side of eq. 18: the turn rate the heading law may ask for."""
-    return p.k_heading_rad_s + 3.0 * (1.0 + math.pi) * (p.speed_m_s + p.desired_speed_m_s) / p.r_phi_m
+def relative_speed_beyond_v(p: VehicleParams, heading_law: str = "eq15") -> float:
+    """What the turn-rate budget adds to the aircraft's speed for its speed relative to its
+    auxiliary: v_d as eq. 18 is printed, the auxiliary's bound v_d + kappa_o + kappa_alpha
+    under the standoff law (docs/controller.md section 12)."""
+    if heading_law == "standoff":
+        return p.desired_speed_m_s + p.kappa_o_m_s + p.kappa_alpha_m_s
+    return p.desired_speed_m_s
+
+
+def heading_rate_budget(p: VehicleParams, heading_law: str = "eq15", wind_m_s: float = 0.0) -> float:
+    """The turn rate the heading law may ask for, at most: the left side of eq. 18, or of its
+    standoff form k + 6 (v + v_a) / r_phi, with the ground speed ``v + wind_m_s``."""
+    relative = p.speed_m_s + wind_m_s + relative_speed_beyond_v(p, heading_law)
+    return p.k_heading_rad_s + HEADING_RATE_FACTOR[heading_law] * relative / p.r_phi_m
+
+
+def heading_rate_rule(heading_law: str) -> str:
+    return "eq. 18" if heading_law == "eq15" else "the standoff law's budget"
+
+
+def heading_rate_formula(heading_law: str, wind: str = "") -> str:
+    """The budget's left side as the rules print it (``wind`` e.g. "+w")."""
+    if heading_law == "standoff":
+        return f"k + 6(v{wind}+v_a)/r_phi"
+    return f"k + 3(1+pi)(v{wind}+v_d)/r_phi"
 
 
 def check_initial_aux(ids: Sequence[int], aux_position: np.ndarray, geometry: SwarmGeometry) -> list[Violation]:

@@ -10,8 +10,9 @@ conditions keep Theorems 4.1 and 5.1 true:
   (eqs. 9, 12) never exceeds the aircraft's slowest ground speed, so the distance to it still
   shrinks whenever the aircraft heads for it (Theorem 4.1).
 * ``wind_heading_rate``: eq. 18 at the fastest ground speed,
-  ``k + 3 (1 + pi)(V + w + v_d) / r_phi <= omega-bar``: phi^alpha-dot grows with the speed
-  of the aircraft relative to its auxiliary.
+  ``k + 3 (1 + pi)(V + w + v_d) / r_phi <= omega-bar`` (the standoff law's form
+  ``k + 6 (V + w + v_a) / r_phi`` under it): phi^alpha-dot grows with the speed of the aircraft
+  relative to its auxiliary.
 * ``wind_turn_rate``: omega-bar reachable on every course, ``eta g tan(bank limit) / (V + w)
   >= omega-bar``: the bank a course rate needs is largest with the wind behind.
 
@@ -24,27 +25,34 @@ import math
 
 from swarm_agent.config.errors import Violation
 from swarm_agent.core.frames import max_turn_rate_for_bank_limit
-from swarm_agent.core.params import RULE_TOLERANCE, VehicleParams
+from swarm_agent.core.params import (
+    HEADING_RATE_FACTOR,
+    RULE_TOLERANCE,
+    VehicleParams,
+    heading_rate_budget,
+    heading_rate_formula,
+    heading_rate_rule,
+    relative_speed_beyond_v,
+)
 
 WIND_RULES = ("wind_speed_budget", "wind_heading_rate", "wind_turn_rate")
 
-_EQ18 = 3.0 * (1.0 + math.pi)
-
-
-def tolerated_wind_m_s(p: VehicleParams, bank_limit_rad: float, turn_efficiency: float) -> dict[str, float]:
+def tolerated_wind_m_s(p: VehicleParams, bank_limit_rad: float, turn_efficiency: float,
+                       heading_law: str = "eq15") -> dict[str, float]:
     """The strongest steady wind (m/s) in which each of ``WIND_RULES`` holds; negative when
     the rule is broken in still air."""
     v = p.speed_m_s
     coordinated = float(max_turn_rate_for_bank_limit(bank_limit_rad, 1.0, turn_efficiency))  # eta g tan(bank)
+    rate_room = (p.turn_rate_limit_rad_s - p.k_heading_rad_s) * p.r_phi_m / HEADING_RATE_FACTOR[heading_law]
     return {
         "wind_speed_budget": v - (p.desired_speed_m_s + p.kappa_o_m_s + p.kappa_alpha_m_s),
-        "wind_heading_rate": (p.turn_rate_limit_rad_s - p.k_heading_rad_s) * p.r_phi_m / _EQ18 - v - p.desired_speed_m_s,
+        "wind_heading_rate": rate_room - v - relative_speed_beyond_v(p, heading_law),
         "wind_turn_rate": coordinated / p.turn_rate_limit_rad_s - v,
     }
 
 
 def check_wind(who: str, p: VehicleParams, wind_m_s: float, bank_limit_rad: float,
-               turn_efficiency: float) -> list[Violation]:
+               turn_efficiency: float, heading_law: str = "eq15") -> list[Violation]:
     """A warning for each condition of the guarantee that a steady ``wind_m_s`` breaks."""
     if wind_m_s <= 0.0:
         return []
@@ -54,15 +62,15 @@ def check_wind(who: str, p: VehicleParams, wind_m_s: float, bank_limit_rad: floa
             f"v_d + kappa_o + kappa_alpha = {vd + p.kappa_o_m_s + p.kappa_alpha_m_s:.4g} m/s > v - w = {v - w:.4g} m/s: "
             "flying into the wind the aircraft may not keep up with its auxiliary"),
         "wind_heading_rate": (
-            f"eq. 18 at the ground speed v + w: k + 3(1+pi)(v+w+v_d)/r_phi = "
-            f"{p.k_heading_rad_s + _EQ18 * (v + w + vd) / p.r_phi_m:.4g} > omega_bar = {p.turn_rate_limit_rad_s:.4g} rad/s"),
+            f"{heading_rate_rule(heading_law)} at the ground speed v + w: {heading_rate_formula(heading_law, '+w')} = "
+            f"{heading_rate_budget(p, heading_law, w):.4g} > omega_bar = {p.turn_rate_limit_rad_s:.4g} rad/s"),
         "wind_turn_rate": (
             f"omega_bar = {p.turn_rate_limit_rad_s:.4g} rad/s is out of reach with the wind behind: "
             f"eta g tan(bank limit)/(v + w) = "
             f"{float(max_turn_rate_for_bank_limit(bank_limit_rad, v + w, turn_efficiency)):.4g} rad/s"),
     }
     out = []
-    for rule, tolerated in tolerated_wind_m_s(p, bank_limit_rad, turn_efficiency).items():
+    for rule, tolerated in tolerated_wind_m_s(p, bank_limit_rad, turn_efficiency, heading_law).items():
         if tolerated < w - RULE_TOLERANCE * max(1.0, w):
             out.append(Violation(rule, f"{who}: in a {w:g} m/s wind (this rule holds up to {tolerated:.3g} m/s), "
                                        f"{explain[rule]}", severity="warn"))
@@ -76,9 +84,10 @@ class WindWatch:
     the edge is warned of once."""
 
     def __init__(self, who: str, p: VehicleParams, bank_limit_rad: float, turn_efficiency: float,
-                 hysteresis_m_s: float = 0.5):
+                 hysteresis_m_s: float = 0.5, heading_law: str = "eq15"):
         self.who, self.p, self.bank_limit_rad, self.turn_efficiency = who, p, bank_limit_rad, turn_efficiency
-        self.tolerated = tolerated_wind_m_s(p, bank_limit_rad, turn_efficiency)
+        self.heading_law = heading_law
+        self.tolerated = tolerated_wind_m_s(p, bank_limit_rad, turn_efficiency, heading_law)
         self.hysteresis_m_s = hysteresis_m_s
         self.broken: frozenset[str] = frozenset()
 
@@ -90,5 +99,6 @@ class WindWatch:
         new, self.broken = now - self.broken, frozenset(now)
         if not new:
             return []
-        return [x for x in check_wind(self.who, self.p, wind_m_s, self.bank_limit_rad, self.turn_efficiency)
+        return [x for x in check_wind(self.who, self.p, wind_m_s, self.bank_limit_rad, self.turn_efficiency,
+                                      self.heading_law)
                 if x.rule in new]

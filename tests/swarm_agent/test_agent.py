@@ -14,6 +14,7 @@ import sys
 import typing
 from collections import Counter
 
+import numpy as np
 import pytest
 
 from swarm_agent.agent import Agent, Phase, control_geometry
@@ -33,6 +34,7 @@ from swarm_agent.autopilots.base import (
 from swarm_agent.config.agent_settings import AgentSettings
 from swarm_agent.config.errors import ConfigError
 from swarm_agent.config.scenario import load_scenario
+from swarm_agent.core.control import aux_heading
 from swarm_agent.core.frames import GRAVITY_M_S2
 from swarm_agent.core.margins import Conditions, margins
 from swarm_agent.messages import PeerState, PeerStatus, Setpoint, Telemetry
@@ -909,3 +911,13 @@ def test_margins_that_leave_no_band_stop_the_agent_before_it_flies():
     settings = AgentSettings.from_dict({**SCENARIO.sections["agent"], "peer_stale_after_s": 500.0})
     with pytest.raises(ConfigError, match="margin_room"):
         control_geometry(_with_margins(SCENARIO), settings)
+
+
+def test_under_the_standoff_law_the_agent_flies_its_guidance_angle():
+    f = Flight(dataclasses.replace(SCENARIO, heading_law="standoff")).engaged()
+    f.tick(100)  # 5 s: the aircraft, faster than its auxiliary, is inside r_phi of it
+    position, aux, r_phi = np.array([[f.east_m, 0.0]]), f.agent.aux, f.agent.gains.r_phi_m
+    assert float(np.hypot(*(aux[0] - position[0]))) < float(r_phi[0])
+    standoff = aux_heading(position, aux, r_phi, "standoff")
+    assert f.agent.last_output.heading.aux_heading_rad == pytest.approx(standoff)
+    assert abs(float(standoff[0] - aux_heading(position, aux, r_phi, "eq15")[0])) > 1e-3

@@ -85,6 +85,13 @@ def test_paper8_flown_compiled_matches_the_numpy_engine_through_the_crossing(law
     assert engines[0].tally.last_avoiding_s.max() > 0  # the conflict was there to resolve
 
 
+def test_the_standoff_law_flown_compiled_matches_the_numpy_engine():
+    engines = _both([replace(_paper8(), heading_law="standoff")], [RadioParams()], 0.02)
+    assert kernel.covers(engines[1])
+    _fly_both(engines, 3000)  # 60 s: every aircraft inside r_phi of its auxiliary, circling it
+    _assert_same_flight(*engines)
+
+
 def test_the_samples_flown_compiled_are_the_numpy_engines():
     engines = _both([_paper8()], [RadioParams()], 0.01)
     reference, compiled = _fly_both(engines, 1203, sample_every=10)
@@ -105,9 +112,10 @@ def test_a_lagging_turn_with_margins_applied_is_flown_compiled_as_in_numpy():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("law", ["eq23", "budget"])
-def test_campaign_encounters_flown_together_compiled_match_the_numpy_engine(law):
-    spec = load_spec(CONFIG / "campaign" / "paper_types.toml", [f'campaign.law="{law}"'])
+@pytest.mark.parametrize(("law", "heading_law"), [("eq23", "eq15"), ("budget", "eq15"), ("eq23", "standoff")])
+def test_campaign_encounters_flown_together_compiled_match_the_numpy_engine(law, heading_law):
+    spec = load_spec(CONFIG / "campaign" / "paper_types.toml",
+                     [f'campaign.law="{law}"', f'campaign.heading_law="{heading_law}"'])
     encounters = [draw_encounter(spec, 3, i) for i in range(8)]
     radios = [replace(spec.radio, seed=e.raw["radio"]["seed"]) for e in encounters]
     engines = _both([e.scenario for e in encounters], radios, spec.step_s, spec.batch, spec.margins)

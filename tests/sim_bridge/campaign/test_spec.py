@@ -30,6 +30,7 @@ def _raw() -> dict:
     ("encounters", "geometries", "crossing", "geometry"),
     ("encounters", "types", ["slow", "heavy"], "types"),
     ("campaign", "law", "eq99", "law"),
+    ("campaign", "heading_law", "eq16", "heading_law"),
     ("campaign", "duration_s", -1.0, "positive"),
     ("radio", "loss_probability", 1.5, "probability"),
     ("batch", "turn_lag_s", -0.1, "non_negative"),

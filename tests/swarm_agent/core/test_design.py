@@ -99,13 +99,14 @@ def test_design_reports_the_margins_of_an_agent_at_its_rate(capsys):
 
 
 @settings(max_examples=30, deadline=None)
-@given(st.floats(1.0, 30.0), st.floats(10.0, 60.0), st.floats(0.02, 0.2), st.floats(0.0, 1.0), st.floats(0.0, 1.0))
-def test_designed_for_the_margins_of_a_late_loop_a_vehicle_has_a_bound_and_a_band(v, bank, period, turn, age):
+@given(st.floats(1.0, 30.0), st.floats(10.0, 60.0), st.floats(0.02, 0.2), st.floats(0.0, 1.0), st.floats(0.0, 1.0),
+       st.sampled_from(["eq15", "standoff"]))
+def test_designed_for_the_margins_of_a_late_loop_a_vehicle_has_a_bound_and_a_band(v, bank, period, turn, age, law):
     from swarm_agent.core.margins import Conditions, check_margins, margins
     from swarm_agent.core.params import ControlGains
     c = Conditions(period, turn, 0.0, age)
-    design = design_swarm([AircraftLimits("a", v, bank)], safe_distance_m=10.0, margin_conditions=c)
-    m = margins(design.geometry, ControlGains.of(list(design.vehicle_types.values())), c)
+    design = design_swarm([AircraftLimits("a", v, bank)], safe_distance_m=10.0, margin_conditions=c, heading_law=law)
+    m = margins(design.geometry, ControlGains.of(list(design.vehicle_types.values())), c, law)
     assert check_margins(m) == []  # k (T + tau + d) <= 1/e, e_h < e*, and the band is open
     g = m.geometry
     assert g.R_alpha_m - g.r_alpha_m >= 0.2 * g.r_alpha_m - 1e-6
@@ -119,3 +120,31 @@ def test_design_with_margins_chooses_the_range_the_inflated_band_needs(capsys):
     assert main(["design", "--aircraft", "bot:speed=2,bank=15", "--safe-distance", "10", "--range", "250",
                  "--control-rate", "20", "--turn-response", "0.6", "--peer-age", "0.65"]) == 2
     assert "margin_room" in capsys.readouterr().err
+
+
+@settings(max_examples=100)
+@given(st.lists(aircraft, min_size=1, max_size=3), st.floats(5.0, 100.0))
+def test_a_design_for_the_standoff_law_passes_its_budget(fleet, safe_distance):
+    fleet = [AircraftLimits(f"type{k}", a.speed_m_s, a.bank_limit_deg, a.desired_speed_m_s) for k, a in enumerate(fleet)]
+    design = design_swarm(fleet, safe_distance_m=safe_distance, heading_law="standoff")
+    assert [x for n, p in design.vehicle_types.items() for x in check_vehicle(n, p, p.desired_speed_m_s, "standoff")] == []
+    assert "k + 6(v+v_a)/r_phi" in design.report()
+
+
+def test_under_the_standoff_law_the_margins_ask_within_a_fifth_of_eq_18s_range(capsys):
+    """The vehicle of docs/controller.md section 10: eq. 18 alone asks R > r + 4 r_B = 182 m; with the
+    margins of a 20 Hz loop, a 0.6 s turn response and 0.65 s old peers eq. 15 asks 424 m, the standoff law 141 m."""
+    from swarm_agent.core.margins import Conditions, margins, needed_range_m
+    from swarm_agent.core.params import ControlGains
+    bot = [AircraftLimits("bot", 2.0, 15.0)]
+    alone = design_swarm(bot, safe_distance_m=10.0).vehicle_types["bot"]
+    assert 10.0 + 4 * alone.r_b_m == pytest.approx(182.0)
+    c = Conditions(0.05, 0.6, 0.0, 0.65)
+    design = design_swarm(bot, safe_distance_m=10.0, margin_conditions=c, heading_law="standoff")
+    m = margins(design.geometry, ControlGains.of(list(design.vehicle_types.values())), c, "standoff")
+    assert m.terms_m["heading_recovery"] == 0.0
+    assert needed_range_m(m, 10.0) <= 1.2 * 182.0
+    assert main(["design", "--aircraft", "bot:speed=2,bank=15", "--safe-distance", "10", "--control-rate", "20",
+                 "--turn-response", "0.6", "--peer-age", "0.65", "--heading-law", "standoff"]) == 0
+    out = capsys.readouterr().out
+    assert "r_phi = r_B = 26.0 m" in out and "R = 141.0 m" in out

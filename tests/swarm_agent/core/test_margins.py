@@ -131,7 +131,7 @@ def _fly_away_from_a_receding_auxiliary(v, v_a, k, e0, r_phi, dt, period_s, dela
         grown = np.where(back, grown, np.maximum(grown, d - r_phi))
         ux, uy = v_a * rx / d, v_a * ry / d
         if step % every == 0:
-            command = turn_rate(x, y, heading, ax, ay, ux, uy, v, r_phi, k, np.inf)[0]
+            command = turn_rate(x, y, heading, ax, ay, ux, uy, v, r_phi, k, np.inf, False)[0]
         pending.append(command)
         acted = pending.pop(0)
         if lag_s:
@@ -168,3 +168,17 @@ def test_with_a_held_late_lagging_turn_the_worst_manoeuvre_stays_within_r_b_prim
     bound = heading_recovery_m(v, v_a, k, e0, held_error_rad(v, v_a, r_phi, late)) + (v + v_a) * late
     grown = _fly_away_from_a_receding_auxiliary(v, v_a, k, e0, r_phi, 0.002, period_s, delay_s, lag_s)
     assert np.isfinite(bound).sum() >= 16 and np.all(grown <= bound)
+
+
+@given(conditions)
+def test_under_the_standoff_law_r_b_prime_is_r_phi_plus_the_control_period_and_turn_response(c):
+    m = margins(BOT.geometry, BOT_GAINS, c, "standoff")
+    assert m.terms_m["heading_recovery"] == 0.0  # BOT has r_B = r_phi: no branch cut to recover from
+    late = m.terms_m["control_period"] + m.terms_m["turn_response"]
+    assert m.r_b_m == pytest.approx(tuple(BOT_GAINS.r_phi_m + late))
+
+
+def test_the_standoff_law_keeps_the_conditions_of_a_late_loop():
+    # k (T + tau + d) <= 1/e and e_h < e* bound the decay outside r_phi under either law
+    m = margins(BOT.geometry, BOT_GAINS, Conditions(0.05, 0.3, 3.0, 0.0), "standoff")
+    assert {p.rule for p in check_margins(m)} >= {"margin_heading_loop", "margin_heading"}

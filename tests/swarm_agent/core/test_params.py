@@ -53,6 +53,7 @@ def test_paper8_is_accepted_with_only_the_eq18_warning():
         ({"vehicle_types__fast__gamma_m_s": 2.0}, "gamma"),
         ({"vehicle_types__fast__r_b_m": -7.57}, "positive"),
         ({"scenario__law": "eq10"}, "law"),
+        ({"scenario__heading_law": "eq16"}, "heading_law"),
         ({"vehicles__0__id": 0}, "vehicle_id"),
         ({"vehicles__1__id": 1}, "vehicle_id"),
         ({"vehicles__0__type": "heavy"}, "vehicle_type"),
