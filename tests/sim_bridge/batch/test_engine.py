@@ -147,3 +147,9 @@ def test_with_margins_applied_the_controller_flies_the_inflated_radii_and_is_jud
     assert swarm.tally.r_alpha_m == pytest.approx(headon.geometry.safe_distance_m + 2 * max(expected.r_b_m))
     plain = Swarms([headon], [radio], 0.05)
     assert plain.geometry == headon.geometry and plain.tally.r_alpha_m == headon.geometry.r_alpha_m
+
+
+def test_swarms_flown_together_must_share_their_heading_law():
+    paper8 = load_scenario(CONFIG / "paper8.toml")
+    with pytest.raises(ValueError, match="same geometry and laws"):
+        Swarms([paper8, replace(paper8, heading_law="standoff")], [RadioParams()] * 2, 0.01)
