@@ -86,6 +86,20 @@ class PeerState:
         return self.position_m if self.loiter_point_m is None else self.loiter_point_m
 
 
+@dataclass(frozen=True)
+class TrafficReport:
+    """One report of traffic outside the swarm, from the autopilot's ADS-B list (ADSB_VEHICLE,
+    docs/mavlink.md "Traffic"): an aircraft that neither runs the controller nor shares an auxiliary."""
+
+    icao_address: int  # 24-bit ICAO address
+    time_s: float  # swarm time of the position: when it was received, less the report's time since last contact
+    position_m: tuple[float, float]  # East, North about the swarm origin
+    altitude_m: float | None  # above mean sea level, as ArduPilot reads every report; None: not valid
+    velocity_en_m_s: tuple[float, float] | None  # East, North over the ground; None: heading or speed not valid
+    climb_m_s: float | None  # up positive; None: not valid
+    emitter_type: int  # ADSB_EMITTER_TYPE: 0 no information, 1 light, ..., 14 UAV, 19 point obstacle
+
+
 class PeerStateError(ValueError):
     """A peer payload that must be dropped; ``reason`` is a short counter key."""
 

@@ -37,7 +37,7 @@ from swarm_agent.core.frames import (  # noqa: E402
     yaw_rate_to_turn_rate,
 )
 from swarm_agent.core.missions import MissionItem  # noqa: E402
-from swarm_agent.messages import Telemetry  # noqa: E402
+from swarm_agent.messages import MAX_ABS_COORDINATE_M, Telemetry, TrafficReport  # noqa: E402
 
 UNKNOWN_HEADING_CDEG = 65535  # GLOBAL_POSITION_INT.hdg when the autopilot does not know it
 COMMAND_PARAMS = 7  # param1..param7 of COMMAND_LONG (COMMAND_INT: param1..4, x, y, z)
@@ -52,6 +52,18 @@ class NoTelemetry(ValueError):
     def __init__(self, reason: str):
         self.reason = reason
         super().__init__(reason)
+
+
+class NoTraffic(ValueError):
+    """An ADSB_VEHICLE that gives no traffic report; ``reason`` is a short counter key."""
+
+    def __init__(self, reason: str):
+        self.reason = reason
+        super().__init__(reason)
+
+
+MAX_ICAO_ADDRESS = 0xFFFFFF  # ICAO addresses are 24 bits; ArduPilot drops larger ones too
+_TRAFFIC_VELOCITY = mavlink.ADSB_FLAGS_VALID_HEADING | mavlink.ADSB_FLAGS_VALID_VELOCITY
 
 
 # --- decoding ------------------------------------------------------------------------------
@@ -141,6 +153,37 @@ def telemetry(position, origin: GeoOrigin, boot_to_swarm: float | None, yaw_rate
         mode_name=status.mode_name if status else "UNKNOWN",
         guided=status.guided if status else False,
         wind_en_m_s=wind,
+    )
+
+
+def traffic_report(adsb, origin: GeoOrigin, received_s: float) -> TrafficReport:
+    """ADSB_VEHICLE, received at swarm time ``received_s`` -> TrafficReport; NoTraffic(reason) for
+    one to drop (docs/mavlink.md "Traffic"). Each field is read only where its ADSB_FLAGS bit says
+    it is valid; the altitude as above mean sea level whatever ``altitude_type`` says, as ArduPilot
+    reads it."""
+    if not 0 < adsb.ICAO_address <= MAX_ICAO_ADDRESS:
+        raise NoTraffic("traffic_address")
+    if not adsb.flags & mavlink.ADSB_FLAGS_VALID_COORDS:
+        raise NoTraffic("traffic_no_position")
+    lat, lon = adsb.lat / 1e7, adsb.lon / 1e7
+    if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0) or (adsb.lat == 0 and adsb.lon == 0):
+        raise NoTraffic("traffic_position")
+    east, north, _ = geodetic_to_enu(lat, lon, origin.alt_m, origin)
+    if not max(abs(east), abs(north)) <= MAX_ABS_COORDINATE_M:  # far beyond any swarm, or not a number
+        raise NoTraffic("traffic_position")
+    velocity = None
+    if adsb.flags & _TRAFFIC_VELOCITY == _TRAFFIC_VELOCITY:
+        course = math.radians(adsb.heading / 100.0)  # clockwise from north
+        speed = adsb.hor_velocity / 100.0
+        velocity = (speed * math.sin(course), speed * math.cos(course))
+    return TrafficReport(
+        icao_address=int(adsb.ICAO_address),
+        time_s=received_s - adsb.tslc,
+        position_m=(float(east), float(north)),
+        altitude_m=adsb.altitude / 1e3 if adsb.flags & mavlink.ADSB_FLAGS_VALID_ALTITUDE else None,
+        velocity_en_m_s=velocity,
+        climb_m_s=(adsb.ver_velocity / 100.0 if adsb.flags & mavlink.ADSB_FLAGS_VERTICAL_VELOCITY_VALID else None),
+        emitter_type=int(adsb.emitter_type),
     )
 
 

@@ -236,3 +236,62 @@ def test_the_wind_from_where_it_comes_is_where_the_air_moves_to(from_deg, expect
                                               (90.0, math.nan)])
 def test_a_wind_of_no_finite_direction_or_speed_gives_none(direction, speed):
     assert codec.wind_en_m_s(mavlink.MAVLink_wind_message(direction, speed, 0.0)) is None
+
+
+# --- traffic (ADSB_VEHICLE) ----------------------------------------------------------------------
+
+_ALL_VALID = 0x1FF  # every bit ArduPilot's simulated ADS-B sets: coords, altitude, heading, velocity, ...
+
+
+def _adsb(**fields):
+    """An ADSB_VEHICLE as it arrives from the autopilot's ADS-B list, at ORIGIN unless told."""
+    values = dict(ICAO_address=0xA1B2C3, lat=470000000, lon=80000000,
+                  altitude_type=mavlink.ADSB_ALTITUDE_TYPE_PRESSURE_QNH, altitude=700_000, heading=9000,
+                  hor_velocity=2500, ver_velocity=-150, callsign=b"SIM1234", emitter_type=mavlink.ADSB_EMITTER_TYPE_LIGHT,
+                  tslc=1, flags=_ALL_VALID, squawk=1200)
+    values.update(fields)
+    return _wire(mavlink.MAVLink_adsb_vehicle_message(**values))
+
+
+def test_an_adsb_report_gives_position_altitude_velocity_and_the_time_of_its_position():
+    r = codec.traffic_report(_adsb(), ORIGIN, received_s=1000.0)
+    assert r.icao_address == 0xA1B2C3 and r.time_s == 999.0  # received less tslc
+    assert r.position_m == pytest.approx((0.0, 0.0), abs=0.02)
+    assert r.altitude_m == 700.0 and r.climb_m_s == -1.5  # ver_velocity: up positive
+    assert r.velocity_en_m_s == pytest.approx((25.0, 0.0), abs=1e-12)  # heading 90 deg: due east
+    assert r.emitter_type == mavlink.ADSB_EMITTER_TYPE_LIGHT
+
+
+def test_a_report_without_valid_heading_or_velocity_gives_no_velocity():
+    for missing in (mavlink.ADSB_FLAGS_VALID_HEADING, mavlink.ADSB_FLAGS_VALID_VELOCITY):
+        assert codec.traffic_report(_adsb(flags=_ALL_VALID & ~missing), ORIGIN, 0.0).velocity_en_m_s is None
+    no_altitude = codec.traffic_report(_adsb(flags=_ALL_VALID & ~mavlink.ADSB_FLAGS_VALID_ALTITUDE), ORIGIN, 0.0)
+    assert no_altitude.altitude_m is None
+
+
+@pytest.mark.parametrize("fields, reason", [
+    ({"flags": _ALL_VALID & ~mavlink.ADSB_FLAGS_VALID_COORDS}, "traffic_no_position"),
+    ({"ICAO_address": 0x1000000}, "traffic_address"),
+    ({"ICAO_address": 0}, "traffic_address"),
+    ({"lat": 0, "lon": 0}, "traffic_position"),
+    ({"lat": 910_000_000}, "traffic_position"),
+    ({"lon": -1_810_000_000}, "traffic_position"),
+    ({"lat": -890_000_000}, "traffic_position"),  # a valid place, far beyond any swarm frame
+])
+def test_a_report_that_gives_no_traffic_says_why(fields, reason):
+    with pytest.raises(codec.NoTraffic) as exc:
+        codec.traffic_report(_adsb(**fields), ORIGIN, 0.0)
+    assert exc.value.reason == reason
+
+
+@given(st.integers(0, 2**32 - 1), st.integers(-2**31, 2**31 - 1), st.integers(-2**31, 2**31 - 1),
+       st.integers(0, 2**16 - 1), st.integers(0, 2**16 - 1), st.integers(-2**15, 2**15 - 1), st.integers(0, 255),
+       st.integers(0, 2**16 - 1))
+def test_any_adsb_report_decodes_or_is_refused_by_reason(icao, lat, lon, heading, speed, climb, tslc, flags):
+    try:
+        r = codec.traffic_report(_adsb(ICAO_address=icao, lat=lat, lon=lon, heading=heading, hor_velocity=speed,
+                                       ver_velocity=climb, tslc=tslc, flags=flags), ORIGIN, 100.0)
+    except codec.NoTraffic as exc:
+        assert exc.reason.startswith("traffic_")
+        return
+    assert all(math.isfinite(x) for x in r.position_m) and r.time_s == 100.0 - tslc
