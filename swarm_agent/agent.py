@@ -53,6 +53,7 @@ from swarm_agent.core.neighbours import NeighbourTable, check_ghost_margin, ghos
 from swarm_agent.core.margins import Conditions, MarginSettings, check_margins, margins
 from swarm_agent.core.params import ControlGains, SwarmGeometry
 from swarm_agent.core.stream_rate import StreamRateWatch
+from swarm_agent.core.traffic import IntruderSettings, TrafficTable
 from swarm_agent.core.missions import track_from_items
 from swarm_agent.core.trajectories import DesiredTracks, Trajectory
 from swarm_agent.core.wind import WindWatch
@@ -221,6 +222,9 @@ class Agent:
         # None until start() has the autopilot's mission, when the scenario says the track is that
         self.tracks = DesiredTracks([spec.trajectory]) if spec.trajectory is not None else None
         self.table = NeighbourTable(vehicle_id, scenario.geometry.comm_range_m, settings.peer_stale_after_s)
+        # ADS-B traffic beside the peers; the swarm's own addresses are peers, not traffic
+        self.traffic = TrafficTable(IntruderSettings.from_dict(dict(scenario.sections.get("intruders", {}))),
+                                    {v.icao_address for v in scenario.vehicles if v.icao_address is not None})
         self.geometry = control_geometry(scenario, settings)
         self.timer = TickTimer(1.0 / settings.control_rate_hz)
         self.counters: Counter[str] = Counter()
@@ -292,6 +296,22 @@ class Agent:
         for kind, vid in self.peers.events():
             if kind == "departed":
                 self.table.departed(vid, now)
+
+    def ingest_traffic(self) -> None:
+        """The autopilot's ADS-B reports into the traffic table, judged against our own position
+        and altitude and our neighbours' positions (core.traffic)."""
+        reports = self.autopilot.traffic_reports()
+        if not reports:
+            return
+        if self.telemetry is None:
+            self.counters["traffic_before_own_time"] += len(reports)
+            return
+        now = self.swarm_now_s()
+        view = self.table.neighbours(now, self.telemetry.position_m)
+        peers = {int(vid): (float(x), float(y)) for vid, (x, y) in zip(view.vehicle_ids, view.position_m)}
+        own_altitude_m = self.scenario.origin.alt_m + self.settings.altitude_m
+        for report in reports:
+            self.traffic.offer(report, now, self.telemetry.position_m, own_altitude_m, peers)
 
     def swarm_now_s(self) -> float:
         """Our best estimate of the swarm time now: last sample time plus wall time since."""
@@ -601,6 +621,7 @@ class Agent:
         samples = self.autopilot.poll(timeout_s=timeout_s)
         received = self.wall()
         self.ingest_peers()
+        self.ingest_traffic()
         for command in self.autopilot.operator_commands():
             self.on_operator_command(command)
         if samples:
@@ -661,6 +682,7 @@ class Agent:
             "counters": dict(self.counters),
             "autopilot": dict(self.autopilot.counters),
             "neighbours": self.table.stats(),
+            "traffic": {"tracks": len(self.traffic.tracks), "dropped": dict(self.traffic.dropped)},
             "peers": self.peers.stats(),
             "peer_filter": self.peer_filter.stats(),
             "timing": self.timer.summary(),

@@ -182,6 +182,7 @@ def decode_peer_state(payload: bytes | bytearray | memoryview) -> PeerState:
 # <swarm> is one key chunk (``valid_swarm_id``), <id> a vehicle id in canonical decimal.
 
 MAX_VEHICLE_ID = 0xFFFFFFFF  # uint32 on the wire
+MAX_ICAO_ADDRESS = 0xFFFFFF  # ICAO aircraft addresses are 24 bits (ArduPilot drops larger ones)
 _SWARM_ID_RE = re.compile(r"^[A-Za-z0-9_.-]+$")
 _VEHICLE_ID_RE = re.compile(r"^[1-9][0-9]{0,9}$")
 

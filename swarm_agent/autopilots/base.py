@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from typing import Protocol
 
 from swarm_agent.core.missions import MissionItem
-from swarm_agent.messages import Setpoint, Telemetry
+from swarm_agent.messages import Setpoint, Telemetry, TrafficReport
 
 
 class ErrorKind(enum.Enum):
@@ -200,6 +200,10 @@ class Autopilot(Protocol):
 
     def operator_commands(self) -> list[OperatorCommand]:
         """The commands addressed to the agent read since the last call."""
+
+    def traffic_reports(self) -> list[TrafficReport]:
+        """The ADS-B traffic reports read since the last call (docs/mavlink.md "Traffic (ADS-B)");
+        those that gave none are counted in ``counters`` by reason."""
 
     def answer(self, command: OperatorCommand, answer: Answer) -> None:
         """COMMAND_ACK to the ground station that sent ``command``, from the agent's component."""

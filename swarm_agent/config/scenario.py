@@ -38,13 +38,14 @@ from swarm_agent.core.params import (
     check_vehicle,
 )
 from swarm_agent.core.trajectories import DesiredTracks, Trajectory, TrajectoryError, trajectory_from_dict
-from swarm_agent.messages import MAX_ABS_COORDINATE_M, MAX_VEHICLE_ID
+from swarm_agent.messages import MAX_ABS_COORDINATE_M, MAX_ICAO_ADDRESS, MAX_VEHICLE_ID
 
-OWNED_SECTIONS = ("radio", "agent", "sitl", "batch", "margins", "silence", "security")
+OWNED_SECTIONS = ("radio", "agent", "sitl", "batch", "margins", "silence", "security", "intruders")
 _TOP_KEYS = {"scenario", "swarm", "origin", "vehicle_types", "vehicles", *OWNED_SECTIONS}
 _SCENARIO_KEYS = {"name", "description", "duration_s", "step_s", "law", "heading_law"}
 _SWARM_KEYS = {"comm_range_m", "safe_distance_m", "r_alpha_m", "R_alpha_m", "h_alpha_m", "sigma"}
-_VEHICLE_KEYS = {"id", "type", "trajectory", "initial_position_m", "initial_heading_rad", *VEHICLE_FIELDS}
+_VEHICLE_KEYS = {"id", "type", "trajectory", "initial_position_m", "initial_heading_rad", "icao_address",
+                 *VEHICLE_FIELDS}
 
 # Ids travel in the peer-state message as uint32; flying vehicles also need a MAVLink system id
 # (1..255), which the agent takes from its own configuration.
@@ -70,6 +71,7 @@ class VehicleSpec:
     initial_position_m: tuple[float, float]
     initial_heading_rad: float  # phi, counter-clockwise from east
     mission: AutopilotMission | None = None
+    icao_address: int | None = None  # its ADS-B out, if it has one: not traffic to avoid (core.traffic)
 
 
 @dataclass(frozen=True)
@@ -313,6 +315,7 @@ def _vehicles(raw: Mapping, origin: GeoOrigin, problems: list[Violation]) -> lis
         return []
     out: list[VehicleSpec] = []
     seen: set[int] = set()
+    addresses: set[int] = set()
     for k, entry in enumerate(entries):
         where = f"vehicles[{k}]"
         if not isinstance(entry, dict):
@@ -363,7 +366,16 @@ def _vehicles(raw: Mapping, origin: GeoOrigin, problems: list[Violation]) -> lis
                                               f"{MAX_ABS_COORDINATE_M:g}"))
             continue
         heading = _num(entry, "initial_heading_rad", where, problems, default=None, positive=False)
-        out.append(VehicleSpec(vid, params, trajectory, (float(start[0]), float(start[1])), heading, mission))
+        icao = entry.get("icao_address")
+        if icao is not None and (isinstance(icao, bool) or not isinstance(icao, int) or not 1 <= icao <= MAX_ICAO_ADDRESS):
+            problems.append(Violation("icao_address", f"{where}.icao_address: must be an integer in "
+                                                      f"1..0x{MAX_ICAO_ADDRESS:X}, got {icao!r}"))
+            icao = None
+        elif icao is not None and icao in addresses:
+            problems.append(Violation("icao_address", f"{where}.icao_address: 0x{icao:06X} is used twice"))
+        elif icao is not None:
+            addresses.add(icao)
+        out.append(VehicleSpec(vid, params, trajectory, (float(start[0]), float(start[1])), heading, mission, icao))
     return out
 
 

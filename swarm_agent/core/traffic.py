@@ -31,7 +31,7 @@ from swarm_agent.messages import TrafficReport
 
 @dataclass(frozen=True)
 class IntruderSettings:
-    """Which ADS-B traffic is kept, and for how long (to be a scenario's ``[intruders]`` table)."""
+    """A scenario's ``[intruders]`` table: which ADS-B traffic is kept, and for how long."""
 
     altitude_band_m: float = 150.0  # traffic further above or below the swarm's altitude is ignored
     max_age_s: float = 5.0  # a track not heard of for longer is dropped (ArduPilot's own list: 5 s)

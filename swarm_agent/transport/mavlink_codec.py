@@ -37,7 +37,7 @@ from swarm_agent.core.frames import (  # noqa: E402
     yaw_rate_to_turn_rate,
 )
 from swarm_agent.core.missions import MissionItem  # noqa: E402
-from swarm_agent.messages import MAX_ABS_COORDINATE_M, Telemetry, TrafficReport  # noqa: E402
+from swarm_agent.messages import MAX_ABS_COORDINATE_M, MAX_ICAO_ADDRESS, Telemetry, TrafficReport  # noqa: E402
 
 UNKNOWN_HEADING_CDEG = 65535  # GLOBAL_POSITION_INT.hdg when the autopilot does not know it
 COMMAND_PARAMS = 7  # param1..param7 of COMMAND_LONG (COMMAND_INT: param1..4, x, y, z)
@@ -62,7 +62,6 @@ class NoTraffic(ValueError):
         super().__init__(reason)
 
 
-MAX_ICAO_ADDRESS = 0xFFFFFF  # ICAO addresses are 24 bits; ArduPilot drops larger ones too
 _TRAFFIC_VELOCITY = mavlink.ADSB_FLAGS_VALID_HEADING | mavlink.ADSB_FLAGS_VALID_VELOCITY
 
 

@@ -42,7 +42,7 @@ from swarm_agent.autopilots.base import (  # noqa: E402
     OperatorCommand,
 )
 from swarm_agent.core.frames import GeoOrigin  # noqa: E402
-from swarm_agent.messages import Setpoint, Telemetry  # noqa: E402
+from swarm_agent.messages import Setpoint, Telemetry, TrafficReport  # noqa: E402
 
 log = logging.getLogger(__name__)
 
@@ -112,6 +112,8 @@ class AutopilotLink(abc.ABC):
         self.guided_target: GuidedTarget | None = None  # the last POSITION_TARGET_GLOBAL_INT
         self.wind_en_m_s: tuple[float, float] = (0.0, 0.0)  # the last WIND (none heard: calm)
         self._operator_commands: list[OperatorCommand] = []
+        self._traffic: list[TrafficReport] = []
+        self._last_position_swarm_s: float | None = None  # when ADS-B reports, which carry no time, are stamped
         self.signature_fault: str | None = None  # why the last frame failed our key (SIGNATURE_FAULTS)
 
     @abc.abstractmethod
@@ -280,10 +282,12 @@ class AutopilotLink(abc.ABC):
             if distance_ms > 500.0 / self.settings.telemetry_rate_hz:  # no ATTITUDE within half a period
                 self.counters["attitude_far_from_position"] += 1
         try:
-            return codec.telemetry(position, self.origin, boot_to_swarm, yaw_rate, status, self.wind_en_m_s)
+            telemetry = codec.telemetry(position, self.origin, boot_to_swarm, yaw_rate, status, self.wind_en_m_s)
         except codec.NoTelemetry as dropped:
             self.counters[dropped.reason] += 1
             return None
+        self._last_position_swarm_s = telemetry.swarm_time_s
+        return telemetry
 
     # the autopilot's messages that the link takes in, by type, and the method that takes each
     # (GLOBAL_POSITION_INT is _handle's answer)
@@ -298,6 +302,7 @@ class AutopilotLink(abc.ABC):
         "ATTITUDE": "_take_attitude",
         "WIND": "_take_wind",
         "POSITION_TARGET_GLOBAL_INT": "_take_guided_target",
+        "ADSB_VEHICLE": "_take_traffic",
     }
 
     def _handle(self, msg):
@@ -391,6 +396,21 @@ class AutopilotLink(abc.ABC):
         if target is not None and (self.guided_target is None
                                    or target.swarm_time_s >= self.guided_target.swarm_time_s):
             self.guided_target = target
+
+    def _take_traffic(self, msg) -> None:
+        """ADSB_VEHICLE: a traffic report, stamped with the time of the last position read (the
+        message has none of its own) less its time since last contact; or counted by reason."""
+        if self._last_position_swarm_s is None:
+            self.counters["traffic_before_own_time"] += 1
+            return
+        try:
+            self._traffic.append(codec.traffic_report(msg, self.origin, self._last_position_swarm_s))
+        except codec.NoTraffic as exc:
+            self.counters[exc.reason] += 1
+
+    def traffic_reports(self) -> list[TrafficReport]:
+        out, self._traffic = self._traffic, []
+        return out
 
     def operator_commands(self) -> list[OperatorCommand]:
         out, self._operator_commands = self._operator_commands, []

@@ -37,7 +37,7 @@ from swarm_agent.config.scenario import load_scenario
 from swarm_agent.core.control import aux_heading
 from swarm_agent.core.frames import GRAVITY_M_S2
 from swarm_agent.core.margins import Conditions, margins
-from swarm_agent.messages import PeerState, PeerStatus, Setpoint, Telemetry
+from swarm_agent.messages import PeerState, PeerStatus, Setpoint, Telemetry, TrafficReport
 from tests.conftest import CONFIG
 
 SCENARIO = load_scenario(CONFIG / "sitl_headon.toml")
@@ -87,6 +87,7 @@ class FakeAutopilot:
         self.guided_target: GuidedTarget | None = None
         self.repositions: list[tuple[float, float]] = []
         self.commands_in: list[OperatorCommand] = []
+        self.traffic_in: list[TrafficReport] = []  # what the next poll's ADS-B list gives
         self.answers_out: list[tuple[OperatorCommand, Answer]] = []
         self.loss = SetpointLoss(lapse_s=3.0, loiter_radius_m=60.0)
         self.mission_items: list = []  # the autopilot's mission after home (core.missions.MissionItem)
@@ -157,6 +158,10 @@ class FakeAutopilot:
 
     def operator_commands(self) -> list[OperatorCommand]:
         out, self.commands_in = self.commands_in, []
+        return out
+
+    def traffic_reports(self) -> list[TrafficReport]:
+        out, self.traffic_in = self.traffic_in, []
         return out
 
     def answer(self, command: OperatorCommand, answer: Answer) -> None:
@@ -921,3 +926,21 @@ def test_under_the_standoff_law_the_agent_flies_its_guidance_angle():
     standoff = aux_heading(position, aux, r_phi, "standoff")
     assert f.agent.last_output.heading.aux_heading_rad == pytest.approx(standoff)
     assert abs(float(standoff[0] - aux_heading(position, aux, r_phi, "eq15")[0])) > 1e-3
+
+
+def _traffic(address: int, east_m: float, time_s: float, altitude_m: float = 684.0) -> TrafficReport:
+    return TrafficReport(address, time_s, (east_m, 0.0), altitude_m, (-20.0, 0.0), 0.0, 1)
+
+
+def test_adsb_traffic_is_kept_beside_the_peers_and_what_is_not_traffic_is_counted_by_reason():
+    # vehicle 2 of sitl_headon.toml with an ADS-B out of its own
+    scenario = load_scenario(CONFIG / "sitl_headon.toml", ["vehicles.2.icao_address=0xC0FFEE"])
+    f = Flight(scenario).engaged()
+    t0, altitude = f.t_s, scenario.origin.alt_m + f.agent.settings.altitude_m
+    ahead = f.east_m + 800.0
+    f.autopilot.traffic_in = [_traffic(0xA1B2C3, ahead, t0, altitude),
+                              _traffic(0xC0FFEE, 1500.0, t0, altitude),  # vehicle 2: a peer, not traffic
+                              _traffic(0xBEEF, ahead, t0, altitude + 500.0)]  # far above the swarm
+    f.tick()
+    assert f.agent.stats()["traffic"] == {"tracks": 1, "dropped": {"traffic_member": 1, "traffic_altitude": 1}}
+    assert f.agent.traffic.intruders(t0 + 1.0).position_m.tolist() == [[ahead - 20.0, 0.0]]

@@ -36,3 +36,12 @@ def test_the_firmwares_envelope_is_plane_parms_and_ours_follows_the_vehicles_spe
     assert firmware.name("airspeed_max_m_s") == "AIRSPEED_MAX"
     ours = simulated_envelope("ours", AgentSettings(bank_limit_deg=40.0), 12.0)
     assert (ours.bank_limit_deg, ours.airspeed_min_m_s, ours.airspeed_max_m_s) == (40.0, 6.0, 18.0)
+
+
+def test_a_wrong_intruders_table_is_refused_before_a_swarm_run_naming_its_key():
+    from swarm_agent.config.errors import ConfigError
+    scenario = load_scenario(CONFIG / "sitl_headon.toml", ["intruders.max_tracks=0"])
+    with pytest.raises(ConfigError) as exc:
+        swarm_sections(scenario)
+    assert [v.rule for v in exc.value.violations] == ["max_tracks"]
+    assert "intruders.max_tracks" in str(exc.value)

@@ -57,6 +57,8 @@ def test_paper8_is_accepted_with_only_the_eq18_warning():
         ({"vehicles__0__id": 0}, "vehicle_id"),
         ({"vehicles__1__id": 1}, "vehicle_id"),
         ({"vehicles__0__type": "heavy"}, "vehicle_type"),
+        ({"vehicles__0__icao_address": 0x1000000}, "icao_address"),
+        ({"vehicles__0__icao_address": 0xA1B2C3, "vehicles__1__icao_address": 0xA1B2C3}, "icao_address"),
         ({"vehicles__0__trajectory": {"kind": "spiral"}}, "trajectory"),
         ({"vehicles__0__kappa_o_m_s": "fast"}, "number"),
         ({"swarm__comm_rnage_m": 40.0}, "unknown_key"),

@@ -601,3 +601,32 @@ def test_a_ground_stations_command_for_the_agent_is_taken_whatever_system_sent_i
     (command,) = link.operator_commands()
     assert (command.source_system, command.intent.name) == (255, "HAND_BACK")
     assert link.counters["commands_for_others"] == 1 and link.operator_commands() == []
+
+
+def _adsb_vehicle(enc, icao: int, flags: int = 0x1FF, tslc: int = 1):
+    return enc.adsb_vehicle_encode(icao, 470010000, 80000000, 0, 700000, 9000, 2500, 0, b"SIM1", 1, tslc, flags, 1200)
+
+
+def test_adsb_reports_are_stamped_with_the_last_positions_time_less_their_time_since_contact():
+    enc = _autopilot()
+    link = _feeding(_gpi(enc, 7000))
+    [telemetry] = link.poll()
+    link.conn = _Feed([_received(_adsb_vehicle(enc, 0xA1B2C3, tslc=2))])
+    link.poll()
+    [report] = link.traffic_reports()
+    assert report.icao_address == 0xA1B2C3 and report.time_s == pytest.approx(telemetry.swarm_time_s - 2.0)
+    assert report.position_m[1] == pytest.approx(111.2, abs=0.1)  # 0.001 degree north of the origin
+    assert link.traffic_reports() == []
+
+
+def test_adsb_reports_that_give_no_traffic_or_come_before_any_position_are_counted():
+    enc = _autopilot()
+    link = _feeding(_adsb_vehicle(enc, 0xA1B2C3))
+    link.poll()
+    assert link.counters["traffic_before_own_time"] == 1
+    link.conn = _Feed([_received(_gpi(enc, 7000))])
+    link.poll()
+    link.conn = _Feed([_received(_adsb_vehicle(enc, 0x1000000)), _received(_adsb_vehicle(enc, 7, flags=0))])
+    link.poll()
+    assert link.traffic_reports() == []
+    assert link.counters["traffic_address"] == 1 and link.counters["traffic_no_position"] == 1
