@@ -53,7 +53,7 @@ from swarm_agent.core.neighbours import NeighbourTable, check_ghost_margin, ghos
 from swarm_agent.core.margins import Conditions, MarginSettings, check_margins, margins
 from swarm_agent.core.params import ControlGains, SwarmGeometry
 from swarm_agent.core.stream_rate import StreamRateWatch
-from swarm_agent.core.traffic import IntruderSettings, TrafficTable
+from swarm_agent.core.traffic import TrafficSettings, TrafficTable
 from swarm_agent.core.missions import track_from_items
 from swarm_agent.core.trajectories import DesiredTracks, Trajectory
 from swarm_agent.core.wind import WindWatch
@@ -223,7 +223,7 @@ class Agent:
         self.tracks = DesiredTracks([spec.trajectory]) if spec.trajectory is not None else None
         self.table = NeighbourTable(vehicle_id, scenario.geometry.comm_range_m, settings.peer_stale_after_s)
         # ADS-B traffic beside the peers; the swarm's own addresses are peers, not traffic
-        self.traffic = TrafficTable(IntruderSettings.from_dict(dict(scenario.sections.get("intruders", {}))),
+        self.traffic = TrafficTable(TrafficSettings.from_dict(dict(scenario.sections.get("traffic", {}))),
                                     {v.icao_address for v in scenario.vehicles if v.icao_address is not None})
         self.geometry = control_geometry(scenario, settings)
         self.timer = TickTimer(1.0 / settings.control_rate_hz)

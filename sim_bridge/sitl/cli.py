@@ -14,6 +14,7 @@ import sys
 
 os.environ.setdefault("MAVLINK20", "1")
 
+from sim_bridge.sitl.adsb import read_traffic_file  # noqa: E402
 from sim_bridge.sitl.clock import SimClock  # noqa: E402
 from sim_bridge.sitl.config import VehicleConfig, default_endpoint  # noqa: E402
 from sim_bridge.sitl.launch import ready_line  # noqa: E402
@@ -105,6 +106,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="file that keeps the key SETUP_SIGNING sets, as the firmware's storage keeps it: its key "
                         "(mode 0600) is required from the start, rewritten at each SETUP_SIGNING, removed by an "
                         "all-zero key; {sysid} is replaced (needed with --count > 1)")
+    p.add_argument("--traffic", help="aircraft outside the swarm on every aircraft's ADS-B list: a JSON file of "
+                                      "a scenario's [[intruders]] (swarm-sim run writes it)")
     p.add_argument("--tlog", help="telemetry log path ({sysid} is replaced; suffixed per aircraft if N>1)")
     p.add_argument("--truth-zenoh", action="store_true", help="publish ground truth on Zenoh")
     p.add_argument("--zenoh", help="Zenoh settings file, as swarm-agent's --zenoh (implies --truth-zenoh)")
@@ -169,6 +172,7 @@ def vehicle_configs(args) -> list[VehicleConfig]:
         raise SystemExit("--ground-start begins disarmed at home: not with --armed or --start")
     first_sysid = args.sysid[0] if args.sysid else args.instance + 1
     skews = {int(sysid): (start, end, skew) for sysid, start, end, skew in args.clock_skew}
+    traffic = read_traffic_file(args.traffic) if args.traffic else ()
     configs = []
     for k in range(args.count):
         sysid = args.sysid[k] if len(args.sysid) > 1 else first_sysid + k
@@ -189,7 +193,7 @@ def vehicle_configs(args) -> list[VehicleConfig]:
             ground_start=args.ground_start,
             endpoint=args.endpoint[k] if k < len(args.endpoint) else default_endpoint(args.instance + k),
             signing_key=stored_key or key, signing_key_store=store, tlog_path=_tlog_path(args.tlog, sysid, args.count),
-            clock_skew=skews.get(sysid)))
+            clock_skew=skews.get(sysid), traffic=traffic))
     return configs
 
 

@@ -45,6 +45,7 @@ class VehicleConfig:
     # (from, to, skew): simulated seconds between which the clock it reports (SYSTEM_TIME, GPS)
     # runs skew seconds off; a GPS time fault
     clock_skew: tuple[float, float, float] | None = None
+    traffic: tuple = ()  # adsb.SimulatedTraffic: aircraft outside the swarm, on the ADS-B list
 
     def utc_skew_s(self, t_s: float) -> float:
         skew = self.clock_skew

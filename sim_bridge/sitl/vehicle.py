@@ -14,6 +14,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from sim_bridge.sitl import commands, services, streams, telemetry
+from sim_bridge.sitl.adsb import AdsbList
 from sim_bridge.sitl.clock import SimClock
 from sim_bridge.sitl.config import VehicleConfig
 from sim_bridge.sitl.flight import Flight
@@ -58,6 +59,7 @@ class Vehicle:
         self._after_ack: list[Callable[[], None]] = []
         self._last_stats_total = 0
         self._next_stats_report_s = _STATS_REPORT_PERIOD_S
+        self.adsb = AdsbList(config.traffic, config.frame_origin) if config.traffic else None
 
     @property
     def state(self) -> AircraftState:
@@ -71,8 +73,10 @@ class Vehicle:
     # ----------------------------------------------------------------- simulation
     def next_output_s(self) -> float | None:
         """Simulated time the next telemetry message is due (None: no stream is on)."""
-        due = self.streams.next_due_s
-        return min(due.values()) if due else None
+        due = list(self.streams.next_due_s.values())
+        if self.adsb is not None:
+            due.append(self.adsb.next_due_s())
+        return min(due) if due else None
 
     def step(self) -> None:
         """One physics step at the clock's current time, then the telemetry that is due."""
@@ -86,6 +90,9 @@ class Vehicle:
             with self.endpoint.coalesced():
                 for msg_id in due:
                     self.send_message_by_id(msg_id, nav)
+        if self.adsb is not None:
+            for msg in self.adsb.messages(self.enc, now, (self.state.east_m, self.state.north_m)):
+                self.send(msg)
         if now >= self._next_stats_report_s:
             self._next_stats_report_s = now + _STATS_REPORT_PERIOD_S
             self._report_stats()

@@ -32,6 +32,7 @@ from sim_bridge.firmware.fleet import FirmwareFleet
 from sim_bridge.output.progress import Progress
 from sim_bridge.output.recording import RunRecord, RunRecorder
 from sim_bridge.sitl import launch
+from sim_bridge.sitl.adsb import write_traffic_file
 from sim_bridge.swarm.agent_command import (agent_command, agent_groups, agent_host_command, agent_options,
                                       agent_process_name, agents_session_name)
 from sim_bridge.swarm.attachment import write_attachment
@@ -275,12 +276,22 @@ class SwarmRun:
             return self.fleet.aircraft[vid].operator_url
         return self._autopilot_urls[vid]
 
+    def _traffic_file(self) -> str | None:
+        """The scenario's intruders for the SITLs' ADS-B lists, written once; None without any."""
+        if not self.scenario.intruders:
+            return None
+        path = self.out_logs / "traffic.json"
+        if not path.exists():
+            write_traffic_file(path, self.scenario.intruders)
+        return str(path)
+
     def _start_sitl(self, vids: list[int], truth_file: Path) -> dict[int, str]:
         """One SITL process for ``vids`` (aircraft of one speed): their MAVLink URLs by id."""
         cmd = sitl_command(self.scenario, vids, self.agent_settings, self.sitl_settings,
                            speedup=self.options.speedup, epoch_unix_s=self.epoch_unix_s,
                            observer_endpoint=None, zenoh_file=str(truth_file),
-                           tlog=str(self.out_logs / "sitl-{sysid}.tlog"), python=self.options.python,
+                           tlog=str(self.out_logs / "sitl-{sysid}.tlog"), traffic_file=self._traffic_file(),
+                           python=self.options.python,
                            extra=clock_skews(list(self.options.faults), vids))
         child = self.processes.spawn(sitl_name(vids), cmd)
         self._sitl_of.update(dict.fromkeys(vids, child))

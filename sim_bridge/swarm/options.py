@@ -23,7 +23,7 @@ from swarm_agent.config.scenario import Scenario
 from swarm_agent.config.security_settings import SecuritySettings
 from swarm_agent.core.frames import turn_radius_for_bank
 from swarm_agent.core.neighbours import check_ghost_margin
-from swarm_agent.core.traffic import IntruderSettings
+from swarm_agent.core.traffic import TrafficSettings
 from swarm_agent.core.wind import check_wind
 
 
@@ -83,7 +83,7 @@ class SwarmSections:
 
 
 def swarm_sections(scenario: Scenario) -> SwarmSections:
-    """``[agent]``, ``[radio]``, ``[sitl]``, ``[security]`` and ``[intruders]``, each validated, and what they must agree on with
+    """``[agent]``, ``[radio]``, ``[sitl]``, ``[security]`` and ``[traffic]``, each validated, and what they must agree on with
     the swarm: every vehicle's turn-rate limit within the bank limit, area cells wider than the
     radio hears. Everything wrong is refused together, before any process starts; this is also
     what ``swarm-sim check`` checks. Warned of: an aircraft that, once its agent is silent, could
@@ -100,7 +100,7 @@ def swarm_sections(scenario: Scenario) -> SwarmSections:
 
     agent, radio, sitl = table(AgentSettings, "agent"), table(RadioParams, "radio"), table(SitlSettings, "sitl")
     security = table(SecuritySettings, "security")
-    table(IntruderSettings, "intruders")  # read by each agent (core.traffic)
+    table(TrafficSettings, "traffic")  # read by each agent (core.traffic)
     if agent is not None:
         for v in scenario.vehicles:
             problems += _refusals(check_turn_rate_reachable, scenario, v.id, agent)
@@ -129,6 +129,11 @@ def swarm_sections(scenario: Scenario) -> SwarmSections:
                                        agent.reposition_period_s, loiter_m, turn_m)
         warnings += check_wind(who, v.params, sitl.wind_speed_m_s, bank_limit_rad, agent.turn_efficiency,
                                scenario.heading_law)
+    if firmware and scenario.intruders:
+        warnings.append(Violation("intruders_not_flown", (
+            f"[[intruders]]: {len(scenario.intruders)} intruder(s) are flown by our SITL's ADS-B list only; the "
+            "ArduPlane SITL firmware reports the traffic of its own simulated receiver (SIM_ADSB_COUNT, ADSB_TYPE)"),
+            severity="warn"))
     return SwarmSections(agent, radio, sitl, security, tuple(warnings))
 
 

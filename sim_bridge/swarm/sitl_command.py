@@ -42,11 +42,12 @@ def process_name(kind: str, vids: list[int]) -> str:
 def sitl_command(scenario: Scenario, vids: Sequence[int], agent: AgentSettings, sitl: SitlSettings, *,
                  speedup: float, epoch_unix_s: float, observer_endpoint: str | None, zenoh_file: str | None = None,
                  endpoint: str | None = launch.FREE_LOOPBACK_ENDPOINT, tlog: str | None = None,
-                 python: str = sys.executable, extra: Sequence[str] = ()) -> list[str]:
+                 traffic_file: str | None = None, python: str = sys.executable, extra: Sequence[str] = ()) -> list[str]:
     """One SITL process flying ``vids`` (aircraft of one speed) as the scenario places them, on the
     swarm's clock (``epoch_unix_s``), each behind ``endpoint`` (None: none given), ground truth to
     the observer's Zenoh endpoint or through the Zenoh settings in ``zenoh_file`` (both None: no
-    truth), telemetry logs to ``tlog`` (``{sysid}`` in it)."""
+    truth), telemetry logs to ``tlog`` (``{sysid}`` in it), the scenario's intruders on the ADS-B
+    list from ``traffic_file`` (``sitl.adsb.write_traffic_file``)."""
     o = scenario.origin
     specs = [scenario.vehicle(vid) for vid in vids]
     v = specs[0].params.speed_m_s
@@ -74,4 +75,6 @@ def sitl_command(scenario: Scenario, vids: Sequence[int], agent: AgentSettings, 
         args += ["--truth-zenoh", "--zenoh-connect", observer_endpoint, "--swarm-id", agent.swarm_id]
     if tlog is not None:
         args += ["--tlog", tlog]
+    if traffic_file is not None:
+        args += ["--traffic", traffic_file]
     return launch.command([*args, *extra], python)

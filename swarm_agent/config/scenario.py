@@ -40,8 +40,10 @@ from swarm_agent.core.params import (
 from swarm_agent.core.trajectories import DesiredTracks, Trajectory, TrajectoryError, trajectory_from_dict
 from swarm_agent.messages import MAX_ABS_COORDINATE_M, MAX_ICAO_ADDRESS, MAX_VEHICLE_ID
 
-OWNED_SECTIONS = ("radio", "agent", "sitl", "batch", "margins", "silence", "security", "intruders")
-_TOP_KEYS = {"scenario", "swarm", "origin", "vehicle_types", "vehicles", *OWNED_SECTIONS}
+OWNED_SECTIONS = ("radio", "agent", "sitl", "batch", "margins", "silence", "security", "traffic")
+_TOP_KEYS = {"scenario", "swarm", "origin", "vehicle_types", "vehicles", "intruders", *OWNED_SECTIONS}
+_INTRUDER_KEYS = {"icao_address", "trajectory", "altitude_m", "emitter_type"}
+MAX_EMITTER_TYPE = 19  # ADSB_EMITTER_TYPE: 0 no information ... 19 point obstacle
 _SCENARIO_KEYS = {"name", "description", "duration_s", "step_s", "law", "heading_law"}
 _SWARM_KEYS = {"comm_range_m", "safe_distance_m", "r_alpha_m", "R_alpha_m", "h_alpha_m", "sigma"}
 _VEHICLE_KEYS = {"id", "type", "trajectory", "initial_position_m", "initial_heading_rad", "icao_address",
@@ -75,6 +77,18 @@ class VehicleSpec:
 
 
 @dataclass(frozen=True)
+class IntruderSpec:
+    """An aircraft outside the swarm (``[[intruders]]``): it flies its trajectory whatever the swarm
+    does, runs no controller, shares nothing, and is seen only on ADS-B (docs/mavlink.md "Traffic")."""
+
+    icao_address: int
+    trajectory: Trajectory
+    altitude_m: float  # above the origin
+    emitter_type: int = 1  # ADSB_EMITTER_TYPE_LIGHT
+    trajectory_table: Mapping[str, Any] = field(default_factory=dict)  # as written, for the simulators' processes
+
+
+@dataclass(frozen=True)
 class Scenario:
     name: str
     description: str
@@ -87,6 +101,7 @@ class Scenario:
     sections: Mapping[str, Any] = field(default_factory=dict)
     warnings: tuple[Violation, ...] = ()
     heading_law: str = "eq15"  # control.HEADING_LAWS: eq. 15 or the standoff law (docs/controller.md section 12)
+    intruders: tuple[IntruderSpec, ...] = ()
 
     @property
     def ids(self) -> np.ndarray:
@@ -272,6 +287,7 @@ def scenario_from_dict(raw: Mapping[str, Any], source: str = "scenario") -> Scen
     # a refused origin refuses the scenario; the mission files are still read (about CMAC) for their own errors
     origin = GeoOrigin(float(lat), float(lon), float(alt)) if origin_valid else CMAC
     vehicles = _vehicles(raw, origin, problems)
+    intruders = _intruders(raw, {v.icao_address for v in vehicles if v.icao_address is not None}, problems)
     max_r_b = max((v.params.r_b_m for v in vehicles if math.isfinite(v.params.r_b_m)), default=0.0)
 
     swarm = _table(raw, "swarm", problems)
@@ -304,6 +320,7 @@ def scenario_from_dict(raw: Mapping[str, Any], source: str = "scenario") -> Scen
         sections={k: raw[k] for k in OWNED_SECTIONS if k in raw},
         warnings=tuple(warnings),
         heading_law=heading_law,
+        intruders=tuple(intruders),
     )
 
 
@@ -366,16 +383,54 @@ def _vehicles(raw: Mapping, origin: GeoOrigin, problems: list[Violation]) -> lis
                                               f"{MAX_ABS_COORDINATE_M:g}"))
             continue
         heading = _num(entry, "initial_heading_rad", where, problems, default=None, positive=False)
-        icao = entry.get("icao_address")
-        if icao is not None and (isinstance(icao, bool) or not isinstance(icao, int) or not 1 <= icao <= MAX_ICAO_ADDRESS):
-            problems.append(Violation("icao_address", f"{where}.icao_address: must be an integer in "
-                                                      f"1..0x{MAX_ICAO_ADDRESS:X}, got {icao!r}"))
-            icao = None
-        elif icao is not None and icao in addresses:
-            problems.append(Violation("icao_address", f"{where}.icao_address: 0x{icao:06X} is used twice"))
-        elif icao is not None:
-            addresses.add(icao)
+        icao = _icao_address(entry, where, problems, addresses, required=False)
         out.append(VehicleSpec(vid, params, trajectory, (float(start[0]), float(start[1])), heading, mission, icao))
+    return out
+
+
+def _icao_address(entry: Mapping, where: str, problems: list[Violation], taken: set[int],
+                  required: bool) -> int | None:
+    """``entry``'s ICAO address, added to ``taken``; None (and a problem unless optional and absent)."""
+    icao = entry.get("icao_address")
+    if icao is None and not required:
+        return None
+    if isinstance(icao, bool) or not isinstance(icao, int) or not 1 <= icao <= MAX_ICAO_ADDRESS:
+        problems.append(Violation("icao_address", f"{where}.icao_address: must be an integer in "
+                                                  f"1..0x{MAX_ICAO_ADDRESS:X}, got {icao!r}"))
+        return None
+    if icao in taken:
+        problems.append(Violation("icao_address", f"{where}.icao_address: 0x{icao:06X} is used twice"))
+    taken.add(icao)
+    return icao
+
+
+def _intruders(raw: Mapping, members: set[int], problems: list[Violation]) -> list[IntruderSpec]:
+    entries = raw.get("intruders", [])
+    if not isinstance(entries, list):
+        problems.append(Violation("type", "[[intruders]]: must be an array of tables"))
+        return []
+    out: list[IntruderSpec] = []
+    seen = set(members)  # an intruder's address is none of the swarm's
+    for k, entry in enumerate(entries):
+        where = f"intruders[{k}]"
+        if not isinstance(entry, dict):
+            problems.append(Violation("type", f"{where}: must be a table"))
+            continue
+        _unknown(entry, _INTRUDER_KEYS, where, problems)
+        icao = _icao_address(entry, where, problems, seen, required=True)
+        if icao is None:
+            continue
+        emitter = entry.get("emitter_type", 1)
+        if isinstance(emitter, bool) or not isinstance(emitter, int) or not 0 <= emitter <= MAX_EMITTER_TYPE:
+            problems.append(Violation("emitter_type", f"{where}.emitter_type: must be an ADSB_EMITTER_TYPE, an integer "
+                                                      f"in 0..{MAX_EMITTER_TYPE}, got {emitter!r}"))
+        altitude = _num(entry, "altitude_m", where, problems, positive=False)
+        try:
+            trajectory = trajectory_from_dict(entry.get("trajectory"), f"{where}.trajectory")
+        except TrajectoryError as exc:
+            problems.append(Violation("trajectory", str(exc)))
+            continue
+        out.append(IntruderSpec(icao, trajectory, altitude, emitter, dict(entry["trajectory"])))
     return out
 
 

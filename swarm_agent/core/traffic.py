@@ -30,8 +30,8 @@ from swarm_agent.messages import TrafficReport
 
 
 @dataclass(frozen=True)
-class IntruderSettings:
-    """A scenario's ``[intruders]`` table: which ADS-B traffic is kept, and for how long."""
+class TrafficSettings:
+    """A scenario's ``[traffic]`` table: which ADS-B traffic is kept, and for how long."""
 
     altitude_band_m: float = 150.0  # traffic further above or below the swarm's altitude is ignored
     max_age_s: float = 5.0  # a track not heard of for longer is dropped (ArduPilot's own list: 5 s)
@@ -40,10 +40,10 @@ class IntruderSettings:
     peer_match_m: float = 10.0  # traffic this close to a peer's position, not that peer's own address, is forged
 
     @classmethod
-    def from_dict(cls, raw: Mapping[str, Any], where: str = "intruders") -> "IntruderSettings":
+    def from_dict(cls, raw: Mapping[str, Any], where: str = "traffic") -> "TrafficSettings":
         return settings_from_dict(cls, raw, where)
 
-    def check(self, where: str = "intruders") -> list[Violation]:
+    def check(self, where: str = "traffic") -> list[Violation]:
         out = []
         for name in ("altitude_band_m", "max_age_s", "max_speed_m_s", "peer_match_m"):
             value = getattr(self, name)
@@ -65,7 +65,7 @@ class IntruderView(NamedTuple):
 
 
 class TrafficTable:
-    def __init__(self, settings: IntruderSettings, member_addresses: Iterable[int] = ()):
+    def __init__(self, settings: TrafficSettings, member_addresses: Iterable[int] = ()):
         self.settings = settings
         self.member_addresses = frozenset(member_addresses)
         self.tracks: dict[int, TrafficReport] = {}

@@ -38,10 +38,19 @@ def test_the_firmwares_envelope_is_plane_parms_and_ours_follows_the_vehicles_spe
     assert (ours.bank_limit_deg, ours.airspeed_min_m_s, ours.airspeed_max_m_s) == (40.0, 6.0, 18.0)
 
 
-def test_a_wrong_intruders_table_is_refused_before_a_swarm_run_naming_its_key():
+def test_a_wrong_traffic_table_is_refused_before_a_swarm_run_naming_its_key():
     from swarm_agent.config.errors import ConfigError
-    scenario = load_scenario(CONFIG / "sitl_headon.toml", ["intruders.max_tracks=0"])
+    scenario = load_scenario(CONFIG / "sitl_headon.toml", ["traffic.max_tracks=0"])
     with pytest.raises(ConfigError) as exc:
         swarm_sections(scenario)
     assert [v.rule for v in exc.value.violations] == ["max_tracks"]
-    assert "intruders.max_tracks" in str(exc.value)
+    assert "traffic.max_tracks" in str(exc.value)
+
+
+def test_intruders_under_the_firmware_are_warned_of_as_not_flown():
+    intruder = ('intruders=[{ icao_address = 1, altitude_m = 100.0, trajectory = { kind = "line", '
+                'start_m = [0.0, -2000.0], velocity_m_s = [0.0, 30.0] } }]')
+    ours = load_scenario(CONFIG / "sitl_headon.toml", [intruder])
+    firmware = load_scenario(CONFIG / "arduplane_headon2.toml", [intruder, "sitl.autopilot=\"arduplane\""])
+    assert "intruders_not_flown" not in {w.rule for w in swarm_sections(ours).warnings}
+    assert "intruders_not_flown" in {w.rule for w in swarm_sections(firmware).warnings}

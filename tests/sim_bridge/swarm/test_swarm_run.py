@@ -287,3 +287,29 @@ def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+@pytest.mark.slow
+def test_an_intruder_of_the_scenario_reaches_every_agent_through_its_sitls_adsb_list(tmp_path):
+    path = tmp_path / "intruded.toml"
+    path.write_text(f"""
+[scenario]
+extends = "{CONFIG / 'sitl_headon.toml'}"
+
+[[intruders]]
+icao_address = 0xA1B2C3
+altitude_m = 100.0
+trajectory = {{ kind = "line", start_m = [0.0, -2000.0], velocity_m_s = [0.0, 40.0] }}
+""")
+    out = tmp_path / "run"
+    proc = subprocess.run(
+        [sys.executable, "-m", "sim_bridge.cli", "run", str(path), "--out", str(out),
+         "--speedup", "10", "--duration", "30", "--no-progress", "--no-plots"],
+        cwd=ROOT, capture_output=True, text=True, timeout=240,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    for vid in (1, 2):
+        stats = json.loads((out / "logs" / f"agent-{vid}.json").read_text())
+        assert stats["traffic"]["tracks"] == 1, stats["traffic"]
+        assert not stats["traffic"]["dropped"]  # none refused; before the first position some go uncounted as traffic:
+        assert {k for k in stats["autopilot"] if k.startswith("traffic_")} <= {"traffic_before_own_time"}

@@ -37,6 +37,11 @@ def test_paper8_is_accepted_with_only_the_eq18_warning():
     assert len(scenario.warnings) == 8
 
 
+# an aircraft outside the swarm crossing it northward at 30 m/s, 100 m above the origin
+INTRUDER = {"icao_address": 0xA1B2C3, "altitude_m": 100.0,
+            "trajectory": {"kind": "line", "start_m": [0.0, -3000.0], "velocity_m_s": [0.0, 30.0]}}
+
+
 @pytest.mark.parametrize(
     "change, rule",
     [
@@ -58,6 +63,13 @@ def test_paper8_is_accepted_with_only_the_eq18_warning():
         ({"vehicles__1__id": 1}, "vehicle_id"),
         ({"vehicles__0__type": "heavy"}, "vehicle_type"),
         ({"vehicles__0__icao_address": 0x1000000}, "icao_address"),
+        ({"intruders": [{**INTRUDER, "icao_address": 0}]}, "icao_address"),
+        ({"intruders": [INTRUDER, INTRUDER]}, "icao_address"),
+        ({"vehicles__0__icao_address": 0xA1B2C3, "intruders": [INTRUDER]}, "icao_address"),
+        ({"intruders": [{**INTRUDER, "trajectory": {"kind": "spiral"}}]}, "trajectory"),
+        ({"intruders": [{**INTRUDER, "emitter_type": 20}]}, "emitter_type"),
+        ({"intruders": [{k: v for k, v in INTRUDER.items() if k != "altitude_m"}]}, "missing"),
+        ({"intruders": [{**INTRUDER, "speed_m_s": 30.0}]}, "unknown_key"),
         ({"vehicles__0__icao_address": 0xA1B2C3, "vehicles__1__icao_address": 0xA1B2C3}, "icao_address"),
         ({"vehicles__0__trajectory": {"kind": "spiral"}}, "trajectory"),
         ({"vehicles__0__kappa_o_m_s": "fast"}, "number"),
@@ -206,3 +218,12 @@ def test_fixedwing_turn_rate_limits_follow_a_45_degree_bank():
         assert 18.0 <= v.params.speed_m_s <= 25.0
         assert v.params.turn_rate_limit_rad_s == pytest.approx(9.80665 * math.tan(math.radians(45)) / v.params.speed_m_s)
     assert not scenario.warnings  # designed to satisfy eq. 18 as well
+
+
+def test_an_intruder_flies_its_trajectory_at_its_altitude_and_is_known_by_its_address():
+    from swarm_agent.config.scenario import scenario_from_dict
+    scenario = scenario_from_dict(paper8_with(intruders=[{**INTRUDER, "emitter_type": 14}]))
+    [intruder] = scenario.intruders
+    assert (intruder.icao_address, intruder.altitude_m, intruder.emitter_type) == (0xA1B2C3, 100.0, 14)
+    assert intruder.trajectory.position(100.0).tolist() == [0.0, 0.0]
+    assert intruder.trajectory_table == INTRUDER["trajectory"]

@@ -6,7 +6,7 @@ import pytest
 from hypothesis import given, strategies as st
 
 from swarm_agent.config.errors import ConfigError
-from swarm_agent.core.traffic import IntruderSettings, TrafficTable
+from swarm_agent.core.traffic import TrafficSettings, TrafficTable
 from swarm_agent.messages import TrafficReport
 
 OWN = (0.0, 0.0)
@@ -18,7 +18,7 @@ def _report(address=0xA1B2C3, time_s=100.0, position=(500.0, 0.0), altitude=OWN_
 
 
 def _table(**settings):
-    return TrafficTable(IntruderSettings(**settings), member_addresses={0xC0FFEE})
+    return TrafficTable(TrafficSettings(**settings), member_addresses={0xC0FFEE})
 
 
 def test_a_track_is_predicted_forward_at_its_reported_velocity():
@@ -94,7 +94,7 @@ def test_a_flood_of_addresses_keeps_the_nearest_and_counts_the_rest(flood):
     ("max_tracks", 0, "max_tracks"),
     ("max_tracks", 2.5, "max_tracks"),
 ])
-def test_a_wrong_intruders_setting_is_refused_naming_it_and_its_rule(field, value, rule):
+def test_a_wrong_traffic_setting_is_refused_naming_it_and_its_rule(field, value, rule):
     with pytest.raises(ConfigError) as exc:
-        IntruderSettings.from_dict({field: value})
-    assert [(v.rule, f"intruders.{field}" in v.message) for v in exc.value.violations] == [(rule, True)]
+        TrafficSettings.from_dict({field: value})
+    assert [(v.rule, f"traffic.{field}" in v.message) for v in exc.value.violations] == [(rule, True)]
