@@ -285,8 +285,9 @@ def turn_rate(x, y, heading_rad, aux_x, aux_y, aux_vx, aux_vy, speed_m_s, r_phi_
         phi_alpha_dot = theta_dot + offset_slope * d_dot
     else:
         shape, shape_slope = _shape(distance, r_phi_m)
+        shape_dot = shape_slope * d_dot
         phi_alpha = theta * shape  # eq. 15
-        phi_alpha_dot = theta_dot * shape + theta * shape_slope * d_dot  # eq. 17 (eq. 16 where u = 0)
+        phi_alpha_dot = theta_dot * shape + theta * shape_dot  # eq. 17 (eq. 16 where u = 0)
     error = wrapped_pi(phi_alpha - heading_rad)
     omega = k_heading_rad_s * error / (1.0 + np.abs(error)) + phi_alpha_dot  # eq. 14
     limit = turn_rate_limit_rad_s
