@@ -19,7 +19,7 @@ from typing import Sequence
 from sim_bridge.sitl.transport import mavlink
 from swarm_agent.config.scenario import IntruderSpec
 from swarm_agent.core.frames import GeoOrigin, enu_to_geodetic
-from swarm_agent.core.trajectories import Trajectory, trajectory_from_dict
+from swarm_agent.core.trajectories import trajectory_from_dict
 
 HEARD_PERIOD_S = 1.0  # the simulated receiver's burst period
 STREAM_RATE_HZ = 5.0  # ArduPlane's SRn_ADSB default
@@ -31,14 +31,6 @@ HEARD_TSLC_S = 1
 SQUAWK = 1200
 
 
-@dataclass(frozen=True)
-class SimulatedTraffic:
-    icao_address: int
-    trajectory: Trajectory
-    altitude_m: float  # above the swarm origin
-    emitter_type: int
-
-
 def write_traffic_file(path: Path, intruders: Sequence[IntruderSpec]) -> None:
     """The scenario's intruders, for the SITL processes (``swarm-sitl --traffic``)."""
     path.write_text(json.dumps([{"icao_address": i.icao_address, "altitude_m": i.altitude_m,
@@ -46,15 +38,15 @@ def write_traffic_file(path: Path, intruders: Sequence[IntruderSpec]) -> None:
                                 for i in intruders]))
 
 
-def read_traffic_file(path: str) -> tuple[SimulatedTraffic, ...]:
-    return tuple(SimulatedTraffic(int(t["icao_address"]), trajectory_from_dict(t["trajectory"]),
-                                  float(t["altitude_m"]), int(t["emitter_type"]))
+def read_traffic_file(path: str) -> tuple[IntruderSpec, ...]:
+    return tuple(IntruderSpec(int(t["icao_address"]), trajectory_from_dict(t["trajectory"]), float(t["altitude_m"]),
+                              int(t["emitter_type"]), t["trajectory"])
                  for t in json.loads(Path(path).read_text()))
 
 
 @dataclass
 class _Entry:
-    traffic: SimulatedTraffic
+    traffic: IntruderSpec
     heard_s: float
     east_m: float
     north_m: float
@@ -65,7 +57,7 @@ class _Entry:
 class AdsbList:
     """One aircraft's ADS-B list and its ADSB stream."""
 
-    def __init__(self, traffic: Sequence[SimulatedTraffic], origin: GeoOrigin) -> None:
+    def __init__(self, traffic: Sequence[IntruderSpec], origin: GeoOrigin) -> None:
         self.traffic = tuple(traffic)
         self.origin = origin
         self.entries: list[_Entry] = []

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 from sim_bridge.sitl.model import ModelParams
 from swarm_agent.autopilots import arduplane
+from swarm_agent.config.scenario import IntruderSpec
 from swarm_agent.core.frames import CMAC, GeoOrigin
 
 
@@ -45,7 +46,7 @@ class VehicleConfig:
     # (from, to, skew): simulated seconds between which the clock it reports (SYSTEM_TIME, GPS)
     # runs skew seconds off; a GPS time fault
     clock_skew: tuple[float, float, float] | None = None
-    traffic: tuple = ()  # adsb.SimulatedTraffic: aircraft outside the swarm, on the ADS-B list
+    traffic: tuple[IntruderSpec, ...] = ()  # aircraft outside the swarm, on the ADS-B list (adsb)
 
     def utc_skew_s(self, t_s: float) -> float:
         skew = self.clock_skew

@@ -7,7 +7,7 @@ import math
 
 import pytest
 
-from sim_bridge.sitl.adsb import AdsbList, SimulatedTraffic, write_traffic_file
+from sim_bridge.sitl.adsb import AdsbList, write_traffic_file
 from sim_bridge.sitl.transport import mavlink
 from swarm_agent.config.scenario import IntruderSpec
 from swarm_agent.core.frames import CMAC
@@ -17,8 +17,9 @@ from swarm_agent.transport.mavlink_codec import traffic_report
 NORTHBOUND = {"kind": "line", "start_m": [0.0, -3000.0], "velocity_m_s": [0.0, 30.0]}  # through the origin at t = 100 s
 
 
-def _traffic(icao: int, start_north_m: float = -3000.0) -> SimulatedTraffic:
-    return SimulatedTraffic(icao, trajectory_from_dict({**NORTHBOUND, "start_m": [0.0, start_north_m]}), 100.0, 1)
+def _traffic(icao: int, start_north_m: float = -3000.0) -> IntruderSpec:
+    table = {**NORTHBOUND, "start_m": [0.0, start_north_m]}
+    return IntruderSpec(icao, trajectory_from_dict(table), 100.0, 1, table)
 
 
 def _sent(adsb: AdsbList, until_s: float, own=(0.0, 0.0), step_s: float = 0.02):
