@@ -33,6 +33,7 @@ from swarm_agent.core.params import (
     HEADING_RATE_FACTOR,
     SwarmGeometry,
     VehicleParams,
+    budget_speed_beyond_v,
     check_geometry,
     check_vehicle,
     heading_rate_budget,
@@ -223,9 +224,9 @@ def design_vehicle(a: AircraftLimits, heading_gain_fraction: float = 0.2, wind_m
     if late_s > 0:
         k = min(k, _R_PHI_MARGIN ** -1 * math.exp(-1.0) / late_s)
     spare = v - wind_m_s - vd
-    kappa_o = 0.5 * spare
-    v_a = vd + 0.9 * spare
-    relative = fastest + (v_a if heading_law == "standoff" else vd)  # params.relative_speed_beyond_v
+    kappa_o, kappa_alpha = 0.5 * spare, 0.4 * spare
+    v_a = vd + kappa_o + kappa_alpha  # the auxiliary's speed bound (eqs. 9, 12)
+    relative = fastest + budget_speed_beyond_v(heading_law, vd, v_a)
     r_phi = _round_up(_R_PHI_MARGIN * HEADING_RATE_FACTOR[heading_law] * relative / (w_bar - k))
     if late_s > 0:
         # the heading error a late loop holds, 2 late (v + v_a) / r_phi, at most a share of e*: the
@@ -240,7 +241,7 @@ def design_vehicle(a: AircraftLimits, heading_gain_fraction: float = 0.2, wind_m
         r_phi_m=r_phi,
         r_b_m=r_phi,
         kappa_o_m_s=kappa_o,
-        kappa_alpha_m_s=0.4 * spare,
+        kappa_alpha_m_s=kappa_alpha,
         k_heading_rad_s=k,
         gamma_m_s=0.5 * (vd + kappa_o),
     )

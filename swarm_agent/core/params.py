@@ -201,11 +201,15 @@ def check_vehicle(name: str, p: VehicleParams, max_track_speed_m_s: float | None
 
 def relative_speed_beyond_v(p: VehicleParams, heading_law: str = "eq15") -> float:
     """What the turn-rate budget adds to the aircraft's speed for its speed relative to its
-    auxiliary: v_d as eq. 18 is printed, the auxiliary's bound v_d + kappa_o + kappa_alpha
-    under the standoff law (docs/controller.md section 12)."""
-    if heading_law == "standoff":
-        return p.desired_speed_m_s + p.kappa_o_m_s + p.kappa_alpha_m_s
-    return p.desired_speed_m_s
+    auxiliary (``budget_speed_beyond_v``)."""
+    aux_speed = p.desired_speed_m_s + p.kappa_o_m_s + p.kappa_alpha_m_s
+    return budget_speed_beyond_v(heading_law, p.desired_speed_m_s, aux_speed)
+
+
+def budget_speed_beyond_v(heading_law: str, desired_speed_m_s: float, aux_speed_m_s: float) -> float:
+    """v_d as eq. 18 is printed, the auxiliary's bound v_a = v_d + kappa_o + kappa_alpha under the
+    standoff law (docs/controller.md section 12)."""
+    return aux_speed_m_s if heading_law == "standoff" else desired_speed_m_s
 
 
 def heading_rate_budget(p: VehicleParams, heading_law: str = "eq15", wind_m_s: float = 0.0) -> float:
