@@ -179,9 +179,11 @@ class AutopilotLink(abc.ABC):
         return port if port is not None and port.fileno() >= 0 else None
 
     def _forget_boot_time(self) -> None:
-        """Forget what is stamped with the autopilot's boot time: its offset and its attitudes."""
+        """Forget what is stamped with the autopilot's boot time: its offset, its attitudes and
+        the time of its last position (ADS-B reports' stamp)."""
         self._boot_to_swarm_s = None
         self._attitudes.clear()
+        self._last_position_swarm_s = None
 
     def close(self) -> None:
         conn, self.conn = self.conn, None

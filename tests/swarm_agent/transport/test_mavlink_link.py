@@ -630,3 +630,21 @@ def test_adsb_reports_that_give_no_traffic_or_come_before_any_position_are_count
     link.poll()
     assert link.traffic_reports() == []
     assert link.counters["traffic_address"] == 1 and link.counters["traffic_no_position"] == 1
+
+
+def test_adsb_reports_after_a_new_connection_wait_for_its_first_position():
+    """The autopilot behind it may have rebooted: the old position's time stamps nothing new."""
+    enc = _autopilot()
+    with socket.socket() as server:
+        server.bind(("127.0.0.1", 0))
+        server.listen(1)
+        link = ArduPlane(AutopilotSettings(url=f"tcp:127.0.0.1:{server.getsockname()[1]}", system_id=1),
+                         GeoOrigin(47.0, 8.0))
+        link._handle(_received(enc.system_time_encode(1_700_000_000_000_000, 5000)))
+        link._telemetry(*link._handle(_position(enc, 7000)))
+        link.open()
+        try:
+            link._handle(_received(_adsb_vehicle(enc, 0xA1B2C3)))
+            assert link.traffic_reports() == [] and link.counters["traffic_before_own_time"] == 1
+        finally:
+            link.close()
