@@ -100,7 +100,7 @@ class Scenario:
     origin: GeoOrigin
     sections: Mapping[str, Any] = field(default_factory=dict)
     warnings: tuple[Violation, ...] = ()
-    heading_law: str = "eq15"  # control.HEADING_LAWS: eq. 15 or the standoff law (docs/controller.md section 12)
+    heading_law: str = "eq15"  # params.HEADING_LAWS: eq. 15 or the standoff law (docs/controller.md section 12)
     intruders: tuple[IntruderSpec, ...] = ()
 
     @property

@@ -234,7 +234,7 @@ def auxiliary_command(
     return AuxiliaryCommand(_pairs(uo_x, uo_y), _pairs(ua_x, ua_y), _pairs(cx, cy), avoiding)
 
 
-# --- Heading control (eqs. 14-17, and the standoff law) --------------------------------------------------------
+# --- Heading control (eqs. 14-17, and the standoff law) ---------------------------------
 
 
 def _shape(distance_m, r_phi_m):
