@@ -27,6 +27,7 @@ from scipy.spatial import cKDTree
 from sim_bridge.batch.air import Air
 from sim_bridge.batch.motion import advance_unicycle, lagged_arcs
 from sim_bridge.batch.silence import Silence, orbit_radius_m, orbit_turn_rate
+from sim_bridge.batch.traffic import BatchTraffic
 from sim_bridge.radio import DelayedNeighbourView, LinkModel, RadioParams
 from swarm_agent.autopilots.arduplane import ROLL_RESPONSE_S, SETPOINT_LAPSE_S
 from swarm_agent.config.errors import ConfigError, Violation, settings_from_dict
@@ -278,6 +279,8 @@ class Swarms:
             aux_bound = first.geometry.safe_distance_m + 2.0 * float(r_b_bound.max())
         self.r_b_bound_m = r_b_bound  # what an aircraft's distance to its auxiliary is judged against
         self.tally = SwarmTally(self.group, len(scenarios), first.geometry.safe_distance_m, aux_bound, self.gains.r_b_m)
+        # [[intruders]]: avoided as the agent avoids ADS-B traffic (docs/controller.md section 13)
+        self.traffic = BatchTraffic(scenarios, self.group, self.gains, r_b_bound, first.geometry, len(scenarios))
         self.step_index = 0
         self.compiled = compiled
 
@@ -308,8 +311,13 @@ class Swarms:
             self.air.blow(self.step_index)
             course, ground_speed = self.air.course(self.heading, self.gains.speed_m_s)
         self._course, self._ground_speed = course, ground_speed
+        intruders = None
+        if self.traffic:
+            intruders = self.traffic.links(t)
+            self.traffic.tally(t, self.position, self.aux, intruders)
         out = control_step(self.position, course, self.target, self.aux, desired, desired_dot,
-                           receiver, heard_aux, self.gains, self.geometry, self.law, ground_speed, self.heading_law)
+                           receiver, heard_aux, self.gains, self.geometry, self.law, ground_speed, self.heading_law,
+                           intruders)
         self.tally.avoided(t, out.avoiding & ~self.silent)
         return desired, out
 

@@ -40,7 +40,7 @@ _COMPILED_IN = (
     frames.wrapped_pi,
     control._clamped_d2, control._normalise, control._shape, control._standoff_offset,
     control.avoidance_gradient_coeff, control.avoidance_of_squared,
-    control.tracking_candidate, control.rotated_tracking, control.faded_tracking,
+    control.tracking_candidate, control.rotated_tracking, control.faded_tracking, control.sidestepped_tracking,
     control.auxiliary_velocities, control.turn_rate, control.euler_step,
     motion.unicycle_arc, motion.lagged_arcs,
 )
@@ -101,9 +101,10 @@ class _Compilation(event.Listener):
 
 def covers(swarms) -> bool:
     """Whether the kernel flies this model: an ideal radio heard at every step, no turn dead time
-    (the turn lag it flies), still air, no agent falling silent. The NumPy engine flies the rest."""
+    (the turn lag it flies), still air, no agent falling silent, no intruders. The NumPy engine
+    flies the rest."""
     return (swarms.view is None and swarms._delay_steps == 0 and swarms.air is None
-            and not swarms.may_fall_silent)
+            and not swarms.may_fall_silent and not swarms.traffic)
 
 
 def fly(swarms, steps: int, sample_every: int = 0, on_sample=None) -> None:
@@ -287,7 +288,8 @@ def _control_rows(state, desired, desired_dot, cx, cy, detection, gains, radii, 
     for i in range(len(position)):
         uo_x[i], uo_y[i], ua_x[i], ua_y[i], avoiding[i] = control.auxiliary_velocities(
             target[i, 0], target[i, 1], aux[i, 0], aux[i, 1], desired[i, 0], desired[i, 1],
-            desired_dot[i, 0], desired_dot[i, 1], cx[i], cy[i], detection[i], kappa_o[i], kappa_alpha[i],
+            desired_dot[i, 0], desired_dot[i, 1], cx[i], cy[i], detection[i], 0.0, 0.0, False, kappa_o[i],
+            kappa_alpha[i],
             gamma[i], desired_speed[i], sigma, sigma_h_value, other_way_below, law)
         omega[i] = control.turn_rate(position[i, 0], position[i, 1], heading[i], aux[i, 0], aux[i, 1],
                                      ua_x[i], ua_y[i], speed[i], r_phi[i], k_heading[i], limit[i], standoff)[0]

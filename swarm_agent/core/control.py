@@ -18,6 +18,7 @@ from typing import NamedTuple
 import numpy as np
 
 from swarm_agent.core.frames import wrap_pi, wrapped_pi
+from swarm_agent.core.intruders import IntruderLinks, Sidestep, sidestep
 from swarm_agent.core.params import HEADING_LAWS, ControlGains, SwarmGeometry
 
 TRACKING_LAWS = ("eq23", "eq9", "budget")
@@ -163,11 +164,21 @@ def faded_tracking(track_x, track_y, detection_sum, sigma_h_value):
     return track_x * fade, track_y * fade, fade < 1.0
 
 
+def sidestepped_tracking(uo_x, uo_y, cx, cy, escape_x, escape_y, escaping):
+    """u^o where ``escaping``: the sidestep (``core.intruders.sidestep``) less its part toward the
+    threats, so that c . u^o <= 0 still holds (docs/controller.md section 13); u^o elsewhere."""
+    c2 = cx * cx + cy * cy
+    toward = np.maximum(cx * escape_x + cy * escape_y, 0.0) / (c2 + (c2 == 0.0))
+    keep = 1.0 - escaping
+    return (keep * uo_x + escaping * (escape_x - toward * cx), keep * uo_y + escaping * (escape_y - toward * cy))
+
+
 def auxiliary_velocities(target_x, target_y, aux_x, aux_y, desired_x, desired_y, desired_vx, desired_vy,
-                         cx, cy, detection_sum, kappa_o, kappa_alpha, gamma, desired_speed,
-                         sigma, sigma_h_value, other_way_below, law):
+                         cx, cy, detection_sum, escape_x, escape_y, escaping, kappa_o, kappa_alpha, gamma,
+                         desired_speed, sigma, sigma_h_value, other_way_below, law):
     """(u^o_x, u^o_y, u^alpha_x, u^alpha_y, avoiding) of eqs. 9 or 23 and 12-13, row-wise, from
-    the threat gradient c_i and (eq. 9 only) the sum of A(., ., r^alpha, R^alpha) over the links."""
+    the threat gradient c_i (peers' and barrier intruders'), (eq. 9 only) the sum of A(., .,
+    r^alpha, R^alpha) over the links, and the sidestep's velocity where ``escaping``."""
     track_x, track_y = tracking_candidate(target_x, target_y, desired_x, desired_y, desired_vx, desired_vy,
                                           kappa_o, desired_speed, sigma, law)
     if law != "eq9":
@@ -175,6 +186,8 @@ def auxiliary_velocities(target_x, target_y, aux_x, aux_y, desired_x, desired_y,
                                                 desired_x - target_x, desired_y - target_y, other_way_below)
     else:
         uo_x, uo_y, avoiding = faded_tracking(track_x, track_y, detection_sum, sigma_h_value)
+    uo_x, uo_y = sidestepped_tracking(uo_x, uo_y, cx, cy, escape_x, escape_y, escaping)
+    avoiding = avoiding | escaping
     # dV_i/dz^alpha_i of eq. 13, then eq. 12.
     gx, gy = _normalise(aux_x - target_x + cx, aux_y - target_y + cy, sigma)
     return uo_x, uo_y, uo_x - kappa_alpha * gx, uo_y - kappa_alpha * gy, avoiding
@@ -185,8 +198,9 @@ class AuxiliaryCommand(NamedTuple):
 
     target_velocity: np.ndarray  # u^o_i, (N, 2) m/s
     aux_velocity: np.ndarray  # u^alpha_i, (N, 2) m/s
-    threat_gradient: np.ndarray  # c_i = sum_j dA(z^a_i, z^a_j, r^a, h^a)/dz^a_i, (N, 2)
-    avoiding: np.ndarray  # (N,) bool: eq. 23's rotation active, or eq. 9's tracking faded
+    threat_gradient: np.ndarray  # c_i = sum_j dA(z^a_i, z^a_j, r^a, h^a)/dz^a_i (+ barrier intruders'), (N, 2)
+    avoiding: np.ndarray  # (N,) bool: eq. 23's rotation active, eq. 9's tracking faded, or a sidestep
+    sidestep: Sidestep | None = None  # against intruders outside Theorem 13.1's condition
 
 
 def auxiliary_command(
@@ -199,6 +213,7 @@ def auxiliary_command(
     gains: ControlGains,
     geometry: SwarmGeometry,
     law: str = "eq23",
+    intruders: IntruderLinks | None = None,
 ) -> AuxiliaryCommand:
     """u^o_i (eq. 9, 23, or 23 within the speed budget) and u^alpha_i (eqs. 12-13) for every row.
 
@@ -210,6 +225,8 @@ def auxiliary_command(
 
     ``target`` z^o, ``aux_position`` z^alpha, ``desired_*`` z^d and z^d-dot, all (N, 2).
     ``receiver`` (M,) int rows and ``neighbour_aux`` (M, 2): the links heard this step.
+    ``intruders``: the traffic each row avoids (docs/controller.md section 13): a barrier term in
+    c_i, or the sidestep in u^o.
     """
     if law not in TRACKING_LAWS:
         raise ValueError(f"law must be one of {TRACKING_LAWS}, got {law!r}")
@@ -225,13 +242,36 @@ def auxiliary_command(
     if law == "eq9":
         a_big = avoidance_of_squared(d2, geometry.r_alpha_m, geometry.R_alpha_m)
         detection_sum = np.bincount(receiver, weights=a_big, minlength=n)
+    escape_x = escape_y = 0.0
+    escaping, step = False, None
+    if intruders is not None and intruders.receiver.size:
+        bx, by, near = barrier_gradient(aux_position, intruders)
+        cx, cy = cx + bx, cy + by
+        if law == "eq9":  # the paper's u^o = 0 wherever c_i != 0 (Theorem 5.1's proof)
+            detection_sum = detection_sum + near * sigma_h(geometry)
+        step = sidestep(aux_position, intruders, gains.desired_speed_m_s + gains.kappa_o_m_s, desired_velocity,
+                        _pairs(cx, cy))
+        escape_x, escape_y, escaping = step.velocity[:, 0], step.velocity[:, 1], step.active
     uo_x, uo_y, ua_x, ua_y, avoiding = auxiliary_velocities(
         target[:, 0], target[:, 1], ax, ay, desired_position[:, 0], desired_position[:, 1],
-        desired_velocity[:, 0], desired_velocity[:, 1], cx, cy, detection_sum,
+        desired_velocity[:, 0], desired_velocity[:, 1], cx, cy, detection_sum, escape_x, escape_y, escaping,
         gains.kappa_o_m_s, gains.kappa_alpha_m_s, gains.gamma_m_s, gains.desired_speed_m_s,
         geometry.sigma, sigma_h(geometry), other_way_gradient(geometry), law,
     )
-    return AuxiliaryCommand(_pairs(uo_x, uo_y), _pairs(ua_x, ua_y), _pairs(cx, cy), avoiding)
+    return AuxiliaryCommand(_pairs(uo_x, uo_y), _pairs(ua_x, ua_y), _pairs(cx, cy), avoiding, step)
+
+
+def barrier_gradient(aux_position: np.ndarray, intruders: IntruderLinks) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(x, y) of sum_k dA(z^alpha_i, p_k, a_I, h_I)/dz^alpha_i over each row's barrier intruders
+    (eq. 5 with a_I, h_I), and whether any of them is within h_I of the row."""
+    n = aux_position.shape[0]
+    rec = intruders.receiver
+    ox = aux_position[rec, 0] - intruders.position_m[:, 0]
+    oy = aux_position[rec, 1] - intruders.position_m[:, 1]
+    coeff = avoidance_gradient_coeff(ox * ox + oy * oy, intruders.inner_m, intruders.outer_m) * intruders.barrier
+    near = np.bincount(rec, weights=(coeff != 0.0).astype(float), minlength=n) > 0
+    return (np.bincount(rec, weights=coeff * ox, minlength=n), np.bincount(rec, weights=coeff * oy, minlength=n),
+            near)
 
 
 # --- Heading control (eqs. 14-17, and the standoff law) ---------------------------------
@@ -359,6 +399,7 @@ class ControlOutput(NamedTuple):
     aux_velocity: np.ndarray  # u^alpha, (N, 2)
     avoiding: np.ndarray  # (N,) bool
     heading: HeadingCommand
+    sidestep: Sidestep | None = None  # against intruders outside Theorem 13.1's condition (core.intruders)
 
 
 def control_step(
@@ -375,17 +416,19 @@ def control_step(
     law: str = "eq23",
     ground_speed_m_s: np.ndarray | None = None,
     heading_law: str = "eq15",
+    intruders: IntruderLinks | None = None,
 ) -> ControlOutput:
     """Auxiliary command then heading command: everything a vehicle computes in one tick
-    (``ground_speed_m_s`` and ``heading_law`` as ``heading_command`` takes them)."""
+    (``ground_speed_m_s`` and ``heading_law`` as ``heading_command`` takes them, ``intruders``
+    as ``auxiliary_command``)."""
     aux = auxiliary_command(
         target, aux_position, desired_position, desired_velocity,
-        receiver, neighbour_aux, gains, geometry, law,
+        receiver, neighbour_aux, gains, geometry, law, intruders,
     )
     heading = heading_command(position, heading_rad, aux_position, aux.aux_velocity, gains, ground_speed_m_s,
                               heading_law)
     return ControlOutput(
-        heading.turn_rate_rad_s, aux.target_velocity, aux.aux_velocity, aux.avoiding, heading
+        heading.turn_rate_rad_s, aux.target_velocity, aux.aux_velocity, aux.avoiding, heading, aux.sidestep
     )
 
 

@@ -26,6 +26,8 @@ from typing import Any, Iterable, Mapping, NamedTuple
 import numpy as np
 
 from swarm_agent.config.errors import Violation, settings_from_dict
+from swarm_agent.core.intruders import prediction_error_m, radii
+from swarm_agent.core.params import SwarmGeometry
 from swarm_agent.messages import TrafficReport
 
 
@@ -38,6 +40,25 @@ class TrafficSettings:
     max_tracks: int = 25  # the nearest this many are kept (ArduPilot's ADSB_LIST_MAX default)
     max_speed_m_s: float = 350.0  # a report of faster traffic is not believed
     peer_match_m: float = 10.0  # traffic this close to a peer's position, not that peer's own address, is forged
+    # the intruder rule (core.intruders, docs/controller.md section 13)
+    safe_distance_m: float | None = None  # r_I, kept between an aircraft and an intruder; None: the swarm's r
+    band_m: float | None = None  # h_I - a_I, where the barrier acts; None: the swarm's h^alpha - r^alpha
+    max_accel_m_s2: float = 3.0  # an intruder's acceleration allowed for in its prediction (a rate-one turn at 60 m/s)
+    report_age_s: float = 2.0  # the oldest report the prediction's margin allows for
+    lookahead_s: float = 60.0  # a sidestep is against an intruder reaching its closest point within this
+
+    def prediction_m(self) -> float:
+        """The prediction's error allowed for in a_I (``core.intruders.prediction_error_m``)."""
+        return prediction_error_m(self.max_accel_m_s2, self.report_age_s)
+
+    def radii(self, geometry: SwarmGeometry, r_b_m) -> tuple[np.ndarray, np.ndarray]:
+        """(a_I, h_I) per row of ``r_b_m`` for a swarm of ``geometry`` (``core.intruders.radii``)."""
+        r_i = geometry.safe_distance_m if self.safe_distance_m is None else self.safe_distance_m
+        band = geometry.h_alpha_m - geometry.r_alpha_m if self.band_m is None else self.band_m
+        return radii(r_i, r_b_m, self.prediction_m(), band)
+
+    def safe_distance_for(self, geometry: SwarmGeometry) -> float:
+        return geometry.safe_distance_m if self.safe_distance_m is None else self.safe_distance_m
 
     @classmethod
     def from_dict(cls, raw: Mapping[str, Any], where: str = "traffic") -> "TrafficSettings":
@@ -45,10 +66,16 @@ class TrafficSettings:
 
     def check(self, where: str = "traffic") -> list[Violation]:
         out = []
-        for name in ("altitude_band_m", "max_age_s", "max_speed_m_s", "peer_match_m"):
+        for name in ("altitude_band_m", "max_age_s", "max_speed_m_s", "peer_match_m", "safe_distance_m", "band_m",
+                     "report_age_s", "lookahead_s"):
             value = getattr(self, name)
+            if value is None and name in ("safe_distance_m", "band_m"):
+                continue
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value > 0):
                 out.append(Violation("positive", f"{where}.{name}: must be a finite number > 0, got {value!r}"))
+        value = self.max_accel_m_s2
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value >= 0):
+            out.append(Violation("non_negative", f"{where}.max_accel_m_s2: must be a finite number >= 0, got {value!r}"))
         if isinstance(self.max_tracks, bool) or not isinstance(self.max_tracks, int) or not 1 <= self.max_tracks <= 1000:
             out.append(Violation("max_tracks", f"{where}.max_tracks: must be an integer in [1, 1000], got {self.max_tracks!r}"))
         return out

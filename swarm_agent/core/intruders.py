@@ -1,0 +1,154 @@
+"""The intruder rule: traffic that neither avoids nor shares an auxiliary (docs/controller.md section 13).
+
+An intruder k is a point p_k moving at its reported velocity, at most w-bar. Two cases:
+
+* **Barrier** (``IntruderLinks.barrier``): its velocity is known and at most the swarm's least
+  kappa^alpha (``guarantee_speed_m_s``). A term A(z^alpha_i, p_k, a_I, h_I) joins V_i of eq. 13,
+  so its gradient joins c_i: the tracking laws and eq. 12 then avoid it as they avoid a peer.
+  Theorem 13.1 keeps every auxiliary outside a_I of it and the peers' auxiliaries outside r^alpha,
+  as long as no cluster of auxiliaries is within h_I of two such intruders at once.
+* **Sidestep**: faster, or without a velocity. In V_i it would break the peers' guarantee, so it
+  stays out; the target z^o moves off the intruder's line instead (``sidestep``), less any part
+  toward the threats, so that c . u^o <= 0 and Theorems 5.1 and 6.1 hold untouched. Nothing is
+  guaranteed against it: the agent raises an alert.
+
+a_I = r_I + r_B + the prediction's error, h_I = a_I + the band (``radii``).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+# The sidestep is against an intruder whose line passes within h_I of the auxiliary and which
+# reaches its closest point within this many seconds, unless [traffic] lookahead_s says otherwise.
+DEFAULT_LOOKAHEAD_S = 60.0
+
+
+class IntruderLinks(NamedTuple):
+    """The intruders each row avoids this step: link m is intruder ``position_m[m]`` for row ``receiver[m]``."""
+
+    receiver: np.ndarray  # (M,) int
+    position_m: np.ndarray  # (M, 2) predicted to now, East-North
+    velocity_m_s: np.ndarray  # (M, 2) reported; 0 where the report gave none
+    barrier: np.ndarray  # (M,) bool: in V_i (Theorem 13.1's speed condition holds); else sidestepped
+    inner_m: np.ndarray  # (M,) a_I of the receiving row
+    outer_m: np.ndarray  # (M,) h_I of the receiving row
+    lookahead_s: float = DEFAULT_LOOKAHEAD_S
+
+    @classmethod
+    def none(cls) -> "IntruderLinks":
+        empty = np.empty(0)
+        return cls(np.empty(0, dtype=np.intp), np.empty((0, 2)), np.empty((0, 2)), np.empty(0, dtype=bool),
+                   empty, empty)
+
+
+def prediction_error_m(max_accel_m_s2: float, report_age_s: float) -> float:
+    """How far an intruder accelerating at up to ``max_accel_m_s2`` can be from its report's
+    straight-line prediction ``report_age_s`` after it: a t^2 / 2."""
+    return 0.5 * max_accel_m_s2 * report_age_s * report_age_s
+
+
+def radii(safe_distance_m: float, r_b_m: np.ndarray, prediction_m: float, band_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """(a_I, h_I) per row: the aircraft kept ``safe_distance_m`` from the intruder is within r_B of
+    its auxiliary, and the intruder within ``prediction_m`` of where it is predicted."""
+    inner = safe_distance_m + np.asarray(r_b_m, dtype=float) + prediction_m
+    return inner, inner + band_m
+
+
+def guarantee_speed_m_s(kappa_alpha_m_s: np.ndarray) -> float:
+    """Theorem 13.1's bound on an intruder's speed: the least kappa^alpha of the swarm's types."""
+    return float(np.min(kappa_alpha_m_s))
+
+
+def links(receiver, position_m, velocity_m_s, velocity_known, inner_m, outer_m, guarantee_speed,
+          lookahead_s: float = DEFAULT_LOOKAHEAD_S) -> IntruderLinks:
+    """``IntruderLinks`` with each link's case decided: a barrier where its velocity is known and at
+    most ``guarantee_speed``; ``inner_m`` and ``outer_m`` per row, taken at each link's receiver."""
+    receiver = np.asarray(receiver, dtype=np.intp)
+    velocity = np.asarray(velocity_m_s, dtype=float).reshape(-1, 2)
+    barrier = np.asarray(velocity_known, dtype=bool) & (np.hypot(velocity[:, 0], velocity[:, 1]) <= guarantee_speed)
+    return IntruderLinks(receiver, np.asarray(position_m, dtype=float).reshape(-1, 2), velocity, barrier,
+                         np.asarray(inner_m, dtype=float)[receiver], np.asarray(outer_m, dtype=float)[receiver],
+                         lookahead_s)
+
+
+class Sidestep(NamedTuple):
+    """Each row's move off the line of the intruder that threatens it first."""
+
+    velocity: np.ndarray  # (N, 2) the target's velocity while active, speed v^d + kappa^o
+    active: np.ndarray  # (N,) bool
+    link: np.ndarray  # (N,) the threatening link's index, -1 where none
+    time_to_cpa_s: np.ndarray  # (N,) of that link; inf where none
+    miss_m: np.ndarray  # (N,) its predicted distance at the closest point
+
+
+def sidestep(aux: np.ndarray, intruders: IntruderLinks, speed_m_s: np.ndarray, own_velocity: np.ndarray,
+             threat_gradient: np.ndarray) -> Sidestep:
+    """For the links not in a barrier: the intruder threatens a row where it is within h_I of the
+    row's auxiliary, or where, relative to the auxiliary moving at ``own_velocity`` (its desired
+    track's), its line passes within h_I within ``lookahead_s``. Against its threat nearest in
+    time, the target moves at ``speed_m_s`` in the direction, of ``SIDESTEP_DIRECTIONS``, whose
+    velocity, less its part toward the threats c (``threat_gradient``, as the tracking law will
+    take it off), leaves the largest distance at the closest point; ties go to the faster
+    opening, then to the first direction clockwise of the intruder's relative velocity."""
+    n = aux.shape[0]
+    velocity, active = np.zeros((n, 2)), np.zeros(n, dtype=bool)
+    link, t_cpa, miss = np.full(n, -1, dtype=np.intp), np.full(n, np.inf), np.full(n, np.inf)
+    candidates = np.flatnonzero(~intruders.barrier)
+    if candidates.size == 0:
+        return Sidestep(velocity, active, link, t_cpa, miss)
+    rec = intruders.receiver[candidates]
+    r = aux[rec] - intruders.position_m[candidates]  # from the intruder to the auxiliary
+    q = intruders.velocity_m_s[candidates] - own_velocity[rec]  # the intruder's velocity relative to it
+    to_cpa, at_cpa = _closest_point(r, q)
+    distance = np.hypot(r[:, 0], r[:, 1])
+    outer = intruders.outer_m[candidates]
+    threat = (distance < outer) | ((at_cpa < outer) & (to_cpa > 0.0) & (to_cpa <= intruders.lookahead_s))
+    if not threat.any():
+        return Sidestep(velocity, active, link, t_cpa, miss)
+    order = np.lexsort((to_cpa[threat], rec[threat]))
+    rows, first = np.unique(rec[threat][order], return_index=True)
+    pick = np.flatnonzero(threat)[order[first]]  # per row, its threat nearest in time
+    k = candidates[pick]
+    velocity[rows] = _best_direction(r[pick], intruders.velocity_m_s[k], q[pick], speed_m_s[rows],
+                                     threat_gradient[rows])
+    active[rows] = True
+    link[rows] = k
+    t_cpa[rows], miss[rows] = to_cpa[pick], at_cpa[pick]
+    return Sidestep(velocity, active, link, t_cpa, miss)
+
+
+# The sidestep's choice of directions: evenly spread, the first clockwise of the threat's line.
+SIDESTEP_DIRECTIONS = 16
+
+
+def _closest_point(r: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(time to, distance at) the closest point of a point ``r`` from us closing at ``q`` (..., 2):
+    now, at |r|, where it does not close."""
+    q2 = np.sum(q * q, axis=-1)
+    closing = np.sum(r * q, axis=-1)  # > 0: q points from the intruder toward us
+    ahead = (closing > 0.0) & (q2 > 0.0)
+    to_cpa = np.where(ahead, closing / np.where(q2 > 0.0, q2, 1.0), 0.0)
+    cross = r[..., 0] * q[..., 1] - r[..., 1] * q[..., 0]
+    at_cpa = np.where(ahead, np.abs(cross) / np.sqrt(np.where(q2 > 0.0, q2, 1.0)), np.hypot(r[..., 0], r[..., 1]))
+    return to_cpa, at_cpa
+
+
+def _best_direction(r, w, q, speed, c) -> np.ndarray:
+    """Per row, the candidate velocity (speed ``speed``, less its part along the threats ``c``)
+    that leaves the intruder at ``r`` moving at ``w`` furthest at the closest point."""
+    heading = np.arctan2(q[:, 1], q[:, 0]) - 0.5 * np.pi  # clockwise of the relative velocity first
+    angles = heading[:, None] + 2.0 * np.pi * np.arange(SIDESTEP_DIRECTIONS) / SIDESTEP_DIRECTIONS
+    u = speed[:, None, None] * np.stack((np.cos(angles), np.sin(angles)), axis=-1)
+    c = c[:, None, :]
+    c2 = np.sum(c * c, axis=-1)
+    toward = np.maximum(np.sum(c * u, axis=-1), 0.0) / np.where(c2 > 0.0, c2, 1.0)
+    u = u - toward[..., None] * c
+    _, at_cpa = _closest_point(r[:, None, :], w[:, None, :] - u)
+    distance = np.maximum(np.hypot(r[:, 0], r[:, 1]), 1e-9)
+    opening = np.sum(u * (r / distance[:, None])[:, None, :], axis=-1)
+    score = at_cpa + 1e-3 * opening
+    best = np.argmax(score, axis=1)
+    return u[np.arange(len(best)), best]
