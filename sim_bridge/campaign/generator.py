@@ -24,6 +24,13 @@ auxiliaries start outside the inflated r^alpha', Theorem 5.1's premise for the r
 
 With ``silent_probability`` an encounter has, with that chance, one aircraft whose agent falls
 silent at a time within [T/2, T], as the tracks close (``[silence]``, ``sim_bridge.batch.silence``).
+
+With ``intruder_probability`` an encounter has, with that chance, one intruder (``[[intruders]]``,
+docs/controller.md section 13) at the swarm's altitude on a straight line in a random direction,
+through a point within R/4 of the centre at a time within 25 % of T, at a speed of its ratio to
+Theorem 13.1's bound drawn log-uniform in [``intruder_speed_ratio_min``, ``_max``]. Its start must
+be ``CLEARANCE`` h_I clear of every auxiliary (the theorem's premise, with room): the line is drawn
+again, up to ``MAX_TRIES`` times, then its start moved back along it until it is.
 """
 
 from __future__ import annotations
@@ -35,6 +42,7 @@ from typing import Any
 import numpy as np
 
 from sim_bridge.campaign.spec import CampaignSpec
+from swarm_agent.config.agent_settings import AgentSettings
 from swarm_agent.config.errors import ConfigError, Violation
 from swarm_agent.config.scenario import Scenario, initial_state, scenario_from_dict
 from swarm_agent.core.params import check_initial_aux
@@ -89,11 +97,35 @@ def draw_encounter(spec: CampaignSpec, seed: int, index: int) -> Encounter:
         if e.silent_probability and rng.uniform() < e.silent_probability:
             raw["silence"] = {"ids": [int(rng.integers(1, n + 1))], "after_s": float(meet_s * rng.uniform(0.5, 1.0))}
             scenario = scenario_from_dict(raw, raw["scenario"]["name"])
+        if e.intruder_probability and rng.uniform() < e.intruder_probability:
+            raw["intruders"] = [_intruder(rng, spec, meet_s, state.aux_position_m, max_r_b)]
+            scenario = scenario_from_dict(raw, raw["scenario"]["name"])
         return Encounter(index, geometry, raw, scenario)
     raise ConfigError([Violation("duration", (
         f"encounter {index} ({geometry}, {n} aircraft) needs its tracks to meet at {meet_s:.0f} s to start them apart, "
         f"later than encounters.meet_fraction_max x campaign.duration_s = {latest:.0f} s: a longer duration, fewer "
         "aircraft or a smaller r_B would make it possible"))], "campaign spec")
+
+
+INTRUDER_ICAO = 0xA1A1A1
+
+
+def _intruder(rng, spec: CampaignSpec, meet_s: float, aux: np.ndarray, max_r_b: float) -> dict[str, Any]:
+    """One ``[[intruders]]`` entry crossing the encounter (the module's docstring)."""
+    e = spec.encounters
+    ratio = math.exp(rng.uniform(math.log(e.intruder_speed_ratio_min), math.log(e.intruder_speed_ratio_max)))
+    speed = ratio * spec.intruder_bound_m_s
+    clear = CLEARANCE * float(spec.traffic.radii(spec.geometry, np.array([max_r_b]))[1][0])
+    for _ in range(MAX_TRIES):
+        direction = _unit(rng.uniform(0.0, 2.0 * math.pi))
+        across = np.array([-direction[1], direction[0]]) * rng.uniform(-0.25, 0.25) * spec.geometry.comm_range_m
+        start = across - speed * meet_s * rng.uniform(0.75, 1.25) * direction
+        if np.hypot(*(aux - start).T).min() > clear:
+            break
+    while np.hypot(*(aux - start).T).min() <= clear:
+        start = start - clear * direction
+    return {"icao_address": INTRUDER_ICAO, "altitude_m": AgentSettings().altitude_m,
+            "trajectory": _line(start, speed * direction)}
 
 
 def _flown_radii(spec: CampaignSpec) -> tuple[float, float]:
@@ -197,4 +229,5 @@ def _scenario_tables(spec: CampaignSpec, index: int, geometry: str, types: list[
         "radio": {**dict(spec.raw.get("radio", {})), "seed": radio_seed},
         "batch": dict(spec.raw.get("batch", {})),
         "margins": dict(spec.raw.get("margins", {})),
+        "traffic": dict(spec.raw.get("traffic", {})),
     }

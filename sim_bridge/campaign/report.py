@@ -108,10 +108,31 @@ def report_blocks(summary: dict) -> list[tuple]:
            v["deadlocks_judged"]) for g, v in s["by_geometry"].items()]),
         ("img", "campaign.png", "campaign"),
     ]
+    if "intruders" in s:
+        blocks += _intruder_blocks(s["intruders"], pct)
     if s["replays"]:
         blocks += [("p", "Replays (`swarm-sim batch FILE --out DIR`, or `swarm-sim view FILE`):"),
                    ("ul", [f"`{r['file']}`: {r['why']}" for r in s["replays"]])]
     return blocks
+
+
+def _intruder_blocks(intruders: dict, pct) -> list[tuple]:
+    """The encounters with an intruder, within and beyond Theorem 13.1's speed bound."""
+    def side(label: str, v: dict) -> tuple:
+        closest = v["min_distance_m"].get("min")
+        return (label, v["encounters"], f"{v['losses']['encounters']} ({pct(v['losses']['upper_95'])})",
+                f"{v['swarm_separation_losses']['encounters']} ({pct(v['swarm_separation_losses']['upper_95'])})",
+                v["barrier_violations"]["encounters"],
+                "" if closest is None else f"{closest:.2f} m ({v['min_distance_m']['min_over_r_i']:.2f} r_I)")
+
+    return [
+        ("p", f"**Intruders** ({intruders['encounters']} encounters with one; r_I = {intruders['safe_distance_m']:g} m; "
+              "docs/controller.md section 13):"),
+        ("table", ("intruder speed", "encounters", "closer than r_I (95 % upper bound)",
+                   "swarm separation lost (95 % upper bound)", "auxiliary inside a_I", "closest"),
+         [side("within the bound (≤ min κ^α)", intruders["within_bound"]),
+          side("beyond the bound", intruders["beyond_bound"])]),
+    ]
 
 
 def write_report(summary: dict, path: Path) -> None:

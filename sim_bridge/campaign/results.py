@@ -67,8 +67,37 @@ def _liveness(outcomes: Sequence[Outcome]) -> dict:
                               "all_s": _over_all([o.back_on_track_s for o in outcomes])}}
 
 
-def summarise(outcomes: Sequence[Outcome], duration_s: float, safe_distance_m: float, settle_fraction: float) -> dict:
-    """Every figure of campaign.json but the run's own (spec, seed, wall time, replays)."""
+def _intruder_side(outcomes: Sequence[Outcome], intruder_safe_distance_m: float) -> dict:
+    n = len(outcomes)
+    closest = [o.min_intruder_m for o in outcomes if o.min_intruder_m is not None]
+    return {
+        "encounters": n,
+        "losses": {**_rate(sum(1 for o in outcomes if o.intruder_loss_steps), n),
+                   "steps": sum(o.intruder_loss_steps for o in outcomes)},
+        "barrier_violations": _rate(sum(1 for o in outcomes if o.intruder_barrier_steps), n),
+        "swarm_separation_losses": _rate(sum(1 for o in outcomes if o.separation_loss_steps), n),
+        "swarm_aux_violations": _rate(sum(1 for o in outcomes if o.aux_violation_steps), n),
+        "min_distance_m": {**(_spread(closest) or {}), "min": min(closest, default=None),
+                           "min_over_r_i": min(closest) / intruder_safe_distance_m if closest else None},
+    }
+
+
+def _intruders(outcomes: Sequence[Outcome], intruder_safe_distance_m: float) -> dict | None:
+    """The encounters with an intruder, split by its speed against Theorem 13.1's bound."""
+    crossed = [o for o in outcomes if o.intruder_speed_ratio is not None]
+    if not crossed:
+        return None
+    below = [o for o in crossed if o.intruder_speed_ratio <= 1.0]
+    above = [o for o in crossed if o.intruder_speed_ratio > 1.0]
+    return {"encounters": len(crossed), "safe_distance_m": intruder_safe_distance_m,
+            "within_bound": _intruder_side(below, intruder_safe_distance_m),
+            "beyond_bound": _intruder_side(above, intruder_safe_distance_m)}
+
+
+def summarise(outcomes: Sequence[Outcome], duration_s: float, safe_distance_m: float, settle_fraction: float,
+              intruder_safe_distance_m: float | None = None) -> dict:
+    """Every figure of campaign.json but the run's own (spec, seed, wall time, replays);
+    ``intruder_safe_distance_m``: r_I, where the encounters have intruders."""
     n = len(outcomes)
     judged = [o for o in outcomes if judged_for_liveness(o, duration_s, settle_fraction)]
     judged_index = {o.index for o in judged}
@@ -108,6 +137,7 @@ def summarise(outcomes: Sequence[Outcome], duration_s: float, safe_distance_m: f
         "min_separation_m": {"min": min(separations, default=None),
                              "over_r": {"min": min(separations) / safe_distance_m if separations else None}},
         "by_geometry": by_geometry,
+        **({"intruders": figures} if (figures := _intruders(outcomes, intruder_safe_distance_m or safe_distance_m)) else {}),
     }
 
 

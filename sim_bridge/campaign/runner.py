@@ -40,10 +40,15 @@ class Outcome:
     back_on_track_s: float | None  # from then on every aircraft within r_B of z^d; None: not by the end
     tracks_close_s: float | None  # the last time two desired points were within h^alpha; None: never
     silent_aircraft: int = 0  # aircraft whose agent fell silent (``[silence]``)
+    intruder_speed_ratio: float | None = None  # the intruder's speed over Theorem 13.1's bound; None: no intruder
+    min_intruder_m: float | None = None  # the closest an aircraft came to it
+    intruder_loss_steps: int = 0  # steps with an aircraft closer than r_I to it
+    intruder_barrier_steps: int = 0  # steps with an auxiliary inside a_I of it while in a barrier
 
     @property
     def failed(self) -> bool:
-        return self.separation_loss_steps > 0 or self.aux_violation_steps > 0 or self.excursions > 0
+        return (self.separation_loss_steps > 0 or self.aux_violation_steps > 0 or self.excursions > 0
+                or self.intruder_loss_steps > 0 or self.intruder_barrier_steps > 0)
 
 
 def fly_chunk(spec: CampaignSpec, seed: int, indices: range) -> list[Outcome]:
@@ -85,8 +90,19 @@ def _outcomes(swarm: Swarms, encounters: list[Encounter], end_s: float) -> list[
             back_on_track_s=None if off_track[g] >= last_step else max(0.0, float(off_track[g])),
             tracks_close_s=_finite(tally.tracks_close_s[g]),
             silent_aircraft=len(e.raw.get("silence", {}).get("ids", [])),
+            **_intruder_figures(swarm, g, e),
         ))
     return out
+
+
+def _intruder_figures(swarm: Swarms, g: int, e: Encounter) -> dict:
+    traffic = swarm.traffic
+    if not e.raw.get("intruders") or not traffic:
+        return {}
+    speed = float(np.hypot(*e.raw["intruders"][0]["trajectory"]["velocity_m_s"]))
+    return {"intruder_speed_ratio": speed / traffic.guarantee_speed_m_s,
+            "min_intruder_m": _finite(traffic.min_distance_m[g]), "intruder_loss_steps": int(traffic.loss_steps[g]),
+            "intruder_barrier_steps": int(traffic.barrier_violation_steps[g])}
 
 
 def _finite(x: float) -> float | None:

@@ -15,11 +15,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
+import numpy as np
+
 from sim_bridge.batch.engine import BatchModel
 from sim_bridge.radio import RadioParams
 from swarm_agent.config.errors import ConfigError, Violation, settings_from_dict
 from swarm_agent.config.scenario import apply_overrides
 from swarm_agent.core.control import TRACKING_LAWS
+from swarm_agent.core.intruders import guarantee_speed_m_s
 from swarm_agent.core.margins import MarginSettings
 from swarm_agent.core.params import (
     HEADING_LAWS,
@@ -29,10 +32,11 @@ from swarm_agent.core.params import (
     check_geometry,
     check_vehicle,
 )
+from swarm_agent.core.traffic import TrafficSettings
 
 GEOMETRIES = ("crossing", "head_on", "overtaking", "converging", "random_waypoints")
 MAX_AIRCRAFT = 16
-_TOP_KEYS = {"campaign", "encounters", "swarm", "vehicle_types", "radio", "batch", "margins"}
+_TOP_KEYS = {"campaign", "encounters", "swarm", "vehicle_types", "radio", "batch", "margins", "traffic"}
 _SWARM_KEYS = {"comm_range_m", "safe_distance_m", "r_alpha_m", "R_alpha_m", "h_alpha_m", "sigma"}
 
 
@@ -82,6 +86,10 @@ class EncounterSettings:
     speed_fraction_min: float = 0.7  # each desired track's speed over its type's v_d, drawn in [this, 1]
     meet_fraction_max: float = 0.5  # the tracks must meet within this share of the duration
     silent_probability: float = 0.0  # chance that one aircraft's agent falls silent before the tracks meet
+    intruder_probability: float = 0.0  # chance that an intruder crosses the encounter (docs/controller.md section 13)
+    # its speed over Theorem 13.1's bound (the least kappa^alpha of the types), log-uniform in [min, max]
+    intruder_speed_ratio_min: float = 0.25
+    intruder_speed_ratio_max: float = 4.0
 
     @classmethod
     def from_dict(cls, raw: Mapping[str, Any], where: str = "encounters") -> "EncounterSettings":
@@ -106,8 +114,14 @@ class EncounterSettings:
             out.append(Violation("fraction", f"{where}.speed_fraction_min: must be in (0, 1], got {self.speed_fraction_min!r}"))
         if not (_number(self.meet_fraction_max) and 0 < self.meet_fraction_max < 1):
             out.append(Violation("fraction", f"{where}.meet_fraction_max: must be in (0, 1), got {self.meet_fraction_max!r}"))
-        if not (_number(self.silent_probability) and 0 <= self.silent_probability <= 1):
-            out.append(Violation("fraction", f"{where}.silent_probability: must be in [0, 1], got {self.silent_probability!r}"))
+        for name in ("silent_probability", "intruder_probability"):
+            value = getattr(self, name)
+            if not (_number(value) and 0 <= value <= 1):
+                out.append(Violation("fraction", f"{where}.{name}: must be in [0, 1], got {value!r}"))
+        low, high = self.intruder_speed_ratio_min, self.intruder_speed_ratio_max
+        if not (_number(low) and _number(high) and 0 < low <= high):
+            out.append(Violation("intruder_speed", f"{where}.intruder_speed_ratio_min and _max: numbers with "
+                                                   f"0 < min <= max, got {low!r}, {high!r}"))
         return out
 
 
@@ -121,6 +135,12 @@ class CampaignSpec:
     batch: BatchModel
     margins: MarginSettings
     raw: Mapping[str, Any]  # the tables as read (after --set), for the encounters' scenario files
+    traffic: TrafficSettings = TrafficSettings()
+
+    @property
+    def intruder_bound_m_s(self) -> float:
+        """Theorem 13.1's bound on an intruder's speed for these types (``core.intruders``)."""
+        return guarantee_speed_m_s(np.array([p.kappa_alpha_m_s for p in self.vehicle_types.values()]))
 
     @property
     def step_s(self) -> float:
@@ -166,6 +186,7 @@ def spec_from_dict(raw: Mapping[str, Any], source: str = "campaign spec") -> Cam
     campaign, encounters = table(CampaignSettings, "campaign"), table(EncounterSettings, "encounters")
     radio, batch = table(RadioParams, "radio"), table(BatchModel, "batch")
     margins = table(MarginSettings, "margins")
+    traffic = table(TrafficSettings, "traffic")
     types = _vehicle_types(raw.get("vehicle_types", {}), problems)
     geometry = _geometry(raw.get("swarm", {}), types, problems)
     if encounters is not None and types:
@@ -174,7 +195,7 @@ def spec_from_dict(raw: Mapping[str, Any], source: str = "campaign spec") -> Cam
             problems.append(Violation("types", f"encounters.types: {unknown} are not in [vehicle_types] ({sorted(types)})"))
     if problems:
         raise ConfigError(problems, source)
-    return CampaignSpec(campaign, encounters, geometry, types, radio, batch, margins, raw)
+    return CampaignSpec(campaign, encounters, geometry, types, radio, batch, margins, raw, traffic)
 
 
 def _vehicle_types(raw: Any, problems: list[Violation]) -> dict[str, VehicleParams]:

@@ -122,6 +122,12 @@ def sidestep(aux: np.ndarray, intruders: IntruderLinks, speed_m_s: np.ndarray, o
 
 # The sidestep's choice of directions: evenly spread, the first clockwise of the threat's line.
 SIDESTEP_DIRECTIONS = 16
+# Metres of distance at the closest point a direction is worth per m/s it moves away from the
+# intruder's line: a preference for the side the auxiliary is on, against flipping between sides.
+SIDE_PREFERENCE_S = 5.0
+# ... and per m/s it moves clockwise round the intruder: where the peers leave only a way round
+# it, always the same way round, as eq. 23 turns round a peer.
+TURN_PREFERENCE_S = 1.0
 
 
 def _closest_point(r: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -138,7 +144,10 @@ def _closest_point(r: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray
 
 def _best_direction(r, w, q, speed, c) -> np.ndarray:
     """Per row, the candidate velocity (speed ``speed``, less its part along the threats ``c``)
-    that leaves the intruder at ``r`` moving at ``w`` furthest at the closest point."""
+    that leaves the intruder at ``r`` moving at ``w`` furthest at the closest point, with
+    ``SIDE_PREFERENCE_S`` of its speed away from the intruder's relative line (``q``) and
+    ``TURN_PREFERENCE_S`` of it clockwise round the intruder added to the score, so that near ties
+    the choice keeps to one side and one way round and does not flip between them."""
     heading = np.arctan2(q[:, 1], q[:, 0]) - 0.5 * np.pi  # clockwise of the relative velocity first
     angles = heading[:, None] + 2.0 * np.pi * np.arange(SIDESTEP_DIRECTIONS) / SIDESTEP_DIRECTIONS
     u = speed[:, None, None] * np.stack((np.cos(angles), np.sin(angles)), axis=-1)
@@ -147,8 +156,21 @@ def _best_direction(r, w, q, speed, c) -> np.ndarray:
     toward = np.maximum(np.sum(c * u, axis=-1), 0.0) / np.where(c2 > 0.0, c2, 1.0)
     u = u - toward[..., None] * c
     _, at_cpa = _closest_point(r[:, None, :], w[:, None, :] - u)
-    distance = np.maximum(np.hypot(r[:, 0], r[:, 1]), 1e-9)
-    opening = np.sum(u * (r / distance[:, None])[:, None, :], axis=-1)
-    score = at_cpa + 1e-3 * opening
+    distance = np.maximum(np.hypot(r[:, 0], r[:, 1]), 1e-9)[:, None]
+    round_clockwise = np.concatenate((r[:, 1:], -r[:, :1]), axis=1) / distance  # about the intruder, as eq. 23 turns
+    score = (at_cpa + SIDE_PREFERENCE_S * np.sum(u * _away(r, q)[:, None, :], axis=-1)
+             + TURN_PREFERENCE_S * np.sum(u * round_clockwise[:, None, :], axis=-1))
     best = np.argmax(score, axis=1)
     return u[np.arange(len(best)), best]
+
+
+def _away(r, q) -> np.ndarray:
+    """The unit vector away from the intruder's line relative to us where it closes (clockwise of
+    ``q`` where we are on the line), straight away from it where it does not."""
+    q2 = np.sum(q * q, axis=-1)
+    closing = (np.sum(r * q, axis=-1) > 0.0) & (q2 > 0.0)
+    along = np.sum(r * q, axis=-1) / np.where(q2 > 0.0, q2, 1.0)
+    lateral = np.where(closing[:, None], r - along[:, None] * q, r)
+    norm = np.hypot(lateral[:, 0], lateral[:, 1])
+    clockwise = np.stack((q[:, 1], -q[:, 0]), axis=-1) / np.sqrt(np.where(q2 > 0.0, q2, 1.0))[:, None]
+    return np.where((norm > 1e-9)[:, None], lateral / np.maximum(norm, 1e-9)[:, None], clockwise)

@@ -114,11 +114,13 @@ def test_no_sidestep_once_the_intruder_has_passed_beyond_h_i():
     assert step.active.tolist() == [False]
 
 
-def test_without_a_velocity_the_sidestep_runs_straight_away_from_an_intruder_within_h_i():
+def test_without_a_velocity_the_sidestep_runs_away_from_an_intruder_within_h_i_bearing_clockwise():
     aux = np.array([[5.0, 0.0]])
     step = sidestep(aux, _links([0], (0.0, 0.0), (0.0, 0.0), known=False), np.array([1.5]), np.zeros((1, 2)),
                     np.zeros((1, 2)))
-    assert step.velocity[0].tolist() == pytest.approx([1.5, 0.0])
+    assert step.velocity[0, 0] >= 1.5 * math.cos(math.pi / 8) - 1e-12  # away, within a sixteenth of a turn
+    assert step.velocity[0, 1] <= 0.0  # and clockwise round it
+
 
 
 # --- Theorem 13.1, flown: the auxiliary system alone, against an intruder that pursues -----------
