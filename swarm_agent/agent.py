@@ -53,6 +53,9 @@ from swarm_agent.core.neighbours import NeighbourTable, check_ghost_margin, ghos
 from swarm_agent.core.margins import Conditions, MarginSettings, check_margins, margins
 from swarm_agent.core.params import ControlGains, SwarmGeometry
 from swarm_agent.core.stream_rate import StreamRateWatch
+from swarm_agent.core.intruders import ALERT_REASONS, IntruderAlert, check_speed_bound, guarantee_speed_m_s
+from swarm_agent.core.intruders import alerts as intruder_alerts
+from swarm_agent.core.intruders import links as intruder_links
 from swarm_agent.core.traffic import TrafficSettings, TrafficTable
 from swarm_agent.core.missions import track_from_items
 from swarm_agent.core.trajectories import DesiredTracks, Trajectory
@@ -223,9 +226,17 @@ class Agent:
         self.tracks = DesiredTracks([spec.trajectory]) if spec.trajectory is not None else None
         self.table = NeighbourTable(vehicle_id, scenario.geometry.comm_range_m, settings.peer_stale_after_s)
         # ADS-B traffic beside the peers; the swarm's own addresses are peers, not traffic
-        self.traffic = TrafficTable(TrafficSettings.from_dict(dict(scenario.sections.get("traffic", {}))),
-                                    {v.icao_address for v in scenario.vehicles if v.icao_address is not None})
+        traffic = TrafficSettings.from_dict(dict(scenario.sections.get("traffic", {})))
+        self.traffic = TrafficTable(traffic, {v.icao_address for v in scenario.vehicles if v.icao_address is not None})
         self.geometry = control_geometry(scenario, settings)
+        # the intruder rule (core.intruders): a_I, h_I for our r_B, Theorem 13.1's bound for the swarm's types
+        self._intruder_radii = traffic.radii(scenario.geometry, self.gains.r_b_m)
+        self._intruder_bound_m_s = guarantee_speed_m_s(scenario.gains().kappa_alpha_m_s)
+        self.alerts: list[IntruderAlert] = []  # this tick's
+        self._alerted: set[tuple[int, str]] = set()  # (address, reason) of the alerts standing
+        if "traffic" in scenario.sections:  # traffic believed faster than the rule guarantees: warned, not refused
+            for w in check_speed_bound(traffic.max_speed_m_s, scenario.gains().kappa_alpha_m_s):
+                log.warning("vehicle %d: %s", vehicle_id, w)
         self.timer = TickTimer(1.0 / settings.control_rate_hz)
         self.counters: Counter[str] = Counter()
         self.phase = Phase.WAITING
@@ -278,6 +289,8 @@ class Agent:
             flags |= PeerStatus.NOT_COMMANDING
         if self.last_output is not None and self.commanding and bool(self.last_output.avoiding[0]):
             flags |= PeerStatus.AVOIDING
+        if self.alerts and self.commanding:
+            flags |= PeerStatus.INTRUDER_ALERT
         return flags
 
     # --- inputs ------------------------------------------------------------------------
@@ -417,15 +430,38 @@ class Agent:
         t = telemetry.swarm_time_s - self.mission_start_s
         desired, desired_dot = self.tracks.evaluate(t)
         view = self.table.neighbours(telemetry.swarm_time_s, telemetry.position_m)
+        traffic = self.traffic.intruders(telemetry.swarm_time_s)
+        intruders = None
+        if len(traffic.icao_address):
+            inner, outer = self._intruder_radii
+            intruders = intruder_links(np.zeros(len(traffic.icao_address), dtype=np.intp), traffic.position_m,
+                                       traffic.velocity_en_m_s, traffic.velocity_known, inner, outer,
+                                       self._intruder_bound_m_s, self.traffic.settings.lookahead_s)
         position = np.array([telemetry.position_m])
         out = control_step(
             position, np.array([telemetry.course_ccw_from_east_rad]), self.target, self.aux, desired, desired_dot,
             np.zeros(len(view.vehicle_ids), dtype=np.intp), view.aux_position_m,
             self.gains, self.geometry, self.scenario.law, np.array([telemetry.ground_speed_m_s]),
-            self.scenario.heading_law,
+            self.scenario.heading_law, intruders,
         )
         self.last_output = out
+        self._raise_alerts([] if intruders is None else intruder_alerts(
+            traffic.icao_address, intruders, out.sidestep, self.aux, traffic.velocity_known))
         return out
+
+    def _raise_alerts(self, alerts: list[IntruderAlert]) -> None:
+        """This tick's intruder alerts: each new one logged, counted and sent to the ground station once,
+        until it clears."""
+        self.alerts = alerts
+        standing = {(a.icao_address, a.reason) for a in alerts}
+        for alert in alerts:
+            if (alert.icao_address, alert.reason) not in self._alerted:
+                self.counters[f"intruder_alert_{alert.reason}"] += 1
+                log.warning("vehicle %d: intruder %06X %s: %.0f m from our auxiliary, closest %.0f m in %.0f s",
+                            self.vehicle_id, alert.icao_address, alert.reason, alert.distance_m, alert.miss_m,
+                            alert.time_to_cpa_s)
+                self.autopilot.send_alert(alert.text())
+        self._alerted = standing
 
     def _resume(self, telemetry: Telemetry) -> bool:
         """After a telemetry or link outage in GUIDED: carry on with the same auxiliary if the
@@ -682,7 +718,11 @@ class Agent:
             "counters": dict(self.counters),
             "autopilot": dict(self.autopilot.counters),
             "neighbours": self.table.stats(),
-            "traffic": {"tracks": len(self.traffic.tracks), "dropped": dict(self.traffic.dropped)},
+            "traffic": {"tracks": len(self.traffic.tracks), "dropped": dict(self.traffic.dropped),
+                        "intruder_bound_m_s": self._intruder_bound_m_s,
+                        "alerts": {r: self.counters[f"intruder_alert_{r}"] for r in ALERT_REASONS},
+                        "alerting": [{k: (v if not isinstance(v, float) or math.isfinite(v) else None)
+                                      for k, v in a._asdict().items()} for a in self.alerts]},
             "peers": self.peers.stats(),
             "peer_filter": self.peer_filter.stats(),
             "timing": self.timer.summary(),

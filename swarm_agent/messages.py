@@ -26,11 +26,13 @@ class PeerStatus(enum.IntFlag):
     TELEMETRY_STALE = 1  # own telemetry old: the last known position, repeated; agent not commanding
     AUTOPILOT_LINK_LOST = 2  # no heartbeat from the autopilot: the last known state, repeated
     NOT_COMMANDING = 4  # waiting, or handed off to an operator until handed back; agent only publishes
-    AVOIDING = 8  # eq. 23 rotation (or eq. 9 fade) active
+    AVOIDING = 8  # eq. 23 rotation (or eq. 9 fade, or an intruder's sidestep) active
+    INTRUDER_ALERT = 16  # an intruder the rule does not guarantee separation from (core.intruders.IntruderAlert)
 
     @classmethod
     def known(cls) -> int:
-        return int(cls.TELEMETRY_STALE | cls.AUTOPILOT_LINK_LOST | cls.NOT_COMMANDING | cls.AVOIDING)
+        return int(cls.TELEMETRY_STALE | cls.AUTOPILOT_LINK_LOST | cls.NOT_COMMANDING | cls.AVOIDING
+                   | cls.INTRUDER_ALERT)
 
 
 @dataclass(frozen=True)

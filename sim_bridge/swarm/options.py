@@ -23,6 +23,7 @@ from swarm_agent.config.scenario import Scenario
 from swarm_agent.config.security_settings import SecuritySettings
 from swarm_agent.core.frames import turn_radius_for_bank
 from swarm_agent.core.neighbours import check_ghost_margin
+from swarm_agent.core.intruders import check_speed_bound
 from swarm_agent.core.traffic import TrafficSettings
 from swarm_agent.core.wind import check_wind
 
@@ -100,7 +101,7 @@ def swarm_sections(scenario: Scenario) -> SwarmSections:
 
     agent, radio, sitl = table(AgentSettings, "agent"), table(RadioParams, "radio"), table(SitlSettings, "sitl")
     security = table(SecuritySettings, "security")
-    table(TrafficSettings, "traffic")  # read by each agent (core.traffic)
+    traffic = table(TrafficSettings, "traffic")  # read by each agent (core.traffic)
     if agent is not None:
         for v in scenario.vehicles:
             problems += _refusals(check_turn_rate_reachable, scenario, v.id, agent)
@@ -129,6 +130,8 @@ def swarm_sections(scenario: Scenario) -> SwarmSections:
                                        agent.reposition_period_s, loiter_m, turn_m)
         warnings += check_wind(who, v.params, sitl.wind_speed_m_s, bank_limit_rad, agent.turn_efficiency,
                                scenario.heading_law)
+    if traffic is not None and ("traffic" in scenario.sections or scenario.intruders):
+        warnings += check_speed_bound(traffic.max_speed_m_s, scenario.gains().kappa_alpha_m_s)
     if firmware and scenario.intruders:
         warnings.append(Violation("intruders_not_flown", (
             f"[[intruders]]: {len(scenario.intruders)} intruder(s) are flown by our SITL's ADS-B list only; the "

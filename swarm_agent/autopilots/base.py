@@ -222,3 +222,7 @@ class Autopilot(Protocol):
 
     def send_heartbeat(self, status: CompanionStatus) -> None:
         """The agent's own HEARTBEAT, as the aircraft's companion computer."""
+
+    def send_alert(self, text: str) -> None:
+        """A warning for the ground station (STATUSTEXT, severity WARNING, at most 50 characters),
+        which the autopilot forwards on its other links."""

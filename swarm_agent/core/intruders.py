@@ -17,9 +17,12 @@ a_I = r_I + r_B + the prediction's error, h_I = a_I + the band (``radii``).
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
+
+from swarm_agent.config.errors import Violation
 
 # The sidestep is against an intruder whose line passes within h_I of the auxiliary and which
 # reaches its closest point within this many seconds, unless [traffic] lookahead_s says otherwise.
@@ -174,3 +177,60 @@ def _away(r, q) -> np.ndarray:
     norm = np.hypot(lateral[:, 0], lateral[:, 1])
     clockwise = np.stack((q[:, 1], -q[:, 0]), axis=-1) / np.sqrt(np.where(q2 > 0.0, q2, 1.0))[:, None]
     return np.where((norm > 1e-9)[:, None], lateral / np.maximum(norm, 1e-9)[:, None], clockwise)
+
+
+# --- What the agent tells a ground station -------------------------------------------------------
+
+ALERT_REASONS = ("beyond_bound", "no_velocity", "inside_barrier")
+
+
+class IntruderAlert(NamedTuple):
+    """An intruder the rule does not guarantee separation from, as the agent reports it (its
+    state's INTRUDER_ALERT flag, its log, a STATUSTEXT to the autopilot and its statistics)."""
+
+    icao_address: int
+    reason: str  # one of ALERT_REASONS
+    distance_m: float  # from our auxiliary to its predicted position
+    time_to_cpa_s: float  # inf where it is not closing
+    miss_m: float  # predicted distance at the closest point
+
+    def text(self) -> str:
+        """The STATUSTEXT (at most 50 characters)."""
+        short = {"beyond_bound": "too fast", "no_velocity": "no velocity", "inside_barrier": "inside a_I"}[self.reason]
+        cpa = "" if not math.isfinite(self.time_to_cpa_s) else f" cpa {self.time_to_cpa_s:.0f}s"
+        return f"ADSB {self.icao_address:06X} {short} {self.distance_m:.0f}m{cpa}"[:50]
+
+
+def alerts(icao_address: np.ndarray, intruders: IntruderLinks, step: Sidestep | None, aux: np.ndarray,
+           velocity_known: np.ndarray, row: int = 0) -> list[IntruderAlert]:
+    """For row ``row``: the intruder it sidesteps (``beyond_bound``, or ``no_velocity``) and every
+    barrier one its auxiliary is inside a_I of (``inside_barrier``: Theorem 13.1's premise broken,
+    by a report that jumped or an intruder that appeared there). ``icao_address`` and
+    ``velocity_known`` per link."""
+    out = []
+    if step is not None and step.active[row]:
+        k = int(step.link[row])
+        reason = "beyond_bound" if velocity_known[k] else "no_velocity"
+        out.append(IntruderAlert(int(icao_address[k]), reason, _distance(aux[row], intruders.position_m[k]),
+                                 float(step.time_to_cpa_s[row]), float(step.miss_m[row])))
+    mine = np.flatnonzero((intruders.receiver == row) & intruders.barrier)
+    for k in mine:
+        d = _distance(aux[row], intruders.position_m[k])
+        if d <= intruders.inner_m[k]:
+            out.append(IntruderAlert(int(icao_address[k]), "inside_barrier", d, math.inf, d))
+    return out
+
+
+def _distance(a, b) -> float:
+    return float(math.hypot(a[0] - b[0], a[1] - b[1]))
+
+
+def check_speed_bound(max_speed_m_s: float, kappa_alpha_m_s: np.ndarray, where: str = "traffic") -> list[Violation]:
+    """Warned of: traffic believed up to ``max_speed_m_s`` that Theorem 13.1 does not cover."""
+    bound = guarantee_speed_m_s(kappa_alpha_m_s)
+    if max_speed_m_s <= bound:
+        return []
+    return [Violation("intruder_speed_bound", (
+        f"{where}.max_speed_m_s = {max_speed_m_s:g} m/s: Theorem 13.1 keeps an intruder out only up to the least "
+        f"kappa_alpha of the vehicle types, {bound:g} m/s; faster traffic is sidestepped on a best effort and "
+        "alerted, not guaranteed (docs/controller.md section 13)"), severity="warn")]

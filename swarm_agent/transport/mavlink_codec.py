@@ -312,6 +312,12 @@ def companion_heartbeat(status: CompanionStatus):
                                              COMPANION_STATES[status], 3)
 
 
+def alert_text(text: str):
+    """STATUSTEXT of severity WARNING from the companion: the autopilot routes it to its ground
+    station links as it routes any broadcast message. Longer than 50 bytes is cut."""
+    return mavlink.MAVLink_statustext_message(mavlink.MAV_SEVERITY_WARNING, text.encode("ascii", "replace")[:50])
+
+
 # --- the mission protocol (download) ---------------------------------------------------------
 
 

@@ -551,6 +551,12 @@ class AutopilotLink(abc.ABC):
         self._send(codec.companion_heartbeat(status))
         self.counters["heartbeats_sent"] += 1
 
+    def send_alert(self, text: str) -> None:
+        if self.conn is None:
+            return
+        self._send(codec.alert_text(text))
+        self.counters["alerts_sent"] += 1
+
     def send_setpoint(self, setpoint: Setpoint) -> None:
         """Stream one setpoint, without waiting for an answer."""
         if self.conn is None:  # dropped by poll() in this very tick: the loop reconnects

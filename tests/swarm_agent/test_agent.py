@@ -81,6 +81,7 @@ class FakeAutopilot:
         self.forgotten: list[tuple[CommandRequest, ...]] = []
         self.setpoints: list[Setpoint] = []
         self.heartbeats: list[CompanionStatus] = []
+        self.alerts: list[str] = []  # STATUSTEXTs sent
         # the GUIDED target point, reported with every sample as the autopilot's own: where
         # GUIDED began until a reposition moves it (or a test, as a ground station's go-to)
         self.target_point_m: tuple[float, float] = (0.0, 0.0)
@@ -187,6 +188,9 @@ class FakeAutopilot:
 
     def send_heartbeat(self, status: CompanionStatus) -> None:
         self.heartbeats.append(status)
+
+    def send_alert(self, text: str) -> None:
+        self.alerts.append(text)
 
     # what the tests look at
     def sent_count(self, requests) -> int:
@@ -942,5 +946,40 @@ def test_adsb_traffic_is_kept_beside_the_peers_and_what_is_not_traffic_is_counte
                               _traffic(0xC0FFEE, 1500.0, t0, altitude),  # vehicle 2: a peer, not traffic
                               _traffic(0xBEEF, ahead, t0, altitude + 500.0)]  # far above the swarm
     f.tick()
-    assert f.agent.stats()["traffic"] == {"tracks": 1, "dropped": {"traffic_member": 1, "traffic_altitude": 1}}
+    stats = f.agent.stats()["traffic"]
+    assert (stats["tracks"], stats["dropped"]) == (1, {"traffic_member": 1, "traffic_altitude": 1})
     assert f.agent.traffic.intruders(t0 + 1.0).position_m.tolist() == [[ahead - 20.0, 0.0]]
+
+
+def _head_on(f, speed_m_s: float, ahead_m: float = 800.0) -> TrafficReport:
+    altitude = f.agent.scenario.origin.alt_m + f.agent.settings.altitude_m
+    return TrafficReport(0xA1B2C3, f.t_s, (f.east_m + ahead_m, 0.0), altitude, (-speed_m_s, 0.0), 0.0, 1)
+
+
+def test_traffic_faster_than_the_bound_coming_head_on_is_sidestepped_and_alerted_once():
+    f = Flight(SCENARIO).engaged()
+    bound = f.agent.stats()["traffic"]["intruder_bound_m_s"]
+    f.autopilot.traffic_in = [_head_on(f, 20.0)]
+    f.tick()
+    assert 20.0 > bound
+    assert bool(f.agent.last_output.sidestep.active[0]) and bool(f.agent.last_output.avoiding[0])
+    assert f.agent.status() & PeerStatus.INTRUDER_ALERT
+    assert [(a.icao_address, a.reason) for a in f.agent.alerts] == [(0xA1B2C3, "beyond_bound")]
+    f.tick(5)
+    assert len(f.autopilot.alerts) == 1 and f.autopilot.alerts[0].startswith("ADSB A1B2C3 too fast")
+    assert f.agent.stats()["traffic"]["alerts"]["beyond_bound"] == 1
+
+
+def test_traffic_within_the_bound_is_a_barrier_and_raises_no_alert():
+    f = Flight(SCENARIO).engaged()
+    bound = f.agent.stats()["traffic"]["intruder_bound_m_s"]
+    beyond_a_i = float(f.agent.aux[0, 0]) - f.east_m + float(f.agent._intruder_radii[0][0]) + 5.0  # of our auxiliary
+    f.autopilot.traffic_in = [_head_on(f, 0.5 * bound, ahead_m=beyond_a_i)]
+    f.tick()
+    out = f.agent.last_output
+    assert not bool(out.sidestep.active[0]) and f.agent.alerts == [] and not f.autopilot.alerts
+    alone = Flight(SCENARIO).engaged()
+    alone.tick()
+    # in its band, east of us: the barrier holds our auxiliary back from it
+    assert out.aux_velocity[0, 0] < alone.agent.last_output.aux_velocity[0, 0] - 0.01
+    assert not f.agent.status() & PeerStatus.INTRUDER_ALERT

@@ -54,3 +54,13 @@ def test_intruders_under_the_firmware_are_warned_of_as_not_flown():
     firmware = load_scenario(CONFIG / "arduplane_headon2.toml", [intruder, "sitl.autopilot=\"arduplane\""])
     assert "intruders_not_flown" not in {w.rule for w in swarm_sections(ours).warnings}
     assert "intruders_not_flown" in {w.rule for w in swarm_sections(firmware).warnings}
+
+
+def test_traffic_believed_faster_than_the_types_can_guarantee_is_warned_of_not_refused():
+    # sitl_headon's least kappa_alpha is 2.4 m/s (docs/controller.md section 13)
+    slow = load_scenario(CONFIG / "sitl_headon.toml", ["traffic.max_speed_m_s=2.0"])
+    fast = load_scenario(CONFIG / "sitl_headon.toml", ["traffic.max_speed_m_s=60.0"])
+    assert "intruder_speed_bound" not in {w.rule for w in swarm_sections(slow).warnings}
+    warned = [w for w in swarm_sections(fast).warnings if w.rule == "intruder_speed_bound"]
+    assert len(warned) == 1 and "traffic.max_speed_m_s = 60 m/s" in warned[0].message
+    assert "intruder_speed_bound" not in {w.rule for w in swarm_sections(load_scenario(CONFIG / "sitl_headon.toml")).warnings}

@@ -455,6 +455,16 @@ def test_unanswered_stream_requests_are_asked_again_after_the_command_timeout(re
     assert len(autopilot.requests) == 6 and agent.counters["stream_requests_failed"] == 1
 
 
+def test_an_alert_reaches_the_autopilot_as_a_warning_statustext_cut_to_50_characters(reconnected):
+    agent, autopilot, _ = reconnected
+    agent.autopilot.send_alert("ADSB A1B2C3 too fast 412m cpa 19s" + "!" * 40)
+    msg = autopilot.conn.recv_match(type="STATUSTEXT", blocking=True, timeout=10.0)
+    assert msg is not None and msg.severity == mavlink.MAV_SEVERITY_WARNING
+    assert msg.get_srcComponent() == mavlink.MAV_COMP_ID_ONBOARD_COMPUTER
+    assert msg.text.startswith("ADSB A1B2C3 too fast 412m cpa 19s") and len(msg.text) == 50
+    assert agent.autopilot.counters["alerts_sent"] == 1
+
+
 def test_the_agent_sends_its_own_heartbeat_as_a_companion_computer_once_a_second(reconnected):
     agent, autopilot, clock = reconnected
     for _ in range(3):
