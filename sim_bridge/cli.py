@@ -43,7 +43,7 @@ def cmd_batch(args) -> int:
         record_every_s=args.record_every,
         progress=not args.no_progress,
     )
-    metrics = write_run_output(result.record, args.out, plots=not args.no_plots)
+    metrics = write_run_output(result.record, args.out, plots=not args.no_plots, **_intruders_judged(scenario))
     print(_summary(metrics, Path(args.out)))
     violated = metrics["separation_violations"] or metrics["aux_violations"]
     return EXIT_SEPARATION_VIOLATION if violated else EXIT_OK
@@ -149,7 +149,7 @@ def cmd_run(args) -> int:
         fault_report = run.injector.report() if run.injector else None
     if fault_report is not None:  # before the run output, so that index.html links it
         (Path(args.out) / "faults.json").write_text(json.dumps(fault_report, indent=2))
-    metrics = write_run_output(record, args.out, plots=not args.no_plots)
+    metrics = write_run_output(record, args.out, plots=not args.no_plots, **_intruders_judged(scenario))
     print(_summary(metrics, Path(args.out)))
     if fault_report is not None:
         for f in fault_report:
@@ -160,6 +160,16 @@ def cmd_run(args) -> int:
         return code
     violated = metrics["separation_violations"] or metrics["aux_violations"]
     return EXIT_SEPARATION_VIOLATION if violated else EXIT_OK
+
+
+def _intruders_judged(scenario) -> dict:
+    """``write_run_output``'s intruder arguments: the scenario's ``[[intruders]]`` and r_I."""
+    if not scenario.intruders:
+        return {}
+    from swarm_agent.core.traffic import TrafficSettings
+
+    traffic = TrafficSettings.from_dict(dict(scenario.sections.get("traffic", {})))
+    return {"intruders": scenario.intruders, "intruder_safe_distance_m": traffic.safe_distance_for(scenario.geometry)}
 
 
 def _router_endpoint(endpoint: str | None) -> str | None:

@@ -53,7 +53,13 @@ from swarm_agent.core.neighbours import NeighbourTable, check_ghost_margin, ghos
 from swarm_agent.core.margins import Conditions, MarginSettings, check_margins, margins
 from swarm_agent.core.params import ControlGains, SwarmGeometry
 from swarm_agent.core.stream_rate import StreamRateWatch
-from swarm_agent.core.intruders import ALERT_REASONS, IntruderAlert, check_speed_bound, guarantee_speed_m_s
+from swarm_agent.core.intruders import (
+    ALERT_REASONS,
+    IntruderAlert,
+    check_speed_bound,
+    guarantee_speed_m_s,
+    step_tolerance_m,
+)
 from swarm_agent.core.intruders import alerts as intruder_alerts
 from swarm_agent.core.intruders import links as intruder_links
 from swarm_agent.core.traffic import TrafficSettings, TrafficTable
@@ -68,6 +74,10 @@ from swarm_agent.timing import TickTimer
 
 log = logging.getLogger(__name__)
 
+
+# An intruder alert that clears and comes back within this many seconds is the same alert: one
+# STATUSTEXT, not one per flicker (an auxiliary held at a_I crosses it back and forth).
+ALERT_CLEAR_S = 5.0
 
 class Phase(enum.Enum):
     WAITING = "waiting for GUIDED"
@@ -233,7 +243,11 @@ class Agent:
         self._intruder_radii = traffic.radii(scenario.geometry, self.gains.r_b_m)
         self._intruder_bound_m_s = guarantee_speed_m_s(scenario.gains().kappa_alpha_m_s)
         self.alerts: list[IntruderAlert] = []  # this tick's
-        self._alerted: set[tuple[int, str]] = set()  # (address, reason) of the alerts standing
+        self._alerted: dict[tuple[int, str], float] = {}  # (address, reason) -> when last raised, swarm time
+        g = self.gains
+        self._alert_tolerance_m = step_tolerance_m(
+            float(g.desired_speed_m_s[0] + g.kappa_o_m_s[0] + g.kappa_alpha_m_s[0]), self._intruder_bound_m_s,
+            1.0 / settings.control_rate_hz)
         if "traffic" in scenario.sections:  # traffic believed faster than the rule guarantees: warned, not refused
             for w in check_speed_bound(traffic.max_speed_m_s, scenario.gains().kappa_alpha_m_s):
                 log.warning("vehicle %d: %s", vehicle_id, w)
@@ -445,23 +459,24 @@ class Agent:
             self.scenario.heading_law, intruders,
         )
         self.last_output = out
-        self._raise_alerts([] if intruders is None else intruder_alerts(
-            traffic.icao_address, intruders, out.sidestep, self.aux, traffic.velocity_known))
+        self._raise_alerts(telemetry.swarm_time_s, [] if intruders is None else intruder_alerts(
+            traffic.icao_address, intruders, out.sidestep, self.aux, traffic.velocity_known,
+            tolerance_m=self._alert_tolerance_m))
         return out
 
-    def _raise_alerts(self, alerts: list[IntruderAlert]) -> None:
-        """This tick's intruder alerts: each new one logged, counted and sent to the ground station once,
-        until it clears."""
+    def _raise_alerts(self, now_s: float, alerts: list[IntruderAlert]) -> None:
+        """This tick's intruder alerts: each new one logged, counted and sent to the ground station
+        once; an alert that clears and comes back within ``ALERT_CLEAR_S`` is the same alert."""
         self.alerts = alerts
-        standing = {(a.icao_address, a.reason) for a in alerts}
         for alert in alerts:
-            if (alert.icao_address, alert.reason) not in self._alerted:
+            key = (alert.icao_address, alert.reason)
+            if not now_s - self._alerted.get(key, -math.inf) <= ALERT_CLEAR_S:
                 self.counters[f"intruder_alert_{alert.reason}"] += 1
                 log.warning("vehicle %d: intruder %06X %s: %.0f m from our auxiliary, closest %.0f m in %.0f s",
                             self.vehicle_id, alert.icao_address, alert.reason, alert.distance_m, alert.miss_m,
                             alert.time_to_cpa_s)
                 self.autopilot.send_alert(alert.text())
-        self._alerted = standing
+            self._alerted[key] = now_s
 
     def _resume(self, telemetry: Telemetry) -> bool:
         """After a telemetry or link outage in GUIDED: carry on with the same auxiliary if the

@@ -17,6 +17,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from sim_bridge.output.recording import RunRecord
+from swarm_agent.core.trajectories import DesiredTracks
 
 __all__ = [
     "SafetySeries",
@@ -224,6 +225,28 @@ def _closest(d: np.ndarray, pairs: np.ndarray, t: np.ndarray, ids: np.ndarray) -
         return None, None, None
     k = int(np.argmin(d))
     return float(d[k]), float(t[k]), [int(ids[pairs[k, 0]]), int(ids[pairs[k, 1]])]
+
+
+def intruder_figures(record: RunRecord, intruders, safe_distance_m: float) -> list[dict]:
+    """Per ``[[intruders]]`` entry (``IntruderSpec``): the closest any aircraft came to it over the
+    samples, when and which, and the samples with one closer than ``safe_distance_m`` (r_I)."""
+    tracks = DesiredTracks([i.trajectory for i in intruders])
+    where, velocity = tracks.evaluate(record.t_s)  # (K, M, 2)
+    out = []
+    for m, intruder in enumerate(intruders):
+        d = np.hypot(*(record.position_m - where[:, m:m + 1, :]).transpose(2, 0, 1))  # (K, N)
+        d = np.where(np.isnan(d), np.inf, d)  # a vehicle not reported at a sample
+        if not np.isfinite(d).any():
+            continue
+        k, i = np.unravel_index(int(np.argmin(d)), d.shape)
+        out.append({"icao_address": int(intruder.icao_address),
+                    "speed_m_s": _sig(float(np.hypot(*velocity[0, m]))),
+                    "min_distance_m": _sig(float(d[k, i])), "min_distance_time_s": _time(float(record.t_s[k])),
+                    "min_distance_vehicle": int(record.ids[i]), "safe_distance_m": _sig(safe_distance_m),
+                    "losses_sampled": int(np.count_nonzero(d.min(axis=1) < safe_distance_m)),
+                    "min_distance_by_vehicle_m": {str(int(v)): _sig(float(d[:, j].min()))
+                                                  for j, v in enumerate(record.ids)}})
+    return out
 
 
 def compute_metrics(record: RunRecord, series: SafetySeries | None = None) -> dict:

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from sim_bridge.output import plots as figures
-from sim_bridge.output.metrics import compute_metrics, safety_series
+from sim_bridge.output.metrics import compute_metrics, intruder_figures, safety_series
 from sim_bridge.output.recording import RunRecord
 from sim_bridge.output.run_index import write_run_index
 
@@ -86,14 +86,19 @@ def write_timeseries(record: RunRecord, path: str | os.PathLike) -> None:
 
 
 def write_run_output(
-    record: RunRecord, out_dir: str | os.PathLike, *, plots: bool = True
+    record: RunRecord, out_dir: str | os.PathLike, *, plots: bool = True, intruders=(),
+    intruder_safe_distance_m: float | None = None,
 ) -> dict:
     """Write ``metrics.json``, ``timeseries.csv``, (optionally) the three figures, and last
-    ``index.html``, which shows them and links every other file already in ``out_dir``."""
+    ``index.html``, which shows them and links every other file already in ``out_dir``.
+    ``intruders``: the scenario's ``[[intruders]]``, judged against ``intruder_safe_distance_m``
+    (metrics.json ``intruders``)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     series = safety_series(record)
     metrics = compute_metrics(record, series)
+    if intruders:
+        metrics["intruders"] = intruder_figures(record, intruders, intruder_safe_distance_m)
     with open(out / "metrics.json", "w") as fh:
         json.dump(metrics, fh, indent=2, allow_nan=False)
         fh.write("\n")

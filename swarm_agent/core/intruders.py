@@ -202,11 +202,12 @@ class IntruderAlert(NamedTuple):
 
 
 def alerts(icao_address: np.ndarray, intruders: IntruderLinks, step: Sidestep | None, aux: np.ndarray,
-           velocity_known: np.ndarray, row: int = 0) -> list[IntruderAlert]:
+           velocity_known: np.ndarray, row: int = 0, tolerance_m: float = 0.0) -> list[IntruderAlert]:
     """For row ``row``: the intruder it sidesteps (``beyond_bound``, or ``no_velocity``) and every
-    barrier one its auxiliary is inside a_I of (``inside_barrier``: Theorem 13.1's premise broken,
-    by a report that jumped or an intruder that appeared there). ``icao_address`` and
-    ``velocity_known`` per link."""
+    barrier one its auxiliary is more than ``tolerance_m`` inside a_I of (``inside_barrier``:
+    Theorem 13.1's premise broken, by a report that jumped or an intruder that appeared there;
+    the tolerance is what one control period's step may overshoot, ``step_tolerance_m``).
+    ``icao_address`` and ``velocity_known`` per link."""
     out = []
     if step is not None and step.active[row]:
         k = int(step.link[row])
@@ -216,9 +217,15 @@ def alerts(icao_address: np.ndarray, intruders: IntruderLinks, step: Sidestep | 
     mine = np.flatnonzero((intruders.receiver == row) & intruders.barrier)
     for k in mine:
         d = _distance(aux[row], intruders.position_m[k])
-        if d <= intruders.inner_m[k]:
+        if d < intruders.inner_m[k] - tolerance_m:
             out.append(IntruderAlert(int(icao_address[k]), "inside_barrier", d, math.inf, d))
     return out
+
+
+def step_tolerance_m(aux_speed_m_s: float, guarantee_speed: float, period_s: float) -> float:
+    """How far one control period's Euler step may carry an auxiliary, and a barrier intruder
+    towards it, past where the barrier would have stopped them (the ``aux_step`` of §10)."""
+    return (aux_speed_m_s + guarantee_speed) * period_s
 
 
 def _distance(a, b) -> float:

@@ -983,3 +983,15 @@ def test_traffic_within_the_bound_is_a_barrier_and_raises_no_alert():
     # in its band, east of us: the barrier holds our auxiliary back from it
     assert out.aux_velocity[0, 0] < alone.agent.last_output.aux_velocity[0, 0] - 0.01
     assert not f.agent.status() & PeerStatus.INTRUDER_ALERT
+
+
+def test_an_intruder_alert_that_flickers_reaches_the_ground_station_once():
+    from swarm_agent.agent import ALERT_CLEAR_S
+    from swarm_agent.core.intruders import IntruderAlert
+
+    f = Flight(SCENARIO).engaged()
+    alert = IntruderAlert(0xA1B2C3, "inside_barrier", 370.0, math.inf, 370.0)
+    for t, standing in ((0.0, [alert]), (0.5, []), (1.0, [alert]), (1.0 + ALERT_CLEAR_S + 0.1, []),
+                        (1.0 + 2 * ALERT_CLEAR_S, [alert])):
+        f.agent._raise_alerts(t, standing)
+    assert len(f.autopilot.alerts) == 2 and f.agent.counters["intruder_alert_inside_barrier"] == 2

@@ -313,3 +313,24 @@ trajectory = {{ kind = "line", start_m = [0.0, -2000.0], velocity_m_s = [0.0, 40
         assert stats["traffic"]["tracks"] == 1, stats["traffic"]
         assert not stats["traffic"]["dropped"]  # none refused; before the first position some go uncounted as traffic:
         assert {k for k in stats["autopilot"] if k.startswith("traffic_")} <= {"traffic_before_own_time"}
+
+
+@pytest.mark.slow
+def test_an_intruder_crossing_four_aircraft_on_our_sitl_is_avoided_by_every_one(tmp_path):
+    # config/intruder_crossing4.toml: 2 m/s, within the type's bound of 2.4 m/s (Theorem 13.1)
+    out = tmp_path / "run"
+    proc = subprocess.run(
+        [sys.executable, "-m", "sim_bridge.cli", "run", str(CONFIG / "intruder_crossing4.toml"), "--out", str(out),
+         "--speedup", "20", "--duration", "400", "--no-progress", "--no-plots"],
+        cwd=ROOT, capture_output=True, text=True, timeout=400,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    metrics = json.loads((out / "metrics.json").read_text())
+    (intruder,) = metrics["intruders"]
+    assert intruder["losses_sampled"] == 0 and intruder["min_distance_m"] > intruder["safe_distance_m"]
+    assert len(intruder["min_distance_by_vehicle_m"]) == 4
+    assert metrics["separation_violations"] == 0 and metrics["aux_violations"] == 0
+    for vid in (1, 2, 3, 4):
+        stats = json.loads((out / "logs" / f"agent-{vid}.json").read_text())
+        assert stats["traffic"]["tracks"] == 1 and stats["traffic"]["alerting"] == []
+        assert not any(stats["traffic"]["alerts"].values())  # within the bound: nothing to alert of
