@@ -464,6 +464,14 @@ class Agent:
             tolerance_m=self._alert_tolerance_m))
         return out
 
+    def _inside_an_intruders_barrier(self, aux_m: np.ndarray, now_s: float) -> bool:
+        """Whether ``aux_m`` is within a_I of a track the barrier would hold (known velocity within the bound)."""
+        traffic = self.traffic.intruders(now_s)
+        speed = np.hypot(traffic.velocity_en_m_s[:, 0], traffic.velocity_en_m_s[:, 1])
+        held = traffic.velocity_known & (speed <= self._intruder_bound_m_s)
+        d = np.hypot(*(traffic.position_m[held] - aux_m).T)
+        return bool(d.size and d.min() <= float(self._intruder_radii[0][0]))
+
     def _raise_alerts(self, now_s: float, alerts: list[IntruderAlert]) -> None:
         """This tick's intruder alerts: each new one logged, counted and sent to the ground station
         once; an alert that clears and comes back within ``ALERT_CLEAR_S`` is the same alert."""
@@ -506,6 +514,9 @@ class Agent:
             if d.min() <= self.geometry.r_alpha_m:
                 self.counters["engage_blocked"] += 1
                 return False
+        if self._inside_an_intruders_barrier(aux[0], telemetry.swarm_time_s):  # Theorem 13.1's premise
+            self.counters["engage_blocked_intruder"] += 1
+            return False
         self.aux, self.target = aux, aux.copy()
         self.last_output = None
         self.loiter.restart()

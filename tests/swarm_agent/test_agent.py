@@ -483,6 +483,25 @@ def test_engagement_is_blocked_while_the_new_auxiliary_would_be_within_r_alpha_o
     assert f.agent.phase is Phase.ENGAGED and f.agent.counters["engage_blocked"] == 1
 
 
+def test_engagement_is_blocked_while_the_new_auxiliary_would_be_within_a_i_of_a_barrier_intruder():
+    f = Flight()
+    f.guided = False
+    f.tick()
+    bound = f.agent.stats()["traffic"]["intruder_bound_m_s"]
+    inner = float(f.agent._intruder_radii[0][0])
+    aux_would_be = f.east_m + SPEED_M_S * DT_S + R_B_M
+    altitude = f.agent.scenario.origin.alt_m + f.agent.settings.altitude_m
+    f.autopilot.traffic_in = [TrafficReport(0xA1B2C3, f.t_s, (aux_would_be + 0.9 * inner, 0.0), altitude,
+                                            (0.5 * bound, 0.0), 0.0, 1)]
+    f.guided = True
+    f.tick()
+    assert f.agent.phase is Phase.WAITING and f.agent.counters["engage_blocked_intruder"] == 1
+    f.autopilot.traffic_in = [TrafficReport(0xA1B2C3, f.t_s, (aux_would_be + 2.0 * inner, 0.0), altitude,
+                                            (0.5 * bound, 0.0), 0.0, 1)]
+    f.tick()
+    assert f.agent.phase is Phase.ENGAGED and f.agent.counters["engage_blocked_intruder"] == 1
+
+
 def test_a_neighbour_within_h_alpha_makes_the_agent_avoid_and_flag_it():
     f = Flight()
     f.tick()  # engaged, auxiliary at east + r_B, its target moving east
