@@ -50,7 +50,7 @@ def test_a_swarm_with_intruders_flies_on_the_numpy_engine():
     assert swarm.traffic and not kernel.covers(swarm)
 
 
-@pytest.mark.parametrize("speed", [0.2, 0.4])
+@pytest.mark.parametrize("speed", [0.2, pytest.param(0.4, marks=pytest.mark.slow)])
 def test_an_intruder_within_the_bound_crossing_four_aircraft_is_kept_beyond_r_i(speed):
     swarm = _flown([_crossing(speed)])
     traffic = swarm.traffic
@@ -60,6 +60,7 @@ def test_an_intruder_within_the_bound_crossing_four_aircraft_is_kept_beyond_r_i(
     assert swarm.tally.separation_violations[0] == 0 and swarm.tally.aux_violations[0] == 0
 
 
+@pytest.mark.slow
 def test_a_faster_intruder_is_sidestepped_and_the_peers_guarantee_holds():
     swarm = _flown([_crossing(3.0)])
     assert swarm.tally.separation_violations[0] == 0 and swarm.tally.aux_violations[0] == 0
