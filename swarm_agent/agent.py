@@ -164,16 +164,29 @@ def control_geometry(scenario: Scenario, settings: AgentSettings) -> SwarmGeomet
     for the agent's control period, its autopilot's turn response and the oldest peer state it
     uses before the peer is a ghost (``core.margins``). Refused (ConfigError) when they leave
     no band between r^alpha' and R^alpha'."""
+    found = _margins_flown(scenario, settings)
+    return scenario.geometry if found is None else found.geometry
+
+
+def offset_bound_m(scenario: Scenario, settings: AgentSettings, vehicle_id: int) -> float:
+    """How far the aircraft may be from its auxiliary: r_B, or with ``[margins] apply`` r_B'."""
+    found = _margins_flown(scenario, settings)
+    if found is None:
+        return scenario.vehicle(vehicle_id).params.r_b_m
+    return found.r_b_m[[v.id for v in scenario.vehicles].index(vehicle_id)]
+
+
+def _margins_flown(scenario: Scenario, settings: AgentSettings):
     margin = MarginSettings.from_dict(dict(scenario.sections.get("margins", {})))
     if not margin.apply:
-        return scenario.geometry
+        return None
     found = margins(scenario.geometry, scenario.gains(),
                     Conditions(1.0 / settings.control_rate_hz, settings.turn_response_s, 0.0, settings.peer_stale_after_s),
                     scenario.heading_law)
     problems = check_margins(found)
     if problems:
         raise ConfigError(problems, "[margins]")
-    return found.geometry
+    return found
 
 
 class Agent:
@@ -239,8 +252,9 @@ class Agent:
         traffic = TrafficSettings.from_dict(dict(scenario.sections.get("traffic", {})))
         self.traffic = TrafficTable(traffic, {v.icao_address for v in scenario.vehicles if v.icao_address is not None})
         self.geometry = control_geometry(scenario, settings)
-        # the intruder rule (core.intruders): a_I, h_I for our r_B, Theorem 13.1's bound for the swarm's types
-        self._intruder_radii = traffic.radii(scenario.geometry, self.gains.r_b_m)
+        # the intruder rule (core.intruders): a_I, h_I for our r_B (r_B' with margins), Theorem 13.1's
+        # bound for the swarm's types
+        self._intruder_radii = traffic.radii(scenario.geometry, np.array([offset_bound_m(scenario, settings, vehicle_id)]))
         self._intruder_bound_m_s = guarantee_speed_m_s(scenario.gains().kappa_alpha_m_s)
         self.alerts: list[IntruderAlert] = []  # this tick's
         self._alerted: dict[tuple[int, str], float] = {}  # (address, reason) -> when last raised, swarm time

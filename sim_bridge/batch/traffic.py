@@ -62,7 +62,6 @@ class BatchTraffic:
         self.min_distance_m = np.full(n_groups, np.inf)  # aircraft to intruder, true positions
         self.loss_steps = np.zeros(n_groups, dtype=np.int64)  # steps with an aircraft closer than r_I
         self.barrier_violation_steps = np.zeros(n_groups, dtype=np.int64)  # an auxiliary inside a_I of a barrier one
-        self.fastest_m_s = np.zeros(n_groups)  # the fastest intruder's speed heard
         self._n_groups = n_groups
 
     def __bool__(self) -> bool:
@@ -77,7 +76,6 @@ class BatchTraffic:
 
     def links(self, t_s: float) -> rule.IntruderLinks:
         position, velocity = self.heard(t_s)
-        np.maximum.at(self.fastest_m_s, self.owner, np.hypot(velocity[:, 0], velocity[:, 1]))
         return rule.links(self.receiver, position[self.intruder], velocity[self.intruder],
                           np.ones(len(self.intruder), dtype=bool), self.inner_m, self.outer_m,
                           self.guarantee_speed_m_s, self.settings.lookahead_s)

@@ -1014,3 +1014,14 @@ def test_an_intruder_alert_that_flickers_reaches_the_ground_station_once():
                         (1.0 + 2 * ALERT_CLEAR_S, [alert])):
         f.agent._raise_alerts(t, standing)
     assert len(f.autopilot.alerts) == 2 and f.agent.counters["intruder_alert_inside_barrier"] == 2
+
+
+def test_with_margins_applied_the_intruder_radii_take_r_b_prime():
+    wide = load_scenario(CONFIG / "sitl_headon.toml", ["swarm.comm_range_m=4000.0", "swarm.R_alpha_m=3300.0",
+                                                       "swarm.h_alpha_m=2000.0"])
+    settings = AgentSettings.from_dict(wide.sections["agent"])
+    found = margins(wide.geometry, wide.gains(),
+                    Conditions(1 / settings.control_rate_hz, settings.turn_response_s, 0.0, settings.peer_stale_after_s))
+    plain, inflated = Flight(wide).agent, Flight(_with_margins(wide)).agent
+    assert inflated._intruder_radii[0][0] - plain._intruder_radii[0][0] == pytest.approx(
+        found.r_b_m[0] - wide.vehicle(1).params.r_b_m)

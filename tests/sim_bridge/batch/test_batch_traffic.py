@@ -65,7 +65,6 @@ def test_a_faster_intruder_is_sidestepped_and_the_peers_guarantee_holds():
     swarm = _flown([_crossing(3.0)])
     assert swarm.tally.separation_violations[0] == 0 and swarm.tally.aux_violations[0] == 0
     assert np.isfinite(swarm.traffic.min_distance_m[0])
-    assert swarm.traffic.fastest_m_s[0] == pytest.approx(3.0)
 
 
 def test_an_intruder_outside_the_altitude_band_is_neither_avoided_nor_tallied():
