@@ -475,7 +475,7 @@ class Agent:
         self.last_output = out
         self._raise_alerts(telemetry.swarm_time_s, [] if intruders is None else intruder_alerts(
             traffic.icao_address, intruders, out.sidestep, self.aux, traffic.velocity_known,
-            tolerance_m=self._alert_tolerance_m))
+            tolerance_m=self._alert_tolerance_m, reach_m=self.scenario.geometry.comm_range_m))
         return out
 
     def _inside_an_intruders_barrier(self, aux_m: np.ndarray, now_s: float) -> bool:

@@ -181,7 +181,7 @@ def _away(r, q) -> np.ndarray:
 
 # --- What the agent tells a ground station -------------------------------------------------------
 
-ALERT_REASONS = ("beyond_bound", "no_velocity", "inside_barrier")
+ALERT_REASONS = ("beyond_bound", "no_velocity", "inside_barrier", "two_intruders")
 
 
 class IntruderAlert(NamedTuple):
@@ -196,18 +196,24 @@ class IntruderAlert(NamedTuple):
 
     def text(self) -> str:
         """The STATUSTEXT (at most 50 characters)."""
-        short = {"beyond_bound": "too fast", "no_velocity": "no velocity", "inside_barrier": "inside a_I"}[self.reason]
+        short = {"beyond_bound": "too fast", "no_velocity": "no velocity", "inside_barrier": "inside a_I",
+                 "two_intruders": "2nd intruder"}[self.reason]
         cpa = "" if not math.isfinite(self.time_to_cpa_s) else f" cpa {self.time_to_cpa_s:.0f}s"
         return f"ADSB {self.icao_address:06X} {short} {self.distance_m:.0f}m{cpa}"[:50]
 
 
 def alerts(icao_address: np.ndarray, intruders: IntruderLinks, step: Sidestep | None, aux: np.ndarray,
-           velocity_known: np.ndarray, row: int = 0, tolerance_m: float = 0.0) -> list[IntruderAlert]:
-    """For row ``row``: the intruder it sidesteps (``beyond_bound``, or ``no_velocity``) and every
+           velocity_known: np.ndarray, row: int = 0, tolerance_m: float = 0.0,
+           reach_m: float = 0.0) -> list[IntruderAlert]:
+    """For row ``row``: the intruder it sidesteps (``beyond_bound``, or ``no_velocity``); every
     barrier one its auxiliary is more than ``tolerance_m`` inside a_I of (``inside_barrier``:
     Theorem 13.1's premise broken, by a report that jumped or an intruder that appeared there;
-    the tolerance is what one control period's step may overshoot, ``step_tolerance_m``).
-    ``icao_address`` and ``velocity_known`` per link."""
+    the tolerance is what one control period's step may overshoot, ``step_tolerance_m``); and,
+    where two or more barrier intruders are within h_I + ``reach_m`` of the auxiliary, the second
+    nearest (``two_intruders``: the theorem's one intruder per cluster may not hold; ``reach_m``,
+    the radio's range, is as far as a neighbour of ours can be, not how far a cluster reaches,
+    so this is a warning, not a test of the condition). ``icao_address`` and ``velocity_known``
+    per link."""
     out = []
     if step is not None and step.active[row]:
         k = int(step.link[row])
@@ -219,6 +225,13 @@ def alerts(icao_address: np.ndarray, intruders: IntruderLinks, step: Sidestep | 
         d = _distance(aux[row], intruders.position_m[k])
         if d < intruders.inner_m[k] - tolerance_m:
             out.append(IntruderAlert(int(icao_address[k]), "inside_barrier", d, math.inf, d))
+    if mine.size >= 2:
+        d = np.hypot(*(intruders.position_m[mine] - aux[row]).T)
+        near = mine[d < intruders.outer_m[mine] + reach_m]
+        if near.size >= 2:
+            k = near[np.argsort(d[d < intruders.outer_m[mine] + reach_m])[1]]
+            dk = _distance(aux[row], intruders.position_m[k])
+            out.append(IntruderAlert(int(icao_address[k]), "two_intruders", dk, math.inf, dk))
     return out
 
 

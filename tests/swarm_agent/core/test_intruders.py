@@ -12,7 +12,15 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from swarm_agent.core.control import auxiliary_command
-from swarm_agent.core.intruders import IntruderLinks, guarantee_speed_m_s, links, prediction_error_m, radii, sidestep
+from swarm_agent.core.intruders import (
+    IntruderLinks,
+    alerts,
+    guarantee_speed_m_s,
+    links,
+    prediction_error_m,
+    radii,
+    sidestep,
+)
 from swarm_agent.core.params import ControlGains, SwarmGeometry, VehicleParams
 
 GEOMETRY = SwarmGeometry(60.0, 4.0, 10.0, 20.0, 15.0, 0.1)
@@ -165,3 +173,12 @@ def test_a_pursuing_intruder_beyond_the_bound_in_the_barrier_does_reach_a_i():
     # what the bound rests on: at twice kappa^alpha the same barrier, kept on, gives way
     nearest_intruder, _ = _pursuit(2.0 * VEHICLE.kappa_alpha_m_s, [(0.0, 0.0)], bound=math.inf)
     assert nearest_intruder <= INNER
+
+
+def test_two_barrier_intruders_within_reach_of_one_auxiliary_raise_the_second_nearest():
+    aux = np.array([[0.0, 0.0]])
+    both = links(np.zeros(2, dtype=np.intp), np.array([[30.0, 0.0], [-50.0, 0.0]]), np.array([[0.1, 0.0]] * 2),
+                 np.ones(2, dtype=bool), np.array([INNER]), np.array([OUTER]), VEHICLE.kappa_alpha_m_s)
+    raised = alerts(np.array([0xA, 0xB]), both, None, aux, np.ones(2, dtype=bool), reach_m=GEOMETRY.comm_range_m)
+    assert [(a.icao_address, a.reason) for a in raised] == [(0xB, "two_intruders")]
+    assert alerts(np.array([0xA, 0xB]), both, None, aux, np.ones(2, dtype=bool), reach_m=0.0) == []
