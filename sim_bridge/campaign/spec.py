@@ -20,7 +20,7 @@ import numpy as np
 from sim_bridge.batch.engine import BatchModel
 from sim_bridge.radio import RadioParams
 from swarm_agent.config.errors import ConfigError, Violation, settings_from_dict
-from swarm_agent.config.scenario import apply_overrides
+from swarm_agent.config.scenario import apply_overrides, check_readable
 from swarm_agent.core.control import TRACKING_LAWS
 from swarm_agent.core.intruders import guarantee_speed_m_s
 from swarm_agent.core.margins import MarginSettings
@@ -157,6 +157,7 @@ class CampaignSpec:
 
 def load_spec(path: str | Path, overrides: tuple[str, ...] | list[str] = ()) -> CampaignSpec:
     path = Path(path)
+    check_readable(path, unreadable_rule="file")
     try:
         raw = tomllib.loads(path.read_text())
     except (OSError, ValueError) as exc:  # ValueError: TOML, UTF-8, a NUL in the path

@@ -4,7 +4,7 @@ Simulated time 0 is the *start epoch* (a Unix time). At wall time ``w`` the simu
 have reached ``speedup * (w - epoch)``; every SITL started with the same epoch and speed-up
 therefore agrees on simulated time, whenever it was started. Times the SITL reports are:
 
-* time since boot = simulated seconds since the epoch;
+* time since boot = simulated seconds since the epoch, in milliseconds wrapped to 32 bits;
 * Unix time = epoch + simulated seconds (equal to wall time when ``speedup == 1``).
 """
 
@@ -14,6 +14,9 @@ import time
 from dataclasses import dataclass
 
 from sim_bridge.sitl.model import PHYSICS_DT_S
+
+
+BOOT_MS_MASK = 0xFFFFFFFF  # time_boot_ms is a uint32 of milliseconds
 
 
 @dataclass
@@ -66,5 +69,7 @@ class SimClock:
         return self.epoch_unix_s + (self.sim_s if sim_s is None else sim_s)
 
     def boot_ms(self, sim_s: float | None = None) -> int:
-        """Simulated milliseconds since boot (the epoch) for a simulated time (default: now)."""
-        return int(round((self.sim_s if sim_s is None else sim_s) * 1000.0))
+        """Simulated milliseconds since boot (the epoch) for a simulated time (default: now),
+        wrapped to 32 bits as ArduPilot's ``AP_HAL::millis()`` is, and as every ``time_boot_ms``
+        field carries it: after 2^32 ms (49.7 days) it starts again from 0."""
+        return int(round((self.sim_s if sim_s is None else sim_s) * 1000.0)) & BOOT_MS_MASK

@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import copy
 import math
+import os
+import stat
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -149,6 +151,9 @@ def load_scenario(path: str | Path, overrides: Sequence[str] = ()) -> Scenario:
     return scenario_from_dict(raw, source=str(path))
 
 
+# A scenario file larger than this is refused unread: the shipped ones are under 20 kB.
+MAX_SCENARIO_BYTES = 1 << 20
+
 def read_scenario_toml(path: str | Path, _depth: int = 0) -> dict:
     """The file's tables, with ``scenario.extends = "base.toml"`` merged underneath.
 
@@ -156,6 +161,7 @@ def read_scenario_toml(path: str | Path, _depth: int = 0) -> dict:
     key by key, anything else (numbers, arrays, the vehicle list) replaces the base's value.
     """
     path = Path(path)
+    check_readable(path)
     try:
         raw = tomllib.loads(path.read_text())
     except (OSError, ValueError) as exc:  # ValueError: TOML, UTF-8, a NUL in the path
@@ -169,6 +175,22 @@ def read_scenario_toml(path: str | Path, _depth: int = 0) -> dict:
         raise ConfigError([Violation("extends", f"{path}: scenario.extends nests too deep (a cycle?)")], str(path))
     base = read_scenario_toml(path.parent / str(base_name), _depth + 1)
     return _merge(base, raw)
+
+
+def check_readable(path: Path, unreadable_rule: str = "toml") -> None:
+    """Refuse, before reading a byte, what is not a regular file of at most ``MAX_SCENARIO_BYTES``
+    (rule ``file``): a FIFO or a device would block or never end (a scenario, its ``extends``, a
+    campaign spec). A path that does not stat is refused under ``unreadable_rule``."""
+    try:
+        st = os.stat(path)
+    except (OSError, ValueError) as exc:  # ValueError: a NUL in the path
+        raise ConfigError([Violation(unreadable_rule, f"{path}: {exc}")], str(path)) from None
+    if not stat.S_ISREG(st.st_mode):
+        raise ConfigError([Violation("file", f"{path}: not a regular file (a FIFO, a device or a directory): not read")],
+                          str(path))
+    if st.st_size > MAX_SCENARIO_BYTES:
+        raise ConfigError([Violation("file", f"{path}: {st.st_size} bytes, over the {MAX_SCENARIO_BYTES} a scenario "
+                                             "may have: not read")], str(path))
 
 
 def _resolve_mission_paths(raw: dict, directory: Path) -> None:

@@ -124,3 +124,24 @@ def test_telemetry_is_stamped_with_the_time_of_the_state_it_reports():
         assert vehicle.truth().sim_time_s == pytest.approx(vehicle.state.t_s, abs=1e-9)
     finally:
         runner.close()
+
+
+def test_boot_time_wraps_at_32_bits_as_the_firmwares_millis_does():
+    from sim_bridge.sitl.clock import SimClock
+
+    clock = SimClock(epoch_unix_s=0.0)
+    wrap_s = 2**32 / 1000.0  # 49.7 days
+    assert clock.boot_ms(wrap_s - 0.001) == 2**32 - 1
+    assert clock.boot_ms(wrap_s) == 0
+    assert clock.boot_ms(wrap_s + 5.0) == 5000
+    assert clock.unix_time_s(wrap_s + 5.0) == wrap_s + 5.0  # UTC goes on
+
+
+def test_every_time_boot_ms_field_encodes_after_the_wrap():
+    from sim_bridge.sitl.clock import SimClock
+
+    mav = mavlink.MAVLink(None)
+    boot_ms = SimClock(epoch_unix_s=0.0).boot_ms(2**32 / 1000.0 + 60.0)
+    for message in (mav.global_position_int_encode(boot_ms, 0, 0, 0, 0, 0, 0, 0, 0),
+                    mav.system_time_encode(int(1e15), boot_ms), mav.attitude_encode(boot_ms, 0, 0, 0, 0, 0, 0)):
+        assert message.pack(mav)  # a value over 2^32 - 1 would not pack

@@ -2,12 +2,20 @@
 
 import copy
 import math
+import os
 import tomllib
+from pathlib import Path
 
 import pytest
 
 from swarm_agent.config.errors import ConfigError
-from swarm_agent.config.scenario import apply_overrides, initial_state, load_scenario, scenario_from_dict
+from swarm_agent.config.scenario import (
+    MAX_SCENARIO_BYTES,
+    apply_overrides,
+    initial_state,
+    load_scenario,
+    scenario_from_dict,
+)
 from tests.conftest import CONFIG
 
 PAPER8 = tomllib.loads((CONFIG / "paper8.toml").read_text())
@@ -184,6 +192,34 @@ def test_a_file_that_cannot_be_read_as_toml_is_refused(tmp_path, content):
     with pytest.raises(ConfigError) as info:
         load_scenario(bad)
     assert [v.rule for v in info.value.violations] == ["toml"]
+
+
+def _extending(tmp_path, base) -> Path:
+    variant = tmp_path / "variant.toml"
+    variant.write_text(f'[scenario]\nextends = "{base}"\n')
+    return variant
+
+
+def test_extends_naming_a_fifo_is_refused_unread(tmp_path):
+    fifo = tmp_path / "base.toml"
+    os.mkfifo(fifo)  # opening it for reading would block until a writer came
+    with pytest.raises(ConfigError, match="not a regular file") as info:
+        load_scenario(_extending(tmp_path, fifo))
+    assert [v.rule for v in info.value.violations] == ["file"]
+
+
+def test_extends_naming_a_device_is_refused_unread(tmp_path):
+    with pytest.raises(ConfigError, match="not a regular file"):
+        load_scenario(_extending(tmp_path, "/dev/zero"))  # reading it would never end
+
+
+def test_a_scenario_over_the_size_limit_is_refused_unread(tmp_path):
+    big = tmp_path / "base.toml"
+    with big.open("wb") as fh:
+        fh.truncate(MAX_SCENARIO_BYTES + 1)
+    with pytest.raises(ConfigError, match="over the") as info:
+        load_scenario(_extending(tmp_path, big))
+    assert [v.rule for v in info.value.violations] == ["file"]
 
 
 def test_malformed_toml_names_the_file(tmp_path):
