@@ -40,7 +40,7 @@ _COMPILED_IN = (
     frames.wrapped_pi,
     control._clamped_d2, control._normalise, control._shape, control._standoff_offset,
     control.avoidance_gradient_coeff, control.avoidance_of_squared,
-    control.tracking_candidate, control.rotated_tracking, control.faded_tracking, control.sidestepped_tracking,
+    control.tracking_candidate, control.rotated_tracking, control.faded_tracking,
     control.auxiliary_velocities, control.turn_rate, control.euler_step,
     motion.unicycle_arc, motion.lagged_arcs,
 )
@@ -288,8 +288,7 @@ def _control_rows(state, desired, desired_dot, cx, cy, detection, gains, radii, 
     for i in range(len(position)):
         uo_x[i], uo_y[i], ua_x[i], ua_y[i], avoiding[i] = control.auxiliary_velocities(
             target[i, 0], target[i, 1], aux[i, 0], aux[i, 1], desired[i, 0], desired[i, 1],
-            desired_dot[i, 0], desired_dot[i, 1], cx[i], cy[i], detection[i], 0.0, 0.0, False, kappa_o[i],
-            kappa_alpha[i],
+            desired_dot[i, 0], desired_dot[i, 1], cx[i], cy[i], detection[i], kappa_o[i], kappa_alpha[i],
             gamma[i], desired_speed[i], sigma, sigma_h_value, other_way_below, law)
         omega[i] = control.turn_rate(position[i, 0], position[i, 1], heading[i], aux[i, 0], aux[i, 1],
                                      ua_x[i], ua_y[i], speed[i], r_phi[i], k_heading[i], limit[i], standoff)[0]

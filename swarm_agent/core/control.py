@@ -174,11 +174,11 @@ def sidestepped_tracking(uo_x, uo_y, cx, cy, escape_x, escape_y, escaping):
 
 
 def auxiliary_velocities(target_x, target_y, aux_x, aux_y, desired_x, desired_y, desired_vx, desired_vy,
-                         cx, cy, detection_sum, escape_x, escape_y, escaping, kappa_o, kappa_alpha, gamma,
-                         desired_speed, sigma, sigma_h_value, other_way_below, law):
+                         cx, cy, detection_sum, kappa_o, kappa_alpha, gamma, desired_speed,
+                         sigma, sigma_h_value, other_way_below, law):
     """(u^o_x, u^o_y, u^alpha_x, u^alpha_y, avoiding) of eqs. 9 or 23 and 12-13, row-wise, from
-    the threat gradient c_i (peers' and barrier intruders'), (eq. 9 only) the sum of A(., .,
-    r^alpha, R^alpha) over the links, and the sidestep's velocity where ``escaping``."""
+    the threat gradient c_i (peers' and barrier intruders') and (eq. 9 only) the sum of A(., .,
+    r^alpha, R^alpha) over the links."""
     track_x, track_y = tracking_candidate(target_x, target_y, desired_x, desired_y, desired_vx, desired_vy,
                                           kappa_o, desired_speed, sigma, law)
     if law != "eq9":
@@ -186,8 +186,6 @@ def auxiliary_velocities(target_x, target_y, aux_x, aux_y, desired_x, desired_y,
                                                 desired_x - target_x, desired_y - target_y, other_way_below)
     else:
         uo_x, uo_y, avoiding = faded_tracking(track_x, track_y, detection_sum, sigma_h_value)
-    uo_x, uo_y = sidestepped_tracking(uo_x, uo_y, cx, cy, escape_x, escape_y, escaping)
-    avoiding = avoiding | escaping
     # dV_i/dz^alpha_i of eq. 13, then eq. 12.
     gx, gy = _normalise(aux_x - target_x + cx, aux_y - target_y + cy, sigma)
     return uo_x, uo_y, uo_x - kappa_alpha * gx, uo_y - kappa_alpha * gy, avoiding
@@ -242,22 +240,26 @@ def auxiliary_command(
     if law == "eq9":
         a_big = avoidance_of_squared(d2, geometry.r_alpha_m, geometry.R_alpha_m)
         detection_sum = np.bincount(receiver, weights=a_big, minlength=n)
-    escape_x = escape_y = 0.0
-    escaping, step = False, None
+    step = None
     if intruders is not None and intruders.receiver.size:
         bx, by, near = barrier_gradient(aux_position, intruders)
         cx, cy = cx + bx, cy + by
         if law == "eq9":  # the paper's u^o = 0 wherever c_i != 0 (Theorem 5.1's proof)
             detection_sum = detection_sum + near * sigma_h(geometry)
-        step = sidestep(aux_position, intruders, gains.desired_speed_m_s + gains.kappa_o_m_s, desired_velocity,
-                        _pairs(cx, cy))
-        escape_x, escape_y, escaping = step.velocity[:, 0], step.velocity[:, 1], step.active
     uo_x, uo_y, ua_x, ua_y, avoiding = auxiliary_velocities(
         target[:, 0], target[:, 1], ax, ay, desired_position[:, 0], desired_position[:, 1],
-        desired_velocity[:, 0], desired_velocity[:, 1], cx, cy, detection_sum, escape_x, escape_y, escaping,
+        desired_velocity[:, 0], desired_velocity[:, 1], cx, cy, detection_sum,
         gains.kappa_o_m_s, gains.kappa_alpha_m_s, gains.gamma_m_s, gains.desired_speed_m_s,
         geometry.sigma, sigma_h(geometry), other_way_gradient(geometry), law,
     )
+    if intruders is not None and intruders.receiver.size:
+        step = sidestep(aux_position, intruders, gains.desired_speed_m_s + gains.kappa_o_m_s, desired_velocity,
+                        _pairs(cx, cy))
+        if step.active.any():
+            # eq. 12 is u^alpha = u^o - kappa^alpha n(dV/dz^alpha): a new u^o shifts u^alpha by as much
+            sx, sy = sidestepped_tracking(uo_x, uo_y, cx, cy, step.velocity[:, 0], step.velocity[:, 1], step.active)
+            ua_x, ua_y = ua_x + (sx - uo_x), ua_y + (sy - uo_y)
+            uo_x, uo_y, avoiding = sx, sy, avoiding | step.active
     return AuxiliaryCommand(_pairs(uo_x, uo_y), _pairs(ua_x, ua_y), _pairs(cx, cy), avoiding, step)
 
 

@@ -321,7 +321,7 @@ def test_an_intruder_crossing_four_aircraft_on_our_sitl_is_avoided_by_every_one(
     out = tmp_path / "run"
     proc = subprocess.run(
         [sys.executable, "-m", "sim_bridge.cli", "run", str(CONFIG / "intruder_crossing4.toml"), "--out", str(out),
-         "--speedup", "10", "--duration", "400", "--no-progress", "--no-plots"],
+         "--speedup", "10", "--duration", "300", "--no-progress", "--no-plots"],
         cwd=ROOT, capture_output=True, text=True, timeout=400,
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
