@@ -79,6 +79,7 @@ log = logging.getLogger(__name__)
 # STATUSTEXT, not one per flicker (an auxiliary held at a_I crosses it back and forth).
 ALERT_CLEAR_S = 5.0
 
+
 class Phase(enum.Enum):
     WAITING = "waiting for GUIDED"
     ENGAGED = "engaged"
@@ -458,13 +459,7 @@ class Agent:
         t = telemetry.swarm_time_s - self.mission_start_s
         desired, desired_dot = self.tracks.evaluate(t)
         view = self.table.neighbours(telemetry.swarm_time_s, telemetry.position_m)
-        traffic = self.traffic.intruders(telemetry.swarm_time_s)
-        intruders = None
-        if len(traffic.icao_address):
-            inner, outer = self._intruder_radii
-            intruders = intruder_links(np.zeros(len(traffic.icao_address), dtype=np.intp), traffic.position_m,
-                                       traffic.velocity_en_m_s, traffic.velocity_known, inner, outer,
-                                       self._intruder_bound_m_s, self.traffic.settings.lookahead_s)
+        traffic, intruders = self._intruders(telemetry.swarm_time_s)
         position = np.array([telemetry.position_m])
         out = control_step(
             position, np.array([telemetry.course_ccw_from_east_rad]), self.target, self.aux, desired, desired_dot,
@@ -478,18 +473,30 @@ class Agent:
             tolerance_m=self._alert_tolerance_m, reach_m=self.scenario.geometry.comm_range_m))
         return out
 
-    def _inside_an_intruders_barrier(self, aux_m: np.ndarray, now_s: float) -> bool:
-        """Whether ``aux_m`` is within a_I of a track the barrier would hold (known velocity within the bound)."""
+    def _intruders(self, now_s: float):
+        """(the tracks predicted to ``now_s``, their intruder links for our one row; None without any)."""
         traffic = self.traffic.intruders(now_s)
-        speed = np.hypot(traffic.velocity_en_m_s[:, 0], traffic.velocity_en_m_s[:, 1])
-        held = traffic.velocity_known & (speed <= self._intruder_bound_m_s)
-        d = np.hypot(*(traffic.position_m[held] - aux_m).T)
-        return bool(d.size and d.min() <= float(self._intruder_radii[0][0]))
+        if not len(traffic.icao_address):
+            return traffic, None
+        inner, outer = self._intruder_radii
+        return traffic, intruder_links(np.zeros(len(traffic.icao_address), dtype=np.intp), traffic.position_m,
+                                       traffic.velocity_en_m_s, traffic.velocity_known, inner, outer,
+                                       self._intruder_bound_m_s, self.traffic.settings.lookahead_s)
+
+    def _inside_an_intruders_barrier(self, aux_m: np.ndarray, now_s: float) -> bool:
+        """Whether ``aux_m`` is within a_I of a track the barrier holds (known velocity within the bound)."""
+        _, intruders = self._intruders(now_s)
+        if intruders is None:
+            return False
+        d = np.hypot(*(intruders.position_m - aux_m).T)
+        return bool(np.any(intruders.barrier & (d <= intruders.inner_m)))
 
     def _raise_alerts(self, now_s: float, alerts: list[IntruderAlert]) -> None:
         """This tick's intruder alerts: each new one logged, counted and sent to the ground station
         once; an alert that clears and comes back within ``ALERT_CLEAR_S`` is the same alert."""
         self.alerts = alerts
+        for key in [k for k, raised_s in self._alerted.items() if now_s - raised_s > ALERT_CLEAR_S]:
+            del self._alerted[key]  # cleared: a flood of addresses leaves nothing behind
         for alert in alerts:
             key = (alert.icao_address, alert.reason)
             if not now_s - self._alerted.get(key, -math.inf) <= ALERT_CLEAR_S:
