@@ -18,7 +18,7 @@ from typing import NamedTuple
 import numpy as np
 
 from swarm_agent.core.frames import wrap_pi, wrapped_pi
-from swarm_agent.core.intruders import IntruderLinks, Sidestep, sidestep
+from swarm_agent.core.intruders import IntruderLinks, Sidestep, sidestep, without_part_toward
 from swarm_agent.core.params import HEADING_LAWS, ControlGains, SwarmGeometry
 
 TRACKING_LAWS = ("eq23", "eq9", "budget")
@@ -167,10 +167,9 @@ def faded_tracking(track_x, track_y, detection_sum, sigma_h_value):
 def sidestepped_tracking(uo_x, uo_y, cx, cy, escape_x, escape_y, escaping):
     """u^o where ``escaping``: the sidestep (``core.intruders.sidestep``) less its part toward the
     threats, so that c . u^o <= 0 still holds (docs/controller.md section 13); u^o elsewhere."""
-    c2 = cx * cx + cy * cy
-    toward = np.maximum(cx * escape_x + cy * escape_y, 0.0) / (c2 + (c2 == 0.0))
+    ex, ey = without_part_toward(escape_x, escape_y, cx, cy)
     keep = 1.0 - escaping
-    return (keep * uo_x + escaping * (escape_x - toward * cx), keep * uo_y + escaping * (escape_y - toward * cy))
+    return keep * uo_x + escaping * ex, keep * uo_y + escaping * ey
 
 
 def auxiliary_velocities(target_x, target_y, aux_x, aux_y, desired_x, desired_y, desired_vx, desired_vy,
@@ -241,7 +240,8 @@ def auxiliary_command(
         a_big = avoidance_of_squared(d2, geometry.r_alpha_m, geometry.R_alpha_m)
         detection_sum = np.bincount(receiver, weights=a_big, minlength=n)
     step = None
-    if intruders is not None and intruders.receiver.size:
+    traffic = intruders is not None and intruders.receiver.size > 0
+    if traffic:
         bx, by, near = barrier_gradient(aux_position, intruders)
         cx, cy = cx + bx, cy + by
         if law == "eq9":  # the paper's u^o = 0 wherever c_i != 0 (Theorem 5.1's proof)
@@ -252,7 +252,7 @@ def auxiliary_command(
         gains.kappa_o_m_s, gains.kappa_alpha_m_s, gains.gamma_m_s, gains.desired_speed_m_s,
         geometry.sigma, sigma_h(geometry), other_way_gradient(geometry), law,
     )
-    if intruders is not None and intruders.receiver.size:
+    if traffic:
         step = sidestep(aux_position, intruders, gains.desired_speed_m_s + gains.kappa_o_m_s, desired_velocity,
                         _pairs(cx, cy))
         if step.active.any():

@@ -94,8 +94,8 @@ def sidestep(aux: np.ndarray, intruders: IntruderLinks, speed_m_s: np.ndarray, o
     track's), its line passes within h_I within ``lookahead_s``. Against its threat nearest in
     time, the target moves at ``speed_m_s`` in the direction, of ``SIDESTEP_DIRECTIONS``, whose
     velocity, less its part toward the threats c (``threat_gradient``, as the tracking law will
-    take it off), leaves the largest distance at the closest point; ties go to the faster
-    opening, then to the first direction clockwise of the intruder's relative velocity."""
+    take it off), leaves the largest distance at the closest point, with a preference for the
+    auxiliary's side of the line and for clockwise round the intruder (``_best_direction``)."""
     n = aux.shape[0]
     velocity, active = np.zeros((n, 2)), np.zeros(n, dtype=bool)
     link, t_cpa, miss = np.full(n, -1, dtype=np.intp), np.full(n, np.inf), np.full(n, np.inf)
@@ -133,6 +133,14 @@ SIDE_PREFERENCE_S = 5.0
 TURN_PREFERENCE_S = 1.0
 
 
+def without_part_toward(ux, uy, cx, cy):
+    """(u_x, u_y) less its part along c where it has one toward c: c . result <= 0, |result| <= |u|
+    (the threats' gradient c points toward them, eq. 5)."""
+    c2 = cx * cx + cy * cy
+    toward = np.maximum(cx * ux + cy * uy, 0.0) / (c2 + (c2 == 0.0))
+    return ux - toward * cx, uy - toward * cy
+
+
 def _closest_point(r: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(time to, distance at) the closest point of a point ``r`` from us closing at ``q`` (..., 2):
     now, at |r|, where it does not close."""
@@ -153,11 +161,9 @@ def _best_direction(r, w, q, speed, c) -> np.ndarray:
     the choice keeps to one side and one way round and does not flip between them."""
     heading = np.arctan2(q[:, 1], q[:, 0]) - 0.5 * np.pi  # clockwise of the relative velocity first
     angles = heading[:, None] + 2.0 * np.pi * np.arange(SIDESTEP_DIRECTIONS) / SIDESTEP_DIRECTIONS
-    u = speed[:, None, None] * np.stack((np.cos(angles), np.sin(angles)), axis=-1)
-    c = c[:, None, :]
-    c2 = np.sum(c * c, axis=-1)
-    toward = np.maximum(np.sum(c * u, axis=-1), 0.0) / np.where(c2 > 0.0, c2, 1.0)
-    u = u - toward[..., None] * c
+    ux, uy = without_part_toward(speed[:, None] * np.cos(angles), speed[:, None] * np.sin(angles),
+                                 c[:, None, 0], c[:, None, 1])
+    u = np.stack((ux, uy), axis=-1)
     _, at_cpa = _closest_point(r[:, None, :], w[:, None, :] - u)
     distance = np.maximum(np.hypot(r[:, 0], r[:, 1]), 1e-9)[:, None]
     round_clockwise = np.concatenate((r[:, 1:], -r[:, :1]), axis=1) / distance  # about the intruder, as eq. 23 turns

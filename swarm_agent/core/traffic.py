@@ -53,11 +53,11 @@ class TrafficSettings:
 
     def radii(self, geometry: SwarmGeometry, r_b_m) -> tuple[np.ndarray, np.ndarray]:
         """(a_I, h_I) per row of ``r_b_m`` for a swarm of ``geometry`` (``core.intruders.radii``)."""
-        r_i = geometry.safe_distance_m if self.safe_distance_m is None else self.safe_distance_m
         band = geometry.h_alpha_m - geometry.r_alpha_m if self.band_m is None else self.band_m
-        return radii(r_i, r_b_m, self.prediction_m(), band)
+        return radii(self.safe_distance_for(geometry), r_b_m, self.prediction_m(), band)
 
     def safe_distance_for(self, geometry: SwarmGeometry) -> float:
+        """r_I for a swarm of ``geometry``: ``safe_distance_m``, or the swarm's r."""
         return geometry.safe_distance_m if self.safe_distance_m is None else self.safe_distance_m
 
     @classmethod

@@ -923,13 +923,18 @@ def _with_margins(scenario, **margins):
     return dataclasses.replace(scenario, sections={**scenario.sections, "margins": {"apply": True, **margins}})
 
 
-def test_with_margins_applied_the_agent_flies_the_radii_inflated_for_its_period_turn_and_peer_age():
-    # the margins need a longer range than the scenario's (docs/controller.md section 10)
+def _wide_and_its_margins():
+    """sitl_headon at the longer range the margins need (docs/controller.md section 10), its agent
+    settings, and the margins an agent of it flies with."""
     wide = load_scenario(CONFIG / "sitl_headon.toml", ["swarm.comm_range_m=4000.0", "swarm.R_alpha_m=3300.0",
                                                        "swarm.h_alpha_m=2000.0"])
     settings = AgentSettings.from_dict(wide.sections["agent"])
-    expected = margins(wide.geometry, wide.gains(),
-                       Conditions(1 / settings.control_rate_hz, settings.turn_response_s, 0.0, settings.peer_stale_after_s))
+    return wide, settings, margins(wide.geometry, wide.gains(), Conditions(
+        1 / settings.control_rate_hz, settings.turn_response_s, 0.0, settings.peer_stale_after_s))
+
+
+def test_with_margins_applied_the_agent_flies_the_radii_inflated_for_its_period_turn_and_peer_age():
+    wide, settings, expected = _wide_and_its_margins()
     geometry = control_geometry(_with_margins(wide), settings)
     assert geometry == expected.geometry and geometry.r_alpha_m > wide.geometry.r_alpha_m
     assert control_geometry(wide, settings) == wide.geometry
@@ -1017,11 +1022,7 @@ def test_an_intruder_alert_that_flickers_reaches_the_ground_station_once():
 
 
 def test_with_margins_applied_the_intruder_radii_take_r_b_prime():
-    wide = load_scenario(CONFIG / "sitl_headon.toml", ["swarm.comm_range_m=4000.0", "swarm.R_alpha_m=3300.0",
-                                                       "swarm.h_alpha_m=2000.0"])
-    settings = AgentSettings.from_dict(wide.sections["agent"])
-    found = margins(wide.geometry, wide.gains(),
-                    Conditions(1 / settings.control_rate_hz, settings.turn_response_s, 0.0, settings.peer_stale_after_s))
+    wide, _, found = _wide_and_its_margins()
     plain, inflated = Flight(wide).agent, Flight(_with_margins(wide)).agent
     assert inflated._intruder_radii[0][0] - plain._intruder_radii[0][0] == pytest.approx(
         found.r_b_m[0] - wide.vehicle(1).params.r_b_m)
