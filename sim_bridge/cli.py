@@ -105,7 +105,7 @@ def cmd_run(args) -> int:
         agents_per_process=args.agents_per_process,
         autopilot=args.autopilot, arduplane=Path(args.arduplane) if args.arduplane else None,
         zenoh_router=_router_endpoint(args.zenoh_router), faults=tuple(faults),
-        backend=args.backend, scheduler=args.scheduler, nodes=args.nodes,
+        backend=args.backend, scheduler=args.scheduler, nodes=args.nodes, mavlink_signing=args.mavlink_signing,
     )
     if args.backend == "local" and (args.scheduler is not None or args.nodes is not None):
         raise ConfigError(["--scheduler, --nodes: for --backend dask only"], "swarm run")
@@ -336,6 +336,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--arduplane", default=os.environ.get(SITL_ENV), metavar="PATH",
                      help=f"an ArduPlane 4.6.x SITL executable (default: ${SITL_ENV}); its model's defaults "
                           f"(plane.parm) are ${DEFAULTS_ENV}, else the plane.parm beside it")
+    run.add_argument("--no-mavlink-signing", dest="mavlink_signing", action="store_false",
+                     help="leave every agent's MAVLink link unsigned (by default each aircraft's autopilot and agent "
+                          "get a key of their own for the run, and the autopilot refuses unsigned commands)")
     run.add_argument("--zenoh-router", metavar="ENDPOINT",
                      help="start a router listening here and make every session its client, as across hosts, so "
                           "that other sessions can attach (tcp/127.0.0.1:7447; tls/...: mutual TLS and access "

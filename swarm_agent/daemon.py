@@ -124,8 +124,8 @@ def serve(args: argparse.Namespace, peer_filter_factory=None) -> int:
         log.warning("vehicle %d: security.peer_auth is off: peer states are neither signed nor checked, and any "
                     "session that reaches the swarm's Zenoh network can steer this aircraft", args.vehicle)
     plan = AgentPlan(args.vehicle, args.mavlink or default_mavlink_url(args.vehicle), sysid, signer, verifier,
-                     Path(args.stats) if args.stats else None)
-    process = AgentProcess(scenario, settings, key, (plan,), zenoh_settings, f"vehicle {args.vehicle}")
+                     Path(args.stats) if args.stats else None, key)
+    process = AgentProcess(scenario, settings, (plan,), zenoh_settings, f"vehicle {args.vehicle}")
     peer_filter = (lambda vid: peer_filter_factory(scenario, vid, args)) if peer_filter_factory else None
     return fly_agents(process, stop, lambda agents, stop: run(agents[0].agent, stop), peer_filter)
 
@@ -181,8 +181,8 @@ def stop_on_signals() -> threading.Event:
 @dataclass(frozen=True)
 class AgentPlan:
     """One agent of a process as its configuration was checked: its vehicle, its autopilot's
-    URL and system id, its peer-state signer and verifier (None with peer_auth off), and where
-    its statistics go on exit (None: nowhere)."""
+    URL and system id, its peer-state signer and verifier (None with peer_auth off), where
+    its statistics go on exit (None: nowhere) and its MAVLink signing key (None: unsigned)."""
 
     vehicle_id: int
     mavlink_url: str
@@ -190,17 +190,17 @@ class AgentPlan:
     signer: PeerSigner | None = None
     verifier: PeerVerifier | None = None
     stats_path: Path | None = None
+    signing_key: bytes | None = None
 
 
 @dataclass(frozen=True)
 class AgentProcess:
-    """What one agent process flies: the scenario, the ``[agent]`` settings and MAVLink signing
-    key its agents share, its agents, its Zenoh settings (with ``shared_session`` one session
+    """What one agent process flies: the scenario, the ``[agent]`` settings its agents share,
+    its agents, its Zenoh settings (with ``shared_session`` one session
     for all its agents, else one each) and the name its log lines give it (``vehicle 3``)."""
 
     scenario: Scenario
     settings: AgentSettings
-    signing_key: bytes | None
     agents: tuple[AgentPlan, ...]
     zenoh: ZenohSettings
     name: str
@@ -248,7 +248,7 @@ def fly_agents(process: AgentProcess, stop: threading.Event, fly: Callable[[list
             session = open_session(process.zenoh)
         for plan in process.agents:
             agent = FlyingAgent(plan, build_autopilot(process.scenario, settings, plan.mavlink_url, plan.system_id,
-                                                      process.signing_key),
+                                                      plan.signing_key),
                                 PeerLink(None if session else process.zenoh, settings.swarm_id, plan.vehicle_id,
                                          area_cell_m=settings.peer_area_cell_m, signer=plan.signer,
                                          verifier=plan.verifier, session=session))

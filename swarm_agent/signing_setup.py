@@ -61,40 +61,47 @@ def _wait(conn, what: str, match, timeout_s: float, url: str, kind: ErrorKind):
 
 
 def setup_signing(setup: SigningSetup) -> int:
-    """Send SETUP_SIGNING and check it took; the autopilot's system id. AutopilotError NO_LINK if
-    no autopilot is heard, BAD_SIGNATURE if it does not answer signed with the new key."""
+    """Send SETUP_SIGNING over a link of our own to ``setup.url`` and check it took
+    (``give_key``); the autopilot's system id."""
     conn = mavutil.mavlink_connection(setup.url, source_system=GCS_SYSTEM, source_component=GCS_COMPONENT,
                                       retries=3)
     try:
-        if setup.current_key is not None:  # read whatever comes: nothing is trusted before the check
-            conn.setup_signing(setup.current_key, sign_outgoing=True, allow_unsigned_callback=lambda *_: True)
-
-        def autopilot(m) -> bool:
-            return (m.get_type() == "HEARTBEAT" and m.get_srcComponent() == mavlink.MAV_COMP_ID_AUTOPILOT1
-                    and setup.system_id in (None, m.get_srcSystem()))
-
-        heartbeat = _wait(conn, "autopilot HEARTBEAT", autopilot, setup.timeout_s, setup.url, ErrorKind.NO_LINK)
-        sysid = heartbeat.get_srcSystem()
-        # not behind the autopilot's clock, which at a speed-up or after a reboot may run ahead of ours
-        timestamp = max(int((time.time() - SIGNING_EPOCH_S) * 100_000), _signature_timestamp(heartbeat) + 1)
-        conn.mav.setup_signing_send(sysid, mavlink.MAV_COMP_ID_AUTOPILOT1, list(setup.key), timestamp)
-        conn.setup_signing(setup.key, sign_outgoing=True, initial_timestamp=timestamp)
-
-        def answered(m) -> bool:
-            return (m.get_srcSystem() == sysid and m.get_type() == "COMMAND_ACK"
-                    and m.command == mavlink.MAV_CMD_REQUEST_MESSAGE)
-
-        not_taken = ErrorKind.BAD_SIGNATURE
-        _wait(conn, "HEARTBEAT signed with the new key (SETUP_SIGNING not taken: on a link where the autopilot "
-              "requires its key, give that key with --current-key-file, or use its USB or SERIAL0)",
-              lambda m: autopilot(m) and m.get_srcSystem() == sysid, setup.timeout_s, setup.url, not_taken)
-        conn.mav.command_long_send(sysid, mavlink.MAV_COMP_ID_AUTOPILOT1, mavlink.MAV_CMD_REQUEST_MESSAGE, 0,
-                                   mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0)
-        _wait(conn, "answer signed with the new key to a signed REQUEST_MESSAGE", answered, setup.timeout_s,
-              setup.url, not_taken)
-        return sysid
+        return give_key(conn, setup)
     finally:
         conn.close()
+
+
+def give_key(conn, setup: SigningSetup) -> int:
+    """Send SETUP_SIGNING over the open link ``conn`` and check it took; the autopilot's system
+    id. ``conn`` signs with the new key afterwards. AutopilotError NO_LINK if no autopilot is
+    heard, BAD_SIGNATURE if it does not answer signed with the new key."""
+    if setup.current_key is not None:  # read whatever comes: nothing is trusted before the check
+        conn.setup_signing(setup.current_key, sign_outgoing=True, allow_unsigned_callback=lambda *_: True)
+
+    def autopilot(m) -> bool:
+        return (m.get_type() == "HEARTBEAT" and m.get_srcComponent() == mavlink.MAV_COMP_ID_AUTOPILOT1
+                and setup.system_id in (None, m.get_srcSystem()))
+
+    heartbeat = _wait(conn, "autopilot HEARTBEAT", autopilot, setup.timeout_s, setup.url, ErrorKind.NO_LINK)
+    sysid = heartbeat.get_srcSystem()
+    # not behind the autopilot's clock, which at a speed-up or after a reboot may run ahead of ours
+    timestamp = max(int((time.time() - SIGNING_EPOCH_S) * 100_000), _signature_timestamp(heartbeat) + 1)
+    conn.mav.setup_signing_send(sysid, mavlink.MAV_COMP_ID_AUTOPILOT1, list(setup.key), timestamp)
+    conn.setup_signing(setup.key, sign_outgoing=True, initial_timestamp=timestamp)
+
+    def answered(m) -> bool:
+        return (m.get_srcSystem() == sysid and m.get_type() == "COMMAND_ACK"
+                and m.command == mavlink.MAV_CMD_REQUEST_MESSAGE)
+
+    not_taken = ErrorKind.BAD_SIGNATURE
+    _wait(conn, "HEARTBEAT signed with the new key (SETUP_SIGNING not taken: on a link where the autopilot "
+          "requires its key, give that key with --current-key-file, or use its USB or SERIAL0)",
+          lambda m: autopilot(m) and m.get_srcSystem() == sysid, setup.timeout_s, setup.url, not_taken)
+    conn.mav.command_long_send(sysid, mavlink.MAV_COMP_ID_AUTOPILOT1, mavlink.MAV_CMD_REQUEST_MESSAGE, 0,
+                               mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0)
+    _wait(conn, "answer signed with the new key to a signed REQUEST_MESSAGE", answered, setup.timeout_s,
+          setup.url, not_taken)
+    return sysid
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,11 +1,11 @@
 """Several agents in one process, in simulation (``swarm-sim run --agents-per-process K``).
 
     python -m sim_bridge.agents.agent_host --config C --agent VID=MAVLINK_URL [--agent ...] --zenoh FILE \\
-        [--peer-keys DIR --peer-roster R] [--mission-start T] [--stats-dir D] [--loss P ...]
+        [--peer-keys DIR --peer-roster R] [--mavlink-keys DIR] [--mission-start T] [--stats-dir D] [--loss P ...]
 
 Each agent keeps everything the one-agent daemon has: its MAVLink link to its own SITL endpoint,
-its neighbour table, its peer link (publisher, subscribers, liveliness token, inbox, counters,
-signing key), its simulated radio, its failsafes and reconnections, its statistics file
+its MAVLink signing key, its neighbour table, its peer link (publisher, subscribers, liveliness
+token, inbox, counters, signing key), its simulated radio, its failsafes and reconnections, its statistics file
 (``DIR/agent-<id>.json``) and its log lines (``vehicle <id>: ...``). What they share is the
 process: one Zenoh session, opened here, through which they hear each other as they hear any
 other agent (``PeerLink(session=...)``); the outcomes of signature checks (``CheckedSignatures``:
@@ -68,6 +68,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="one agent: its vehicle id (also its autopilot's system id) and its autopilot (repeatable)")
     p.add_argument("--zenoh", required=True, help="settings of the process's one Zenoh session")
     p.add_argument("--peer-keys", help="directory of the agents' secret peer-state keys (vehicle-<id>.key)")
+    p.add_argument("--mavlink-keys", help="directory of the agents' MAVLink 2 signing keys (mavlink-<id>.key, "
+                                          "mode 0600); overrides [agent] signing_key_file")
     add_swarm_arguments(p)
     p.add_argument("--stats-dir", help="write each agent's loop statistics here on exit (agent-<id>.json)")
     p.add_argument("--log-level", default="INFO")
@@ -90,7 +92,9 @@ class Slot:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     use_log_level(args.log_level)
+    from sim_bridge.swarm.mavlink_keys import key_path
     from swarm_agent.config.scenario import load_scenario
+    from swarm_agent.config.signing_key import read_key_file
     from swarm_agent.config.zenoh_settings import load_zenoh_settings
     from swarm_agent.security.peer_auth import CheckedSignatures, peer_auth_for
 
@@ -100,6 +104,8 @@ def main(argv: list[str] | None = None) -> int:
             raise ConfigError([f"--agent: each vehicle once, got {ids}"])
         scenario = load_scenario(args.config, args.set)
         settings, key = agent_settings(scenario, args.mission_start, None)
+        keys = ({vid: read_key_file(key_path(Path(args.mavlink_keys), vid), "--mavlink-keys") for vid in ids}
+                if args.mavlink_keys else dict.fromkeys(ids, key))
         check_agents(scenario, settings, ids)
         zenoh_settings = load_zenoh_settings(args.zenoh)
         security = security_settings(scenario)
@@ -114,9 +120,9 @@ def main(argv: list[str] | None = None) -> int:
     if security.peer_auth == "off":
         log.warning("vehicles %s: security.peer_auth is off: peer states are neither signed nor checked", ids)
     stats_dir = Path(args.stats_dir) if args.stats_dir else None
-    plans = tuple(AgentPlan(vid, url, vid, *auth[vid], stats_dir / f"agent-{vid}.json" if stats_dir else None)
-                  for vid, url in args.agent)
-    process = AgentProcess(scenario, settings, key, plans, zenoh_settings, f"vehicles {ids}", shared_session=True)
+    plans = tuple(AgentPlan(vid, url, vid, *auth[vid], stats_dir / f"agent-{vid}.json" if stats_dir else None,
+                            keys[vid]) for vid, url in args.agent)
+    process = AgentProcess(scenario, settings, plans, zenoh_settings, f"vehicles {ids}", shared_session=True)
     return fly_agents(process, stop, fly, lambda vid: radio_for(scenario, vid, args), log)
 
 

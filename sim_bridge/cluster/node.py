@@ -3,7 +3,8 @@ its aircraft (sim_bridge/cluster/run.py is the launcher's side; docs/cluster.md)
 
 On its worker the task
 
-1. writes the scenario, missions and its aircraft's keys in a private directory of its own;
+1. writes the scenario, missions and its aircraft's keys (peer-state and MAVLink) in a private
+   directory of its own;
 2. starts ``swarm-router`` on the worker's address (node 0's first; every other router connects
    to it, so that the clients of any router hear those of all) and reports the endpoint;
 3. waits for the run's epoch from the launcher, then starts its SITLs and their agents, Zenoh
@@ -30,6 +31,7 @@ from sim_bridge.swarm.agent_command import (agent_command, agent_groups, agent_h
                                       agents_session_name)
 from sim_bridge.swarm.options import swarm_sections
 from sim_bridge.swarm.processes import ROUTER_START_S, ProcessFailed, Supervisor
+from sim_bridge.swarm.mavlink_keys import SITL_KEY_STORE
 from sim_bridge.swarm.sitl_command import sitl_command, sitl_groups, sitl_name
 from swarm_agent.config.scenario import load_scenario
 from swarm_agent.config.zenoh_settings import ZenohSettings, write_zenoh_settings
@@ -147,9 +149,11 @@ def _start_aircraft(supervisor: Supervisor, plan: NodePlan, base: Path, router: 
     truth_file = logs / f"zenoh-sitl-node{plan.index}.toml"
     write_zenoh_settings(truth_file, client)
     endpoints: dict[int, str] = {}
+    mavlink_keys = base / "mavlink" if plan.mavlink_signing else None
     for vids in sitl_groups(scenario, plan.aircraft_per_sitl, plan.vehicle_ids):
         cmd = sitl_command(scenario, vids, sections.agent, sections.sitl, speedup=plan.speedup, epoch_unix_s=epoch,
                            observer_endpoint=None, zenoh_file=str(truth_file), tlog=str(logs / "sitl-{sysid}.tlog"),
+                           signing_key_store=str(mavlink_keys / SITL_KEY_STORE) if mavlink_keys else None,
                            python=sys.executable)
         child = supervisor.spawn(sitl_name(vids), cmd)
         ready = launch.read_ready_lines(child.lines, child.proc, len(vids))
@@ -164,10 +168,11 @@ def _start_aircraft(supervisor: Supervisor, plan: NodePlan, base: Path, router: 
         write_zenoh_settings(zenoh_file, client)
         config = base / SCENARIO_FILE
         if k == 1:
-            cmd = agent_command(sys.executable, config, group[0], endpoints[group[0]], zenoh_file, epoch, logs, keys)
+            cmd = agent_command(sys.executable, config, group[0], endpoints[group[0]], zenoh_file, epoch, logs, keys,
+                                mavlink_keys)
         else:
             cmd = agent_host_command(sys.executable, config, {vid: endpoints[vid] for vid in group}, zenoh_file,
-                                     epoch, logs, keys)
+                                     epoch, logs, keys, mavlink_keys)
         supervisor.spawn(agent_process_name(group, k), cmd + list(plan.agent_args))
     return endpoints
 

@@ -32,6 +32,7 @@ class NodePlan:
     agents_per_process: int = 1
     speedup: float = 1.0
     authenticated: bool = False  # the run signs peer states: keys/ holds this node's keys and the roster
+    mavlink_signing: bool = False  # the run signs MAVLink: mavlink/ holds this node's aircraft's keys
     agent_args: tuple[str, ...] = ()  # radio options every agent process is given
     start_timeout_s: float = 60.0  # wall seconds for the router, the epoch and the SITLs
     launcher_silence_s: float = 30.0  # wall seconds without the launcher's heartbeat before the node stops

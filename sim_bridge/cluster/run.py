@@ -25,6 +25,7 @@ from sim_bridge.cluster.node import Channels, fly_node
 from sim_bridge.cluster.plan import NodePlan, place, portable_scenario
 from sim_bridge.swarm.agent_command import agent_options
 from sim_bridge.swarm.launcher import SwarmRun
+from sim_bridge.swarm.mavlink_keys import KEY_FILE, generate_mavlink_keys, key_path
 from sim_bridge.swarm.observer import SwarmObserver
 from sim_bridge.swarm.processes import ProcessFailed
 from swarm_agent.config.errors import ConfigError, Violation
@@ -96,6 +97,9 @@ class ClusterRun(SwarmRun):
             self._keys_dir = self._socket_dir / "keys"
             roster = generate_keys(ids, self._keys_dir)
             verifier = PeerVerifier(roster, self.swarm_id, self.security.window_s, self.security.max_verifications_per_peer)
+        if self.options.mavlink_signing:  # each aircraft's MAVLink key, too, only to its node
+            self._mavlink_keys_dir = self._socket_dir / "mavlink"
+            self._passphrases = generate_mavlink_keys(ids, self._mavlink_keys_dir)
         self._client = self._connect()
         self._workers = self._choose_workers()
         scenario_toml, files = portable_scenario(self.config_path, self.overrides)
@@ -159,11 +163,17 @@ class ClusterRun(SwarmRun):
                 name = f"keys/vehicle-{vid}.key"
                 node_files[name] = (self._keys_dir / f"vehicle-{vid}.key").read_bytes()
                 secret.append(name)
+        if self._mavlink_keys_dir is not None:
+            for vid in vids:
+                name = f"mavlink/{KEY_FILE.format(vid)}"
+                node_files[name] = key_path(self._mavlink_keys_dir, vid).read_bytes()
+                secret.append(name)
         o = self.options
         return NodePlan(index=k, run_key=self.run_key, vehicle_ids=vids, scenario_toml=scenario_toml, files=node_files,
                         secret_files=tuple(secret), aircraft_per_sitl=o.aircraft_per_sitl,
                         agents_per_process=o.agents_per_process, speedup=o.speedup,
-                        authenticated=self._keys_dir is not None, agent_args=tuple(agent_options(o, ())),
+                        authenticated=self._keys_dir is not None, mavlink_signing=self._mavlink_keys_dir is not None,
+                        agent_args=tuple(agent_options(o, ())),
                         start_timeout_s=o.ready_timeout_s)
 
     def _await(self, kind: str) -> list[dict]:

@@ -44,8 +44,10 @@ from sim_bridge.firmware.process import (
 )
 from sim_bridge.firmware.truth import TruthReader, TruthStamper
 from sim_bridge.sitl.truth import TruthState
+from swarm_agent.autopilots.base import AutopilotError
 from swarm_agent.config.scenario import Scenario
 from swarm_agent.core.frames import enu_to_geodetic, phi_to_heading_cw_from_north
+from swarm_agent.signing_setup import SigningSetup, give_key
 
 VERSION_WAIT_S = 5.0  # wall seconds for AUTOPILOT_VERSION
 GCS_HEARTBEAT_HZ = 2.0  # of flight: well inside FS_LONG_TIMEOUT's 5 s
@@ -192,6 +194,17 @@ class FirmwareFleet:
         if errors:
             vid = min(errors)
             raise FleetBringUpFailed(vid, errors[vid])
+
+    def sign(self, keys: dict[int, bytes]) -> None:
+        """Each aircraft's firmware given its MAVLink signing key by SETUP_SIGNING on SERIAL0, the
+        launcher's link, checked taken (``signing_setup.give_key``): from then on the firmware
+        takes only commands signed with it on its other ports (the agent's, an operator's), and
+        signs all it sends. SERIAL0 stays open to unsigned input, as ArduPilot keeps channel 0."""
+        for a in self.aircraft.values():
+            try:
+                give_key(a.conn, SigningSetup(url=a.sitl.url, key=keys[a.vehicle_id], system_id=a.vehicle_id))
+            except AutopilotError as exc:
+                raise FleetBringUpFailed(a.vehicle_id, exc) from None
 
     def guided_swarm_time_s(self) -> float:
         """The swarm time (UTC) by which every aircraft was in GUIDED at the end of its bring-up."""

@@ -50,6 +50,7 @@ class Vehicle:
             self.enc.signing.secret_key = signing.key
             self.enc.signing.sign_outgoing = True
             self.enc.signing.link_id = signing.link_id
+            log.info("sysid %d: MAVLink 2 signing on: unsigned input refused but RADIO_STATUS", self.sysid)
         self.tlog = Tlog(config.tlog_path) if config.tlog_path else None
         self.streams = streams.StreamScheduler(streams.phase_for_sysid(self.sysid))
         self.params = vehicle_params(config, speedup, self.stats, clock)

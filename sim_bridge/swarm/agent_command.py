@@ -10,6 +10,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from sim_bridge.swarm.faults import radio_outages
+from sim_bridge.swarm.mavlink_keys import key_path
 from sim_bridge.swarm.options import SwarmOptions
 from sim_bridge.swarm.sitl_command import process_name
 from swarm_agent.security.tls import vehicle_name
@@ -32,18 +33,23 @@ def agent_process_name(group: Sequence[int], per_process: int) -> str:
 
 
 def agent_command(python: str, config: Path, vid: int, mavlink_url: str, zenoh_file: Path,
-                  epoch_unix_s: float, stats_dir: Path, keys_dir: Path | None) -> list[str]:
-    """One agent daemon (``sim_bridge.agents.sim_agent``) flying ``vid`` over ``mavlink_url``."""
+                  epoch_unix_s: float, stats_dir: Path, keys_dir: Path | None,
+                  mavlink_keys_dir: Path | None = None) -> list[str]:
+    """One agent daemon (``sim_bridge.agents.sim_agent``) flying ``vid`` over ``mavlink_url``, its
+    peer-state key in ``keys_dir``, its MAVLink signing key in ``mavlink_keys_dir`` (None: none)."""
     cmd = [python, "-m", "sim_bridge.agents.sim_agent", "--config", str(config), "--vehicle", str(vid),
            "--mavlink", mavlink_url, "--zenoh", str(zenoh_file), "--mission-start", repr(epoch_unix_s),
            "--stats", str(stats_dir / f"agent-{vid}.json")]
     if keys_dir is not None:
         cmd += ["--peer-key", str(keys_dir / f"vehicle-{vid}.key"), "--peer-roster", str(keys_dir / "roster.toml")]
+    if mavlink_keys_dir is not None:
+        cmd += ["--signing-key-file", str(key_path(mavlink_keys_dir, vid))]
     return cmd
 
 
 def agent_host_command(python: str, config: Path, endpoints: dict[int, str], zenoh_file: Path,
-                       epoch_unix_s: float, stats_dir: Path, keys_dir: Path | None) -> list[str]:
+                       epoch_unix_s: float, stats_dir: Path, keys_dir: Path | None,
+                       mavlink_keys_dir: Path | None = None) -> list[str]:
     """One process for the agents of ``endpoints``' vehicles: one Zenoh session, one thread
     (sim_bridge/agents/agent_host.py)."""
     cmd = [python, "-m", "sim_bridge.agents.agent_host", "--config", str(config),
@@ -51,6 +57,8 @@ def agent_host_command(python: str, config: Path, endpoints: dict[int, str], zen
            "--zenoh", str(zenoh_file), "--mission-start", repr(epoch_unix_s), "--stats-dir", str(stats_dir)]
     if keys_dir is not None:
         cmd += ["--peer-keys", str(keys_dir), "--peer-roster", str(keys_dir / "roster.toml")]
+    if mavlink_keys_dir is not None:
+        cmd += ["--mavlink-keys", str(mavlink_keys_dir)]
     return cmd
 
 

@@ -37,6 +37,7 @@ from sim_bridge.swarm.agent_command import (agent_command, agent_groups, agent_h
                                       agent_process_name, agents_session_name)
 from sim_bridge.swarm.attachment import write_attachment
 from sim_bridge.swarm.faults import FaultInjector, clock_skews
+from sim_bridge.swarm.mavlink_keys import SITL_KEY_STORE, generate_mavlink_keys, key_from_passphrase
 from sim_bridge.swarm.observer import SwarmObserver
 from sim_bridge.swarm.options import SwarmOptions, swarm_sections
 from sim_bridge.swarm.processes import ROUTER_START_S, Child, ProcessFailed, Supervisor
@@ -77,7 +78,9 @@ class SwarmRun:
 
     1. with ``[security] peer_auth`` on (or a ``tls/`` router) a key per aircraft made for the
        run, and for ``tls/`` the router's certificates, in a private temporary directory that
-       also holds the local mesh's Unix-domain sockets;
+       also holds the local mesh's Unix-domain sockets; and (unless ``mavlink_signing`` is off) a
+       MAVLink signing key per aircraft there too (``mavlink_keys``), which its SITL requires
+       from the start and its agent signs with;
     2. with ``--zenoh-router``, ``swarm-router``, waited for until it listens;
     3. the observer's session (``SwarmObserver``: truth, states, liveliness; with peer_auth on
        it records only states that verify), listening for the local mesh (``_sessions``) or a
@@ -86,8 +89,9 @@ class SwarmRun:
        speed with ``--aircraft-per-sitl``), all given one start epoch ``lead_s`` of wall time
        ahead and each waited for until it prints a ready line per aircraft
        (``sim_bridge/sitl/launch.py``); or the real firmware (``FirmwareFleet``), one process per
-       aircraft brought up to GUIDED in the air, the epoch then ``lead_s`` after the last got
-       there, its ground truth (SIM_STATE) fed to the observer;
+       aircraft brought up to GUIDED in the air and given its key by SETUP_SIGNING on SERIAL0
+       (``FirmwareFleet.sign``), the epoch then ``lead_s`` after the last got there, its ground
+       truth (SIM_STATE) fed to the observer;
     5. the agents, with the epoch as their mission start: one ``sim_bridge.agents.sim_agent`` per
        aircraft, or one ``sim_bridge.agents.agent_host`` per K (``--agents-per-process``);
     6. ``logs/view.json``, what a viewer needs to attach (``write_attachment``).
@@ -136,6 +140,8 @@ class SwarmRun:
         self._wall_at_epoch: float | None = None
         self._socket_dir: Path | None = None
         self._keys_dir: Path | None = None  # this run's peer-state keys, in the private directory
+        self._mavlink_keys_dir: Path | None = None  # this run's MAVLink signing keys, there too
+        self._passphrases: dict[int, str] = {}  # vehicle id -> its MAVLink key's passphrase
         self._router: Child | None = None
         self._router_cmd: list[str] = []
         self._sitl_of: dict[int, Child] = {}  # vehicle id -> the SITL process flying it
@@ -177,6 +183,9 @@ class SwarmRun:
         if self.security.authenticated or tls:  # a fresh key per aircraft for every run
             self._keys_dir = self._socket_dir / "keys"
             roster = generate_keys(ids, self._keys_dir)
+        if self.options.mavlink_signing:
+            self._mavlink_keys_dir = self._socket_dir / "mavlink"
+            self._passphrases = generate_mavlink_keys(ids, self._mavlink_keys_dir)
         if tls:
             host = router.split("/", 1)[1].rsplit(":", 1)[0].strip("[]")
             generate_tls(self._keys_dir, [*(vehicle_name(i) for i in ids), *READERS, TRUTH_WRITER],
@@ -269,6 +278,15 @@ class SwarmRun:
         if not child.wait_line(ROUTER_READY, ROUTER_START_S):
             raise ProcessFailed(f"the router did not start listening on {self.options.zenoh_router}:\n{child.tail()}")
 
+    def ground_station_passphrase(self, vid: int) -> str | None:
+        """The passphrase of vehicle ``vid``'s MAVLink signing key, for a ground station
+        (MAVProxy's ``signing key PASSPHRASE``); None when the run does not sign."""
+        return self._passphrases.get(vid)
+
+    @property
+    def mavlink_signing(self) -> bool:
+        return bool(self._passphrases)
+
     def ground_station_url(self, vid: int) -> str:
         """Where an operator's ground station connects to vehicle ``vid``'s autopilot: the
         firmware's SERIAL2, our SITL's one endpoint (it takes any number of clients)."""
@@ -291,6 +309,7 @@ class SwarmRun:
                            speedup=self.options.speedup, epoch_unix_s=self.epoch_unix_s,
                            observer_endpoint=None, zenoh_file=str(truth_file),
                            tlog=str(self.out_logs / "sitl-{sysid}.tlog"), traffic_file=self._traffic_file(),
+                           signing_key_store=str(self._mavlink_keys_dir / SITL_KEY_STORE) if self._mavlink_keys_dir else None,
                            python=self.options.python,
                            extra=clock_skews(list(self.options.faults), vids))
         child = self.processes.spawn(sitl_name(vids), cmd)
@@ -312,6 +331,8 @@ class SwarmRun:
                                    wind=(self.sitl_settings.wind_speed_m_s, self.sitl_settings.wind_from_deg,
                                          self.sitl_settings.wind_turbulence_m_s))
         self.fleet.start()
+        if self._mavlink_keys_dir is not None:
+            self.fleet.sign({vid: key_from_passphrase(p) for vid, p in self._passphrases.items()})
         self.epoch_unix_s = self.fleet.guided_swarm_time_s() + o.lead_s * o.speedup
         self._wall_at_epoch = time.time() + o.lead_s
         self.fleet.start_truth(self.observer.add_truth, self.epoch_unix_s, self.sitl_settings.truth_rate_hz)
@@ -319,12 +340,12 @@ class SwarmRun:
 
     def _start_agent(self, vid: int, mavlink_url: str, zenoh_file: Path) -> None:
         cmd = agent_command(self.options.python, self.config_path, vid, mavlink_url, zenoh_file,
-                            self.epoch_unix_s, self.out_logs, self._keys_dir)
+                            self.epoch_unix_s, self.out_logs, self._keys_dir, self._mavlink_keys_dir)
         self.processes.spawn(agent_process_name([vid], 1), cmd + agent_options(self.options, self.overrides))
 
     def _start_agent_host(self, vids: list[int], endpoints: dict[int, str], zenoh_file: Path) -> None:
         cmd = agent_host_command(self.options.python, self.config_path, {vid: endpoints[vid] for vid in vids},
-                                 zenoh_file, self.epoch_unix_s, self.out_logs, self._keys_dir)
+                                 zenoh_file, self.epoch_unix_s, self.out_logs, self._keys_dir, self._mavlink_keys_dir)
         self.processes.spawn(agent_process_name(vids, len(vids)), cmd + agent_options(self.options, self.overrides))
 
     # --- run ---------------------------------------------------------------------------
@@ -500,5 +521,6 @@ class SwarmRun:
         return recorder.finish(
             wall_time_s=self.wall_time_s,
             extra={"speedup": self.options.speedup, "processes": self.process_count(),
+                   "mavlink_signing": self.mavlink_signing,
                    "observer_dropped": dict(self.observer.dropped), "autopilot": self.autopilot_description()},
         )

@@ -2,7 +2,8 @@
 firmware and on our SITL (docs/mavlink.md, "Operator handoff"): MAVProxy's ``guided`` go-to to
 an aircraft its agent commands is never overridden: the agent sees its target point moved,
 stops commanding and says so, the aircraft flies to the operator's point, and the agent waits
-until MAVProxy hands GUIDED back with DO_GUIDED_MASTER."""
+until MAVProxy hands GUIDED back with DO_GUIDED_MASTER. MAVProxy signs with the aircraft's key,
+as an operator's ground station must once the run has keyed the autopilot."""
 
 from __future__ import annotations
 
@@ -48,6 +49,8 @@ def test_mavproxys_go_to_is_never_overridden_and_the_agent_commands_again_only_w
         mp = MavProxy(int(run.ground_station_url(1).rsplit(":", 1)[1]), tmp_path, extra=("--streamrate=-1",))
         try:
             mp.expect(r"Detected vehicle 1:1")
+            mp.send("module load signing")  # the run signs every autopilot's links: the operator's too
+            mp.send(f"signing key {run.ground_station_passphrase(1)}")
             run.fly(until_s=30.0)
             assert not _not_commanding(run)
             here = run.observer.latest_truth(1)
