@@ -10,18 +10,22 @@ Since Zenoh 1.9 routers do not relay between peers, so agents on other hosts con
 With ``--credentials`` (a directory made by ``swarm-keys generate --tls``) the router takes only
 clients with a certificate of the swarm's authority (mutual TLS), and its access control lets
 each vehicle of the roster there publish only under its own keys (docs/security.md, "The
-router"); a revoked vehicle gets no permission at all.
+router"); a revoked vehicle gets no permission at all. The roster is watched while the router
+runs: a vehicle revoked there loses its sessions and permissions within ``--roster-check-period``
+and the clients' reconnection. SIGHUP re-reads roster and certificates at once.
 """
 
 from __future__ import annotations
 
 import argparse
+import logging
 import signal
 import sys
 import threading
 from pathlib import Path
 
-from swarm_agent.transport.zenoh_router import READY_LINE, router_config
+from swarm_agent.transport.zenoh_router import READY_LINE, ROSTER_CHECK_PERIOD_S, SwarmRouter
+
 
 def main(argv: list[str] | None = None) -> int:
     import zenoh
@@ -36,29 +40,37 @@ def main(argv: list[str] | None = None) -> int:
                    help="another router's endpoint: the two route between their clients (repeatable)")
     p.add_argument("--credentials", type=Path, help="TLS certificates and roster (swarm-keys generate --tls)")
     p.add_argument("--swarm", help="with --credentials: the swarm id its access control is for")
+    p.add_argument("--roster-check-period", type=float, default=ROSTER_CHECK_PERIOD_S, metavar="S",
+                   help=f"with --credentials: wall seconds between looks at the roster (default {ROSTER_CHECK_PERIOD_S:g})")
     args = p.parse_args(argv)
     listen = args.listen or ["tcp/0.0.0.0:7447"]
     if args.credentials is not None and not valid_swarm_id(args.swarm):
         print("error: --credentials needs --swarm: the swarm id (letters, digits, '_', '.', '-')", file=sys.stderr)
         return EXIT_CONFIG
     zenoh.init_log_from_env_or("error")
+    logging.basicConfig(level="INFO", format="%(asctime)s %(name)s %(levelname)s %(message)s")
     try:
-        conf = router_config(listen, args.credentials, args.swarm, args.connect)
+        router = SwarmRouter(listen, args.credentials, args.swarm, args.connect, args.roster_check_period)
+        router.open()
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_CONFIG
-    stop = threading.Event()
+    stop, reload = threading.Event(), threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
-    session = zenoh.open(conf)
+    signal.signal(signal.SIGHUP, lambda *_: reload.set())
     try:
         print(f"{READY_LINE} on {', '.join(listen)}", flush=True)
         # with a timeout: a signal that lands on one of Zenoh's threads only sets a flag, which
         # the main thread must come back to the interpreter to act on
-        while not stop.wait(0.2):
-            pass
+        while not stop.wait(0.05):
+            if reload.is_set():
+                reload.clear()
+                router.reload()
+            else:
+                router.poll()
     finally:
-        session.close()
+        router.close()
     return 0
 
 

@@ -43,6 +43,13 @@ _RESERVED_KEYS = (
 )
 
 
+# A client's retries once its router drops it: the first after 100 ms, since a router that
+# re-admits every session under a new access control is back within milliseconds
+# (swarm_agent/transport/zenoh_router.py), then backing off to a second while it stays away.
+# Zenoh's default waits a whole second first. ``extra_json5["connect/retry"]`` replaces it.
+CLIENT_RETRY = {"period_init_ms": 100, "period_max_ms": 1000, "period_increase_factor": 2.0}
+
+
 class ZenohSettingsError(ValueError):
     """Invalid Zenoh settings; ``field`` names the offending field."""
 
@@ -115,7 +122,8 @@ class ZenohSettings:
 
 
 def build_zenoh_config(settings: ZenohSettings) -> zenoh.Config:
-    """A fresh ``zenoh.Config`` for these settings (multicast scouting off, delay 0)."""
+    """A fresh ``zenoh.Config`` for these settings (multicast scouting off, delay 0; a client
+    retrying its router as ``CLIENT_RETRY`` says unless ``extra_json5`` says otherwise)."""
     conf = zenoh.Config()
     conf.insert_json5("mode", json.dumps(settings.mode))
     conf.insert_json5("listen/endpoints", json.dumps(list(settings.listen)))
@@ -123,6 +131,8 @@ def build_zenoh_config(settings: ZenohSettings) -> zenoh.Config:
     conf.insert_json5("scouting/multicast/enabled", "false")
     conf.insert_json5("scouting/gossip/enabled", json.dumps(settings.gossip))
     conf.insert_json5("scouting/delay", "0")
+    if settings.mode == "client":
+        conf.insert_json5("connect/retry", json.dumps(CLIENT_RETRY))
     for key, value in settings.extra_json5.items():
         try:
             conf.insert_json5(key, json.dumps(value))

@@ -120,7 +120,8 @@ class RosterFile:
     """A roster file watched for changes, so that a revocation reaches agents in flight.
 
     ``current()`` looks at the file at most every ``check_period_s`` (monotonic seconds) and
-    reloads it when its modification time or size changed. A changed file that does not load is
+    reloads it when its modification time or size changed; ``force`` reloads it now, changed or
+    not (a router's SIGHUP). A changed file that does not load is
     not taken: the roster in use stays, and ``refused`` counts the attempt (a half-written file
     must neither open the swarm to every key nor close it to every peer).
     """
@@ -142,13 +143,13 @@ class RosterFile:
             return None
         return st.st_mtime_ns, st.st_size
 
-    def current(self) -> Roster:
+    def current(self, force: bool = False) -> Roster:
         now = self._clock()
-        if now < self._next_check_s:
+        if now < self._next_check_s and not force:
             return self._roster
         self._next_check_s = now + self.check_period_s
         signature = self._stat()
-        if signature == self._signature:
+        if signature == self._signature and not force:
             return self._roster
         self._signature = signature
         try:

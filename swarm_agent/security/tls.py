@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Iterable
 
 from cryptography import x509
+from cryptography.exceptions import InvalidSignature
 from cryptography.hazmat.primitives import hashes, serialization
 from cryptography.hazmat.primitives.asymmetric import ec
 from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
@@ -107,6 +108,21 @@ def router_tls(keys_dir: str | Path) -> dict[str, object]:
             "transport/link/tls/enable_mtls": True}
 
 
+def check_router_tls(keys_dir: str | Path) -> None:
+    """The router's certificate, its key and the authority's certificate read and matched;
+    ValueError or OSError naming the file that is not."""
+    d = Path(keys_dir)
+    ca = x509.load_pem_x509_certificate((d / "ca.pem").read_bytes())
+    cert = x509.load_pem_x509_certificate((d / "router.pem").read_bytes())
+    key = serialization.load_pem_private_key((d / "router.tls.key").read_bytes(), password=None)
+    if cert.public_key().public_numbers() != key.public_key().public_numbers():
+        raise ValueError(f"{d / 'router.tls.key'} is not the key of {d / 'router.pem'}")
+    try:
+        cert.verify_directly_issued_by(ca)
+    except (ValueError, TypeError, InvalidSignature):
+        raise ValueError(f"{d / 'router.pem'} is not issued by {d / 'ca.pem'}") from None
+
+
 _SUBSCRIBE = ["declare_subscriber", "declare_liveliness_subscriber", "liveliness_query"]
 _DELIVER = ["put", "delete", "liveliness_token", *_SUBSCRIBE]
 
@@ -136,4 +152,5 @@ def access_control(swarm_id: str, vehicle_ids: Iterable[int]) -> dict:
     return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects, "policies": policies}
 
 
-__all__ = ["READERS", "TRUTH_WRITER", "access_control", "client_tls", "generate_tls", "router_tls", "vehicle_name"]
+__all__ = ["READERS", "TRUTH_WRITER", "access_control", "check_router_tls", "client_tls", "generate_tls", "router_tls",
+           "vehicle_name"]

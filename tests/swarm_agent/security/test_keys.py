@@ -98,6 +98,15 @@ def test_a_revocation_written_to_the_roster_file_is_picked_up_within_the_check_p
     assert (watched.reloads, watched.refused) == (1, 0)
 
 
+def test_a_forced_look_reads_the_roster_file_at_once_changed_or_not(tmp_path):
+    roster = generate_keys([1, 2], tmp_path)
+    watched = RosterFile(tmp_path / "roster.toml", check_period_s=3600.0, clock=Clock())
+    (tmp_path / "roster.toml").write_text(Roster(roster.public_keys, frozenset({2})).to_toml() + "\n")
+    assert watched.current(force=True).verify_key(2) is None
+    assert watched.current(force=True).verify_key(2) is None
+    assert watched.reloads == 2
+
+
 def test_a_roster_file_changed_into_nonsense_is_refused_and_the_old_roster_stays(tmp_path):
     roster = generate_keys([1, 2], tmp_path)
     clock = Clock()

@@ -125,6 +125,20 @@ def test_invalid_settings_name_the_field(kwargs, field):
     assert repr(field) in str(err.value)
 
 
+def test_a_client_retries_its_router_after_100_ms_unless_told_otherwise():
+    import json
+
+    from swarm_agent.config.zenoh_settings import CLIENT_RETRY, build_zenoh_config
+
+    client = ZenohSettings(mode="client", connect=["tcp/127.0.0.1:7447"])
+    assert json.loads(build_zenoh_config(client).get_json("connect/retry"))["period_init_ms"] == 100
+    assert CLIENT_RETRY["period_max_ms"] == 1000
+    slower = ZenohSettings(mode="client", connect=["tcp/127.0.0.1:7447"],
+                           extra_json5={"connect/retry": {"period_init_ms": 2000}})
+    assert json.loads(build_zenoh_config(slower).get_json("connect/retry"))["period_init_ms"] == 2000
+    assert json.loads(build_zenoh_config(ZenohSettings()).get_json("connect/retry")) is None  # a peer: Zenoh's
+
+
 def test_settings_file_unknown_key(tmp_path):
     path = tmp_path / "z.json"
     path.write_text(json.dumps({"mode": "peer", "lisen": ["tcp/127.0.0.1:7447"]}))
