@@ -22,6 +22,7 @@ from swarm_agent.exit_codes import (
     EXIT_OK,
     EXIT_PROCESS_FAILED,
     EXIT_SEPARATION_VIOLATION,
+    EXIT_SOAK_UNHEALTHY,
     run_subcommand,
 )
 
@@ -160,6 +161,56 @@ def cmd_run(args) -> int:
         return code
     violated = metrics["separation_violations"] or metrics["aux_violations"]
     return EXIT_SEPARATION_VIOLATION if violated else EXIT_OK
+
+
+def cmd_soak(args) -> int:
+    from sim_bridge.swarm.launcher import NotReady
+    from sim_bridge.swarm.options import SwarmOptions
+    from sim_bridge.swarm.processes import ProcessFailed
+    from sim_bridge.swarm.soak import SoakSettings, fly_soak
+    from swarm_agent.config.scenario import initial_state, load_scenario
+
+    scenario = load_scenario(args.config, args.set)
+    scenario.require_file_tracks("swarm-sim soak")
+    initial_state(scenario)
+    settings = SoakSettings(hours=args.hours, faults_per_min=args.faults, seed=args.seed or 0)
+    options = SwarmOptions(out_dir=Path(args.out), speedup=args.speedup, loss=args.loss, latency_ms=args.latency,
+                           jitter_ms=args.jitter, seed=args.seed, ready_timeout_s=args.ready_timeout,
+                           progress=not args.no_progress, aircraft_per_sitl=args.aircraft_per_sitl,
+                           zenoh_router=_router_endpoint(args.zenoh_router))
+    try:
+        report, metrics = fly_soak(Path(args.config), scenario, options, settings, args.set, plots=not args.no_plots)
+    except (NotReady, ProcessFailed) as exc:
+        print(f"error: {exc}\n(process logs in {Path(args.out) / 'logs'})", file=sys.stderr)
+        return EXIT_NOT_READY if isinstance(exc, NotReady) else EXIT_PROCESS_FAILED
+    except KeyboardInterrupt:
+        print("interrupted: every process stopped", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    print(_soak_summary(report, Path(args.out)))
+    if report["separation"]["separation_violations"]:  # auxiliaries may meet while faults cut links: reported only
+        return EXIT_SEPARATION_VIOLATION
+    return EXIT_SOAK_UNHEALTHY if report["grew"] or report["recovery_s"]["unrecovered"] else EXIT_OK
+
+
+def _soak_summary(r: dict, out: Path) -> str:
+    rec, sep, dl = r["recovery_s"], r["separation"], r["deadlines"]
+    kinds = ", ".join(f"{n} {k}" for k, n in r["faults"]["by_kind"].items()) or "none"
+
+    def seconds(x):
+        return "n/a" if x is None else f"{x:.1f} s"
+
+    lines = [
+        f"soak: {r['simulated_s']:.0f} s simulated, {r['aircraft_hours']:.2f} aircraft-hours, "
+        f"{r['faults']['applied']} faults ({kinds})",
+        f"  recovery p50 {seconds(rec['p50'])}, p95 {seconds(rec['p95'])}, max {seconds(rec['max'])}; "
+        f"never recovered: {', '.join(rec['unrecovered']) or 'none'}",
+        f"  min vehicle distance {sep['min_vehicle_distance_m']:.2f} m, violations {sep['separation_violations']} / "
+        f"{sep['aux_violations']}; deadlines missed {dl['missed']} of {dl['ticks']} ticks",
+        f"  processes judged {sum(p['judged'] for p in r['processes'])} of {len(r['processes'])}, grew: "
+        f"{', '.join(r['grew']) or 'none'}",
+        f"  written to {out}/ (soak.json, faults.json, metrics.json)",
+    ]
+    return "\n".join(lines)
 
 
 def _intruders_judged(scenario) -> dict:
@@ -359,6 +410,22 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--view", action="store_true", help="serve a live page of the swarm (docs/view.md)")
     add_server_arguments(run, prefix="view-")
     run.set_defaults(func=cmd_run)
+
+    soak = sub.add_parser("soak", help="a long swarm run under random faults: separation, recoveries, leaks")
+    soak.add_argument("config", help="a scenario whose tracks keep the swarm meeting, e.g. config/loop8.toml")
+    soak.add_argument("--out", required=True)
+    soak.add_argument("--hours", type=float, required=True, help="simulated hours")
+    soak.add_argument("--faults", type=float, default=2.0, metavar="RATE",
+                      help="faults a simulated minute on average (default 2: one every 30 s)")
+    soak.add_argument("--speedup", type=float, default=1.0, help="simulated seconds per wall second")
+    soak.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    add_radio_overrides(soak)  # its --seed also draws the fault schedule (default 0)
+    soak.add_argument("--ready-timeout", type=float, default=60.0, help="wall seconds to get every aircraft ready")
+    soak.add_argument("--aircraft-per-sitl", type=_positive_int, default=1, metavar="K")
+    soak.add_argument("--zenoh-router", metavar="ENDPOINT", help="as run's: with it, router restarts are drawn too")
+    soak.add_argument("--no-progress", action="store_true")
+    soak.add_argument("--no-plots", action="store_true")
+    soak.set_defaults(func=cmd_soak)
 
     add_view_parser(sub)
 

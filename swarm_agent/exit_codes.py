@@ -13,6 +13,7 @@ EXIT_SEPARATION_VIOLATION = 3  # swarm-sim: a pair came closer than r, or auxili
 EXIT_AUTOPILOT = 4  # swarm-agent: the autopilot refused a start-up command or never answered
 EXIT_PROCESS_FAILED = 4  # swarm-sim: a SITL or agent process died (multi-process runs)
 EXIT_NOT_READY = 5  # swarm-sim: the swarm was not ready in time (multi-process runs)
+EXIT_SOAK_UNHEALTHY = 6  # swarm-sim soak: separation held, but a process grew or a fault was never recovered from
 EXIT_INTERRUPTED = 130  # stopped by Ctrl-C / SIGINT (the shell convention, 128 + 2)
 
 

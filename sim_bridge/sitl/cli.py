@@ -171,7 +171,9 @@ def vehicle_configs(args) -> list[VehicleConfig]:
     if args.ground_start and (args.armed or args.start):
         raise SystemExit("--ground-start begins disarmed at home: not with --armed or --start")
     first_sysid = args.sysid[0] if args.sysid else args.instance + 1
-    skews = {int(sysid): (start, end, skew) for sysid, start, end, skew in args.clock_skew}
+    skews: dict[int, list[tuple[float, float, float]]] = {}
+    for sysid, start, end, skew in args.clock_skew:
+        skews.setdefault(int(sysid), []).append((start, end, skew))
     traffic = read_traffic_file(args.traffic) if args.traffic else ()
     configs = []
     for k in range(args.count):
@@ -193,7 +195,7 @@ def vehicle_configs(args) -> list[VehicleConfig]:
             ground_start=args.ground_start,
             endpoint=args.endpoint[k] if k < len(args.endpoint) else default_endpoint(args.instance + k),
             signing_key=stored_key or key, signing_key_store=store, tlog_path=_tlog_path(args.tlog, sysid, args.count),
-            clock_skew=skews.get(sysid), traffic=traffic))
+            clock_skews=tuple(skews.get(sysid, ())), traffic=traffic))
     return configs
 
 

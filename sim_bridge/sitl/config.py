@@ -43,14 +43,13 @@ class VehicleConfig:
     signing_key: bytes | None = None
     signing_key_store: str | None = None  # where SETUP_SIGNING's key is kept across restarts (the firmware's storage)
     tlog_path: str | None = None
-    # (from, to, skew): simulated seconds between which the clock it reports (SYSTEM_TIME, GPS)
-    # runs skew seconds off; a GPS time fault
-    clock_skew: tuple[float, float, float] | None = None
+    # (from, to, skew) each: simulated seconds between which the clock it reports (SYSTEM_TIME,
+    # GPS) runs skew seconds off; GPS time faults
+    clock_skews: tuple[tuple[float, float, float], ...] = ()
     traffic: tuple[IntruderSpec, ...] = ()  # aircraft outside the swarm, on the ADS-B list (adsb)
 
     def utc_skew_s(self, t_s: float) -> float:
-        skew = self.clock_skew
-        return skew[2] if skew is not None and skew[0] <= t_s < skew[1] else 0.0
+        return sum(skew for start, end, skew in self.clock_skews if start <= t_s < end)
 
     @property
     def frame_origin(self) -> GeoOrigin:

@@ -3,6 +3,7 @@
 A spec is ``kind:target@time[+duration]``, times in simulated seconds from the run's epoch:
 
     kill:agent-3@20          SIGKILL vehicle 3's agent; its aircraft flies on, uncommanded
+    kill:agent-3@20+10       the same, and a new agent started for it 10 s later (it rejoins)
     kill:sitl-3@20           SIGKILL the SITL process flying vehicle 3 (and any aircraft it shares)
     freeze:agent-3@20+10     SIGSTOP the agent, SIGCONT it 10 s later
     freeze:sitl-3@20+2       the same for the SITL flying vehicle 3
@@ -100,8 +101,9 @@ def parse_fault(spec: str, vehicle_ids) -> Fault:
         problems.append(Violation("fault_value", f"{where}: skew, and only skew, takes =SECONDS (not 0)"))
     if kind in NEEDS_DURATION and not duration:
         problems.append(Violation("fault_duration", f"{where}: {kind} needs +duration > 0"))
-    elif kind not in NEEDS_DURATION and duration is not None:
-        problems.append(Violation("fault_duration", f"{where}: {kind} takes no duration"))
+    elif kind not in NEEDS_DURATION and duration is not None and (kind, target) != ("kill", "agent"):
+        problems.append(Violation("fault_duration", f"{where}: {kind} takes no duration (kill:agent-<id> takes "
+                                                    "one: the agent restarted after it)"))
     if problems:
         raise ConfigError(problems, "swarm run")
     return Fault(kind, target, vid, at, duration, value)
@@ -158,12 +160,12 @@ class FaultInjector:
                 self._end(f)
                 self.ended[f] = sim_s
             since = self.ended.get(f, self.applied.get(f) if f.kind == "restart" else None)
-            if since is not None and f not in self.recovered and self._whole(since):
+            if since is not None and f not in self.recovered and self._whole(since, f):
                 self.recovered[f] = sim_s
 
     def _child(self, f: Fault):
         if f.target == "agent":
-            return self.run.child(f"agent-{f.vehicle_id}")
+            return self.run.agent_child(f.vehicle_id)
         if f.target == "sitl":
             return self.run.sitl_child(f.vehicle_id)
         return self.run.router_child()
@@ -183,21 +185,32 @@ class FaultInjector:
             self._starving[f] = subprocess.Popen([sys.executable, "-c", _SPINNER, str(os.getpid())])
 
     def _end(self, f: Fault) -> None:
-        if f.kind == "freeze":
+        if f.kind == "kill":  # a kill with a duration: an agent started again for the aircraft
+            print(f"fault: {f.spec}: agent {f.vehicle_id} restarted at {f.end_s:g} s", file=sys.stderr, flush=True)
+            self.run.restart_agent(f.vehicle_id)
+        elif f.kind == "freeze":
             os.killpg(self._frozen.pop(f).proc.pid, signal.SIGCONT)
         elif f.kind == "starve":
             proc = self._starving.pop(f)
             proc.kill()
             proc.wait(5)
 
-    def _whole(self, since_s: float) -> bool:
-        """Recovered: every aircraft still flown by an agent shares states newer than ``since_s``
-        that say its agent commands. A killed agent or SITL has no recovery: its aircraft stays
-        a ghost to the others (or is gone)."""
-        return self.run.commanding_since(since_s, exclude=self.absent_vehicles() | self._agentless())
+    def _whole(self, since_s: float, fault: Fault) -> bool:
+        """Recovered from ``fault``: every aircraft still flown by an agent, and under no other
+        fault now, shares states newer than ``since_s`` that say its agent commands. A killed agent
+        (until it is restarted) or SITL has no recovery: its aircraft stays a ghost to the others
+        (or is gone)."""
+        return self.run.commanding_since(since_s, exclude=self.absent_vehicles() | self._agentless()
+                                         | self._under_other_faults(fault))
 
     def _agentless(self) -> set[int]:
-        return {f.vehicle_id for f in self.applied if f.kind == "kill"}
+        """Vehicles whose agent (or SITL) a fault killed and has not restarted."""
+        return {f.vehicle_id for f in self.applied if f.kind == "kill" and f not in self.ended}
+
+    def _under_other_faults(self, fault: Fault) -> set[int]:
+        """The vehicles another fault of one aircraft holds now (a freeze, a cut, a skew)."""
+        return {f.vehicle_id for f in self.applied if f is not fault and f.vehicle_id is not None
+                and f.duration_s is not None and f not in self.ended}
 
     def absent_vehicles(self) -> set[int]:
         """Vehicles whose SITL a fault has killed, or holds frozen now: no truth comes from them."""

@@ -24,6 +24,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -145,6 +146,7 @@ class SwarmRun:
         self._router: Child | None = None
         self._router_cmd: list[str] = []
         self._sitl_of: dict[int, Child] = {}  # vehicle id -> the SITL process flying it
+        self._agent_of: dict[int, Child] = {}  # vehicle id -> its agent's process (one agent per process)
         self.injector = FaultInjector(list(options.faults), self) if options.faults else None
 
     @property
@@ -338,10 +340,23 @@ class SwarmRun:
         self.fleet.start_truth(self.observer.add_truth, self.epoch_unix_s, self.sitl_settings.truth_rate_hz)
         return {vid: a.companion_url for vid, a in self.fleet.aircraft.items()}
 
-    def _start_agent(self, vid: int, mavlink_url: str, zenoh_file: Path) -> None:
+    def _start_agent(self, vid: int, mavlink_url: str, zenoh_file: Path, name: str | None = None) -> None:
         cmd = agent_command(self.options.python, self.config_path, vid, mavlink_url, zenoh_file,
                             self.epoch_unix_s, self.out_logs, self._keys_dir, self._mavlink_keys_dir)
-        self.processes.spawn(agent_process_name([vid], 1), cmd + agent_options(self.options, self.overrides))
+        self._agent_of[vid] = self.processes.spawn(name or agent_process_name([vid], 1),
+                                                   cmd + agent_options(self.options, self.overrides))
+
+    def restart_agent(self, vid: int) -> str:
+        """A new agent process for vehicle ``vid`` (its last one killed), as it was started, with
+        its keys: it rejoins as an agent starting beside a flying aircraft does. Its name."""
+        restarts = sum(c.name.startswith(f"agent-{vid}-restart-") for c in self.children)
+        name = f"agent-{vid}-restart-{restarts + 1}"
+        self._start_agent(vid, self._autopilot_urls[vid], self.out_logs / f"zenoh-{vid}.toml", name)
+        return name
+
+    def agent_child(self, vid: int) -> Child:
+        """Vehicle ``vid``'s agent process now (one agent per process)."""
+        return self._agent_of[vid]
 
     def _start_agent_host(self, vids: list[int], endpoints: dict[int, str], zenoh_file: Path) -> None:
         cmd = agent_host_command(self.options.python, self.config_path, {vid: endpoints[vid] for vid in vids},
@@ -414,8 +429,9 @@ class SwarmRun:
                 raise NotReady("swarm not ready after %g s:\n  %s" % (self.options.ready_timeout_s, "\n  ".join(missing)))
             time.sleep(0.1)
 
-    def fly(self, until_s: float | None = None) -> None:
-        """Run until simulated time ``until_s`` (default: the run's duration)."""
+    def fly(self, until_s: float | None = None, on_tick: Callable[[float], None] | None = None) -> None:
+        """Run until simulated time ``until_s`` (default: the run's duration); ``on_tick(sim_s)``
+        every look (0.1 s of wall time) once simulated time has begun."""
         end = self.duration_s if until_s is None else min(until_s, self.duration_s)
         bar = Progress(self.duration_s, f"{self.scenario.name} swarm", "sim s") if self.options.progress else None
         try:
@@ -426,6 +442,8 @@ class SwarmRun:
                     bar.update_to(t)
                 if self.injector is not None and t > -math.inf:
                     self.injector.tick(t)
+                if on_tick is not None and t > -math.inf:
+                    on_tick(t)
                 if t >= end:
                     break
                 time.sleep(0.1)
