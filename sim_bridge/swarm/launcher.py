@@ -498,9 +498,9 @@ class SwarmRun:
     def record(self, sample_rate_hz: float | None = None) -> RunRecord:
         """Ground truth (and the agents' auxiliaries) resampled on one simulated-time grid."""
         rate = sample_rate_hz or self.sitl_settings.truth_rate_hz
-        truth, states = self.observer.truth(), self.observer.states()
         gains = self.scenario.gains()
-        reached = max((samples[-1].sim_time_s for samples in truth.values() if samples), default=0.0)
+        latest = [self.observer.latest_truth(v.id) for v in self.scenario.vehicles]
+        reached = max((t.sim_time_s for t in latest if t is not None), default=0.0)
         end = min(self.duration_s, reached)  # an interrupted run ends where it was stopped
         grid = np.arange(0.0, end + 1e-9, 1.0 / rate)
         recorder = RunRecorder(
@@ -513,8 +513,8 @@ class SwarmRun:
         heading = np.full((len(grid), n), np.nan)
         omega = np.full((len(grid), n), np.nan)
         aux = np.full((len(grid), n, 2), np.nan)
-        for k, v in enumerate(self.scenario.vehicles):
-            samples = truth.get(v.id, [])
+        for k, v in enumerate(self.scenario.vehicles):  # one aircraft's samples decoded at a time
+            samples = self.observer.truth_of(v.id)
             if samples:
                 t = np.array([s.sim_time_s for s in samples])
                 inside = (grid >= t[0]) & (grid <= t[-1])
@@ -523,7 +523,7 @@ class SwarmRun:
                 phi = np.unwrap([s.phi_ccw_from_east_rad for s in samples])
                 heading[inside, k] = np.angle(np.exp(1j * np.interp(grid[inside], t, phi)))
                 omega[inside, k] = -np.interp(grid[inside], t, [s.yaw_rate_rad_s for s in samples])
-            shared = [s for s in states.get(v.id, []) if not s.status & PeerStatus.NOT_COMMANDING]
+            shared = [s for s in self.observer.states_of(v.id) if not s.status & PeerStatus.NOT_COMMANDING]
             if shared:
                 t = np.array([s.time_s - self.epoch_unix_s for s in shared])
                 order = np.argsort(t)

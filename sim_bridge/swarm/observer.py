@@ -10,7 +10,7 @@ from __future__ import annotations
 import threading
 from collections import Counter, defaultdict
 
-from sim_bridge.sitl.truth import TruthState
+from sim_bridge.sitl.truth import TRUTH_SIZE, TruthState
 from swarm_agent.config.zenoh_settings import ZenohSettings, build_zenoh_config
 from swarm_agent.messages import (
     PEER_STATE_SIZE,
@@ -38,10 +38,12 @@ class SwarmObserver:
     takes ground truth that comes another way, the real firmware's SIM_STATE
     (``sim_bridge/firmware/truth.py``).
 
-    Every sample is kept, for the record. The callbacks only append the payload, without
-    decoding it or calling Zenoh (in a 50-aircraft swarm that is 2,000 a second); the readers
-    (``truth``, ``states``, ``latest_truth``, ``latest_state``, ``alive``) decode what is new
-    under the lock, once, and return copies. What does not decode is counted in ``dropped`` by
+    Every sample is kept, for the record, as its encoding. The callbacks only append the
+    payload, without decoding it or calling Zenoh (in a 50-aircraft swarm that is 2,000 a
+    second); the readers decode what is new under the lock, once, keep the latest
+    (``latest_truth``, ``latest_state``) and log the rest; ``truth_of``, ``states_of`` (one
+    aircraft) and ``truth``, ``states`` (all) decode the log when asked. With ``history`` off only
+    the latest are kept. What does not decode is counted in ``dropped`` by
     reason. With a ``verifier`` (``[security] peer_auth`` on) only states signed by their own
     vehicle's key in the roster, each newer than the last, are recorded (``PeerVerifier.admit``
     one state at a time, its time window skipped); the others are counted in ``dropped`` too.
@@ -50,15 +52,21 @@ class SwarmObserver:
     run's simulated time (the SITLs' latest truth) and for the record (``truth``, ``states``).
     """
 
-    def __init__(self, settings: ZenohSettings, swarm_id: str, verifier: PeerVerifier | None = None):
+    def __init__(self, settings: ZenohSettings, swarm_id: str, verifier: PeerVerifier | None = None,
+                 history: bool = True):
         self.settings = settings
         self.swarm_id = swarm_id
+        self._history = history  # False: only the latest of each aircraft (a viewer attached for hours)
         self._verifier = verifier  # with one, only states signed by their vehicle are recorded
         self._lock = threading.Lock()
         self._truth_raw: list[bytes] = []  # appended by the callback, decoded by readers
         self._states_raw: list[bytes] = []
-        self._truth: dict[int, list[TruthState]] = defaultdict(list)
-        self._states: dict[int, list[PeerState]] = defaultdict(list)
+        # every sample checked, kept as its encoding (80 and 60 bytes a sample, where the decoded
+        # objects take ten times that: an hour of eight aircraft is 60 MB, not 800), the latest decoded
+        self._truth_log: dict[int, bytearray] = defaultdict(bytearray)
+        self._state_log: dict[int, bytearray] = defaultdict(bytearray)
+        self._latest_truth: dict[int, TruthState] = {}
+        self._latest_state: dict[int, PeerState] = {}
         self._alive: set[int] = set()
         self.dropped: Counter[str] = Counter()
         self._session = None
@@ -112,7 +120,7 @@ class SwarmObserver:
                 except ValueError:
                     self.dropped["truth"] += 1
                     continue
-                self._truth[truth.sysid].append(truth)
+                self._keep_truth(truth, data)
             del raw[:n]
         raw, n = self._states_raw, len(self._states_raw)
         if n:
@@ -123,8 +131,15 @@ class SwarmObserver:
                     self.dropped[exc.reason] += 1
                     continue
                 if state is not None:
-                    self._states[state.vehicle_id].append(state)
+                    if self._history:
+                        self._state_log[state.vehicle_id] += data[:PEER_STATE_SIZE]
+                    self._latest_state[state.vehicle_id] = state
             del raw[:n]
+
+    def _keep_truth(self, truth: TruthState, data: bytes) -> None:
+        if self._history:
+            self._truth_log[truth.sysid] += data
+        self._latest_truth[truth.sysid] = truth
 
     def _decode_state(self, data: bytes) -> PeerState | None:
         if self._verifier is None:
@@ -155,31 +170,50 @@ class SwarmObserver:
     def add_truth(self, truth: TruthState) -> None:
         """Ground truth that comes another way than Zenoh (the real firmware's SIM_STATE)."""
         with self._lock:
-            self._truth[truth.sysid].append(truth)
+            self._keep_truth(truth, truth.encode())
 
     # --- readers -----------------------------------------------------------------------
+
+    def truth_of(self, sysid: int) -> list[TruthState]:
+        """Every truth sample of one aircraft, decoded now (the record asks one aircraft at a time)."""
+        with self._lock:
+            self._decode_new()
+            log = bytes(self._truth_log.get(sysid, b""))
+        return [TruthState.decode(log[k:k + TRUTH_SIZE]) for k in range(0, len(log), TRUTH_SIZE)]
+
+    def states_of(self, vehicle_id: int) -> list[PeerState]:
+        """Every state one agent shared that was recorded, decoded now."""
+        with self._lock:
+            self._decode_new()
+            log = bytes(self._state_log.get(vehicle_id, b""))
+        return [decode_peer_state(log[k:k + PEER_STATE_SIZE]) for k in range(0, len(log), PEER_STATE_SIZE)]
 
     def truth(self) -> dict[int, list[TruthState]]:
         with self._lock:
             self._decode_new()
-            return {k: list(v) for k, v in self._truth.items()}
+            ids = list(self._truth_log)
+        return {k: self.truth_of(k) for k in ids}
 
     def states(self) -> dict[int, list[PeerState]]:
         with self._lock:
             self._decode_new()
-            return {k: list(v) for k, v in self._states.items()}
+            ids = list(self._state_log)
+        return {k: self.states_of(k) for k in ids}
+
+    def kept_bytes(self) -> int:
+        """What the record holds: the bytes of every truth sample and state kept."""
+        with self._lock:
+            return sum(map(len, self._truth_log.values())) + sum(map(len, self._state_log.values()))
 
     def latest_truth(self, sysid: int) -> TruthState | None:
         with self._lock:
             self._decode_new()
-            samples = self._truth.get(sysid)
-            return samples[-1] if samples else None
+            return self._latest_truth.get(sysid)
 
     def latest_state(self, vehicle_id: int) -> PeerState | None:
         with self._lock:
             self._decode_new()
-            samples = self._states.get(vehicle_id)
-            return samples[-1] if samples else None
+            return self._latest_state.get(vehicle_id)
 
     def alive(self) -> frozenset[int]:
         with self._lock:

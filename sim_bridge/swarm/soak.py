@@ -13,8 +13,8 @@ killed autopilot is a lost aircraft, and one started again would appear where it
 every ``sample_period_s`` of simulated time. A process is judged once it lived ``judged_after_s``
 (or half the soak, if shorter) past its first sample taken ``warm_up_s`` after it started: it grew when its memory rose by more
 than ``GROWTH_MIB`` and ``GROWTH_FRACTION`` together, or its descriptors by more than
-``FD_GROWTH``. The launcher is reported but not judged: it keeps the whole run's truth for the
-record.
+``FD_GROWTH``. The launcher is judged less the record it keeps by design (every truth sample
+and state, ``SwarmObserver.kept_bytes``).
 """
 
 from __future__ import annotations
@@ -132,26 +132,29 @@ def read_process(pid: int) -> tuple[int, int] | None:
 
 
 class ProcessSampler:
-    """Every child of a run (and the launcher, as ``launcher``), looked at every
-    ``settings.sample_period_s`` of simulated time: ``tick(sim_s, children)`` from the run's loop."""
+    """Every child of a run (and the launcher, as ``launcher``, less ``record_bytes`` it keeps),
+    looked at every ``settings.sample_period_s`` of simulated time: ``tick(sim_s, children,
+    record_bytes)`` from the run's loop."""
 
     def __init__(self, settings: SoakSettings):
         self.settings = settings
         self.records: dict[int, ProcessRecord] = {}
         self._next_s = 0.0
 
-    def tick(self, sim_s: float, children) -> None:
+    def tick(self, sim_s: float, children, record_bytes: int = 0) -> None:
         if sim_s < self._next_s:
             return
         self._next_s = sim_s + self.settings.sample_period_s
-        self.sample(sim_s, children)
+        self.sample(sim_s, children, record_bytes)
 
-    def sample(self, sim_s: float, children) -> None:
+    def sample(self, sim_s: float, children, record_bytes: int = 0) -> None:
         for name, pid in [("launcher", os.getpid()), *((c.name, c.proc.pid) for c in children
                                                        if c.proc.poll() is None)]:
             seen = read_process(pid)
             if seen is None:
                 continue
+            if name == "launcher":
+                seen = (seen[0] - record_bytes // 1024, seen[1])
             record = self.records.setdefault(pid, ProcessRecord(name, pid, sim_s if sim_s > 1.0 else 0.0))
             record.samples.append((sim_s, *seen))
 
@@ -161,7 +164,7 @@ class ProcessSampler:
         for r in self.records.values():
             settled = [s for s in r.samples if s[0] >= r.started_s + self.settings.warm_up_s] or r.samples[-1:]
             first, last = settled[0], r.samples[-1]
-            judged = r.name != "launcher" and last[0] - first[0] >= self.settings.judged_span_s
+            judged = last[0] - first[0] >= self.settings.judged_span_s
             rss_growth_kib, fd_growth = last[1] - first[1], last[2] - first[2]
             grew = judged and (rss_growth_kib > max(GROWTH_MIB * 1024, GROWTH_FRACTION * first[1])
                                or fd_growth > FD_GROWTH)
@@ -226,9 +229,9 @@ def fly_soak(config_path, scenario, options, settings: SoakSettings, overrides=(
         run.start()
         run.wait_ready()
         try:
-            run.fly(on_tick=lambda sim_s: sampler.tick(sim_s, run.children))
-        finally:
-            sampler.sample(run.sim_time_s(), run.children)  # the last look, before anything stops
+            run.fly(on_tick=lambda sim_s: sampler.tick(sim_s, run.children, run.observer.kept_bytes()))
+        finally:  # the last look, before anything stops
+            sampler.sample(run.sim_time_s(), run.children, run.observer.kept_bytes())
         record = run.record()
         fault_report = run.injector.report() if run.injector else []
     out = Path(options.out_dir)

@@ -21,16 +21,6 @@ SPEEDUP_WINDOW_S = 2.0  # wall seconds over which the speed-up is measured
 TRACK_POINTS = 400
 
 
-class LatestObserver(SwarmObserver):
-    """The launcher's observer keeping only each aircraft's latest truth and state: a viewer
-    attached for hours holds no history."""
-
-    def _decode_new(self) -> None:
-        super()._decode_new()
-        for samples in (*self._truth.values(), *self._states.values()):
-            del samples[:-1]
-
-
 def open_observer(attachment: Attachment, window_s: float, max_verifications_per_peer: int) -> SwarmObserver:
     """An observer session as the attachment says, verifying states against its roster."""
     from swarm_agent.security.keys import load_roster
@@ -46,7 +36,8 @@ def open_observer(attachment: Attachment, window_s: float, max_verifications_per
     settings = (ZenohSettings(mode="client", connect=(attachment.connect,)) if attachment.zenoh is None
                 else load_zenoh_settings(attachment.zenoh))
     try:
-        return LatestObserver(settings, attachment.swarm_id, verifier).open()
+        # only the latest of each aircraft: a viewer attached for hours holds no history
+        return SwarmObserver(settings, attachment.swarm_id, verifier, history=False).open()
     except Exception as exc:  # zenoh's own error type: the endpoint is not there
         raise AttachError("zenoh", f"cannot open a session to {settings.connect}: {exc} (has the run ended?)") from None
 

@@ -101,6 +101,14 @@ def test_a_killed_agents_aircraft_becomes_a_ghost_to_the_others(tmp_path):
 
 
 @pytest.mark.slow
+def test_an_agent_killed_and_restarted_rejoins_and_commands_its_aircraft_again(tmp_path):
+    agents, report, _ = fly(tmp_path, "kill:agent-2@10+5")
+    assert agents[2]["phase"] == "ENGAGED"  # the restarted agent's statistics
+    assert report["kill:agent-2@10+5"]["recovery_s"] is not None
+    assert (tmp_path / "run" / "logs" / "agent-2-restart-1.log").exists()
+
+
+@pytest.mark.slow
 def test_a_killed_sitl_leaves_its_agent_with_the_link_lost_and_its_aircraft_a_ghost(tmp_path):
     agents, report, _ = fly(tmp_path, "kill:sitl-2@10")
     assert agents[2]["phase"] == "LINK_LOST"

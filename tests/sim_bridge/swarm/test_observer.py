@@ -124,3 +124,19 @@ def test_a_liveliness_token_that_names_no_vehicle_is_counted(swarm):
         assert observer.alive() == frozenset()
     finally:
         token.undeclare()
+
+
+def test_every_truth_sample_is_kept_and_read_back_as_it_came():
+    observer = SwarmObserver(ZenohSettings(), SWARM)  # add_truth needs no session
+    samples = [_truth(3, 0.05 * k) for k in range(2000)]
+    for s in samples:
+        observer.add_truth(s)
+    assert observer.truth_of(3) == samples and observer.truth() == {3: samples}
+    assert observer.latest_truth(3) == samples[-1] and observer.truth_of(4) == []
+
+
+def test_an_observer_without_history_keeps_only_the_latest():
+    observer = SwarmObserver(ZenohSettings(), SWARM, history=False)
+    for k in range(3):
+        observer.add_truth(_truth(3, float(k)))
+    assert observer.truth_of(3) == [] and observer.latest_truth(3) == _truth(3, 2.0)

@@ -90,10 +90,17 @@ def test_a_process_whose_memory_or_descriptors_grow_is_told_from_one_that_holds(
     assert (report["agent-4-restart-1"]["judged"], report["agent-4-restart-1"]["grew"]) == (False, False)
 
 
-def test_the_launcher_is_reported_but_never_judged():
-    launcher = ProcessRecord("launcher", 9, 0.0, [(60.0, 100 * 1024, 50), (3600.0, 400 * 1024, 50)])
-    (report,) = _sampler(launcher).report()
-    assert (report["judged"], report["grew"]) == (False, False)
+def test_the_launcher_is_judged_less_the_record_it_keeps(monkeypatch):
+    import sim_bridge.swarm.soak as soak
+
+    sampler = ProcessSampler(SoakSettings(hours=1.0))
+    resident = iter([60 * 1024, 100 * 1024, 140 * 1024])
+    monkeypatch.setattr(soak, "read_process", lambda pid: (next(resident), 50))
+    sampler.sample(0.0, [], record_bytes=0)  # starting: not yet settled
+    sampler.sample(60.0, [], record_bytes=0)
+    sampler.sample(3600.0, [], record_bytes=40 * 1024 * 1024)  # all of its growth is the record
+    (report,) = sampler.report()
+    assert report["rss_mib"] == [100.0, 100.0] and (report["judged"], report["grew"]) == (True, False)
 
 
 def test_a_sitl_takes_several_clock_skews_for_one_aircraft():
