@@ -177,7 +177,7 @@ def cmd_soak(args) -> int:
     options = SwarmOptions(out_dir=Path(args.out), speedup=args.speedup, loss=args.loss, latency_ms=args.latency,
                            jitter_ms=args.jitter, seed=args.seed, ready_timeout_s=args.ready_timeout,
                            progress=not args.no_progress, aircraft_per_sitl=args.aircraft_per_sitl,
-                           zenoh_router=_router_endpoint(args.zenoh_router))
+                           agents_per_process=args.agents_per_process, zenoh_router=_router_endpoint(args.zenoh_router))
     try:
         report, metrics = fly_soak(Path(args.config), scenario, options, settings, args.set, plots=not args.no_plots)
     except (NotReady, ProcessFailed) as exc:
@@ -422,6 +422,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_radio_overrides(soak)  # its --seed also draws the fault schedule (default 0)
     soak.add_argument("--ready-timeout", type=float, default=60.0, help="wall seconds to get every aircraft ready")
     soak.add_argument("--aircraft-per-sitl", type=_positive_int, default=1, metavar="K")
+    soak.add_argument("--agents-per-process", type=_positive_int, default=1, metavar="K",
+                      help="as run's; above 1 no single agent can be killed or frozen, so none is")
     soak.add_argument("--zenoh-router", metavar="ENDPOINT", help="as run's: with it, router restarts are drawn too")
     soak.add_argument("--no-progress", action="store_true")
     soak.add_argument("--no-plots", action="store_true")

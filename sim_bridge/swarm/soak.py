@@ -78,10 +78,13 @@ class SoakSettings:
         return min(self.judged_after_s, (self.duration_s - self.warm_up_s) / 2.0)
 
 
-def draw_faults(vehicle_ids, settings: SoakSettings, router: bool) -> list[Fault]:
-    """The soak's fault schedule, the same for the same seed, vehicles and settings."""
+def draw_faults(vehicle_ids, settings: SoakSettings, router: bool, agents_alone: bool = True) -> list[Fault]:
+    """The soak's fault schedule, the same for the same seed, vehicles and settings. Router
+    restarts only with a ``router``; agent kills and freezes only when each agent has a process
+    of its own (``agents_alone``)."""
     rng = np.random.default_rng(settings.seed)
-    kinds = [k for k in SOAK_FAULTS if router or k != "restart:router"]
+    kinds = [k for k in SOAK_FAULTS if (router or k != "restart:router")
+             and (agents_alone or k not in ("kill:agent", "freeze:agent"))]
     ids = sorted(vehicle_ids)
     busy_until: dict[tuple, float] = {}
     faults = []
@@ -221,7 +224,7 @@ def fly_soak(config_path, scenario, options, settings: SoakSettings, overrides=(
     from sim_bridge.swarm.launcher import SwarmRun
 
     router = options.zenoh_router is not None
-    faults = draw_faults([v.id for v in scenario.vehicles], settings, router)
+    faults = draw_faults([v.id for v in scenario.vehicles], settings, router, options.agents_per_process == 1)
     check_faults(faults, router=router, duration_s=settings.duration_s, agents_per_process=options.agents_per_process)
     options = replace(options, duration_s=settings.duration_s, faults=tuple(faults))
     sampler = ProcessSampler(settings)

@@ -50,6 +50,12 @@ def test_router_restarts_are_drawn_only_with_a_router():
     assert any(f.kind == "restart" for f in draw_faults(IDS, HOUR, router=True))
 
 
+def test_agents_sharing_processes_are_neither_killed_nor_frozen_alone():
+    faults = draw_faults(IDS, HOUR, router=False, agents_alone=False)
+    assert faults and not any(f.target == "agent" and f.kind in ("kill", "freeze") for f in faults)
+    check_faults(faults, router=False, duration_s=HOUR.duration_s, agents_per_process=4)
+
+
 def test_every_drawn_fault_is_one_a_swarm_run_takes():
     faults = draw_faults(IDS, HOUR, router=True)
     assert [parse_fault(f.spec, IDS) for f in faults] == faults
