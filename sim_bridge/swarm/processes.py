@@ -32,6 +32,7 @@ class Child:
     proc: subprocess.Popen
     log_path: Path
     lines: "queue.Queue[str]" = field(default_factory=queue.Queue)
+    pump: threading.Thread | None = None  # copies its output into its log until it exits
 
     def wait_line(self, prefix: str, timeout_s: float) -> bool:
         """Whether the child printed a line starting with ``prefix`` within ``timeout_s`` wall seconds."""
@@ -68,16 +69,23 @@ class Supervisor:
             env={"ZENOH_RUNTIME": ZENOH_RUNTIME, **os.environ, "PYTHONUNBUFFERED": "1", "MAVLINK20": "1"},
         )
         child = Child(name, proc, log_path)
-        threading.Thread(target=self._pump, args=(child, handle), daemon=True).start()
+        child.pump = threading.Thread(target=self._pump, args=(child, handle), daemon=True)
+        child.pump.start()
         self.children.append(child)
         return child
 
     @staticmethod
     def _pump(child: Child, handle) -> None:
-        for line in child.proc.stdout:
-            handle.write(line)
-            handle.flush()
-            child.lines.put(line.strip())
+        """Until the child's output ends; then its pipe and log are closed, so that a run that
+        restarts processes for hours holds no descriptor of one that is gone."""
+        try:
+            for line in child.proc.stdout:
+                handle.write(line)
+                handle.flush()
+                child.lines.put(line.strip())
+        finally:
+            child.proc.stdout.close()
+            handle.close()
 
     def exits(self) -> Iterator[tuple[Child, str]]:
         """Each child that has exited since it was last looked at, with its report (kept in
