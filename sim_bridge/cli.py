@@ -189,6 +189,8 @@ def cmd_soak(args) -> int:
     print(_soak_summary(report, Path(args.out)))
     if report["separation"]["separation_violations"]:  # auxiliaries may meet while faults cut links: reported only
         return EXIT_SEPARATION_VIOLATION
+    if report["failed"]:
+        return EXIT_PROCESS_FAILED
     return EXIT_SOAK_UNHEALTHY if report["grew"] or report["recovery_s"]["unrecovered"] else EXIT_OK
 
 
@@ -207,7 +209,7 @@ def _soak_summary(r: dict, out: Path) -> str:
         f"  min vehicle distance {sep['min_vehicle_distance_m']:.2f} m, violations {sep['separation_violations']} / "
         f"{sep['aux_violations']}; deadlines missed {dl['missed']} of {dl['ticks']} ticks",
         f"  processes judged {sum(p['judged'] for p in r['processes'])} of {len(r['processes'])}, grew: "
-        f"{', '.join(r['grew']) or 'none'}",
+        f"{', '.join(r['grew']) or 'none'}; died of their own accord: {', '.join(r['failed']) or 'none'}",
         f"  written to {out}/ (soak.json, faults.json, metrics.json)",
     ]
     return "\n".join(lines)

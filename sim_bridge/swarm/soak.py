@@ -237,11 +237,13 @@ def fly_soak(config_path, scenario, options, settings: SoakSettings, overrides=(
             sampler.sample(run.sim_time_s(), run.children, run.observer.kept_bytes())
         record = run.record()
         fault_report = run.injector.report() if run.injector else []
+        failures = sorted(run.failures)  # processes that died of their own accord
     out = Path(options.out_dir)
     (out / "faults.json").write_text(json.dumps(fault_report, indent=2))
     metrics = write_run_output(record, out, plots=plots)
     stats = [json.loads(p.read_text()) for p in sorted((out / "logs").glob("agent-*.json"))]
     report = soak_report(settings, faults, fault_report, metrics, sampler.report(), stats, len(scenario.vehicles))
+    report["failed"] = failures
     (out / "soak.json").write_text(json.dumps(report, indent=2))
     return report, metrics
 

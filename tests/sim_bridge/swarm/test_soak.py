@@ -127,6 +127,6 @@ def test_ten_simulated_minutes_of_loop8_under_random_faults_keep_separation_and_
     assert report["faults"]["by_kind"].get("kill:agent", 0) >= 1
     assert report["recovery_s"]["unrecovered"] == []
     judged = [p for p in report["processes"] if p["judged"]]
-    assert len(judged) >= 8 and report["grew"] == []
+    assert len(judged) >= 8 and report["grew"] == [] and report["failed"] == []
     restarted = [p.name for p in (out / "logs").glob("agent-*-restart-*.log")]
     assert len(restarted) == report["faults"]["by_kind"]["kill:agent"]
