@@ -7,6 +7,7 @@ swarm that is 2,000 a second); readers decode what is new under a lock, once, an
 
 from __future__ import annotations
 
+import sys
 import threading
 from collections import Counter, defaultdict
 
@@ -201,9 +202,10 @@ class SwarmObserver:
         return {k: self.states_of(k) for k in ids}
 
     def kept_bytes(self) -> int:
-        """What the record holds: the bytes of every truth sample and state kept."""
+        """What the record holds: the memory of the logs of every truth sample and state kept
+        (with the room each has grown into, which ``sys.getsizeof`` counts)."""
         with self._lock:
-            return sum(map(len, self._truth_log.values())) + sum(map(len, self._state_log.values()))
+            return sum(map(sys.getsizeof, (*self._truth_log.values(), *self._state_log.values())))
 
     def latest_truth(self, sysid: int) -> TruthState | None:
         with self._lock:
