@@ -41,7 +41,7 @@ def test_a_fault_spec_reads_kind_target_time_and_duration(spec, fault):
     ("kill:agent-7@20", "fault_target"),
     ("restart:router-1@20", "fault_target"),
     ("freeze:agent-1@20", "fault_duration"),
-    ("kill:agent-1@20+5", "fault_duration"),
+    ("kill:sitl-1@20+5", "fault_duration"),
     ("skew:sitl-2@8+8", "fault_value"),
     ("skew:sitl-2@8+8=0", "fault_value"),
     ("kill:agent-1@20=3", "fault_value"),
