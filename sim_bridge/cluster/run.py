@@ -25,7 +25,7 @@ from sim_bridge.cluster.node import Channels, fly_node
 from sim_bridge.cluster.plan import NodePlan, place, portable_scenario
 from sim_bridge.swarm.agent_command import agent_options
 from sim_bridge.swarm.launcher import SwarmRun
-from sim_bridge.swarm.mavlink_keys import KEY_FILE, generate_mavlink_keys, key_path
+from sim_bridge.swarm.mavlink_keys import KEY_FILE, key_path
 from sim_bridge.swarm.observer import SwarmObserver
 from sim_bridge.swarm.processes import ProcessFailed
 from swarm_agent.config.errors import ConfigError, Violation
@@ -97,9 +97,7 @@ class ClusterRun(SwarmRun):
             self._keys_dir = self._socket_dir / "keys"
             roster = generate_keys(ids, self._keys_dir)
             verifier = PeerVerifier(roster, self.swarm_id, self.security.window_s, self.security.max_verifications_per_peer)
-        if self.options.mavlink_signing:  # each aircraft's MAVLink key, too, only to its node
-            self._mavlink_keys_dir = self._socket_dir / "mavlink"
-            self._passphrases = generate_mavlink_keys(ids, self._mavlink_keys_dir)
+        self._make_mavlink_keys(ids)  # each aircraft's MAVLink key, too, only to its node
         self._client = self._connect()
         self._workers = self._choose_workers()
         scenario_toml, files = portable_scenario(self.config_path, self.overrides)

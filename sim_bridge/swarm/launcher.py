@@ -185,9 +185,7 @@ class SwarmRun:
         if self.security.authenticated or tls:  # a fresh key per aircraft for every run
             self._keys_dir = self._socket_dir / "keys"
             roster = generate_keys(ids, self._keys_dir)
-        if self.options.mavlink_signing:
-            self._mavlink_keys_dir = self._socket_dir / "mavlink"
-            self._passphrases = generate_mavlink_keys(ids, self._mavlink_keys_dir)
+        self._make_mavlink_keys(ids)
         if tls:
             host = router.split("/", 1)[1].rsplit(":", 1)[0].strip("[]")
             generate_tls(self._keys_dir, [*(vehicle_name(i) for i in ids), *READERS, TRUTH_WRITER],
@@ -218,6 +216,12 @@ class SwarmRun:
                 self._start_agent_host(group, endpoints, zenoh_file)
         self._autopilot_urls = endpoints
         self._write_view_attachment(router, tls)
+
+    def _make_mavlink_keys(self, ids: list[int]) -> None:
+        """Unless the run is unsigned, a MAVLink signing key per aircraft in the private directory."""
+        if self.options.mavlink_signing:
+            self._mavlink_keys_dir = self._socket_dir / "mavlink"
+            self._passphrases = generate_mavlink_keys(ids, self._mavlink_keys_dir)
 
     def _write_view_attachment(self, router: str | None, tls: bool) -> None:
         """``logs/view.json``: what ``swarm-sim view --live`` needs to attach, as a client of

@@ -19,13 +19,17 @@ and state, ``SwarmObserver.kept_bytes``).
 
 from __future__ import annotations
 
+import json
 import math
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from pathlib import Path
 
 import numpy as np
 
-from sim_bridge.swarm.faults import Fault
+from sim_bridge.output.run_files import write_run_output
+from sim_bridge.swarm.faults import Fault, check_faults
+from sim_bridge.swarm.launcher import SwarmRun
 from swarm_agent.config.errors import ConfigError, Violation
 
 # kind: (fault kind, target, (shortest, longest) duration in simulated seconds; None: none)
@@ -141,7 +145,7 @@ class ProcessSampler:
 
     def __init__(self, settings: SoakSettings):
         self.settings = settings
-        self.records: dict[int, ProcessRecord] = {}
+        self.records: dict[str, ProcessRecord] = {}  # by name: unique per process started, where a pid may recur
         self._next_s = 0.0
 
     def tick(self, sim_s: float, children, record_bytes: int = 0) -> None:
@@ -158,7 +162,7 @@ class ProcessSampler:
                 continue
             if name == "launcher":
                 seen = (seen[0] - record_bytes // 1024, seen[1])
-            record = self.records.setdefault(pid, ProcessRecord(name, pid, sim_s if sim_s > 1.0 else 0.0))
+            record = self.records.setdefault(name, ProcessRecord(name, pid, sim_s if sim_s > 1.0 else 0.0))
             record.samples.append((sim_s, *seen))
 
     def report(self) -> list[dict]:
@@ -215,14 +219,6 @@ def fly_soak(config_path, scenario, options, settings: SoakSettings, overrides=(
     directory with the run's own output (``faults.json``, and the figures with ``plots``).
     ``options``: a ``SwarmOptions`` whose duration and faults the soak sets. ProcessFailed and
     NotReady as ``SwarmRun`` raises them."""
-    import json
-    from dataclasses import replace
-    from pathlib import Path
-
-    from sim_bridge.output.run_files import write_run_output
-    from sim_bridge.swarm.faults import check_faults
-    from sim_bridge.swarm.launcher import SwarmRun
-
     router = options.zenoh_router is not None
     faults = draw_faults([v.id for v in scenario.vehicles], settings, router, options.agents_per_process == 1)
     check_faults(faults, router=router, duration_s=settings.duration_s, agents_per_process=options.agents_per_process)

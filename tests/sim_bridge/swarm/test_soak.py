@@ -79,7 +79,7 @@ def test_soak_settings_refuse_naming_the_rule(kwargs, rule):
 
 def _sampler(*records: ProcessRecord) -> ProcessSampler:
     sampler = ProcessSampler(SoakSettings(hours=1.0))
-    sampler.records = {r.pid: r for r in records}
+    sampler.records = {r.name: r for r in records}
     return sampler
 
 
