@@ -46,6 +46,7 @@ SKEW_RANGE_S = (1.0, 5.0)  # how far a skewed clock is off, either way
 GROWTH_MIB = 16.0
 GROWTH_FRACTION = 0.10
 FD_GROWTH = 4
+HOST_BEHIND_FRACTION = 0.01  # more of the agents' ticks missed than this: the host did not keep the speedup
 
 
 @dataclass(frozen=True)
@@ -206,11 +207,18 @@ def soak_report(settings: SoakSettings, faults: list[Fault], fault_report: list[
                        "separation_violations": metrics.get("separation_violations"),
                        "min_aux_distance_m": metrics.get("min_aux_distance_m"),
                        "aux_violations": metrics.get("aux_violations")},
-        "deadlines": {"ticks": sum(a.get("timing", {}).get("ticks", 0) for a in agent_stats),
-                      "missed": sum(a.get("timing", {}).get("deadline_misses", 0) for a in agent_stats)},
+        "deadlines": deadlines(agent_stats),
         "processes": processes,
         "grew": [p["name"] for p in processes if p["grew"]],
     }
+
+
+def deadlines(agent_stats: list[dict]) -> dict:
+    """The agents' ticks, those that missed their deadline, and whether the host fell behind: more
+    than ``HOST_BEHIND_FRACTION`` missed. Then a lost separation may be the host's, not the law's."""
+    ticks = sum(a.get("timing", {}).get("ticks", 0) for a in agent_stats)
+    missed = sum(a.get("timing", {}).get("deadline_misses", 0) for a in agent_stats)
+    return {"ticks": ticks, "missed": missed, "host_behind": missed > HOST_BEHIND_FRACTION * ticks}
 
 
 def fly_soak(config_path, scenario, options, settings: SoakSettings, overrides=(), plots: bool = True
@@ -244,5 +252,5 @@ def fly_soak(config_path, scenario, options, settings: SoakSettings, overrides=(
     return report, metrics
 
 
-__all__ = ["FD_GROWTH", "GROWTH_FRACTION", "GROWTH_MIB", "ProcessSampler", "SOAK_FAULTS", "SoakSettings",
-           "draw_faults", "fly_soak", "kind_of", "read_process", "soak_report"]
+__all__ = ["FD_GROWTH", "GROWTH_FRACTION", "GROWTH_MIB", "HOST_BEHIND_FRACTION", "ProcessSampler", "SOAK_FAULTS",
+           "SoakSettings", "deadlines", "draw_faults", "fly_soak", "kind_of", "read_process", "soak_report"]

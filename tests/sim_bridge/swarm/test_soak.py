@@ -12,8 +12,8 @@ import pytest
 
 from sim_bridge.sitl.config import VehicleConfig
 from sim_bridge.swarm.faults import check_faults, parse_fault
-from sim_bridge.swarm.soak import (GROWTH_MIB, SOAK_FAULTS, ProcessRecord, ProcessSampler, SoakSettings, draw_faults,
-                                   kind_of)
+from sim_bridge.swarm.soak import (GROWTH_MIB, SOAK_FAULTS, ProcessRecord, ProcessSampler, SoakSettings, deadlines,
+                                   draw_faults, kind_of)
 from swarm_agent.config.errors import ConfigError
 from tests.conftest import CONFIG, ROOT
 
@@ -109,21 +109,31 @@ def test_the_launcher_is_judged_less_the_record_it_keeps(monkeypatch):
     assert report["rss_mib"] == [100.0, 100.0] and (report["judged"], report["grew"]) == (True, False)
 
 
+def test_a_soak_says_the_host_fell_behind_when_more_than_one_tick_in_a_hundred_missed():
+    def agents(*missed):
+        return [{"timing": {"ticks": 1000, "deadline_misses": m}} for m in missed]
+
+    assert deadlines(agents(5, 15)) == {"ticks": 2000, "missed": 20, "host_behind": False}
+    assert deadlines(agents(5, 16))["host_behind"]
+
+
 def test_a_sitl_takes_several_clock_skews_for_one_aircraft():
     config = VehicleConfig(sysid=1, clock_skews=((10.0, 20.0, 5.0), (30.0, 40.0, -2.0)))
     assert [config.utc_skew_s(t) for t in (5.0, 15.0, 25.0, 35.0, 40.0)] == [0.0, 5.0, 0.0, -2.0, 0.0]
 
 
 @pytest.mark.slow
-def test_ten_simulated_minutes_of_loop8_under_random_faults_keep_separation_and_every_process_steady(tmp_path):
+def test_five_simulated_minutes_of_loop8_under_random_faults_keep_separation_and_every_process_steady(tmp_path):
+    """At x2, which two cores keep with a core starved: at x3 they miss ticks by the percent, and
+    what the soak then finds is the host's."""
     out = tmp_path / "soak"
     proc = subprocess.run([sys.executable, "-m", "sim_bridge.cli", "soak", str(CONFIG / "loop8.toml"), "--out", str(out),
-                           "--hours", str(10 / 60), "--faults", "2", "--speedup", "3", "--aircraft-per-sitl", "4",
+                           "--hours", str(5 / 60), "--faults", "5", "--speedup", "2", "--aircraft-per-sitl", "4",
                            "--no-progress", "--no-plots"], cwd=ROOT, capture_output=True, text=True, timeout=900)
     report = json.loads((out / "soak.json").read_text())
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
     assert report["separation"]["separation_violations"] == 0
-    assert report["faults"]["applied"] == report["faults"]["scheduled"] >= 10
+    assert report["faults"]["applied"] == report["faults"]["scheduled"] >= 8
     assert report["faults"]["by_kind"].get("kill:agent", 0) >= 1
     assert report["recovery_s"]["unrecovered"] == []
     judged = [p for p in report["processes"] if p["judged"]]

@@ -50,7 +50,9 @@ def test_mavproxys_go_to_is_never_overridden_and_the_agent_commands_again_only_w
         try:
             mp.expect(r"Detected vehicle 1:1")
             mp.send("module load signing")  # the run signs every autopilot's links: the operator's too
+            mp.expect(r"Loaded module signing")
             mp.send(f"signing key {run.ground_station_passphrase(1)}")
+            mp.expect(r"Setup signing key")  # before the go-to: unsigned, the autopilot would refuse it
             run.fly(until_s=30.0)
             assert not _not_commanding(run)
             here = run.observer.latest_truth(1)
