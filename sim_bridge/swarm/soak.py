@@ -11,9 +11,11 @@ killed autopilot is a lost aircraft, and one started again would appear where it
 
 ``ProcessSampler`` reads every child's resident memory and open descriptors from ``/proc``
 every ``sample_period_s`` of simulated time. A process is judged once it lived ``judged_after_s``
-(or half the soak, if shorter) past its first sample taken ``warm_up_s`` after it started: it grew when its memory rose by more
-than ``GROWTH_MIB`` and ``GROWTH_FRACTION`` together, or its descriptors by more than
-``FD_GROWTH``. The launcher is judged less the record it keeps by design (every truth sample
+(or half the soak, if shorter) past its first sample taken ``warm_up_s`` after it started. It
+grew when the least of its last ``TAIL_SAMPLES`` samples is above that first one by more than
+``GROWTH_MIB`` and ``GROWTH_FRACTION`` together, or by more than ``FD_GROWTH`` descriptors: a
+leak raises every late sample, where the burst that follows a freeze (a backlog read at once)
+leaves a peak the allocators give back within minutes. The launcher is judged less the record it keeps by design (every truth sample
 and state, ``SwarmObserver.kept_bytes``).
 """
 
@@ -46,6 +48,7 @@ SKEW_RANGE_S = (1.0, 5.0)  # how far a skewed clock is off, either way
 GROWTH_MIB = 16.0
 GROWTH_FRACTION = 0.10
 FD_GROWTH = 4
+TAIL_SAMPLES = 3  # a process is judged by the least of its last three samples (three minutes)
 HOST_BEHIND_FRACTION = 0.01  # more of the agents' ticks missed than this: the host did not keep the speedup
 
 
@@ -167,18 +170,20 @@ class ProcessSampler:
             record.samples.append((sim_s, *seen))
 
     def report(self) -> list[dict]:
-        """Each process's first sample after its warm-up and its last, and whether it grew."""
+        """Each process's first sample after its warm-up, the least of its last ``TAIL_SAMPLES``
+        (``rss_mib``, ``fds``: first and end), its peak, and whether it grew."""
         out = []
         for r in self.records.values():
             settled = [s for s in r.samples if s[0] >= r.started_s + self.settings.warm_up_s] or r.samples[-1:]
             first, last = settled[0], r.samples[-1]
+            tail = settled[1:][-TAIL_SAMPLES:] or [first]
+            end_kib, end_fds = min(s[1] for s in tail), min(s[2] for s in tail)
             judged = last[0] - first[0] >= self.settings.judged_span_s
-            rss_growth_kib, fd_growth = last[1] - first[1], last[2] - first[2]
-            grew = judged and (rss_growth_kib > max(GROWTH_MIB * 1024, GROWTH_FRACTION * first[1])
-                               or fd_growth > FD_GROWTH)
+            grew = judged and (end_kib - first[1] > max(GROWTH_MIB * 1024, GROWTH_FRACTION * first[1])
+                               or end_fds - first[2] > FD_GROWTH)
             out.append({"name": r.name, "pid": r.pid, "from_s": first[0], "to_s": last[0],
-                        "rss_mib": [round(first[1] / 1024, 1), round(last[1] / 1024, 1)], "fds": [first[2], last[2]],
-                        "judged": judged, "grew": grew})
+                        "rss_mib": [round(first[1] / 1024, 1), round(end_kib / 1024, 1)], "fds": [first[2], end_fds],
+                        "peak_rss_mib": round(max(s[1] for s in settled) / 1024, 1), "judged": judged, "grew": grew})
         return sorted(out, key=lambda p: (p["name"] != "launcher", p["name"]))
 
 
@@ -253,4 +258,4 @@ def fly_soak(config_path, scenario, options, settings: SoakSettings, overrides=(
 
 
 __all__ = ["FD_GROWTH", "GROWTH_FRACTION", "GROWTH_MIB", "HOST_BEHIND_FRACTION", "ProcessSampler", "SOAK_FAULTS",
-           "SoakSettings", "deadlines", "draw_faults", "fly_soak", "kind_of", "read_process", "soak_report"]
+           "SoakSettings", "TAIL_SAMPLES", "deadlines", "draw_faults", "fly_soak", "kind_of", "read_process", "soak_report"]

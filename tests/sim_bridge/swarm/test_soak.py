@@ -96,6 +96,18 @@ def test_a_process_whose_memory_or_descriptors_grow_is_told_from_one_that_holds(
     assert (report["agent-4-restart-1"]["judged"], report["agent-4-restart-1"]["grew"]) == (False, False)
 
 
+def test_a_peak_the_process_gives_back_is_not_growth_but_memory_held_to_the_end_is():
+    mib = 1024
+    rises = [(60.0, 100 * mib, 40), (120.0, 140 * mib, 40), (180.0, 140 * mib, 40)]  # a freeze's backlog read at once
+    burst = ProcessRecord("agent-1", 1, 0.0, rises + [(240.0, 101 * mib, 40), (300.0, 101 * mib, 40),
+                                                      (360.0, 140 * mib, 40), (900.0, 102 * mib, 40)])
+    held = ProcessRecord("agent-2", 2, 0.0, rises + [(240.0, 140 * mib, 40), (900.0, 141 * mib, 40)])
+    report = {p["name"]: p for p in _sampler(burst, held).report()}
+    assert (report["agent-1"]["grew"], report["agent-1"]["rss_mib"], report["agent-1"]["peak_rss_mib"]) == \
+        (False, [100.0, 101.0], 140.0)
+    assert report["agent-2"]["grew"] and report["agent-2"]["rss_mib"] == [100.0, 140.0]
+
+
 def test_the_launcher_is_judged_less_the_record_it_keeps(monkeypatch):
     import sim_bridge.swarm.soak as soak
 
