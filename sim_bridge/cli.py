@@ -254,7 +254,7 @@ def _summary(m: dict, out: Path) -> str:
     c = m["conflicts"]
     conflicts = "none"
     if c:
-        conflicts = f"from {c[0]['start_s']:.1f} s to {c[-1]['end_s']:.1f} s ({len(c)} interval(s) inside h_alpha)"
+        conflicts = f"from {c[0]['start_s']:.1f} s to {c[-1]['end_s']:.1f} s ({len(c)} conflict(s) inside h_alpha)"
     lines = [
         f"{m['scenario']} ({m['mode']}): {m['duration_s']:.1f} s simulated in {m['wall_time_s']:.2f} s "
         f"(x{m['realtime_factor']:.0f} real time)",

@@ -24,6 +24,7 @@ __all__ = [
     "pairwise_min_distance",
     "safety_series",
     "conflict_intervals",
+    "CONFLICT_CLEAR_S",
     "compute_metrics",
     "SCHEMA_VERSION",
     "METRICS_KEYS",
@@ -31,6 +32,7 @@ __all__ = [
 ]
 
 SCHEMA_VERSION = 1
+CONFLICT_CLEAR_S = 2.0  # a conflict closes once no auxiliary pair has been inside h^alpha for this long
 
 #: Top-level keys the run-output format requires, in its order.
 METRICS_KEYS = (
@@ -139,12 +141,14 @@ def safety_series(record: RunRecord) -> SafetySeries:
     return SafetySeries(dv, pv, da, pa)
 
 
-def conflict_intervals(t_s, aux_min_m, h_alpha_m: float) -> list[dict]:
-    """Intervals during which some auxiliary pair was inside ``h_alpha`` (``d < h_alpha``).
+def conflict_intervals(t_s, aux_min_m, h_alpha_m: float, clear_s: float = CONFLICT_CLEAR_S) -> list[dict]:
+    """Conflicts: intervals during which some auxiliary pair was inside ``h_alpha`` (``d <
+    h_alpha``), each closed only once no pair has been inside for ``clear_s``.
 
-    From samples: an interval starts at the first sample in conflict and ends at the first
-    sample at which no pair is inside any more; one still open at the end of the record ends
-    at the last sample.
+    From samples: a conflict starts at the first sample in conflict and ends at the first sample
+    of the stretch clear of it, if that stretch lasts ``clear_s``; shorter gaps are part of it, so
+    that a pair hovering on ``h_alpha`` (in and out for a few steps at a time) reads as one
+    conflict. One not closed so by the end of the record is open: it ends at the last sample.
     """
     t = np.asarray(t_s, dtype=float)
     inside = np.asarray(aux_min_m, dtype=float) < h_alpha_m
@@ -155,10 +159,15 @@ def conflict_intervals(t_s, aux_min_m, h_alpha_m: float) -> list[dict]:
     ends = list(np.flatnonzero(edges == -1) + 1)
     if inside[0]:
         starts.insert(0, 0)
-    out = []
-    for n_, s in enumerate(starts):
-        e = ends[n_] if n_ < len(ends) else t.shape[0] - 1
-        out.append({"start_s": float(t[s]), "end_s": float(t[e])})
+    ends.append(t.shape[0] - 1)  # the record's end: a stretch clear to it must last clear_s too
+    out: list[dict] = []
+    for s, e in zip(starts, ends):
+        if out and t[s] - out[-1]["end_s"] < clear_s:
+            out[-1]["end_s"] = float(t[e])
+        else:
+            out.append({"start_s": float(t[s]), "end_s": float(t[e])})
+    if t[-1] - out[-1]["end_s"] < clear_s:
+        out[-1]["end_s"] = float(t[-1])
     return out
 
 
@@ -310,8 +319,8 @@ def compute_metrics(record: RunRecord, series: SafetySeries | None = None) -> di
         )
 
     conflicts = conflict_intervals(t, da, h_alpha) if h_alpha is not None else []
+    open_at_end = bool(conflicts and conflicts[-1]["end_s"] == float(t[-1]))  # not closed by the end
     conflicts = [{"start_s": _time(c["start_s"]), "end_s": _time(c["end_s"])} for c in conflicts]
-    open_at_end = bool(h_alpha is not None and da[-1] < h_alpha)
     wall = float(record.wall_time_s)
     rtf = duration / wall if wall > 0 else None
 

@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from sim_bridge.output.metrics import (
     METRICS_KEYS,
@@ -108,6 +110,32 @@ def test_conflict_intervals_separate_and_from_the_start():
         {"start_s": 7.0, "end_s": 9.0},
     ]
     assert conflict_intervals(t, np.full(10, 50.0), 22.0) == []
+
+
+def test_a_pair_hovering_on_h_alpha_reads_as_one_conflict():
+    t = np.arange(0.0, 10.0, 0.05)
+    d = np.where((t >= 3.0) & (t < 7.0) & (np.arange(t.size) % 4 == 0), 21.0, 23.0)  # in for a step, out for three
+    assert conflict_intervals(t, d, 22.0) == [{"start_s": 3.0, "end_s": pytest.approx(6.85)}]
+    assert conflict_intervals(t, d, 22.0, clear_s=0.1)[1]["start_s"] == pytest.approx(3.2)
+
+
+def test_a_conflict_clear_for_less_than_clear_s_at_the_end_is_still_open():
+    t = np.arange(0.0, 10.0, 0.05)
+    d = np.where((t >= 2.0) & (t < 8.5), 21.0, 23.0)
+    assert conflict_intervals(t, d, 22.0) == [{"start_s": 2.0, "end_s": t[-1]}]
+    assert conflict_intervals(t, d, 22.0, clear_s=1.0) == [{"start_s": 2.0, "end_s": pytest.approx(8.5)}]
+
+
+@given(st.lists(st.booleans(), min_size=1, max_size=60), st.floats(0.0, 5.0))
+def test_conflicts_cover_every_sample_inside_and_are_at_least_clear_s_apart(inside, clear_s):
+    t = np.arange(len(inside), dtype=float)
+    d = np.where(inside, 1.0, 30.0)
+    conflicts = conflict_intervals(t, d, 22.0, clear_s=clear_s)
+    covered = [any(c["start_s"] <= x <= c["end_s"] for c in conflicts) for x in t]
+    assert all(covered[k] for k in range(len(t)) if inside[k])
+    for a, b in zip(conflicts, conflicts[1:]):
+        assert b["start_s"] - a["end_s"] >= clear_s
+    assert all(not inside[int(c["end_s"])] or c["end_s"] == t[-1] for c in conflicts)  # each ends clear, or open
 
 
 def test_converged_compares_final_tracking_error_with_r_b():
