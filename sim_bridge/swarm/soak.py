@@ -15,8 +15,8 @@ every ``sample_period_s`` of simulated time. A process is judged once it lived `
 grew when the least of its last ``TAIL_SAMPLES`` samples is above that first one by more than
 ``GROWTH_MIB`` and ``GROWTH_FRACTION`` together, or by more than ``FD_GROWTH`` descriptors: a
 leak raises every late sample, where the burst that follows a freeze (a backlog read at once)
-leaves a peak the allocators give back within minutes. The launcher is judged less the record it keeps by design (every truth sample
-and state, ``SwarmObserver.kept_bytes``).
+leaves a peak the allocators give back within minutes. The launcher is judged less the record
+it keeps by design (every truth sample and state, ``SwarmObserver.kept_bytes``).
 """
 
 from __future__ import annotations
