@@ -61,10 +61,11 @@ def steal_ticks() -> tuple[int, int]:
 
 
 def fly(config: Path, speedup: float, duration_s: float, out: Path, overrides=(), aircraft_per_sitl: int = 1,
-        agents_per_process: int = 1) -> dict:
+        agents_per_process: int = 1, mavlink_signing: bool = True) -> dict:
     scenario = load_scenario(config, list(overrides))
     options = SwarmOptions(out_dir=out, speedup=speedup, duration_s=duration_s, progress=False,
-                           aircraft_per_sitl=aircraft_per_sitl, agents_per_process=agents_per_process)
+                           aircraft_per_sitl=aircraft_per_sitl, agents_per_process=agents_per_process,
+                           mavlink_signing=mavlink_signing)
     run = SwarmRun(config, scenario, options, overrides=list(overrides))
     memory: dict[str, float] = {}
 
@@ -159,18 +160,20 @@ def main() -> None:
                        help="scenario override for every run, e.g. agent.realtime_priority=10")
         p.add_argument("--aircraft-per-sitl", type=int, default=1, help="aircraft sharing a SITL process")
         p.add_argument("--agents-per-process", type=int, default=1, help="agents sharing a process")
+        p.add_argument("--no-mavlink-signing", dest="mavlink_signing", action="store_false",
+                       help="agents and SITLs unsigned, as before swarm runs keyed them (its cost)")
     args = parser.parse_args()
     print(HEADER, flush=True)
     with tempfile.TemporaryDirectory() as tmp:
         if args.what == "rtf":
             for k in args.speedups:
                 print(row(fly(ROOT / "config" / "paper8.toml", k, args.duration, Path(tmp) / f"rtf{k}", args.set,
-                              args.aircraft_per_sitl, args.agents_per_process)), flush=True)
+                              args.aircraft_per_sitl, args.agents_per_process, args.mavlink_signing)), flush=True)
         else:
             for n in args.sizes:
                 config = grid_scenario(n, Path(tmp) / f"grid{n}.toml")
                 print(row(fly(config, 1.0, 30.0, Path(tmp) / f"grid{n}", args.set, args.aircraft_per_sitl,
-                              args.agents_per_process)), flush=True)
+                              args.agents_per_process, args.mavlink_signing)), flush=True)
                 time.sleep(2.0)
 
 
