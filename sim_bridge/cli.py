@@ -187,10 +187,11 @@ def cmd_soak(args) -> int:
         print("interrupted: every process stopped", file=sys.stderr)
         return EXIT_INTERRUPTED
     print(_soak_summary(report, Path(args.out)))
-    if report["deadlines"]["host_behind"]:
-        print(f"warning: the agents missed {report['deadlines']['missed']} of {report['deadlines']['ticks']} deadlines: "
-              f"this host did not keep x{args.speedup:g}, and what the soak found may be the host's; "
-              "fly it at a lower --speedup", file=sys.stderr)
+    dl = report["deadlines"]
+    if dl["host_behind"]:
+        print(f"warning: the agents missed {dl['missed']} of {dl['ticks']} deadlines: this host did not keep "
+              f"x{args.speedup:g}, and what the soak found may be the host's; fly it at a lower --speedup",
+              file=sys.stderr)
     if report["separation"]["separation_violations"]:  # auxiliaries may meet while faults cut links: reported only
         return EXIT_SEPARATION_VIOLATION
     if report["failed"]:

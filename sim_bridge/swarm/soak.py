@@ -258,4 +258,5 @@ def fly_soak(config_path, scenario, options, settings: SoakSettings, overrides=(
 
 
 __all__ = ["FD_GROWTH", "GROWTH_FRACTION", "GROWTH_MIB", "HOST_BEHIND_FRACTION", "ProcessSampler", "SOAK_FAULTS",
-           "SoakSettings", "TAIL_SAMPLES", "deadlines", "draw_faults", "fly_soak", "kind_of", "read_process", "soak_report"]
+           "SoakSettings", "TAIL_SAMPLES", "deadlines", "draw_faults", "fly_soak", "kind_of", "read_process",
+           "soak_report"]
