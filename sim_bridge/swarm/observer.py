@@ -7,7 +7,7 @@ swarm that is 2,000 a second); readers decode what is new under a lock, once, an
 
 from __future__ import annotations
 
-import sys
+import mmap
 import threading
 from collections import Counter, defaultdict
 
@@ -25,6 +25,51 @@ from swarm_agent.messages import (
     vehicle_id_of_key,
 )
 from swarm_agent.security.peer_auth import PeerVerifier
+
+
+class RecordLog:
+    """Records of one size, appended into blocks of ``block_bytes`` mapped from the system (anonymous
+    ``mmap``), never moved and given back whole.
+
+    A buffer grown by appending is reallocated as it grows, and blocks taken from the C heap sit
+    between the heap's short-lived allocations: either way the heap keeps holes it does not give
+    back. Over 20 simulated minutes of loop8 under faults the launcher's allocator came to hold
+    6 MB more free memory while its record grew 23 MB (``mallinfo2``, docs/faults.md "Soak,
+    measured"). A mapped block is resident only as far as it is written."""
+
+    def __init__(self, record_size: int, block_bytes: int = 1 << 20):
+        self.record_size = record_size
+        self._block_bytes = record_size * max(1, block_bytes // record_size)
+        self._blocks: list[mmap.mmap] = []
+        self._fill = self._block_bytes  # the last block is full: the next record opens one
+
+    def append(self, record: bytes) -> None:
+        if len(record) != self.record_size:
+            raise ValueError(f"a record of {len(record)} bytes in a log of {self.record_size}-byte records")
+        if self._fill == self._block_bytes:
+            self._blocks.append(mmap.mmap(-1, self._block_bytes))
+            self._fill = 0
+        self._blocks[-1][self._fill:self._fill + self.record_size] = record
+        self._fill += self.record_size
+
+    def __len__(self) -> int:
+        return (len(self._blocks) * self._block_bytes - (self._block_bytes - self._fill)) // self.record_size
+
+    def records(self) -> list[bytes]:
+        """Every record, in the order appended."""
+        size = self.record_size
+        out = []
+        for k, block in enumerate(self._blocks):
+            end = self._fill if k == len(self._blocks) - 1 else self._block_bytes
+            out.extend(block[i:i + size] for i in range(0, end, size))
+        return out
+
+    def resident_bytes(self) -> int:
+        """The memory its records take: its full blocks, and the pages of the last written so far."""
+        if not self._blocks:
+            return 0
+        last = -(-self._fill // mmap.PAGESIZE) * mmap.PAGESIZE
+        return (len(self._blocks) - 1) * self._block_bytes + last
 
 
 class SwarmObserver:
@@ -64,8 +109,8 @@ class SwarmObserver:
         self._states_raw: list[bytes] = []
         # every sample checked, kept as its encoding (80 and 60 bytes a sample, where the decoded
         # objects take ten times that: an hour of eight aircraft is 60 MB, not 800), the latest decoded
-        self._truth_log: dict[int, bytearray] = defaultdict(bytearray)
-        self._state_log: dict[int, bytearray] = defaultdict(bytearray)
+        self._truth_log: dict[int, RecordLog] = defaultdict(lambda: RecordLog(TRUTH_SIZE))
+        self._state_log: dict[int, RecordLog] = defaultdict(lambda: RecordLog(PEER_STATE_SIZE))
         self._latest_truth: dict[int, TruthState] = {}
         self._latest_state: dict[int, PeerState] = {}
         self._alive: set[int] = set()
@@ -133,13 +178,13 @@ class SwarmObserver:
                     continue
                 if state is not None:
                     if self._history:
-                        self._state_log[state.vehicle_id] += data[:PEER_STATE_SIZE]
+                        self._state_log[state.vehicle_id].append(data[:PEER_STATE_SIZE])
                     self._latest_state[state.vehicle_id] = state
             del raw[:n]
 
     def _keep_truth(self, truth: TruthState, data: bytes) -> None:
         if self._history:
-            self._truth_log[truth.sysid] += data
+            self._truth_log[truth.sysid].append(data)
         self._latest_truth[truth.sysid] = truth
 
     def _decode_state(self, data: bytes) -> PeerState | None:
@@ -179,15 +224,15 @@ class SwarmObserver:
         """Every truth sample of one aircraft, decoded now (the record asks one aircraft at a time)."""
         with self._lock:
             self._decode_new()
-            log = bytes(self._truth_log.get(sysid, b""))
-        return [TruthState.decode(log[k:k + TRUTH_SIZE]) for k in range(0, len(log), TRUTH_SIZE)]
+            log = self._truth_log[sysid].records() if sysid in self._truth_log else []
+        return [TruthState.decode(data) for data in log]
 
     def states_of(self, vehicle_id: int) -> list[PeerState]:
         """Every state one agent shared that was recorded, decoded now."""
         with self._lock:
             self._decode_new()
-            log = bytes(self._state_log.get(vehicle_id, b""))
-        return [decode_peer_state(log[k:k + PEER_STATE_SIZE]) for k in range(0, len(log), PEER_STATE_SIZE)]
+            log = self._state_log[vehicle_id].records() if vehicle_id in self._state_log else []
+        return [decode_peer_state(data) for data in log]
 
     def truth(self) -> dict[int, list[TruthState]]:
         with self._lock:
@@ -202,10 +247,10 @@ class SwarmObserver:
         return {k: self.states_of(k) for k in ids}
 
     def kept_bytes(self) -> int:
-        """What the record holds: the memory of the logs of every truth sample and state kept
-        (with the room each has grown into, which ``sys.getsizeof`` counts)."""
+        """What the record holds: the memory of the logs of every truth sample and state kept,
+        their last blocks' room included."""
         with self._lock:
-            return sum(map(sys.getsizeof, (*self._truth_log.values(), *self._state_log.values())))
+            return sum(log.resident_bytes() for log in (*self._truth_log.values(), *self._state_log.values()))
 
     def latest_truth(self, sysid: int) -> TruthState | None:
         with self._lock:

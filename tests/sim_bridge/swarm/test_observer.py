@@ -3,14 +3,17 @@
 from __future__ import annotations
 
 import json
+import mmap
 import socket
 import time
 
 import pytest
 import zenoh
+from hypothesis import given
+from hypothesis import strategies as st
 
 from sim_bridge.sitl.truth import TruthState
-from sim_bridge.swarm.observer import SwarmObserver
+from sim_bridge.swarm.observer import RecordLog, SwarmObserver
 from swarm_agent.config.zenoh_settings import ZenohSettings
 from swarm_agent.messages import (
     PeerState,
@@ -140,3 +143,34 @@ def test_an_observer_without_history_keeps_only_the_latest():
     for k in range(3):
         observer.add_truth(_truth(3, float(k)))
     assert observer.truth_of(3) == [] and observer.latest_truth(3) == _truth(3, 2.0)
+
+
+@given(st.lists(st.binary(min_size=5, max_size=5), max_size=40), st.integers(5, 35))
+def test_a_record_log_gives_back_every_record_in_order_across_its_blocks(records, block_bytes):
+    log = RecordLog(5, block_bytes)
+    for r in records:
+        log.append(r)
+    assert log.records() == records and len(log) == len(records)
+
+
+def test_a_record_log_is_resident_a_page_at_a_time_as_it_is_written():
+    page = mmap.PAGESIZE
+    log = RecordLog(80, 1 << 20)
+    assert log.resident_bytes() == 0
+    log.append(bytes(80))
+    assert log.resident_bytes() == page
+    for _ in range(page // 80):
+        log.append(bytes(80))
+    assert log.resident_bytes() == 2 * page
+    block = 80 * ((1 << 20) // 80)
+    for _ in range(block // 80 - len(log) + 1):
+        log.append(bytes(80))
+    assert log.resident_bytes() == block + page
+
+
+def test_a_record_of_the_wrong_size_is_refused_and_the_log_is_unchanged():
+    log = RecordLog(80)
+    log.append(bytes(80))
+    with pytest.raises(ValueError, match="79 bytes"):
+        log.append(bytes(79))
+    assert log.records() == [bytes(80)]
