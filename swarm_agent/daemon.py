@@ -10,8 +10,9 @@ shutdown that ``swarm-agent`` (``swarm_agent/cli.py``) and the simulation's agen
 * ``fly_agents``: what every agent process does with its checked configuration (``AgentProcess``),
   one agent or several (``sim_bridge/agents/agent_host.py``): for each agent, open its peer link
   and its autopilot and build its ``Agent`` (``open_agent``); start them all (``start_agents``:
-  heap frozen, real-time priority); fly until signalled; on the way out write each agent's
-  statistics and close its links.
+  heap frozen, real-time priority); fly until signalled, the process's free heap memory given
+  back every few seconds (``HeapTrimmer``); on the way out write each agent's statistics and
+  close its links.
 * ``run``: the one-agent loop, with ``Reconnection`` after a lost link.
 
 Exit status (``swarm_agent/exit_codes.py``): 0, 2 when the configuration is refused, 4 when the
@@ -34,6 +35,7 @@ from typing import TYPE_CHECKING, Callable
 
 from swarm_agent.config.errors import ConfigError
 from swarm_agent.exit_codes import EXIT_AUTOPILOT, EXIT_OK, failed
+from swarm_agent.heap_trim import HeapTrimmer
 
 if TYPE_CHECKING:
     from swarm_agent.agent import Agent
@@ -243,6 +245,7 @@ def fly_agents(process: AgentProcess, stop: threading.Event, fly: Callable[[list
     settings = process.settings
     session = None
     agents: list[FlyingAgent] = []
+    trimmer = HeapTrimmer()  # what a stall's backlog left in the allocator, given back while flying
     try:
         if process.shared_session:
             session = open_session(process.zenoh)
@@ -256,12 +259,14 @@ def fly_agents(process: AgentProcess, stop: threading.Event, fly: Callable[[list
             open_agent(process.scenario, settings, agent, peer_filter_for, stop)
         start_agents([a.agent for a in agents], settings.realtime_priority)
         logger.info("%s: running", process.name)
+        trimmer.start()
         fly(agents, stop)
     except ConfigError as exc:
         return failed(exc)
     except AutopilotError as exc:
         return failed(exc, EXIT_AUTOPILOT)
     finally:
+        trimmer.stop()
         for agent in agents:
             agent.close()
         if session is not None:
