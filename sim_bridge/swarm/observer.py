@@ -247,8 +247,8 @@ class SwarmObserver:
         return {k: self.states_of(k) for k in ids}
 
     def kept_bytes(self) -> int:
-        """What the record holds: the memory of the logs of every truth sample and state kept,
-        their last blocks' room included."""
+        """What the record holds: the memory of the logs of every truth sample and state kept
+        (``RecordLog.resident_bytes``: the pages written)."""
         with self._lock:
             return sum(log.resident_bytes() for log in (*self._truth_log.values(), *self._state_log.values()))
 
