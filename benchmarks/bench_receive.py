@@ -83,7 +83,7 @@ def bench_mavlink(seconds: float, speedup: float) -> None:
             return n
 
         def read_all() -> int:
-            return len(link.read_messages(0.0))
+            return sum(1 for _ in link.read_messages(0.0))
 
         results = {}
         for name, read in (("pymavlink recv_match", pymavlink_each), ("read_messages", read_all)):

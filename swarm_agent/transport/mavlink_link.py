@@ -24,6 +24,7 @@ import select
 import socket
 import time
 from collections import Counter, deque
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 from swarm_agent.transport import mavlink_codec as codec
@@ -247,30 +248,31 @@ class AutopilotLink(abc.ABC):
         out = (self._telemetry(*p) for p in positions)
         return [t for t in out if t is not None]
 
-    def read_messages(self, timeout_s: float) -> list:
-        """Every message waiting, waiting up to ``timeout_s`` for the first bytes.
+    def read_messages(self, timeout_s: float) -> Iterator:
+        """Every message waiting, waiting up to ``timeout_s`` for the first bytes, a read at a time.
 
         pymavlink's own ``recv_match`` reads each message's bytes in turn (a system call for its
         header, one for the rest) and posts each into its tables, which nothing here reads;
         here each read takes everything waiting, up to READ_CHUNK bytes, until nothing is left,
         and pymavlink's parser (CRC, signature checks) splits it into messages
-        (benchmarks/bench_receive.py)."""
+        (benchmarks/bench_receive.py). Each read's messages are handed on before the next read:
+        a parsed message takes about 640 bytes where it came in 30, and after a stall the backlog
+        is megabytes, so holding a whole poll's (1 MiB, some 35,000 messages) would raise the
+        process's memory by tens of MB for as long as it takes."""
         conn = self.conn
         if timeout_s > 0:
             sock = self.selectable()
             if sock is None:
                 conn.select(timeout_s)
             elif not select.select([sock], [], [], timeout_s)[0]:
-                return []
-        messages = []
+                return
         for _ in range(MAX_READS_PER_POLL):  # a flood waits for the next poll, the loop goes on
             data = conn.recv(READ_CHUNK)
             if not data:  # b"" (or "" from pymavlink's UDP): drained
                 break
             if conn.first_byte:
                 conn.auto_mavlink_version(data)
-            messages += conn.mav.parse_buffer(data) or ()
-        return messages
+            yield from conn.mav.parse_buffer(data) or ()
 
     def _telemetry(self, position, boot_to_swarm: float | None, status: AutopilotStatus | None) -> Telemetry | None:
         """A GLOBAL_POSITION_INT, with the time base and heartbeat of when it was read and the

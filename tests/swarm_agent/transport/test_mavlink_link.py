@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 
 from swarm_agent.autopilots.arduplane import ArduPlane
 from swarm_agent.autopilots.base import AutopilotError, CommandRequest, ErrorKind
-from swarm_agent.transport.mavlink_link import AutopilotSettings, mavlink
+from swarm_agent.transport.mavlink_link import READ_CHUNK, AutopilotSettings, mavlink
 from swarm_agent.core.frames import GeoOrigin
 
 
@@ -143,6 +143,28 @@ def test_positions_of_several_steps_read_in_one_poll_each_take_their_own_yaw_rat
     link = _feeding(*(m for t, rate in steps for m in (_gpi(enc, t), _yaw_rate_attitude(enc, t, rate))))
     rates = [t.turn_rate_rad_s for t in link.poll()]
     assert rates == [pytest.approx(-rate, abs=1e-6) for _, rate in steps]
+
+
+def test_a_backlog_is_handled_a_read_at_a_time_not_held_whole():
+    """After a stall the backlog is megabytes, and a parsed message takes twenty times its
+    bytes: each read's messages are handled before the next read is taken."""
+    enc = _autopilot()
+    per_read = READ_CHUNK // len(_gpi(enc, 7000).pack(enc))
+    link = _feeding(*(_gpi(enc, 7000 + k) for k in range(3 * per_read)))
+    handled, at_each_read = [0], []
+    handle, recv = link._handle, link.conn.recv
+
+    def counting_handle(msg):
+        handled[0] += 1
+        return handle(msg)
+
+    def noting_recv(n):
+        at_each_read.append(handled[0])
+        return recv(n)
+
+    link._handle, link.conn.recv = counting_handle, noting_recv
+    link.poll()
+    assert at_each_read[0] == 0 and 0 < at_each_read[1] < at_each_read[2] < handled[0]
 
 
 def test_between_attitudes_the_yaw_rate_is_interpolated_and_a_far_attitude_is_counted():
