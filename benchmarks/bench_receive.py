@@ -1,6 +1,7 @@
 """What an agent pays per message received: MAVLink from its autopilot, peer states from Zenoh.
 
     .venv/bin/python -m benchmarks.bench_receive mavlink [--seconds 20] [--speedup 20]
+    .venv/bin/python -m benchmarks.bench_receive backlog [--stall 10] [--speedup 20]
     .venv/bin/python -m benchmarks.bench_receive zenoh [--seconds 20] [--agents 8] [--peers 32]
 
 ``mavlink``: one SITL (``swarm-sitl``) streams an agent's telemetry at ``--speedup`` times real
@@ -9,6 +10,13 @@ bytes read in turn, then posted into pymavlink's tables) and for as long with
 ``AutopilotLink.read_messages`` (everything waiting in one read, parsed in one pass), each
 waiting on the socket as the agent's loop does. The figure is the reading thread's CPU per
 message, and the ratio of the two measured in the same run.
+
+``backlog``: the same SITL and link, left unread for ``--stall`` seconds (an agent frozen, or
+starved of its core), then the backlog drained: by the agent's ``poll`` until nothing is
+waiting, and after a second stall by pymavlink's ``recv_match`` until it returns nothing. The
+figures are the bytes waiting, the peak of Python's memory over the drain (``tracemalloc``, a
+pass of its own) and the thread's CPU to drain it (another stall, without tracing), with ours
+as a ratio of pymavlink's.
 
 ``zenoh``: a child process publishes the states of ``--peers`` vehicles at 20 Hz each; this
 process holds ``--agents`` peer links, each drained every 50 ms as an agent's tick drains it,
@@ -97,6 +105,76 @@ def bench_mavlink(seconds: float, speedup: float) -> None:
     _table("reader", "messages", "message", results, seconds)
 
 
+def _waiting_bytes(sock) -> int:
+    """Bytes in the socket's receive queue (FIONREAD)."""
+    import array
+    import fcntl
+    import termios
+
+    count = array.array("i", [0])
+    fcntl.ioctl(sock, termios.FIONREAD, count)
+    return count[0]
+
+
+def bench_backlog(stall_s: float, speedup: float) -> None:
+    import tracemalloc
+
+    from swarm_agent.autopilots.arduplane import ArduPlane
+    from swarm_agent.core.frames import CMAC
+    from swarm_agent.transport.mavlink_link import AutopilotSettings
+
+    proc, url = _sitl(speedup)
+    try:
+        link = ArduPlane(AutopilotSettings(url=url, system_id=1), CMAC)
+        link.open()
+        link.wait_heartbeat(10.0)
+        link.request_streams()
+        sock = link.selectable()
+
+        def ours() -> None:
+            while _waiting_bytes(sock):
+                link.poll(0.0)
+
+        def pymavlink_each() -> None:
+            while link.conn.recv_match(blocking=False) is not None:
+                pass
+
+        def stalled(drain, traced: bool) -> tuple[int, float]:
+            """(bytes waiting after the stall, peak MiB traced or CPU s of the drain)."""
+            drain()
+            time.sleep(stall_s)  # the stall itself: nothing reads
+            waiting = _waiting_bytes(sock)
+            if traced:
+                tracemalloc.start()
+                drain()
+                peak = tracemalloc.get_traced_memory()[1] / 2**20
+                tracemalloc.stop()
+                return waiting, peak
+            cpu0 = time.thread_time()
+            drain()
+            return waiting, time.thread_time() - cpu0
+
+        results = {}
+        for name, drain in (("pymavlink recv_match", pymavlink_each), ("poll", ours)):
+            waiting, peak = stalled(drain, traced=True)
+            waiting_cpu, cpu = stalled(drain, traced=False)
+            results[name] = (waiting, peak, waiting_cpu, cpu)
+        link.close()
+    finally:
+        proc.kill()
+        proc.wait()
+    print(f"MAVLink from one SITL at x{speedup:g}, drained after {stall_s:g} s unread")
+    print(f"{'reader':<22} {'waiting MB':>10} {'peak MiB':>9} {'waiting MB':>10} {'CPU s':>6} {'CPU s/MB':>8}")
+    per = {}
+    for name, (waiting, peak, waiting_cpu, cpu) in results.items():
+        per[name] = (peak, cpu / max(waiting_cpu / 1e6, 1e-9))
+        print(f"{name:<22} {waiting / 1e6:>10.2f} {peak:>9.1f} {waiting_cpu / 1e6:>10.2f} {cpu:>6.2f} "
+              f"{per[name][1]:>8.2f}")
+    first, second = results
+    print(f"{second} takes {per[second][0] / max(per[first][0], 1e-9):.2f} of {first}'s peak memory "
+          f"and {per[second][1] / per[first][1]:.2f} of its CPU per MB")
+
+
 def publisher(port: int, peers: int, seconds: float) -> None:
     """States of vehicles 101.. at 20 Hz each for ``seconds``, under the liveliness token of 100."""
     session = open_session(ZenohSettings(listen=[f"tcp/127.0.0.1:{port}"]))
@@ -174,6 +252,9 @@ def main() -> None:
     mav = sub.add_parser("mavlink")
     mav.add_argument("--seconds", type=float, default=20.0)
     mav.add_argument("--speedup", type=float, default=20.0)
+    backlog = sub.add_parser("backlog")
+    backlog.add_argument("--stall", type=float, default=10.0)
+    backlog.add_argument("--speedup", type=float, default=20.0)
     zen = sub.add_parser("zenoh")
     zen.add_argument("--seconds", type=float, default=20.0)
     zen.add_argument("--agents", type=int, default=8)
@@ -181,6 +262,8 @@ def main() -> None:
     args = parser.parse_args()
     if args.what == "mavlink":
         bench_mavlink(args.seconds, args.speedup)
+    elif args.what == "backlog":
+        bench_backlog(args.stall, args.speedup)
     else:
         bench_zenoh(args.seconds, args.agents, args.peers)
 

@@ -256,9 +256,8 @@ class AutopilotLink(abc.ABC):
         here each read takes everything waiting, up to READ_CHUNK bytes, until nothing is left,
         and pymavlink's parser (CRC, signature checks) splits it into messages
         (benchmarks/bench_receive.py). Each read's messages are handed on before the next read:
-        a parsed message takes about 640 bytes where it came in 30, and after a stall the backlog
-        is megabytes, so holding a whole poll's (1 MiB, some 35,000 messages) would raise the
-        process's memory by tens of MB for as long as it takes."""
+        a parsed message takes about 640 bytes where it came in 30, so a flood held whole (a
+        poll's 1 MiB, some 35,000 messages) would take over 20 MB at once."""
         conn = self.conn
         if timeout_s > 0:
             sock = self.selectable()

@@ -145,9 +145,9 @@ def test_positions_of_several_steps_read_in_one_poll_each_take_their_own_yaw_rat
     assert rates == [pytest.approx(-rate, abs=1e-6) for _, rate in steps]
 
 
-def test_a_backlog_is_handled_a_read_at_a_time_not_held_whole():
-    """After a stall the backlog is megabytes, and a parsed message takes twenty times its
-    bytes: each read's messages are handled before the next read is taken."""
+def test_a_flood_is_handled_a_read_at_a_time_not_held_whole():
+    """A parsed message takes twenty times its bytes: each read's messages are handled before
+    the next read is taken, so that a flood is never held whole."""
     enc = _autopilot()
     per_read = READ_CHUNK // len(_gpi(enc, 7000).pack(enc))
     link = _feeding(*(_gpi(enc, 7000 + k) for k in range(3 * per_read)))
