@@ -3,6 +3,7 @@
     .venv/bin/python -m benchmarks.bench_receive mavlink [--seconds 20] [--speedup 20]
     .venv/bin/python -m benchmarks.bench_receive backlog [--stall 10] [--speedup 20]
     .venv/bin/python -m benchmarks.bench_receive zenoh [--seconds 20] [--agents 8] [--peers 32]
+    .venv/bin/python -m benchmarks.bench_receive inbox [--states 1000] [--gap-ms 2]
 
 ``mavlink``: one SITL (``swarm-sitl``) streams an agent's telemetry at ``--speedup`` times real
 time; the same link reads it for ``--seconds`` with pymavlink's ``recv_match`` (each message's
@@ -23,6 +24,12 @@ process holds ``--agents`` peer links, each drained every 50 ms as an agent's ti
 first each on a Zenoh session of its own (one agent per process, K processes' worth of
 sessions), then all on one shared session (``--agents-per-process K``). The figure is this
 process's CPU (every thread, Zenoh's included) per state delivered.
+
+``inbox``: what a state waiting in an agent's inbox (a subscriber's ``RingChannel`` of
+``DEFAULT_INBOX_SIZE``, as ``PeerLink`` declares it) keeps alive. One session publishes
+``--states`` states, ``--gap-ms`` apart, to another in this process over loopback TCP, which
+leaves them waiting; the figure is glibc's memory in use (``mallinfo2``) per state waiting, with
+Zenoh's batch size as it comes and at 4,096 bytes, as a ratio of the two.
 """
 
 from __future__ import annotations
@@ -232,6 +239,63 @@ def bench_zenoh(seconds: float, agents: int, peers: int) -> None:
     _table("layout", "delivered", "state", results, seconds)
 
 
+def bench_inbox(states: int, gap_ms: float) -> None:
+    import ctypes
+
+    import zenoh
+
+    from swarm_agent.transport.peers import DEFAULT_INBOX_SIZE
+
+    class MallInfo2(ctypes.Structure):
+        _fields_ = [(name, ctypes.c_size_t) for name in ("arena", "ordblks", "smblks", "hblks", "hblkhd", "usmblks",
+                                                         "fsmblks", "uordblks", "fordblks", "keepcost")]
+
+    mallinfo2 = ctypes.CDLL("libc.so.6").mallinfo2
+    mallinfo2.restype = MallInfo2
+
+    def in_use() -> int:
+        info = mallinfo2()
+        return info.uordblks + info.hblkhd
+
+    results = {}
+    for name, extra in (("zenoh's batch size", {}), ("batch size 4,096", {"transport/link/tx/batch_size": 4096})):
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            endpoint = [f"tcp/127.0.0.1:{s.getsockname()[1]}"]
+        receiving = open_session(ZenohSettings(listen=endpoint, extra_json5=extra))
+        sending = open_session(ZenohSettings(connect=endpoint, extra_json5=extra))
+        try:
+            inbox = receiving.declare_subscriber(state_key(SWARM, 2), zenoh.handlers.RingChannel(DEFAULT_INBOX_SIZE))
+            pub = sending.declare_publisher(state_key(SWARM, 2))
+            state = encode_peer_state(PeerState(2, 1, 1000.0, (0.0, 0.0), (0.0, 1.0), 0.0, 12.0))
+            while inbox.try_recv() is None:  # until the two sessions have met
+                pub.put(state)
+                time.sleep(0.05)
+            time.sleep(0.5)
+            while inbox.try_recv() is not None:
+                pass
+            before = in_use()
+            for _ in range(states):
+                pub.put(state)
+                time.sleep(gap_ms / 1e3)
+            time.sleep(1.0)
+            held = in_use() - before
+            waiting = 0
+            while inbox.try_recv() is not None:
+                waiting += 1
+            results[name] = (waiting, held / max(waiting, 1) / 1024, (in_use() - before) / 1024)
+        finally:
+            sending.close()
+            receiving.close()
+    print(f"{states} states {gap_ms:g} ms apart left waiting in an inbox of {DEFAULT_INBOX_SIZE}")
+    print(f"{'batch':<20} {'waiting':>8} {'KiB each':>9} {'KiB left once read':>19}")
+    for name, (waiting, each, left) in results.items():
+        print(f"{name:<20} {waiting:>8} {each:>9.1f} {left:>19.1f}")
+    first, second = results
+    ratio = results[second][1] / max(results[first][1], 1e-9)
+    print(f"{second} keeps {ratio:.3f} of {first}'s memory per state waiting")
+
+
 def _table(what: str, counted: str, unit: str, results: dict[str, tuple[int, float]], seconds: float) -> None:
     """The figures of each way (count, CPU s), and the second's cost as a ratio of the first's."""
     print(f"{what:<22} {counted:>10} {'CPU s':>7} {'us/' + unit:>11} {'CPU %':>6}")
@@ -255,6 +319,9 @@ def main() -> None:
     backlog = sub.add_parser("backlog")
     backlog.add_argument("--stall", type=float, default=10.0)
     backlog.add_argument("--speedup", type=float, default=20.0)
+    inbox = sub.add_parser("inbox")
+    inbox.add_argument("--states", type=int, default=1000)
+    inbox.add_argument("--gap-ms", type=float, default=2.0)
     zen = sub.add_parser("zenoh")
     zen.add_argument("--seconds", type=float, default=20.0)
     zen.add_argument("--agents", type=int, default=8)
@@ -264,6 +331,8 @@ def main() -> None:
         bench_mavlink(args.seconds, args.speedup)
     elif args.what == "backlog":
         bench_backlog(args.stall, args.speedup)
+    elif args.what == "inbox":
+        bench_inbox(args.states, args.gap_ms)
     else:
         bench_zenoh(args.seconds, args.agents, args.peers)
 
