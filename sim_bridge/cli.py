@@ -106,10 +106,11 @@ def cmd_run(args) -> int:
         agents_per_process=args.agents_per_process,
         autopilot=args.autopilot, arduplane=Path(args.arduplane) if args.arduplane else None,
         zenoh_router=_router_endpoint(args.zenoh_router), faults=tuple(faults),
-        backend=args.backend, scheduler=args.scheduler, nodes=args.nodes, mavlink_signing=args.mavlink_signing,
+        backend=args.backend, scheduler=args.scheduler, nodes=args.nodes, launcher_silence_s=args.launcher_silence,
+        mavlink_signing=args.mavlink_signing,
     )
-    if args.backend == "local" and (args.scheduler is not None or args.nodes is not None):
-        raise ConfigError(["--scheduler, --nodes: for --backend dask only"], "swarm run")
+    if args.backend == "local" and (args.scheduler, args.nodes, args.launcher_silence) != (None, None, None):
+        raise ConfigError(["--scheduler, --nodes, --launcher-silence: for --backend dask only"], "swarm run")
     if args.backend == "dask":
         from sim_bridge.cluster.run import ClusterRun as Run
     else:
@@ -412,6 +413,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="dask: a running scheduler, e.g. tcp://10.0.0.5:8786 (default: a local cluster of --nodes)")
     run.add_argument("--nodes", type=_positive_int, metavar="N",
                      help="dask: how many workers fly aircraft (default: every worker; a local cluster has 2)")
+    run.add_argument("--launcher-silence", type=float, metavar="S",
+                     help="dask: wall seconds a node flies on without the launcher's heartbeat before it stops its "
+                          "aircraft (default 30)")
     run.add_argument("--no-progress", action="store_true")
     run.add_argument("--no-plots", action="store_true")
     run.add_argument("--view", action="store_true", help="serve a live page of the swarm (docs/view.md)")

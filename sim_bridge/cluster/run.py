@@ -38,6 +38,7 @@ log = logging.getLogger(__name__)
 
 BACKENDS = ("local", "dask")
 HEARTBEAT_S = 2.0  # the launcher's heartbeat period; a node stops after NodePlan.launcher_silence_s without one
+MIN_LAUNCHER_SILENCE_S = 3 * HEARTBEAT_S  # shorter, a late heartbeat on a busy host would stop a live run
 POLL_S = 0.1  # how often the launcher looks for the nodes' reports while they start
 RESULT_TIMEOUT_S = 120.0  # wall seconds for the nodes to stop and return their logs
 
@@ -53,6 +54,10 @@ def check_cluster_options(options, autopilot: str) -> list[Violation]:
         out.append(Violation("cluster_router", "--zenoh-router: the dask backend starts a router on every node itself"))
     if options.nodes is not None and options.nodes < 1:
         out.append(Violation("positive", f"--nodes: must be >= 1, got {options.nodes}"))
+    silence = options.launcher_silence_s
+    if silence is not None and not silence >= MIN_LAUNCHER_SILENCE_S:
+        out.append(Violation("launcher_silence", f"--launcher-silence: must be >= {MIN_LAUNCHER_SILENCE_S:g} s (two "
+                                                 f"heartbeats missed, not one late), got {silence:g}"))
     if importlib.util.find_spec("distributed") is None:
         out.append(Violation("cluster_extra", "--backend dask: needs Dask's distributed (pip install "
                                               "'swarm-adapter[cluster]')"))
@@ -172,7 +177,8 @@ class ClusterRun(SwarmRun):
                         agents_per_process=o.agents_per_process, speedup=o.speedup,
                         authenticated=self._keys_dir is not None, mavlink_signing=self._mavlink_keys_dir is not None,
                         agent_args=tuple(agent_options(o, ())),
-                        start_timeout_s=o.ready_timeout_s)
+                        start_timeout_s=o.ready_timeout_s,
+                        **({} if o.launcher_silence_s is None else {"launcher_silence_s": o.launcher_silence_s}))
 
     def _await(self, kind: str) -> list[dict]:
         """One report of ``kind`` from every node (exits that come first are kept for

@@ -186,5 +186,6 @@ class SwarmOptions:
     backend: str = "local"  # "local": every process here; "dask": on a Dask cluster's workers (sim_bridge/cluster)
     scheduler: str | None = None  # dask: a running scheduler's address; None: a local cluster of ``nodes`` workers
     nodes: int | None = None  # dask: how many workers fly aircraft (None: every worker; 2 for a local cluster)
+    launcher_silence_s: float | None = None  # dask: wall seconds without the launcher's heartbeat before a node stops (None: 30)
     mavlink_signing: bool = True  # each agent and its autopilot sign with a key of their own (swarm/mavlink_keys.py)
 

@@ -12,7 +12,7 @@ import time
 
 import pytest
 
-from sim_bridge.cluster.run import check_cluster_options
+from sim_bridge.cluster.run import HEARTBEAT_S, MIN_LAUNCHER_SILENCE_S, check_cluster_options
 from sim_bridge.swarm.options import SwarmOptions
 from swarm_agent.exit_codes import EXIT_CONFIG, EXIT_PROCESS_FAILED
 from tests.conftest import ROOT
@@ -151,7 +151,8 @@ def test_agents_on_different_nodes_hear_each_other_signed(runs):
 def test_a_node_stops_its_aircraft_when_the_launcher_dies(cluster, tmp_path):
     config = headon_variant(tmp_path, start_m=750.0, duration_s=600.0)
     launcher = subprocess.Popen([sys.executable, "-m", "sim_bridge.cli", "run", str(config), "--out", str(tmp_path / "r"),
-                                 "--no-progress", "--backend", "dask", "--scheduler", cluster],
+                                 "--no-progress", "--backend", "dask", "--scheduler", cluster,
+                                 "--launcher-silence", str(MIN_LAUNCHER_SILENCE_S)],
                                 cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
         for line in launcher.stderr:
@@ -160,7 +161,7 @@ def test_a_node_stops_its_aircraft_when_the_launcher_dies(cluster, tmp_path):
         assert _node_processes(), "no SITL or agent process on the nodes"
         launcher.kill()  # no stop event, no heartbeat
         launcher.wait(timeout=10)
-        deadline = time.monotonic() + 120
+        deadline = time.monotonic() + 60
         while _node_processes() and time.monotonic() < deadline:
             time.sleep(1)
         assert not _node_processes(), "the nodes kept flying after the launcher died"
@@ -200,9 +201,10 @@ def _node_processes(pattern: str = "") -> list[str]:
 
 
 def test_what_the_cluster_backend_cannot_do_is_refused_by_option():
-    options = SwarmOptions(out_dir=ROOT, backend="dask", zenoh_router="tcp/127.0.0.1:7447", faults=("kill",), nodes=0)
+    options = SwarmOptions(out_dir=ROOT, backend="dask", zenoh_router="tcp/127.0.0.1:7447", faults=("kill",), nodes=0,
+                           launcher_silence_s=HEARTBEAT_S)
     rules = {v.rule for v in check_cluster_options(options, "arduplane")}
-    assert rules == {"cluster_faults", "cluster_autopilot", "cluster_router", "positive"}
+    assert rules == {"cluster_faults", "cluster_autopilot", "cluster_router", "positive", "launcher_silence"}
     assert check_cluster_options(SwarmOptions(out_dir=ROOT, backend="dask"), "ours") == []
 
 
@@ -224,5 +226,6 @@ def test_a_scheduler_that_cannot_be_reached_is_a_clear_error(tmp_path):
 @pytest.mark.slow
 def test_cluster_options_are_refused_on_the_local_backend(tmp_path):
     config = headon_variant(tmp_path, start_m=750.0, duration_s=30.0)
-    proc = _run(config, tmp_path / "r", "--nodes", "2")
-    assert proc.returncode == EXIT_CONFIG and "--nodes" in proc.stderr and not (tmp_path / "r").exists()
+    for option in (["--nodes", "2"], ["--launcher-silence", "10"]):
+        proc = _run(config, tmp_path / "r", *option)
+        assert proc.returncode == EXIT_CONFIG and option[0] in proc.stderr and not (tmp_path / "r").exists()
