@@ -173,14 +173,16 @@ def cmd_soak(args) -> int:
 
     scenario = load_scenario(args.config, args.set)
     scenario.require_file_tracks("swarm-sim soak")
-    initial_state(scenario)
+    initial = initial_state(scenario)
     settings = SoakSettings(hours=args.hours, faults_per_min=args.faults, seed=args.seed or 0)
     options = SwarmOptions(out_dir=Path(args.out), speedup=args.speedup, loss=args.loss, latency_ms=args.latency,
                            jitter_ms=args.jitter, seed=args.seed, ready_timeout_s=args.ready_timeout,
                            progress=not args.no_progress, aircraft_per_sitl=args.aircraft_per_sitl,
                            agents_per_process=args.agents_per_process, zenoh_router=_router_endpoint(args.zenoh_router))
     try:
-        report, metrics = fly_soak(Path(args.config), scenario, options, settings, args.set, plots=not args.no_plots)
+        report, metrics = fly_soak(Path(args.config), scenario, options, settings, args.set, plots=not args.no_plots,
+                                   warn=lambda run_warnings: _print_warnings(
+                                       [*scenario.warnings, *initial.warnings, *run_warnings], sys.stderr))
     except (NotReady, ProcessFailed) as exc:
         print(f"error: {exc}\n(process logs in {Path(args.out) / 'logs'})", file=sys.stderr)
         return EXIT_NOT_READY if isinstance(exc, NotReady) else EXIT_PROCESS_FAILED

@@ -226,11 +226,12 @@ def deadlines(agent_stats: list[dict]) -> dict:
     return {"ticks": ticks, "missed": missed, "host_behind": missed > HOST_BEHIND_FRACTION * ticks}
 
 
-def fly_soak(config_path, scenario, options, settings: SoakSettings, overrides=(), plots: bool = True
-             ) -> tuple[dict, dict]:
+def fly_soak(config_path, scenario, options, settings: SoakSettings, overrides=(), plots: bool = True,
+             warn=None) -> tuple[dict, dict]:
     """The soak flown: (``soak.json``'s report, ``metrics.json``), both written to the run's
     directory with the run's own output (``faults.json``, and the figures with ``plots``).
-    ``options``: a ``SwarmOptions`` whose duration and faults the soak sets. ProcessFailed and
+    ``options``: a ``SwarmOptions`` whose duration and faults the soak sets; ``warn``, if given,
+    is handed the run's warnings (``SwarmRun.warnings``) before anything starts. ProcessFailed and
     NotReady as ``SwarmRun`` raises them."""
     router = options.zenoh_router is not None
     faults = draw_faults([v.id for v in scenario.vehicles], settings, router, options.agents_per_process == 1)
@@ -238,6 +239,8 @@ def fly_soak(config_path, scenario, options, settings: SoakSettings, overrides=(
     options = replace(options, duration_s=settings.duration_s, faults=tuple(faults))
     sampler = ProcessSampler(settings)
     with SwarmRun(config_path, scenario, options, overrides=overrides) as run:
+        if warn is not None:
+            warn(run.warnings)
         run.start()
         run.wait_ready()
         try:

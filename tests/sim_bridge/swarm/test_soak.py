@@ -135,18 +135,20 @@ def test_a_sitl_takes_several_clock_skews_for_one_aircraft():
 
 
 @pytest.mark.slow
-def test_five_simulated_minutes_of_loop8_under_random_faults_keep_separation_and_every_process_steady(tmp_path):
+def test_ten_simulated_minutes_of_loop8_under_random_faults_keep_separation_and_every_process_steady(tmp_path):
     """At x2, which two cores keep with a core starved: at x3 they miss ticks by the percent, and
-    what the soak then finds is the host's."""
+    what the soak then finds is the host's. Seed 0 at three faults a minute draws 21, of every kind
+    but a router restart (there is no router)."""
     out = tmp_path / "soak"
     proc = subprocess.run([sys.executable, "-m", "sim_bridge.cli", "soak", str(CONFIG / "loop8.toml"), "--out", str(out),
-                           "--hours", str(5 / 60), "--faults", "5", "--speedup", "2", "--aircraft-per-sitl", "4",
+                           "--hours", str(10 / 60), "--faults", "3", "--speedup", "2", "--aircraft-per-sitl", "4",
                            "--no-progress", "--no-plots"], cwd=ROOT, capture_output=True, text=True, timeout=900)
     report = json.loads((out / "soak.json").read_text())
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
+    assert "warning: [turn_rate_budget]" in proc.stderr  # loop8's, told as swarm-sim run tells them
     assert report["separation"]["separation_violations"] == 0
-    assert report["faults"]["applied"] == report["faults"]["scheduled"] >= 8
-    assert report["faults"]["by_kind"].get("kill:agent", 0) >= 1
+    assert report["faults"]["applied"] == report["faults"]["scheduled"] >= 15
+    assert set(report["faults"]["by_kind"]) == set(SOAK_FAULTS) - {"restart:router"}
     assert report["recovery_s"]["unrecovered"] == []
     judged = [p for p in report["processes"] if p["judged"]]
     assert len(judged) >= 8 and report["grew"] == [] and report["failed"] == []
