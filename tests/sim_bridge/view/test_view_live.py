@@ -94,10 +94,15 @@ def test_an_agent_whose_token_is_gone_is_shown_as_a_ghost(swarm):
 
 def test_an_agent_whose_last_state_is_older_than_the_threshold_is_stale(swarm):
     session, source = swarm
-    _publish(session, 1.0, 0.0)
-    _wait(lambda: source.frame() is not None, "a frame")
-    session.put(truth_key(SWARM, 1), truth(1, 2.0, 12.0).encode())  # truth moves on, the agent says nothing
-    frame = _wait(lambda: (f := source.frame()) and f.t_s == 2.0 and f, "the newer truth")
+    # until the viewer's subscribers are known to this session, what it puts reaches no one: put again
+    _wait(lambda: (_publish(session, 1.0, 0.0), (f := source.frame()) and f.aircraft[0].aux_x_m is not None)[1],
+          "a frame with its truth and its state")
+
+    def newer_truth():  # truth moves on, the agent says nothing
+        session.put(truth_key(SWARM, 1), truth(1, 2.0, 12.0).encode())
+        return (f := source.frame()) and f.t_s == 2.0 and f
+
+    frame = _wait(newer_truth, "the newer truth")
     assert frame.aircraft[0].flags.stale and frame.aircraft[0].state_age_s == pytest.approx(1.0)
 
 
