@@ -338,6 +338,12 @@ def plot_separation(
 # --------------------------------------------------------------------------------------------
 
 
+def _worst_of_all(err: np.ndarray) -> np.ndarray:
+    """Each sample's largest finite value over the aircraft (a row of ``err``); NaN where none has
+    one yet (a run's first samples, before every SITL's truth has come)."""
+    finite = np.isfinite(err)
+    return np.where(finite.any(axis=1), np.max(np.where(finite, err, -np.inf), axis=1), np.nan)
+
 def plot_tracking_error(
     record: RunRecord,
     path: str | os.PathLike,
@@ -386,7 +392,7 @@ def plot_tracking_error(
             Line2D([], [], color=colors[i], lw=1.4, label=str(record.ids[i])) for i in shown
         ]
         if len(shown) < record.n_vehicles:
-            worst = np.nanmax(np.where(np.isfinite(err), err, np.nan), axis=1)
+            worst = _worst_of_all(err)
             ax.plot(t, worst, color="k", lw=1.4, zorder=4)
             handles.append(Line2D([], [], color="k", lw=1.4, label=f"max of all {record.n_vehicles}"))
         rb_handles = rb_handles[:8]

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -109,3 +111,12 @@ def test_default_split_is_end_of_first_conflict_else_midpoint():
     assert plots.default_split_time(rec) == pytest.approx(conflicts[0]["end_s"], abs=1e-6)
     calm = RunRecord(**{**rec.__dict__, "params": {**PARAMS, "h_alpha_m": 0.0}})
     assert plots.default_split_time(calm) == pytest.approx(75.0)
+
+
+def test_a_large_swarms_tracking_error_draws_its_first_samples_before_any_truth_without_a_warning(tmp_path):
+    record = crossing(25, k=40)
+    record.position_m[:3] = np.nan  # a swarm run's first samples: no SITL's truth has come yet
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        plots.plot_tracking_error(record, tmp_path / "e.png")
+    assert_png(tmp_path / "e.png", min_bytes=5_000)
