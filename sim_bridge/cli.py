@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 from pathlib import Path
@@ -11,7 +12,7 @@ from pathlib import Path
 from sim_bridge.firmware.process import DEFAULTS_ENV, SITL_ENV, FirmwareError
 from sim_bridge.output.run_index import INDEX_NAME
 from sim_bridge.radio import add_radio_overrides, radio_with_overrides
-from sim_bridge.swarm.options import AUTOPILOTS
+from sim_bridge.swarm.options import AUTOPILOTS, SwarmOptions
 from sim_bridge.view.command import add_server_arguments, add_view_parser
 from swarm_agent.config.errors import ConfigError
 from swarm_agent.core.params import HEADING_LAWS
@@ -68,6 +69,16 @@ def cmd_campaign(args) -> int:
     return EXIT_SEPARATION_VIOLATION if s["separation_losses"]["encounters"] else EXIT_OK
 
 
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not value > 0.0 or not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"a number > 0, got {text!r}")
+    return value
+
+
 def _positive_int(text: str) -> int:
     try:
         value = int(text)
@@ -83,8 +94,7 @@ def cmd_run(args) -> int:
                                                check_firmware)
     from sim_bridge.output.run_files import write_run_output
     from sim_bridge.swarm.faults import check_faults, parse_fault
-    from sim_bridge.swarm.launcher import NotReady, SwarmRun
-    from sim_bridge.swarm.options import SwarmOptions
+    from sim_bridge.swarm.launcher import LATE_READY_S, NotReady, SwarmRun
     from sim_bridge.swarm.processes import ProcessFailed
     from sim_bridge.view.command import RunView
     from swarm_agent.config.scenario import initial_state, load_scenario
@@ -102,7 +112,8 @@ def cmd_run(args) -> int:
     options = SwarmOptions(
         out_dir=Path(args.out), speedup=args.speedup, duration_s=args.duration, loss=args.loss,
         latency_ms=args.latency, jitter_ms=args.jitter, seed=args.seed,
-        ready_timeout_s=args.ready_timeout, progress=not args.no_progress, aircraft_per_sitl=args.aircraft_per_sitl,
+        ready_timeout_s=args.ready_timeout, lead_s=args.lead, progress=not args.no_progress,
+        aircraft_per_sitl=args.aircraft_per_sitl,
         agents_per_process=args.agents_per_process,
         autopilot=args.autopilot, arduplane=Path(args.arduplane) if args.arduplane else None,
         zenoh_router=_router_endpoint(args.zenoh_router), faults=tuple(faults),
@@ -138,6 +149,10 @@ def cmd_run(args) -> int:
             return EXIT_NOT_READY if not_ready else EXIT_PROCESS_FAILED
         print(f"swarm ready: {len(scenario.vehicles)} aircraft, flying {run.duration_s:g} s at x{args.speedup:g}",
               file=sys.stderr, flush=True)
+        if run.ready_late_s > LATE_READY_S:
+            print(f"warning: the swarm was ready {run.ready_late_s:.1f} s of wall time after simulated time 0, its "
+                  f"aircraft flying uncommanded until then: give its processes a longer --lead than "
+                  f"{options.lead_s:g} s", file=sys.stderr)
         try:
             run.fly()
             code = EXIT_PROCESS_FAILED if run.failures else None
@@ -166,7 +181,6 @@ def cmd_run(args) -> int:
 
 def cmd_soak(args) -> int:
     from sim_bridge.swarm.launcher import NotReady
-    from sim_bridge.swarm.options import SwarmOptions
     from sim_bridge.swarm.processes import ProcessFailed
     from sim_bridge.swarm.soak import SoakSettings, fly_soak
     from swarm_agent.config.scenario import initial_state, load_scenario
@@ -385,6 +399,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     add_radio_overrides(run)
     run.add_argument("--ready-timeout", type=float, default=60.0, help="wall seconds to get every aircraft ready")
+    run.add_argument("--lead", type=_positive_float, default=SwarmOptions.lead_s, metavar="S",
+                     help=f"wall seconds from launch to simulated time 0, for every process to start (default "
+                          f"{SwarmOptions.lead_s:g}; more for a large swarm or a loaded host)")
     run.add_argument("--aircraft-per-sitl", type=_positive_int, default=1, metavar="K",
                      help="aircraft of one speed sharing a SITL process, each on its own MAVLink endpoint "
                           "(default 1: a SITL process per aircraft, as with ArduPilot's SITL)")

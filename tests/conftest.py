@@ -9,6 +9,10 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG = ROOT / "config"
+# A run of two to four aircraft has every process up within 1.5 s of launch here, so the tests
+# start its simulated time 2 s after launch, not the default 4 (swarm-sim run --lead; a run
+# ready late says so).
+SMALL_SWARM_LEAD_S = 2.0
 sys.path.insert(0, str(ROOT))
 
 

@@ -92,13 +92,14 @@ def _stop(run: SwarmRun, vid: int, stop: str, freeze_s: float, speedup: float) -
 
 def fly_with_an_agent_stopped(config: Path, out_dir: Path, *, autopilot: str, stop: str, speedup: float,
                               duration_s: float, arduplane: Path | None = None, stopped_id: int = 2,
-                              other_id: int = 1, heard_s: float = 10.0, freeze_s: float = 20.0) -> AgentStop:
+                              other_id: int = 1, heard_s: float = 10.0, freeze_s: float = 20.0,
+                              lead_s: float = SwarmOptions.lead_s) -> AgentStop:
     """Fly ``config`` and stop vehicle ``stopped_id``'s agent once ``other_id`` is well within radio
-    range of it; ``freeze_s`` is of flight (simulated time)."""
+    range of it; ``freeze_s`` is of flight (simulated time); ``lead_s`` as ``SwarmOptions``'."""
     if stop not in STOPS:
         raise ValueError(f"stop: one of {tuple(STOPS)}, got {stop!r}")
     scenario = load_scenario(config)
-    options = SwarmOptions(out_dir=out_dir, speedup=speedup, duration_s=duration_s, progress=False,
+    options = SwarmOptions(out_dir=out_dir, speedup=speedup, duration_s=duration_s, progress=False, lead_s=lead_s,
                            autopilot=autopilot, arduplane=arduplane)
     with SwarmRun(config, scenario, options) as run:
         run.start()

@@ -54,6 +54,10 @@ from swarm_agent.transport.zenoh_router import READY_LINE as ROUTER_READY
 
 log = logging.getLogger(__name__)
 
+# Ready this long (wall seconds) after the epoch is late: its aircraft flew uncommanded meanwhile.
+# On time is within a poll (0.1 s) and an agent's first tick.
+LATE_READY_S = 0.5
+
 
 
 
@@ -139,6 +143,7 @@ class SwarmRun:
         self.epoch_unix_s: float | None = None  # swarm time (UTC) of simulated time 0
         self.wall_time_s = 0.0
         self._wall_at_epoch: float | None = None
+        self.ready_late_s: float | None = None  # wall seconds past the epoch the swarm was ready (wait_ready)
         self._socket_dir: Path | None = None
         self._keys_dir: Path | None = None  # this run's peer-state keys, in the private directory
         self._mavlink_keys_dir: Path | None = None  # this run's MAVLink signing keys, there too
@@ -428,6 +433,7 @@ class SwarmRun:
                 raise ProcessFailed("before the swarm was ready: " + "\n".join(self.failures.values()))
             missing = self.missing()
             if not missing:
+                self.ready_late_s = max(0.0, time.time() - self._wall_at_epoch)
                 return
             if time.monotonic() > deadline:
                 raise NotReady("swarm not ready after %g s:\n  %s" % (self.options.ready_timeout_s, "\n  ".join(missing)))

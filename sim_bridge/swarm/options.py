@@ -174,7 +174,7 @@ class SwarmOptions:
     jitter_ms: float | None = None
     seed: int | None = None
     ready_timeout_s: float = 60.0  # wall seconds for every aircraft to be ready
-    lead_s: float = 4.0  # wall seconds between launch and simulated time 0
+    lead_s: float = 4.0  # wall seconds between launch and simulated time 0, for every process to start
     progress: bool = True
     python: str = sys.executable
     aircraft_per_sitl: int = 1  # > 1: aircraft of one speed share a SITL process (each keeps its endpoint)

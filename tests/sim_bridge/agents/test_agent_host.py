@@ -9,7 +9,7 @@ import pytest
 
 from sim_bridge.agents import agent_host
 from swarm_agent.exit_codes import EXIT_CONFIG
-from tests.conftest import CONFIG, ROOT
+from tests.conftest import CONFIG, ROOT, SMALL_SWARM_LEAD_S
 from tests.sim_bridge.swarm.test_swarm_run import headon_variant
 
 IDS = (1, 2)
@@ -20,7 +20,7 @@ def fly_shared(tmp_path, *extra: str) -> tuple[dict, dict]:
     out = tmp_path / "run"
     proc = subprocess.run(
         [sys.executable, "-m", "sim_bridge.cli", "run", str(config), "--out", str(out), "--speedup", "5",
-         "--no-progress", "--no-plots", "--agents-per-process", "2", *extra],
+         "--no-progress", "--no-plots", "--agents-per-process", "2", "--lead", str(SMALL_SWARM_LEAD_S), *extra],
         cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]
     agents = {vid: json.loads((out / "logs" / f"agent-{vid}.json").read_text()) for vid in IDS}

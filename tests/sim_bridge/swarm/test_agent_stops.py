@@ -12,7 +12,7 @@ import pytest
 
 from sim_bridge.swarm.agent_stops import fly_with_an_agent_stopped
 from swarm_agent.autopilots import arduplane
-from tests.conftest import CONFIG
+from tests.conftest import CONFIG, SMALL_SWARM_LEAD_S
 from tests.firmware import ARDUPLANE, firmware_binary
 
 pytestmark = pytest.mark.slow
@@ -24,7 +24,7 @@ RUNS = {"ours": (CONFIG / "sitl_headon.toml", 330.0), "arduplane": (CONFIG / "ar
 def _fly(tmp_path, autopilot: str, stop: str):
     config, duration_s = RUNS[autopilot]
     return fly_with_an_agent_stopped(config, tmp_path / "run", autopilot=autopilot, stop=stop, speedup=SPEEDUP,
-                                     duration_s=duration_s,
+                                     duration_s=duration_s, lead_s=SMALL_SWARM_LEAD_S,
                                      arduplane=firmware_binary() if autopilot == "arduplane" else None)
 
 

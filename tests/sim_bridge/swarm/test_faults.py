@@ -15,7 +15,7 @@ import pytest
 
 from sim_bridge.swarm.faults import Fault, check_faults, clock_skews, parse_fault, radio_outages
 from swarm_agent.config.errors import ConfigError
-from tests.conftest import ROOT
+from tests.conftest import ROOT, SMALL_SWARM_LEAD_S
 from tests.sim_bridge.swarm.test_swarm_run import headon_variant
 
 IDS = (1, 2)
@@ -80,7 +80,8 @@ def fly(tmp_path, *faults: str, router: bool = False):
     config = headon_variant(tmp_path, start_m=750.0, duration_s=30.0)
     out = tmp_path / "run"
     cmd = [sys.executable, "-m", "sim_bridge.cli", "run", str(config), "--out", str(out), "--speedup", "5",
-           "--no-progress", "--no-plots", *(arg for f in faults for arg in ("--fault", f))]
+           "--no-progress", "--no-plots", "--lead", str(SMALL_SWARM_LEAD_S),
+           *(arg for f in faults for arg in ("--fault", f))]
     if router:
         cmd += ["--zenoh-router", f"tcp/127.0.0.1:{_free_port()}"]
     proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)

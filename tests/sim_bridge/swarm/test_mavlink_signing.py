@@ -25,7 +25,7 @@ from swarm_agent.autopilots import arduplane  # noqa: E402
 from swarm_agent.config.agent_settings import AgentSettings  # noqa: E402
 from swarm_agent.config.scenario import load_scenario  # noqa: E402
 from swarm_agent.config.signing_key import read_key_file  # noqa: E402
-from tests.conftest import CONFIG  # noqa: E402
+from tests.conftest import CONFIG, SMALL_SWARM_LEAD_S  # noqa: E402
 
 HEADON = CONFIG / "headon2.toml"
 RTL = 11  # ArduPlane's mode number
@@ -83,7 +83,7 @@ def _final_bad_signatures(log_text: str, sysid: int) -> int:
 @pytest.mark.parametrize("agents_per_process", [1, 2])
 def test_a_signed_swarm_run_refuses_an_unsigned_command_from_another_client_mid_run(tmp_path, agents_per_process):
     options = SwarmOptions(out_dir=tmp_path / "run", speedup=5.0, duration_s=60.0, progress=False,
-                           agents_per_process=agents_per_process)
+                           agents_per_process=agents_per_process, lead_s=SMALL_SWARM_LEAD_S)
     with SwarmRun(HEADON, load_scenario(HEADON), options) as run:
         run.start()
         run.wait_ready()

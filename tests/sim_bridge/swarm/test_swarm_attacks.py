@@ -28,6 +28,7 @@ from sim_bridge.swarm.options import SwarmOptions
 from swarm_agent.config.scenario import load_scenario
 from swarm_agent.messages import PEER_STATE_SIZE
 from swarm_agent.security.tls import client_tls
+from tests.conftest import SMALL_SWARM_LEAD_S
 from tests.sim_bridge.rogue import Rogue
 from tests.sim_bridge.swarm.test_swarm_run import headon_variant
 
@@ -70,7 +71,8 @@ def fly(tmp_path, name: str, proto: str = "tcp", attack=None, rate_hz: float = 0
     config = headon_variant(tmp_path, start_m=750.0, duration_s=DURATION_S)
     endpoint = f"{proto}/127.0.0.1:{_free_port()}"
     run = SwarmRun(config, load_scenario(config), SwarmOptions(out_dir=tmp_path / name, speedup=SPEEDUP,
-                                                               progress=False, zenoh_router=endpoint))
+                                                               progress=False, zenoh_router=endpoint,
+                                                               lead_s=SMALL_SWARM_LEAD_S))
     rogue = None
     with run:
         run.start()
@@ -201,7 +203,8 @@ def test_behind_a_tls_router_a_session_without_credentials_is_refused(tmp_path):
     config = headon_variant(tmp_path, start_m=750.0, duration_s=2.0)
     endpoint = f"tls/127.0.0.1:{_free_port()}"
     run = SwarmRun(config, load_scenario(config), SwarmOptions(out_dir=tmp_path / "run", speedup=SPEEDUP,
-                                                               progress=False, zenoh_router=endpoint))
+                                                               progress=False, zenoh_router=endpoint,
+                                                               lead_s=SMALL_SWARM_LEAD_S))
     with run:
         run.start()
         with pytest.raises(zenoh.ZError):

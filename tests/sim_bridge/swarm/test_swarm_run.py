@@ -15,7 +15,7 @@ from sim_bridge.swarm.options import SwarmOptions
 from sim_bridge.swarm.sitl_command import sitl_groups, sitl_name
 from swarm_agent.config.errors import ConfigError
 from swarm_agent.config.scenario import load_scenario
-from tests.conftest import CONFIG, ROOT
+from tests.conftest import CONFIG, ROOT, SMALL_SWARM_LEAD_S
 
 
 def headon_variant(tmp_path, start_m: float, duration_s: float):
@@ -45,7 +45,7 @@ def test_short_swarm_run_gets_ready_stays_separated_and_writes_the_run_output(tm
     out = tmp_path / "run"
     proc = subprocess.run(
         [sys.executable, "-m", "sim_bridge.cli", "run", str(CONFIG / "sitl_headon.toml"), "--out", str(out),
-         "--speedup", "10", "--duration", "60", "--no-progress"],
+         "--speedup", "10", "--duration", "60", "--no-progress", "--lead", str(SMALL_SWARM_LEAD_S)],
         cwd=ROOT, capture_output=True, text=True, timeout=240,
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
@@ -55,6 +55,17 @@ def test_short_swarm_run_gets_ready_stays_separated_and_writes_the_run_output(tm
     for name in ("timeseries.csv", "trajectories.png", "separation.png", "tracking_error.png",
                  "logs/agent-1.log", "logs/agent-2.json", "logs/sitl-1.log", "logs/sitl-2.tlog"):
         assert (out / name).stat().st_size > 0, name
+
+
+@pytest.mark.slow
+def test_a_lead_too_short_for_the_processes_to_start_is_warned_of_naming_the_option(tmp_path):
+    proc = subprocess.run(
+        [sys.executable, "-m", "sim_bridge.cli", "run", str(CONFIG / "sitl_headon.toml"), "--out", str(tmp_path / "r"),
+         "--speedup", "5", "--duration", "20", "--no-progress", "--no-plots", "--lead", "0.1"],
+        cwd=ROOT, capture_output=True, text=True, timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "uncommanded until then: give its processes a longer --lead than 0.1 s" in proc.stderr
 
 
 def test_sitl_processes_group_aircraft_of_one_speed_in_id_order():
@@ -79,7 +90,8 @@ def test_shared_sitl_process_and_area_cells_fly_the_head_on_conflict_clear(tmp_p
     config = headon_variant(tmp_path, start_m=2000.0, duration_s=360.0)
     proc = subprocess.run(
         [sys.executable, "-m", "sim_bridge.cli", "run", str(config), "--out", str(out), "--speedup", "20",
-         "--no-progress", "--aircraft-per-sitl", "2", "--set", "agent.peer_area_cell_m=1600"],
+         "--no-progress", "--aircraft-per-sitl", "2", "--set", "agent.peer_area_cell_m=1600",
+         "--lead", str(SMALL_SWARM_LEAD_S)],
         cwd=ROOT, capture_output=True, text=True, timeout=240,
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
@@ -106,7 +118,8 @@ def test_the_local_mesh_runs_on_unix_sockets_that_are_removed_after_the_run(tmp_
     import tomllib
 
     config = headon_variant(tmp_path, start_m=1500.0, duration_s=2.0)
-    run = SwarmRun(config, load_scenario(config), SwarmOptions(out_dir=tmp_path / "run", speedup=5.0, progress=False))
+    run = SwarmRun(config, load_scenario(config), SwarmOptions(out_dir=tmp_path / "run", speedup=5.0, progress=False,
+                                                               lead_s=SMALL_SWARM_LEAD_S))
     with run:
         run.start()
         run.wait_ready()
@@ -122,7 +135,8 @@ def test_the_local_mesh_runs_on_unix_sockets_that_are_removed_after_the_run(tmp_
 @pytest.mark.slow
 def test_a_swarm_run_signs_and_checks_every_state_with_keys_made_for_it_and_removed_after(tmp_path):
     config = headon_variant(tmp_path, start_m=1500.0, duration_s=3.0)
-    run = SwarmRun(config, load_scenario(config), SwarmOptions(out_dir=tmp_path / "run", speedup=5.0, progress=False))
+    run = SwarmRun(config, load_scenario(config), SwarmOptions(out_dir=tmp_path / "run", speedup=5.0, progress=False,
+                                                               lead_s=SMALL_SWARM_LEAD_S))
     with run:
         run.start()
         keys = run._keys_dir
@@ -172,7 +186,7 @@ def test_an_agent_dying_mid_run_ends_swarm_sim_with_status_4_and_its_log(tmp_pat
     out = tmp_path / "run"
     launcher = subprocess.Popen(
         [sys.executable, "-m", "sim_bridge.cli", "run", str(CONFIG / "sitl_headon.toml"), "--out", str(out),
-         "--speedup", "5", "--duration", "20", "--no-progress"],
+         "--speedup", "5", "--duration", "20", "--no-progress", "--lead", str(SMALL_SWARM_LEAD_S)],
         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )
     try:
@@ -199,7 +213,7 @@ def test_ctrl_c_on_the_launcher_leaves_no_process_behind(tmp_path):
     with open(stderr_path, "w") as stderr:
         launcher = subprocess.Popen(
             [sys.executable, "-m", "sim_bridge.cli", "run", str(CONFIG / "sitl_headon.toml"), "--out", str(out),
-             "--speedup", "2", "--duration", "600", "--no-progress"],
+             "--speedup", "2", "--duration", "600", "--no-progress", "--lead", str(SMALL_SWARM_LEAD_S)],
             cwd=ROOT, stdout=subprocess.PIPE, stderr=stderr, text=True,
             # as from a terminal, whatever this test runs under: a shell's background job inherits
             # SIGINT ignored, and Python then never turns it into KeyboardInterrupt
@@ -269,7 +283,7 @@ def test_with_a_router_every_session_is_its_client(tmp_path):
     config = headon_variant(tmp_path, start_m=1500.0, duration_s=2.0)
     endpoint = "tcp/127.0.0.1:%d" % _free_port()
     run = SwarmRun(config, load_scenario(config), SwarmOptions(out_dir=tmp_path / "run", speedup=5.0, progress=False,
-                                                               zenoh_router=endpoint))
+                                                               zenoh_router=endpoint, lead_s=SMALL_SWARM_LEAD_S))
     with run:
         run.start()
         run.wait_ready()
@@ -304,7 +318,7 @@ trajectory = {{ kind = "line", start_m = [0.0, -2000.0], velocity_m_s = [0.0, 40
     out = tmp_path / "run"
     proc = subprocess.run(
         [sys.executable, "-m", "sim_bridge.cli", "run", str(path), "--out", str(out),
-         "--speedup", "10", "--duration", "30", "--no-progress", "--no-plots"],
+         "--speedup", "10", "--duration", "30", "--no-progress", "--no-plots", "--lead", str(SMALL_SWARM_LEAD_S)],
         cwd=ROOT, capture_output=True, text=True, timeout=240,
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
@@ -321,7 +335,8 @@ def test_an_intruder_crossing_four_aircraft_on_our_sitl_is_avoided_by_every_one(
     out = tmp_path / "run"
     proc = subprocess.run(
         [sys.executable, "-m", "sim_bridge.cli", "run", str(CONFIG / "intruder_crossing4.toml"), "--out", str(out),
-         "--speedup", "10", "--duration", "300", "--no-progress", "--no-plots"],
+         "--speedup", "10", "--duration", "300", "--no-progress", "--no-plots",
+         "--lead", str(SMALL_SWARM_LEAD_S)],
         cwd=ROOT, capture_output=True, text=True, timeout=400,
     )
     assert proc.returncode == 0, proc.stderr[-3000:]

@@ -25,7 +25,7 @@ from tornado.websocket import websocket_connect
 from sim_bridge.batch.simulate import simulate
 from sim_bridge.output.run_files import load_run, write_run_output
 from swarm_agent.config.scenario import load_scenario
-from tests.conftest import CONFIG, ROOT
+from tests.conftest import CONFIG, ROOT, SMALL_SWARM_LEAD_S
 from tests.sim_bridge.view.browser import colour_near, held_screenshot, page_at, project, require_chromium, wait_for_frame
 
 URL_TIMEOUT_S = 240.0  # wall seconds a command may take to print its URL: a bound, not a measure
@@ -118,7 +118,8 @@ def live_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("live") / "run"
     proc = subprocess.Popen(
         [sys.executable, "-m", "sim_bridge.cli", "run", str(CONFIG / "sitl_headon.toml"), "--out", str(out),
-         "--speedup", "4", "--duration", "400", "--no-progress", "--no-plots", "--view", "--view-port", "0"],
+         "--speedup", "4", "--duration", "400", "--no-progress", "--no-plots", "--view", "--view-port", "0",
+         "--lead", str(SMALL_SWARM_LEAD_S)],
         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     lines = _lines(proc.stdout)
     try:

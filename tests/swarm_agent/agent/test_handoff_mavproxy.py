@@ -20,7 +20,7 @@ from swarm_agent.autopilots import arduplane  # noqa: E402
 from swarm_agent.config.scenario import load_scenario  # noqa: E402
 from swarm_agent.core.frames import enu_to_geodetic  # noqa: E402
 from swarm_agent.messages import PeerStatus  # noqa: E402
-from tests.conftest import CONFIG  # noqa: E402
+from tests.conftest import CONFIG, SMALL_SWARM_LEAD_S  # noqa: E402
 from tests.firmware import ARDUPLANE, firmware_binary  # noqa: E402
 from tests.mavproxy import MavProxy  # noqa: E402
 from tests.swarm_agent.agent.conftest import wait_until  # noqa: E402
@@ -41,7 +41,7 @@ def _not_commanding(run) -> bool:
 def test_mavproxys_go_to_is_never_overridden_and_the_agent_commands_again_only_when_handed_back(tmp_path, autopilot):
     config, loiter_m = RUNS[autopilot]
     scenario = load_scenario(config)
-    options = SwarmOptions(out_dir=tmp_path / "run", speedup=SPEEDUP, duration_s=400.0, progress=False,
+    options = SwarmOptions(out_dir=tmp_path / "run", speedup=SPEEDUP, duration_s=400.0, progress=False, lead_s=SMALL_SWARM_LEAD_S,
                            autopilot=autopilot, arduplane=firmware_binary() if autopilot == "arduplane" else None)
     with SwarmRun(config, scenario, options) as run:
         run.start()

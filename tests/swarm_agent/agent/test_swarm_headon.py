@@ -11,6 +11,7 @@ import subprocess
 
 import pytest
 
+from tests.conftest import SMALL_SWARM_LEAD_S
 from tests.swarm_agent.agent.conftest import GUIDED_TIMEOUT_S, PYTHON, R_B_M, REPO, write_scenario
 
 pytestmark = pytest.mark.slow
@@ -31,7 +32,7 @@ def test_two_agents_head_on_keep_separation_and_converge(tmp_path):
     out = tmp_path / "run"
     proc = subprocess.run(
         [PYTHON, "-m", "sim_bridge.cli", "run", str(config), "--out", str(out), "--speedup", "10",
-         "--no-progress", "--no-plots", "--ready-timeout", "90"],
+         "--no-progress", "--no-plots", "--ready-timeout", "90", "--lead", str(SMALL_SWARM_LEAD_S)],
         cwd=REPO, capture_output=True, text=True, timeout=400,
     )
     logs = "\n".join(f"--- {p.name}\n" + "\n".join(p.read_text(errors="replace").splitlines()[-10:])
