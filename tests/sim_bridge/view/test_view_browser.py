@@ -25,6 +25,7 @@ from tornado.websocket import websocket_connect
 from sim_bridge.batch.simulate import simulate
 from sim_bridge.output.run_files import load_run, write_run_output
 from swarm_agent.config.scenario import load_scenario
+from swarm_agent.exit_codes import EXIT_INTERRUPTED
 from tests.conftest import CONFIG, ROOT, SMALL_SWARM_LEAD_S
 from tests.sim_bridge.view.browser import colour_near, held_screenshot, page_at, project, require_chromium, wait_for_frame
 
@@ -120,7 +121,10 @@ def live_run(tmp_path_factory):
         [sys.executable, "-m", "sim_bridge.cli", "run", str(CONFIG / "sitl_headon.toml"), "--out", str(out),
          "--speedup", "4", "--duration", "400", "--no-progress", "--no-plots", "--view", "--view-port", "0",
          "--lead", str(SMALL_SWARM_LEAD_S)],
-        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        # as from a terminal: under a shell's background job SIGINT comes ignored, and the run would
+        # fly its whole 400 s before the last test's Ctrl-C was heard
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     lines = _lines(proc.stdout)
     try:
         yield out, _url(lines, proc), proc
@@ -169,6 +173,7 @@ def test_a_live_run_shows_its_aircraft_where_their_truth_puts_them_and_moving(li
         page.screenshot(path=str(tmp_path / "live_page.png"))
     run.send_signal(signal.SIGINT)  # the output holds what was recorded so far
     run.wait(180)
+    assert run.returncode == EXIT_INTERRUPTED
     record, _ = load_run(out)
     before = _check_drawn_at_truth(record, first, transform1, pixels1)
     after = _check_drawn_at_truth(record, second, transform2, pixels2)
