@@ -6,6 +6,7 @@ import argparse
 import json
 import math
 import os
+import signal
 import sys
 from pathlib import Path
 
@@ -26,6 +27,16 @@ from swarm_agent.exit_codes import (
     EXIT_SOAK_UNHEALTHY,
     run_subcommand,
 )
+
+
+def _stop_on_sigterm() -> None:
+    """SIGTERM (a ``kill``, a scheduler's or a CI's stop) ends a swarm run as Ctrl-C does: every
+    process stopped, what was recorded written, exit 130. Left to Python's default the launcher
+    died alone, and its SITLs and agents, each in a session of its own, flew on."""
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, interrupt)
 
 
 def cmd_batch(args) -> int:
@@ -99,6 +110,7 @@ def cmd_run(args) -> int:
     from sim_bridge.view.command import RunView
     from swarm_agent.config.scenario import initial_state, load_scenario
 
+    _stop_on_sigterm()
     scenario = load_scenario(args.config, args.set)
     scenario.require_file_tracks("swarm-sim run")
     initial = initial_state(scenario)  # refuse before starting anything
@@ -185,6 +197,7 @@ def cmd_soak(args) -> int:
     from sim_bridge.swarm.soak import SoakSettings, fly_soak
     from swarm_agent.config.scenario import initial_state, load_scenario
 
+    _stop_on_sigterm()
     scenario = load_scenario(args.config, args.set)
     scenario.require_file_tracks("swarm-sim soak")
     initial = initial_state(scenario)

@@ -207,7 +207,8 @@ def test_an_agent_dying_mid_run_ends_swarm_sim_with_status_4_and_its_log(tmp_pat
 
 
 @pytest.mark.slow
-def test_ctrl_c_on_the_launcher_leaves_no_process_behind(tmp_path):
+@pytest.mark.parametrize("stop", [signal.SIGINT, signal.SIGTERM], ids=["ctrl_c", "sigterm"])
+def test_ctrl_c_or_a_sigterm_on_the_launcher_leaves_no_process_behind(tmp_path, stop):
     out = tmp_path / "run"
     stderr_path = tmp_path / "launcher.err"
     with open(stderr_path, "w") as stderr:
@@ -228,18 +229,20 @@ def test_ctrl_c_on_the_launcher_leaves_no_process_behind(tmp_path):
         time.sleep(1.0)  # into the flight
         children = _descendants(launcher.pid)
         assert len(children) >= 4
-        launcher.send_signal(signal.SIGINT)
+        launcher.send_signal(stop)
         launcher.communicate(timeout=60)
-    finally:
-        if launcher.poll() is None:  # it did not stop: neither must its children outlive the test
+        deadline = time.monotonic() + 5.0  # the launcher waited for them: only the reaping is left
+        while (left := [pid for pid in children if _alive(pid)]) and time.monotonic() < deadline:
+            time.sleep(0.1)
+    finally:  # whatever happened, none of them outlives the test
+        if launcher.poll() is None:
             launcher.kill()
-            for pid in children:
-                if _alive(pid):
-                    os.kill(pid, signal.SIGKILL)
+        for pid in children:
+            if _alive(pid):
+                os.kill(pid, signal.SIGKILL)
     err = stderr_path.read_text()
     assert launcher.returncode == 130, err[-2000:]
-    time.sleep(0.5)
-    assert [pid for pid in children if _alive(pid)] == []
+    assert left == []
     assert (out / "metrics.json").exists(), err[-3000:]
     flown = json.loads((out / "metrics.json").read_text())["duration_s"]
     assert 0 < flown < 60, "the report covers what was flown, not the planned 600 s"
