@@ -35,6 +35,7 @@ Zenoh's batch size as it comes and at 4,096 bytes, as a ratio of the two.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import queue
 import select
@@ -79,7 +80,9 @@ def _read_for(seconds: float, sock, read) -> tuple[int, float]:
     return count, time.thread_time() - cpu0
 
 
-def bench_mavlink(seconds: float, speedup: float) -> None:
+@contextlib.contextmanager
+def _streaming_link(speedup: float):
+    """An agent's link to one SITL at ``speedup``, its telemetry streams requested."""
     from swarm_agent.autopilots.arduplane import ArduPlane
     from swarm_agent.core.frames import CMAC
     from swarm_agent.transport.mavlink_link import AutopilotSettings
@@ -90,7 +93,15 @@ def bench_mavlink(seconds: float, speedup: float) -> None:
         link.open()
         link.wait_heartbeat(10.0)
         link.request_streams()
+        yield link
+        link.close()
+    finally:
+        proc.kill()
+        proc.wait()
 
+
+def bench_mavlink(seconds: float, speedup: float) -> None:
+    with _streaming_link(speedup) as link:
         def pymavlink_each() -> int:
             n = 0
             while link.conn.recv_match(blocking=False) is not None:
@@ -104,10 +115,6 @@ def bench_mavlink(seconds: float, speedup: float) -> None:
         for name, read in (("pymavlink recv_match", pymavlink_each), ("read_messages", read_all)):
             read()  # what queued up meanwhile
             results[name] = _read_for(seconds, link.selectable(), read)
-        link.close()
-    finally:
-        proc.kill()
-        proc.wait()
     print(f"MAVLink from one SITL at x{speedup:g}, {seconds:g} s each")
     _table("reader", "messages", "message", results, seconds)
 
@@ -126,16 +133,7 @@ def _waiting_bytes(sock) -> int:
 def bench_backlog(stall_s: float, speedup: float) -> None:
     import tracemalloc
 
-    from swarm_agent.autopilots.arduplane import ArduPlane
-    from swarm_agent.core.frames import CMAC
-    from swarm_agent.transport.mavlink_link import AutopilotSettings
-
-    proc, url = _sitl(speedup)
-    try:
-        link = ArduPlane(AutopilotSettings(url=url, system_id=1), CMAC)
-        link.open()
-        link.wait_heartbeat(10.0)
-        link.request_streams()
+    with _streaming_link(speedup) as link:
         sock = link.selectable()
 
         def ours() -> None:
@@ -166,10 +164,6 @@ def bench_backlog(stall_s: float, speedup: float) -> None:
             waiting, peak = stalled(drain, traced=True)
             waiting_cpu, cpu = stalled(drain, traced=False)
             results[name] = (waiting, peak, waiting_cpu, cpu)
-        link.close()
-    finally:
-        proc.kill()
-        proc.wait()
     print(f"MAVLink from one SITL at x{speedup:g}, drained after {stall_s:g} s unread")
     print(f"{'reader':<22} {'waiting MB':>10} {'peak MiB':>9} {'waiting MB':>10} {'CPU s':>6} {'CPU s/MB':>8}")
     per = {}
