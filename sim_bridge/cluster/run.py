@@ -56,8 +56,8 @@ def check_cluster_options(options, autopilot: str) -> list[Violation]:
         out.append(Violation("positive", f"--nodes: must be >= 1, got {options.nodes}"))
     silence = options.launcher_silence_s
     if silence is not None and not silence >= MIN_LAUNCHER_SILENCE_S:
-        out.append(Violation("launcher_silence", f"--launcher-silence: must be >= {MIN_LAUNCHER_SILENCE_S:g} s (two "
-                                                 f"heartbeats missed, not one late), got {silence:g}"))
+        out.append(Violation("launcher_silence", f"--launcher-silence: must be >= {MIN_LAUNCHER_SILENCE_S:g} s (three "
+                                                 f"heartbeats: one late must not stop a live run), got {silence:g}"))
     if importlib.util.find_spec("distributed") is None:
         out.append(Violation("cluster_extra", "--backend dask: needs Dask's distributed (pip install "
                                               "'swarm-adapter[cluster]')"))

@@ -344,6 +344,7 @@ def _worst_of_all(err: np.ndarray) -> np.ndarray:
     finite = np.isfinite(err)
     return np.where(finite.any(axis=1), np.max(np.where(finite, err, -np.inf), axis=1), np.nan)
 
+
 def plot_tracking_error(
     record: RunRecord,
     path: str | os.PathLike,

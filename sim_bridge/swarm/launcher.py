@@ -59,8 +59,6 @@ log = logging.getLogger(__name__)
 LATE_READY_S = 0.5
 
 
-
-
 class NotReady(RuntimeError):
     """The swarm did not become ready in time; the message names what was missing."""
 
