@@ -205,10 +205,14 @@ def _drain_for(links: list[PeerLink], seconds: float) -> tuple[int, float]:
     return delivered, _cpu_s() - cpu0
 
 
-def bench_zenoh(seconds: float, agents: int, peers: int) -> None:
+def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
+        return s.getsockname()[1]
+
+
+def bench_zenoh(seconds: float, agents: int, peers: int) -> None:
+    port = _free_port()
     endpoint = [f"tcp/127.0.0.1:{port}"]
     results = {}
     for layout in ("a session each", "one shared session"):
@@ -253,9 +257,7 @@ def bench_inbox(states: int, gap_ms: float) -> None:
 
     results = {}
     for name, extra in (("zenoh's batch size", {}), ("batch size 4,096", {"transport/link/tx/batch_size": 4096})):
-        with socket.socket() as s:
-            s.bind(("127.0.0.1", 0))
-            endpoint = [f"tcp/127.0.0.1:{s.getsockname()[1]}"]
+        endpoint = [f"tcp/127.0.0.1:{_free_port()}"]
         receiving = open_session(ZenohSettings(listen=endpoint, extra_json5=extra))
         sending = open_session(ZenohSettings(connect=endpoint, extra_json5=extra))
         try:
