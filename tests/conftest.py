@@ -1,4 +1,5 @@
 import os
+import signal
 import sys
 from pathlib import Path
 
@@ -13,6 +14,13 @@ CONFIG = ROOT / "config"
 # start its simulated time 2 s after launch, not the default 4 (swarm-sim run --lead; a run
 # ready late says so).
 SMALL_SWARM_LEAD_S = 2.0
+
+
+def sigint_as_from_a_terminal() -> None:
+    """A child's ``preexec_fn``: SIGINT handled as a terminal's Ctrl-C is, whatever the suite runs
+    under. A shell's background job inherits SIGINT ignored, and Python then never turns it into
+    KeyboardInterrupt."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 sys.path.insert(0, str(ROOT))
 
 

@@ -15,7 +15,7 @@ from sim_bridge.swarm.options import SwarmOptions
 from sim_bridge.swarm.sitl_command import sitl_groups, sitl_name
 from swarm_agent.config.errors import ConfigError
 from swarm_agent.config.scenario import load_scenario
-from tests.conftest import CONFIG, ROOT, SMALL_SWARM_LEAD_S
+from tests.conftest import CONFIG, ROOT, SMALL_SWARM_LEAD_S, sigint_as_from_a_terminal
 
 
 def headon_variant(tmp_path, start_m: float, duration_s: float):
@@ -215,10 +215,7 @@ def test_ctrl_c_or_a_sigterm_on_the_launcher_leaves_no_process_behind(tmp_path, 
         launcher = subprocess.Popen(
             [sys.executable, "-m", "sim_bridge.cli", "run", str(CONFIG / "sitl_headon.toml"), "--out", str(out),
              "--speedup", "2", "--duration", "600", "--no-progress", "--lead", str(SMALL_SWARM_LEAD_S)],
-            cwd=ROOT, stdout=subprocess.PIPE, stderr=stderr, text=True,
-            # as from a terminal, whatever this test runs under: a shell's background job inherits
-            # SIGINT ignored, and Python then never turns it into KeyboardInterrupt
-            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+            cwd=ROOT, stdout=subprocess.PIPE, stderr=stderr, text=True, preexec_fn=sigint_as_from_a_terminal,
         )
     children: list[int] = []
     try:

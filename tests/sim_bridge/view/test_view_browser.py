@@ -26,7 +26,7 @@ from sim_bridge.batch.simulate import simulate
 from sim_bridge.output.run_files import load_run, write_run_output
 from swarm_agent.config.scenario import load_scenario
 from swarm_agent.exit_codes import EXIT_INTERRUPTED
-from tests.conftest import CONFIG, ROOT, SMALL_SWARM_LEAD_S
+from tests.conftest import CONFIG, ROOT, SMALL_SWARM_LEAD_S, sigint_as_from_a_terminal
 from tests.sim_bridge.view.browser import colour_near, held_screenshot, page_at, project, require_chromium, wait_for_frame
 
 URL_TIMEOUT_S = 240.0  # wall seconds a command may take to print its URL: a bound, not a measure
@@ -122,9 +122,7 @@ def live_run(tmp_path_factory):
          "--speedup", "4", "--duration", "400", "--no-progress", "--no-plots", "--view", "--view-port", "0",
          "--lead", str(SMALL_SWARM_LEAD_S)],
         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-        # as from a terminal: under a shell's background job SIGINT comes ignored, and the run would
-        # fly its whole 400 s before the last test's Ctrl-C was heard
-        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+        preexec_fn=sigint_as_from_a_terminal)  # else the last test's Ctrl-C may go unheard for 400 s
     lines = _lines(proc.stdout)
     try:
         yield out, _url(lines, proc), proc
