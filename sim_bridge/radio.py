@@ -16,8 +16,6 @@ import numpy as np
 
 from swarm_agent.config.errors import Violation, settings_from_dict
 
-_MASK64 = np.uint64(0xFFFFFFFFFFFFFFFF)
-
 
 @dataclass(frozen=True)
 class RadioParams:
@@ -81,11 +79,32 @@ def radio_with_overrides(table: Mapping[str, Any], args) -> RadioParams:
     return RadioParams.from_dict(raw)
 
 
-def _splitmix64(x: np.ndarray) -> np.ndarray:
-    x = (x + np.uint64(0x9E3779B97F4A7C15)) & _MASK64
-    x = ((x ^ (x >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)) & _MASK64
-    x = ((x ^ (x >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)) & _MASK64
+_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+_MIX_1 = np.uint64(0xBF58476D1CE4E5B9)
+_MIX_2 = np.uint64(0x94D049BB133111EB)
+_LOW_32 = np.uint64(0xFFFFFFFF)
+_U53 = 1.0 / 9007199254740992.0  # 2**-53: a 53-bit integer onto [0, 1)
+LOSS_STREAM, JITTER_STREAM = np.uint64(1), np.uint64(2)
+
+
+def _splitmix64(x):
+    """SplitMix64's finaliser of a np.uint64 or a uint64 array (numba compiles it too: it wraps
+    as C does)."""
+    x = x + _GOLDEN
+    x = (x ^ (x >> np.uint64(30))) * _MIX_1
+    x = (x ^ (x >> np.uint64(27))) * _MIX_2
     return x ^ (x >> np.uint64(31))
+
+
+def hashed_key_uniform(base, receiver_id, sender_id, seq, stream):
+    """U[0, 1) of (seed & 2**32-1, receiver, sender, seq, stream), all np.uint64 or uint64
+    arrays: ``hashed_uniform``'s arithmetic, which the batch simulator's compiled kernel calls
+    on scalars."""
+    key = _splitmix64(base ^ (stream << np.uint64(40)))
+    key = _splitmix64(key ^ receiver_id)
+    key = _splitmix64(key ^ (sender_id << np.uint64(16)))
+    key = _splitmix64(key ^ seq)
+    return (key >> np.uint64(11)) * _U53
 
 
 _M64 = 0xFFFFFFFFFFFFFFFF
@@ -105,13 +124,9 @@ def hashed_uniform(seed, receiver_id, sender_id, seq, stream: int) -> np.ndarray
     r = np.asarray(receiver_id, dtype=np.uint64)
     s = np.asarray(sender_id, dtype=np.uint64)
     q = np.asarray(seq, dtype=np.int64).astype(np.uint64)
-    base = np.asarray(seed, dtype=np.uint64) & np.uint64(0xFFFFFFFF)
+    base = np.asarray(seed, dtype=np.uint64) & _LOW_32
     with np.errstate(over="ignore"):
-        key = _splitmix64(base ^ (np.uint64(stream) << np.uint64(40)))
-        key = _splitmix64(key ^ r)
-        key = _splitmix64(key ^ (s << np.uint64(16)))
-        key = _splitmix64(key ^ q)
-    return (key >> np.uint64(11)).astype(np.float64) * (1.0 / 9007199254740992.0)
+        return np.asarray(hashed_key_uniform(base, r, s, q, np.uint64(stream)), dtype=np.float64)
 
 
 class LinkModel:
@@ -136,26 +151,26 @@ class LinkModel:
 
     def delivered_one(self, receiver_id: int, sender_id: int, seq: int) -> bool:
         p = self.params.loss_probability
-        return p == 0.0 or self.uniform_one(receiver_id, sender_id, seq, 1) >= p
+        return p == 0.0 or self.uniform_one(receiver_id, sender_id, seq, int(LOSS_STREAM)) >= p
 
     def latency_one_s(self, receiver_id: int, sender_id: int, seq: int) -> float:
         jitter = self.params.jitter_s
         if jitter == 0.0:
             return self.params.latency_s
-        return self.params.latency_s + jitter * self.uniform_one(receiver_id, sender_id, seq, 2)
+        return self.params.latency_s + jitter * self.uniform_one(receiver_id, sender_id, seq, int(JITTER_STREAM))
 
     def delivered(self, receiver_id, sender_id, seq, seed=None) -> np.ndarray:
         """True where the message ``seq`` from ``sender_id`` reaches ``receiver_id``."""
         if self.params.loss_probability == 0.0:
             return np.ones(np.broadcast(receiver_id, sender_id, seq).shape, dtype=bool)
-        return self._uniform(receiver_id, sender_id, seq, 1, seed) >= self.params.loss_probability
+        return self._uniform(receiver_id, sender_id, seq, LOSS_STREAM, seed) >= self.params.loss_probability
 
     def latency_s(self, receiver_id, sender_id, seq, seed=None) -> np.ndarray:
         """Latency of each message: latency_s plus uniform jitter."""
         base = np.full(np.broadcast(receiver_id, sender_id, seq).shape, self.params.latency_s)
         if self.params.jitter_s == 0.0:
             return base
-        return base + self.params.jitter_s * self._uniform(receiver_id, sender_id, seq, 2, seed)
+        return base + self.params.jitter_s * self._uniform(receiver_id, sender_id, seq, JITTER_STREAM, seed)
 
     def in_range(self, distance_m: np.ndarray, default_range_m: float) -> np.ndarray:
         """Range limit on the true distance between the two vehicles."""

@@ -17,14 +17,13 @@ z^alpha are integrated by forward Euler, as the agent does at its ticks.
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import dataclass, replace
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 from scipy.spatial import cKDTree
 
-from sim_bridge.batch.air import Air
+from sim_bridge.batch.air import Air, heading_rate
 from sim_bridge.batch.motion import advance_unicycle, lagged_arcs
 from sim_bridge.batch.silence import Silence, orbit_radius_m, orbit_turn_rate
 from sim_bridge.batch.traffic import BatchTraffic
@@ -252,8 +251,9 @@ class Swarms:
         self._last_command = np.zeros(len(vehicles))
         self.loiter_point = self.position.copy()  # the GUIDED target point the agent keeps under its aircraft
         self._reposition_every = max(1, round(model.reposition_period_s / dt_s))
-        self._commands: deque[np.ndarray] = deque()
         self._delay_steps = round(model.turn_delay_s / dt_s)
+        # the commands of the last delay steps, step k's in row k % delay; zero before the first
+        self.commands_in_flight = np.zeros((self._delay_steps, len(vehicles)))
         ids = np.array([v.id for v in vehicles], dtype=np.int64)
         seeds = np.repeat([r.seed for r in radios], sizes)
         self.view = None
@@ -336,8 +336,9 @@ class Swarms:
         if lapsed.any():
             g = self.gains
             radius = orbit_radius_m(self.model.loiter_radius_m, g.speed_m_s[lapsed], g.turn_rate_limit_rad_s[lapsed])
-            command[lapsed] = orbit_turn_rate(self.position[lapsed], self._course[lapsed], self.loiter_point[lapsed],
-                                              radius, g.speed_m_s[lapsed], g.turn_rate_limit_rad_s[lapsed])
+            position, centre = self.position[lapsed], self.loiter_point[lapsed]
+            command[lapsed] = orbit_turn_rate(position[:, 0], position[:, 1], self._course[lapsed], centre[:, 0],
+                                              centre[:, 1], radius, g.speed_m_s[lapsed], g.turn_rate_limit_rad_s[lapsed])
         return command
 
     def advance(self, out: ControlOutput) -> None:
@@ -354,11 +355,11 @@ class Swarms:
         self.target, self.aux = target, aux
         speed = self.gains.speed_m_s
         if self.air is not None:  # a course rate asked, a heading rate flown
-            command = Air.heading_rate(command, self._course, self._ground_speed, self.heading, speed,
+            command = heading_rate(command, self._course, self._ground_speed, self.heading, speed,
                                        self.gains.turn_rate_limit_rad_s)
         if self._delay_steps:
-            self._commands.append(command)
-            command = self._commands.popleft() if len(self._commands) > self._delay_steps else np.zeros_like(command)
+            slot = self.step_index % self._delay_steps
+            command, self.commands_in_flight[slot] = self.commands_in_flight[slot].copy(), command
         if self.model.turn_lag_s == 0.0:
             self.turn_rate = command
             self.position, self.heading = advance_unicycle(self.position, self.heading, speed, command, self.dt_s)

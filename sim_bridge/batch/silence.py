@@ -19,7 +19,7 @@ import numpy as np
 
 from sim_bridge.sitl.model import ORBIT_TURN_FACTOR, ModelParams
 from swarm_agent.config.errors import Violation, settings_from_dict
-from swarm_agent.core.frames import wrap_pi
+from swarm_agent.core.frames import wrapped_pi
 
 
 @dataclass(frozen=True)
@@ -47,21 +47,20 @@ class Silence:
         return out
 
 
-def orbit_turn_rate(position: np.ndarray, heading_rad: np.ndarray, centre: np.ndarray, radius_m: np.ndarray,
-                    speed_m_s: np.ndarray, limit_rad_s: np.ndarray) -> np.ndarray:
-    """Turn rate (CCW positive) that takes each aircraft onto a clockwise orbit of ``centre``:
+def orbit_turn_rate(x, y, heading_rad, centre_x, centre_y, radius_m, speed_m_s, limit_rad_s,
+                    orbit_gain=ModelParams.orbit_gain, heading_gain_per_s=ModelParams.heading_gain_per_s):
+    """Turn rate (CCW positive) that takes each aircraft onto a clockwise orbit of the centre:
     our SITL's orbit guidance (``sitl.model``, its gains), a vector field tangent on the circle,
     towards the centre far outside it, outwards inside, with the orbit's own rate -v/radius fed
-    forward near the circle; saturated at the turn-rate limit."""
-    gains = ModelParams()
-    dx = position[:, 0] - centre[:, 0]
-    dy = position[:, 1] - centre[:, 1]
+    forward near the circle; saturated at the turn-rate limit. Row-wise, on floats or arrays
+    (the compiled kernel compiles it too)."""
+    dx = x - centre_x
+    dy = y - centre_y
     distance = np.hypot(dx, dy)
-    course = np.arctan2(dy, dx) - (0.5 * np.pi + np.arctan(gains.orbit_gain * (distance - radius_m) / radius_m))
+    course = np.arctan2(dy, dx) - (0.5 * np.pi + np.arctan(orbit_gain * (distance - radius_m) / radius_m))
     near = (distance > 0.5 * radius_m) & (distance < 2.0 * radius_m)  # on the orbit, not on the way to it
-    feed_forward = np.where(near, -speed_m_s / radius_m, 0.0)
-    omega = feed_forward + gains.heading_gain_per_s * wrap_pi(course - heading_rad)
-    return np.clip(omega, -limit_rad_s, limit_rad_s)
+    omega = near * (-speed_m_s / radius_m) + heading_gain_per_s * wrapped_pi(course - heading_rad)
+    return np.minimum(np.maximum(omega, -limit_rad_s), limit_rad_s)
 
 
 def orbit_radius_m(loiter_radius_m: float, speed_m_s: np.ndarray, limit_rad_s: np.ndarray) -> np.ndarray:

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from sim_bridge.batch.air import Air
+from sim_bridge.batch.air import Air, heading_rate
 from sim_bridge.campaign.generator import draw_encounter
 from sim_bridge.campaign.runner import fly_chunk, fly_encounters
 from sim_bridge.campaign.spec import load_spec
@@ -34,7 +34,7 @@ def test_a_wind_from_the_north_carries_an_aircraft_flying_east_to_the_south():
 def test_the_heading_rate_turns_the_course_at_the_rate_asked(heading, from_deg, wind, omega):
     air, v, h = _air(wind, from_deg), np.array([2.0]), 1e-4
     course, ground_speed = air.course(np.array([heading]), v)
-    rate = Air.heading_rate(np.array([omega]), course, ground_speed, np.array([heading]), v, np.array([10.0]))
+    rate = heading_rate(np.array([omega]), course, ground_speed, np.array([heading]), v, np.array([10.0]))
     later, _ = air.course(np.array([heading]) + rate * h, v)
     assert wrap_pi(later[0] - course[0]) / h == pytest.approx(omega, abs=1e-3)
 
@@ -42,7 +42,7 @@ def test_the_heading_rate_turns_the_course_at_the_rate_asked(heading, from_deg, 
 def test_the_heading_rate_stays_within_the_turn_rate_limit():
     air, v = _air(1.5, 90.0), np.array([2.0])
     course, ground_speed = air.course(np.array([math.pi]), v)  # wind behind: the heading rate needed exceeds omega
-    rate = Air.heading_rate(np.array([1.0]), course, ground_speed, np.array([math.pi]), v, np.array([0.5]))
+    rate = heading_rate(np.array([1.0]), course, ground_speed, np.array([math.pi]), v, np.array([0.5]))
     assert rate[0] == 0.5
 
 
