@@ -26,7 +26,7 @@ from sim_bridge.radio import hashed_key_uniform
 from sim_bridge.sitl.model import TURBULENCE_TC_S
 from swarm_agent.core.frames import MIN_COS_CRAB
 
-_GUST_STREAMS = (np.uint64(11), np.uint64(12), np.uint64(13))  # two for the speed's normal draw, one for the direction
+GUST_STREAMS = (np.uint64(11), np.uint64(12), np.uint64(13))  # two for the speed's normal draw, one for the direction
 
 
 class Air:
@@ -47,7 +47,7 @@ class Air:
             return
         with np.errstate(over="ignore"):
             u1, u2, u3 = (hashed_key_uniform(self.seed_bases, self.ids, self.ids, np.uint64(step), stream)
-                          for stream in _GUST_STREAMS)
+                          for stream in GUST_STREAMS)
         self.gust_speed_m_s, self.gust_en_m_s[:, 0], self.gust_en_m_s[:, 1] = gust(
             self.gust_speed_m_s, self.keep, self.turbulence_m_s, u1, u2, u3)
 
@@ -68,7 +68,7 @@ class Air:
 def gust(gust_speed_m_s, keep, turbulence_m_s, u1, u2, u3):
     """(gust speed, east, north) a step on: the Gauss-Markov speed from three uniform draws."""
     normal = np.sqrt(-2.0 * np.log1p(-u1)) * np.cos(2.0 * np.pi * u2)  # Box-Muller
-    speed = keep * gust_speed_m_s + turbulence_m_s * math.sqrt(1.0 - keep**2) * normal
+    speed = keep * gust_speed_m_s + turbulence_m_s * math.sqrt(1.0 - keep * keep) * normal
     azimuth = 2.0 * np.pi * u3
     return speed, speed * np.cos(azimuth), speed * np.sin(azimuth)
 

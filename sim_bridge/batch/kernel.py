@@ -2,16 +2,20 @@
 
 Nothing of the paper's controller is restated here. numba compiles the row-wise laws of
 ``swarm_agent.core.control`` (``auxiliary_velocities``: eqs. 9/23 and 12-13; ``turn_rate``:
-eqs. 14-17; ``euler_step``) and the flight of ``sim_bridge.batch.motion`` (``unicycle_arc``: eq. 1;
-``lagged_arcs``), the very functions the agent and the NumPy engine call on arrays, and the
-kernel calls them row by row on floats. What the kernel adds is what the NumPy engine does with
-array calls around them: the candidate pairs filtered to range, the links' sums c_i (eq. 5),
-the step-exact tally of ``SwarmTally`` and the samples.
+eqs. 14-17; ``euler_step``), the flight of ``sim_bridge.batch.motion`` (``unicycle_arc``: eq. 1;
+``lagged_arcs``), the air's ``sim_bridge.batch.air``, the silent aircraft's orbit of
+``sim_bridge.batch.silence`` and the radio's hash of ``sim_bridge.radio``: the very functions the
+agent and the NumPy engine call on arrays, which the kernel calls row by row on floats. What the
+kernel adds is what the NumPy engine does with array calls around them: the candidate pairs
+filtered to range, the neighbour view's choice of the newest state each link has heard
+(``DelayedNeighbourView``, ghosts included), the links' sums c_i (eq. 5), the dead time's
+commands in flight, the step-exact tally of ``SwarmTally`` and the samples. It flies every model
+the NumPy engine does but intruders (``covers``).
 
 Python keeps what changes seldom: the desired tracks are evaluated for a run of steps at once,
 and the k-d tree candidates (``NeighbourSearch``) are rebuilt between runs, each run ending
-where a candidate list runs out. The results are the NumPy engine's, step by step
-(tests/sim_bridge/batch/test_kernel.py).
+where a candidate list runs out. The results are the NumPy engine's, step by step, bit for bit
+where NumPy calls libm as numba does (tests/sim_bridge/batch/test_kernel.py).
 
 numba's cache (``cache=True``) checks only the source file of the function it compiled, not
 those of the functions compiled into it; the cache is therefore kept in a directory named after
@@ -33,7 +37,12 @@ import numpy as np
 from numba.core import event
 from numba.extending import register_jitable
 
+from sim_bridge import radio as radio_model
+from sim_bridge.batch import air as air_model
 from sim_bridge.batch import motion
+from sim_bridge.batch import silence as silence_model
+from sim_bridge.batch.silence import orbit_radius_m
+from sim_bridge.sitl.model import ModelParams
 from swarm_agent.core import control, frames
 
 _COMPILED_IN = (
@@ -43,10 +52,13 @@ _COMPILED_IN = (
     control.tracking_candidate, control.rotated_tracking, control.faded_tracking,
     control.auxiliary_velocities, control.turn_rate, control.euler_step,
     motion.unicycle_arc, motion.lagged_arcs,
+    radio_model._splitmix64, radio_model.hashed_key_uniform,
+    air_model.gust, air_model.course_over_ground, air_model.heading_rate, silence_model.orbit_turn_rate,
 )
 for _function in _COMPILED_IN:
     register_jitable(error_model="numpy")(_function)
 
+_GUST_1, _GUST_2, _GUST_3 = air_model.GUST_STREAMS
 _STEPS_PER_CALL_TIMES_ROWS = 1 << 18  # the desired tracks of one call: 8 MB
 # Swarms with at most this many pairs per aircraft take every pair within a swarm as the
 # candidates, at every step: cheaper than rebuilding k-d tree candidates, and the same pairs
@@ -56,7 +68,7 @@ _EVERY_PAIR_PER_ROW = 8
 
 def _sources_digest() -> str:
     digest = hashlib.sha256()
-    for module in (frames, control, motion, sys.modules[__name__]):
+    for module in (frames, control, motion, radio_model, air_model, silence_model, sys.modules[__name__]):
         digest.update(Path(module.__file__).read_bytes())
     return digest.hexdigest()[:16]
 
@@ -100,11 +112,8 @@ class _Compilation(event.Listener):
 
 
 def covers(swarms) -> bool:
-    """Whether the kernel flies this model: an ideal radio heard at every step, no turn dead time
-    (the turn lag it flies), still air, no agent falling silent, no intruders. The NumPy engine
-    flies the rest."""
-    return (swarms.view is None and swarms._delay_steps == 0 and swarms.air is None
-            and not swarms.may_fall_silent and not swarms.traffic)
+    """Whether the kernel flies this model: everything but intruders, which the NumPy engine flies."""
+    return not swarms.traffic
 
 
 def fly(swarms, steps: int, sample_every: int = 0, on_sample=None) -> None:
@@ -113,6 +122,8 @@ def fly(swarms, steps: int, sample_every: int = 0, on_sample=None) -> None:
     state = tuple(np.array(x, dtype=float) for x in
                   (swarms.position, swarms.heading, swarms.aux, swarms.target, swarms.turn_rate))
     every_pair = _every_pair_if_few(swarms.tally.first_row, n)
+    world = (_radio(swarms), _silence(swarms), _air(swarms),
+             (swarms._delay_steps, swarms.commands_in_flight if swarms._delay_steps else np.zeros((1, n))))
     end = swarms.step_index + steps
     while swarms.step_index < end:
         first = swarms.step_index
@@ -121,8 +132,8 @@ def fly(swarms, steps: int, sample_every: int = 0, on_sample=None) -> None:
         samples = _sample_buffers(first, run, sample_every, n)
         _fly_run(first, run, swarms.dt_s, desired, desired_dot, state, _gains(swarms), _radii(swarms),
                  swarms.law, swarms.heading_law == "standoff",
-                 (float(swarms.model.turn_lag_s), int(swarms.model.substeps)), pairs, track_pairs, swarms.group,
-                 _tally(swarms.tally), sample_every, samples)
+                 (float(swarms.model.turn_lag_s), int(swarms.model.substeps)), world, pairs, track_pairs,
+                 swarms.group, _tally(swarms.tally), sample_every, samples)
         swarms.search.spend(run)
         swarms.track_search.spend(run)
         swarms.step_index += run
@@ -130,6 +141,47 @@ def fly(swarms, steps: int, sample_every: int = 0, on_sample=None) -> None:
             for sample in zip(*samples):
                 on_sample(*sample)
     swarms.position, swarms.heading, swarms.aux, swarms.target, swarms.turn_rate = state
+    if swarms.view is not None:
+        counts = world[0][-1]
+        swarms.view.stale_links += int(counts[0])
+        swarms.view.heard_links += int(counts[1])
+        swarms.view.ghost_links += int(counts[2])
+
+
+def _radio(swarms):
+    """The neighbour view (``radio.DelayedNeighbourView``) as arrays the kernel reads and writes in
+    place, and a count of its stale, heard and ghost link-steps; an empty one for the ideal radio."""
+    view = swarms.view
+    if view is None:
+        return (False, np.zeros((1, 1, 2)), np.zeros((1, 1, 2)), np.zeros((1, 2)), np.zeros(1, dtype=np.int64),
+                np.zeros(1, dtype=np.uint64), np.zeros(1, dtype=np.uint64), 1, 1, 0, 0.0, 0.0, 0.0, 0.0,
+                np.zeros(3, dtype=np.int64))
+    link = view.link.params
+    return (True, view._history, view._loiter, view._last_loiter, view._last_seq, view.ids.astype(np.uint64),
+            view.seeds & np.uint64(0xFFFFFFFF), int(view.publish_every), int(view.depth),
+            int(link.latency_s // view.dt_s), float(link.loss_probability), float(link.latency_s),
+            float(link.jitter_s), float(view.ghost_after_s), np.zeros(3, dtype=np.int64))
+
+
+def _silence(swarms):
+    """The agents falling silent (``Swarms._fall_silent``, ``_silent_turn_rate``), in place."""
+    g = swarms.gains
+    radius = orbit_radius_m(swarms.model.loiter_radius_m, g.speed_m_s, g.turn_rate_limit_rad_s)
+    return (swarms.may_fall_silent, swarms.silent, swarms._silent_since_s, swarms.silent_after_s,
+            swarms._last_command, swarms.loiter_point, int(swarms._reposition_every),
+            float(swarms.model.setpoint_lapse_s), np.asarray(radius, dtype=float),
+            float(ModelParams.orbit_gain), float(ModelParams.heading_gain_per_s))
+
+
+def _air(swarms):
+    """The wind and gusts (``air.Air``): its gust state in place; still air when there is none."""
+    air = swarms.air
+    n = len(swarms.position)
+    if air is None:
+        return (False, 0.0, 0.0, 0.0, 0.0, np.zeros(n), np.zeros((n, 2)), np.zeros(n, dtype=np.uint64),
+                np.zeros(n, dtype=np.uint64))
+    return (True, float(air.wind_en_m_s[0]), float(air.wind_en_m_s[1]), float(air.turbulence_m_s), float(air.keep),
+            air.gust_speed_m_s, air.gust_en_m_s, air.ids, air.seed_bases)
 
 
 def _run_inputs(swarms, position, run, every_pair):
@@ -202,10 +254,12 @@ def _near_pairs(position, a, b, range_m, near_a, near_b, near_d2):
 
 
 @numba.njit(error_model="numpy", inline="always")
-def _tally_rows(t_s, position, aux, desired, tally):
-    """``SwarmTally.update``, per aircraft: |z - z^alpha| and |z - z^d|."""
+def _tally_rows(t_s, position, aux, desired, silent, tally):
+    """``SwarmTally.update``, per aircraft: |z - z^alpha| and |z - z^d|, of the agents not silent."""
     max_aux_offset, peak_error, last_off_track, r_b = tally[5], tally[6], tally[7], tally[12]
     for i in range(len(position)):
+        if silent[i]:
+            continue
         offset = np.hypot(position[i, 0] - aux[i, 0], position[i, 1] - aux[i, 1])
         max_aux_offset[i] = np.maximum(max_aux_offset[i], offset)
         error = np.hypot(position[i, 0] - desired[i, 0], position[i, 1] - desired[i, 1])
@@ -229,18 +283,20 @@ def _tally_swarm(t_s, g, nearest_d2, nearest_aux_d2, tally):
 
 
 @numba.njit(error_model="numpy", inline="always")
-def _tally_pairs(t_s, aux, group, near_a, near_b, near_d2, m, tally):
-    """``SwarmTally.update`` over the pairs within range, which come sorted by row, so by swarm."""
+def _tally_pairs(t_s, aux, silent, group, near_a, near_b, near_d2, m, tally):
+    """``SwarmTally.update`` over the pairs within range, which come sorted by row, so by swarm; a
+    silent agent's auxiliary is no longer flown and counts for nothing."""
     k = 0
     while k < m:
         g = group[near_a[k]]
         nearest_d2 = np.inf
         nearest_aux_d2 = np.inf
         while k < m and group[near_a[k]] == g:
-            dx = aux[near_a[k], 0] - aux[near_b[k], 0]
-            dy = aux[near_a[k], 1] - aux[near_b[k], 1]
             nearest_d2 = min(nearest_d2, near_d2[k])
-            nearest_aux_d2 = min(nearest_aux_d2, dx * dx + dy * dy)
+            if not (silent[near_a[k]] or silent[near_b[k]]):
+                dx = aux[near_a[k], 0] - aux[near_b[k], 0]
+                dy = aux[near_a[k], 1] - aux[near_b[k], 1]
+                nearest_aux_d2 = min(nearest_aux_d2, dx * dx + dy * dy)
             k += 1
         _tally_swarm(t_s, g, nearest_d2, nearest_aux_d2, tally)
 
@@ -256,10 +312,103 @@ def _tracks_close(t_s, desired, ta, tb, range_m, group, tracks_close_s):
             tracks_close_s[group[ta[k]]] = t_s
 
 
+# --- The world beyond the paper's: silence, the radio, the air ----------------------------
+
+
 @numba.njit(error_model="numpy", inline="always")
-def _link_sums(aux, near_a, near_b, m, radii, law, cx, cy, detection):
+def _fall_silent(step, t_s, silence, radio):
+    """``Swarms._fall_silent``: agents whose time has come send nothing after the step before."""
+    silent, since, after, last_seq = silence[1], silence[2], silence[3], radio[4]
+    for i in range(len(silent)):
+        if not silent[i] and t_s >= after[i]:
+            silent[i] = True
+            since[i] = t_s
+            last_seq[i] = min(last_seq[i], step - 1)
+
+
+@numba.njit(error_model="numpy", inline="always")
+def _publish(step, aux, loiter_point, radio):
+    """``DelayedNeighbourView.publish``: every agent's state of a publication step, and the loiter
+    point last published by each agent not yet silent."""
+    history, loiter, last_loiter, last_seq, every, depth = radio[1], radio[2], radio[3], radio[4], radio[7], radio[8]
+    if step % every:
+        return
+    slot = step % depth
+    for i in range(len(aux)):
+        history[slot, i, 0], history[slot, i, 1] = aux[i, 0], aux[i, 1]
+        loiter[slot, i, 0], loiter[slot, i, 1] = loiter_point[i, 0], loiter_point[i, 1]
+        if step <= last_seq[i]:
+            last_loiter[i, 0], last_loiter[i, 1] = loiter_point[i, 0], loiter_point[i, 1]
+
+
+@numba.njit(error_model="numpy", inline="always")
+def _heard(step, receiver, sender, dt_s, radio):
+    """``DelayedNeighbourView.heard`` for one link: (heard, x, y) of the newest state delivered
+    and arrived within the view's depth, the ghost's loiter point where that state is older than
+    ``ghost_after_s`` or beyond the depth; counted as stale, heard and ghost link-steps."""
+    (_, history, loiter, last_loiter, last_seq, ids, seed_base, every, depth, first_age, loss, latency, jitter,
+     ghost_after, counts) = radio
+    base, r_id, s_id = seed_base[receiver], ids[receiver], ids[sender]
+    age = -1
+    for candidate in range(first_age, min(depth, step + 1)):
+        seq = step - candidate
+        if seq % every or seq > last_seq[sender]:
+            continue
+        if loss > 0.0 and not (radio_model.hashed_key_uniform(base, r_id, s_id, np.uint64(seq),
+                                                              radio_model.LOSS_STREAM) >= loss):
+            continue
+        if jitter != 0.0 or latency != 0.0:
+            lat = latency
+            if jitter != 0.0:
+                lat = latency + jitter * radio_model.hashed_key_uniform(base, r_id, s_id, np.uint64(seq),
+                                                                        radio_model.JITTER_STREAM)
+            if not (seq * dt_s + lat <= step * dt_s + 1e-12):
+                continue
+        age = candidate
+        break
+    if age < 0 and step >= depth:
+        age = depth  # beyond the view's depth: still a ghost, never dropped
+    if age < 0:
+        counts[0] += 1
+        return False, 0.0, 0.0
+    counts[1] += 1
+    slot = (step - age) % depth
+    if age == depth:
+        counts[2] += 1
+        return True, last_loiter[sender, 0], last_loiter[sender, 1]
+    if age * dt_s > ghost_after + 1e-12:
+        counts[2] += 1
+        return True, loiter[slot, sender, 0], loiter[slot, sender, 1]
+    return True, history[slot, sender, 0], history[slot, sender, 1]
+
+
+@numba.njit(error_model="numpy", inline="always")
+def _blow(step, air, heading, speed, course, ground_speed):
+    """``Air.blow`` then ``Air.course``: this step's gusts, and each aircraft's course and ground
+    speed in the air (its heading and airspeed in still air)."""
+    blowing, wind_e, wind_n, turbulence, keep, gust_speed, gust_en, ids, seed_base = air
+    for i in range(len(heading)):
+        if not blowing:
+            course[i], ground_speed[i] = heading[i], speed[i]
+            continue
+        if turbulence != 0.0:
+            step_key = np.uint64(step)
+            u1 = radio_model.hashed_key_uniform(seed_base[i], ids[i], ids[i], step_key, _GUST_1)
+            u2 = radio_model.hashed_key_uniform(seed_base[i], ids[i], ids[i], step_key, _GUST_2)
+            u3 = radio_model.hashed_key_uniform(seed_base[i], ids[i], ids[i], step_key, _GUST_3)
+            gust_speed[i], gust_en[i, 0], gust_en[i, 1] = air_model.gust(gust_speed[i], keep, turbulence, u1, u2, u3)
+        course[i], ground_speed[i] = air_model.course_over_ground(heading[i], speed[i], wind_e + gust_en[i, 0],
+                                                                  wind_n + gust_en[i, 1])
+
+
+# --- The controller, and the flight -------------------------------------------------------
+
+
+@numba.njit(error_model="numpy", inline="always")
+def _link_sums(step, dt_s, aux, near_a, near_b, m, radii, law, radio, cx, cy, detection):
     """c_i = sum_j dA(z^a_i, z^a_j, r^a, h^a)/dz^a_i (eq. 5) and, for eq. 9, sum_j A(., ., r^a, R^a),
-    summed in the NumPy engine's link order: every pair's first row, then every pair's second."""
+    summed in the NumPy engine's link order: every pair's first row, then every pair's second;
+    z^a_j as the radio carried it (``_heard``) where it is not ideal."""
     r_alpha, h_alpha, big_alpha = radii[2], radii[3], radii[4]
     cx[:] = 0.0
     cy[:] = 0.0
@@ -268,8 +417,14 @@ def _link_sums(aux, near_a, near_b, m, radii, law, cx, cy, detection):
     for side in range(2):
         for k in range(m):
             i, j = (near_a[k], near_b[k]) if side == 0 else (near_b[k], near_a[k])
-            ox = aux[i, 0] - aux[j, 0]
-            oy = aux[i, 1] - aux[j, 1]
+            if radio[0]:
+                heard, heard_x, heard_y = _heard(step, i, j, dt_s, radio)
+                if not heard:
+                    continue
+            else:
+                heard_x, heard_y = aux[j, 0], aux[j, 1]
+            ox = aux[i, 0] - heard_x
+            oy = aux[i, 1] - heard_y
             d2 = ox * ox + oy * oy
             coeff = control.avoidance_gradient_coeff(d2, r_alpha, h_alpha)
             cx[i] += coeff * ox
@@ -279,10 +434,12 @@ def _link_sums(aux, near_a, near_b, m, radii, law, cx, cy, detection):
 
 
 @numba.njit(error_model="numpy", inline="always")
-def _control_rows(state, desired, desired_dot, cx, cy, detection, gains, radii, law, standoff, out):
-    """``control_step`` row by row: u^o, u^alpha, avoiding and the saturated omega into ``out``."""
-    position, heading, aux, target = state[0], state[1], state[2], state[3]
-    speed, limit, desired_speed, r_phi, kappa_o, kappa_alpha, k_heading, gamma = gains
+def _control_rows(state, course, ground_speed, desired, desired_dot, cx, cy, detection, gains, radii, law, standoff,
+                  out):
+    """``control_step`` row by row: u^o, u^alpha, avoiding and the saturated omega into ``out``,
+    on each aircraft's course and ground speed."""
+    position, aux, target = state[0], state[2], state[3]
+    _, limit, desired_speed, r_phi, kappa_o, kappa_alpha, k_heading, gamma = gains
     sigma, sigma_h_value, other_way_below = radii[5], radii[6], radii[7]
     uo_x, uo_y, ua_x, ua_y, omega, avoiding = out
     for i in range(len(position)):
@@ -290,29 +447,67 @@ def _control_rows(state, desired, desired_dot, cx, cy, detection, gains, radii, 
             target[i, 0], target[i, 1], aux[i, 0], aux[i, 1], desired[i, 0], desired[i, 1],
             desired_dot[i, 0], desired_dot[i, 1], cx[i], cy[i], detection[i], kappa_o[i], kappa_alpha[i],
             gamma[i], desired_speed[i], sigma, sigma_h_value, other_way_below, law)
-        omega[i] = control.turn_rate(position[i, 0], position[i, 1], heading[i], aux[i, 0], aux[i, 1],
-                                     ua_x[i], ua_y[i], speed[i], r_phi[i], k_heading[i], limit[i], standoff)[0]
+        omega[i] = control.turn_rate(position[i, 0], position[i, 1], course[i], aux[i, 0], aux[i, 1],
+                                     ua_x[i], ua_y[i], ground_speed[i], r_phi[i], k_heading[i], limit[i], standoff)[0]
 
 
 @numba.njit(error_model="numpy", inline="always")
-def _advance_rows(state, out, speed, dt_s, model):
-    """``Swarms.advance``: z^o, z^alpha by Euler, the aircraft along eq. 1 on the held omega."""
+def _command(i, t_s, step, omega, course, ground_speed, state, gains, world):
+    """``Swarms.advance``'s turn-rate command of row i: the controller's omega, or a silent agent's
+    last setpoint and then the orbit of its loiter point; in the air the heading rate that turns
+    the course so; through the dead time."""
+    silence, air, delay = world[1], world[2], world[3]
+    position, heading = state[0], state[1]
+    speed, limit = gains[0], gains[1]
+    command = omega[i]
+    if silence[0]:
+        silent, since, last_command, loiter_point = silence[1], silence[2], silence[4], silence[5]
+        if silent[i]:
+            if t_s - since[i] >= silence[7]:
+                command = silence_model.orbit_turn_rate(position[i, 0], position[i, 1], course[i], loiter_point[i, 0],
+                                                        loiter_point[i, 1], silence[8][i], speed[i], limit[i],
+                                                        silence[9], silence[10])
+            else:
+                command = last_command[i]
+        else:
+            last_command[i] = omega[i]
+    if air[0]:
+        command = air_model.heading_rate(command, course[i], ground_speed[i], heading[i], speed[i], limit[i])
+    steps, in_flight = delay
+    if steps:
+        slot = step % steps
+        command, in_flight[slot, i] = in_flight[slot, i], command
+    return command
+
+
+
+@numba.njit(error_model="numpy", inline="always")
+def _advance_rows(t_s, step, state, out, course, ground_speed, gains, dt_s, model, world):
+    """``Swarms.advance``: z^o, z^alpha by Euler (held where the agent is silent), the aircraft
+    along eq. 1 on the command held over the step, and carried by the air."""
     position, heading, aux, target, turn_rate = state
     uo_x, uo_y, ua_x, ua_y, omega, _ = out
+    speed = gains[0]
     turn_lag_s, substeps = model
+    silent, air = world[1][1], world[2]
     for i in range(len(position)):
-        target[i, 0] = control.euler_step(target[i, 0], uo_x[i], dt_s)
-        target[i, 1] = control.euler_step(target[i, 1], uo_y[i], dt_s)
-        aux[i, 0] = control.euler_step(aux[i, 0], ua_x[i], dt_s)
-        aux[i, 1] = control.euler_step(aux[i, 1], ua_y[i], dt_s)
+        if not silent[i]:
+            target[i, 0] = control.euler_step(target[i, 0], uo_x[i], dt_s)
+            target[i, 1] = control.euler_step(target[i, 1], uo_y[i], dt_s)
+            aux[i, 0] = control.euler_step(aux[i, 0], ua_x[i], dt_s)
+            aux[i, 1] = control.euler_step(aux[i, 1], ua_y[i], dt_s)
+        command = _command(i, t_s, step, omega, course, ground_speed, state, gains, world)
         if turn_lag_s == 0.0:
-            turn_rate[i] = omega[i]
+            turn_rate[i] = command
             position[i, 0], position[i, 1], heading[i] = motion.unicycle_arc(
-                position[i, 0], position[i, 1], heading[i], speed[i], omega[i], dt_s)
+                position[i, 0], position[i, 1], heading[i], speed[i], command, dt_s)
         else:
             position[i, 0], position[i, 1], heading[i], turn_rate[i] = motion.lagged_arcs(
-                position[i, 0], position[i, 1], heading[i], turn_rate[i], omega[i], speed[i], dt_s,
+                position[i, 0], position[i, 1], heading[i], turn_rate[i], command, speed[i], dt_s,
                 turn_lag_s, substeps)
+        if air[0]:
+            position[i, 0] += (air[1] + air[6][i, 0]) * dt_s
+            position[i, 1] += (air[2] + air[6][i, 1]) * dt_s
 
 
 @numba.njit(error_model="numpy", inline="always")
@@ -327,46 +522,59 @@ def _sample(slot, t_s, state, desired, omega, samples):
 
 
 @numba.njit(error_model="numpy")
-def _fly_steps(first, steps, dt_s, desired, desired_dot, state, gains, radii, law, standoff, model, pairs,
-               track_pairs,
-               group, tally, sample_every, samples):
+def _fly_steps(first, steps, dt_s, desired, desired_dot, state, gains, radii, law, standoff, model, world, pairs,
+               track_pairs, group, tally, sample_every, samples):
     """``steps`` steps from step ``first``: control (tallied, sampled) then advance, as
     ``Swarms.control`` and ``Swarms.advance`` do."""
     n = len(state[0])
     a, b = pairs
+    radio, silence = world[0], world[1]
+    silent = silence[1]
     near_a, near_b, near_d2 = np.empty_like(a), np.empty_like(b), np.empty(len(a))
     cx, cy, detection = np.empty(n), np.empty(n), np.empty(n)
+    course, ground_speed = np.empty(n), np.empty(n)
     out = (np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n, dtype=np.bool_))
     slot = 0
     for j in range(steps):
-        t_s = (first + j) * dt_s
+        step = first + j
+        t_s = step * dt_s
+        if silence[0]:
+            _fall_silent(step, t_s, silence, radio)
+        if radio[0] and step % silence[6] == 0:  # the loiter points: only peers read them
+            for i in range(n):
+                if not silent[i]:
+                    silence[5][i, 0], silence[5][i, 1] = state[0][i, 0], state[0][i, 1]
         m = _near_pairs(state[0], a, b, radii[0], near_a, near_b, near_d2)
-        _tally_rows(t_s, state[0], state[2], desired[j], tally)
-        _tally_pairs(t_s, state[2], group, near_a, near_b, near_d2, m, tally)
+        _tally_rows(t_s, state[0], state[2], desired[j], silent, tally)
+        _tally_pairs(t_s, state[2], silent, group, near_a, near_b, near_d2, m, tally)
         _tracks_close(t_s, desired[j], track_pairs[0], track_pairs[1], radii[1], group, tally[9])
-        _link_sums(state[2], near_a, near_b, m, radii, law, cx, cy, detection)
-        _control_rows(state, desired[j], desired_dot[j], cx, cy, detection, gains, radii, law, standoff, out)
+        if radio[0]:
+            _publish(step, state[2], silence[5], radio)
+        _link_sums(step, dt_s, state[2], near_a, near_b, m, radii, law, radio, cx, cy, detection)
+        _blow(step, world[2], state[1], gains[0], course, ground_speed)
+        _control_rows(state, course, ground_speed, desired[j], desired_dot[j], cx, cy, detection, gains, radii, law,
+                      standoff, out)
         for i in range(n):
-            if out[5][i]:
+            if out[5][i] and not silent[i]:
                 tally[8][i] = t_s
-        if sample_every > 0 and (first + j) % sample_every == 0:
+        if sample_every > 0 and step % sample_every == 0:
             _sample(slot, t_s, state, desired[j], out[4], samples)
             slot += 1
-        _advance_rows(state, out, gains[0], dt_s, model)
+        _advance_rows(t_s, step, state, out, course, ground_speed, gains, dt_s, model, world)
 
 
 with _cache_named_after_sources():
     @numba.njit(cache=True, error_model="numpy")
-    def _fly_run(first, steps, dt_s, desired, desired_dot, state, gains, radii, law, standoff, model, pairs,
+    def _fly_run(first, steps, dt_s, desired, desired_dot, state, gains, radii, law, standoff, model, world, pairs,
                  track_pairs, group, tally, sample_every, samples):
         """``_fly_steps`` compiled once for each tracking law, its law a constant there
         (``control.TRACKING_LAWS``); ``standoff`` is ``heading_law == "standoff"``."""
         if law == "eq23":
-            _fly_steps(first, steps, dt_s, desired, desired_dot, state, gains, radii, "eq23", standoff, model,
+            _fly_steps(first, steps, dt_s, desired, desired_dot, state, gains, radii, "eq23", standoff, model, world,
                        pairs, track_pairs, group, tally, sample_every, samples)
         elif law == "eq9":
-            _fly_steps(first, steps, dt_s, desired, desired_dot, state, gains, radii, "eq9", standoff, model,
+            _fly_steps(first, steps, dt_s, desired, desired_dot, state, gains, radii, "eq9", standoff, model, world,
                        pairs, track_pairs, group, tally, sample_every, samples)
         else:
             _fly_steps(first, steps, dt_s, desired, desired_dot, state, gains, radii, "budget", standoff, model,
-                       pairs, track_pairs, group, tally, sample_every, samples)
+                       world, pairs, track_pairs, group, tally, sample_every, samples)

@@ -57,16 +57,19 @@ def fly_chunk(spec: CampaignSpec, seed: int, indices: range) -> list[Outcome]:
     return fly_encounters(spec, encounters)
 
 
-def fly_encounters(spec: CampaignSpec, encounters: list[Encounter]) -> list[Outcome]:
+def fly_encounters(spec: CampaignSpec, encounters: list[Encounter], compiled: bool = True) -> list[Outcome]:
+    """Fly ``encounters`` together, on the compiled kernel unless ``compiled`` is off (the NumPy
+    engine, the reference); their outcomes in their order."""
     radios = [replace(spec.radio, seed=e.raw["radio"]["seed"]) for e in encounters]
-    swarm = Swarms([e.scenario for e in encounters], radios, spec.step_s, spec.batch, spec.margins)
+    swarm = Swarms([e.scenario for e in encounters], radios, spec.step_s, spec.batch, spec.margins, compiled)
     steps = int(round(spec.campaign.duration_s / spec.step_s))
     swarm.fly(steps)
     swarm.control()  # the last step's tally
-    return _outcomes(swarm, encounters, steps * spec.step_s)
+    return outcomes(swarm, encounters, steps * spec.step_s)
 
 
-def _outcomes(swarm: Swarms, encounters: list[Encounter], end_s: float) -> list[Outcome]:
+def outcomes(swarm: Swarms, encounters: list[Encounter], end_s: float) -> list[Outcome]:
+    """Each encounter's figures from ``swarm``'s tally, flown to ``end_s``."""
     tally = swarm.tally
     ratio = tally.max_aux_offset_m / swarm.r_b_bound_m
     max_ratio = tally.per_swarm_max(ratio)

@@ -282,7 +282,7 @@ def barrier_gradient(aux_position: np.ndarray, intruders: IntruderLinks) -> tupl
 def _shape(distance_m, r_phi_m):
     """s(D) = min{r^3, (D - r)^3 + r^3} / r^3 of eq. 15 (r = r_phi), and its slope ds/dD."""
     u = np.minimum(distance_m - r_phi_m, 0.0)  # only inside r_phi does s(D) vary
-    r3 = r_phi_m**3
+    r3 = r_phi_m * r_phi_m * r_phi_m
     return 1.0 + u * u * u / r3, 3.0 * u * u / r3
 
 

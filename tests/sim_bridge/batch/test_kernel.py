@@ -1,17 +1,18 @@
 """The compiled kernel flies as the NumPy engine does (``sim_bridge/batch/kernel.py``).
 
-Not bit-exact: numba calls libm's atan2 where NumPy's arctan2 loop has its own vectorised one,
-and numba cubes r_phi by multiplication where NumPy calls its power loop; the two differ in the
-last bit now and then (about 1e-15 rad, m). The auxiliaries do not depend on the aircraft's
-positions and stay the same; an aircraft carries such a difference along without growing it,
-except while it weaves about an auxiliary slower than itself, well inside r_phi, where the
-heading loop is chaotic and the difference grows tenfold in about 6 s (config/campaign/dense.toml,
-seed 3, encounter 5, from about 90 s). The tolerance is 1e-9 m (and 1e-9 rad, m/s, s); the
-flights below have no such weave.
+The two call the same functions, but numba calls libm's atan2, atan, exp and log1p where NumPy
+may run SIMD loops of its own (AVX-512 here) that differ in the last bit now and then (about
+1e-15 rad, m). An aircraft carries such a difference along without growing it, except while it
+weaves about an auxiliary slower than itself, well inside r_phi, where the heading loop is
+chaotic and the difference grows tenfold in a few seconds (config/campaign/dense.toml, seed 3,
+encounter 5, from about 90 s). So the flights flown in this process are compared to 1e-9 m (and
+1e-9 rad, m/s, s) over stretches with no such weave, and a sample of every shipped spec is flown
+whole in a process whose NumPy calls libm, where the two agree bit for bit.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -135,12 +136,73 @@ def test_a_swarm_too_large_for_every_pair_is_flown_on_the_k_d_tree_candidates_as
     assert engines[1].search.builds >= 2
 
 
-def test_what_the_kernel_does_not_model_is_flown_by_the_numpy_engine():
-    lossy = Swarms([_paper8()], [RadioParams(loss_probability=0.1)], 0.01)
-    delayed = Swarms([_paper8()], [RadioParams()], 0.01, BatchModel(turn_delay_s=0.05))
-    assert not kernel.covers(lossy) and not kernel.covers(delayed)
-    lossy.fly(20)
-    assert lossy.step_index == 20
+# Every degradation of the paper's model the kernel flies, each alone, on paper8 through its crossing
+DEGRADATIONS = {
+    "lossy_late_jittery_radio_at_10_hz": (RadioParams(loss_probability=0.2, latency_s=0.05, jitter_s=0.05),
+                                          BatchModel(publish_rate_hz=10.0)),
+    "radio_range_short_of_R": (RadioParams(range_m=30.0), BatchModel()),
+    "turn_dead_time_behind_a_lagging_turn": (RadioParams(), BatchModel(turn_delay_s=0.1, turn_lag_s=0.2)),
+    "steady_wind": (RadioParams(), BatchModel(wind_speed_m_s=0.3, wind_from_deg=200.0)),
+    "gusts": (RadioParams(seed=4), BatchModel(wind_turbulence_m_s=0.3)),
+}
+
+
+@pytest.mark.parametrize("name", DEGRADATIONS)
+def test_each_degradation_is_flown_compiled_as_in_numpy(name):
+    radio, model = DEGRADATIONS[name]
+    engines = _both([_paper8()], [radio], 0.02, model)
+    assert kernel.covers(engines[1])
+    _fly_both(engines, 3000)  # 60 s: into the crossing
+    _assert_same_flight(*engines)
+    _assert_same_view(*engines)
+
+
+def test_agents_falling_silent_are_flown_compiled_as_in_numpy_and_kept_as_ghosts():
+    silent = load_scenario(CONFIG / "paper8.toml", ["silence.ids=[2, 5]", "silence.after_s=10.0"])
+    engines = _both([silent], [RadioParams(latency_s=0.04)], 0.02, BatchModel(peer_stale_after_s=0.5))
+    _fly_both(engines, 3000)
+    _assert_same_flight(*engines)
+    _assert_same_view(*engines)
+    np.testing.assert_array_equal(engines[1].silent, engines[0].silent)
+    np.testing.assert_allclose(engines[1].loiter_point, engines[0].loiter_point, rtol=0, atol=TOLERANCE)
+    assert engines[1].silent.sum() == 2 and engines[1].view.ghost_links > 0
+
+
+def _assert_same_view(reference, compiled):
+    if reference.view is None:
+        return
+    for name in ("stale_links", "heard_links", "ghost_links"):
+        assert getattr(compiled.view, name) == getattr(reference.view, name), name
+    assert reference.view.heard_links > 0
+
+
+def _numpy_calling_libm() -> dict:
+    """An environment in which NumPy's math loops call libm, as numba does: its SIMD loops of
+    atan2, atan, exp and log1p (AVX-512 here) round differently in the last bit."""
+    from numpy._core import _multiarray_umath as umath
+
+    found = [f for f in umath.__cpu_dispatch__ if umath.__cpu_features__.get(f)]
+    return {**os.environ, "NPY_DISABLE_CPU_FEATURES": " ".join(found)}
+
+
+@pytest.mark.slow  # 60-100 s: four encounters of every spec, whole, on each engine
+def test_a_sample_of_every_shipped_spec_flies_whole_on_the_kernel_as_on_the_numpy_engine():
+    done = subprocess.run([sys.executable, "-m", "tests.sim_bridge.batch.side_by_side"], cwd=ROOT,
+                          env=_numpy_calling_libm(), capture_output=True, text=True, timeout=900)
+    assert done.returncode == 0, done.stderr[-3000:]
+    flown = json.loads(done.stdout)
+    for name, sample in flown.items():
+        assert sample["flight_m"] <= TOLERANCE and sample["figures"] <= TOLERANCE, (name, sample)
+        assert sample["links"] == sample["reference_links"] and sample["avoided"], (name, sample)
+    lossy, every = flown["fixedwing"], flown["paper_types_every_degradation"]
+    assert lossy["links"][0] > 0 and every["links"][2] > 0 and every["silent"] > 0
+
+
+def test_intruders_are_flown_by_the_numpy_engine():
+    intruders = Swarms([load_scenario(CONFIG / "intruder_crossing4.toml")], [RadioParams()], 0.05)
+    assert not kernel.covers(intruders)
+    intruders.fly(20)
+    assert intruders.step_index == 20
 
 
 @pytest.mark.slow  # compiles the kernel afresh: 20-25 s

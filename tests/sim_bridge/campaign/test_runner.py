@@ -18,7 +18,9 @@ SPEC = CONFIG / "campaign" / "paper_types.toml"
 
 @pytest.mark.slow
 def test_an_encounter_flown_in_a_chunk_has_the_outcome_it_has_alone():
-    spec = load_spec(SPEC, ["campaign.duration_s=300", "radio.loss_probability=0.2", "radio.latency_s=0.1"])
+    spec = load_spec(SPEC, ["campaign.duration_s=300", "radio.loss_probability=0.2", "radio.latency_s=0.1",
+                            "radio.jitter_s=0.05", "batch.turn_delay_s=0.1", "batch.wind_speed_m_s=0.2",
+                            "batch.wind_turbulence_m_s=0.1", "encounters.silent_probability=0.5"])
     chunk = fly_chunk(spec, 4, range(10, 16))
     alone = fly_encounters(spec, [draw_encounter(spec, 4, 13)])
     assert [o.index for o in chunk] == list(range(10, 16))
