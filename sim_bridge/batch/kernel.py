@@ -269,23 +269,26 @@ def _tally_rows(t_s, position, aux, desired, silent, tally):
 
 
 @numba.njit(error_model="numpy", inline="always")
-def _tally_swarm(t_s, g, nearest_d2, nearest_aux_d2, tally):
+def _tally_swarm(t_s, g, nearest_d2, nearest_aux_d2, min_vehicle, min_vehicle_t, min_aux, separation,
+                 aux_violations, r_m, r_alpha_m):
     """``SwarmTally.update``, per swarm: its closest pair of aircraft and of auxiliaries this step."""
-    min_vehicle, min_vehicle_t, min_aux, separation, aux_violations = tally[0], tally[1], tally[2], tally[3], tally[4]
     nearest = np.sqrt(nearest_d2)
     nearest_aux = np.sqrt(nearest_aux_d2)
     if nearest < min_vehicle[g]:
         min_vehicle[g] = nearest
         min_vehicle_t[g] = t_s
     min_aux[g] = np.minimum(min_aux[g], nearest_aux)
-    separation[g] += nearest < tally[10]
-    aux_violations[g] += nearest_aux < tally[11]
+    separation[g] += nearest < r_m
+    aux_violations[g] += nearest_aux < r_alpha_m
 
 
 @numba.njit(error_model="numpy", inline="always")
 def _tally_pairs(t_s, aux, silent, group, near_a, near_b, near_d2, m, tally):
     """``SwarmTally.update`` over the pairs within range, which come sorted by row, so by swarm; a
-    silent agent's auxiliary is no longer flown and counts for nothing."""
+    silent agent's auxiliary is no longer flown and counts for nothing. (No tuple of arrays is
+    indexed inside a loop here or below: each would cost an atomic reference count.)"""
+    min_vehicle, min_vehicle_t, min_aux, separation, aux_violations = tally[0], tally[1], tally[2], tally[3], tally[4]
+    r_m, r_alpha_m = tally[10], tally[11]
     k = 0
     while k < m:
         g = group[near_a[k]]
@@ -298,7 +301,8 @@ def _tally_pairs(t_s, aux, silent, group, near_a, near_b, near_d2, m, tally):
                 dy = aux[near_a[k], 1] - aux[near_b[k], 1]
                 nearest_aux_d2 = min(nearest_aux_d2, dx * dx + dy * dy)
             k += 1
-        _tally_swarm(t_s, g, nearest_d2, nearest_aux_d2, tally)
+        _tally_swarm(t_s, g, nearest_d2, nearest_aux_d2, min_vehicle, min_vehicle_t, min_aux, separation,
+                     aux_violations, r_m, r_alpha_m)
 
 
 @numba.njit(error_model="numpy", inline="always")
@@ -327,6 +331,14 @@ def _fall_silent(step, t_s, silence, radio):
 
 
 @numba.njit(error_model="numpy", inline="always")
+def _reposition(position, silent, loiter_point):
+    """The loiter point each agent not silent keeps under its aircraft (``Swarms.control``)."""
+    for i in range(len(position)):
+        if not silent[i]:
+            loiter_point[i, 0], loiter_point[i, 1] = position[i, 0], position[i, 1]
+
+
+@numba.njit(error_model="numpy", inline="always")
 def _publish(step, aux, loiter_point, radio):
     """``DelayedNeighbourView.publish``: every agent's state of a publication step, and the loiter
     point last published by each agent not yet silent."""
@@ -342,44 +354,31 @@ def _publish(step, aux, loiter_point, radio):
 
 
 @numba.njit(error_model="numpy", inline="always")
-def _heard(step, receiver, sender, dt_s, radio):
-    """``DelayedNeighbourView.heard`` for one link: (heard, x, y) of the newest state delivered
-    and arrived within the view's depth, the ghost's loiter point where that state is older than
-    ``ghost_after_s`` or beyond the depth; counted as stale, heard and ghost link-steps."""
-    (_, history, loiter, last_loiter, last_seq, ids, seed_base, every, depth, first_age, loss, latency, jitter,
-     ghost_after, counts) = radio
-    base, r_id, s_id = seed_base[receiver], ids[receiver], ids[sender]
-    age = -1
-    for candidate in range(first_age, min(depth, step + 1)):
-        seq = step - candidate
-        if seq % every or seq > last_seq[sender]:
+def _heard_age(step, last_seq, base, r_id, s_id, every, depth, first_age, loss, latency, jitter, dt_s):
+    """``DelayedNeighbourView.heard`` for one link, on scalars: the age in steps of the newest
+    state delivered and arrived within the view's depth; the depth where none has (a ghost once
+    the view is full), -1 before it is. Each state's fate is its draws' as there, but a draw is
+    made only where it decides: a jitter no larger than ``jitter_s`` cannot make a state late
+    that its latency plus ``jitter_s`` has brought, and a state not yet arrived is not heard
+    whether it is lost or not."""
+    latest = latency + jitter  # no state arrives later than this after it was sent
+    now = step * dt_s + 1e-12
+    for age in range(first_age, min(depth, step + 1)):
+        seq = step - age
+        if seq % every or seq > last_seq:
             continue
+        sent = seq * dt_s
+        if sent + latency > now:  # not arrived, whatever its jitter
+            continue
+        if jitter != 0.0 and sent + latest > now and not (
+                sent + (latency + jitter * radio_model.hashed_key_uniform(base, r_id, s_id, np.uint64(seq),
+                                                                          radio_model.JITTER_STREAM)) <= now):
+            continue  # its jitter not yet over
         if loss > 0.0 and not (radio_model.hashed_key_uniform(base, r_id, s_id, np.uint64(seq),
                                                               radio_model.LOSS_STREAM) >= loss):
-            continue
-        if jitter != 0.0 or latency != 0.0:
-            lat = latency
-            if jitter != 0.0:
-                lat = latency + jitter * radio_model.hashed_key_uniform(base, r_id, s_id, np.uint64(seq),
-                                                                        radio_model.JITTER_STREAM)
-            if not (seq * dt_s + lat <= step * dt_s + 1e-12):
-                continue
-        age = candidate
-        break
-    if age < 0 and step >= depth:
-        age = depth  # beyond the view's depth: still a ghost, never dropped
-    if age < 0:
-        counts[0] += 1
-        return False, 0.0, 0.0
-    counts[1] += 1
-    slot = (step - age) % depth
-    if age == depth:
-        counts[2] += 1
-        return True, last_loiter[sender, 0], last_loiter[sender, 1]
-    if age * dt_s > ghost_after + 1e-12:
-        counts[2] += 1
-        return True, loiter[slot, sender, 0], loiter[slot, sender, 1]
-    return True, history[slot, sender, 0], history[slot, sender, 1]
+            continue  # lost
+        return age
+    return depth if step >= depth else -1  # beyond the view's depth: still a ghost, never dropped
 
 
 @numba.njit(error_model="numpy", inline="always")
@@ -408,8 +407,12 @@ def _blow(step, air, heading, speed, course, ground_speed):
 def _link_sums(step, dt_s, aux, near_a, near_b, m, radii, law, radio, cx, cy, detection):
     """c_i = sum_j dA(z^a_i, z^a_j, r^a, h^a)/dz^a_i (eq. 5) and, for eq. 9, sum_j A(., ., r^a, R^a),
     summed in the NumPy engine's link order: every pair's first row, then every pair's second;
-    z^a_j as the radio carried it (``_heard``) where it is not ideal."""
+    z^a_j as the radio carried it (``_heard_age``, ghosts included) where it is not ideal."""
     r_alpha, h_alpha, big_alpha = radii[2], radii[3], radii[4]
+    (ideal_radio, history, loiter, last_loiter, last_seq, ids, seed_base, every, depth, first_age, loss, latency,
+     jitter, ghost_after, counts) = radio
+    ideal_radio = not ideal_radio
+    stale = heard = ghosts = 0
     cx[:] = 0.0
     cy[:] = 0.0
     detection[:] = 0.0
@@ -417,12 +420,24 @@ def _link_sums(step, dt_s, aux, near_a, near_b, m, radii, law, radio, cx, cy, de
     for side in range(2):
         for k in range(m):
             i, j = (near_a[k], near_b[k]) if side == 0 else (near_b[k], near_a[k])
-            if radio[0]:
-                heard, heard_x, heard_y = _heard(step, i, j, dt_s, radio)
-                if not heard:
-                    continue
-            else:
+            if ideal_radio:
                 heard_x, heard_y = aux[j, 0], aux[j, 1]
+            else:
+                age = _heard_age(step, last_seq[j], seed_base[i], ids[i], ids[j], every, depth, first_age, loss,
+                                 latency, jitter, dt_s)
+                if age < 0:
+                    stale += 1
+                    continue
+                heard += 1
+                slot = (step - age) % depth
+                if age == depth:  # a ghost at the loiter point its agent last published
+                    ghosts += 1
+                    heard_x, heard_y = last_loiter[j, 0], last_loiter[j, 1]
+                elif age * dt_s > ghost_after + 1e-12:  # a ghost at the loiter point of its newest state
+                    ghosts += 1
+                    heard_x, heard_y = loiter[slot, j, 0], loiter[slot, j, 1]
+                else:
+                    heard_x, heard_y = history[slot, j, 0], history[slot, j, 1]
             ox = aux[i, 0] - heard_x
             oy = aux[i, 1] - heard_y
             d2 = ox * ox + oy * oy
@@ -431,6 +446,9 @@ def _link_sums(step, dt_s, aux, near_a, near_b, m, radii, law, radio, cx, cy, de
             cy[i] += coeff * oy
             if fades:
                 detection[i] += control.avoidance_of_squared(d2, r_alpha, big_alpha)
+    counts[0] += stale  # link-steps as DelayedNeighbourView counts them
+    counts[1] += heard
+    counts[2] += ghosts
 
 
 @numba.njit(error_model="numpy", inline="always")
@@ -452,51 +470,40 @@ def _control_rows(state, course, ground_speed, desired, desired_dot, cx, cy, det
 
 
 @numba.njit(error_model="numpy", inline="always")
-def _command(i, t_s, step, omega, course, ground_speed, state, gains, world):
-    """``Swarms.advance``'s turn-rate command of row i: the controller's omega, or a silent agent's
-    last setpoint and then the orbit of its loiter point; in the air the heading rate that turns
-    the course so; through the dead time."""
-    silence, air, delay = world[1], world[2], world[3]
-    position, heading = state[0], state[1]
-    speed, limit = gains[0], gains[1]
-    command = omega[i]
-    if silence[0]:
-        silent, since, last_command, loiter_point = silence[1], silence[2], silence[4], silence[5]
-        if silent[i]:
-            if t_s - since[i] >= silence[7]:
-                command = silence_model.orbit_turn_rate(position[i, 0], position[i, 1], course[i], loiter_point[i, 0],
-                                                        loiter_point[i, 1], silence[8][i], speed[i], limit[i],
-                                                        silence[9], silence[10])
-            else:
-                command = last_command[i]
-        else:
-            last_command[i] = omega[i]
-    if air[0]:
-        command = air_model.heading_rate(command, course[i], ground_speed[i], heading[i], speed[i], limit[i])
-    steps, in_flight = delay
-    if steps:
-        slot = step % steps
-        command, in_flight[slot, i] = in_flight[slot, i], command
-    return command
-
-
-
-@numba.njit(error_model="numpy", inline="always")
 def _advance_rows(t_s, step, state, out, course, ground_speed, gains, dt_s, model, world):
-    """``Swarms.advance``: z^o, z^alpha by Euler (held where the agent is silent), the aircraft
-    along eq. 1 on the command held over the step, and carried by the air."""
+    """``Swarms.advance``: z^o, z^alpha by Euler (held where the agent is silent); the turn-rate
+    command, the controller's omega or a silent agent's last setpoint and then the orbit of its
+    loiter point, in the air the heading rate that turns the course so, through the dead time;
+    the aircraft along eq. 1 on that command held over the step, and carried by the air."""
     position, heading, aux, target, turn_rate = state
     uo_x, uo_y, ua_x, ua_y, omega, _ = out
-    speed = gains[0]
+    speed, limit = gains[0], gains[1]
     turn_lag_s, substeps = model
-    silent, air = world[1][1], world[2]
+    (may_fall_silent, silent, since, _, last_command, loiter_point, _, setpoint_lapse_s, orbit_radius, orbit_gain,
+     orbit_heading_gain) = world[1]
+    blowing, wind_e, wind_n, _, _, _, gust_en, _, _ = world[2]
+    delay_steps, in_flight = world[3]
+    slot = step % delay_steps if delay_steps else 0
     for i in range(len(position)):
         if not silent[i]:
             target[i, 0] = control.euler_step(target[i, 0], uo_x[i], dt_s)
             target[i, 1] = control.euler_step(target[i, 1], uo_y[i], dt_s)
             aux[i, 0] = control.euler_step(aux[i, 0], ua_x[i], dt_s)
             aux[i, 1] = control.euler_step(aux[i, 1], ua_y[i], dt_s)
-        command = _command(i, t_s, step, omega, course, ground_speed, state, gains, world)
+        command = omega[i]
+        if may_fall_silent:
+            if not silent[i]:
+                last_command[i] = omega[i]
+            elif t_s - since[i] >= setpoint_lapse_s:
+                command = silence_model.orbit_turn_rate(position[i, 0], position[i, 1], course[i], loiter_point[i, 0],
+                                                        loiter_point[i, 1], orbit_radius[i], speed[i], limit[i],
+                                                        orbit_gain, orbit_heading_gain)
+            else:
+                command = last_command[i]
+        if blowing:
+            command = air_model.heading_rate(command, course[i], ground_speed[i], heading[i], speed[i], limit[i])
+        if delay_steps:
+            command, in_flight[slot, i] = in_flight[slot, i], command
         if turn_lag_s == 0.0:
             turn_rate[i] = command
             position[i, 0], position[i, 1], heading[i] = motion.unicycle_arc(
@@ -505,9 +512,9 @@ def _advance_rows(t_s, step, state, out, course, ground_speed, gains, dt_s, mode
             position[i, 0], position[i, 1], heading[i], turn_rate[i] = motion.lagged_arcs(
                 position[i, 0], position[i, 1], heading[i], turn_rate[i], command, speed[i], dt_s,
                 turn_lag_s, substeps)
-        if air[0]:
-            position[i, 0] += (air[1] + air[6][i, 0]) * dt_s
-            position[i, 1] += (air[2] + air[6][i, 1]) * dt_s
+        if blowing:
+            position[i, 0] += (wind_e + gust_en[i, 0]) * dt_s
+            position[i, 1] += (wind_n + gust_en[i, 1]) * dt_s
 
 
 @numba.njit(error_model="numpy", inline="always")
@@ -529,34 +536,34 @@ def _fly_steps(first, steps, dt_s, desired, desired_dot, state, gains, radii, la
     n = len(state[0])
     a, b = pairs
     radio, silence = world[0], world[1]
-    silent = silence[1]
+    silent, loiter_point, reposition_every = silence[1], silence[5], silence[6]
+    last_avoiding_s = tally[8]
     near_a, near_b, near_d2 = np.empty_like(a), np.empty_like(b), np.empty(len(a))
     cx, cy, detection = np.empty(n), np.empty(n), np.empty(n)
     course, ground_speed = np.empty(n), np.empty(n)
-    out = (np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n, dtype=np.bool_))
+    avoiding = np.empty(n, dtype=np.bool_)
+    out = (np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n), avoiding)
     slot = 0
     for j in range(steps):
         step = first + j
         t_s = step * dt_s
         if silence[0]:
             _fall_silent(step, t_s, silence, radio)
-        if radio[0] and step % silence[6] == 0:  # the loiter points: only peers read them
-            for i in range(n):
-                if not silent[i]:
-                    silence[5][i, 0], silence[5][i, 1] = state[0][i, 0], state[0][i, 1]
+        if radio[0] and step % reposition_every == 0:  # the loiter points: only peers read them
+            _reposition(state[0], silent, loiter_point)
         m = _near_pairs(state[0], a, b, radii[0], near_a, near_b, near_d2)
         _tally_rows(t_s, state[0], state[2], desired[j], silent, tally)
         _tally_pairs(t_s, state[2], silent, group, near_a, near_b, near_d2, m, tally)
         _tracks_close(t_s, desired[j], track_pairs[0], track_pairs[1], radii[1], group, tally[9])
         if radio[0]:
-            _publish(step, state[2], silence[5], radio)
+            _publish(step, state[2], loiter_point, radio)
         _link_sums(step, dt_s, state[2], near_a, near_b, m, radii, law, radio, cx, cy, detection)
         _blow(step, world[2], state[1], gains[0], course, ground_speed)
         _control_rows(state, course, ground_speed, desired[j], desired_dot[j], cx, cy, detection, gains, radii, law,
                       standoff, out)
         for i in range(n):
-            if out[5][i] and not silent[i]:
-                tally[8][i] = t_s
+            if avoiding[i] and not silent[i]:
+                last_avoiding_s[i] = t_s
         if sample_every > 0 and step % sample_every == 0:
             _sample(slot, t_s, state, desired[j], out[4], samples)
             slot += 1

@@ -34,12 +34,27 @@ def unicycle_arc(x, y, heading_rad, speed_m_s, turn_rate_rad_s, dt_s):
 
 def lagged_arcs(x, y, heading_rad, turn_rate_rad_s, command_rad_s, speed_m_s, dt_s, turn_lag_s, substeps):
     """One step of eq. 1 with the turn rate relaxing to its command (first-order lag ``turn_lag_s``):
-    each of ``substeps`` flies the arc of its mean rate. (x, y, heading, turn rate) after it."""
+    each of ``substeps`` flies the arc of its mean rate. (x, y, heading, turn rate) after it.
+
+    ``unicycle_arc``'s chord, with the heading's direction carried from one substep to the next
+    by rotation: one sin and cos of the heading a step and one of each half-turn a substep, and
+    the heading wrapped once, at the end."""
     h = dt_s / substeps
     keep = math.exp(-h / turn_lag_s)
     mean_share = turn_lag_s / h * (1.0 - keep)
+    cos_heading, sin_heading = np.cos(heading_rad), np.sin(heading_rad)
+    turned = 0.0
     for _ in range(substeps):
         mean = command_rad_s + (turn_rate_rad_s - command_rad_s) * mean_share
-        x, y, heading_rad = unicycle_arc(x, y, heading_rad, speed_m_s, mean, h)
+        half_turn = 0.5 * h * mean
+        cos_half, sin_half = np.cos(half_turn), np.sin(half_turn)
+        straight = half_turn == 0.0
+        chord = speed_m_s * h * ((sin_half + straight) / (half_turn + straight))  # v h sin(t)/t, v h at t = 0
+        cos_mid = cos_heading * cos_half - sin_heading * sin_half
+        sin_mid = sin_heading * cos_half + cos_heading * sin_half
+        x, y = x + chord * cos_mid, y + chord * sin_mid
+        cos_heading = cos_mid * cos_half - sin_mid * sin_half
+        sin_heading = sin_mid * cos_half + cos_mid * sin_half
+        turned = turned + 2.0 * half_turn
         turn_rate_rad_s = command_rad_s + (turn_rate_rad_s - command_rad_s) * keep
-    return x, y, heading_rad, turn_rate_rad_s
+    return x, y, wrapped_pi(heading_rad + turned), turn_rate_rad_s

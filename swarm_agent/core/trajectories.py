@@ -136,6 +136,11 @@ class DesiredTracks:
             and not polylines
             and np.array_equal(self._line_owner, np.arange(self.n))
         )
+        # Nor does one term a vehicle, of any kinds: the terms' values, lines then polylines, taken in row order.
+        owners = np.concatenate((self._line_owner, self._poly.owner if self._poly else np.empty(0, dtype=np.intp)))
+        self._row_of_term = None
+        if not circ_owner and np.array_equal(np.sort(owners), np.arange(self.n)):
+            self._row_of_term = np.argsort(owners)
 
     def evaluate(self, t_s) -> tuple[np.ndarray, np.ndarray]:
         """(z^d(t) (N, 2), z^d-dot(t) (N, 2)); for an array of times (T,), (T, N, 2) each."""
@@ -150,6 +155,8 @@ class DesiredTracks:
             vel = np.empty(lead + (self.n, 2))
             vel[...] = self._line_vel
             return self._line_start + self._line_vel * t_point, vel
+        if self._row_of_term is not None:
+            return self._one_term_a_row(t_term, t_point, lead)
         pos = np.zeros(lead + (self.n, 2))
         vel = np.zeros_like(pos)
 
@@ -171,6 +178,18 @@ class DesiredTracks:
             add(pos, self._poly.owner, p)
             add(vel, self._poly.owner, v)
         return pos, vel
+
+
+    def _one_term_a_row(self, t_term, t_point, lead: tuple) -> tuple[np.ndarray, np.ndarray]:
+        """``_evaluate`` where every vehicle flies one line or one polyline: (T, N, 2) each."""
+        pos = [self._line_start + self._line_vel * t_point]
+        vel = [np.broadcast_to(self._line_vel, lead + self._line_vel.shape)]
+        if self._poly is not None:
+            p, v = self._poly.evaluate(t_term)
+            pos.append(p)
+            vel.append(v)
+        # + 0.0: the -0.0 a sum from zeros never gives
+        return tuple(np.take(np.concatenate(parts, axis=-2), self._row_of_term, axis=-2) + 0.0 for parts in (pos, vel))
 
 
 class _PolylineArrays:

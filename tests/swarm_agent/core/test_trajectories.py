@@ -117,6 +117,16 @@ def test_all_vehicles_evaluated_together_equal_each_alone():
         assert vel[k] == pytest.approx(tr.velocity(3.3))
 
 
+@given(st.lists(st.one_of(lines, polylines), min_size=1, max_size=6), st.lists(times, min_size=1, max_size=4))
+def test_one_line_or_polyline_a_vehicle_evaluated_together_is_each_alone_exactly(terms, ts):
+    trajectories = [Trajectory((term,)) for term in terms]
+    pos, vel = DesiredTracks(trajectories).evaluate(np.array(ts))
+    for i, t in enumerate(ts):
+        for k, trajectory in enumerate(trajectories):
+            alone_pos, alone_vel = DesiredTracks([trajectory]).evaluate(np.array([t]))
+            assert np.array_equal(pos[i, k], alone_pos[0, 0]) and np.array_equal(vel[i, k], alone_vel[0, 0])
+
+
 @pytest.mark.parametrize(
     "spec, field",
     [
