@@ -18,11 +18,38 @@ from __future__ import annotations
 import struct
 from dataclasses import dataclass
 
+import numpy as np
+
 TRUTH_VERSION = 1
 TRUTH_RATE_HZ = 20.0  # samples per simulated second, unless asked otherwise
 _FORMAT = struct.Struct("<BBBBdddddfffffffff")
 TRUTH_SIZE = _FORMAT.size
 _FLAG_ARMED = 0x01
+# The same layout as a NumPy record, for reading a log of encodings at once (``truth_records``)
+TRUTH_DTYPE = np.dtype([
+    ("version", "u1"), ("sysid", "u1"), ("mode", "u1"), ("flags", "u1"), ("sim_time_s", "<f8"), ("lat_deg", "<f8"),
+    ("lon_deg", "<f8"), ("east_m", "<f8"), ("north_m", "<f8"), ("alt_m", "<f4"), ("heading_cw_from_north_rad", "<f4"),
+    ("phi_ccw_from_east_rad", "<f4"), ("bank_rad", "<f4"), ("airspeed_m_s", "<f4"), ("groundspeed_m_s", "<f4"),
+    ("vel_east_m_s", "<f4"), ("vel_north_m_s", "<f4"), ("yaw_rate_rad_s", "<f4"),
+])
+assert TRUTH_DTYPE.itemsize == TRUTH_SIZE
+
+
+def truth_header_error(data: bytes) -> str | None:
+    """Why ``TruthState.decode`` would refuse ``data`` (its version and size), or None: the check a
+    recorder makes of every sample without decoding it."""
+    if len(data) < 1:
+        return "empty truth message"
+    if data[0] != TRUTH_VERSION:
+        return f"unsupported truth version {data[0]}"
+    if len(data) != TRUTH_SIZE:
+        return f"truth message of {len(data)} bytes, expected {TRUTH_SIZE}"
+    return None
+
+
+def truth_records(encodings: bytes) -> np.ndarray:
+    """Encodings that passed ``truth_header_error``, back to back, as a ``TRUTH_DTYPE`` array."""
+    return np.frombuffer(encodings, dtype=TRUTH_DTYPE)
 
 
 @dataclass(frozen=True)
@@ -59,12 +86,9 @@ class TruthState:
     @classmethod
     def decode(cls, data: bytes) -> "TruthState":
         """Decode bytes made by ``encode``; raises ValueError on a wrong version or size."""
-        if len(data) < 1:
-            raise ValueError("empty truth message")
-        if data[0] != TRUTH_VERSION:
-            raise ValueError(f"unsupported truth version {data[0]}")
-        if len(data) != TRUTH_SIZE:
-            raise ValueError(f"truth message of {len(data)} bytes, expected {TRUTH_SIZE}")
+        error = truth_header_error(data)
+        if error is not None:
+            raise ValueError(error)
         _version, sysid, mode, flags, *rest = _FORMAT.unpack(data)
         return cls(sysid, mode, bool(flags & _FLAG_ARMED), *rest)
 

@@ -521,16 +521,16 @@ class SwarmRun:
         heading = np.full((len(grid), n), np.nan)
         omega = np.full((len(grid), n), np.nan)
         aux = np.full((len(grid), n, 2), np.nan)
-        for k, v in enumerate(self.scenario.vehicles):  # one aircraft's samples decoded at a time
-            samples = self.observer.truth_of(v.id)
-            if samples:
-                t = np.array([s.sim_time_s for s in samples])
+        for k, v in enumerate(self.scenario.vehicles):  # one aircraft's samples read at a time
+            samples = self.observer.truth_records_of(v.id)
+            if len(samples):
+                t = samples["sim_time_s"]
                 inside = (grid >= t[0]) & (grid <= t[-1])
-                pos[inside, k, 0] = np.interp(grid[inside], t, [s.east_m for s in samples])
-                pos[inside, k, 1] = np.interp(grid[inside], t, [s.north_m for s in samples])
-                phi = np.unwrap([s.phi_ccw_from_east_rad for s in samples])
+                pos[inside, k, 0] = np.interp(grid[inside], t, samples["east_m"])
+                pos[inside, k, 1] = np.interp(grid[inside], t, samples["north_m"])
+                phi = np.unwrap(samples["phi_ccw_from_east_rad"].astype(float))
                 heading[inside, k] = np.angle(np.exp(1j * np.interp(grid[inside], t, phi)))
-                omega[inside, k] = -np.interp(grid[inside], t, [s.yaw_rate_rad_s for s in samples])
+                omega[inside, k] = -np.interp(grid[inside], t, samples["yaw_rate_rad_s"].astype(float))
             shared = [s for s in self.observer.states_of(v.id) if not s.status & PeerStatus.NOT_COMMANDING]
             if shared:
                 t = np.array([s.time_s - self.epoch_unix_s for s in shared])

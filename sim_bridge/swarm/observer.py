@@ -11,7 +11,9 @@ import mmap
 import threading
 from collections import Counter, defaultdict
 
-from sim_bridge.sitl.truth import TRUTH_SIZE, TruthState
+import numpy as np
+
+from sim_bridge.sitl.truth import TRUTH_SIZE, TruthState, truth_header_error, truth_records
 from swarm_agent.config.zenoh_settings import ZenohSettings, build_zenoh_config
 from swarm_agent.messages import (
     PEER_STATE_SIZE,
@@ -58,11 +60,13 @@ class RecordLog:
     def records(self) -> list[bytes]:
         """Every record, in the order appended."""
         size = self.record_size
-        out = []
-        for k, block in enumerate(self._blocks):
-            end = self._fill if k == len(self._blocks) - 1 else self._block_bytes
-            out.extend(block[i:i + size] for i in range(0, end, size))
-        return out
+        joined = self.joined()
+        return [joined[i:i + size] for i in range(0, len(joined), size)]
+
+    def joined(self) -> bytes:
+        """Every record, in the order appended, back to back."""
+        return b"".join(block[:self._fill if k == len(self._blocks) - 1 else self._block_bytes]
+                        for k, block in enumerate(self._blocks))
 
     def resident_bytes(self) -> int:
         """The memory its records take: its full blocks, and the pages of the last written so far."""
@@ -86,9 +90,12 @@ class SwarmObserver:
 
     Every sample is kept, for the record, as its encoding. The callbacks only append the
     payload, without decoding it or calling Zenoh (in a 50-aircraft swarm that is 2,000 a
-    second); the readers decode what is new under the lock, once, keep the latest
-    (``latest_truth``, ``latest_state``) and log the rest; ``truth_of``, ``states_of`` (one
-    aircraft) and ``truth``, ``states`` (all) decode the log when asked. With ``history`` off only
+    second); the readers take what is new under the lock: a truth sample's version and size are
+    checked and it is logged as it came, and only the latest of each aircraft is decoded
+    (``latest_truth``); a state is decoded (and verified) once and logged, the latest kept
+    (``latest_state``). ``truth_records_of`` reads one aircraft's truth log as one array (the
+    record); ``truth_of``, ``states_of`` (one aircraft) and ``truth``, ``states`` (all) decode
+    the logs when asked. With ``history`` off only
     the latest are kept. What does not decode is counted in ``dropped`` by
     reason. With a ``verifier`` (``[security] peer_auth`` on) only states signed by their own
     vehicle's key in the roster, each newer than the last, are recorded (``PeerVerifier.admit``
@@ -160,13 +167,17 @@ class SwarmObserver:
         """Decode what arrived since the last read; the caller holds the lock."""
         raw, n = self._truth_raw, len(self._truth_raw)
         if n:
+            newest: dict[int, bytes] = {}  # only the latest of each aircraft is decoded
             for data in raw[:n]:
-                try:
-                    truth = TruthState.decode(data)
-                except ValueError:
+                if truth_header_error(data) is not None:
                     self.dropped["truth"] += 1
                     continue
-                self._keep_truth(truth, data)
+                sysid = data[1]
+                if self._history:
+                    self._truth_log[sysid].append(data)
+                newest[sysid] = data
+            for sysid, data in newest.items():
+                self._latest_truth[sysid] = TruthState.decode(data)
             del raw[:n]
         raw, n = self._states_raw, len(self._states_raw)
         if n:
@@ -221,11 +232,19 @@ class SwarmObserver:
     # --- readers -----------------------------------------------------------------------
 
     def truth_of(self, sysid: int) -> list[TruthState]:
-        """Every truth sample of one aircraft, decoded now (the record asks one aircraft at a time)."""
+        """Every truth sample of one aircraft, decoded now."""
         with self._lock:
             self._decode_new()
             log = self._truth_log[sysid].records() if sysid in self._truth_log else []
         return [TruthState.decode(data) for data in log]
+
+    def truth_records_of(self, sysid: int) -> np.ndarray:
+        """Every truth sample of one aircraft as one ``TRUTH_DTYPE`` array (``sitl.truth``), read at
+        once: what the record takes, an aircraft at a time."""
+        with self._lock:
+            self._decode_new()
+            joined = self._truth_log[sysid].joined() if sysid in self._truth_log else b""
+        return truth_records(joined)
 
     def states_of(self, vehicle_id: int) -> list[PeerState]:
         """Every state one agent shared that was recorded, decoded now."""

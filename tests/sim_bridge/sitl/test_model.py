@@ -13,7 +13,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from sim_bridge.sitl import model
-from sim_bridge.sitl.truth import TRUTH_SIZE, TruthState
+from sim_bridge.sitl.truth import TRUTH_SIZE, TruthState, truth_header_error, truth_records
 
 G = 9.80665
 
@@ -150,13 +150,26 @@ def test_truth_round_trip(sysid, mode, armed, values):
         assert math.isclose(getattr(d, name), getattr(t, name), rel_tol=1e-6, abs_tol=1e-30), name
 
 
+@given(st.lists(st.tuples(st.integers(1, 255), st.integers(0, 255), st.booleans(),
+                          st.lists(finite, min_size=14, max_size=14)), max_size=20))
+def test_a_log_of_truth_encodings_read_as_records_is_each_decoded(samples):
+    truths = [TruthState(sysid, mode, armed, *values) for sysid, mode, armed, values in samples]
+    records = truth_records(b"".join(t.encode() for t in truths))
+    assert len(records) == len(truths)
+    for record, truth in zip(records, truths):
+        decoded = TruthState.decode(truth.encode())
+        assert (record["sysid"], record["mode"], bool(record["flags"] & 1)) == (decoded.sysid, decoded.mode, decoded.armed)
+        for name in [f.name for f in dataclasses.fields(TruthState)][3:]:
+            assert float(record[name]) == getattr(decoded, name), name
+
+
 def test_truth_rejects_wrong_version_and_size():
     data = TruthState(1, 15, True, *([0.0] * 14)).encode()
-    assert len(data) == TRUTH_SIZE
-    with pytest.raises(ValueError):
-        TruthState.decode(b"\x02" + data[1:])
-    with pytest.raises(ValueError):
-        TruthState.decode(data[:-1])
+    assert len(data) == TRUTH_SIZE and truth_header_error(data) is None
+    for bad, why in ((b"\x02" + data[1:], "version 2"), (data[:-1], "79 bytes"), (b"", "empty")):
+        assert why in truth_header_error(bad)
+        with pytest.raises(ValueError, match=why):
+            TruthState.decode(bad)
 
 
 def test_an_orbit_is_flown_at_the_loiter_radius_but_never_tighter_than_the_roll_limit_allows():

@@ -138,6 +138,28 @@ def test_every_truth_sample_is_kept_and_read_back_as_it_came():
     assert observer.latest_truth(3) == samples[-1] and observer.truth_of(4) == []
 
 
+def test_an_aircrafts_truth_log_reads_back_at_once_as_its_samples():
+    observer = SwarmObserver(ZenohSettings(), SWARM)
+    samples = [_truth(3, 0.05 * k) for k in range(30000)]  # more than one block of the log
+    for s in samples:
+        observer.add_truth(s)
+    records = observer.truth_records_of(3)
+    assert records["sim_time_s"].tolist() == [s.sim_time_s for s in samples]
+    assert records["east_m"].tolist() == [s.east_m for s in samples]
+    assert len(observer.truth_records_of(4)) == 0
+
+
+def test_truth_heard_in_one_batch_is_logged_whole_and_only_its_latest_decoded(swarm):
+    observer, session = swarm
+    _put_until_heard(session, truth_key(SWARM, 3), _truth(3, 0.0).encode(), lambda: observer.latest_truth(3))
+    for k in range(1, 50):
+        session.put(truth_key(SWARM, 3), _truth(3, float(k)).encode())
+    session.put(truth_key(SWARM, 3), b"\x02" + bytes(79))
+    _wait(lambda: observer.latest_truth(3) and observer.dropped["truth"], "the bad sample counted")  # counted as read
+    assert observer.latest_truth(3) == _truth(3, 49.0)
+    assert observer.truth_records_of(3)["sim_time_s"][-50:].tolist() == [float(k) for k in range(50)]
+
+
 def test_an_observer_without_history_keeps_only_the_latest():
     observer = SwarmObserver(ZenohSettings(), SWARM, history=False)
     for k in range(3):
