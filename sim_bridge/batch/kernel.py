@@ -35,7 +35,7 @@ from pathlib import Path
 import numba
 import numpy as np
 from numba.core import event
-from numba.extending import register_jitable
+from numba.extending import overload, register_jitable
 
 from sim_bridge import radio as radio_model
 from sim_bridge.batch import air as air_model
@@ -51,15 +51,26 @@ _COMPILED_IN = (
     control.avoidance_gradient_coeff, control.avoidance_of_squared,
     control.tracking_candidate, control.rotated_tracking, control.faded_tracking,
     control.auxiliary_velocities, control.turn_rate, control.euler_step,
-    motion.unicycle_arc, motion.lagged_arcs,
+    motion.unicycle_arc, motion.lagged_arcs, motion.half_turn_series,
     radio_model._splitmix64, radio_model.hashed_key_uniform,
     air_model.gust, air_model.course_over_ground, air_model.heading_rate, silence_model.orbit_turn_rate,
 )
 for _function in _COMPILED_IN:
     register_jitable(error_model="numpy")(_function)
 
+
+@overload(motion.half_turn_cos_sinc, jit_options={"error_model": "numpy"})
+def _half_turn_cos_sinc_compiled(t):
+    """``motion.half_turn_cos_sinc`` on a float: the series or libm, whichever its range picks."""
+    def half_turn_cos_sinc(t):
+        if abs(t) <= motion.SERIES_HALF_TURN_RAD:
+            return motion.half_turn_series(t)
+        return np.cos(t), np.sin(t) / t
+    return half_turn_cos_sinc
+
+
 _GUST_1, _GUST_2, _GUST_3 = air_model.GUST_STREAMS
-_STEPS_PER_CALL_TIMES_ROWS = 1 << 18  # the desired tracks of one call: 8 MB
+_STEPS_PER_CALL_TIMES_ROWS = 1 << 16  # the desired tracks of one call: 2 MB, mostly within a core's cache
 # Swarms with at most this many pairs per aircraft take every pair within a swarm as the
 # candidates, at every step: cheaper than rebuilding k-d tree candidates, and the same pairs
 # within range in the same order.

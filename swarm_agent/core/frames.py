@@ -111,14 +111,17 @@ def enu_to_geodetic(east_m, north_m, up_m, origin: GeoOrigin):
 
 def wrap_pi(angle_rad):
     """Wrap an angle into (-pi, pi] (the controller's convention: +pi, never -pi)."""
-    if _is_number(angle_rad):  # the same arithmetic as numpy's, without its overhead
-        return wrapped_pi(angle_rad)
+    if _is_number(angle_rad):  # Python's %, the same bits as wrapped_pi's, without numpy's overhead
+        return math.pi - (math.pi - angle_rad) % TWO_PI
     return wrapped_pi(np.asarray(angle_rad, dtype=float))
 
 
 def wrapped_pi(angle_rad):
-    """``wrap_pi`` of a float or a float array, in arithmetic alone (which numba compiles too)."""
-    return math.pi - (math.pi - angle_rad) % TWO_PI
+    """``wrap_pi`` of a float or a float array, in arithmetic alone (which numba compiles too): fmod
+    into (-2 pi, 2 pi), then into [0, 2 pi) as Python's % does it, bit for bit (numba's % costs
+    twice as much)."""
+    remainder = np.fmod(math.pi - angle_rad, TWO_PI)
+    return math.pi - (remainder + TWO_PI * (remainder < 0.0))
 
 
 def wrap_2pi(angle_rad):
