@@ -15,7 +15,7 @@ import pytest
 
 from sim_bridge.swarm.faults import Fault, check_faults, clock_skews, parse_fault, radio_outages
 from swarm_agent.config.errors import ConfigError
-from tests.conftest import ROOT, SMALL_SWARM_LEAD_S
+from tests.conftest import ROOT
 from tests.sim_bridge.swarm.test_swarm_run import headon_variant
 
 IDS = (1, 2)
@@ -79,8 +79,10 @@ def _free_port() -> int:
 def fly(tmp_path, *faults: str, router: bool = False):
     config = headon_variant(tmp_path, start_m=750.0, duration_s=30.0)
     out = tmp_path / "run"
+    # the default lead: a fault's geometry leaves thin margins (the skew's auxiliaries pass 9.7 m
+    # outside r^alpha), which a swarm ready late, flying uncommanded meanwhile, can use up
     cmd = [sys.executable, "-m", "sim_bridge.cli", "run", str(config), "--out", str(out), "--speedup", "5",
-           "--no-progress", "--no-plots", "--lead", str(SMALL_SWARM_LEAD_S),
+           "--no-progress", "--no-plots",
            *(arg for f in faults for arg in ("--fault", f))]
     if router:
         cmd += ["--zenoh-router", f"tcp/127.0.0.1:{_free_port()}"]

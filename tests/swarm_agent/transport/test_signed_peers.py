@@ -109,13 +109,22 @@ def test_a_forged_state_from_a_rogue_session_is_counted_and_never_delivered(mesh
     rogue = mesh.raw()
     seq = iter(range(1, 1000))
     _until_heard(a, lambda: b.publish(_state(2, next(seq))), 100.0)
-    before = a.stats()["dropped"][reason]
+    def judged():  # a drain verifies each forgery, or as many as its budget allows, newest first
+        dropped = a.stats()["dropped"]
+        return dropped[reason], dropped["verify_budget"]
+
+    before = judged()
     for s in range(800, 810):
         rogue.put(state_key(SWARM, 2), forge(encode_peer_state(_state(2, s))))
-    b.publish(genuine := _state(2, 810))  # sent after the forgeries: once it is here, they are too
-    got = _poll_until(a, 905.0, 1)
-    assert got == [genuine]
-    assert a.stats()["dropped"][reason] - before == 10
+    delivered, deadline = [], time.monotonic() + 5.0
+    while sum(judged()) - sum(before) < 10 and time.monotonic() < deadline:
+        delivered += _poll_until(a, 905.0, 1, timeout_s=0.01)
+    refused, untried = (now - then for now, then in zip(judged(), before))
+    assert refused + untried == 10 and refused >= 1
+    b.publish(genuine := _state(2, 810))
+    while genuine not in delivered and time.monotonic() < deadline + 5.0:
+        delivered += _poll_until(a, 905.0, 1, timeout_s=0.05)
+    assert genuine in delivered and not [s for s in delivered if 800 <= s.seq < 810]
 
 
 def test_a_recorded_state_sent_again_is_dropped_as_replayed(mesh):
