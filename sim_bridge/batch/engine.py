@@ -356,7 +356,7 @@ class Swarms:
         speed = self.gains.speed_m_s
         if self.air is not None:  # a course rate asked, a heading rate flown
             command = heading_rate(command, self._course, self._ground_speed, self.heading, speed,
-                                       self.gains.turn_rate_limit_rad_s)
+                                   self.gains.turn_rate_limit_rad_s)
         if self._delay_steps:
             slot = self.step_index % self._delay_steps
             command, self.commands_in_flight[slot] = self.commands_in_flight[slot].copy(), command
