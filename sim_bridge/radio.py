@@ -110,11 +110,14 @@ def hashed_key_uniform(base, receiver_id, sender_id, seq, stream):
 _M64 = 0xFFFFFFFFFFFFFFFF
 
 
+_GOLDEN_INT, _MIX_1_INT, _MIX_2_INT = int(_GOLDEN), int(_MIX_1), int(_MIX_2)
+
+
 def _splitmix64_int(x: int) -> int:
     """``_splitmix64`` for one Python int: the live radio's per-message path, no numpy."""
-    x = (x + 0x9E3779B97F4A7C15) & _M64
-    x = ((x ^ (x >> 30)) * 0xBF58476D1CE4E5B9) & _M64
-    x = ((x ^ (x >> 27)) * 0x94D049BB133111EB) & _M64
+    x = (x + _GOLDEN_INT) & _M64
+    x = ((x ^ (x >> 30)) * _MIX_1_INT) & _M64
+    x = ((x ^ (x >> 27)) * _MIX_2_INT) & _M64
     return x ^ (x >> 31)
 
 
@@ -147,7 +150,7 @@ class LinkModel:
         key = _splitmix64_int(key ^ receiver_id)
         key = _splitmix64_int(key ^ ((sender_id << 16) & _M64))
         key = _splitmix64_int(key ^ (seq & _M64))
-        return (key >> 11) * (1.0 / 9007199254740992.0)
+        return (key >> 11) * _U53
 
     def delivered_one(self, receiver_id: int, sender_id: int, seq: int) -> bool:
         p = self.params.loss_probability

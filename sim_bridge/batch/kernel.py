@@ -133,8 +133,7 @@ def fly(swarms, steps: int, sample_every: int = 0, on_sample=None) -> None:
     state = tuple(np.array(x, dtype=float) for x in
                   (swarms.position, swarms.heading, swarms.aux, swarms.target, swarms.turn_rate))
     every_pair = _every_pair_if_few(swarms.tally.first_row, n)
-    world = (_radio(swarms), _silence(swarms), _air(swarms),
-             (swarms._delay_steps, swarms.commands_in_flight if swarms._delay_steps else np.zeros((1, n))))
+    world = (_radio(swarms), _silence(swarms), _air(swarms), (swarms._delay_steps, swarms.commands_in_flight))
     end = swarms.step_index + steps
     while swarms.step_index < end:
         first = swarms.step_index
@@ -420,9 +419,8 @@ def _link_sums(step, dt_s, aux, near_a, near_b, m, radii, law, radio, cx, cy, de
     summed in the NumPy engine's link order: every pair's first row, then every pair's second;
     z^a_j as the radio carried it (``_heard_age``, ghosts included) where it is not ideal."""
     r_alpha, h_alpha, big_alpha = radii[2], radii[3], radii[4]
-    (ideal_radio, history, loiter, last_loiter, last_seq, ids, seed_base, every, depth, first_age, loss, latency,
+    (through_view, history, loiter, last_loiter, last_seq, ids, seed_base, every, depth, first_age, loss, latency,
      jitter, ghost_after, counts) = radio
-    ideal_radio = not ideal_radio
     stale = heard = ghosts = 0
     cx[:] = 0.0
     cy[:] = 0.0
@@ -431,7 +429,7 @@ def _link_sums(step, dt_s, aux, near_a, near_b, m, radii, law, radio, cx, cy, de
     for side in range(2):
         for k in range(m):
             i, j = (near_a[k], near_b[k]) if side == 0 else (near_b[k], near_a[k])
-            if ideal_radio:
+            if not through_view:  # the ideal radio: this very step's auxiliary
                 heard_x, heard_y = aux[j, 0], aux[j, 1]
             else:
                 age = _heard_age(step, last_seq[j], seed_base[i], ids[i], ids[j], every, depth, first_age, loss,

@@ -179,7 +179,6 @@ class DesiredTracks:
             add(vel, self._poly.owner, v)
         return pos, vel
 
-
     def _one_term_a_row(self, t_term, t_point, lead: tuple) -> tuple[np.ndarray, np.ndarray]:
         """``_evaluate`` where every vehicle flies one line or one polyline: (T, N, 2) each."""
         pos = [self._line_start + self._line_vel * t_point]
