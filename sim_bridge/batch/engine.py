@@ -27,6 +27,7 @@ from sim_bridge.batch.air import Air, heading_rate
 from sim_bridge.batch.motion import advance_unicycle, lagged_arcs
 from sim_bridge.batch.silence import Silence, orbit_radius_m, orbit_turn_rate
 from sim_bridge.batch.traffic import BatchTraffic
+from sim_bridge.output.metrics import CONFLICT_CLEAR_S
 from sim_bridge.radio import DelayedNeighbourView, LinkModel, RadioParams
 from swarm_agent.autopilots.arduplane import ROLL_RESPONSE_S, SETPOINT_LAPSE_S
 from swarm_agent.config.errors import ConfigError, Violation, settings_from_dict
@@ -154,8 +155,9 @@ class SwarmTally:
     closer than r_alpha is always within range, since r_alpha + 2 max r_B = r + 4 max r_B < R.
     """
 
-    def __init__(self, group: np.ndarray, n_groups: int, r_m: float, r_alpha_m: float, r_b_m: np.ndarray):
-        self.group, self.r_m, self.r_alpha_m, self.r_b_m = group, r_m, r_alpha_m, r_b_m
+    def __init__(self, group: np.ndarray, n_groups: int, r_m: float, r_alpha_m: float, r_b_m: np.ndarray,
+                 dt_s: float):
+        self.group, self.r_m, self.r_alpha_m, self.r_b_m, self.dt_s = group, r_m, r_alpha_m, r_b_m, dt_s
         self.first_row = np.searchsorted(group, np.arange(n_groups))  # rows are contiguous by swarm
         self.min_vehicle_m = np.full(n_groups, np.inf)
         self.min_vehicle_t_s = np.zeros(n_groups)
@@ -166,7 +168,9 @@ class SwarmTally:
         self.max_aux_offset_m = np.zeros(n)  # |z - z^alpha|, per aircraft
         self.peak_tracking_error_m = np.zeros(n)  # |z - z^d|
         self.last_off_track_s = np.full(n, -np.inf)  # last time |z - z^d| > r_B
-        self.last_avoiding_s = np.full(n, -np.inf)  # last time the tracking law avoided
+        self.last_avoiding_s = np.full(n_groups, -np.inf)  # last time any of its tracking laws avoided
+        self.conflicts = np.zeros(n_groups, dtype=np.int64)  # stretches of avoiding, CONFLICT_CLEAR_S apart
+        self.conflict_since_s = np.full(n_groups, -np.inf)  # when the latest of them began
         self.tracks_close_s = np.full(n_groups, -np.inf)  # last time two desired points were within h^alpha
 
     def update(self, t_s: float, position, aux, desired, a, b, vehicle_d2, silent=None) -> None:
@@ -198,7 +202,19 @@ class SwarmTally:
         self.aux_violations[groups] += nearest_aux < self.r_alpha_m
 
     def avoided(self, t_s: float, avoiding: np.ndarray) -> None:
-        self.last_avoiding_s[avoiding] = t_s
+        """Rows ``avoiding`` avoided at ``t_s``. Their swarm's conflict goes on unless its last
+        step clear of avoiding began ``CONFLICT_CLEAR_S`` ago: as ``metrics.conflict_intervals``."""
+        g = np.unique(self.group[avoiding])
+        new = g[t_s - self.dt_s - self.last_avoiding_s[g] >= CONFLICT_CLEAR_S]
+        self.conflicts[new] += 1
+        self.conflict_since_s[new] = t_s
+        self.last_avoiding_s[g] = t_s
+
+    def open_conflict_s(self, end_s: float) -> np.ndarray:
+        """How long each swarm's conflict had been open at ``end_s``, its last step; NaN where
+        none was: where it last avoided before ``CONFLICT_CLEAR_S`` of clear steps."""
+        is_open = end_s - self.dt_s - self.last_avoiding_s < CONFLICT_CLEAR_S
+        return np.where(is_open, end_s - self.conflict_since_s, np.nan)
 
     def tracks_close(self, t_s: float, a: np.ndarray) -> None:
         """Rows ``a`` have a desired point within h^alpha of another's: their swarm's tracks conflict."""
@@ -278,7 +294,8 @@ class Swarms:
             r_b_bound = np.array(found.r_b_m)
             aux_bound = first.geometry.safe_distance_m + 2.0 * float(r_b_bound.max())
         self.r_b_bound_m = r_b_bound  # what an aircraft's distance to its auxiliary is judged against
-        self.tally = SwarmTally(self.group, len(scenarios), first.geometry.safe_distance_m, aux_bound, self.gains.r_b_m)
+        self.tally = SwarmTally(self.group, len(scenarios), first.geometry.safe_distance_m, aux_bound, self.gains.r_b_m,
+                                 dt_s)
         # [[intruders]]: avoided as the agent avoids ADS-B traffic (docs/controller.md section 13)
         self.traffic = BatchTraffic(scenarios, self.group, self.gains, r_b_bound, first.geometry, len(scenarios))
         self.step_index = 0

@@ -42,6 +42,7 @@ from sim_bridge.batch import air as air_model
 from sim_bridge.batch import motion
 from sim_bridge.batch import silence as silence_model
 from sim_bridge.batch.silence import orbit_radius_m
+from sim_bridge.output.metrics import CONFLICT_CLEAR_S
 from sim_bridge.sitl.model import ModelParams
 from swarm_agent.core import control, frames
 
@@ -235,7 +236,7 @@ def _tally(tally):
     return (tally.min_vehicle_m, tally.min_vehicle_t_s, tally.min_aux_m, tally.separation_violations,
             tally.aux_violations, tally.max_aux_offset_m, tally.peak_tracking_error_m, tally.last_off_track_s,
             tally.last_avoiding_s, tally.tracks_close_s, float(tally.r_m), float(tally.r_alpha_m),
-            np.asarray(tally.r_b_m, dtype=float))
+            np.asarray(tally.r_b_m, dtype=float), tally.conflicts, tally.conflict_since_s, CONFLICT_CLEAR_S)
 
 
 def _sample_buffers(first: int, run: int, sample_every: int, n: int):
@@ -527,6 +528,19 @@ def _advance_rows(t_s, step, state, out, course, ground_speed, gains, dt_s, mode
 
 
 @numba.njit(error_model="numpy", inline="always")
+def _avoided(t_s, dt_s, avoiding, silent, group, tally):
+    """``SwarmTally.avoided`` row by row."""
+    last_avoiding, conflicts, since, clear_s = tally[8], tally[13], tally[14], tally[15]
+    for i in range(len(avoiding)):
+        g = group[i]
+        if avoiding[i] and not silent[i] and last_avoiding[g] < t_s:
+            if t_s - dt_s - last_avoiding[g] >= clear_s:
+                conflicts[g] += 1
+                since[g] = t_s
+            last_avoiding[g] = t_s
+
+
+@numba.njit(error_model="numpy", inline="always")
 def _sample(slot, t_s, state, desired, omega, samples):
     t, position, heading, aux, desired_out, turn_rate = samples
     t[slot] = t_s
@@ -546,7 +560,6 @@ def _fly_steps(first, steps, dt_s, desired, desired_dot, state, gains, radii, la
     a, b = pairs
     radio, silence = world[0], world[1]
     silent, loiter_point, reposition_every = silence[1], silence[5], silence[6]
-    last_avoiding_s = tally[8]
     near_a, near_b, near_d2 = np.empty_like(a), np.empty_like(b), np.empty(len(a))
     cx, cy, detection = np.empty(n), np.empty(n), np.empty(n)
     course, ground_speed = np.empty(n), np.empty(n)
@@ -570,9 +583,7 @@ def _fly_steps(first, steps, dt_s, desired, desired_dot, state, gains, radii, la
         _blow(step, world[2], state[1], gains[0], course, ground_speed)
         _control_rows(state, course, ground_speed, desired[j], desired_dot[j], cx, cy, detection, gains, radii, law,
                       standoff, out)
-        for i in range(n):
-            if avoiding[i] and not silent[i]:
-                last_avoiding_s[i] = t_s
+        _avoided(t_s, dt_s, avoiding, silent, group, tally)
         if sample_every > 0 and step % sample_every == 0:
             _sample(slot, t_s, state, desired[j], out[4], samples)
             slot += 1

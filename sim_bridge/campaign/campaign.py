@@ -125,6 +125,7 @@ def run_campaign(spec: CampaignSpec, source: str, options: CampaignOptions) -> d
         "backend": options.backend,
         "duration_s": spec.campaign.duration_s,
         "step_s": spec.step_s,
+        "deadlock_open_s": spec.deadlock_open_s,
         **summarise(outcomes, spec.campaign.duration_s, spec.geometry.safe_distance_m, spec.campaign.settle_fraction,
                     spec.traffic.safe_distance_for(spec.geometry)),
         "wall_s": wall,

@@ -46,7 +46,7 @@ def plot_campaign(outcomes: Sequence[Outcome], spec: CampaignSpec, path: Path) -
     ax.legend(fontsize=7)
 
     ax = axes[1]
-    _cumulative(ax, [o.conflict_end_s for o in outcomes if o.conflict_end_s is not None and not o.deadlock], n,
+    _cumulative(ax, [o.conflict_end_s for o in outcomes if o.conflict_end_s is not None and o.open_conflict_s is None], n,
                 "conflicts resolved")
     _cumulative(ax, [o.back_on_track_s for o in outcomes if o.back_on_track_s is not None], n,
                 "every aircraft within r_B of z^d")
@@ -88,7 +88,7 @@ def report_blocks(summary: dict) -> list[tuple]:
         ("table", ("", "encounters", "rate", "95 % upper bound"), [
             row("separation lost (closer than r)", "separation_losses"),
             row("auxiliaries closer than r^α", "aux_violations"),
-            row("deadlocked (still avoiding at the end)", "deadlocks"),
+            row(f"deadlocked (a conflict open at the end for {s['deadlock_open_s']:.3g} s or more)", "deadlocks"),
             ("every aircraft back within r_B of its track", s["back_on_track"]["encounters"],
              pct(s["back_on_track"]["rate"]), ""),
         ]),

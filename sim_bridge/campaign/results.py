@@ -104,7 +104,7 @@ def summarise(outcomes: Sequence[Outcome], duration_s: float, safe_distance_m: f
     every = _liveness(outcomes)
     aircraft = sum(o.aircraft for o in outcomes)
     losses = [o for o in outcomes if o.separation_loss_steps]
-    resolved = [o.conflict_end_s for o in outcomes if o.conflict_end_s is not None and not o.deadlock]
+    resolved = [o.conflict_end_s for o in outcomes if o.conflict_end_s is not None and o.open_conflict_s is None]
     separations = [o.min_separation_m for o in outcomes if o.min_separation_m is not None]
     by_geometry = {}
     for g in sorted({o.geometry for o in outcomes}):
@@ -125,6 +125,8 @@ def summarise(outcomes: Sequence[Outcome], duration_s: float, safe_distance_m: f
         "aux_violations": _rate(sum(1 for o in outcomes if o.aux_violation_steps), n),
         "excursions": {"encounters": sum(1 for o in outcomes if o.excursions), "aircraft": sum(o.excursions for o in outcomes),
                        "largest_ratio": max((o.max_aux_offset_ratio for o in outcomes), default=0.0)},
+        "conflicts": {"encounters": sum(1 for o in outcomes if o.conflicts), "most": max((o.conflicts for o in outcomes), default=0),
+                      "open_at_end": sum(o.open_conflict_s is not None for o in outcomes)},
         "deadlocks": every["deadlocks"],
         "resolved_share": every["resolved_share"],
         "back_on_track": {**every["back_on_track"],

@@ -18,7 +18,6 @@ from sim_bridge.campaign.generator import Encounter, draw_encounter
 from sim_bridge.campaign.spec import CampaignSpec
 
 _EDGE = 1e-9  # round-off allowed on the bounds that Remark 4.1 and Theorem 4.1 sit on
-DEADLOCK_WINDOW_S = 1.0  # avoiding this close to the end: the conflict is not resolved
 
 
 @dataclass(frozen=True)
@@ -36,9 +35,11 @@ class Outcome:
     excursions: int  # aircraft that left r_B of their auxiliary
     peak_tracking_error_m: float  # the largest |z - z^d|
     conflict_end_s: float | None  # the last time any of its aircraft avoided; None: none ever did
-    deadlock: bool  # still avoiding in the last DEADLOCK_WINDOW_S
+    deadlock: bool  # a conflict open at the end, for at least [campaign] deadlock_open_s
     back_on_track_s: float | None  # from then on every aircraft within r_B of z^d; None: not by the end
     tracks_close_s: float | None  # the last time two desired points were within h^alpha; None: never
+    conflicts: int = 0  # stretches of avoiding, each closed by CONFLICT_CLEAR_S clear of it
+    open_conflict_s: float | None = None  # how long the conflict open at the end had been; None: none was
     silent_aircraft: int = 0  # aircraft whose agent fell silent (``[silence]``)
     intruder_speed_ratio: float | None = None  # the intruder's speed over Theorem 13.1's bound; None: no intruder
     min_intruder_m: float | None = None  # the closest an aircraft came to it
@@ -65,20 +66,20 @@ def fly_encounters(spec: CampaignSpec, encounters: list[Encounter], compiled: bo
     steps = int(round(spec.campaign.duration_s / spec.step_s))
     swarm.fly(steps)
     swarm.control()  # the last step's tally
-    return outcomes(swarm, encounters, steps * spec.step_s)
+    return outcomes(swarm, encounters, steps * spec.step_s, spec.deadlock_open_s)
 
 
-def outcomes(swarm: Swarms, encounters: list[Encounter], end_s: float) -> list[Outcome]:
-    """Each encounter's figures from ``swarm``'s tally, flown to ``end_s``."""
+def outcomes(swarm: Swarms, encounters: list[Encounter], end_s: float, deadlock_open_s: float) -> list[Outcome]:
+    """Each encounter's figures from ``swarm``'s tally, flown to ``end_s``: a conflict still open
+    there is a deadlock once it has been open for ``deadlock_open_s``."""
     tally = swarm.tally
     ratio = tally.max_aux_offset_m / swarm.r_b_bound_m
     max_ratio = tally.per_swarm_max(ratio)
     excursions = np.add.reduceat((ratio > 1.0 + _EDGE).astype(np.int64), tally.first_row)
     peak_error = tally.per_swarm_max(tally.peak_tracking_error_m)
-    conflict_end = tally.per_swarm_max(tally.last_avoiding_s)
     off_track = tally.per_swarm_max(tally.last_off_track_s)
     last_step = end_s - 0.5 * swarm.dt_s
-    unresolved = end_s - DEADLOCK_WINDOW_S
+    open_s = tally.open_conflict_s(end_s)
     out = []
     for g, e in enumerate(encounters):
         out.append(Outcome(
@@ -89,9 +90,10 @@ def outcomes(swarm: Swarms, encounters: list[Encounter], end_s: float) -> list[O
             aux_violation_steps=int(tally.aux_violations[g]),
             max_aux_offset_ratio=float(max_ratio[g]), excursions=int(excursions[g]),
             peak_tracking_error_m=float(peak_error[g]),
-            conflict_end_s=_finite(conflict_end[g]), deadlock=bool(conflict_end[g] >= unresolved),
+            conflict_end_s=_finite(tally.last_avoiding_s[g]), deadlock=bool(open_s[g] >= deadlock_open_s),
             back_on_track_s=None if off_track[g] >= last_step else max(0.0, float(off_track[g])),
             tracks_close_s=_finite(tally.tracks_close_s[g]),
+            conflicts=int(tally.conflicts[g]), open_conflict_s=_finite(open_s[g]),
             silent_aircraft=len(e.raw.get("silence", {}).get("ids", [])),
             **_intruder_figures(swarm, g, e),
         ))

@@ -52,6 +52,7 @@ class CampaignSettings:
     heading_law: str = "eq15"  # params.HEADING_LAWS
     chunk_encounters: int = 250  # encounters flown in one set of arrays; fixed, so results do not depend on workers
     settle_fraction: float = 0.25  # liveness is judged where the desired tracks are h^alpha apart over this last share
+    deadlock_open_s: float | None = None  # a conflict open this long at the end is a deadlock; None: CampaignSpec's
 
     @classmethod
     def from_dict(cls, raw: Mapping[str, Any], where: str = "campaign") -> "CampaignSettings":
@@ -59,8 +60,10 @@ class CampaignSettings:
 
     def check(self, where: str = "campaign") -> list[Violation]:
         out = []
-        for name in ("duration_s", "control_rate_hz"):
+        for name in ("duration_s", "control_rate_hz", "deadlock_open_s"):
             value = getattr(self, name)
+            if name == "deadlock_open_s" and value is None:
+                continue
             if not _number(value) or value <= 0:
                 out.append(Violation("positive", f"{where}.{name}: must be a finite number > 0, got {value!r}"))
         if not _number(self.settle_fraction) or not 0.0 < self.settle_fraction < 1.0:
@@ -149,6 +152,15 @@ class CampaignSpec:
     @property
     def types(self) -> tuple[str, ...]:
         return self.encounters.types or tuple(self.vehicle_types)
+
+    @property
+    def deadlock_open_s(self) -> float:
+        """How long a conflict must have been open at the end to be a deadlock: ``[campaign]``'s,
+        or the time the slowest auxiliary takes to cross an avoidance disc, 2 h^alpha / min v^d.
+        Two auxiliaries that pass each other are out of each other's h^alpha within about that."""
+        if self.campaign.deadlock_open_s is not None:
+            return self.campaign.deadlock_open_s
+        return 2.0 * self.geometry.h_alpha_m / min(self.vehicle_types[t].desired_speed_m_s for t in self.types)
 
     @property
     def max_r_b_m(self) -> float:

@@ -25,8 +25,13 @@ EVERY_DEGRADATION = ["radio.loss_probability=0.1", "radio.latency_s=0.05", "radi
                      "radio.range_m=35.0", "batch.publish_rate_hz=10.0", "batch.turn_lag_s=0.2",
                      "batch.turn_delay_s=0.1", "batch.wind_speed_m_s=0.2", "batch.wind_from_deg=250.0",
                      "batch.wind_turbulence_m_s=0.1", "encounters.silent_probability=1.0"]
-SAMPLES = {path.stem: (path, []) for path in sorted((CONFIG / "campaign").glob("*.toml")) if path.stem != "intruders"}
-SAMPLES["paper_types_every_degradation"] = (CONFIG / "campaign" / "paper_types.toml", EVERY_DEGRADATION)
+FIRST = range(ENCOUNTERS)
+SAMPLES = {path.stem: (path, [], FIRST) for path in sorted((CONFIG / "campaign").glob("*.toml"))
+           if path.stem != "intruders"}
+SAMPLES["paper_types_every_degradation"] = (CONFIG / "campaign" / "paper_types.toml", EVERY_DEGRADATION, FIRST)
+# encounters whose conflicts close and reopen: two or three each by 300 s
+SAMPLES["paper_types_reopening"] = (CONFIG / "campaign" / "paper_types.toml", ["campaign.duration_s=300"],
+                                    (22, 33, 43, 46))
 
 
 def _largest_difference(a, b) -> float:
@@ -40,9 +45,9 @@ def _largest_difference(a, b) -> float:
     return worst
 
 
-def side_by_side(path, overrides) -> dict:
+def side_by_side(path, overrides, indices) -> dict:
     spec = load_spec(path, overrides)
-    encounters = [draw_encounter(spec, 0, i) for i in range(ENCOUNTERS)]
+    encounters = [draw_encounter(spec, 0, i) for i in indices]
     radios = [replace(spec.radio, seed=e.raw["radio"]["seed"]) for e in encounters]
     steps = int(round(spec.campaign.duration_s / spec.step_s))
     flown = []
@@ -50,7 +55,7 @@ def side_by_side(path, overrides) -> dict:
         swarms = Swarms([e.scenario for e in encounters], radios, spec.step_s, spec.batch, spec.margins, compiled)
         swarms.fly(steps)
         swarms.control()
-        flown.append((swarms, outcomes(swarms, encounters, steps * spec.step_s)))
+        flown.append((swarms, outcomes(swarms, encounters, steps * spec.step_s, spec.deadlock_open_s)))
     (reference, ours), (compiled, theirs) = flown
     view = compiled.view
     return {
@@ -62,8 +67,9 @@ def side_by_side(path, overrides) -> dict:
                                                                 reference.view.ghost_links],
         "silent": int(compiled.silent.sum()),
         "avoided": bool(reference.tally.last_avoiding_s.max() > 0),
+        "most_conflicts": int(reference.tally.conflicts.max()),
     }
 
 
 if __name__ == "__main__":
-    print(json.dumps({name: side_by_side(path, overrides) for name, (path, overrides) in SAMPLES.items()}))
+    print(json.dumps({name: side_by_side(*sample) for name, sample in SAMPLES.items()}))

@@ -5,9 +5,12 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from sim_bridge.batch.engine import BatchModel, NeighbourSearch, Swarms, neighbour_links
+from sim_bridge.batch.engine import BatchModel, NeighbourSearch, Swarms, SwarmTally, neighbour_links
 from sim_bridge.batch.motion import advance_unicycle
+from sim_bridge.output.metrics import conflict_intervals
 from sim_bridge.radio import RadioParams
 from swarm_agent.config.scenario import load_scenario
 from tests.conftest import CONFIG
@@ -153,3 +156,38 @@ def test_swarms_flown_together_must_share_their_heading_law():
     paper8 = load_scenario(CONFIG / "paper8.toml")
     with pytest.raises(ValueError, match="same geometry and laws"):
         Swarms([paper8, replace(paper8, heading_law="standoff")], [RadioParams()] * 2, 0.01)
+
+
+def _tally_one_swarm(avoiding_steps, dt_s):
+    tally = SwarmTally(np.zeros(2, dtype=np.int64), 1, 1.0, 2.0, np.ones(2), dt_s)
+    for k, avoiding in enumerate(avoiding_steps):
+        tally.avoided(k * dt_s, np.array([avoiding, False]))
+    return tally
+
+
+def test_a_swarm_avoiding_in_and_out_within_the_clear_time_has_one_conflict():
+    steps = [True] * 8 + [False] * 7 + [True] * 4 + [False] * 7 + [True] * 2  # 0.25 s steps: clear twice for 1.75 s
+    tally = _tally_one_swarm(steps, 0.25)
+    assert tally.conflicts[0] == 1
+    assert tally.conflict_since_s[0] == 0.0
+
+
+def test_a_conflict_closes_once_the_swarm_stayed_clear_for_the_clear_time():
+    tally = _tally_one_swarm([True] * 4 + [False] * 8 + [True], 0.25)  # clear for 8 steps of 0.25 s
+    assert tally.conflicts[0] == 2
+    assert tally.conflict_since_s[0] == 12 * 0.25
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.booleans(), min_size=1, max_size=80))
+def test_the_tallys_conflicts_are_the_intervals_a_swarm_runs_metrics_finds(avoiding_steps):
+    dt_s = 0.125  # exact in binary: both rules meet their edges on the same steps
+    tally = _tally_one_swarm(avoiding_steps, dt_s)
+    t = np.arange(len(avoiding_steps)) * dt_s
+    intervals = conflict_intervals(t, np.where(avoiding_steps, 0.0, 1.0), 0.5)
+    assert tally.conflicts[0] == len(intervals)
+    opened = tally.open_conflict_s(float(t[-1]))[0]
+    open_at_end = bool(intervals) and intervals[-1]["end_s"] == t[-1]
+    assert np.isfinite(opened) == open_at_end
+    if open_at_end:
+        assert opened == t[-1] - intervals[-1]["start_s"]

@@ -34,8 +34,8 @@ from tests.conftest import CONFIG, ROOT
 TOLERANCE = 1e-9
 STATE = ("position", "heading", "aux", "target", "turn_rate")
 TALLY = ("min_vehicle_m", "min_vehicle_t_s", "min_aux_m", "max_aux_offset_m", "peak_tracking_error_m",
-         "last_off_track_s", "last_avoiding_s", "tracks_close_s")
-COUNTS = ("separation_violations", "aux_violations")
+         "last_off_track_s", "last_avoiding_s", "conflict_since_s", "tracks_close_s")
+COUNTS = ("separation_violations", "aux_violations", "conflicts")
 
 
 def _both(scenarios, radios, dt_s, model=BatchModel(), margin=MarginSettings()):
@@ -196,6 +196,7 @@ def test_a_sample_of_every_shipped_spec_flies_whole_on_the_kernel_as_on_the_nump
         assert sample["links"] == sample["reference_links"] and sample["avoided"], (name, sample)
     lossy, every = flown["fixedwing"], flown["paper_types_every_degradation"]
     assert lossy["links"][0] > 0 and every["links"][2] > 0 and every["silent"] > 0
+    assert flown["paper_types_reopening"]["most_conflicts"] >= 2
 
 
 def test_intruders_are_flown_by_the_numpy_engine():

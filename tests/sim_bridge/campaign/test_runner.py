@@ -38,6 +38,16 @@ def test_on_crossings_the_paper_gamma_deadlocks_most_and_gamma_at_its_bound_reso
     assert not any(o.failed for o in paper + bound)
 
 
+def test_a_conflict_open_at_the_end_is_a_deadlock_only_once_open_for_deadlock_open_s():
+    # encounter 46: eight aircraft whose second conflict opened some 40 s before the end
+    overrides = ["campaign.duration_s=300"]
+    (young,) = fly_chunk(load_spec(SPEC, [*overrides, "campaign.deadlock_open_s=60"]), 0, range(46, 47))
+    (old,) = fly_chunk(load_spec(SPEC, [*overrides, "campaign.deadlock_open_s=30"]), 0, range(46, 47))
+    assert young.conflicts == old.conflicts == 2
+    assert 30.0 <= young.open_conflict_s == old.open_conflict_s < 60.0
+    assert not young.deadlock and old.deadlock
+
+
 @pytest.mark.slow
 def test_a_turn_that_lags_far_behind_its_command_takes_aircraft_beyond_r_b_and_is_counted():
     spec = load_spec(SPEC, ["batch.turn_delay_s=3.0", "batch.turn_lag_s=1.0", "encounters.aircraft_min=6",

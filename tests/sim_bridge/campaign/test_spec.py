@@ -32,6 +32,7 @@ def _raw() -> dict:
     ("campaign", "law", "eq99", "law"),
     ("campaign", "heading_law", "eq16", "heading_law"),
     ("campaign", "duration_s", -1.0, "positive"),
+    ("campaign", "deadlock_open_s", 0.0, "positive"),
     ("radio", "loss_probability", 1.5, "probability"),
     ("batch", "turn_lag_s", -0.1, "non_negative"),
 ])
@@ -53,6 +54,13 @@ def test_a_table_that_is_not_one_is_refused_naming_it(table):
     with pytest.raises(ConfigError) as exc:
         spec_from_dict({**_raw(), table: 5})
     assert [(v.rule, f"[{table}]" in v.message) for v in exc.value.violations] == [("type", True)]
+
+
+def test_a_deadlock_needs_by_default_the_time_the_slowest_auxiliary_takes_to_cross_an_avoidance_disc():
+    spec = load_spec(CONFIG / "campaign" / "paper_types.toml")
+    slowest = min(t.desired_speed_m_s for t in spec.vehicle_types.values())
+    assert spec.deadlock_open_s == 2.0 * spec.geometry.h_alpha_m / slowest
+    assert load_spec(CONFIG / "campaign" / "paper_types.toml", ["campaign.deadlock_open_s=90"]).deadlock_open_s == 90.0
 
 
 def test_overrides_apply_before_validation():
