@@ -22,8 +22,10 @@ as a ratio of pymavlink's.
 ``zenoh``: a child process publishes the states of ``--peers`` vehicles at 20 Hz each; this
 process holds ``--agents`` peer links, each drained every 50 ms as an agent's tick drains it,
 first each on a Zenoh session of its own (one agent per process, K processes' worth of
-sessions), then all on one shared session (``--agents-per-process K``). The figure is this
-process's CPU (every thread, Zenoh's included) per state delivered.
+sessions), then all on one shared session, each with its own subscription, then all on one
+shared session through one ``SharedIntake`` drained before each round of polls (what
+``--agents-per-process K`` runs). The figure is this process's CPU (every thread, Zenoh's
+included) per state delivered, as a ratio of the first layout's.
 
 ``inbox``: what a state waiting in an agent's inbox (a subscriber's ``RingChannel`` of
 ``DEFAULT_INBOX_SIZE``, as ``PeerLink`` declares it) keeps alive. One session publishes
@@ -48,7 +50,7 @@ import time
 from sim_bridge.sitl.launch import FREE_LOOPBACK_ENDPOINT, command, read_ready_lines
 from swarm_agent.config.zenoh_settings import ZenohSettings
 from swarm_agent.messages import PeerState, alive_key, encode_peer_state, state_key
-from swarm_agent.transport.peers import PeerLink, open_session
+from swarm_agent.transport.peers import PeerLink, SharedIntake, open_session
 
 SWARM = "bench"
 
@@ -196,9 +198,11 @@ def publisher(port: int, peers: int, seconds: float) -> None:
         session.close()
 
 
-def _drain_for(links: list[PeerLink], seconds: float) -> tuple[int, float]:
+def _drain_for(links: list[PeerLink], seconds: float, intake: SharedIntake | None = None) -> tuple[int, float]:
     delivered, cpu0, end = 0, _cpu_s(), time.monotonic() + seconds
     while time.monotonic() < end:
+        if intake is not None:
+            intake.drain()
         for link in links:
             delivered += len(link.poll())
         time.sleep(0.05)
@@ -215,21 +219,24 @@ def bench_zenoh(seconds: float, agents: int, peers: int) -> None:
     port = _free_port()
     endpoint = [f"tcp/127.0.0.1:{port}"]
     results = {}
-    for layout in ("a session each", "one shared session"):
+    for layout in ("a session each", "one shared session", "shared, one intake"):
         child = subprocess.Popen([sys.executable, "-m", "benchmarks.bench_receive", "_publish", str(port), str(peers),
                                   str(seconds + 8.0)])
         time.sleep(1.0)
-        session = open_session(ZenohSettings(connect=endpoint)) if layout == "one shared session" else None
-        links = [PeerLink(None if session else ZenohSettings(connect=endpoint), SWARM, k + 1, session=session).open()
-                 for k in range(agents)]
+        session = open_session(ZenohSettings(connect=endpoint)) if layout != "a session each" else None
+        intake = SharedIntake(session, SWARM, False).open() if layout == "shared, one intake" else None
+        links = [PeerLink(None if session else ZenohSettings(connect=endpoint), SWARM, k + 1, session=session,
+                          intake=intake).open() for k in range(agents)]
         try:
             links[0].wait_for_peers([100], 20.0)
             time.sleep(2.0)
-            _drain_for(links, 1.0)
-            results[layout] = _drain_for(links, seconds)
+            _drain_for(links, 1.0, intake)
+            results[layout] = _drain_for(links, seconds, intake)
         finally:
             for link in links:
                 link.close()
+            if intake is not None:
+                intake.close()
             if session is not None:
                 session.close()
             child.wait()
@@ -293,14 +300,15 @@ def bench_inbox(states: int, gap_ms: float) -> None:
 
 
 def _table(what: str, counted: str, unit: str, results: dict[str, tuple[int, float]], seconds: float) -> None:
-    """The figures of each way (count, CPU s), and the second's cost as a ratio of the first's."""
+    """The figures of each way (count, CPU s), and each later one's cost as a ratio of the first's."""
     print(f"{what:<22} {counted:>10} {'CPU s':>7} {'us/' + unit:>11} {'CPU %':>6}")
     per = {}
     for name, (count, cpu) in results.items():
         per[name] = 1e6 * cpu / max(count, 1)
         print(f"{name:<22} {count:>10} {cpu:>7.2f} {per[name]:>11.1f} {100 * cpu / seconds:>6.1f}")
-    first, second = results
-    print(f"{second} costs {per[second] / per[first]:.2f} of {first} per {unit}")
+    first, *later = results
+    for name in later:
+        print(f"{name} costs {per[name] / per[first]:.2f} of {first} per {unit}")
 
 
 def main() -> None:

@@ -240,21 +240,22 @@ def fly_agents(process: AgentProcess, stop: threading.Event, fly: Callable[[list
     and its neighbour table (None: nothing). The exit status: 0, 2 (ConfigError), 4
     (AutopilotError), the error printed."""
     from swarm_agent.autopilots.base import AutopilotError
-    from swarm_agent.transport.peers import PeerLink, open_session
+    from swarm_agent.transport.peers import PeerLink, SharedIntake, open_session
 
     settings = process.settings
-    session = None
+    session = intake = None
     agents: list[FlyingAgent] = []
     trimmer = HeapTrimmer()  # what a stall's backlog left in the allocator, given back while flying
     try:
         if process.shared_session:
             session = open_session(process.zenoh)
+            intake = SharedIntake(session, settings.swarm_id, bool(settings.peer_area_cell_m)).open()
         for plan in process.agents:
             agent = FlyingAgent(plan, build_autopilot(process.scenario, settings, plan.mavlink_url, plan.system_id,
                                                       plan.signing_key),
                                 PeerLink(None if session else process.zenoh, settings.swarm_id, plan.vehicle_id,
                                          area_cell_m=settings.peer_area_cell_m, signer=plan.signer,
-                                         verifier=plan.verifier, session=session))
+                                         verifier=plan.verifier, session=session, intake=intake))
             agents.append(agent)
             open_agent(process.scenario, settings, agent, peer_filter_for, stop)
         start_agents([a.agent for a in agents], settings.realtime_priority)
@@ -269,6 +270,8 @@ def fly_agents(process: AgentProcess, stop: threading.Event, fly: Callable[[list
         trimmer.stop()
         for agent in agents:
             agent.close()
+        if intake is not None:
+            intake.close()
         if session is not None:
             session.close()
     return EXIT_OK

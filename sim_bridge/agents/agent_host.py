@@ -8,10 +8,13 @@ its MAVLink signing key, its neighbour table, its peer link (publisher, subscrib
 token, inbox, counters, signing key), its simulated radio, its failsafes and reconnections, its statistics file
 (``DIR/agent-<id>.json``) and its log lines (``vehicle <id>: ...``). What they share is the
 process: one Zenoh session, opened here, through which they hear each other as they hear any
-other agent (``PeerLink(session=...)``); the outcomes of signature checks (``CheckedSignatures``:
-each agent still admits each state by its own roster, window and replay rules); and one thread, which waits on every MAVLink socket at
-once and runs an agent's tick when its telemetry arrives, and every agent's failsafes at least
-every ``FAILSAFE_PERIOD_S``, as the daemon's own loop does.
+other agent (``PeerLink(session=...)``); one subscription to the swarm's states, each received
+and decoded once and put in the inbox of every agent that would have subscribed to it
+(``SharedIntake``); the outcomes of signature checks (``CheckedSignatures``: each agent still
+admits each state by its own cells, roster, window and replay rules); and one thread, which
+waits on every MAVLink socket at once, drains the intake, and runs an agent's tick when its
+telemetry arrives, and every agent's failsafes at least every ``FAILSAFE_PERIOD_S``, as the
+daemon's own loop does.
 
 The agent flying beside a real autopilot stays one process per aircraft (``swarm-agent``).
 """
@@ -130,6 +133,7 @@ def fly(agents: list[FlyingAgent], stop: threading.Event) -> None:
     """Every agent's loop in this thread: an agent ticks when its link has something to read, and
     at least every FAILSAFE_PERIOD_S; a lost link is retried as the daemon retries it."""
     slots = [Slot(agent, Reconnection(agent.agent)) for agent in agents]
+    intake = agents[0].peers.intake if agents else None  # the process's peer states, received once
     selector = selectors.DefaultSelector()
     try:
         while not stop.is_set():
@@ -139,6 +143,8 @@ def fly(agents: list[FlyingAgent], stop: threading.Event) -> None:
             else:  # no link at all (every autopilot gone): keep the failsafes' pace
                 stop.wait(FAILSAFE_PERIOD_S)
                 readable = set()
+            if intake is not None:
+                intake.drain()
             for slot in slots:
                 now = time.monotonic()
                 if id(slot) in readable or now - slot.last_tick_s >= FAILSAFE_PERIOD_S:

@@ -21,11 +21,14 @@ never raised. ``accept`` (the simulated radio in SITL runs) is called on each de
 states it refuses are counted as ``"radio"``.
 
 Shared sessions (simulation only, ``swarm-sim run --agents-per-process K``): the agents of one
-process each keep their own ``PeerLink`` (publisher, subscribers, token, inbox, counters) on one
-session that the process opened (``open_session``) and closes. Such a link hears the agents
-beside it through that session, as it hears remote ones, and so also hears its own states: an
-echo of one of its last publications is counted as ``echoed`` and set aside, while any other
-state under its own id is still dropped as ``own_id``.
+process each keep their own ``PeerLink`` (publisher, token, inbox, counters) on one session that
+the process opened (``open_session``) and closes. Such a link hears the agents beside it through
+that session, as it hears remote ones, and so also hears its own states: an echo of one of its
+last publications is counted as ``echoed`` and set aside, while any other state under its own id
+is still dropped as ``own_id``. With a ``SharedIntake`` the process receives each state once, in
+one subscription, and decodes it once; the intake puts it in the inbox of every link that would
+have subscribed to its key, and each link judges it from there by its own rules, as it judges
+what its own subscriptions bring.
 
 Sessions: multicast scouting is off and endpoints are explicit (``config/zenoh_settings.py``). Always
 close the link (``with PeerLink(...) as link`` or ``try/finally``); as a safety net, links
@@ -51,6 +54,7 @@ from swarm_agent.messages import (
     SIGNED_PEER_STATE_SIZE,
     PeerState,
     PeerStateError,
+    all_states_key_expr,
     alive_key,
     alive_prefix,
     area_cell,
@@ -145,9 +149,13 @@ class PeerLink:
         signer: PeerSigner | None = None,
         verifier: PeerVerifier | None = None,
         session=None,
+        intake: "SharedIntake | None" = None,
     ) -> None:
         if (settings is None) == (session is None):
             raise TypeError("give either settings (a session of the link's own) or session (a shared one)")
+        if intake is not None and (intake.session is not session or intake.swarm_id != swarm_id
+                                   or intake.area_cells != bool(area_cell_m)):
+            raise ValueError("the intake must be on the link's session, swarm and area cells")
         if settings is not None and not isinstance(settings, ZenohSettings):
             raise TypeError(f"settings must be ZenohSettings, got {type(settings).__name__}")
         if not valid_swarm_id(swarm_id):
@@ -198,6 +206,8 @@ class PeerLink:
         self._session = None
         self._publisher = None
         self._state_subs: dict[tuple[int, int] | None, object] = {}  # cell (None: no cells) -> subscriber
+        self._intake = intake  # receives for us where given: our subscriptions are its routes
+        self._fed: deque[tuple[str, bytes | int, PeerState | PeerStateError | None]] = deque(maxlen=inbox_size)
         self._cell: tuple[int, int] | None = None  # the cell we publish in (area cells on)
         self._alive_sub = None
         self._token = None
@@ -233,6 +243,8 @@ class PeerLink:
         return self
 
     def _declare_subscriber(self, session, key_expr: str):
+        if self._intake is not None:
+            return self._intake.route(self, key_expr)
         return session.declare_subscriber(key_expr, zenoh.handlers.RingChannel(self._inbox_size),
                                           allowed_origin=self._locality)
 
@@ -345,8 +357,11 @@ class PeerLink:
         caller's filter).
         """
         received: list[tuple[PeerState, bytes]] = []
-        for sub in tuple(self._state_subs.values()):
-            self._drain(sub, received)
+        if self._intake is None:
+            for sub in tuple(self._state_subs.values()):
+                self._drain(sub, received)
+        else:
+            self._take_fed(received)
         if self._verifier is None:
             states = [state for state, _ in received]
         else:
@@ -375,7 +390,26 @@ class PeerLink:
             if state is not None:
                 received.append((state, data))
 
-    def _check(self, key: str, data: bytes | int) -> PeerState | None:
+    @property
+    def intake(self) -> "SharedIntake | None":
+        return self._intake
+
+    def feed(self, key: str, data: bytes | int, decoded: PeerState | PeerStateError | None) -> None:
+        """A sample the intake received for us: its key, its payload (its size where too large to
+        copy) and the payload's first PEER_STATE_SIZE bytes decoded (None: not a state's size)."""
+        self._fed.append((key, data, decoded))
+
+    def _take_fed(self, received: list[tuple[PeerState, bytes]]) -> None:
+        fed = self._fed
+        while fed:
+            key, data, decoded = fed.popleft()
+            self._counts["received"] += 1
+            state = self._check(key, data, decoded)
+            if state is not None:
+                received.append((state, data))
+
+    def _check(self, key: str, data: bytes | int, decoded: PeerState | PeerStateError | None = None,
+               ) -> PeerState | None:
         if not key.startswith(self._state_prefix):
             return self._drop("swarm")
         # the id is the last chunk: state/<id>, or state/<cell>/<id> with area cells
@@ -395,7 +429,12 @@ class PeerLink:
         if len(data) != self._payload_size:
             return self._drop("unsigned" if len(data) == PEER_STATE_SIZE else "size")
         try:
-            state = decode_peer_state(data if self._verifier is None else data[:PEER_STATE_SIZE])
+            if decoded is None:
+                state = decode_peer_state(data if self._verifier is None else data[:PEER_STATE_SIZE])
+            elif isinstance(decoded, PeerStateError):
+                raise decoded
+            else:
+                state = decoded
         except PeerStateError as exc:
             return self._drop(exc.reason if exc.reason in self._dropped else "size")
         if key_id == self.vehicle_id or state.vehicle_id == self.vehicle_id:
@@ -453,4 +492,81 @@ class PeerLink:
         return out
 
 
-__all__ = ["PeerLink", "DROP_REASONS", "MAX_PAYLOAD_BYTES", "cells_around", "open_session"]
+class SharedIntake:
+    """The peer states of one process's links received once (simulation only): one subscription
+    on the process's session, to every state key of the swarm, drained once per wake-up
+    (``drain``). Each sample goes to the inbox of each link that has a route for its key: the
+    subscriptions it would have declared (``states_key_expr``: every vehicle's key without area
+    cells, its nine cells' keys with them). A payload of a state's size, signed or not, is
+    decoded once for all of them. Open it before the links, so that none declares its token
+    before the process can hear; close it after them."""
+
+    def __init__(self, session, swarm_id: str, area_cells: bool, inbox_size: int = DEFAULT_INBOX_SIZE * 16):
+        self.session, self.swarm_id, self.area_cells = session, swarm_id, area_cells
+        self._inbox_size = inbox_size
+        self._prefix = state_prefix(swarm_id)
+        self._routes: dict[str, set[PeerLink]] = {}  # a key's routing chunk ("" or the cell "i_j") -> links
+        self._sub = None
+        self.drained = 0  # samples taken from Zenoh
+
+    def open(self) -> "SharedIntake":
+        if self._sub is None:
+            expr = all_states_key_expr(self.swarm_id) if self.area_cells else states_key_expr(self.swarm_id)
+            self._sub = self.session.declare_subscriber(expr, zenoh.handlers.RingChannel(self._inbox_size))
+        return self
+
+    def close(self) -> None:
+        sub, self._sub = self._sub, None
+        if sub is not None:
+            PeerLink._undeclare(sub)
+
+    def route(self, link: PeerLink, key_expr: str) -> "_Route":
+        """``link``'s subscription to ``key_expr`` (``states_key_expr``), as a route here."""
+        chunk = key_expr[len(self._prefix):].removesuffix("*").removesuffix("/")
+        self._routes.setdefault(chunk, set()).add(link)
+        return _Route(self, chunk, link)
+
+    def _forget(self, chunk: str, link: PeerLink) -> None:
+        links = self._routes.get(chunk)
+        if links is not None:
+            links.discard(link)
+            if not links:
+                del self._routes[chunk]
+
+    def drain(self) -> None:
+        """Every sample waiting, into the inboxes of the links it is routed to."""
+        sub, prefix, routes = self._sub, self._prefix, self._routes
+        if sub is None:
+            return
+        while (sample := sub.try_recv()) is not None:
+            self.drained += 1
+            key = str(sample.key_expr)
+            rest = key[len(prefix):]
+            chunk, _, last = rest.rpartition("/")  # state/<id>, or state/<cell>/<id> with area cells
+            links = routes.get(chunk) if last and "/" not in chunk else None
+            if not links:
+                continue
+            payload = sample.payload
+            n = len(payload)
+            data = payload.to_bytes() if n <= MAX_PAYLOAD_BYTES else n
+            decoded = None
+            if n == PEER_STATE_SIZE or n == SIGNED_PEER_STATE_SIZE:
+                try:
+                    decoded = decode_peer_state(data[:PEER_STATE_SIZE])
+                except PeerStateError as exc:
+                    decoded = exc
+            for link in links:
+                link.feed(key, data, decoded)
+
+
+class _Route:
+    """What ``SharedIntake.route`` hands a link in place of a subscriber: undeclared the same way."""
+
+    def __init__(self, intake: SharedIntake, chunk: str, link: PeerLink):
+        self._intake, self._chunk, self._link = intake, chunk, link
+
+    def undeclare(self) -> None:
+        self._intake._forget(self._chunk, self._link)
+
+
+__all__ = ["PeerLink", "DROP_REASONS", "MAX_PAYLOAD_BYTES", "SharedIntake", "cells_around", "open_session"]
