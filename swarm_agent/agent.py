@@ -235,7 +235,7 @@ class Agent:
 
     def __init__(self, scenario: Scenario, vehicle_id: int, settings: AgentSettings,
                  autopilot: Autopilot, peers, peer_filter: PeerFilter | None = None,
-                 wall_clock=time.monotonic):
+                 wall_clock=time.monotonic, controller=None):
         check_turn_rate_reachable(scenario, vehicle_id, settings)
         spec = scenario.vehicle(vehicle_id)
         self.scenario = scenario
@@ -245,6 +245,8 @@ class Agent:
         self.peers = peers
         self.peer_filter = peer_filter or DirectDelivery()
         self.wall = wall_clock
+        # control_step, or what takes and returns the same (agent_host: its compiled laws)
+        self.controller = controller or control_step
         self.gains = ControlGains.of([spec.params])
         # None until start() has the autopilot's mission, when the scenario says the track is that
         self.tracks = DesiredTracks([spec.trajectory]) if spec.trajectory is not None else None
@@ -455,13 +457,14 @@ class Agent:
             self.counters["bad_dt"] += 1
 
     def _control(self, telemetry: Telemetry):
-        """``control_step`` on one row: z^d and its rate at the mission's t, the neighbours in view."""
+        """``control_step`` (``self.controller``) on one row: z^d and its rate at the mission's t,
+        the neighbours in view."""
         t = telemetry.swarm_time_s - self.mission_start_s
         desired, desired_dot = self.tracks.evaluate(t)
         view = self.table.neighbours(telemetry.swarm_time_s, telemetry.position_m)
         traffic, intruders = self._intruders(telemetry.swarm_time_s)
         position = np.array([telemetry.position_m])
-        out = control_step(
+        out = self.controller(
             position, np.array([telemetry.course_ccw_from_east_rad]), self.target, self.aux, desired, desired_dot,
             np.zeros(len(view.vehicle_ids), dtype=np.intp), view.aux_position_m,
             self.gains, self.geometry, self.scenario.law, np.array([telemetry.ground_speed_m_s]),

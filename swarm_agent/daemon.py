@@ -207,6 +207,7 @@ class AgentProcess:
     zenoh: ZenohSettings
     name: str
     shared_session: bool = False
+    controller: Callable | None = None  # what the agents run in place of control_step (None: it)
 
 
 @dataclass
@@ -257,7 +258,7 @@ def fly_agents(process: AgentProcess, stop: threading.Event, fly: Callable[[list
                                          area_cell_m=settings.peer_area_cell_m, signer=plan.signer,
                                          verifier=plan.verifier, session=session, intake=intake))
             agents.append(agent)
-            open_agent(process.scenario, settings, agent, peer_filter_for, stop)
+            open_agent(process.scenario, settings, agent, peer_filter_for, stop, process.controller)
         start_agents([a.agent for a in agents], settings.realtime_priority)
         logger.info("%s: running", process.name)
         trimmer.start()
@@ -278,15 +279,17 @@ def fly_agents(process: AgentProcess, stop: threading.Event, fly: Callable[[list
 
 
 def open_agent(scenario: Scenario, settings: AgentSettings, agent: FlyingAgent,
-               peer_filter_for: Callable[[int], PeerFilter | None] | None, stop: threading.Event) -> None:
+               peer_filter_for: Callable[[int], PeerFilter | None] | None, stop: threading.Event,
+               controller: Callable | None = None) -> None:
     """``agent``'s peer link opened, its autopilot connected (``open_autopilot``), its ``Agent``
-    built on them (not started)."""
+    built on them (not started), running ``controller`` where given."""
     from swarm_agent.agent import Agent
 
     agent.peers.open()
     open_autopilot(agent.autopilot, stop)
     peer_filter = peer_filter_for(agent.vehicle_id) if peer_filter_for else None
-    agent.agent = Agent(scenario, agent.vehicle_id, settings, agent.autopilot, agent.peers, peer_filter)
+    agent.agent = Agent(scenario, agent.vehicle_id, settings, agent.autopilot, agent.peers, peer_filter,
+                        controller=controller)
 
 
 def start_agents(agents, priority: int) -> None:

@@ -30,6 +30,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from sim_bridge.agents import controller
 from sim_bridge.agents.sim_agent import outage, radio_for
 from sim_bridge.radio import add_radio_overrides
 from swarm_agent.config.errors import ConfigError
@@ -125,7 +126,9 @@ def main(argv: list[str] | None = None) -> int:
     stats_dir = Path(args.stats_dir) if args.stats_dir else None
     plans = tuple(AgentPlan(vid, url, vid, *auth[vid], stats_dir / f"agent-{vid}.json" if stats_dir else None,
                             keys[vid]) for vid, url in args.agent)
-    process = AgentProcess(scenario, settings, plans, zenoh_settings, f"vehicles {ids}", shared_session=True)
+    controller.load(scenario.gains(), scenario.geometry)  # before any agent flies: no tick waits for numba
+    process = AgentProcess(scenario, settings, plans, zenoh_settings, f"vehicles {ids}", shared_session=True,
+                           controller=controller.compiled_control_step)
     return fly_agents(process, stop, fly, lambda vid: radio_for(scenario, vid, args), log)
 
 

@@ -12,6 +12,9 @@ filtered to range, the neighbour view's choice of the newest state each link has
 commands in flight, the step-exact tally of ``SwarmTally`` and the samples. It flies every model
 the NumPy engine does but intruders (``covers``).
 
+``control_rows`` is the same laws for rows that each heard links of their own rather than a
+swarm's arrays: the controller of the agents a swarm run hosts (``sim_bridge.agents.controller``).
+
 Python keeps what changes seldom: the desired tracks are evaluated for a run of steps at once,
 and the k-d tree candidates (``NeighbourSearch``) are rebuilt between runs, each run ending
 where a candidate list runs out. The results are the NumPy engine's, step by step, bit for bit
@@ -591,6 +594,40 @@ def _fly_steps(first, steps, dt_s, desired, desired_dot, state, gains, radii, la
 
 
 with _cache_named_after_sources():
+    @numba.njit(cache=True, error_model="numpy")
+    def control_rows(position, course, ground_speed, target, aux, desired, desired_dot, receiver, heard_aux,
+                     gains, radii, law, standoff, out):
+        """``control_step`` for rows that each heard their own links (agents, not a swarm's
+        arrays): c_i (eq. 5) and, for eq. 9, the sum of A(., ., r^alpha, R^alpha) over the links
+        ``receiver`` (row) and ``heard_aux`` (z^alpha_j), in link order as ``auxiliary_command``
+        sums them; then eqs. 9/23 and 12-13 and 14-17 row by row. Into the rows of ``out``: omega
+        saturated, omega, phi^alpha, the heading error, u^o (x, y), u^alpha (x, y), avoiding
+        (1.0 or 0.0). ``gains``: (turn rate limit, v^d, r_phi, kappa^o, kappa^alpha, k, gamma)."""
+        limit, desired_speed, r_phi, kappa_o, kappa_alpha, k_heading, gamma = gains
+        r_alpha, h_alpha, big_alpha, sigma, sigma_h_value, other_way_below = radii
+        n = len(position)
+        cx, cy, detection = np.zeros(n), np.zeros(n), np.zeros(n)
+        for k in range(len(receiver)):
+            i = receiver[k]
+            ox = aux[i, 0] - heard_aux[k, 0]
+            oy = aux[i, 1] - heard_aux[k, 1]
+            d2 = ox * ox + oy * oy
+            coeff = control.avoidance_gradient_coeff(d2, r_alpha, h_alpha)
+            cx[i] += coeff * ox
+            cy[i] += coeff * oy
+            if law == "eq9":
+                detection[i] += control.avoidance_of_squared(d2, r_alpha, big_alpha)
+        for i in range(n):
+            uo_x, uo_y, ua_x, ua_y, avoiding = control.auxiliary_velocities(
+                target[i, 0], target[i, 1], aux[i, 0], aux[i, 1], desired[i, 0], desired[i, 1],
+                desired_dot[i, 0], desired_dot[i, 1], cx[i], cy[i], detection[i], kappa_o[i], kappa_alpha[i],
+                gamma[i], desired_speed[i], sigma, sigma_h_value, other_way_below, law)
+            out[0, i], out[1, i], out[2, i], out[3, i] = control.turn_rate(
+                position[i, 0], position[i, 1], course[i], aux[i, 0], aux[i, 1], ua_x, ua_y, ground_speed[i],
+                r_phi[i], k_heading[i], limit[i], standoff)
+            out[4, i], out[5, i], out[6, i], out[7, i] = uo_x, uo_y, ua_x, ua_y
+            out[8, i] = 1.0 if avoiding else 0.0
+
     @numba.njit(cache=True, error_model="numpy")
     def _fly_run(first, steps, dt_s, desired, desired_dot, state, gains, radii, law, standoff, model, world, pairs,
                  track_pairs, group, tally, sample_every, samples):
