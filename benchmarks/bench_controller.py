@@ -6,7 +6,9 @@ Times ``swarm_agent.core.control.control_step`` for one aircraft with 0, 8 and 3
 auxiliaries lie inside h_alpha (every avoidance term active), the same aircraft with 8 neighbours
 and 1 or 25 ADS-B tracks (ArduPilot's list at most; half of them in a barrier inside its band,
 half faster ones it sidesteps; docs/controller.md section 13), against the 8 neighbours alone
-in the same run, and the batch form per aircraft. Prints the median of repeated runs.
+in the same run, and the batch form per aircraft; then the same rows through the compiled laws
+the agents of ``agent_host`` run (``sim_bridge.agents.controller.compiled_control_step``), as a
+ratio of ``control_step`` in the same run. Prints the median of repeated runs.
 """
 
 from __future__ import annotations
@@ -56,8 +58,8 @@ def with_traffic(args, tracks: int, seed: int = 1):
     return (*args, "eq23", None, "eq15", intruders)
 
 
-def per_call_us(args, number: int) -> float:
-    runs = timeit.repeat(lambda: control_step(*args), number=number, repeat=7)
+def per_call_us(args, number: int, step=control_step) -> float:
+    runs = timeit.repeat(lambda: step(*args), number=number, repeat=7)
     return statistics.median(runs) / number * 1e6
 
 
@@ -74,6 +76,15 @@ def main() -> None:
     for n in (100, 1000):
         t = per_call_us(case(n, 8), 50)
         print(f"  N={n:>4}, 8 neighbours each: {t / n:7.2f} us per aircraft-step ({t:.0f} us per call)")
+    from sim_bridge.agents.controller import compiled_control_step, load
+
+    load(case(1, 0)[8], GEOMETRY)
+    print("one aircraft on the compiled laws (agent_host):")
+    for m in (0, 8, 32):
+        numpy_us = per_call_us(case(1, m), 2000)
+        compiled_us = per_call_us(case(1, m), 2000, compiled_control_step)
+        print(f"  {m:>2} neighbours: {compiled_us:7.1f} us per aircraft-step, {compiled_us / numpy_us:.2f} x "
+              f"control_step ({numpy_us:.1f} us, this run)")
 
 
 if __name__ == "__main__":
