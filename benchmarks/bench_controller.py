@@ -7,7 +7,7 @@ auxiliaries lie inside h_alpha (every avoidance term active), the same aircraft 
 and 1 or 25 ADS-B tracks (ArduPilot's list at most; half of them in a barrier inside its band,
 half faster ones it sidesteps; docs/controller.md section 13), against the 8 neighbours alone
 in the same run, and the batch form per aircraft; then the same rows through the compiled laws
-the agents of ``agent_host`` run (``sim_bridge.agents.controller.compiled_control_step``), as a
+the agents of ``agent_host`` run (``sim_bridge.batch.compiled_control.compiled_control_step``), as a
 ratio of ``control_step`` in the same run. Prints the median of repeated runs.
 """
 
@@ -76,7 +76,7 @@ def main() -> None:
     for n in (100, 1000):
         t = per_call_us(case(n, 8), 50)
         print(f"  N={n:>4}, 8 neighbours each: {t / n:7.2f} us per aircraft-step ({t:.0f} us per call)")
-    from sim_bridge.agents.controller import compiled_control_step, load
+    from sim_bridge.batch.compiled_control import compiled_control_step, load
 
     load(case(1, 0)[8], GEOMETRY)
     print("one aircraft on the compiled laws (agent_host):")

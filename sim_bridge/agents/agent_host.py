@@ -30,7 +30,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from sim_bridge.agents import controller
+from sim_bridge.batch import compiled_control
 from sim_bridge.agents.sim_agent import outage, radio_for
 from sim_bridge.radio import add_radio_overrides
 from swarm_agent.config.errors import ConfigError
@@ -126,15 +126,19 @@ def main(argv: list[str] | None = None) -> int:
     stats_dir = Path(args.stats_dir) if args.stats_dir else None
     plans = tuple(AgentPlan(vid, url, vid, *auth[vid], stats_dir / f"agent-{vid}.json" if stats_dir else None,
                             keys[vid]) for vid, url in args.agent)
-    controller.load(scenario.gains(), scenario.geometry)  # before any agent flies: no tick waits for numba
+    steps = compiled_control.LoadingController(scenario.gains(), scenario.geometry)
     process = AgentProcess(scenario, settings, plans, zenoh_settings, f"vehicles {ids}", shared_session=True,
-                           controller=controller.compiled_control_step)
-    return fly_agents(process, stop, fly, lambda vid: radio_for(scenario, vid, args), log)
+                           controller=steps)
+    return fly_agents(process, stop, lambda agents, stop: fly(agents, stop, steps),
+                      lambda vid: radio_for(scenario, vid, args), log)
 
 
-def fly(agents: list[FlyingAgent], stop: threading.Event) -> None:
+def fly(agents: list[FlyingAgent], stop: threading.Event, steps: compiled_control.LoadingController | None = None) -> None:
     """Every agent's loop in this thread: an agent ticks when its link has something to read, and
-    at least every FAILSAFE_PERIOD_S; a lost link is retried as the daemon retries it."""
+    at least every FAILSAFE_PERIOD_S; a lost link is retried as the daemon retries it. ``steps``,
+    the agents' controller, loads its compiled laws once they fly."""
+    if steps is not None:
+        steps.start()
     slots = [Slot(agent, Reconnection(agent.agent)) for agent in agents]
     intake = agents[0].peers.intake if agents else None  # the process's peer states, received once
     selector = selectors.DefaultSelector()

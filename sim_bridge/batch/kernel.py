@@ -13,7 +13,7 @@ commands in flight, the step-exact tally of ``SwarmTally`` and the samples. It f
 the NumPy engine does but intruders (``covers``).
 
 ``control_rows`` is the same laws for rows that each heard links of their own rather than a
-swarm's arrays: the controller of the agents a swarm run hosts (``sim_bridge.agents.controller``).
+swarm's arrays: the controller of the agents a swarm run hosts (``sim_bridge.batch.compiled_control``).
 
 Python keeps what changes seldom: the desired tracks are evaluated for a run of steps at once,
 and the k-d tree candidates (``NeighbourSearch``) are rebuilt between runs, each run ending

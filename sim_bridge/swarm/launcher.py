@@ -179,6 +179,8 @@ class SwarmRun:
 
     def start(self) -> None:
         self.out_logs.mkdir(parents=True, exist_ok=True)
+        if self.options.agents_per_process > 1:
+            self._fill_controller_cache()
         # sun_path holds 107 bytes: the sockets live in a short private directory, not under --out
         self._socket_dir = Path(tempfile.mkdtemp(prefix="swarm-zenoh-"))
         ids = [v.id for v in self.scenario.vehicles]
@@ -219,6 +221,14 @@ class SwarmRun:
                 self._start_agent_host(group, endpoints, zenoh_file)
         self._autopilot_urls = endpoints
         self._write_view_attachment(router, tls)
+
+    def _fill_controller_cache(self) -> None:
+        """The hosted agents' compiled controller loaded here once, before any process starts and
+        the epoch is set: compiled into numba's cache if it was empty, so that every agent host
+        only loads it (sim_bridge/batch/compiled_control.py)."""
+        from sim_bridge.batch import compiled_control
+
+        compiled_control.load(self.scenario.gains(), self.scenario.geometry)
 
     def _make_mavlink_keys(self, ids: list[int]) -> None:
         """Unless the run is unsigned, a MAVLink signing key per aircraft in the private directory."""

@@ -1,4 +1,4 @@
-"""The simulated agents' controller on the kernel's compiled laws (``sim_bridge/agents/controller.py``):
+"""The simulated agents' controller on the kernel's compiled laws (``sim_bridge/batch/compiled_control.py``):
 what ``control_step`` computes, for any rows and links."""
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from sim_bridge.agents.controller import compiled_control_step
+from sim_bridge.batch.compiled_control import LoadingController, compiled_control_step, load
 from swarm_agent.config.scenario import load_scenario
 from swarm_agent.core import intruders as intruder_rule
 from swarm_agent.core.control import TRACKING_LAWS, control_step
@@ -16,6 +16,7 @@ from swarm_agent.core.params import HEADING_LAWS
 from tests.conftest import CONFIG
 
 SCENARIO = load_scenario(CONFIG / "paper8.toml")
+load(SCENARIO.gains(), SCENARIO.geometry)
 TOLERANCE = 1e-9  # NumPy's vector loops and libm may round atan2 and exp apart in the last bit
 
 coordinate = st.floats(-60.0, 60.0)
@@ -70,3 +71,27 @@ def test_an_unknown_law_is_refused_as_control_step_refuses_it(law, heading_law):
     with pytest.raises(ValueError, match="law must be one of"):
         compiled_control_step(one, np.zeros(1), one, one, one, one, np.zeros(0, dtype=np.intp), np.zeros((0, 2)),
                               SCENARIO.gains().take([0]), SCENARIO.geometry, law, np.ones(1), heading_law)
+
+
+def test_hosted_agents_fly_the_compiled_laws_once_they_are_loaded():
+    steps = LoadingController(SCENARIO.gains(), SCENARIO.geometry)
+    assert steps.step is control_step
+    steps.start()
+    assert steps.loaded.wait(120.0)
+    one = np.array([[0.0, 0.0]])
+    args = (one, np.zeros(1), one, one, one + 20.0, one, np.zeros(0, dtype=np.intp), np.zeros((0, 2)),
+            SCENARIO.gains().take([0]), SCENARIO.geometry, "eq23", np.ones(1), "eq15")
+    np.testing.assert_allclose(steps(*args).turn_rate_rad_s, control_step(*args).turn_rate_rad_s, atol=TOLERANCE)
+    assert steps.step is compiled_control_step
+
+
+def test_an_agents_calls_take_the_laws_as_loaded_without_compiling_them_again():
+    from sim_bridge.batch import kernel
+
+    readonly = SCENARIO.gains()  # an agent's gains are read-only; its positions are not
+    strided = np.zeros((3, 4))[:, ::2]
+    compiled_control_step(np.zeros((1, 2)), np.zeros(1), np.ones((1, 2)), np.ones((1, 2)), strided[:1],
+                          np.zeros((1, 2)), np.zeros(3, dtype=np.int32), strided, readonly, SCENARIO.geometry,
+                          "budget", np.ones(1), "standoff")
+    assert len(kernel.control_rows.signatures) == 1
+

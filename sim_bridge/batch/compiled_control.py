@@ -1,0 +1,132 @@
+"""The simulated agents' controller on the batch kernel's compiled laws (``kernel.control_rows``).
+
+``compiled_control_step`` takes and returns what ``swarm_agent.core.control.control_step`` does,
+for the rows of one agent (or several), and computes it with the same row-wise functions of
+``core.control`` compiled by numba, in place of the NumPy calls sized for swarms that cost an
+agent's one row most of its controller time. Intruders (a barrier term and the sidestep) are
+not compiled: a tick with ADS-B traffic to avoid runs ``control_step`` itself. The agent beside a
+real autopilot (``swarm-agent``) runs ``control_step``; the agents of ``agent_host`` run this,
+through ``LoadingController``.
+
+Importing numba and loading the compiled laws from its cache takes about a second (and
+compiling them into an empty cache a few more): ``load`` does it. A swarm run's launcher loads
+them once before it starts any process, so that the cache is filled; each ``agent_host`` then
+loads them in a thread of its own once its agents fly (``LoadingController``), on
+``control_step`` until then, so that its agents start as fast as the daemon's.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from functools import lru_cache
+
+import numpy as np
+
+from swarm_agent.core import control
+from swarm_agent.core.control import ControlOutput, HeadingCommand
+from swarm_agent.core.params import HEADING_LAWS, ControlGains, SwarmGeometry
+
+
+log = logging.getLogger("sim_bridge.batch.compiled_control")
+
+_control_rows = None  # kernel.control_rows, once ``load`` has imported it
+
+
+@lru_cache(maxsize=8)
+def _radii(geometry: SwarmGeometry) -> tuple[float, ...]:
+    return (float(geometry.r_alpha_m), float(geometry.h_alpha_m), float(geometry.R_alpha_m), float(geometry.sigma),
+            float(control.sigma_h(geometry)), float(control.other_way_gradient(geometry)))
+
+
+def _plain(x, dtype=np.float64) -> np.ndarray:
+    """``x`` as a writable C-contiguous array of ``dtype``: numba compiles the laws once for each
+    set of argument types, and a read-only or strided view is another type."""
+    if type(x) is np.ndarray and x.dtype == dtype and x.flags.c_contiguous and x.flags.writeable:
+        return x
+    return np.array(x, dtype=dtype, order="C")
+
+
+_GAIN_ROWS: dict[int, tuple] = {}  # id(gains) -> (gains, its rows): an agent's gains live as long as it
+
+
+def _gain_rows(gains: ControlGains) -> tuple[np.ndarray, ...]:
+    """(turn rate limit, v^d, r_phi, kappa^o, kappa^alpha, k, gamma) of ``gains``, as ``_plain`` arrays."""
+    known = _GAIN_ROWS.get(id(gains))
+    if known is not None and known[0] is gains:
+        return known[1]
+    rows = tuple(_plain(x) for x in (gains.turn_rate_limit_rad_s, gains.desired_speed_m_s, gains.r_phi_m,
+                                     gains.kappa_o_m_s, gains.kappa_alpha_m_s, gains.k_heading_rad_s,
+                                     gains.gamma_m_s))
+    if len(_GAIN_ROWS) >= 256:
+        _GAIN_ROWS.clear()
+    _GAIN_ROWS[id(gains)] = (gains, rows)
+    return rows
+
+
+def compiled_control_step(position, heading_rad, target, aux_position, desired_position, desired_velocity,
+                          receiver, neighbour_aux, gains: ControlGains, geometry: SwarmGeometry, law: str = "eq23",
+                          ground_speed_m_s=None, heading_law: str = "eq15", intruders=None) -> ControlOutput:
+    """``control_step``, compiled (see the module docstring)."""
+    if intruders is not None and intruders.receiver.size > 0:
+        return control.control_step(position, heading_rad, target, aux_position, desired_position, desired_velocity,
+                                    receiver, neighbour_aux, gains, geometry, law, ground_speed_m_s, heading_law,
+                                    intruders)
+    if law not in control.TRACKING_LAWS:
+        raise ValueError(f"law must be one of {control.TRACKING_LAWS}, got {law!r}")
+    if heading_law not in HEADING_LAWS:
+        raise ValueError(f"heading_law must be one of {HEADING_LAWS}, got {heading_law!r}")
+    n = len(position)
+    speed = gains.speed_m_s if ground_speed_m_s is None else ground_speed_m_s
+    out = np.empty((9, n))
+    _control_rows(_plain(position), _plain(heading_rad), _plain(speed), _plain(target), _plain(aux_position),
+                  _plain(desired_position), _plain(desired_velocity), _plain(receiver, np.intp),
+                  _plain(neighbour_aux).reshape(-1, 2), _gain_rows(gains), _radii(geometry), law,
+                  heading_law == "standoff", out)
+    heading = HeadingCommand(out[0], out[1], out[2], out[3])
+    return ControlOutput(out[0], out[4:6].T, out[6:8].T, out[8] > 0.0, heading)
+
+
+def load(gains: ControlGains, geometry: SwarmGeometry) -> None:
+    """The compiled laws imported and loaded from numba's cache, or compiled into it first (once,
+    a few seconds): before ``compiled_control_step`` may be called. One row with no links is
+    enough, every call taking the same argument types."""
+    global _control_rows
+    from sim_bridge.batch import kernel  # numba and LLVM: most of the second, and 100 MB
+
+    _control_rows = kernel.control_rows
+    one = np.zeros((1, 2))
+    compiled_control_step(one, np.zeros(1), one, one + 1.0, one + 2.0, one, np.zeros(0, dtype=np.intp),
+                          np.zeros((0, 2)), gains, geometry, "eq23", np.ones(1))
+
+
+class LoadingController:
+    """What the agents of one process run in place of ``control_step``: ``control_step`` itself
+    until ``load`` has run in the thread ``start`` starts, ``compiled_control_step`` from the next
+    tick on. The two agree to 1e-9 (tests/sim_bridge/batch/test_compiled_control.py)."""
+
+    def __init__(self, gains: ControlGains, geometry: SwarmGeometry):
+        self._gains, self._geometry = gains, geometry
+        self._step = control.control_step
+        self.loaded = threading.Event()
+
+    def start(self) -> None:
+        threading.Thread(target=self._load, args=(self._gains, self._geometry), name="compiled-controller",
+                         daemon=True).start()
+
+    def _load(self, gains: ControlGains, geometry: SwarmGeometry) -> None:
+        try:
+            load(gains, geometry)
+        except Exception:  # the agents fly on control_step, as the daemon does
+            log.exception("the compiled controller could not be loaded: the agents fly on control_step")
+            return
+        self._step = compiled_control_step
+        self.loaded.set()
+
+    @property
+    def step(self):
+        """The function the agents run now."""
+        return self._step
+
+    def __call__(self, *args, **kwargs) -> ControlOutput:
+        return self._step(*args, **kwargs)
