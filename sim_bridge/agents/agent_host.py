@@ -30,8 +30,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from sim_bridge.batch import compiled_control
 from sim_bridge.agents.sim_agent import outage, radio_for
+from sim_bridge.batch import compiled_control
 from sim_bridge.radio import add_radio_overrides
 from swarm_agent.config.errors import ConfigError
 from swarm_agent.daemon import (

@@ -410,6 +410,8 @@ class PeerLink:
 
     def _check(self, key: str, data: bytes | int, decoded: PeerState | PeerStateError | None = None,
                ) -> PeerState | None:
+        """The state ``data`` carries under ``key``, or None (dropped and counted, or our echo).
+        ``decoded``: its first PEER_STATE_SIZE bytes already decoded (by the intake), else here."""
         if not key.startswith(self._state_prefix):
             return self._drop("swarm")
         # the id is the last chunk: state/<id>, or state/<cell>/<id> with area cells
@@ -428,15 +430,14 @@ class PeerLink:
             return None
         if len(data) != self._payload_size:
             return self._drop("unsigned" if len(data) == PEER_STATE_SIZE else "size")
-        try:
-            if decoded is None:
-                state = decode_peer_state(data if self._verifier is None else data[:PEER_STATE_SIZE])
-            elif isinstance(decoded, PeerStateError):
-                raise decoded
-            else:
-                state = decoded
-        except PeerStateError as exc:
-            return self._drop(exc.reason if exc.reason in self._dropped else "size")
+        if decoded is None:
+            try:
+                decoded = decode_peer_state(data if self._verifier is None else data[:PEER_STATE_SIZE])
+            except PeerStateError as exc:
+                decoded = exc
+        if isinstance(decoded, PeerStateError):
+            return self._drop(decoded.reason if decoded.reason in self._dropped else "size")
+        state = decoded
         if key_id == self.vehicle_id or state.vehicle_id == self.vehicle_id:
             return self._drop("own_id")
         if state.vehicle_id != key_id:
