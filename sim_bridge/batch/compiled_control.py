@@ -122,6 +122,7 @@ class LoadingController:
             return
         self._step = compiled_control_step
         self.loaded.set()
+        log.info("the agents fly on the compiled controller from their next tick")
 
     @property
     def step(self):

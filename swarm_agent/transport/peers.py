@@ -482,12 +482,14 @@ class PeerLink:
     def stats(self) -> dict:
         """Counters: published, received (drained), delivered, joined/departed (drained
         events), echoed (our own states, handed back by a shared session), missed (sequence numbers never received), alive_bad_key, ``dropped`` by
-        reason, whether states are authenticated, and with a verifier its roster counters."""
+        reason, whether states are authenticated and whether they come through a ``SharedIntake``,
+        and with a verifier its roster counters."""
         out = dict(self._counts)
         out["missed"] = self._missed
         out["alive_bad_key"] = self._alive_bad_key
         out["dropped"] = dict(self._dropped)
         out["authenticated"] = self._verifier is not None
+        out["shared_intake"] = self._intake is not None
         if self._verifier is not None:
             out.update(self._verifier.stats())
         return out

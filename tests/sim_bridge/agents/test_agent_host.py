@@ -59,6 +59,13 @@ def test_agents_of_one_process_hear_each_other_only_through_zenoh_and_signed(sha
 
 
 @pytest.mark.slow
+def test_the_process_receives_its_agents_states_once_and_flies_them_on_the_compiled_controller(shared_run):
+    out, agents, _ = shared_run
+    assert all(agents[vid]["peers"]["shared_intake"] for vid in IDS)
+    assert "the agents fly on the compiled controller" in (out / "logs" / "agents-1-2.log").read_text()
+
+
+@pytest.mark.slow
 def test_each_agent_sets_its_own_echo_aside(shared_run):
     _, agents, _ = shared_run
     for vid in IDS:
