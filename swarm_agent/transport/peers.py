@@ -133,6 +133,21 @@ def _register_exit_hook() -> None:
         pass
 
 
+def _payload_of(sample) -> bytes | int:
+    """A sample's payload, or only its size where it is too large to be worth copying out of Zenoh."""
+    payload = sample.payload
+    n = len(payload)
+    return payload.to_bytes() if n <= MAX_PAYLOAD_BYTES else n
+
+
+def _decoded(body: bytes) -> PeerState | PeerStateError:
+    """The state a PEER_STATE_SIZE body encodes, or why it must be dropped."""
+    try:
+        return decode_peer_state(body)
+    except PeerStateError as exc:
+        return exc
+
+
 class PeerLink:
     """One vehicle's peer states and liveliness on Zenoh: on a session of its own (``settings``)
     or on one it shares with the other agents of its process (``session``)."""
@@ -383,9 +398,7 @@ class PeerLink:
     def _drain(self, sub, received: list[tuple[PeerState, bytes]]) -> None:
         while (sample := sub.try_recv()) is not None:
             self._counts["received"] += 1
-            payload = sample.payload
-            n = len(payload)
-            data = payload.to_bytes() if n <= MAX_PAYLOAD_BYTES else n
+            data = _payload_of(sample)
             state = self._check(str(sample.key_expr), data)
             if state is not None:
                 received.append((state, data))
@@ -431,10 +444,7 @@ class PeerLink:
         if len(data) != self._payload_size:
             return self._drop("unsigned" if len(data) == PEER_STATE_SIZE else "size")
         if decoded is None:
-            try:
-                decoded = decode_peer_state(data if self._verifier is None else data[:PEER_STATE_SIZE])
-            except PeerStateError as exc:
-                decoded = exc
+            decoded = _decoded(data[:PEER_STATE_SIZE])  # the whole of an unsigned state, checked above
         if isinstance(decoded, PeerStateError):
             return self._drop(decoded.reason if decoded.reason in self._dropped else "size")
         state = decoded
@@ -549,15 +559,10 @@ class SharedIntake:
             links = routes.get(chunk) if last and "/" not in chunk else None
             if not links:
                 continue
-            payload = sample.payload
-            n = len(payload)
-            data = payload.to_bytes() if n <= MAX_PAYLOAD_BYTES else n
+            data = _payload_of(sample)
             decoded = None
-            if n == PEER_STATE_SIZE or n == SIGNED_PEER_STATE_SIZE:
-                try:
-                    decoded = decode_peer_state(data[:PEER_STATE_SIZE])
-                except PeerStateError as exc:
-                    decoded = exc
+            if not isinstance(data, int) and len(data) in (PEER_STATE_SIZE, SIGNED_PEER_STATE_SIZE):
+                decoded = _decoded(data[:PEER_STATE_SIZE])
             for link in links:
                 link.feed(key, data, decoded)
 
