@@ -418,6 +418,18 @@ def _blow(step, air, heading, speed, course, ground_speed):
 
 
 @numba.njit(error_model="numpy", inline="always")
+def _add_link(i, ox, oy, r_alpha, h_alpha, big_alpha, fades, cx, cy, detection):
+    """Row ``i``'s link to an auxiliary at z^a_i - (``ox``, ``oy``) into c_i (eq. 5) and, where
+    the law ``fades`` (eq. 9), into its sum of A(., ., r^alpha, R^alpha)."""
+    d2 = ox * ox + oy * oy
+    coeff = control.avoidance_gradient_coeff(d2, r_alpha, h_alpha)
+    cx[i] += coeff * ox
+    cy[i] += coeff * oy
+    if fades:
+        detection[i] += control.avoidance_of_squared(d2, r_alpha, big_alpha)
+
+
+@numba.njit(error_model="numpy", inline="always")
 def _link_sums(step, dt_s, aux, near_a, near_b, m, radii, law, radio, cx, cy, detection):
     """c_i = sum_j dA(z^a_i, z^a_j, r^a, h^a)/dz^a_i (eq. 5) and, for eq. 9, sum_j A(., ., r^a, R^a),
     summed in the NumPy engine's link order: every pair's first row, then every pair's second;
@@ -451,14 +463,8 @@ def _link_sums(step, dt_s, aux, near_a, near_b, m, radii, law, radio, cx, cy, de
                     heard_x, heard_y = loiter[slot, j, 0], loiter[slot, j, 1]
                 else:
                     heard_x, heard_y = history[slot, j, 0], history[slot, j, 1]
-            ox = aux[i, 0] - heard_x
-            oy = aux[i, 1] - heard_y
-            d2 = ox * ox + oy * oy
-            coeff = control.avoidance_gradient_coeff(d2, r_alpha, h_alpha)
-            cx[i] += coeff * ox
-            cy[i] += coeff * oy
-            if fades:
-                detection[i] += control.avoidance_of_squared(d2, r_alpha, big_alpha)
+            _add_link(i, aux[i, 0] - heard_x, aux[i, 1] - heard_y, r_alpha, h_alpha, big_alpha, fades, cx, cy,
+                      detection)
     counts[0] += stale  # link-steps as DelayedNeighbourView counts them
     counts[1] += heard
     counts[2] += ghosts
@@ -607,16 +613,11 @@ with _cache_named_after_sources():
         r_alpha, h_alpha, big_alpha, sigma, sigma_h_value, other_way_below = radii
         n = len(position)
         cx, cy, detection = np.zeros(n), np.zeros(n), np.zeros(n)
+        fades = law == "eq9"
         for k in range(len(receiver)):
             i = receiver[k]
-            ox = aux[i, 0] - heard_aux[k, 0]
-            oy = aux[i, 1] - heard_aux[k, 1]
-            d2 = ox * ox + oy * oy
-            coeff = control.avoidance_gradient_coeff(d2, r_alpha, h_alpha)
-            cx[i] += coeff * ox
-            cy[i] += coeff * oy
-            if law == "eq9":
-                detection[i] += control.avoidance_of_squared(d2, r_alpha, big_alpha)
+            _add_link(i, aux[i, 0] - heard_aux[k, 0], aux[i, 1] - heard_aux[k, 1], r_alpha, h_alpha, big_alpha,
+                      fades, cx, cy, detection)
         for i in range(n):
             uo_x, uo_y, ua_x, ua_y, avoiding = control.auxiliary_velocities(
                 target[i, 0], target[i, 1], aux[i, 0], aux[i, 1], desired[i, 0], desired[i, 1],
