@@ -40,6 +40,7 @@ from swarm_agent.autopilots.base import (
 from swarm_agent.config.agent_settings import AgentSettings
 from swarm_agent.config.errors import ConfigError, Violation
 from swarm_agent.config.scenario import Scenario
+from swarm_agent.core.clock_watch import ClockWatch
 from swarm_agent.core.control import advance_auxiliary, control_step, initial_aux_position
 from swarm_agent.core.frames import (
     SLOW_GROUND_SPEED_M_S,
@@ -86,6 +87,7 @@ class Phase(enum.Enum):
     NOT_COMMANDING = "not commanding (operator mode)"
     TELEMETRY_STALE = "telemetry stale"
     LINK_LOST = "autopilot link lost"
+    CLOCK_FAULT = "clock fault (every peer beyond the signed-state window)"
 
 
 def check_turn_rate_reachable(scenario: Scenario, vehicle_id: int, settings: AgentSettings) -> None:
@@ -157,7 +159,7 @@ HEARTBEAT_PERIOD_S = 1.0  # wall clock
 MAX_TICK_PERIODS = 10  # control periods of the autopilot's time between two samples flown, at most
 _COMPANION_STATUS = {Phase.WAITING: CompanionStatus.STANDBY, Phase.NOT_COMMANDING: CompanionStatus.STANDBY,
                      Phase.ENGAGED: CompanionStatus.ACTIVE, Phase.TELEMETRY_STALE: CompanionStatus.CRITICAL,
-                     Phase.LINK_LOST: CompanionStatus.CRITICAL}
+                     Phase.LINK_LOST: CompanionStatus.CRITICAL, Phase.CLOCK_FAULT: CompanionStatus.CRITICAL}
 
 
 def control_geometry(scenario: Scenario, settings: AgentSettings) -> SwarmGeometry:
@@ -206,7 +208,8 @@ class Agent:
     **Phases** (``Phase``; each change logged once and counted ``phase_<name>``, sent to the
     autopilot in the companion HEARTBEAT and to the peers as status flags): WAITING for GUIDED;
     ENGAGED, commanding; NOT_COMMANDING, handed off to an operator until handed back;
-    TELEMETRY_STALE; LINK_LOST. Speed and altitude are asked for at every engagement.
+    TELEMETRY_STALE; LINK_LOST; CLOCK_FAULT, holding while every peer heard is beyond our window
+    (``core.clock_watch``). Speed and altitude are asked for at every engagement.
 
     **Start-up** (``start``, docs/mavlink.md "Start-up"): a heartbeat, the streams, the mission
     as the track where the scenario says so, the autopilot's envelope (``check_envelope``) and
@@ -230,7 +233,9 @@ class Agent:
     link lost (LINK_LOST, the last state published, reconnection by ``daemon.Reconnection``);
     own telemetry stale (TELEMETRY_STALE, no more setpoints); the agent itself stopping (the
     loiter point, docs/mavlink.md "When the agent stops"); an operator handoff (NOT_COMMANDING,
-    docs/mavlink.md "Operator handoff"); silent peers (ghosts, docs/zenoh.md "Neighbour table").
+    docs/mavlink.md "Operator handoff"); silent peers (ghosts, docs/zenoh.md "Neighbour table");
+    our own clock off (CLOCK_FAULT, no more setpoints: our aircraft becomes the ghost the peers
+    already take it for, docs/zenoh.md "Clock faults").
     """
 
     def __init__(self, scenario: Scenario, vehicle_id: int, settings: AgentSettings,
@@ -251,6 +256,7 @@ class Agent:
         # None until start() has the autopilot's mission, when the scenario says the track is that
         self.tracks = DesiredTracks([spec.trajectory]) if spec.trajectory is not None else None
         self.table = NeighbourTable(vehicle_id, scenario.geometry.comm_range_m, settings.peer_stale_after_s)
+        self.clock_watch = ClockWatch()
         # ADS-B traffic beside the peers; the swarm's own addresses are peers, not traffic
         traffic = TrafficSettings.from_dict(dict(scenario.sections.get("traffic", {})))
         self.traffic = TrafficTable(traffic, {v.icao_address for v in scenario.vehicles if v.icao_address is not None})
@@ -316,6 +322,8 @@ class Agent:
             flags |= PeerStatus.TELEMETRY_STALE
         if self.phase is Phase.LINK_LOST:
             flags |= PeerStatus.AUTOPILOT_LINK_LOST
+        if self.phase is Phase.CLOCK_FAULT:
+            flags |= PeerStatus.CLOCK_FAULT
         if self.phase in (Phase.NOT_COMMANDING, Phase.WAITING):
             flags |= PeerStatus.NOT_COMMANDING
         if self.last_output is not None and self.commanding and bool(self.last_output.avoiding[0]):
@@ -328,6 +336,11 @@ class Agent:
 
     def ingest_peers(self) -> None:
         received = self.peers.poll(self.swarm_now_s() if self.telemetry is not None else None)
+        wall = self.wall()
+        for state, _ in received:
+            self.clock_watch.observe(state.vehicle_id, True, wall)
+        for state in self.peers.out_of_window():  # each newer than any admitted from its vehicle
+            self.clock_watch.observe(state.vehicle_id, False, wall)
         if self.telemetry is None:  # no time base of our own yet to judge their age by
             self.counters["peer_states_before_own_time"] += len(received)
             self.peers.events()
@@ -429,9 +442,11 @@ class Agent:
         if not telemetry.guided:
             # fresh telemetry also ends TELEMETRY_STALE: out of GUIDED that is an operator's
             # handoff, not stale telemetry any more
-            if self.phase in (Phase.ENGAGED, Phase.TELEMETRY_STALE):
+            if self.phase in (Phase.ENGAGED, Phase.TELEMETRY_STALE, Phase.CLOCK_FAULT):
                 self._hand_off(f"mode is {telemetry.mode_name}")
             self.target = self.aux = None
+        elif self._clock_faulted():
+            return False
         elif self.phase is not Phase.ENGAGED and not self._resume(telemetry) and not self._engage(telemetry):
             return False
         if self.aux is None:
@@ -439,6 +454,19 @@ class Agent:
         if not self.loiter.observe(self.autopilot.guided_target):
             self._hand_off("its GUIDED target point was moved by someone else")
             return False
+        return True
+
+    def _clock_faulted(self) -> bool:
+        """Every peer heard within ``peer_stale_after_s`` (swarm seconds, on the wall clock at
+        the observed speed-up) sent its latest state beyond our window: hold, commanding nothing,
+        while that lasts (``core.clock_watch``)."""
+        recent_wall_s = self.settings.peer_stale_after_s / max(self.timer.speedup, 1e-3)
+        if not self.clock_watch.faulted(self.wall(), recent_wall_s):
+            return False
+        if self.phase in (Phase.ENGAGED, Phase.TELEMETRY_STALE):
+            self._enter(Phase.CLOCK_FAULT, f"every peer heard in the last {self.settings.peer_stale_after_s:g} s "
+                                           "sent its states beyond our signed-state window: our clock is off")
+            self.autopilot.send_alert("swarm: clock off, peers refused; loitering")
         return True
 
     def _advance_auxiliary(self, previous: Telemetry | None, telemetry: Telemetry) -> None:
@@ -511,9 +539,9 @@ class Agent:
             self._alerted[key] = now_s
 
     def _resume(self, telemetry: Telemetry) -> bool:
-        """After a telemetry or link outage in GUIDED: carry on with the same auxiliary if the
+        """After a telemetry, link or clock outage in GUIDED: carry on with the same auxiliary if the
         aircraft is still within r_B of it (Theorem 4.1's invariant holds); otherwise re-engage."""
-        if self.aux is None or self.phase not in (Phase.TELEMETRY_STALE, Phase.LINK_LOST):
+        if self.aux is None or self.phase not in (Phase.TELEMETRY_STALE, Phase.LINK_LOST, Phase.CLOCK_FAULT):
             return False
         if not self.loiter.observe(self.autopilot.guided_target):  # someone took over meanwhile
             self._hand_off("its GUIDED target point was moved by someone else")

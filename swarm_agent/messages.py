@@ -28,11 +28,12 @@ class PeerStatus(enum.IntFlag):
     NOT_COMMANDING = 4  # waiting, or handed off to an operator until handed back; agent only publishes
     AVOIDING = 8  # eq. 23 rotation (or eq. 9 fade, or an intruder's sidestep) active
     INTRUDER_ALERT = 16  # an intruder the rule does not guarantee separation from (core.intruders.IntruderAlert)
+    CLOCK_FAULT = 32  # every peer heard is beyond our signed-state window: holding, agent not commanding
 
     @classmethod
     def known(cls) -> int:
         return int(cls.TELEMETRY_STALE | cls.AUTOPILOT_LINK_LOST | cls.NOT_COMMANDING | cls.AVOIDING
-                   | cls.INTRUDER_ALERT)
+                   | cls.INTRUDER_ALERT | cls.CLOCK_FAULT)
 
 
 @dataclass(frozen=True)

@@ -46,6 +46,7 @@ from sim_bridge.swarm.sitl_command import sitl_command, sitl_groups, sitl_name
 from swarm_agent.autopilots import arduplane
 from swarm_agent.config.scenario import Scenario
 from swarm_agent.config.zenoh_settings import ZenohSettings, write_zenoh_settings
+from swarm_agent.core.neighbours import GHOST_STATUS
 from swarm_agent.messages import PeerStatus
 from swarm_agent.security.keys import generate_keys
 from swarm_agent.security.peer_auth import PeerVerifier
@@ -474,7 +475,7 @@ class SwarmRun:
 
     def commanding_since(self, sim_s: float, exclude=frozenset()) -> bool:
         """Every aircraft (but ``exclude``) shared a state newer than ``sim_s`` saying its agent commands."""
-        stale = PeerStatus.NOT_COMMANDING | PeerStatus.TELEMETRY_STALE | PeerStatus.AUTOPILOT_LINK_LOST
+        stale = PeerStatus.NOT_COMMANDING | GHOST_STATUS
         for v in self.scenario.vehicles:
             if v.id in exclude:
                 continue

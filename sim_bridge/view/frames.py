@@ -16,11 +16,11 @@ import numpy as np
 
 from sim_bridge.output.recording import RunRecord
 from sim_bridge.sitl.truth import TruthState
+from swarm_agent.core.neighbours import GHOST_STATUS
 from swarm_agent.messages import PeerState, PeerStatus
 
 FRAME_SCHEMA = 1
 DEFAULT_RATE_HZ = 15.0  # frames a second pushed to the page, unless told otherwise
-_GHOST_BITS = PeerStatus.TELEMETRY_STALE | PeerStatus.AUTOPILOT_LINK_LOST
 
 
 class FrameError(ValueError):
@@ -49,7 +49,7 @@ class Flags:
     avoiding: bool = False
     not_commanding: bool = False
     stale: bool = False  # the last state is older than the agents' peer_stale_after_s
-    ghost: bool = False  # stale, departed (no liveliness token) or saying its telemetry or link is lost
+    ghost: bool = False  # stale, departed (no liveliness token) or flagging GHOST_STATUS
 
 
 def observed_flags(status: PeerStatus | None, state_age_s: float | None, alive: bool, stale_after_s: float) -> Flags:
@@ -59,7 +59,7 @@ def observed_flags(status: PeerStatus | None, state_age_s: float | None, alive: 
     stale = state_age_s is None or state_age_s > stale_after_s
     bits = PeerStatus.NOMINAL if status is None else status
     return Flags(avoiding=bool(bits & PeerStatus.AVOIDING), not_commanding=bool(bits & PeerStatus.NOT_COMMANDING),
-                 stale=stale, ghost=stale or not alive or bool(bits & _GHOST_BITS))
+                 stale=stale, ghost=stale or not alive or bool(bits & GHOST_STATUS))
 
 
 @dataclass(frozen=True)

@@ -37,9 +37,10 @@ Silent-peer failsafe
     * a fresh state (accepted by the ordering rule above) makes it a normal neighbour again.
 
     A peer that is still heard but says its aircraft is not following its auxiliary
-    (``TELEMETRY_STALE`` or ``AUTOPILOT_LINK_LOST`` in its status: the agent is not commanding,
-    the autopilot is on its last setpoint until it lapses) is in the same physical situation
-    and is treated the same way, until a state without those flags arrives.
+    (``GHOST_STATUS``: ``TELEMETRY_STALE``, ``AUTOPILOT_LINK_LOST`` or ``CLOCK_FAULT`` in its
+    status: the agent is not commanding, the autopilot is on its last setpoint until it lapses)
+    is in the same physical situation and is treated the same way, until a state without those
+    flags arrives.
 
     Why this keeps separation: the controller keeps our auxiliary at least r_alpha from every
     neighbour auxiliary, here the ghost point, and our aircraft stays within r_B of our
@@ -71,7 +72,7 @@ from swarm_agent.core.params import RULE_TOLERANCE, SwarmGeometry
 from swarm_agent.messages import PeerState, PeerStatus
 
 # Status flags with which the sender tells that its aircraft does not follow its auxiliary.
-GHOST_STATUS = PeerStatus.TELEMETRY_STALE | PeerStatus.AUTOPILOT_LINK_LOST
+GHOST_STATUS = PeerStatus.TELEMETRY_STALE | PeerStatus.AUTOPILOT_LINK_LOST | PeerStatus.CLOCK_FAULT
 
 
 def ghost_margin_m(geometry: SwarmGeometry, max_r_b_m: float) -> float:

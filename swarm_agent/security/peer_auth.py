@@ -11,6 +11,10 @@ cheapest test first, so that a flood of junk costs little more than decoding it:
    restarted agent counts its seq from 1 again, but its time has moved on;
 4. the signature must verify (``bad_signature``: forged, tampered, or signed with another key).
 
+A state refused by the window alone is still checked, a vehicle's newest per drain, and kept
+for ``out_of_window`` when it is genuine: when every peer's is, our own clock is off
+(``core.clock_watch``).
+
 Signatures are checked for at most ``max_verifications_per_peer`` states per vehicle in one
 drain (a control tick). When more arrive, the newest are tried first and only the first good
 one is taken: the older are dropped as ``superseded``, those left untried as ``verify_budget``. A forger who floods under a vehicle's
@@ -91,6 +95,7 @@ class PeerVerifier:
         self.max_verifications_per_peer = max_verifications_per_peer
         self._last: dict[int, tuple[float, int]] = {}  # vehicle -> (time, seq) of its last admitted state
         self._checked = checked  # shared with the other agents of the process, if any
+        self._late: dict[int, PeerState] = {}  # vehicle -> its newest genuine state refused by the window, until taken
         self._signature_checks = self._signature_checks_shared = 0
 
     def roster(self) -> Roster:
@@ -113,6 +118,7 @@ class PeerVerifier:
         roster = self.roster()
         last, window_s = self._last, self.window_s
         by_vehicle: dict[int, list[tuple[PeerState, bytes, bytes]]] = {}
+        late: dict[int, tuple[PeerState, bytes, bytes]] = {}  # vehicle -> its newest state beyond the window
         for state, payload in candidates:
             vid = state.vehicle_id
             key = roster.verify_key(vid)
@@ -120,6 +126,8 @@ class PeerVerifier:
                 drop("revoked" if vid in roster.revoked else "unknown_key")
             elif now_s is not None and not abs(state.time_s - now_s) <= window_s:
                 drop("out_of_window")
+                if vid not in late or state.seq > late[vid][0].seq:
+                    late[vid] = (state, payload, key)
             elif (state.time_s, state.seq) <= last.get(vid, _NEVER):
                 drop("replayed")
             elif vid in by_vehicle:
@@ -154,7 +162,24 @@ class PeerVerifier:
                         admitted = True
                     else:
                         drop("bad_signature")
+        if late:
+            self._judge_late(late)
         return out
+
+    def out_of_window(self) -> list[PeerState]:
+        """The genuine states refused as out of window since the last call, a vehicle's newest:
+        signed with its key and with a seq after the last state admitted from it, so neither a
+        forgery nor a recording of an old state is among them (what ``core.clock_watch`` judges
+        our clock by)."""
+        out = list(self._late.values())
+        self._late.clear()
+        return out
+
+    def _judge_late(self, late: dict[int, tuple[PeerState, bytes, bytes]]) -> None:
+        for vid, (state, payload, key) in late.items():
+            admitted = self._last.get(vid)
+            if (admitted is None or state.seq > admitted[1]) and self._verify(payload, key):
+                self._late[vid] = state
 
     def _verify(self, payload: bytes, key: bytes) -> bool:
         checked = self._checked

@@ -395,6 +395,11 @@ class PeerLink:
             out.append((state, t))
         return out
 
+    def out_of_window(self) -> list[PeerState]:
+        """The genuine states the last polls refused as out of window, a vehicle's newest
+        (``PeerVerifier.out_of_window``); none without a verifier, which has no window."""
+        return [] if self._verifier is None else self._verifier.out_of_window()
+
     def _drain(self, sub, received: list[tuple[PeerState, bytes]]) -> None:
         while (sample := sub.try_recv()) is not None:
             self._counts["received"] += 1

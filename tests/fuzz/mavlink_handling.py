@@ -68,6 +68,9 @@ class Peers:
     def poll(self, now_s=None):
         return []
 
+    def out_of_window(self):
+        return []
+
     def events(self):
         return []
 

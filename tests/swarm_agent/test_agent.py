@@ -203,11 +203,16 @@ class FakePeers:
     def __init__(self, clock: FakeClock) -> None:
         self.clock = clock
         self.inbox: list[tuple[PeerState, float]] = []
+        self.late: list[PeerState] = []  # genuine states the verifier refused as out of window
         self.published: list[PeerState] = []
         self.published_wall_s: list[float] = []
 
     def poll(self, now_s: float | None = None) -> list[tuple[PeerState, float]]:
         out, self.inbox = self.inbox, []
+        return out
+
+    def out_of_window(self) -> list[PeerState]:
+        out, self.late = self.late, []
         return out
 
     def events(self) -> list[tuple[str, int]]:
@@ -656,6 +661,82 @@ def test_after_stale_telemetry_in_guided_the_agent_resumes_only_if_the_target_is
     f.silence(0.6)
     assert f.agent.phase is Phase.TELEMETRY_STALE
     f.autopilot.target_point_m = (5000.0, 5000.0)  # moved meanwhile
+    f.tick()
+    assert f.agent.phase is Phase.NOT_COMMANDING and f.agent.counters["handoffs"] == 1
+
+
+# --- our own clock off --------------------------------------------------------------------------
+
+FAR_PEER_M = (1500.0, 3000.0)  # a peer's auxiliary and position far from vehicle 1's track
+
+
+def late_peer(f: Flight, vid: int, seq: int) -> None:
+    """A genuine state of ``vid`` the verifier refused as beyond our window."""
+    f.peers.late.append(PeerState(vid, seq, f.t_s + 5.0, FAR_PEER_M, FAR_PEER_M, math.pi, SPEED_M_S))
+
+
+def test_when_every_peer_heard_is_beyond_our_window_the_agent_holds_and_says_its_clock_is_off():
+    f = Flight().engaged()
+    for seq in range(1, round(1.5 / DT_S)):
+        f.peer(FAR_PEER_M, FAR_PEER_M, vid=2, seq=seq)
+        f.peer(FAR_PEER_M, FAR_PEER_M, vid=3, seq=seq)
+        f.tick()
+    sent, moved = len(f.autopilot.setpoints), len(f.autopilot.repositions)
+    late_peer(f, 2, 100)
+    f.tick()
+    assert f.agent.phase is Phase.ENGAGED  # vehicle 3's latest state was in our window
+    late_peer(f, 3, 100)
+    f.tick()
+    assert f.agent.phase is Phase.CLOCK_FAULT and f.agent.counters["phase_clock_fault"] == 1
+    assert f.autopilot.alerts == ["swarm: clock off, peers refused; loitering"]
+    for seq in range(101, 101 + round(2.0 / DT_S)):
+        late_peer(f, 2, seq)
+        late_peer(f, 3, seq)
+        f.tick()
+    assert f.agent.phase is Phase.CLOCK_FAULT
+    assert len(f.autopilot.setpoints) == sent + 1  # none since: the setpoints lapse, the aircraft loiters
+    assert len(f.autopilot.repositions) == moved  # at the point the peers hold its ghost at
+    shared = f.peers.published[-1]
+    assert shared.status & PeerStatus.CLOCK_FAULT and shared.loiter_point_m == f.autopilot.repositions[-1]
+
+
+def test_one_peer_beyond_our_window_among_peers_within_it_is_its_clock_fault_not_ours():
+    f = Flight().engaged()
+    for seq in range(1, 30):
+        f.peer(FAR_PEER_M, FAR_PEER_M, vid=2, seq=seq)
+        late_peer(f, 3, seq)
+        f.tick()
+    assert f.agent.phase is Phase.ENGAGED and "phase_clock_fault" not in f.agent.counters
+
+
+def test_a_peer_last_heard_longer_ago_than_the_stale_time_does_not_vouch_for_our_clock():
+    f = Flight().engaged()
+    f.peer(FAR_PEER_M, FAR_PEER_M, vid=3, seq=1)
+    f.tick()
+    f.tick(round(f.agent.settings.peer_stale_after_s / DT_S) + 1)
+    late_peer(f, 2, 1)
+    f.tick()
+    assert f.agent.phase is Phase.CLOCK_FAULT
+
+
+def test_after_a_clock_fault_the_agent_commands_again_once_a_peer_state_is_in_its_window():
+    f = Flight().engaged()
+    late_peer(f, 2, 1)
+    f.tick()
+    assert f.agent.phase is Phase.CLOCK_FAULT
+    f.tick(round(1.0 / DT_S))
+    sent = len(f.autopilot.setpoints)
+    f.peer(FAR_PEER_M, FAR_PEER_M, vid=2, seq=2)
+    f.tick()
+    assert f.agent.phase is Phase.ENGAGED and len(f.autopilot.setpoints) == sent + 1
+    assert not f.peers.published[-1].status & PeerStatus.CLOCK_FAULT
+
+
+def test_out_of_guided_during_a_clock_fault_is_an_operator_handoff():
+    f = Flight().engaged()
+    late_peer(f, 2, 1)
+    f.tick()
+    f.guided = False
     f.tick()
     assert f.agent.phase is Phase.NOT_COMMANDING and f.agent.counters["handoffs"] == 1
 

@@ -76,8 +76,16 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def fly(tmp_path, *faults: str, router: bool = False):
+def fly(tmp_path, *faults: str, router: bool = False, ids=IDS):
     config = headon_variant(tmp_path, start_m=750.0, duration_s=30.0)
+    if len(ids) == 3:  # a third aircraft far north, out of range of the pair but heard by both
+        config.write_text(config.read_text() + """
+[[vehicles]]
+id = 3
+type = "uav"
+initial_heading_rad = 0.0
+trajectory = { kind = "line", start_m = [-750.0, 4000.0], velocity_m_s = [6.0, 0.0] }
+""")
     out = tmp_path / "run"
     # the default lead: a fault's geometry leaves thin margins (the skew's auxiliaries pass 9.7 m
     # outside r^alpha), which a swarm ready late, flying uncommanded meanwhile, can use up
@@ -88,7 +96,7 @@ def fly(tmp_path, *faults: str, router: bool = False):
         cmd += ["--zenoh-router", f"tcp/127.0.0.1:{_free_port()}"]
     proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    agents = {vid: json.loads(p.read_text()) for vid in IDS if (p := out / "logs" / f"agent-{vid}.json").exists()}
+    agents = {vid: json.loads(p.read_text()) for vid in ids if (p := out / "logs" / f"agent-{vid}.json").exists()}
     report = {f["spec"]: f for f in json.loads((out / "faults.json").read_text())}
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["separation_violations"] == 0
@@ -161,12 +169,24 @@ def test_a_starved_core_leaves_the_swarm_flying(tmp_path):
 
 
 @pytest.mark.slow
-def test_a_clock_skewed_beyond_the_window_makes_each_a_ghost_to_the_other_until_it_is_right_again(tmp_path):
+def test_a_clock_skewed_beyond_the_window_holds_both_aircraft_of_a_pair_until_it_is_right_again(tmp_path):
     agents, report, _ = fly(tmp_path, "skew:sitl-2@8+8=5")
-    for vid in IDS:  # each refuses the other's states: 5 s off its own time, beyond the 2 s window
+    for vid in IDS:  # each refuses the other's states, 5 s off its own time, beyond the 2 s window;
+        # with one peer heard neither can tell whose clock is off, and both hold
         assert agents[vid]["peers"]["dropped"]["out_of_window"] > 0
+        assert agents[vid]["counters"]["phase_clock_fault"] >= 1
         assert agents[vid]["neighbours"]["ghost_transitions"] >= 1 and agents[vid]["neighbours"]["revived"] >= 1
         assert agents[vid]["phase"] == "ENGAGED"
+    assert report["skew:sitl-2@8+8=5"]["recovery_s"] is not None
+
+
+@pytest.mark.slow
+def test_with_three_aircraft_only_the_one_whose_clock_is_off_holds(tmp_path):
+    agents, report, _ = fly(tmp_path, "skew:sitl-2@8+8=5", ids=(1, 2, 3))
+    assert agents[2]["counters"]["phase_clock_fault"] >= 1 and agents[2]["phase"] == "ENGAGED"
+    for vid in (1, 3):  # each refuses vehicle 2 but hears the other in its window
+        assert agents[vid]["peers"]["dropped"]["out_of_window"] > 0
+        assert "phase_clock_fault" not in agents[vid]["counters"]
     assert report["skew:sitl-2@8+8=5"]["recovery_s"] is not None
 
 

@@ -130,6 +130,29 @@ def test_a_state_inside_the_time_window_is_admitted(offset_s):
     assert _verifier(window_s=2.0).admit([_signed(state)], NOW, Drops()) == [state]
 
 
+def test_a_genuine_state_beyond_the_window_is_kept_for_the_clock_watch_the_newest_of_its_vehicle():
+    verifier = _verifier(window_s=2.0)
+    older, newer = _state(seq=5, time_s=NOW + 3.0), _state(seq=6, time_s=NOW + 3.1)
+    verifier.admit([_signed(newer), _signed(older)], NOW, Drops())
+    assert verifier.out_of_window() == [newer]
+    assert verifier.out_of_window() == []  # taken
+
+
+def test_a_forged_state_beyond_the_window_says_nothing_of_our_clock():
+    forged = _signed(_state(vid=2, time_s=NOW + 3.0), SIGNERS[3])
+    verifier = _verifier(window_s=2.0)
+    verifier.admit([forged], NOW, Drops())
+    assert verifier.out_of_window() == []
+
+
+def test_a_recording_of_a_state_older_than_the_last_admitted_says_nothing_of_our_clock():
+    verifier = _verifier(window_s=2.0)
+    recorded = _state(seq=3, time_s=NOW - 10.0)
+    verifier.admit([_signed(_state(seq=4))], NOW, Drops())
+    verifier.admit([_signed(recorded)], NOW, Drops())
+    assert verifier.out_of_window() == []
+
+
 def test_without_a_time_base_of_its_own_the_receiver_skips_the_window():
     state = _state(time_s=5.0)
     assert _verifier().admit([_signed(state)], None, Drops()) == [state]
