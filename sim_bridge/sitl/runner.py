@@ -67,11 +67,8 @@ class SitlRunner:
         at the telemetry rate instead of the physics rate.
         """
         clock = self.clock
-        step = math.inf
-        for v in self.vehicles:
-            due_s = v.next_output_s()
-            if due_s is not None:
-                step = min(step, max(clock.steps, math.ceil(due_s / clock.dt_s - 1e-6)))
+        soonest_s = min((due_s for v in self.vehicles if (due_s := v.next_output_s()) is not None), default=None)
+        step = math.inf if soonest_s is None else max(clock.steps, math.ceil(soonest_s / clock.dt_s - 1e-6))
         if self.truth_sink is not None and self.truth_period_steps:
             # truth goes out after the step that brings the count to a multiple of the period
             step = min(step, (clock.steps // self.truth_period_steps + 1) * self.truth_period_steps - 1)

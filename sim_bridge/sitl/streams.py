@@ -55,6 +55,14 @@ class StreamScheduler:
         self.phase_fraction = phase_fraction
         self.interval_s: dict[int, float] = {m: 1.0 for m in DEFAULT_STREAMS}
         self.next_due_s: dict[int, float] = {m: 0.0 for m in DEFAULT_STREAMS}
+        self._soonest_s: float | None = 0.0  # min(next_due_s), None once it may have changed
+
+    def soonest_s(self) -> float | None:
+        """When the next message is due (None: no stream is on): asked at every wake-up of a
+        SITL for each of its aircraft, so kept rather than searched for."""
+        if self._soonest_s is None and self.next_due_s:
+            self._soonest_s = min(self.next_due_s.values())
+        return self._soonest_s
 
     def _first_due(self, interval_s: float, now_s: float) -> float:
         phase = self.phase_fraction * interval_s
@@ -62,6 +70,7 @@ class StreamScheduler:
 
     def set_interval(self, msg_id: int, interval_s: float | None, now_s: float) -> None:
         """None stops the message; otherwise it is sent every interval_s (clamped to MAX_RATE_HZ)."""
+        self._soonest_s = None
         if interval_s is None:
             self.interval_s.pop(msg_id, None)
             self.next_due_s.pop(msg_id, None)
@@ -91,6 +100,10 @@ class StreamScheduler:
 
     def due(self, now_s: float) -> list[int]:
         """Messages due at now_s; schedules their next sending."""
+        soonest = self.soonest_s()
+        if soonest is None or now_s + 1e-9 < soonest:
+            return []
+        self._soonest_s = None
         out = []
         for msg_id, due in self.next_due_s.items():
             if now_s + 1e-9 >= due:

@@ -74,10 +74,10 @@ class Vehicle:
     # ----------------------------------------------------------------- simulation
     def next_output_s(self) -> float | None:
         """Simulated time the next telemetry message is due (None: no stream is on)."""
-        due = list(self.streams.next_due_s.values())
-        if self.adsb is not None:
-            due.append(self.adsb.next_due_s())
-        return min(due) if due else None
+        due = self.streams.soonest_s()
+        if self.adsb is None:
+            return due
+        return self.adsb.next_due_s() if due is None else min(due, self.adsb.next_due_s())
 
     def step(self) -> None:
         """One physics step at the clock's current time, then the telemetry that is due."""

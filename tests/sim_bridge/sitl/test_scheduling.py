@@ -48,6 +48,23 @@ def test_consecutive_sysids_spread_their_telemetry_over_the_period():
     assert max(counts) <= 2, slots  # 8 aircraft over 5 physics steps: at most 2 at once
 
 
+_CHANGE = st.tuples(st.sampled_from([GPI, mavlink.MAVLINK_MSG_ID_ATTITUDE, mavlink.MAVLINK_MSG_ID_HEARTBEAT]),
+                    st.one_of(st.none(), st.floats(0.01, 2.0)))
+
+
+@given(st.lists(st.tuples(st.floats(0.0, 0.5), st.one_of(st.none(), _CHANGE)), max_size=40))
+def test_the_soonest_message_kept_is_always_the_earliest_due_and_due_sends_the_same(steps):
+    s = StreamScheduler(0.3)
+    now = 0.0
+    for gap_s, change in steps:
+        now += gap_s
+        if change is not None:
+            s.set_interval(change[0], change[1], now)
+        expected = sorted(m for m, due in s.next_due_s.items() if now + 1e-9 >= due)
+        assert sorted(s.due(now)) == expected
+        assert s.soonest_s() == (min(s.next_due_s.values()) if s.next_due_s else None)
+
+
 def test_a_phase_outside_zero_to_one_is_refused():
     with pytest.raises(ValueError, match="phase_fraction"):
         StreamScheduler(1.0)
