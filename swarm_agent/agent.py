@@ -31,6 +31,7 @@ import logging
 import math
 import time
 from collections import Counter
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -41,7 +42,7 @@ from swarm_agent.config.agent_settings import AgentSettings
 from swarm_agent.config.errors import ConfigError, Violation
 from swarm_agent.config.scenario import Scenario
 from swarm_agent.core.clock_watch import ClockWatch
-from swarm_agent.core.control import advance_auxiliary, control_step, initial_aux_position
+from swarm_agent.core.control import ControlOutput, advance_auxiliary, control_step, initial_aux_position
 from swarm_agent.core.frames import (
     SLOW_GROUND_SPEED_M_S,
     bank_for_course_rate,
@@ -79,6 +80,20 @@ log = logging.getLogger(__name__)
 # An intruder alert that clears and comes back within this many seconds is the same alert: one
 # STATUSTEXT, not one per flicker (an auxiliary held at a_I crosses it back and forth).
 ALERT_CLEAR_S = 5.0
+
+
+@dataclass
+class Tick:
+    """One tick between ``Agent.begin_tick`` and ``Agent.end_tick``: the sample, when it was
+    received and when the tick's computing started (wall), and when commanding the controller's
+    arguments for our one row (``control_step``'s, intruders last) with the traffic they hold."""
+
+    telemetry: Telemetry
+    received_wall_s: float
+    started_wall_s: float
+    row: tuple | None = None
+    traffic: object = None
+    samples: int = 1  # positions read in this loop turn, the newest flown
 
 
 class Phase(enum.Enum):
@@ -397,19 +412,33 @@ class Agent:
         engage); if commanding, advance z^o and z^alpha, run the controller, send the setpoint
         and keep the loiter point under the aircraft; share our state; time the tick. The
         setpoint sent, or None when not commanding."""
+        tick = self.begin_tick(telemetry, received_wall_s)
+        return None if tick.row is None else self.end_tick(tick, self.controller(*tick.row))
+
+    def begin_tick(self, telemetry: Telemetry, received_wall_s: float) -> Tick:
+        """``on_telemetry`` up to the controller: the tick, with the controller's arguments for
+        our one row when commanding (``Tick.row``), our state shared already when not."""
         previous = self._take_sample(telemetry, received_wall_s)
         if not self._commands_this_tick(telemetry):
             self._publish(telemetry)
-            return None
+            return Tick(telemetry, received_wall_s, self.wall())
         started = self.wall()
         self._advance_auxiliary(previous, telemetry)
-        out = self._control(telemetry)
+        return Tick(telemetry, received_wall_s, started, *self._control_row(telemetry))
+
+    def end_tick(self, tick: Tick, out: ControlOutput) -> Setpoint:
+        """``on_telemetry`` from the controller's output ``out`` for ``tick.row`` on."""
+        telemetry = tick.telemetry
+        self.last_output = out
+        self._raise_alerts(telemetry.swarm_time_s, [] if tick.row[-1] is None else intruder_alerts(
+            tick.traffic.icao_address, tick.row[-1], out.sidestep, self.aux, tick.traffic.velocity_known,
+            tolerance_m=self._alert_tolerance_m, reach_m=self.scenario.geometry.comm_range_m))
         setpoint = self._setpoint(telemetry, float(out.turn_rate_rad_s[0]))
         self.autopilot.send_setpoint(setpoint)
         sent = self.wall()  # telemetry-to-setpoint ends here; sharing our state comes after
         self._keep_loiter_point(telemetry)
         self._publish(telemetry)
-        self.timer.record(compute_s=sent - started, latency_s=sent - received_wall_s)
+        self.timer.record(compute_s=sent - tick.started_wall_s, latency_s=sent - tick.received_wall_s)
         return setpoint
 
     def _take_sample(self, telemetry: Telemetry, received_wall_s: float) -> Telemetry | None:
@@ -484,25 +513,17 @@ class Agent:
         else:
             self.counters["bad_dt"] += 1
 
-    def _control(self, telemetry: Telemetry):
-        """``control_step`` (``self.controller``) on one row: z^d and its rate at the mission's t,
-        the neighbours in view."""
+    def _control_row(self, telemetry: Telemetry) -> tuple[tuple, object]:
+        """``control_step``'s arguments for our one row (z^d and its rate at the mission's t, the
+        neighbours in view, the intruders last), and the traffic they were taken from."""
         t = telemetry.swarm_time_s - self.mission_start_s
         desired, desired_dot = self.tracks.evaluate(t)
         view = self.table.neighbours(telemetry.swarm_time_s, telemetry.position_m)
         traffic, intruders = self._intruders(telemetry.swarm_time_s)
-        position = np.array([telemetry.position_m])
-        out = self.controller(
-            position, np.array([telemetry.course_ccw_from_east_rad]), self.target, self.aux, desired, desired_dot,
-            np.zeros(len(view.vehicle_ids), dtype=np.intp), view.aux_position_m,
-            self.gains, self.geometry, self.scenario.law, np.array([telemetry.ground_speed_m_s]),
-            self.scenario.heading_law, intruders,
-        )
-        self.last_output = out
-        self._raise_alerts(telemetry.swarm_time_s, [] if intruders is None else intruder_alerts(
-            traffic.icao_address, intruders, out.sidestep, self.aux, traffic.velocity_known,
-            tolerance_m=self._alert_tolerance_m, reach_m=self.scenario.geometry.comm_range_m))
-        return out
+        return (np.array([telemetry.position_m]), np.array([telemetry.course_ccw_from_east_rad]), self.target,
+                self.aux, desired, desired_dot, np.zeros(len(view.vehicle_ids), dtype=np.intp), view.aux_position_m,
+                self.gains, self.geometry, self.scenario.law, np.array([telemetry.ground_speed_m_s]),
+                self.scenario.heading_law, intruders), traffic
 
     def _intruders(self, now_s: float):
         """(the tracks predicted to ``now_s``, their intruder links for our one row; None without any)."""
@@ -732,16 +753,30 @@ class Agent:
 
         The timeout bounds how late a failsafe timer is noticed (0.5 s telemetry timeout, 3 s
         heartbeat timeout by default); telemetry, not the timeout, paces the control loop."""
+        tick = self.prepare(timeout_s)
+        self.conclude(tick, None if tick is None or tick.row is None else self.controller(*tick.row))
+
+    def prepare(self, timeout_s: float) -> Tick | None:
+        """``run_once`` up to the controller: the tick begun on the newest sample (None: none came)."""
         samples = self.autopilot.poll(timeout_s=timeout_s)
         received = self.wall()
         self.ingest_peers()
         self.ingest_traffic()
         for command in self.autopilot.operator_commands():
             self.on_operator_command(command)
-        if samples:
-            self.counters["samples_skipped"] += len(samples) - 1  # only the newest is flown
-            self.on_telemetry(samples[-1], received)
-            self._watch_stream_rate(len(samples), samples[-1].swarm_time_s)
+        if not samples:
+            return None
+        self.counters["samples_skipped"] += len(samples) - 1  # only the newest is flown
+        tick = self.begin_tick(samples[-1], received)
+        tick.samples = len(samples)
+        return tick
+
+    def conclude(self, tick: Tick | None, out: ControlOutput | None) -> None:
+        """``run_once`` from the controller's output ``out`` for ``tick.row`` (None without one) on."""
+        if tick is not None:
+            if tick.row is not None:
+                self.end_tick(tick, out)
+            self._watch_stream_rate(tick.samples, tick.telemetry.swarm_time_s)
         self.check_failsafes()
         if self.phase in (Phase.LINK_LOST, Phase.TELEMETRY_STALE):
             self._publish_while_silent()

@@ -14,7 +14,8 @@ and decoded once and put in the inbox of every agent that would have subscribed 
 admits each state by its own cells, roster, window and replay rules); and one thread, which
 waits on every MAVLink socket at once, drains the intake, and runs an agent's tick when its
 telemetry arrives, and every agent's failsafes at least every ``FAILSAFE_PERIOD_S``, as the
-daemon's own loop does.
+daemon's own loop does; the agents whose telemetry came in one wake-up run the controller as
+one batch of rows through the compiled laws (``compiled_control.compiled_control_rows``).
 
 The agent flying beside a real autopilot stays one process per aircraft (``swarm-agent``).
 """
@@ -152,14 +153,36 @@ def fly(agents: list[FlyingAgent], stop: threading.Event, steps: compiled_contro
                 readable = set()
             if intake is not None:
                 intake.drain()
-            for slot in slots:
-                now = time.monotonic()
-                if id(slot) in readable or now - slot.last_tick_s >= FAILSAFE_PERIOD_S:
-                    slot.last_tick_s = now
-                    slot.flying.agent.run_once(timeout_s=0.0)
-                    slot.reconnection.after_tick(time.monotonic())
+            if readable:  # what came while the first woke us: the aircraft of a SITL send back to back
+                readable |= {key.data for key, _ in selector.select(timeout=0.0)}
+            _turn(slots, readable, steps)
     finally:
         selector.close()
+        if steps is not None and steps.batches:
+            log.info("the agents' %d controller rows ran in %d calls", steps.batched_rows, steps.batches)
+
+
+def _turn(slots: list[Slot], readable: set[int], steps: compiled_control.LoadingController | None) -> None:
+    """One loop turn of each agent whose link has something to read or whose failsafes are due:
+    each reads and begins its tick (``Agent.prepare``), the controller runs once for the rows of
+    all that command (``LoadingController.rows``), each ends its tick (``Agent.conclude``)."""
+    now = time.monotonic()
+    turning = [slot for slot in slots if id(slot) in readable or now - slot.last_tick_s >= FAILSAFE_PERIOD_S]
+    ticks = []
+    for slot in turning:
+        slot.last_tick_s = now
+        ticks.append(slot.flying.agent.prepare(timeout_s=0.0))
+    commanding = [k for k, tick in enumerate(ticks) if tick is not None and tick.row is not None]
+    outputs: list = [None] * len(ticks)
+    if commanding:
+        rows = [ticks[k].row for k in commanding]
+        computed = (steps.rows(rows) if steps is not None
+                    else [turning[k].flying.agent.controller(*ticks[k].row) for k in commanding])
+        for k, out in zip(commanding, computed):
+            outputs[k] = out
+    for slot, tick, out in zip(turning, ticks, outputs):
+        slot.flying.agent.conclude(tick, out)
+        slot.reconnection.after_tick(time.monotonic())
 
 
 def _follow_sockets(selector: selectors.BaseSelector, slots: list[Slot]) -> None:

@@ -3,7 +3,8 @@
 ``compiled_control_step`` takes and returns what ``swarm_agent.core.control.control_step`` does,
 for the rows of one agent (or several), and computes it with the same row-wise functions of
 ``core.control`` compiled by numba, in place of the NumPy calls sized for swarms that cost an
-agent's one row most of its controller time. Intruders (a barrier term and the sidestep) are
+agent's one row most of its controller time. ``compiled_control_rows`` takes the calls of several
+agents (the agents of a process whose telemetry came in one wake-up) and makes them one. Intruders (a barrier term and the sidestep) are
 not compiled: a tick with ADS-B traffic to avoid runs ``control_step`` itself. The agent beside a
 real autopilot (``swarm-agent``) runs ``control_step``; the agents of ``agent_host`` run this,
 through ``LoadingController``.
@@ -20,6 +21,7 @@ from __future__ import annotations
 import logging
 import threading
 from functools import lru_cache
+from typing import Sequence
 
 import numpy as np
 
@@ -87,6 +89,52 @@ def compiled_control_step(position, heading_rad, target, aux_position, desired_p
     return ControlOutput(out[0], out[4:6].T, out[6:8].T, out[8] > 0.0, heading)
 
 
+def compiled_control_rows(rows: Sequence[tuple]) -> list[ControlOutput]:
+    """``control_step(*row)`` for each of ``rows``, every one the 14 arguments of one agent's call
+    (``Agent.begin_tick``'s ``Tick.row``), computed as one call of the compiled laws for the
+    rows of one geometry and laws without intruders, as the batch simulator steps a swarm: the
+    rows stacked, each agent's links given its own rows as receivers, its gains beside its rows.
+    A row with intruders runs alone (``compiled_control_step``)."""
+    out: list[ControlOutput | None] = [None] * len(rows)
+    together: dict[tuple, list[int]] = {}
+    for k, row in enumerate(rows):
+        intruders = row[13]
+        if len(rows) == 1 or (intruders is not None and intruders.receiver.size > 0):
+            out[k] = compiled_control_step(*row)
+        else:
+            together.setdefault((row[9], row[10], row[12]), []).append(k)
+    for (geometry, law, heading_law), ks in together.items():
+        for k, one in zip(ks, _stacked([rows[k] for k in ks], geometry, law, heading_law)):
+            out[k] = one
+    return out
+
+
+def _stacked(rows: list[tuple], geometry: SwarmGeometry, law: str, heading_law: str) -> list[ControlOutput]:
+    if law not in control.TRACKING_LAWS:
+        raise ValueError(f"law must be one of {control.TRACKING_LAWS}, got {law!r}")
+    if heading_law not in HEADING_LAWS:
+        raise ValueError(f"heading_law must be one of {HEADING_LAWS}, got {heading_law!r}")
+    sizes = [len(row[0]) for row in rows]
+    first = np.cumsum([0, *sizes])
+    n = int(first[-1])
+    stacked = [np.concatenate([np.asarray(row[i], dtype=np.float64) for row in rows]) for i in range(6)]
+    receiver = np.concatenate([np.asarray(row[6], dtype=np.intp) + first[k] for k, row in enumerate(rows)])
+    neighbour_aux = np.concatenate([np.asarray(row[7], dtype=np.float64).reshape(-1, 2) for row in rows])
+    speed = np.concatenate([np.asarray(row[8].speed_m_s if row[11] is None else row[11], dtype=np.float64)
+                            for row in rows])
+    gains = tuple(np.concatenate(field) for field in zip(*(_gain_rows(row[8]) for row in rows)))
+    out = np.empty((9, n))
+    _control_rows(*(_plain(x) for x in stacked[:2]), _plain(speed), *(_plain(x) for x in stacked[2:]),
+                  _plain(receiver, np.intp), _plain(neighbour_aux), gains, _radii(geometry), law,
+                  heading_law == "standoff", out)
+    results = []
+    for a, b in zip(first[:-1], first[1:]):
+        part = out[:, a:b]
+        heading = HeadingCommand(part[0], part[1], part[2], part[3])
+        results.append(ControlOutput(part[0], part[4:6].T, part[6:8].T, part[8] > 0.0, heading))
+    return results
+
+
 def load(gains: ControlGains, geometry: SwarmGeometry) -> None:
     """The compiled laws imported and loaded from numba's cache, or compiled into it first (once,
     a few seconds): before ``compiled_control_step`` may be called. One row with no links is
@@ -109,6 +157,7 @@ class LoadingController:
         self._gains, self._geometry = gains, geometry
         self._step = control.control_step
         self.loaded = threading.Event()
+        self.batches = self.batched_rows = 0
 
     def start(self) -> None:
         threading.Thread(target=self._load, args=(self._gains, self._geometry), name="compiled-controller",
@@ -131,3 +180,13 @@ class LoadingController:
 
     def __call__(self, *args, **kwargs) -> ControlOutput:
         return self._step(*args, **kwargs)
+
+    def rows(self, rows: Sequence[tuple]) -> list[ControlOutput]:
+        """``control_step(*row)`` for each of ``rows``: one call of the compiled laws for them all
+        once loaded (``compiled_control_rows``), one ``control_step`` each until then. Counted:
+        ``batches`` of ``batched_rows``."""
+        if self._step is compiled_control_step:
+            self.batches += 1
+            self.batched_rows += len(rows)
+            return compiled_control_rows(rows)
+        return [control.control_step(*row) for row in rows]

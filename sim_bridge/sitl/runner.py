@@ -10,7 +10,7 @@ import math
 import threading
 from collections.abc import Callable, Sequence
 
-from sim_bridge.sitl import transport
+from sim_bridge.sitl import streams, transport
 from sim_bridge.sitl.clock import SimClock
 from sim_bridge.sitl.config import VehicleConfig
 from sim_bridge.sitl.truth import TRUTH_RATE_HZ, TruthState
@@ -26,7 +26,11 @@ class SitlRunner:
     def __init__(self, configs: Sequence[VehicleConfig], clock: SimClock,
                  truth_sink: Callable[[TruthState], None] | None = None, truth_rate_hz: float = TRUTH_RATE_HZ) -> None:
         self.clock = clock
-        self.vehicles = [Vehicle(c, clock, clock.speedup) for c in configs]
+        # one scheduler for the process, as one autopilot's: its aircraft send at one phase (its
+        # first's), so that the agents flying them, sharing a process, wake together and step as
+        # one batch; processes keep their phases apart
+        phase = streams.phase_for_sysid(configs[0].sysid) if configs else 0.0
+        self.vehicles = [Vehicle(c, clock, clock.speedup, stream_phase=phase) for c in configs]
         self.truth_sink = truth_sink
         self.truth_period_steps = max(1, round(1.0 / (truth_rate_hz * clock.dt_s))) if truth_rate_hz > 0 else 0
         self.stop_event = threading.Event()
@@ -76,7 +80,9 @@ class SitlRunner:
 
     def _step(self) -> None:
         for v in self.vehicles:
-            v.step()
+            v.advance()
+        for v in self.vehicles:  # then every aircraft's telemetry, back to back: their agents wake together
+            v.send_due()
         self.clock.advance()
         if self.truth_sink is not None and self.truth_period_steps and self.clock.steps % self.truth_period_steps == 0:
             for v in self.vehicles:

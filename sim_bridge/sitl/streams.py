@@ -44,9 +44,10 @@ ALL_GROUP_MESSAGES = tuple(m for ids in STREAM_GROUPS.values() for m in ids)
 class StreamScheduler:
     """Per-message intervals in simulated seconds and when each is next due.
 
-    A stream is phase-locked: it is due at ``(k + phase_fraction) * interval``. Vehicles given
-    different phases (``phase_for_sysid``) spread their telemetry over the period, as separate
-    autopilots do, instead of waking every agent of a simulated swarm in the same instant.
+    A stream is phase-locked: it is due at ``(k + phase_fraction) * interval``. SITL processes
+    given different phases (``phase_for_sysid`` of their first aircraft) spread their telemetry
+    over the period, as separate autopilots do, instead of waking every agent of a simulated
+    swarm in the same instant.
     """
 
     def __init__(self, phase_fraction: float = 0.0) -> None:

@@ -37,7 +37,8 @@ _STATS_REPORT_PERIOD_S = 10.0
 class Vehicle:
     """One simulated ArduPlane behind one MAVLink endpoint."""
 
-    def __init__(self, config: VehicleConfig, clock: SimClock, speedup: float = 1.0) -> None:
+    def __init__(self, config: VehicleConfig, clock: SimClock, speedup: float = 1.0,
+                 stream_phase: float | None = None) -> None:
         self.config = config
         self.clock = clock
         self.sysid = config.sysid
@@ -52,7 +53,9 @@ class Vehicle:
             self.enc.signing.link_id = signing.link_id
             log.info("sysid %d: MAVLink 2 signing on: unsigned input refused but RADIO_STATUS", self.sysid)
         self.tlog = Tlog(config.tlog_path) if config.tlog_path else None
-        self.streams = streams.StreamScheduler(streams.phase_for_sysid(self.sysid))
+        # the phase of its streams: its own by its sysid, or its SITL process's (runner.py)
+        self.streams = streams.StreamScheduler(streams.phase_for_sysid(self.sysid) if stream_phase is None
+                                               else stream_phase)
         self.params = vehicle_params(config, speedup, self.stats, clock)
         self.params.on_change = self._param_changed
         self.flight = Flight(config, self.params, clock, self.statustext)
@@ -81,10 +84,18 @@ class Vehicle:
 
     def step(self) -> None:
         """One physics step at the clock's current time, then the telemetry that is due."""
-        now = self.clock.sim_s
+        self.advance()
+        self.send_due()
+
+    def advance(self) -> None:
+        """One physics step at the clock's current time (and a mission upload's)."""
         self.flight.step()
         if self.mission.upload is not None:
             services.mission_upload_step(self)
+
+    def send_due(self) -> None:
+        """The telemetry due at the clock's current time, of the state the step reached."""
+        now = self.clock.sim_s
         due = self.streams.due(now)
         if due:
             nav = self.nav()  # one state for every message of this step

@@ -2,6 +2,7 @@
 daemon would, beside the others, on one Zenoh session and one thread."""
 
 import json
+import re
 import subprocess
 import sys
 
@@ -30,7 +31,7 @@ def fly_shared(tmp_path, *extra: str) -> tuple[dict, dict]:
 @pytest.fixture(scope="module")
 def shared_run(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("shared")
-    agents, metrics = fly_shared(tmp)
+    agents, metrics = fly_shared(tmp, "--aircraft-per-sitl", "2")  # one SITL: their telemetry comes together
     return tmp / "run", agents, metrics
 
 
@@ -63,6 +64,15 @@ def test_the_process_receives_its_agents_states_once_and_flies_them_on_the_compi
     out, agents, _ = shared_run
     assert all(agents[vid]["peers"]["shared_intake"] for vid in IDS)
     assert "the agents fly on the compiled controller" in (out / "logs" / "agents-1-2.log").read_text()
+
+
+@pytest.mark.slow
+def test_the_agents_whose_telemetry_comes_together_run_the_controller_as_one_batch(shared_run):
+    out, _, _ = shared_run
+    found = re.search(r"the agents' (\d+) controller rows ran in (\d+) calls", (out / "logs" / "agents-1-2.log").read_text())
+    assert found, "no batch was counted"
+    rows, calls = int(found[1]), int(found[2])
+    assert calls < rows <= 2 * calls  # most of the two agents' ticks in one call, none with more rows than agents
 
 
 @pytest.mark.slow

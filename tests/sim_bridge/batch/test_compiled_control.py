@@ -8,7 +8,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from sim_bridge.batch.compiled_control import LoadingController, compiled_control_step, load
+from sim_bridge.batch.compiled_control import (
+    LoadingController,
+    compiled_control_rows,
+    compiled_control_step,
+    load,
+)
 from swarm_agent.config.scenario import load_scenario
 from swarm_agent.core import intruders as intruder_rule
 from swarm_agent.core.control import TRACKING_LAWS, control_step
@@ -53,6 +58,52 @@ def test_the_compiled_controller_computes_what_control_step_does(drawn, law, hea
         np.testing.assert_allclose(getattr(ours.heading, name), getattr(reference.heading, name), rtol=0,
                                    atol=TOLERANCE, err_msg=name)
     np.testing.assert_array_equal(ours.avoiding, reference.avoiding)
+
+
+def _assert_same(ours, reference) -> None:
+    for name in ("turn_rate_rad_s", "target_velocity", "aux_velocity"):
+        np.testing.assert_allclose(getattr(ours, name), getattr(reference, name), rtol=0, atol=TOLERANCE,
+                                   err_msg=name)
+    for name in ("unsaturated_turn_rate_rad_s", "aux_heading_rad", "heading_error_rad"):
+        np.testing.assert_allclose(getattr(ours.heading, name), getattr(reference.heading, name), rtol=0,
+                                   atol=TOLERANCE, err_msg=name)
+    np.testing.assert_array_equal(ours.avoiding, reference.avoiding)
+
+
+@st.composite
+def agents_rows(draw, law: str, heading_law: str):
+    """The calls of 1-6 agents, one row each with its own neighbours and type, as ``Agent`` makes them."""
+    rows = []
+    for _ in range(draw(st.integers(1, 6))):
+        position, course, target, aux, desired, desired_dot, _, _, types, ground_speed = draw(rows_and_links())
+        m = draw(st.integers(0, 5))
+        offsets = np.array(draw(st.lists(st.tuples(st.floats(-30, 30), st.floats(-30, 30)), min_size=m, max_size=m)))
+        rows.append((position[:1], course[:1], target[:1], aux[:1], desired[:1], desired_dot[:1],
+                     np.zeros(m, dtype=np.intp), aux[:1] + offsets.reshape(-1, 2), SCENARIO.gains().take(types[:1]),
+                     SCENARIO.geometry, law, ground_speed[:1], heading_law, None))
+    return rows
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.data(), st.sampled_from(TRACKING_LAWS), st.sampled_from(HEADING_LAWS))
+def test_the_agents_of_a_process_stepped_as_one_batch_get_what_each_would_alone(data, law, heading_law):
+    rows = data.draw(agents_rows(law, heading_law))
+    for ours, row in zip(compiled_control_rows(rows), rows, strict=True):
+        _assert_same(ours, control_step(*row))
+
+
+def test_in_a_batch_an_agent_with_intruders_to_avoid_runs_alone_and_the_others_together():
+    one = np.array([[0.0, 0.0]])
+    links = intruder_rule.links([0], [[3.0, 0.0]], [[-1.0, 0.0]], [True], [5.0], [9.0], 0.5)
+    plain = (one + 40.0, np.zeros(1), one + 40.0, one + 40.0, one + 60.0, one, np.zeros(1, dtype=np.intp),
+             one + 45.0, SCENARIO.gains().take([1]), SCENARIO.geometry, "eq23", np.ones(1), "eq15", None)
+    avoiding = (one, np.zeros(1), one, one, one + 20.0, one, np.zeros(0, dtype=np.intp), np.zeros((0, 2)),
+                SCENARIO.gains().take([0]), SCENARIO.geometry, "eq23", np.ones(1), "eq15", links)
+    rows = [plain, avoiding, plain]
+    outputs = compiled_control_rows(rows)
+    for ours, row in zip(outputs, rows, strict=True):
+        _assert_same(ours, control_step(*row))
+    assert outputs[1].sidestep is not None
 
 
 def test_a_tick_with_intruders_to_avoid_runs_control_step_itself():

@@ -119,6 +119,24 @@ def test_the_runner_sleeps_until_the_step_that_sends_the_next_telemetry():
         runner.close()
 
 
+def test_the_aircraft_of_one_process_send_at_the_phase_of_its_first_and_processes_keep_theirs():
+    import time
+
+    from sim_bridge.sitl.clock import SimClock
+    from sim_bridge.sitl.config import VehicleConfig
+    from sim_bridge.sitl.runner import SitlRunner
+
+    clock = SimClock(speedup=1.0, epoch_unix_s=time.time())
+    runners = [SitlRunner([VehicleConfig(sysid=sysid, endpoint="tcpin:127.0.0.1:0") for sysid in ids], clock,
+                          truth_rate_hz=0) for ids in ((3, 4, 5), (6, 7))]
+    try:
+        phases = [[v.streams.phase_fraction for v in runner.vehicles] for runner in runners]
+        assert phases == [[phase_for_sysid(3)] * 3, [phase_for_sysid(6)] * 2]
+    finally:
+        for runner in runners:
+            runner.close()
+
+
 def test_telemetry_is_stamped_with_the_time_of_the_state_it_reports():
     import time
 
