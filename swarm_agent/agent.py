@@ -94,6 +94,7 @@ class Tick:
     row: tuple | None = None
     traffic: object = None
     samples: int = 1  # positions read in this loop turn, the newest flown
+    setpoint: Setpoint | None = None  # once sent
 
 
 class Phase(enum.Enum):
@@ -427,19 +428,26 @@ class Agent:
         return Tick(telemetry, received_wall_s, started, *self._control_row(telemetry))
 
     def end_tick(self, tick: Tick, out: ControlOutput) -> Setpoint:
-        """``on_telemetry`` from the controller's output ``out`` for ``tick.row`` on."""
+        """``on_telemetry`` from the controller's output ``out`` for ``tick.row`` on: the setpoint
+        (``send_setpoint``, unless sent already), then the loiter point and our state."""
+        setpoint = tick.setpoint or self.send_setpoint(tick, out)
+        self._keep_loiter_point(tick.telemetry)
+        self._publish(tick.telemetry)
+        return setpoint
+
+    def send_setpoint(self, tick: Tick, out: ControlOutput) -> Setpoint:
+        """The controller's output for ``tick.row`` taken in and its setpoint sent: where the
+        tick's telemetry-to-setpoint time ends (kept in ``Tick.setpoint``)."""
         telemetry = tick.telemetry
         self.last_output = out
         self._raise_alerts(telemetry.swarm_time_s, [] if tick.row[-1] is None else intruder_alerts(
             tick.traffic.icao_address, tick.row[-1], out.sidestep, self.aux, tick.traffic.velocity_known,
             tolerance_m=self._alert_tolerance_m, reach_m=self.scenario.geometry.comm_range_m))
-        setpoint = self._setpoint(telemetry, float(out.turn_rate_rad_s[0]))
-        self.autopilot.send_setpoint(setpoint)
-        sent = self.wall()  # telemetry-to-setpoint ends here; sharing our state comes after
-        self._keep_loiter_point(telemetry)
-        self._publish(telemetry)
+        tick.setpoint = self._setpoint(telemetry, float(out.turn_rate_rad_s[0]))
+        self.autopilot.send_setpoint(tick.setpoint)
+        sent = self.wall()
         self.timer.record(compute_s=sent - tick.started_wall_s, latency_s=sent - tick.received_wall_s)
-        return setpoint
+        return tick.setpoint
 
     def _take_sample(self, telemetry: Telemetry, received_wall_s: float) -> Telemetry | None:
         """The sample becomes the newest: its wind is watched against the margin, and the gap

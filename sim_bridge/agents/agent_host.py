@@ -165,7 +165,8 @@ def fly(agents: list[FlyingAgent], stop: threading.Event, steps: compiled_contro
 def _turn(slots: list[Slot], readable: set[int], steps: compiled_control.LoadingController | None) -> None:
     """One loop turn of each agent whose link has something to read or whose failsafes are due:
     each reads and begins its tick (``Agent.prepare``), the controller runs once for the rows of
-    all that command (``LoadingController.rows``), each ends its tick (``Agent.conclude``)."""
+    all that command (``LoadingController.rows``), each sends its setpoint, then each ends its
+    tick (``Agent.conclude``: its loiter point, its state, its failsafes)."""
     now = time.monotonic()
     turning = [slot for slot in slots if id(slot) in readable or now - slot.last_tick_s >= FAILSAFE_PERIOD_S]
     ticks = []
@@ -178,8 +179,9 @@ def _turn(slots: list[Slot], readable: set[int], steps: compiled_control.Loading
         rows = [ticks[k].row for k in commanding]
         computed = (steps.rows(rows) if steps is not None
                     else [turning[k].flying.agent.controller(*ticks[k].row) for k in commanding])
-        for k, out in zip(commanding, computed):
+        for k, out in zip(commanding, computed):  # every setpoint out before any state is shared
             outputs[k] = out
+            turning[k].flying.agent.send_setpoint(ticks[k], out)
     for slot, tick, out in zip(turning, ticks, outputs):
         slot.flying.agent.conclude(tick, out)
         slot.reconnection.after_tick(time.monotonic())
