@@ -59,6 +59,16 @@ def _swarm_id(text: str) -> str:
     return text
 
 
+def _stream_phase(text: str) -> float:
+    try:
+        phase = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not 0.0 <= phase < 1.0:
+        raise argparse.ArgumentTypeError(f"a fraction of the period in [0, 1), got {text!r}")
+    return phase
+
+
 def build_parser() -> argparse.ArgumentParser:
     d = VehicleConfig  # its defaults are the command line's
     p = argparse.ArgumentParser(prog="swarm-sitl", description=__doc__,
@@ -116,6 +126,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--zenoh-listen", action="append", default=[], help="Zenoh endpoint to listen on")
     p.add_argument("--swarm-id", type=_swarm_id, default=AgentSettings.swarm_id, help="swarm id in swarm/<swarm_id>/truth/<sysid>")
     p.add_argument("--truth-rate-hz", type=float, default=TRUTH_RATE_HZ, help="truth samples per simulated second")
+    p.add_argument("--stream-phase", type=_stream_phase, default=None,
+                   help="where in each stream's period its messages go out, a fraction in [0, 1) "
+                        "(default: set by the first aircraft's sysid, golden-ratio spacing)")
     p.add_argument("--log-level", default="INFO")
     return p
 
@@ -216,7 +229,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         runner = SitlRunner(vehicle_configs(args), clock,
                             truth_sink=publisher.publish if publisher else None,
-                            truth_rate_hz=args.truth_rate_hz)
+                            truth_rate_hz=args.truth_rate_hz, stream_phase=args.stream_phase)
         signal.signal(signal.SIGTERM, lambda *_: runner.stop_event.set())
         signal.signal(signal.SIGINT, lambda *_: runner.stop_event.set())
         for v in runner.vehicles:

@@ -24,12 +24,14 @@ _HOUSEKEEPING_PERIOD = 50
 
 class SitlRunner:
     def __init__(self, configs: Sequence[VehicleConfig], clock: SimClock,
-                 truth_sink: Callable[[TruthState], None] | None = None, truth_rate_hz: float = TRUTH_RATE_HZ) -> None:
+                 truth_sink: Callable[[TruthState], None] | None = None, truth_rate_hz: float = TRUTH_RATE_HZ,
+                 stream_phase: float | None = None) -> None:
         self.clock = clock
-        # one scheduler for the process, as one autopilot's: its aircraft send at one phase (its
-        # first's), so that the agents flying them, sharing a process, wake together and step as
-        # one batch; processes keep their phases apart
-        phase = streams.phase_for_sysid(configs[0].sysid) if configs else 0.0
+        # one scheduler for the process, as one autopilot's: its aircraft send at one phase
+        # (``stream_phase``, or its first aircraft's), so that the agents flying them, sharing a
+        # process, wake together and step as one batch; processes keep their phases apart
+        phase = stream_phase if stream_phase is not None else (
+            streams.phase_for_sysid(configs[0].sysid) if configs else 0.0)
         self.vehicles = [Vehicle(c, clock, clock.speedup, stream_phase=phase) for c in configs]
         self.truth_sink = truth_sink
         self.truth_period_steps = max(1, round(1.0 / (truth_rate_hz * clock.dt_s))) if truth_rate_hz > 0 else 0

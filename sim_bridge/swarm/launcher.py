@@ -210,8 +210,9 @@ class SwarmRun:
             truth_file = self.out_logs / "zenoh-sitl.toml"
             write_zenoh_settings(truth_file, sessions[TRUTH_WRITER])
             endpoints = {}
-            for group in sitl_groups(self.scenario, self.options.aircraft_per_sitl):
-                endpoints.update(self._start_sitl(group, truth_file))
+            groups = sitl_groups(self.scenario, self.options.aircraft_per_sitl)
+            for k, group in enumerate(groups):  # the SITLs' telemetry spread evenly over the period
+                endpoints.update(self._start_sitl(group, truth_file, stream_phase=k / len(groups)))
         for group in self.agent_groups:
             name = self._agents_session_name(group)
             zenoh_file = self.out_logs / (f"zenoh-{group[0]}.toml" if len(group) == 1 else f"zenoh-{name}.toml")
@@ -323,14 +324,15 @@ class SwarmRun:
             write_traffic_file(path, self.scenario.intruders)
         return str(path)
 
-    def _start_sitl(self, vids: list[int], truth_file: Path) -> dict[int, str]:
-        """One SITL process for ``vids`` (aircraft of one speed): their MAVLink URLs by id."""
+    def _start_sitl(self, vids: list[int], truth_file: Path, stream_phase: float) -> dict[int, str]:
+        """One SITL process for ``vids`` (aircraft of one speed), its streams at ``stream_phase``
+        of their periods: their MAVLink URLs by id."""
         cmd = sitl_command(self.scenario, vids, self.agent_settings, self.sitl_settings,
                            speedup=self.options.speedup, epoch_unix_s=self.epoch_unix_s,
                            observer_endpoint=None, zenoh_file=str(truth_file),
                            tlog=str(self.out_logs / "sitl-{sysid}.tlog"), traffic_file=self._traffic_file(),
                            signing_key_store=str(self._mavlink_keys_dir / SITL_KEY_STORE) if self._mavlink_keys_dir else None,
-                           python=self.options.python,
+                           python=self.options.python, stream_phase=stream_phase,
                            extra=clock_skews(list(self.options.faults), vids))
         child = self.processes.spawn(sitl_name(vids), cmd)
         self._sitl_of.update(dict.fromkeys(vids, child))

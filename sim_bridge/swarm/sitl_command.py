@@ -43,13 +43,14 @@ def sitl_command(scenario: Scenario, vids: Sequence[int], agent: AgentSettings, 
                  speedup: float, epoch_unix_s: float, observer_endpoint: str | None, zenoh_file: str | None = None,
                  endpoint: str | None = launch.FREE_LOOPBACK_ENDPOINT, tlog: str | None = None,
                  traffic_file: str | None = None, signing_key_store: str | None = None, python: str = sys.executable,
-                 extra: Sequence[str] = ()) -> list[str]:
+                 stream_phase: float | None = None, extra: Sequence[str] = ()) -> list[str]:
     """One SITL process flying ``vids`` (aircraft of one speed) as the scenario places them, on the
     swarm's clock (``epoch_unix_s``), each behind ``endpoint`` (None: none given), ground truth to
     the observer's Zenoh endpoint or through the Zenoh settings in ``zenoh_file`` (both None: no
     truth), telemetry logs to ``tlog`` (``{sysid}`` in it), the scenario's intruders on the ADS-B
     list from ``traffic_file`` (``sitl.adsb.write_traffic_file``), each aircraft's MAVLink signing
-    key required from the file ``signing_key_store`` names (``{sysid}`` in it; None: unsigned)."""
+    key required from the file ``signing_key_store`` names (``{sysid}`` in it; None: unsigned),
+    its streams at ``stream_phase`` of their periods (None: its first aircraft's)."""
     o = scenario.origin
     specs = [scenario.vehicle(vid) for vid in vids]
     v = specs[0].params.speed_m_s
@@ -81,4 +82,6 @@ def sitl_command(scenario: Scenario, vids: Sequence[int], agent: AgentSettings, 
         args += ["--traffic", traffic_file]
     if signing_key_store is not None:
         args += ["--signing-key-store", signing_key_store]
+    if stream_phase is not None:
+        args += ["--stream-phase", repr(stream_phase)]
     return launch.command([*args, *extra], python)

@@ -137,6 +137,30 @@ def test_the_aircraft_of_one_process_send_at_the_phase_of_its_first_and_processe
             runner.close()
 
 
+def test_a_process_given_its_stream_phase_sends_every_aircraft_at_it():
+    import time
+
+    from sim_bridge.sitl.clock import SimClock
+    from sim_bridge.sitl.config import VehicleConfig
+    from sim_bridge.sitl.runner import SitlRunner
+
+    runner = SitlRunner([VehicleConfig(sysid=sysid, endpoint="tcpin:127.0.0.1:0") for sysid in (3, 4)],
+                        SimClock(speedup=1.0, epoch_unix_s=time.time()), truth_rate_hz=0, stream_phase=0.25)
+    try:
+        assert [v.streams.phase_fraction for v in runner.vehicles] == [0.25, 0.25]
+    finally:
+        runner.close()
+
+
+@pytest.mark.parametrize("text", ["1.0", "-0.1", "half"])
+def test_the_sitl_refuses_a_stream_phase_outside_the_period(text, capsys):
+    from sim_bridge.sitl.cli import build_parser
+
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["--stream-phase", text])
+    assert "--stream-phase" in capsys.readouterr().err
+
+
 def test_telemetry_is_stamped_with_the_time_of_the_state_it_reports():
     import time
 
