@@ -44,22 +44,6 @@ def rows_and_links(draw):
     return position, course, target, aux, desired, desired_dot, receiver, neighbour_aux, types, ground_speed
 
 
-@settings(max_examples=300, deadline=None)
-@given(rows_and_links(), st.sampled_from(TRACKING_LAWS), st.sampled_from(HEADING_LAWS))
-def test_the_compiled_controller_computes_what_control_step_does(drawn, law, heading_law):
-    position, course, target, aux, desired, desired_dot, receiver, neighbour_aux, types, ground_speed = drawn
-    args = (position, course, target, aux, desired, desired_dot, receiver, neighbour_aux,
-            SCENARIO.gains().take(types), SCENARIO.geometry, law, ground_speed, heading_law)
-    ours, reference = compiled_control_step(*args), control_step(*args)
-    for name in ("turn_rate_rad_s", "target_velocity", "aux_velocity"):
-        np.testing.assert_allclose(getattr(ours, name), getattr(reference, name), rtol=0, atol=TOLERANCE,
-                                   err_msg=name)
-    for name in ("unsaturated_turn_rate_rad_s", "aux_heading_rad", "heading_error_rad"):
-        np.testing.assert_allclose(getattr(ours.heading, name), getattr(reference.heading, name), rtol=0,
-                                   atol=TOLERANCE, err_msg=name)
-    np.testing.assert_array_equal(ours.avoiding, reference.avoiding)
-
-
 def _assert_same(ours, reference) -> None:
     for name in ("turn_rate_rad_s", "target_velocity", "aux_velocity"):
         np.testing.assert_allclose(getattr(ours, name), getattr(reference, name), rtol=0, atol=TOLERANCE,
@@ -68,6 +52,15 @@ def _assert_same(ours, reference) -> None:
         np.testing.assert_allclose(getattr(ours.heading, name), getattr(reference.heading, name), rtol=0,
                                    atol=TOLERANCE, err_msg=name)
     np.testing.assert_array_equal(ours.avoiding, reference.avoiding)
+
+
+@settings(max_examples=300, deadline=None)
+@given(rows_and_links(), st.sampled_from(TRACKING_LAWS), st.sampled_from(HEADING_LAWS))
+def test_the_compiled_controller_computes_what_control_step_does(drawn, law, heading_law):
+    position, course, target, aux, desired, desired_dot, receiver, neighbour_aux, types, ground_speed = drawn
+    args = (position, course, target, aux, desired, desired_dot, receiver, neighbour_aux,
+            SCENARIO.gains().take(types), SCENARIO.geometry, law, ground_speed, heading_law)
+    _assert_same(compiled_control_step(*args), control_step(*args))
 
 
 @st.composite
