@@ -7,7 +7,8 @@ fly on, commanded, which the ghost argument does not cover. The rule: our clock 
 when every peer heard within ``recent_s`` sent its latest genuine state (signed with its key,
 newer than the last one admitted from it) outside our window. One peer off among others heard
 in time is that peer's fault, not ours. With a single peer heard the rule cannot tell whose
-clock is wrong, and says ours: holding is the safe side.
+clock is wrong, and says ours: both aircraft of such a pair hold (docs/zenoh.md says what that
+does and does not guarantee).
 
 Pure bookkeeping; ``at_s`` is one monotonic clock of the receiver (the agent's wall clock).
 """
