@@ -42,7 +42,7 @@ from sim_bridge.swarm.mavlink_keys import SITL_KEY_STORE, generate_mavlink_keys,
 from sim_bridge.swarm.observer import SwarmObserver
 from sim_bridge.swarm.options import SwarmOptions, swarm_sections
 from sim_bridge.swarm.processes import ROUTER_START_S, Child, ProcessFailed, Supervisor
-from sim_bridge.swarm.sitl_command import sitl_command, sitl_groups, sitl_name
+from sim_bridge.swarm.sitl_command import sitl_command, sitl_groups, sitl_name, stream_phases
 from swarm_agent.autopilots import arduplane
 from swarm_agent.config.scenario import Scenario
 from swarm_agent.config.zenoh_settings import ZenohSettings, write_zenoh_settings
@@ -211,8 +211,8 @@ class SwarmRun:
             write_zenoh_settings(truth_file, sessions[TRUTH_WRITER])
             endpoints = {}
             groups = sitl_groups(self.scenario, self.options.aircraft_per_sitl)
-            for k, group in enumerate(groups):  # the SITLs' telemetry spread evenly over the period
-                endpoints.update(self._start_sitl(group, truth_file, stream_phase=k / len(groups)))
+            for group, phase in zip(groups, stream_phases(groups)):
+                endpoints.update(self._start_sitl(group, truth_file, stream_phase=phase))
         for group in self.agent_groups:
             name = self._agents_session_name(group)
             zenoh_file = self.out_logs / (f"zenoh-{group[0]}.toml" if len(group) == 1 else f"zenoh-{name}.toml")

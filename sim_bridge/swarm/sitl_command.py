@@ -25,6 +25,13 @@ def sitl_groups(scenario: Scenario, per_process: int, ids: Sequence[int] | None 
     return [ids[k:k + per_process] for ids in by_speed.values() for k in range(0, len(ids), per_process)]
 
 
+def stream_phases(groups: Sequence[Sequence[int]]) -> list[float]:
+    """Each SITL process's stream phase, a fraction of the period: spread evenly, so that the
+    processes' telemetry (each sent back to back, runner.py) and the agent wake-ups it causes
+    come at even intervals."""
+    return [k / len(groups) for k in range(len(groups))]
+
+
 def sitl_name(vids: list[int]) -> str:
     """``sitl-3`` for one aircraft, ``sitl-3-7`` for ids 3..7, else the ids joined by ``_``."""
     return process_name("sitl", vids)

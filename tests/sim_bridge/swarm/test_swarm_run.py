@@ -12,7 +12,7 @@ import pytest
 
 from sim_bridge.swarm.launcher import NotReady, SwarmRun
 from sim_bridge.swarm.options import SwarmOptions
-from sim_bridge.swarm.sitl_command import sitl_groups, sitl_name
+from sim_bridge.swarm.sitl_command import sitl_groups, sitl_name, stream_phases
 from swarm_agent.config.errors import ConfigError
 from swarm_agent.config.scenario import load_scenario
 from tests.conftest import CONFIG, ROOT, SMALL_SWARM_LEAD_S, sigint_as_from_a_terminal
@@ -76,6 +76,12 @@ def test_sitl_processes_group_aircraft_of_one_speed_in_id_order():
     assert all(len(g) <= 3 and len({speed[v] for v in g}) == 1 and g == sorted(g) for g in groups)
     assert len(groups) == 4  # 3 + 1 of each speed
     assert sorted(sitl_groups(scenario, 1)) == [[vid] for vid in sorted(speed)]
+
+
+def test_the_sitl_processes_stream_phases_are_spread_evenly_over_the_period():
+    groups = sitl_groups(load_scenario(CONFIG / "paper8.toml"), 3)
+    assert stream_phases(groups) == [0.0, 0.25, 0.5, 0.75]
+    assert stream_phases([[1]]) == [0.0]
 
 
 def test_sitl_process_names_say_which_aircraft_they_fly():
