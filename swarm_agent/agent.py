@@ -430,7 +430,7 @@ class Agent:
     def end_tick(self, tick: Tick, out: ControlOutput) -> Setpoint:
         """``on_telemetry`` from the controller's output ``out`` for ``tick.row`` on: the setpoint
         (``send_setpoint``, unless sent already), then the loiter point and our state."""
-        setpoint = tick.setpoint or self.send_setpoint(tick, out)
+        setpoint = tick.setpoint if tick.setpoint is not None else self.send_setpoint(tick, out)
         self._keep_loiter_point(tick.telemetry)
         self._publish(tick.telemetry)
         return setpoint

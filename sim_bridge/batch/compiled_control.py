@@ -74,10 +74,7 @@ def compiled_control_step(position, heading_rad, target, aux_position, desired_p
         return control.control_step(position, heading_rad, target, aux_position, desired_position, desired_velocity,
                                     receiver, neighbour_aux, gains, geometry, law, ground_speed_m_s, heading_law,
                                     intruders)
-    if law not in control.TRACKING_LAWS:
-        raise ValueError(f"law must be one of {control.TRACKING_LAWS}, got {law!r}")
-    if heading_law not in HEADING_LAWS:
-        raise ValueError(f"heading_law must be one of {HEADING_LAWS}, got {heading_law!r}")
+    _check_laws(law, heading_law)
     n = len(position)
     speed = gains.speed_m_s if ground_speed_m_s is None else ground_speed_m_s
     out = np.empty((9, n))
@@ -85,8 +82,7 @@ def compiled_control_step(position, heading_rad, target, aux_position, desired_p
                   _plain(desired_position), _plain(desired_velocity), _plain(receiver, np.intp),
                   _plain(neighbour_aux).reshape(-1, 2), _gain_rows(gains), _radii(geometry), law,
                   heading_law == "standoff", out)
-    heading = HeadingCommand(out[0], out[1], out[2], out[3])
-    return ControlOutput(out[0], out[4:6].T, out[6:8].T, out[8] > 0.0, heading)
+    return _output(out)
 
 
 def compiled_control_rows(rows: Sequence[tuple]) -> list[ControlOutput]:
@@ -110,10 +106,7 @@ def compiled_control_rows(rows: Sequence[tuple]) -> list[ControlOutput]:
 
 
 def _stacked(rows: list[tuple], geometry: SwarmGeometry, law: str, heading_law: str) -> list[ControlOutput]:
-    if law not in control.TRACKING_LAWS:
-        raise ValueError(f"law must be one of {control.TRACKING_LAWS}, got {law!r}")
-    if heading_law not in HEADING_LAWS:
-        raise ValueError(f"heading_law must be one of {HEADING_LAWS}, got {heading_law!r}")
+    _check_laws(law, heading_law)
     sizes = [len(row[0]) for row in rows]
     first = np.cumsum([0, *sizes])
     n = int(first[-1])
@@ -127,12 +120,21 @@ def _stacked(rows: list[tuple], geometry: SwarmGeometry, law: str, heading_law: 
     _control_rows(*(_plain(x) for x in stacked[:2]), _plain(speed), *(_plain(x) for x in stacked[2:]),
                   _plain(receiver, np.intp), _plain(neighbour_aux), gains, _radii(geometry), law,
                   heading_law == "standoff", out)
-    results = []
-    for a, b in zip(first[:-1], first[1:]):
-        part = out[:, a:b]
-        heading = HeadingCommand(part[0], part[1], part[2], part[3])
-        results.append(ControlOutput(part[0], part[4:6].T, part[6:8].T, part[8] > 0.0, heading))
-    return results
+    return [_output(out[:, a:b]) for a, b in zip(first[:-1], first[1:])]
+
+
+def _check_laws(law: str, heading_law: str) -> None:
+    """The laws refused as ``control_step`` refuses them."""
+    if law not in control.TRACKING_LAWS:
+        raise ValueError(f"law must be one of {control.TRACKING_LAWS}, got {law!r}")
+    if heading_law not in HEADING_LAWS:
+        raise ValueError(f"heading_law must be one of {HEADING_LAWS}, got {heading_law!r}")
+
+
+def _output(out: np.ndarray) -> ControlOutput:
+    """``control_rows``' (9, n) output (omega, its unsaturated value, phi^alpha, its error, u^o,
+    u^alpha, avoiding) as ``control_step`` returns it."""
+    return ControlOutput(out[0], out[4:6].T, out[6:8].T, out[8] > 0.0, HeadingCommand(out[0], out[1], out[2], out[3]))
 
 
 def load(gains: ControlGains, geometry: SwarmGeometry) -> None:
