@@ -134,12 +134,11 @@ def main(argv: list[str] | None = None) -> int:
                       lambda vid: radio_for(scenario, vid, args), log)
 
 
-def fly(agents: list[FlyingAgent], stop: threading.Event, steps: compiled_control.LoadingController | None = None) -> None:
+def fly(agents: list[FlyingAgent], stop: threading.Event, steps: compiled_control.LoadingController) -> None:
     """Every agent's loop in this thread: an agent ticks when its link has something to read, and
     at least every FAILSAFE_PERIOD_S; a lost link is retried as the daemon retries it. ``steps``,
     the agents' controller, loads its compiled laws once they fly."""
-    if steps is not None:
-        steps.start()
+    steps.start()
     slots = [Slot(agent, Reconnection(agent.agent)) for agent in agents]
     intake = agents[0].peers.intake if agents else None  # the process's peer states, received once
     selector = selectors.DefaultSelector()
@@ -158,11 +157,11 @@ def fly(agents: list[FlyingAgent], stop: threading.Event, steps: compiled_contro
             _turn(slots, readable, steps)
     finally:
         selector.close()
-        if steps is not None and steps.batches:
+        if steps.batches:
             log.info("the agents' %d controller rows ran in %d calls", steps.batched_rows, steps.batches)
 
 
-def _turn(slots: list[Slot], readable: set[int], steps: compiled_control.LoadingController | None) -> None:
+def _turn(slots: list[Slot], readable: set[int], steps: compiled_control.LoadingController) -> None:
     """One loop turn of each agent whose link has something to read or whose failsafes are due:
     each reads and begins its tick (``Agent.prepare``), the controller runs once for the rows of
     all that command (``LoadingController.rows``), each sends its setpoint, then each ends its
@@ -175,11 +174,8 @@ def _turn(slots: list[Slot], readable: set[int], steps: compiled_control.Loading
         ticks.append(slot.flying.agent.prepare(timeout_s=0.0))
     commanding = [k for k, tick in enumerate(ticks) if tick is not None and tick.row is not None]
     outputs: list = [None] * len(ticks)
-    if commanding:
-        rows = [ticks[k].row for k in commanding]
-        computed = (steps.rows(rows) if steps is not None
-                    else [turning[k].flying.agent.controller(*ticks[k].row) for k in commanding])
-        for k, out in zip(commanding, computed):  # every setpoint out before any state is shared
+    if commanding:  # every setpoint out before any state is shared
+        for k, out in zip(commanding, steps.rows([ticks[k].row for k in commanding])):
             outputs[k] = out
             turning[k].flying.agent.send_setpoint(ticks[k], out)
     for slot, tick, out in zip(turning, ticks, outputs):
