@@ -10,9 +10,9 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG = ROOT / "config"
-# A run of two to four aircraft has every process up within 1.5 s of launch here, so the tests
-# start its simulated time 2 s after launch, not the default 4 (swarm-sim run --lead; a run
-# ready late says so).
+# A run of two aircraft has every process up 0.9-1.1 s after its epoch is set here (1.0-1.5 s
+# beside three busy loops; 3 runs each), so the tests start its simulated time 2 s after
+# launch, not the default 4 (swarm-sim run --lead; a run ready late says so).
 SMALL_SWARM_LEAD_S = 2.0
 
 

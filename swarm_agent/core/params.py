@@ -12,7 +12,6 @@ from dataclasses import dataclass, fields
 from typing import Sequence
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from swarm_agent.config.errors import Violation
 
@@ -232,6 +231,8 @@ def heading_rate_formula(heading_law: str, wind: str = "") -> str:
 
 def check_initial_aux(ids: Sequence[int], aux_position: np.ndarray, geometry: SwarmGeometry) -> list[Violation]:
     """Theorem 5.1's premise: initial auxiliaries pairwise farther apart than r^alpha."""
+    from scipy.spatial import cKDTree  # a third of a second: not in every agent's and SITL's start
+
     pts = np.asarray(aux_position, dtype=float)
     pairs = cKDTree(pts).query_pairs(geometry.r_alpha_m, output_type="ndarray")
     out: list[Violation] = []
