@@ -13,6 +13,11 @@ largest N below 1 % is the largest swarm this machine runs in real time. Both pr
 run's processes used (100 % = one core), per aircraft by part (its SITL's share, its agent's
 share, the launcher's: observer and recording), and the share the hypervisor stole from this
 VM meanwhile. ``--agents-per-process K`` flies the shared layout.
+
+This VM's speed moves by a third within an hour with no code changed (docs/performance.md), so
+both also print, before the first run and after the last, the machine's reference: the CPU time
+of one signed MAVLink GLOBAL_POSITION_INT packed and parsed by pymavlink, the work that is a
+third of a SITL's and an agent's. Figures of different hours compare only at like references.
 """
 
 from __future__ import annotations
@@ -134,6 +139,26 @@ def grid_scenario(n: int, path: Path) -> Path:
     return path
 
 
+def machine_reference_us(messages: int = 5000) -> float:
+    """CPU microseconds (this thread) per signed GLOBAL_POSITION_INT packed and parsed with
+    pymavlink, the best of three rounds of ``messages``."""
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+    key = bytes(range(32))
+    sender, receiver = mavlink.MAVLink(None, srcSystem=1), mavlink.MAVLink(None, srcSystem=250)
+    sender.signing.secret_key = receiver.signing.secret_key = key
+    sender.signing.sign_outgoing = True
+    best = math.inf
+    for _ in range(3):
+        start = time.thread_time()
+        for k in range(messages):
+            sender.signing.timestamp += 1
+            msg = sender.global_position_int_encode(k, 473977000, 85455000, 584000, 100000, 1200, -300, 0, 9000)
+            receiver.parse_buffer(msg.pack(sender))
+        best = min(best, (time.thread_time() - start) / messages * 1e6)
+    return best
+
+
 def row(r: dict) -> str:
     part = r["cpu_per_aircraft"]
     return (f"{r['n']:>4} {r['speedup']:>7.1f} {r['rtf']:>6.2f} {100 * r['missed_share']:>8.2f}% "
@@ -163,6 +188,8 @@ def main() -> None:
         p.add_argument("--no-mavlink-signing", dest="mavlink_signing", action="store_false",
                        help="agents and SITLs unsigned, as before swarm runs keyed them (its cost)")
     args = parser.parse_args()
+    print(f"machine reference: {machine_reference_us():.1f} us per signed MAVLink message packed and parsed",
+          flush=True)
     print(HEADER, flush=True)
     with tempfile.TemporaryDirectory() as tmp:
         if args.what == "rtf":
@@ -175,6 +202,7 @@ def main() -> None:
                 print(row(fly(config, 1.0, 30.0, Path(tmp) / f"grid{n}", args.set, args.aircraft_per_sitl,
                               args.agents_per_process, args.mavlink_signing)), flush=True)
                 time.sleep(2.0)
+    print(f"machine reference after: {machine_reference_us():.1f} us", flush=True)
 
 
 if __name__ == "__main__":

@@ -49,6 +49,8 @@ class VehicleConfig:
     traffic: tuple[IntruderSpec, ...] = ()  # aircraft outside the swarm, on the ADS-B list (adsb)
 
     def utc_skew_s(self, t_s: float) -> float:
+        if not self.clock_skews:  # every message asks: most aircraft have none
+            return 0.0
         return sum(skew for start, end, skew in self.clock_skews if start <= t_s < end)
 
     @property

@@ -62,7 +62,7 @@ def snapshot(flight: Flight, clock: SimClock) -> Nav:
     step the state is already integrated to the step's end while the clock still reads its start."""
     s, c, p = flight.state, flight.config, flight.mparams
     origin = c.frame_origin
-    lat, lon, _ = enu_to_geodetic(s.east_m, s.north_m, s.alt_m - origin.alt_m, origin)
+    lat, lon = geodetic_position(flight)
     ve, vn = s.ground_velocity_en(p)
     target_en = flight.target_point_en()
     target = None
@@ -84,6 +84,14 @@ def snapshot(flight: Flight, clock: SimClock) -> Nav:
         sysid=flight.sysid, mode=flight.mode, armed=flight.armed,
         gps_fix=flight.gps_fix(), ekf_ready=flight.ekf_ready(), prearm_ok=flight.prearm_ok(), target=target,
         wind_en_m_s=(p.wind_east_m_s, p.wind_north_m_s))
+
+
+def geodetic_position(flight: Flight) -> tuple[float, float]:
+    """(lat_deg, lon_deg) of the aircraft, from its place in the frame of ``frame_origin``: what
+    the ground truth needs of ``snapshot``, without the rest (it goes out as often)."""
+    s, origin = flight.state, flight.config.frame_origin
+    lat, lon, _ = enu_to_geodetic(s.east_m, s.north_m, s.alt_m - origin.alt_m, origin)
+    return lat, lon
 
 
 def _cdeg(angle_rad: float) -> int:

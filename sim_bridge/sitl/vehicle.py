@@ -124,14 +124,16 @@ class Vehicle:
         return telemetry.snapshot(self.flight, self.clock)
 
     def truth(self) -> TruthState:
-        n, s, f = self.nav(), self.state, self.flight
+        s, f = self.state, self.flight
+        lat, lon = telemetry.geodetic_position(f)
+        ve, vn = s.ground_velocity_en(f.mparams)
         return TruthState(
             sysid=self.sysid, mode=f.mode, armed=f.armed, sim_time_s=self.clock.sim_s,
-            lat_deg=n.lat_deg, lon_deg=n.lon_deg, east_m=s.east_m, north_m=s.north_m,
+            lat_deg=float(lat), lon_deg=float(lon), east_m=s.east_m, north_m=s.north_m,
             alt_m=s.alt_m, heading_cw_from_north_rad=s.heading_rad,
             phi_ccw_from_east_rad=float(heading_cw_from_north_to_phi(s.heading_rad)),
-            bank_rad=s.bank_rad, airspeed_m_s=s.airspeed_m_s, groundspeed_m_s=n.groundspeed_m_s,
-            vel_east_m_s=n.vel_east_m_s, vel_north_m_s=n.vel_north_m_s, yaw_rate_rad_s=s.yaw_rate_rad_s)
+            bank_rad=s.bank_rad, airspeed_m_s=s.airspeed_m_s, groundspeed_m_s=math.hypot(ve, vn),
+            vel_east_m_s=ve, vel_north_m_s=vn, yaw_rate_rad_s=s.yaw_rate_rad_s)
 
     # ----------------------------------------------------------------- sending
     def send(self, msg) -> None:

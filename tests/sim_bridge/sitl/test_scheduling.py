@@ -204,3 +204,28 @@ def test_every_time_boot_ms_field_encodes_after_the_wrap():
     for message in (mav.global_position_int_encode(boot_ms, 0, 0, 0, 0, 0, 0, 0, 0),
                     mav.system_time_encode(int(1e15), boot_ms), mav.attitude_encode(boot_ms, 0, 0, 0, 0, 0, 0)):
         assert message.pack(mav)  # a value over 2^32 - 1 would not pack
+
+
+def test_ground_truth_reports_the_position_and_ground_velocity_the_telemetry_reports():
+    import time
+
+    from sim_bridge.sitl.clock import SimClock
+    from sim_bridge.sitl.config import VehicleConfig
+    from sim_bridge.sitl.runner import SitlRunner
+    from swarm_agent.core.frames import GeoOrigin
+
+    clock = SimClock(speedup=1.0, epoch_unix_s=time.time() - 5.0)
+    config = VehicleConfig(sysid=1, endpoint="tcpin:127.0.0.1:0", swarm_origin=GeoOrigin(-35.36, 149.16, 580.0),
+                           start_east_m=420.0, start_north_m=-130.0, start_heading_deg=70.0,
+                           wind_speed_m_s=6.0, wind_from_deg=300.0, wind_turbulence_m_s=1.5)
+    runner = SitlRunner([config], clock, truth_rate_hz=0)
+    vehicle = runner.vehicles[0]
+    try:
+        for _ in range(30):
+            runner._step()
+            truth, nav = vehicle.truth(), vehicle.nav()
+            assert (truth.lat_deg, truth.lon_deg) == (nav.lat_deg, nav.lon_deg)
+            assert (truth.vel_east_m_s, truth.vel_north_m_s) == (nav.vel_east_m_s, nav.vel_north_m_s)
+            assert truth.groundspeed_m_s == nav.groundspeed_m_s
+    finally:
+        runner.close()
