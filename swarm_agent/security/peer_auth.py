@@ -26,6 +26,9 @@ Agents sharing a process (simulation: ``swarm-sim run --agents-per-process K``) 
 peer's state through their own subscription and judge it with their own verifier, but may share
 a ``CheckedSignatures``: the outcome of the signature check itself, a pure function of the
 public key and the signed bytes, is then computed once per process rather than once per agent.
+A ``PeerSigner`` given it enters each state it signs as checked: those bytes under its own
+public key verify by Ed25519's correctness, so a state one agent of the process shares costs
+the others no check (their window and replay rules still judge it).
 """
 
 from __future__ import annotations
@@ -74,14 +77,19 @@ def _order(candidate: tuple[PeerState, bytes, bytes]) -> tuple[float, int]:
 class PeerSigner:
     """Signs our own states."""
 
-    def __init__(self, key: VehicleKey, swarm_id: str):
+    def __init__(self, key: VehicleKey, swarm_id: str, checked: CheckedSignatures | None = None):
         self.vehicle_id = key.vehicle_id
         self._signing_key = nacl.signing.SigningKey(key.seed)
+        self._public_key = bytes(self._signing_key.verify_key)
         self._context = peer_state_signing_context(swarm_id)
+        self._checked = checked  # the process's checks: what we sign is checked for its other agents
 
     def sign(self, body: bytes) -> bytes:
         """The signed form of an encoded state: ``body`` then its 64-byte signature."""
-        return body + self._signing_key.sign(self._context + body).signature
+        signed = body + self._signing_key.sign(self._context + body).signature
+        if self._checked is not None:
+            self._checked.remember(self._public_key, self._context + signed, True)
+        return signed
 
 
 class PeerVerifier:
@@ -223,7 +231,7 @@ def peer_auth_for(security: SecuritySettings, swarm_id: str, vehicle_id: int, ke
                else "is revoked there")
         raise ConfigError([Violation("roster_key", f"roster {roster_path}: vehicle {vehicle_id} {why}; every "
                                                    f"peer would refuse its states")], "[security]")
-    return (PeerSigner(key, swarm_id),
+    return (PeerSigner(key, swarm_id, checked),
             PeerVerifier(roster, swarm_id, security.window_s, security.max_verifications_per_peer, checked))
 
 

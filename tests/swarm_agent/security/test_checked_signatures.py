@@ -6,8 +6,8 @@ import pytest
 
 from swarm_agent.messages import encode_peer_state
 from swarm_agent.security.keys import Roster
-from swarm_agent.security.peer_auth import CheckedSignatures, PeerVerifier
-from tests.swarm_agent.security.test_peer_auth import NOW, ROSTER, SIGNERS, SWARM, Drops, _signed, _state
+from swarm_agent.security.peer_auth import CheckedSignatures, PeerSigner, PeerVerifier
+from tests.swarm_agent.security.test_peer_auth import KEYS, NOW, ROSTER, SIGNERS, SWARM, Drops, _signed, _state
 
 
 def _pair(checked: CheckedSignatures, roster: Roster = ROSTER) -> tuple[PeerVerifier, PeerVerifier]:
@@ -80,3 +80,29 @@ def test_a_state_checked_in_one_swarm_is_checked_again_in_another():
     drops = Drops()
     assert other.admit([signed], NOW, drops) == [] and drops == {"bad_signature": 1}
     assert other.stats()["signature_checks"] == 1
+
+
+def test_a_state_signed_in_the_process_is_admitted_by_its_other_agents_without_a_check():
+    checked = CheckedSignatures()
+    signed = _signed(_state(), PeerSigner(KEYS[2], SWARM, checked))
+    verifier = PeerVerifier(ROSTER, SWARM, 2.0, 4, checked)
+    assert verifier.admit([signed], NOW, Drops()) == [signed[0]]
+    assert verifier.stats()["signature_checks"] == 0 and verifier.stats()["signature_checks_shared"] == 1
+
+
+def test_a_tampered_copy_of_a_state_signed_in_the_process_is_checked_and_refused():
+    checked = CheckedSignatures()
+    state, payload = _signed(_state(), PeerSigner(KEYS[2], SWARM, checked))
+    tampered = bytearray(payload)
+    tampered[20] ^= 1
+    verifier, drops = PeerVerifier(ROSTER, SWARM, 2.0, 4, checked), Drops()
+    assert verifier.admit([(state, bytes(tampered))], NOW, drops) == [] and drops == {"bad_signature": 1}
+    assert verifier.stats()["signature_checks"] == 1
+
+
+def test_a_state_signed_in_the_process_under_a_key_the_roster_does_not_list_is_refused():
+    checked = CheckedSignatures()
+    rotated = Roster({**ROSTER.public_keys, 2: KEYS[3].public_key})  # vehicle 2's key replaced
+    signed = _signed(_state(), PeerSigner(KEYS[2], SWARM, checked))
+    verifier, drops = PeerVerifier(rotated, SWARM, 2.0, 4, checked), Drops()
+    assert verifier.admit([signed], NOW, drops) == [] and drops == {"bad_signature": 1}
