@@ -197,7 +197,10 @@ class SwarmRun:
             generate_tls(self._keys_dir, [*(vehicle_name(i) for i in ids), *READERS, TRUTH_WRITER],
                          sorted({host, "127.0.0.1", "localhost"}))
         verifier = None
-        if self.security.authenticated:
+        # Through a router others may attach, and only states signed by their vehicle are
+        # recorded. The local mesh's sockets are in a private directory beside the keys: a
+        # process that can reach them can read the keys too, and checking adds nothing there.
+        if self.security.authenticated and router is not None:
             verifier = PeerVerifier(roster, self.swarm_id, self.security.window_s, self.security.max_verifications_per_peer)
         if router is not None:
             self._start_router(router, tls)

@@ -97,8 +97,9 @@ class SwarmObserver:
     record); ``truth_of``, ``states_of`` (one aircraft) and ``truth``, ``states`` (all) decode
     the logs when asked. With ``history`` off only
     the latest are kept. What does not decode is counted in ``dropped`` by
-    reason. With a ``verifier`` (``[security] peer_auth`` on) only states signed by their own
-    vehicle's key in the roster, each newer than the last, are recorded (``PeerVerifier.admit``
+    reason. With a ``verifier`` (the launcher gives it one when a run with ``[security] peer_auth``
+    has a router, which others may join) only states signed by their own vehicle's key in the
+    roster, each newer than the last, are recorded (``PeerVerifier.admit``
     one state at a time, its time window skipped); the others are counted in ``dropped`` too.
 
     The launcher reads it for readiness (``latest_truth``, ``latest_state``, ``alive``), for the
@@ -199,8 +200,8 @@ class SwarmObserver:
         self._latest_truth[truth.sysid] = truth
 
     def _decode_state(self, data: bytes) -> PeerState | None:
-        if self._verifier is None:
-            return decode_peer_state(data)
+        if self._verifier is None:  # a signed state's signature is not checked: its state is taken
+            return decode_peer_state(data[:PEER_STATE_SIZE] if len(data) == SIGNED_PEER_STATE_SIZE else data)
         if len(data) != SIGNED_PEER_STATE_SIZE:
             raise PeerStateError("unsigned" if len(data) == PEER_STATE_SIZE else "size", f"{len(data)} bytes")
         state = decode_peer_state(data[:PEER_STATE_SIZE])

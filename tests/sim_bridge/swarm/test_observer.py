@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import mmap
 import socket
@@ -46,9 +47,15 @@ def _wait(pred, what: str, timeout_s: float = 10.0):
 
 @pytest.fixture
 def swarm():
+    with _observed() as pair:
+        yield pair
+
+
+@contextlib.contextmanager
+def _observed(verifier=None):
     """An observer listening on loopback and a raw session (a stand-in swarm) connected to it."""
     endpoint = f"tcp/127.0.0.1:{_free_port()}"
-    observer = SwarmObserver(ZenohSettings(mode="peer", listen=(endpoint,)), SWARM).open()
+    observer = SwarmObserver(ZenohSettings(mode="peer", listen=(endpoint,)), SWARM, verifier).open()
     conf = zenoh.Config()
     conf.insert_json5("mode", json.dumps("peer"))
     conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
@@ -95,6 +102,37 @@ def test_states_are_heard_with_and_without_area_cells(swarm):
     session.put(area_state_key(SWARM, (-1, 3), 5), encode_peer_state(_state(5, 7)))
     assert _wait(lambda: observer.latest_state(5), "a state keyed by its area cell") == _state(5, 7)
     assert observer.states()[2][-1] == _state(2, 1)
+
+
+def test_an_observer_with_a_verifier_records_only_states_signed_by_their_vehicle():
+    from swarm_agent.security.keys import Roster, VehicleKey
+    from swarm_agent.security.peer_auth import PeerSigner, PeerVerifier
+
+    keys = {vid: VehicleKey(vid, bytes([vid]) * 32) for vid in (2, 3)}
+    verifier = PeerVerifier(Roster({vid: k.public_key for vid, k in keys.items()}), SWARM, 2.0, 4)
+    with _observed(verifier) as (observer, session):
+        _put_genuine_forged_and_unsigned(observer, session, PeerSigner(keys[2], SWARM), PeerSigner(keys[3], SWARM))
+        assert {s.seq for s in observer.states()[2]} == {1, 4}  # the first, perhaps put more than once
+        assert observer.dropped["bad_signature"] == 1 and observer.dropped["unsigned"] == 1
+
+
+def test_an_observer_without_a_verifier_records_signed_states_unchecked(swarm):
+    from swarm_agent.security.keys import VehicleKey
+    from swarm_agent.security.peer_auth import PeerSigner
+
+    observer, session = swarm
+    signed = PeerSigner(VehicleKey(2, b"\x02" * 32), SWARM).sign(encode_peer_state(_state(2, 1)))
+    _put_until_heard(session, state_key(SWARM, 2), signed, lambda: observer.latest_state(2))
+    assert observer.states()[2][-1] == _state(2, 1) and not observer.dropped
+
+
+def _put_genuine_forged_and_unsigned(observer, session, genuine, other_key) -> None:
+    key = state_key(SWARM, 2)
+    _put_until_heard(session, key, genuine.sign(encode_peer_state(_state(2, 1))), lambda: observer.latest_state(2))
+    session.put(key, other_key.sign(encode_peer_state(_state(2, 2))))  # forged: another vehicle's key
+    session.put(key, encode_peer_state(_state(2, 3)))  # unsigned
+    session.put(key, genuine.sign(encode_peer_state(_state(2, 4))))
+    _wait(lambda: observer.latest_state(2).seq == 4, "the last genuine state")
 
 
 def test_undecodable_truth_and_states_are_counted_and_dropped(swarm):

@@ -50,8 +50,9 @@ def _free_port() -> int:
 
 
 class Flight:
-    def __init__(self, truth, agents, rogue: Rogue | None = None):
+    def __init__(self, truth, agents, rogue: Rogue | None = None, recorder_dropped=None):
         self.truth, self.agents = truth, agents
+        self.recorder_dropped = recorder_dropped or {}  # what the launcher's observer refused to record
         self.rogue_sent = rogue and rogue.sent
         self.rogue_sent_to = rogue and rogue.sent_to
 
@@ -90,8 +91,9 @@ def fly(tmp_path, name: str, proto: str = "tcp", attack=None, rate_hz: float = 0
                 rogue.close()
         truth = {vid: np.array([(t.sim_time_s, t.east_m, t.north_m) for t in samples])
                  for vid, samples in run.observer.truth().items()}
+        recorder_dropped = dict(run.observer.dropped)
     agents = {vid: json.loads((tmp_path / name / "logs" / f"agent-{vid}.json").read_text()) for vid in (1, 2)}
-    return Flight(truth, agents, rogue)
+    return Flight(truth, agents, rogue, recorder_dropped)
 
 
 @pytest.fixture(scope="module")
@@ -148,6 +150,7 @@ def test_forged_tampered_replayed_and_out_of_window_states_are_dropped_and_the_f
         refused = sum(n for reason, n in dropped.items() if reason != "own_id")
         assert refused >= 0.9 * attacked.rogue_sent_to[other]
     _assert_nothing_forged_reached_a_controller(attacked)
+    assert attacked.recorder_dropped["bad_signature"] > 0  # through a router the record is checked too
     assert attacked.largest_difference_m(unattacked) < SAME_FLIGHT_M
     assert attacked.min_separation_m() > SAFE_DISTANCE_M
 

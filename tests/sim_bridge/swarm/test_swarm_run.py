@@ -151,7 +151,7 @@ def test_a_swarm_run_signs_and_checks_every_state_with_keys_made_for_it_and_remo
         run.fly()
         recorded = run.observer.states()
     assert not keys.exists()
-    assert all(len(recorded[vid]) > 10 for vid in (1, 2))  # the observer verified what it recorded
+    assert all(len(recorded[vid]) > 10 for vid in (1, 2))
     for vid in (1, 2):
         peers = json.loads((tmp_path / "run" / "logs" / f"agent-{vid}.json").read_text())["peers"]
         assert peers["authenticated"] and peers["delivered"] > 10
