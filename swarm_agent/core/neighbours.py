@@ -73,6 +73,7 @@ from swarm_agent.messages import PeerState, PeerStatus
 
 # Status flags with which the sender tells that its aircraft does not follow its auxiliary.
 GHOST_STATUS = PeerStatus.TELEMETRY_STALE | PeerStatus.AUTOPILOT_LINK_LOST | PeerStatus.CLOCK_FAULT
+_GHOST_BITS = int(GHOST_STATUS)  # as an int: IntFlag's & builds a flag, a microsecond a state
 
 
 def ghost_margin_m(geometry: SwarmGeometry, max_r_b_m: float) -> float:
@@ -177,7 +178,7 @@ class NeighbourTable:
         if state.vehicle_id == self.own_id:
             self._counts["own_id"] += 1
             return False
-        flagged = bool(state.status & GHOST_STATUS)
+        flagged = bool(int(state.status) & _GHOST_BITS)
         peer = self._peers.get(state.vehicle_id)
         if peer is None:
             peer = self._peers[state.vehicle_id] = _Peer(state, received_time_s)

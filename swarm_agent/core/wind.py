@@ -90,10 +90,16 @@ class WindWatch:
         self.tolerated = tolerated_wind_m_s(p, bank_limit_rad, turn_efficiency, heading_law)
         self.hysteresis_m_s = hysteresis_m_s
         self.broken: frozenset[str] = frozenset()
+        self._least_tolerated_m_s = min(self.tolerated.values(), default=math.inf)
 
     def observe(self, wind_m_s: float) -> list[Violation]:
         if not math.isfinite(wind_m_s):
             return []
+        if not self.broken and wind_m_s <= self._least_tolerated_m_s:  # every tick's case: nothing breaks
+            return []
+        return self._judge(wind_m_s)
+
+    def _judge(self, wind_m_s: float) -> list[Violation]:
         kept = {r for r, w in self.tolerated.items() if wind_m_s < w - self.hysteresis_m_s}
         now = {r for r, w in self.tolerated.items() if wind_m_s > w} | (self.broken - kept)
         new, self.broken = now - self.broken, frozenset(now)

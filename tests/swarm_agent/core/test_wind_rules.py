@@ -78,3 +78,11 @@ def test_the_wind_watch_warns_of_a_rule_once_until_the_wind_drops_clearly_below_
     assert not budget_warned(edge - 0.3) and not budget_warned(edge + 0.1)
     assert not budget_warned(edge - 0.6)
     assert budget_warned(edge + 0.1)
+
+
+@given(st.lists(st.floats(0.0, 15.0), max_size=40))
+def test_the_wind_watch_warns_as_its_full_judgement_does_for_any_sequence_of_winds(winds):
+    quick, judged = (WindWatch("a", _vehicle(3.0), BANK, ETA, hysteresis_m_s=0.5) for _ in range(2))
+    for wind in winds:
+        assert quick.observe(wind) == judged._judge(wind)
+        assert quick.broken == judged.broken
