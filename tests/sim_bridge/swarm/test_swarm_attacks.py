@@ -72,9 +72,10 @@ class Flight:
 def fly(tmp_path, name: str, proto: str = "tcp", attack=None, rate_hz: float = 0.0, rogue_as: str | None = None):
     config = headon_variant(tmp_path, start_m=750.0, duration_s=DURATION_S)
     endpoint = f"{proto}/127.0.0.1:{_free_port()}"
+    # the default lead, not the tests' small one: flights compared to each other must every one
+    # be up before its epoch, or an agent that starts late flies another flight
     run = SwarmRun(config, load_scenario(config), SwarmOptions(out_dir=tmp_path / name, speedup=SPEEDUP,
-                                                               progress=False, zenoh_router=endpoint,
-                                                               lead_s=SMALL_SWARM_LEAD_S))
+                                                               progress=False, zenoh_router=endpoint))
     rogue = None
     with run:
         run.start()

@@ -141,8 +141,8 @@ def test_the_local_mesh_runs_on_unix_sockets_that_are_removed_after_the_run(tmp_
 @pytest.mark.slow
 def test_a_swarm_run_signs_and_checks_every_state_with_keys_made_for_it_and_removed_after(tmp_path):
     config = headon_variant(tmp_path, start_m=1500.0, duration_s=3.0)
-    run = SwarmRun(config, load_scenario(config), SwarmOptions(out_dir=tmp_path / "run", speedup=5.0, progress=False,
-                                                               lead_s=SMALL_SWARM_LEAD_S))
+    # the default lead: 0.6 s of wall time is all of this run, gone if its agents start late
+    run = SwarmRun(config, load_scenario(config), SwarmOptions(out_dir=tmp_path / "run", speedup=5.0, progress=False))
     with run:
         run.start()
         keys = run._keys_dir
