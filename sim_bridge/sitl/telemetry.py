@@ -87,8 +87,8 @@ def snapshot(flight: Flight, clock: SimClock) -> Nav:
 
 
 def geodetic_position(flight: Flight) -> tuple[float, float]:
-    """(lat_deg, lon_deg) of the aircraft, from its place in the frame of ``frame_origin``: what
-    the ground truth needs of ``snapshot``, without the rest (it goes out as often)."""
+    """(lat_deg, lon_deg) of the aircraft, from its place in the frame of ``frame_origin``: all
+    that the ground truth needs of ``snapshot``, which it would otherwise build as often again."""
     s, origin = flight.state, flight.config.frame_origin
     lat, lon, _ = enu_to_geodetic(s.east_m, s.north_m, s.alt_m - origin.alt_m, origin)
     return lat, lon

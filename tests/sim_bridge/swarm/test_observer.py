@@ -110,8 +110,14 @@ def test_an_observer_with_a_verifier_records_only_states_signed_by_their_vehicle
 
     keys = {vid: VehicleKey(vid, bytes([vid]) * 32) for vid in (2, 3)}
     verifier = PeerVerifier(Roster({vid: k.public_key for vid, k in keys.items()}), SWARM, 2.0, 4)
+    genuine, other_key = PeerSigner(keys[2], SWARM), PeerSigner(keys[3], SWARM)
+    key = state_key(SWARM, 2)
     with _observed(verifier) as (observer, session):
-        _put_genuine_forged_and_unsigned(observer, session, PeerSigner(keys[2], SWARM), PeerSigner(keys[3], SWARM))
+        _put_until_heard(session, key, genuine.sign(encode_peer_state(_state(2, 1))), lambda: observer.latest_state(2))
+        session.put(key, other_key.sign(encode_peer_state(_state(2, 2))))  # forged: another vehicle's key
+        session.put(key, encode_peer_state(_state(2, 3)))  # unsigned
+        session.put(key, genuine.sign(encode_peer_state(_state(2, 4))))
+        _wait(lambda: observer.latest_state(2).seq == 4, "the last genuine state")
         assert {s.seq for s in observer.states()[2]} == {1, 4}  # the first, perhaps put more than once
         assert observer.dropped["bad_signature"] == 1 and observer.dropped["unsigned"] == 1
 
@@ -124,15 +130,6 @@ def test_an_observer_without_a_verifier_records_signed_states_unchecked(swarm):
     signed = PeerSigner(VehicleKey(2, b"\x02" * 32), SWARM).sign(encode_peer_state(_state(2, 1)))
     _put_until_heard(session, state_key(SWARM, 2), signed, lambda: observer.latest_state(2))
     assert observer.states()[2][-1] == _state(2, 1) and not observer.dropped
-
-
-def _put_genuine_forged_and_unsigned(observer, session, genuine, other_key) -> None:
-    key = state_key(SWARM, 2)
-    _put_until_heard(session, key, genuine.sign(encode_peer_state(_state(2, 1))), lambda: observer.latest_state(2))
-    session.put(key, other_key.sign(encode_peer_state(_state(2, 2))))  # forged: another vehicle's key
-    session.put(key, encode_peer_state(_state(2, 3)))  # unsigned
-    session.put(key, genuine.sign(encode_peer_state(_state(2, 4))))
-    _wait(lambda: observer.latest_state(2).seq == 4, "the last genuine state")
 
 
 def test_undecodable_truth_and_states_are_counted_and_dropped(swarm):
