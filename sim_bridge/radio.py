@@ -181,6 +181,9 @@ class LinkModel:
         return np.asarray(distance_m) <= limit
 
 
+_AGES_PER_BLOCK = 4  # DelayedNeighbourView.heard: ages judged together; a lossy radio's links mostly need 1-3
+
+
 class DelayedNeighbourView:
     """What each receiver last heard from each sender, for the batch simulator's arrays.
 
@@ -235,20 +238,25 @@ class DelayedNeighbourView:
         r_id, s_id = self.ids[receiver], self.ids[sender]
         seed = None if self.seeds is None else self.seeds[receiver]
         first = int(self.link.params.latency_s // self.dt_s)
-        for age in range(first, min(self.depth, step + 1)):
+        ages = np.arange(first, min(self.depth, step + 1))
+        ages = ages[(step - ages) % self.publish_every == 0]
+        delayed = bool(self.link.params.jitter_s or self.link.params.latency_s)
+        # each link's youngest usable age; ages are judged a block at a time (every draw is its
+        # own, so the answer is the one an age at a time gives), most links within the first
+        for start in range(0, ages.size, _AGES_PER_BLOCK):
             if pending.size == 0:
                 break
-            seq = step - age
-            if seq % self.publish_every:
-                continue
-            link_seed = None if seed is None else seed[pending]
-            ok = self.link.delivered(r_id[pending], s_id[pending], seq, link_seed)
-            ok &= seq <= self._last_seq[sender[pending]]
-            if self.link.params.jitter_s or self.link.params.latency_s:
-                lat = self.link.latency_s(r_id[pending], s_id[pending], seq, link_seed)
-                ok &= seq * self.dt_s + lat <= step * self.dt_s + 1e-12
-            chosen_age[pending[ok]] = age
-            pending = pending[~ok]
+            block = ages[start:start + _AGES_PER_BLOCK]
+            seq = step - block[None, :]
+            r, s = r_id[pending, None], s_id[pending, None]
+            link_seed = None if seed is None else seed[pending, None]
+            ok = self.link.delivered(r, s, seq, link_seed)
+            ok &= seq <= self._last_seq[sender[pending], None]
+            if delayed:
+                ok &= seq * self.dt_s + self.link.latency_s(r, s, seq, link_seed) <= step * self.dt_s + 1e-12
+            hit = ok.any(axis=1)
+            chosen_age[pending[hit]] = block[ok[hit].argmax(axis=1)]
+            pending = pending[~hit]
         if self.ghost_after_s is not None and step >= self.depth:
             chosen_age[pending] = self.depth  # beyond the view's depth: still a ghost, never dropped
         mask = chosen_age >= 0

@@ -78,6 +78,27 @@ def test_delayed_view_skips_lost_messages_to_the_last_delivered():
     assert ages.tolist() == [expected_age] and aux[0, 0] == 49 - expected_age
 
 
+@given(st.sampled_from([0.0, 0.3, 0.8]), st.sampled_from([0.0, 0.03, 0.05]), st.sampled_from([0.0, 0.05]),
+       st.integers(1, 3), st.integers(0, 2**32 - 1))
+def test_each_link_hears_the_newest_state_delivered_and_arrived_as_one_message_at_a_time_finds(
+        loss, latency_s, jitter_s, publish_every, seed):
+    dt, ids = 0.05, np.array([3, 7, 11])
+    link = LinkModel(RadioParams(loss_probability=loss, latency_s=latency_s, jitter_s=jitter_s, seed=seed))
+    view = DelayedNeighbourView(link, n=3, dt_s=dt, ids=ids, publish_every=publish_every)
+    receiver, sender = np.array([0, 0, 1, 1, 2, 2]), np.array([1, 2, 0, 2, 0, 1])
+    for step in range(60):
+        view.publish(step, np.full((3, 2), float(step)))
+        mask, _, ages, _ = view.heard(step, receiver, sender)
+        expected = []
+        for r, s in zip(ids[receiver].tolist(), ids[sender].tolist()):  # the live radio's per-message fate
+            expected.append(next((age for age in range(min(view.depth, step + 1)) if (step - age) % publish_every == 0
+                                  and link.delivered_one(r, s, step - age)
+                                  and (step - age) * dt + link.latency_one_s(r, s, step - age) <= step * dt + 1e-12),
+                                 None))
+        assert mask.tolist() == [age is not None for age in expected]
+        assert ages.tolist() == [age for age in expected if age is not None]
+
+
 def _ghost_view(dt=0.05, ghost_after_s=0.5, max_age_s=1.0):
     return DelayedNeighbourView(LinkModel(RadioParams(max_age_s=max_age_s)), n=2, dt_s=dt, ids=np.array([1, 2]),
                                 ghost_after_s=ghost_after_s)
