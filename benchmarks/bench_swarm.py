@@ -9,10 +9,13 @@
 speed-up and reports the factor reached, the agents' deadline misses and telemetry-to-setpoint
 latency, and each process's memory. ``realtime`` flies N small fixed-wings (12 m/s, 45 deg bank,
 on a 1.5 km grid) at speed-up 1 for 30 s and reports the share of missed control deadlines: the
-largest N below 1 % is the largest swarm this machine runs in real time. Both print the CPU the
-run's processes used (100 % = one core), per aircraft by part (its SITL's share, its agent's
-share, the launcher's: observer and recording), and the share the hypervisor stole from this
-VM meanwhile. ``--agents-per-process K`` flies the shared layout.
+largest N below 1 % is the largest swarm this machine runs in real time. Of the missed,
+``bunched`` are positions skipped because the SITL sent them closer than a period apart (it fell
+behind, and the agent read them within a period of finding its link empty), not because the
+agent was late. Both print the CPU the run's processes used (100 % = one core), per aircraft by
+part (its SITL's share, its agent's share, the launcher's: observer and recording), and the
+share the hypervisor stole from this VM meanwhile. ``--agents-per-process K`` flies the shared
+layout.
 
 This VM's speed moves by a third within an hour with no code changed (docs/performance.md), so
 both also print, before the first run and after the last, the machine's reference: the CPU time
@@ -104,6 +107,7 @@ def fly(config: Path, speedup: float, duration_s: float, out: Path, overrides=()
     ticks = sum(t["ticks"] for t in timing)
     misses = sum(t["deadline_misses"] for t in timing)
     skipped = sum(s["counters"].get("samples_skipped", 0) for s in stats)
+    bunched = sum(s["counters"].get("samples_arrived_together", 0) for s in stats)
     expected = duration_s * len(scenario.vehicles) * run.agent_settings.control_rate_hz
     return {
         "n": len(scenario.vehicles),
@@ -114,6 +118,7 @@ def fly(config: Path, speedup: float, duration_s: float, out: Path, overrides=()
         "steal_percent": 100.0 * (steal1[0] - steal0[0]) / max(steal1[1] - steal0[1], 1),
         "ticks": ticks,
         "missed_share": (misses + skipped) / max(expected, 1),
+        "bunched_share": bunched / max(expected, 1),  # of the missed: positions the SITL sent bunched
         "latency_ms_p50": statistics.median(t["latency_ms_p50"] for t in timing),
         "latency_ms_p99": max(t["latency_ms_p99"] for t in timing),
         "sitl_rss_mb": statistics.median(v for k, v in memory.items() if k.startswith("sitl")),
@@ -162,13 +167,14 @@ def machine_reference_us(messages: int = 5000) -> float:
 def row(r: dict) -> str:
     part = r["cpu_per_aircraft"]
     return (f"{r['n']:>4} {r['speedup']:>7.1f} {r['rtf']:>6.2f} {100 * r['missed_share']:>8.2f}% "
+            f"{100 * r['bunched_share']:>7.2f}% "
             f"{r['latency_ms_p50']:>9.2f} {r['latency_ms_p99']:>9.2f} {r['sitl_rss_mb']:>8.0f} "
             f"{r['agent_rss_mb']:>9.0f} "
             f"{r['cpu_percent']:>6.0f}% {part['sitl']:>5.2f}% {part['agent']:>6.2f}% {part['launcher']:>5.2f}% "
             f"{r['steal_percent']:>6.1f}%")
 
 
-HEADER = (f"{'N':>4} {'speedup':>7} {'RTF':>6} {'missed':>9} {'lat p50ms':>9} {'lat p99ms':>9} {'SITL MB':>8} "
+HEADER = (f"{'N':>4} {'speedup':>7} {'RTF':>6} {'missed':>9} {'bunched':>8} {'lat p50ms':>9} {'lat p99ms':>9} {'SITL MB':>8} "
           f"{'agent MB':>9} {'CPU':>7} {'/SITL':>6} {'/agent':>7} {'/obs':>6} {'stolen':>7}")
 
 

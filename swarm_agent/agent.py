@@ -296,6 +296,7 @@ class Agent:
         self.mission_start_s = settings.mission_start_s
         self.telemetry: Telemetry | None = None
         self.telemetry_wall_s: float | None = None
+        self._drained_wall_s = -math.inf  # when the last poll left the link empty
         self.target = self.aux = None  # z^o, z^alpha: (1, 2) once engaged
         self.last_output = None
         self._turn_rate_error_sq_sum, self._turn_rate_error_n = 0.0, 0  # measured - commanded, per tick
@@ -766,18 +767,28 @@ class Agent:
 
     def prepare(self, timeout_s: float) -> Tick | None:
         """``run_once`` up to the controller: the tick begun on the newest sample (None: none came)."""
+        drained_wall_s = self._drained_wall_s
         samples = self.autopilot.poll(timeout_s=timeout_s)
         received = self.wall()
+        self._drained_wall_s = received
         self.ingest_peers()
         self.ingest_traffic()
         for command in self.autopilot.operator_commands():
             self.on_operator_command(command)
         if not samples:
             return None
-        self.counters["samples_skipped"] += len(samples) - 1  # only the newest is flown
+        self._count_skipped(len(samples) - 1, received - drained_wall_s)  # only the newest is flown
         tick = self.begin_tick(samples[-1], received)
         tick.samples = len(samples)
         return tick
+
+    def _count_skipped(self, skipped: int, since_drained_s: float) -> None:
+        """Positions not flown because a newer one was waiting. Those that all came within a
+        control period of a read that left the link empty were sent bunched (a late autopilot,
+        or a link that held them back) and are counted apart: the agent was not behind."""
+        self.counters["samples_skipped"] += skipped
+        if skipped and since_drained_s < self.timer.period_s / max(self.timer.speedup, 1e-3):
+            self.counters["samples_arrived_together"] += skipped
 
     def conclude(self, tick: Tick | None, out: ControlOutput | None) -> None:
         """``run_once`` from the controller's output ``out`` for ``tick.row`` (None without one) on."""

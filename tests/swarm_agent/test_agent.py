@@ -744,6 +744,25 @@ def test_out_of_guided_during_a_clock_fault_is_an_operator_handoff():
 # --- stale telemetry ----------------------------------------------------------------------------
 
 
+def _two_samples_read_after(flight: "Flight", wall_s: float) -> None:
+    """A read that finds two positions, ``wall_s`` after the read before it left the link empty."""
+    flight.clock.now_s += wall_s
+    flight.autopilot.samples = [flight.sample(), flight.sample()]
+    flight.agent.run_once(timeout_s=0.0)
+
+
+def test_positions_that_waited_while_the_agent_was_away_a_period_are_skipped_by_the_agent():
+    flight = Flight().engaged()
+    _two_samples_read_after(flight, 2 * DT_S)
+    assert flight.agent.counters["samples_skipped"] == 1 and flight.agent.counters["samples_arrived_together"] == 0
+
+
+def test_positions_that_came_together_within_a_period_of_an_empty_read_are_counted_as_sent_bunched():
+    flight = Flight().engaged()
+    _two_samples_read_after(flight, 0.5 * DT_S)
+    assert flight.agent.counters["samples_skipped"] == 1 and flight.agent.counters["samples_arrived_together"] == 1
+
+
 def test_no_position_for_the_telemetry_timeout_is_telemetry_stale():
     f = Flight().engaged()
     timeout = f.agent.settings.telemetry_timeout_s
