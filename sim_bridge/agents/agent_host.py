@@ -128,6 +128,7 @@ def main(argv: list[str] | None = None) -> int:
     plans = tuple(AgentPlan(vid, url, vid, *auth[vid], stats_dir / f"agent-{vid}.json" if stats_dir else None,
                             keys[vid]) for vid, url in args.agent)
     steps = compiled_control.LoadingController(scenario.gains(), scenario.geometry)
+    steps.start()  # while the agents connect and start: loading takes the GIL for a second or so
     process = AgentProcess(scenario, settings, plans, zenoh_settings, f"vehicles {ids}", shared_session=True,
                            controller=steps)
     return fly_agents(process, stop, lambda agents, stop: fly(agents, stop, steps),
@@ -137,8 +138,7 @@ def main(argv: list[str] | None = None) -> int:
 def fly(agents: list[FlyingAgent], stop: threading.Event, steps: compiled_control.LoadingController) -> None:
     """Every agent's loop in this thread: an agent ticks when its link has something to read, and
     at least every FAILSAFE_PERIOD_S; a lost link is retried as the daemon retries it. ``steps``,
-    the agents' controller, loads its compiled laws once they fly."""
-    steps.start()
+    the agents' controller, has been loading its compiled laws since the process started."""
     slots = [Slot(agent, Reconnection(agent.agent)) for agent in agents]
     intake = agents[0].peers.intake if agents else None  # the process's peer states, received once
     selector = selectors.DefaultSelector()

@@ -12,12 +12,15 @@ through ``LoadingController``.
 Importing numba and loading the compiled laws from its cache takes about a second (and
 compiling them into an empty cache a few more): ``load`` does it. A swarm run's launcher loads
 them once before it starts any process, so that the cache is filled; each ``agent_host`` then
-loads them in a thread of its own once its agents fly (``LoadingController``), on
-``control_step`` until then, so that its agents start as fast as the daemon's.
+loads them in a thread of its own from its start, while its agents connect
+(``LoadingController``), on ``control_step`` until then, so that its agents start as fast as
+the daemon's. Loading holds the GIL for much of that second: begun as the agents flew, it
+stalled their first second of flight.
 """
 
 from __future__ import annotations
 
+import gc
 import logging
 import threading
 from functools import lru_cache
@@ -171,6 +174,9 @@ class LoadingController:
         except Exception:  # the agents fly on control_step, as the daemon does
             log.exception("the compiled controller could not be loaded: the agents fly on control_step")
             return
+        # numba's and LLVM's ~90,000 objects live as long as the process: out of the collector's
+        # full passes (daemon.freeze_heap), each of which would otherwise stall the agents ~35 ms
+        gc.freeze()
         self._step = compiled_control_step
         self.loaded.set()
         log.info("the agents fly on the compiled controller from their next tick")
