@@ -3,6 +3,8 @@ what ``control_step`` computes, for any rows and links."""
 
 from __future__ import annotations
 
+import gc
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -127,6 +129,14 @@ def test_hosted_agents_fly_the_compiled_laws_once_they_are_loaded():
             SCENARIO.gains().take([0]), SCENARIO.geometry, "eq23", np.ones(1), "eq15")
     np.testing.assert_allclose(steps(*args).turn_rate_rad_s, control_step(*args).turn_rate_rad_s, atol=TOLERANCE)
     assert steps.step is compiled_control_step
+
+
+def test_what_loading_the_compiled_laws_made_is_kept_out_of_the_collectors_full_passes():
+    steps = LoadingController(SCENARIO.gains(), SCENARIO.geometry)
+    steps.start()
+    assert steps.loaded.wait(120.0)
+    tracked = [o for o in gc.get_objects() if type(o).__module__.startswith(("numba", "llvmlite"))]
+    assert not tracked, tracked[:5]
 
 
 def test_an_agents_calls_take_the_laws_as_loaded_without_compiling_them_again():
