@@ -174,8 +174,8 @@ def row(r: dict) -> str:
             f"{r['steal_percent']:>6.1f}%")
 
 
-HEADER = (f"{'N':>4} {'speedup':>7} {'RTF':>6} {'missed':>9} {'bunched':>8} {'lat p50ms':>9} {'lat p99ms':>9} {'SITL MB':>8} "
-          f"{'agent MB':>9} {'CPU':>7} {'/SITL':>6} {'/agent':>7} {'/obs':>6} {'stolen':>7}")
+HEADER = (f"{'N':>4} {'speedup':>7} {'RTF':>6} {'missed':>9} {'bunched':>8} {'lat p50ms':>9} {'lat p99ms':>9} "
+          f"{'SITL MB':>8} {'agent MB':>9} {'CPU':>7} {'/SITL':>6} {'/agent':>7} {'/obs':>6} {'stolen':>7}")
 
 
 def main() -> None:
