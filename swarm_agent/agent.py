@@ -787,7 +787,7 @@ class Agent:
         control period of a read that left the link empty were sent bunched (a late autopilot,
         or a link that held them back) and are counted apart: the agent was not behind."""
         self.counters["samples_skipped"] += skipped
-        if skipped and since_drained_s < self.timer.period_s / max(self.timer.speedup, 1e-3):
+        if skipped and since_drained_s < self.timer.wall_period_s:
             self.counters["samples_arrived_together"] += skipped
 
     def conclude(self, tick: Tick | None, out: ControlOutput | None) -> None:

@@ -40,12 +40,18 @@ class TickTimer:
             self._spans += 1
             self._span_wall_s, self._span_autopilot_s = wall_now_s, 0.0
 
+    @property
+    def wall_period_s(self) -> float:
+        """The control period in wall seconds, at the autopilot clock's rate measured so far: a
+        tick's deadline."""
+        return self.period_s / max(self.speedup, 1e-3)
+
     def record(self, compute_s: float, latency_s: float) -> None:
         k = self._n % self._compute.size
         self._compute[k] = compute_s
         self._latency[k] = latency_s
         self._n += 1
-        if latency_s > self.period_s / max(self.speedup, 1e-3):
+        if latency_s > self.wall_period_s:
             self.deadline_misses += 1
 
     def summary(self) -> dict:

@@ -741,7 +741,7 @@ def test_out_of_guided_during_a_clock_fault_is_an_operator_handoff():
     assert f.agent.phase is Phase.NOT_COMMANDING and f.agent.counters["handoffs"] == 1
 
 
-# --- stale telemetry ----------------------------------------------------------------------------
+# --- positions skipped --------------------------------------------------------------------------
 
 
 def _two_samples_read_after(flight: "Flight", wall_s: float) -> None:
@@ -761,6 +761,9 @@ def test_positions_that_came_together_within_a_period_of_an_empty_read_are_count
     flight = Flight().engaged()
     _two_samples_read_after(flight, 0.5 * DT_S)
     assert flight.agent.counters["samples_skipped"] == 1 and flight.agent.counters["samples_arrived_together"] == 1
+
+
+# --- stale telemetry ----------------------------------------------------------------------------
 
 
 def test_no_position_for_the_telemetry_timeout_is_telemetry_stale():
