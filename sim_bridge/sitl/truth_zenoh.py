@@ -48,9 +48,11 @@ class ZenohTruthPublisher:
     def publish(self, truth: TruthState) -> None:
         pub = self._pubs.get(truth.sysid)
         if pub is None:
+            # not express: Zenoh's transmit task batches a step's samples, where express wrote
+            # each to the socket in the SITL's own loop (37 us a put here, against 2 us)
             pub = self.session.declare_publisher(
                 truth_key(self.cfg.swarm_id, truth.sysid),
-                congestion_control=self._zenoh.CongestionControl.DROP, express=True)
+                congestion_control=self._zenoh.CongestionControl.DROP, express=False)
             self._pubs[truth.sysid] = pub
         pub.put(truth.encode())
 
