@@ -143,8 +143,8 @@ def fly(agents: list[FlyingAgent], stop: threading.Event, steps: compiled_contro
     intake = agents[0].peers.intake if agents else None  # the process's peer states, received once
     selector = selectors.DefaultSelector()
     try:
+        _follow_sockets(selector, slots)
         while not stop.is_set():
-            _follow_sockets(selector, slots)
             if selector.get_map():
                 readable = {key.data for key, _ in selector.select(timeout=FAILSAFE_PERIOD_S)}
             else:  # no link at all (every autopilot gone): keep the failsafes' pace
@@ -154,18 +154,19 @@ def fly(agents: list[FlyingAgent], stop: threading.Event, steps: compiled_contro
                 intake.drain()
             if readable:  # what came while the first woke us: the aircraft of a SITL send back to back
                 readable |= {key.data for key, _ in selector.select(timeout=0.0)}
-            _turn(slots, readable, steps)
+            _follow_sockets(selector, _turn(slots, readable, steps))
     finally:
         selector.close()
         if steps.batches:
             log.info("the agents' %d controller rows ran in %d calls", steps.batched_rows, steps.batches)
 
 
-def _turn(slots: list[Slot], readable: set[int], steps: compiled_control.LoadingController) -> None:
+def _turn(slots: list[Slot], readable: set[int], steps: compiled_control.LoadingController) -> list[Slot]:
     """One loop turn of each agent whose link has something to read or whose failsafes are due:
     each reads and begins its tick (``Agent.prepare``), the controller runs once for the rows of
     all that command (``LoadingController.rows``), each sends its setpoint, then each ends its
-    tick (``Agent.conclude``: its loiter point, its state, its failsafes)."""
+    tick (``Agent.conclude``: its loiter point, its state, its failsafes). The slots that turned:
+    only theirs may have a new socket (a lost link closed, a reconnection)."""
     now = time.monotonic()
     turning = [slot for slot in slots if id(slot) in readable or now - slot.last_tick_s >= FAILSAFE_PERIOD_S]
     ticks = []
@@ -181,12 +182,13 @@ def _turn(slots: list[Slot], readable: set[int], steps: compiled_control.Loading
     for slot, tick, out in zip(turning, ticks, outputs):
         slot.flying.agent.conclude(tick, out)
         slot.reconnection.after_tick(time.monotonic())
+    return turning
 
 
 def _follow_sockets(selector: selectors.BaseSelector, slots: list[Slot]) -> None:
-    """Keep the selector on each link's current socket: a reconnection replaces it. Every
-    replaced socket leaves before any new one enters, since a new one may reuse the number of
-    another agent's old one."""
+    """Keep the selector on the current socket of each of ``slots``' links: a reconnection
+    replaces it. Every replaced socket leaves before any new one enters, since a new one may
+    reuse the number of another agent's old one."""
     changed = [(slot, current) for slot in slots if (current := slot.flying.autopilot.selectable()) is not slot.socket]
     for slot, _ in changed:
         if slot.socket is not None:
