@@ -89,16 +89,16 @@ def yaw_rate_at(attitudes: Sequence[tuple[int, float]], time_boot_ms: int) -> tu
     (time_boot_ms, psi-dot) in increasing time. None without any.
 
     An ATTITUDE of the same instant gives its rate; between two, the rate is interpolated
-    linearly in time; before the first or after the last, the nearest one's rate is taken."""
+    linearly in time; before the first or after the last, the nearest one's rate is taken.
+    Searched from the newest: a position's instant is nearly always the last ATTITUDE's."""
     if not attitudes:
         return None
     before = after = None
-    for t, rate in attitudes:
+    for t, rate in reversed(attitudes):
         if t <= time_boot_ms:
             before = (t, rate)
-        else:
-            after = (t, rate)
             break
+        after = (t, rate)
     if before is not None and (before[0] == time_boot_ms or after is None):
         return before[1], time_boot_ms - before[0]
     if before is None:

@@ -62,6 +62,17 @@ def test_a_position_takes_the_yaw_rate_at_its_own_time(time_boot_ms, expected):
     assert codec.yaw_rate_at(ATTITUDES, time_boot_ms) == expected
 
 
+@given(st.lists(st.integers(0, 10_000), min_size=1, max_size=32, unique=True).map(sorted),
+       st.integers(-100, 10_100))
+def test_the_yaw_rate_at_a_time_comes_from_the_attitudes_either_side_of_it(times_ms, time_boot_ms):
+    attitudes = [(t, t / 1000.0) for t in times_ms]  # a rate that grows linearly with time
+    rate, distance_ms = codec.yaw_rate_at(attitudes, time_boot_ms)
+    nearest_ms = min(times_ms, key=lambda t: abs(t - time_boot_ms))
+    assert distance_ms == abs(nearest_ms - time_boot_ms)
+    inside = times_ms[0] <= time_boot_ms <= times_ms[-1]
+    assert rate == pytest.approx(time_boot_ms / 1000.0 if inside else nearest_ms / 1000.0)
+
+
 def test_without_attitudes_there_is_no_yaw_rate():
     assert codec.yaw_rate_at([], 7000) is None
 
