@@ -91,6 +91,15 @@ class IntruderView(NamedTuple):
     age_s: np.ndarray  # (N,) since the report's position
 
 
+def _read_only(array: np.ndarray) -> np.ndarray:
+    array.setflags(write=False)
+    return array
+
+
+NO_INTRUDERS = IntruderView(*(_read_only(np.zeros(shape, dtype=dtype)) for shape, dtype in (
+    (0, np.int64), ((0, 2), float), ((0, 2), float), (0, bool), (0, float))))  # shared: nothing may write it
+
+
 class TrafficTable:
     def __init__(self, settings: TrafficSettings, member_addresses: Iterable[int] = ()):
         self.settings = settings
@@ -155,6 +164,8 @@ class TrafficTable:
     def intruders(self, now_s: float) -> IntruderView:
         """Every track not yet expired, predicted to ``now_s`` at its reported velocity."""
         self.expire(now_s)
+        if not self.tracks:  # an agent's every tick without traffic
+            return NO_INTRUDERS
         tracks = sorted(self.tracks.values(), key=lambda t: t.icao_address)
         velocity = np.array([t.velocity_en_m_s or (0.0, 0.0) for t in tracks], dtype=float).reshape(-1, 2)
         age = np.array([now_s - t.time_s for t in tracks], dtype=float)

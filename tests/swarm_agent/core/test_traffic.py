@@ -44,6 +44,16 @@ def test_a_track_is_dropped_max_age_after_its_last_report():
     assert len(table.intruders(105.01).icao_address) == 0
 
 
+def test_a_table_without_tracks_gives_an_empty_view_of_the_shapes_a_full_one_has():
+    table = _table(max_age_s=5.0)
+    table.offer(_report(time_s=100.0), 100.0, OWN)
+    full, empty = table.intruders(101.0), table.intruders(200.0)
+    for field in full._fields:
+        assert getattr(empty, field).shape[1:] == getattr(full, field).shape[1:], field
+        assert getattr(empty, field).dtype == getattr(full, field).dtype, field
+        assert len(getattr(empty, field)) == 0 and not getattr(empty, field).flags.writeable, field
+
+
 def test_a_newer_report_replaces_the_track_and_an_older_one_is_refused():
     table = _table()
     table.offer(_report(time_s=100.0), 100.0, OWN)
