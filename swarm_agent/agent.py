@@ -313,6 +313,7 @@ class Agent:
         self.authority = True
         self.loiter = LoiterPoint(settings.reposition_period_s, fresh_s=max(1.5 / settings.control_rate_hz, 0.1))
         self._setpoint_loss: SetpointLoss | None = None  # what the autopilot does once setpoints stop (start-up)
+        self._ghost_radius: tuple[float, SetpointLoss, float] | None = None  # (wind m/s, loss, radius m) last computed
         self.wind = WindWatch(f"vehicle {vehicle_id}", spec.params, math.radians(settings.bank_limit_deg),
                               settings.turn_efficiency, heading_law=scenario.heading_law)
 
@@ -752,10 +753,17 @@ class Agent:
     def _ghost_radius_m(self, telemetry: Telemetry) -> float:
         """How far from its loiter point our aircraft may get once silent, in the wind now
         (0 before start-up has read what its autopilot does)."""
-        if self._setpoint_loss is None:
+        loss = self._setpoint_loss
+        if loss is None:
             return 0.0
-        speed, loiter_m, turn_m = self._silent_flight(math.hypot(*telemetry.wind_en_m_s))
-        return ghost_stray_m(speed, self._setpoint_loss.lapse_s, self.settings.reposition_period_s, loiter_m, turn_m)
+        wind_m_s = math.hypot(*telemetry.wind_en_m_s)
+        known = self._ghost_radius
+        if known is None or known[0] != wind_m_s or known[1] is not loss:  # the wind changes at its report's rate
+            speed, loiter_m, turn_m = self._silent_flight(wind_m_s)
+            known = self._ghost_radius = (wind_m_s, loss, ghost_stray_m(speed, loss.lapse_s,
+                                                                      self.settings.reposition_period_s, loiter_m,
+                                                                      turn_m))
+        return known[2]
 
     def run_once(self, timeout_s: float = 0.05) -> None:
         """Wait up to ``timeout_s`` for telemetry; tick on the newest sample; run the failsafes.

@@ -618,6 +618,20 @@ def test_in_wind_the_ghost_radius_is_taken_at_the_ground_speed_with_the_wind_beh
     assert f.peers.published[-1].ghost_radius_m == pytest.approx(15.0 * 4.0 + 60.0)
 
 
+def test_the_ghost_radius_follows_the_wind_as_it_changes_in_flight():
+    f = Flight()
+    f.agent.start()
+    f.engaged()
+    f.tick()
+    assert f.peers.published[-1].ghost_radius_m == pytest.approx(12.0 * 4.0 + 60.0)
+    f.wind_en_m_s = (0.0, 3.0)
+    f.tick()
+    assert f.peers.published[-1].ghost_radius_m == pytest.approx(15.0 * 4.0 + 60.0)
+    f.wind_en_m_s = (0.0, 0.0)
+    f.tick()
+    assert f.peers.published[-1].ghost_radius_m == pytest.approx(12.0 * 4.0 + 60.0)
+
+
 def test_a_reported_wind_the_parameters_do_not_tolerate_is_warned_of_once_per_rule(caplog):
     f = Flight()
     f.agent.start()
