@@ -3,7 +3,8 @@
 The mode chooses the flight model's guidance: GUIDED, LOITER and CIRCLE orbit where the aircraft
 is, RTL and AUTO (no mission) orbit home, the other modes fly wings level. As the firmware's,
 GUIDED keeps a target point (``guided_point_en``): where GUIDED was entered, moved by a
-DO_REPOSITION or a ground station's go-to. A bank or heading setpoint replaces the orbit; a
+DO_REPOSITION or a ground station's go-to, whose latitude and longitude it reports as sent
+(``target_point_deg``, the firmware's next_WP_loc). A bank or heading setpoint replaces the orbit; a
 reposition while bank setpoints stream moves the point and leaves the bank alone; when bank
 setpoints stop for ``SIM_GUIDED_TMO`` simulated seconds the aircraft, still in GUIDED and
 without a word, flies back to the target point and loiters there. A heading
@@ -33,7 +34,7 @@ from sim_bridge.sitl.config import VehicleConfig
 from sim_bridge.sitl.parameters import ParamTable
 from sim_bridge.sitl.transport import mavlink
 from swarm_agent.autopilots import arduplane
-from swarm_agent.core.frames import geodetic_to_enu
+from swarm_agent.core.frames import enu_to_geodetic, geodetic_to_enu
 
 log = logging.getLogger("sitl.vehicle")
 
@@ -146,6 +147,7 @@ class Flight:
         self.setpoint_time_s = None
         s = self.state
         self.guided_point_en = (s.east_m, s.north_m)
+        self.guided_point_deg: tuple[float, float] | None = None  # a reposition's latitude and longitude, as sent
         self.guided_radius_m: float | None = None  # WP_LOITER_RAD
         if self.mode in _ORBIT_HERE:
             guidance = self._orbit(s.east_m, s.north_m)  # ArduPlane loiters where it is
@@ -181,11 +183,25 @@ class Flight:
         if self.heading_hold is not None:
             return  # accepted, ignored: the latched heading holds
         self.guided_point_en = self.en_of(lat_deg, lon_deg, self.state.alt_m)
+        self.guided_point_deg = (lat_deg, lon_deg)
         self.guided_radius_m = radius_m
         if self.setpoint_time_s is None:  # no bank stream to leave alone: off to the point now
             self.state = replace(self.state, guidance=self._orbit(*self.guided_point_en, radius_m))
         if alt_m is not None:
             self.set_target_alt(alt_m)
+
+    def target_point_deg(self) -> tuple[float, float] | None:
+        """The target point's latitude and longitude as the autopilot reports them: a
+        reposition's as it sent them (ArduPlane keeps them in next_WP_loc), else where
+        ``target_point_en`` is at the target altitude."""
+        target_en = self.target_point_en()
+        if target_en is None:
+            return None
+        if self.mode not in _ORBIT_HOME and self.guided_point_deg is not None:
+            return self.guided_point_deg
+        origin = self.config.frame_origin
+        lat, lon, _ = enu_to_geodetic(target_en[0], target_en[1], self.state.target_alt_m - origin.alt_m, origin)
+        return float(lat), float(lon)
 
     def target_point_en(self) -> tuple[float, float] | None:
         """What the autopilot flies to (its next_WP_loc): home in RTL and AUTO (no mission), the

@@ -61,14 +61,10 @@ def snapshot(flight: Flight, clock: SimClock) -> Nav:
     """The aircraft as it is reported, stamped with the time of the state it reports: inside a
     step the state is already integrated to the step's end while the clock still reads its start."""
     s, c, p = flight.state, flight.config, flight.mparams
-    origin = c.frame_origin
     lat, lon = geodetic_position(flight)
     ve, vn = s.ground_velocity_en(p)
-    target_en = flight.target_point_en()
-    target = None
-    if target_en is not None:
-        t_lat, t_lon, _ = enu_to_geodetic(target_en[0], target_en[1], s.target_alt_m - origin.alt_m, origin)
-        target = (float(t_lat), float(t_lon), s.target_alt_m)
+    target_deg = flight.target_point_deg()
+    target = None if target_deg is None else (*target_deg, s.target_alt_m)
     if c.swarm_origin is None:
         x_n, y_e = s.north_m, s.east_m
     else:

@@ -25,7 +25,7 @@ from pymavlink import mavutil  # noqa: E402  (after the link, which selects MAVL
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
 from swarm_agent.autopilots.base import AutopilotStatus, CommandRequest, Envelope, SetpointLoss  # noqa: E402
-from swarm_agent.core.frames import enu_to_geodetic  # noqa: E402
+from swarm_agent.core.frames import horizontal_to_geodetic  # noqa: E402
 from swarm_agent.core.missions import MissionItem  # noqa: E402
 from swarm_agent.messages import Setpoint  # noqa: E402
 
@@ -130,8 +130,17 @@ class ArduPlane(AutopilotLink):
         return speed_and_altitude_requests(airspeed_m_s, self.origin.alt_m + altitude_m)
 
     def guided_target_requests(self, position_m: tuple[float, float], altitude_m: float) -> tuple[CommandRequest, ...]:
-        lat, lon, alt = enu_to_geodetic(position_m[0], position_m[1], altitude_m, self.origin)
-        return (reposition_request(float(lat), float(lon), float(alt)),)
+        """At the altitude GUIDED holds (``speed_and_altitude_requests``), over the point whose
+        East and North at the origin's altitude are ``position_m``: the point ArduPlane reports
+        back (its next_WP_loc, latitude and longitude as sent) comes back as ``position_m``
+        (``mavlink_codec.guided_target``), however far from the origin and whatever altitude
+        it reports. (The ENU point at up = altitude_m lies d^2/2R higher, +25 m at 18 km, and its
+        latitude and longitude, read back at the origin's altitude, lie beyond MATCH_M of
+        loiter_point.py from about 22 km out at 100 m and 8 km at 400 m: every reposition after
+        the first would read as someone else's.)"""
+        alt = self.origin.alt_m + altitude_m
+        lat, lon = horizontal_to_geodetic(position_m[0], position_m[1], self.origin.alt_m, self.origin)
+        return (reposition_request(float(lat), float(lon), alt),)
 
     def mission(self) -> list[MissionItem]:
         """The mission after item 0, which ArduPlane always holds and serves as home (measured on

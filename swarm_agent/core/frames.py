@@ -109,6 +109,20 @@ def enu_to_geodetic(east_m, north_m, up_m, origin: GeoOrigin):
     return m.degrees(lat), m.degrees(lon), alt
 
 
+def horizontal_to_geodetic(east_m: float, north_m: float, alt_m: float, origin: GeoOrigin) -> tuple[float, float]:
+    """(lat_deg, lon_deg) of the point at geodetic altitude ``alt_m`` whose East and North
+    about ``origin`` are ``east_m``, ``north_m``: the inverse of ``geodetic_to_enu``'s first two
+    coordinates at that altitude. ENU's up leaves the vertical by the angle d/R a distance d
+    from the origin, so a point at up = alt_m - origin.alt_m lies d^2/2R higher (25 m at 18 km)
+    and d/R of that away; each pass takes the up the altitude needs, the error shrinking by
+    (d/R)^2: four passes leave under a micrometre within 200 km."""
+    up = alt_m - origin.alt_m
+    for _ in range(4):
+        lat, lon, alt = enu_to_geodetic(east_m, north_m, up, origin)
+        up += alt_m - alt
+    return lat, lon
+
+
 def wrap_pi(angle_rad):
     """Wrap an angle into (-pi, pi] (the controller's convention: +pi, never -pi)."""
     if _is_number(angle_rad):  # Python's %, the same bits as wrapped_pi's, without numpy's overhead

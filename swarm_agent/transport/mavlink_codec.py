@@ -188,7 +188,9 @@ def traffic_report(adsb, origin: GeoOrigin, received_s: float) -> TrafficReport:
 
 def guided_target(target, origin: GeoOrigin, boot_to_swarm: float | None) -> GuidedTarget | None:
     """POSITION_TARGET_GLOBAL_INT (ArduPlane: its next_WP_loc, the GUIDED target point in GUIDED)
-    -> GuidedTarget; None without a time base or a point."""
+    -> GuidedTarget; None without a time base or a point. East and North are the point's at the
+    origin's altitude, whatever altitude it reports (terrain following, a relative frame): the
+    inverse of what ``ArduPlane.guided_target_requests`` sends."""
     if boot_to_swarm is None or (target.lat_int == 0 and target.lon_int == 0):
         return None
     east, north, _ = geodetic_to_enu(target.lat_int / 1e7, target.lon_int / 1e7, origin.alt_m, origin)

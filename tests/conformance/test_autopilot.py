@@ -276,6 +276,23 @@ def test_when_roll_setpoints_stop_it_stays_guided_and_goes_back_towards_its_guid
 
 
 @pytest.mark.parametrize("autopilot", BOTH, indirect=True)
+def test_a_reposition_far_away_is_reported_with_the_latitude_and_longitude_sent(autopilot):
+    # what the agent tells its own target point from someone else's by (swarm_agent/loiter_point.py)
+    autopilot.fresh_guided()
+    assert autopilot.command_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+                                  mavlink.MAVLINK_MSG_ID_POSITION_TARGET_GLOBAL_INT, 2e5) == ACCEPTED
+    home_lat, home_lon, home_alt = map(float, HOME.split(","))
+    lat_e7, lon_e7 = round((home_lat + 0.3) * 1e7) + 3, round((home_lon - 0.2) * 1e7) - 7  # ~37 km away
+    assert autopilot.command_int(mavlink.MAV_CMD_DO_REPOSITION, -1, 0, x=lat_e7, y=lon_e7,
+                                 z=home_alt + 150.0) == ACCEPTED
+    report = autopilot.wait(lambda m: m.get_type() == "POSITION_TARGET_GLOBAL_INT" and m.lat_int == lat_e7,
+                            what="the point reported")
+    assert (report.lat_int, report.lon_int) == (lat_e7, lon_e7)
+    assert report.coordinate_frame == mavlink.MAV_FRAME_GLOBAL
+    autopilot.fresh_guided()
+
+
+@pytest.mark.parametrize("autopilot", BOTH, indirect=True)
 def test_the_whole_parameter_list_downloads_with_every_index(autopilot):
     autopilot.drain()
     autopilot.conn.mav.param_request_list_send(autopilot.sysid, mavlink.MAV_COMP_ID_AUTOPILOT1)

@@ -62,5 +62,26 @@ def test_the_guided_target_moves_by_a_reposition_in_the_global_frame_that_never_
     (request,) = link.guided_target_requests((350.0, -120.0), 60.0)
     assert (request.command, request.frame) == (mavlink.MAV_CMD_DO_REPOSITION, mavlink.MAV_FRAME_GLOBAL)
     assert request.params[:4] == (-1, 0, 0, 0)  # speed unchanged, no mode change, WP_LOITER_RAD, clockwise
-    east, north, up = geodetic_to_enu(request.params[4] / 1e7, request.params[5] / 1e7, request.params[6], origin)
-    assert (float(east), float(north), float(up)) == pytest.approx((350.0, -120.0, 60.0), abs=0.02)
+    east, north, _ = geodetic_to_enu(request.params[4] / 1e7, request.params[5] / 1e7, origin.alt_m, origin)
+    assert (float(east), float(north)) == pytest.approx((350.0, -120.0), abs=0.02)
+    assert request.params[6] == 460.0  # the altitude GUIDED holds: 60 m above the origin's 400 m
+
+
+@given(st.floats(-60_000, 60_000), st.floats(-60_000, 60_000), st.floats(30.0, 1000.0),
+       st.floats(-1000.0, 5000.0))
+def test_a_guided_point_sent_far_from_the_origin_is_read_back_as_itself_whatever_altitude_is_reported(
+        east, north, altitude_m, reported_alt_m):
+    from swarm_agent.core.frames import GeoOrigin
+    from swarm_agent.transport import mavlink_codec as codec
+    from swarm_agent.transport.mavlink_link import AutopilotSettings
+
+    origin = GeoOrigin(-35.363261, 149.165230, 584.0)
+    link = arduplane.ArduPlane(AutopilotSettings(url="tcp:127.0.0.1:9", system_id=1), origin)
+    (request,) = link.guided_target_requests((east, north), altitude_m)
+    assert request.params[6] == pytest.approx(origin.alt_m + altitude_m)
+    # ArduPlane's next_WP_loc keeps the latitude and longitude as sent (integers of 1e-7 degree)
+    report = mavlink.MAVLink_position_target_global_int_message(
+        7000, mavlink.MAV_FRAME_GLOBAL, 0xFF8, request.params[4], request.params[5], reported_alt_m,
+        0, 0, 0, 0, 0, 0, 0, 0)
+    target = codec.guided_target(report, origin, boot_to_swarm=100.0)
+    assert math.dist(target.position_m, (east, north)) < 0.02  # far inside MATCH_M of loiter_point.py

@@ -59,6 +59,16 @@ def test_geodetic_enu_round_trip(east, north, up):
 
 
 @given(st.floats(-85, 85), st.floats(-180, 180), st.floats(-400, 5000),
+       st.floats(-200_000, 200_000), st.floats(-200_000, 200_000), st.floats(-400, 5000))
+def test_the_point_at_an_altitude_over_an_east_and_north_lies_at_that_east_and_north(
+        lat0, lon0, alt0, east, north, alt):
+    origin = GeoOrigin(lat0, lon0, alt0)
+    lat, lon = frames.horizontal_to_geodetic(east, north, alt, origin)
+    e, n, _ = frames.geodetic_to_enu(lat, lon, alt, origin)
+    assert math.hypot(e - east, n - north) < 1e-6
+
+
+@given(st.floats(-85, 85), st.floats(-180, 180), st.floats(-400, 5000),
        st.floats(-50000, 50000), st.floats(-50000, 50000), st.floats(-500, 20000))
 def test_conversions_agree_with_pymap3d_to_a_micrometre(lat0, lon0, alt0, east, north, up):
     pymap3d = pytest.importorskip("pymap3d")
