@@ -33,6 +33,7 @@ the others no check (their window and replay rules still judge it).
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from typing import Callable, Sequence
 
 import nacl.bindings
@@ -58,7 +59,9 @@ class CheckedSignatures:
         if capacity < 1:
             raise ValueError(f"capacity must be >= 1, got {capacity}")
         self.capacity = capacity
-        self._outcomes: dict[bytes, bool] = {}
+        # ordered, to forget the oldest in O(1): a dict's first item is found by skipping the
+        # slots its deletions left, thousands of them at 4,096 entries (3.7 us a call, against 0.4)
+        self._outcomes: OrderedDict[bytes, bool] = OrderedDict()
 
     def outcome(self, key: bytes, payload: bytes) -> bool | None:
         return self._outcomes.get(key + payload)
@@ -66,7 +69,7 @@ class CheckedSignatures:
     def remember(self, key: bytes, payload: bytes, valid: bool) -> None:
         outcomes = self._outcomes
         if len(outcomes) >= self.capacity:
-            del outcomes[next(iter(outcomes))]  # the oldest
+            outcomes.popitem(last=False)  # the oldest
         outcomes[key + payload] = valid
 
 
