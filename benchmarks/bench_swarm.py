@@ -13,8 +13,9 @@ largest N below 1 % is the largest swarm this machine runs in real time. Of the 
 ``bunched`` are positions skipped because the SITL sent them closer than a period apart (it fell
 behind, and the agent read them within a period of finding its link empty), not because the
 agent was late. Both print the CPU the run's processes used (100 % = one core), per aircraft by
-part (its SITL's share, its agent's share, the launcher's: observer and recording), and the
-share the hypervisor stole from this VM meanwhile. ``--agents-per-process K`` flies the shared
+part (its SITL's share, its agent's share, the launcher's: observer and recording), the
+busiest agent process's loop thread (``loop``: near 100 % of a core it cannot keep up, whatever
+the other core has free), and the share the hypervisor stole from this VM meanwhile. ``--agents-per-process K`` flies the shared
 layout.
 
 This VM's speed moves by a third within an hour with no code changed (docs/performance.md), so
@@ -53,10 +54,12 @@ def rss_mb(pid: int) -> float | None:
     return None
 
 
-def cpu_s(pid: int) -> float:
-    """User + system CPU seconds of a process, all its threads."""
+def cpu_s(pid: int, main_thread: bool = False) -> float:
+    """User + system CPU seconds of a process, all its threads (or its main thread alone: an
+    agent process's control loop)."""
     try:
-        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        fields = Path(f"/proc/{pid}/task/{pid}/stat" if main_thread else f"/proc/{pid}/stat").read_text(
+        ).rsplit(")", 1)[1].split()
     except OSError:
         return 0.0
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
@@ -92,9 +95,11 @@ def fly(config: Path, speedup: float, duration_s: float, out: Path, overrides=()
         sampler = threading.Thread(target=sample_memory, daemon=True)
         sampler.start()
         cpu0, launcher0, wall0 = {c.name: cpu_s(c.proc.pid) for c in run.children}, time.process_time(), time.monotonic()
+        loop0 = {c.name: cpu_s(c.proc.pid, main_thread=True) for c in run.children if c.name.startswith("agent")}
         steal0 = steal_ticks()
         run.fly()
         cpu1, launcher1, wall1 = {c.name: cpu_s(c.proc.pid) for c in run.children}, time.process_time(), time.monotonic()
+        loop1 = {name: cpu_s(c.proc.pid, main_thread=True) for c in run.children if (name := c.name) in loop0}
         steal1 = steal_ticks()
         stop.set()
     wall = wall1 - wall0
@@ -115,6 +120,8 @@ def fly(config: Path, speedup: float, duration_s: float, out: Path, overrides=()
         "rtf": duration_s / run.wall_time_s,
         "cpu_percent": 100.0 * cpu_share,
         "cpu_per_aircraft": by_part,  # % of a core per aircraft: SITL, agent, launcher (observer, recording)
+        # % of a core the busiest agent process's loop thread took: near 100 %, that thread is the limit
+        "busiest_loop_percent": 100.0 * max((loop1[k] - loop0[k] for k in loop1), default=0.0) / wall,
         "steal_percent": 100.0 * (steal1[0] - steal0[0]) / max(steal1[1] - steal0[1], 1),
         "ticks": ticks,
         "missed_share": (misses + skipped) / max(expected, 1),
@@ -171,11 +178,11 @@ def row(r: dict) -> str:
             f"{r['latency_ms_p50']:>9.2f} {r['latency_ms_p99']:>9.2f} {r['sitl_rss_mb']:>8.0f} "
             f"{r['agent_rss_mb']:>9.0f} "
             f"{r['cpu_percent']:>6.0f}% {part['sitl']:>5.2f}% {part['agent']:>6.2f}% {part['launcher']:>5.2f}% "
-            f"{r['steal_percent']:>6.1f}%")
+            f"{r['busiest_loop_percent']:>5.0f}% {r['steal_percent']:>6.1f}%")
 
 
 HEADER = (f"{'N':>4} {'speedup':>7} {'RTF':>6} {'missed':>9} {'bunched':>8} {'lat p50ms':>9} {'lat p99ms':>9} "
-          f"{'SITL MB':>8} {'agent MB':>9} {'CPU':>7} {'/SITL':>6} {'/agent':>7} {'/obs':>6} {'stolen':>7}")
+          f"{'SITL MB':>8} {'agent MB':>9} {'CPU':>7} {'/SITL':>6} {'/agent':>7} {'/obs':>6} {'loop':>6} {'stolen':>7}")
 
 
 def main() -> None:
