@@ -15,8 +15,8 @@ behind, and the agent read them within a period of finding its link empty), not 
 agent was late. Both print the CPU the run's processes used (100 % = one core), per aircraft by
 part (its SITL's share, its agent's share, the launcher's: observer and recording), the
 busiest agent process's loop thread (``loop``: near 100 % of a core it cannot keep up, whatever
-the other core has free), and the share the hypervisor stole from this VM meanwhile. ``--agents-per-process K`` flies the shared
-layout.
+the other core has free), and the share the hypervisor stole from this VM meanwhile.
+``--agents-per-process K`` flies the shared layout.
 
 This VM's speed moves by a third within an hour with no code changed (docs/performance.md), so
 both also print, before the first run and after the last, the machine's reference: the CPU time
@@ -99,7 +99,7 @@ def fly(config: Path, speedup: float, duration_s: float, out: Path, overrides=()
         steal0 = steal_ticks()
         run.fly()
         cpu1, launcher1, wall1 = {c.name: cpu_s(c.proc.pid) for c in run.children}, time.process_time(), time.monotonic()
-        loop1 = {name: cpu_s(c.proc.pid, main_thread=True) for c in run.children if (name := c.name) in loop0}
+        loop1 = {c.name: cpu_s(c.proc.pid, main_thread=True) for c in run.children if c.name in loop0}
         steal1 = steal_ticks()
         stop.set()
     wall = wall1 - wall0
