@@ -760,9 +760,8 @@ class Agent:
         known = self._ghost_radius
         if known is None or known[0] != wind_m_s or known[1] is not loss:  # the wind changes at its report's rate
             speed, loiter_m, turn_m = self._silent_flight(wind_m_s)
-            known = self._ghost_radius = (wind_m_s, loss, ghost_stray_m(speed, loss.lapse_s,
-                                                                      self.settings.reposition_period_s, loiter_m,
-                                                                      turn_m))
+            radius_m = ghost_stray_m(speed, loss.lapse_s, self.settings.reposition_period_s, loiter_m, turn_m)
+            known = self._ghost_radius = (wind_m_s, loss, radius_m)
         return known[2]
 
     def run_once(self, timeout_s: float = 0.05) -> None:

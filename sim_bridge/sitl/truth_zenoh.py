@@ -49,7 +49,7 @@ class ZenohTruthPublisher:
         pub = self._pubs.get(truth.sysid)
         if pub is None:
             # not express: Zenoh's transmit task batches a step's samples, where express wrote
-            # each to the socket in the SITL's own loop (37 us a put here, against 2 us)
+            # each to the socket in the SITL's own loop (benchmarks/bench_truth.py: 50 us a put, against 2-3)
             pub = self.session.declare_publisher(
                 truth_key(self.cfg.swarm_id, truth.sysid),
                 congestion_control=self._zenoh.CongestionControl.DROP, express=False)
