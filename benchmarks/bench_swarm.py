@@ -9,7 +9,10 @@
 speed-up and reports the factor reached, the agents' deadline misses and telemetry-to-setpoint
 latency, and each process's memory. ``realtime`` flies N small fixed-wings (12 m/s, 45 deg bank,
 on a 1.5 km grid) at speed-up 1 for 30 s and reports the share of missed control deadlines: the
-largest N below 1 % is the largest swarm this machine runs in real time. Of the missed,
+largest N below 1 % is the largest swarm this machine runs in real time. Missed are the ticks
+whose setpoint came more than a period after their telemetry and the positions skipped while
+commanding; those skipped before (``before``: a backlog the hosted agents read at their first
+turn, having started one by one while their SITLs streamed) lost no control period. Of the missed,
 ``bunched`` are positions skipped because the SITL sent them closer than a period apart (it fell
 behind, and the agent read them within a period of finding its link empty), not because the
 agent was late. Both print the CPU the run's processes used (100 % = one core), per aircraft by
@@ -111,7 +114,10 @@ def fly(config: Path, speedup: float, duration_s: float, out: Path, overrides=()
     timing = [s["timing"] for s in stats if s["timing"].get("ticks")]
     ticks = sum(t["ticks"] for t in timing)
     misses = sum(t["deadline_misses"] for t in timing)
-    skipped = sum(s["counters"].get("samples_skipped", 0) for s in stats)
+    # control periods lost: positions skipped while commanding (a backlog read before engaging,
+    # as the hosted agents start one by one while their SITLs stream, is none)
+    skipped = sum(s["counters"].get("samples_skipped_commanding", 0) for s in stats)
+    skipped_before = sum(s["counters"].get("samples_skipped", 0) for s in stats) - skipped
     bunched = sum(s["counters"].get("samples_arrived_together", 0) for s in stats)
     expected = duration_s * len(scenario.vehicles) * run.agent_settings.control_rate_hz
     return {
@@ -126,6 +132,7 @@ def fly(config: Path, speedup: float, duration_s: float, out: Path, overrides=()
         "ticks": ticks,
         "missed_share": (misses + skipped) / max(expected, 1),
         "bunched_share": bunched / max(expected, 1),  # of the missed: positions the SITL sent bunched
+        "skipped_before_commanding": skipped_before,
         "latency_ms_p50": statistics.median(t["latency_ms_p50"] for t in timing),
         "latency_ms_p99": max(t["latency_ms_p99"] for t in timing),
         "sitl_rss_mb": statistics.median(v for k, v in memory.items() if k.startswith("sitl")),
@@ -178,11 +185,11 @@ def row(r: dict) -> str:
             f"{r['latency_ms_p50']:>9.2f} {r['latency_ms_p99']:>9.2f} {r['sitl_rss_mb']:>8.0f} "
             f"{r['agent_rss_mb']:>9.0f} "
             f"{r['cpu_percent']:>6.0f}% {part['sitl']:>5.2f}% {part['agent']:>6.2f}% {part['launcher']:>5.2f}% "
-            f"{r['busiest_loop_percent']:>5.0f}% {r['steal_percent']:>6.1f}%")
+            f"{r['busiest_loop_percent']:>5.0f}% {r['steal_percent']:>6.1f}% {r['skipped_before_commanding']:>7d}")
 
 
 HEADER = (f"{'N':>4} {'speedup':>7} {'RTF':>6} {'missed':>9} {'bunched':>8} {'lat p50ms':>9} {'lat p99ms':>9} "
-          f"{'SITL MB':>8} {'agent MB':>9} {'CPU':>7} {'/SITL':>6} {'/agent':>7} {'/obs':>6} {'loop':>6} {'stolen':>7}")
+          f"{'SITL MB':>8} {'agent MB':>9} {'CPU':>7} {'/SITL':>6} {'/agent':>7} {'/obs':>6} {'loop':>6} {'stolen':>7} {'before':>7}")
 
 
 def main() -> None:

@@ -792,10 +792,14 @@ class Agent:
     def _count_skipped(self, skipped: int, since_drained_s: float) -> None:
         """Positions not flown because a newer one was waiting. Those that all came within a
         control period of a read that left the link empty were sent bunched (a late autopilot,
-        or a link that held them back) and are counted apart: the agent was not behind."""
+        or a link that held them back) and are counted apart: the agent was not behind. Those
+        skipped while it commanded are counted apart too: they are control periods without a
+        setpoint of their own, where the others (a backlog read before it engaged) are not."""
         self.counters["samples_skipped"] += skipped
         if skipped and since_drained_s < self.timer.wall_period_s:
             self.counters["samples_arrived_together"] += skipped
+        if skipped and self.phase is Phase.ENGAGED:
+            self.counters["samples_skipped_commanding"] += skipped
 
     def conclude(self, tick: Tick | None, out: ControlOutput | None) -> None:
         """``run_once`` from the controller's output ``out`` for ``tick.row`` (None without one) on."""

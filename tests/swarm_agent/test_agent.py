@@ -777,6 +777,18 @@ def test_positions_that_came_together_within_a_period_of_an_empty_read_are_count
     assert flight.agent.counters["samples_skipped"] == 1 and flight.agent.counters["samples_arrived_together"] == 1
 
 
+def test_positions_skipped_while_commanding_are_counted_apart_from_those_skipped_before():
+    flight = Flight()
+    flight.agent.start()
+    _two_samples_read_after(flight, 2 * DT_S)  # read before it engaged: a backlog, no control period lost
+    assert flight.agent.counters["samples_skipped"] == 1
+    assert flight.agent.counters["samples_skipped_commanding"] == 0
+    flight.engaged()
+    _two_samples_read_after(flight, 2 * DT_S)
+    assert flight.agent.counters["samples_skipped"] == 2
+    assert flight.agent.counters["samples_skipped_commanding"] == 1
+
+
 # --- stale telemetry ----------------------------------------------------------------------------
 
 
