@@ -798,7 +798,7 @@ class Agent:
         self.counters["samples_skipped"] += skipped
         if skipped and since_drained_s < self.timer.wall_period_s:
             self.counters["samples_arrived_together"] += skipped
-        if skipped and self.phase is Phase.ENGAGED:
+        if skipped and self.commanding:
             self.counters["samples_skipped_commanding"] += skipped
 
     def conclude(self, tick: Tick | None, out: ControlOutput | None) -> None:
