@@ -189,7 +189,8 @@ def row(r: dict) -> str:
 
 
 HEADER = (f"{'N':>4} {'speedup':>7} {'RTF':>6} {'missed':>9} {'bunched':>8} {'lat p50ms':>9} {'lat p99ms':>9} "
-          f"{'SITL MB':>8} {'agent MB':>9} {'CPU':>7} {'/SITL':>6} {'/agent':>7} {'/obs':>6} {'loop':>6} {'stolen':>7} {'before':>7}")
+          f"{'SITL MB':>8} {'agent MB':>9} {'CPU':>7} {'/SITL':>6} {'/agent':>7} {'/obs':>6} {'loop':>6} {'stolen':>7} "
+          f"{'before':>7}")
 
 
 def main() -> None:
