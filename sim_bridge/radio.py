@@ -100,11 +100,20 @@ def hashed_key_uniform(base, receiver_id, sender_id, seq, stream):
     """U[0, 1) of (seed & 2**32-1, receiver, sender, seq, stream), all np.uint64 or uint64
     arrays: ``hashed_uniform``'s arithmetic, which the batch simulator's compiled kernel calls
     on scalars."""
+    return link_uniform(link_key(base, receiver_id, sender_id, stream), seq)
+
+
+def link_key(base, receiver_id, sender_id, stream):
+    """The part of ``hashed_key_uniform``'s key that a link's stream keeps for every seq: three of
+    its four rounds, which the compiled kernel computes once for a run of steps."""
     key = _splitmix64(base ^ (stream << np.uint64(40)))
     key = _splitmix64(key ^ receiver_id)
-    key = _splitmix64(key ^ (sender_id << np.uint64(16)))
-    key = _splitmix64(key ^ seq)
-    return (key >> np.uint64(11)) * _U53
+    return _splitmix64(key ^ (sender_id << np.uint64(16)))
+
+
+def link_uniform(key, seq):
+    """``hashed_key_uniform`` of message ``seq`` from its link's ``link_key``."""
+    return (_splitmix64(key ^ seq) >> np.uint64(11)) * _U53
 
 
 _M64 = 0xFFFFFFFFFFFFFFFF

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import math
 import os
 import sys
 from pathlib import Path
@@ -50,17 +51,28 @@ from sim_bridge.sitl.model import ModelParams
 from swarm_agent.core import control, frames
 
 _COMPILED_IN = (
-    frames.wrapped_pi,
     control._clamped_d2, control._normalise, control._shape, control._standoff_offset,
     control.avoidance_gradient_coeff, control.avoidance_of_squared,
     control.tracking_candidate, control.rotated_tracking, control.faded_tracking,
     control.auxiliary_velocities, control.turn_rate, control.euler_step,
     motion.unicycle_arc, motion.lagged_arcs, motion.half_turn_series,
-    radio_model._splitmix64, radio_model.hashed_key_uniform,
+    radio_model._splitmix64, radio_model.hashed_key_uniform, radio_model.link_key, radio_model.link_uniform,
     air_model.gust, air_model.course_over_ground, air_model.heading_rate, silence_model.orbit_turn_rate,
 )
 for _function in _COMPILED_IN:
     register_jitable(error_model="numpy")(_function)
+
+
+@overload(frames.wrapped_pi, jit_options={"error_model": "numpy"})
+def _wrapped_pi_compiled(angle_rad):
+    """``frames.wrapped_pi`` on a float, its fmod taken only where it changes something: within
+    (-2 pi, 2 pi) fmod returns its argument itself, exactly, and numba calls a helper for it."""
+    def wrapped_pi(angle_rad):
+        remainder = math.pi - angle_rad
+        if not -frames.TWO_PI < remainder < frames.TWO_PI:
+            remainder = np.fmod(remainder, frames.TWO_PI)
+        return math.pi - (remainder + frames.TWO_PI * (remainder < 0.0))
+    return wrapped_pi
 
 
 @overload(motion.half_turn_cos_sinc, jit_options={"error_model": "numpy"})
@@ -253,8 +265,9 @@ def _sample_buffers(first: int, run: int, sample_every: int, n: int):
 
 
 @numba.njit(error_model="numpy", inline="always")
-def _near_pairs(position, a, b, range_m, near_a, near_b, near_d2):
-    """The candidates within range, in their order (``NeighbourSearch.pairs``); their count."""
+def _near_pairs(position, a, b, range_m, near_a, near_b, near_d2, near_k):
+    """The candidates within range, in their order (``NeighbourSearch.pairs``), and the index of
+    each among the candidates; their count."""
     m = 0
     limit = range_m * range_m
     for k in range(len(a)):
@@ -262,24 +275,35 @@ def _near_pairs(position, a, b, range_m, near_a, near_b, near_d2):
         dy = position[a[k], 1] - position[b[k], 1]
         d2 = dx * dx + dy * dy
         if d2 <= limit:
-            near_a[m], near_b[m], near_d2[m] = a[k], b[k], d2
+            near_a[m], near_b[m], near_d2[m], near_k[m] = a[k], b[k], d2, k
             m += 1
     return m
 
 
+# x*x + y*y this far below b*b: hypot(x, y) < b whatever the rounding of either (each is within
+# a few 1e-16 of the exact value), so the tally needs no hypot to know that it changes nothing
+_SURELY_BELOW = 1.0 - 1e-12
+
+
 @numba.njit(error_model="numpy", inline="always")
 def _tally_rows(t_s, position, aux, desired, silent, tally):
-    """``SwarmTally.update``, per aircraft: |z - z^alpha| and |z - z^d|, of the agents not silent."""
+    """``SwarmTally.update``, per aircraft: |z - z^alpha| and |z - z^d|, of the agents not silent;
+    each hypot taken only where it may raise a maximum or pass r_B (``_SURELY_BELOW``), the same
+    figures as taking it at every step."""
     max_aux_offset, peak_error, last_off_track, r_b = tally[5], tally[6], tally[7], tally[12]
     for i in range(len(position)):
         if silent[i]:
             continue
-        offset = np.hypot(position[i, 0] - aux[i, 0], position[i, 1] - aux[i, 1])
-        max_aux_offset[i] = np.maximum(max_aux_offset[i], offset)
-        error = np.hypot(position[i, 0] - desired[i, 0], position[i, 1] - desired[i, 1])
-        peak_error[i] = np.maximum(peak_error[i], error)
-        if error > r_b[i]:
-            last_off_track[i] = t_s
+        dx, dy = position[i, 0] - aux[i, 0], position[i, 1] - aux[i, 1]
+        if not (dx * dx + dy * dy < max_aux_offset[i] * max_aux_offset[i] * _SURELY_BELOW):
+            max_aux_offset[i] = np.maximum(max_aux_offset[i], np.hypot(dx, dy))
+        ex, ey = position[i, 0] - desired[i, 0], position[i, 1] - desired[i, 1]
+        bound = min(peak_error[i], r_b[i])
+        if not (ex * ex + ey * ey < bound * bound * _SURELY_BELOW):
+            error = np.hypot(ex, ey)
+            peak_error[i] = np.maximum(peak_error[i], error)
+            if error > r_b[i]:
+                last_off_track[i] = t_s
 
 
 @numba.njit(error_model="numpy", inline="always")
@@ -368,13 +392,26 @@ def _publish(step, aux, loiter_point, radio):
 
 
 @numba.njit(error_model="numpy", inline="always")
-def _heard_age(step, last_seq, base, r_id, s_id, every, depth, first_age, loss, latency, jitter, dt_s):
+def _link_keys(a, b, radio, keys):
+    """Into ``keys`` (4, candidates): each candidate pair's ``radio.link_key`` for the loss of
+    a's link from b, of b's from a, then for the jitter of each, which hold for every seq."""
+    ids, seed_base = radio[5], radio[6]
+    for k in range(len(a)):
+        i, j = a[k], b[k]
+        keys[0, k] = radio_model.link_key(seed_base[i], ids[i], ids[j], radio_model.LOSS_STREAM)
+        keys[1, k] = radio_model.link_key(seed_base[j], ids[j], ids[i], radio_model.LOSS_STREAM)
+        keys[2, k] = radio_model.link_key(seed_base[i], ids[i], ids[j], radio_model.JITTER_STREAM)
+        keys[3, k] = radio_model.link_key(seed_base[j], ids[j], ids[i], radio_model.JITTER_STREAM)
+
+
+@numba.njit(error_model="numpy", inline="always")
+def _heard_age(step, last_seq, loss_key, jitter_key, every, depth, first_age, loss, latency, jitter, dt_s):
     """``DelayedNeighbourView.heard`` for one link, on scalars: the age in steps of the newest
     state delivered and arrived within the view's depth; the depth where none has (a ghost once
-    the view is full), -1 before it is. Each state's fate is its draws' as there, but a draw is
-    made only where it decides: a jitter no larger than ``jitter_s`` cannot make a state late
-    that its latency plus ``jitter_s`` has brought, and a state not yet arrived is not heard
-    whether it is lost or not."""
+    the view is full), -1 before it is. Each state's fate is its draws' as there (from the
+    link's ``radio.link_key`` of each stream), but a draw is made only where it decides: a
+    jitter no larger than ``jitter_s`` cannot make a state late that its latency plus
+    ``jitter_s`` has brought, and a state not yet arrived is not heard whether it is lost or not."""
     latest = latency + jitter  # no state arrives later than this after it was sent
     now = step * dt_s + 1e-12
     for age in range(first_age, min(depth, step + 1)):
@@ -385,11 +422,9 @@ def _heard_age(step, last_seq, base, r_id, s_id, every, depth, first_age, loss, 
         if sent + latency > now:  # not arrived, whatever its jitter
             continue
         if jitter != 0.0 and sent + latest > now and not (
-                sent + (latency + jitter * radio_model.hashed_key_uniform(base, r_id, s_id, np.uint64(seq),
-                                                                          radio_model.JITTER_STREAM)) <= now):
+                sent + (latency + jitter * radio_model.link_uniform(jitter_key, np.uint64(seq))) <= now):
             continue  # its jitter not yet over
-        if loss > 0.0 and not (radio_model.hashed_key_uniform(base, r_id, s_id, np.uint64(seq),
-                                                              radio_model.LOSS_STREAM) >= loss):
+        if loss > 0.0 and not (radio_model.link_uniform(loss_key, np.uint64(seq)) >= loss):
             continue  # lost
         return age
     return depth if step >= depth else -1  # beyond the view's depth: still a ghost, never dropped
@@ -430,12 +465,13 @@ def _add_link(i, ox, oy, r_alpha, h_alpha, big_alpha, fades, cx, cy, detection):
 
 
 @numba.njit(error_model="numpy", inline="always")
-def _link_sums(step, dt_s, aux, near_a, near_b, m, radii, law, radio, cx, cy, detection):
+def _link_sums(step, dt_s, aux, near_a, near_b, near_k, m, keys, radii, law, radio, cx, cy, detection):
     """c_i = sum_j dA(z^a_i, z^a_j, r^a, h^a)/dz^a_i (eq. 5) and, for eq. 9, sum_j A(., ., r^a, R^a),
     summed in the NumPy engine's link order: every pair's first row, then every pair's second;
-    z^a_j as the radio carried it (``_heard_age``, ghosts included) where it is not ideal."""
+    z^a_j as the radio carried it (``_heard_age`` on the pair's ``keys``, ghosts included) where
+    it is not ideal."""
     r_alpha, h_alpha, big_alpha = radii[2], radii[3], radii[4]
-    (through_view, history, loiter, last_loiter, last_seq, ids, seed_base, every, depth, first_age, loss, latency,
+    (through_view, history, loiter, last_loiter, last_seq, _, _, every, depth, first_age, loss, latency,
      jitter, ghost_after, counts) = radio
     stale = heard = ghosts = 0
     cx[:] = 0.0
@@ -448,8 +484,8 @@ def _link_sums(step, dt_s, aux, near_a, near_b, m, radii, law, radio, cx, cy, de
             if not through_view:  # the ideal radio: this very step's auxiliary
                 heard_x, heard_y = aux[j, 0], aux[j, 1]
             else:
-                age = _heard_age(step, last_seq[j], seed_base[i], ids[i], ids[j], every, depth, first_age, loss,
-                                 latency, jitter, dt_s)
+                age = _heard_age(step, last_seq[j], keys[side, near_k[k]], keys[2 + side, near_k[k]], every, depth,
+                                 first_age, loss, latency, jitter, dt_s)
                 if age < 0:
                     stale += 1
                     continue
@@ -569,7 +605,10 @@ def _fly_steps(first, steps, dt_s, desired, desired_dot, state, gains, radii, la
     a, b = pairs
     radio, silence = world[0], world[1]
     silent, loiter_point, reposition_every = silence[1], silence[5], silence[6]
-    near_a, near_b, near_d2 = np.empty_like(a), np.empty_like(b), np.empty(len(a))
+    near_a, near_b, near_d2, near_k = np.empty_like(a), np.empty_like(b), np.empty(len(a)), np.empty_like(a)
+    keys = np.empty((4, len(a) if radio[0] else 0), dtype=np.uint64)
+    if radio[0]:
+        _link_keys(a, b, radio, keys)
     cx, cy, detection = np.empty(n), np.empty(n), np.empty(n)
     course, ground_speed = np.empty(n), np.empty(n)
     avoiding = np.empty(n, dtype=np.bool_)
@@ -582,13 +621,13 @@ def _fly_steps(first, steps, dt_s, desired, desired_dot, state, gains, radii, la
             _fall_silent(step, t_s, silence, radio)
         if radio[0] and step % reposition_every == 0:  # the loiter points: only peers read them
             _reposition(state[0], silent, loiter_point)
-        m = _near_pairs(state[0], a, b, radii[0], near_a, near_b, near_d2)
+        m = _near_pairs(state[0], a, b, radii[0], near_a, near_b, near_d2, near_k)
         _tally_rows(t_s, state[0], state[2], desired[j], silent, tally)
         _tally_pairs(t_s, state[2], silent, group, near_a, near_b, near_d2, m, tally)
         _tracks_close(t_s, desired[j], track_pairs[0], track_pairs[1], radii[1], group, tally[9])
         if radio[0]:
             _publish(step, state[2], loiter_point, radio)
-        _link_sums(step, dt_s, state[2], near_a, near_b, m, radii, law, radio, cx, cy, detection)
+        _link_sums(step, dt_s, state[2], near_a, near_b, near_k, m, keys, radii, law, radio, cx, cy, detection)
         _blow(step, world[2], state[1], gains[0], course, ground_speed)
         _control_rows(state, course, ground_speed, desired[j], desired_dot[j], cx, cy, detection, gains, radii, law,
                       standoff, out)

@@ -7,7 +7,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from sim_bridge.radio import DelayedNeighbourView, LinkModel, RadioParams, add_radio_overrides, radio_with_overrides
+from sim_bridge.radio import (DelayedNeighbourView, LinkModel, RadioParams, add_radio_overrides, link_key, link_uniform,
+                              radio_with_overrides)
 from swarm_agent.core.neighbours import NeighbourTable
 from swarm_agent.messages import PeerState
 from swarm_agent.config.errors import ConfigError
@@ -156,6 +157,17 @@ def test_one_message_fate_equals_the_vectorised_fate_bit_for_bit(receiver, sende
     assert link.uniform_one(receiver, sender, seq, 1) == float(link._uniform(receiver, sender, seq, 1))
     assert link.delivered_one(receiver, sender, seq) == bool(link.delivered(receiver, sender, seq))
     assert link.latency_one_s(receiver, sender, seq) == float(link.latency_s(receiver, sender, seq))
+
+
+@given(st.integers(1, 65535), st.integers(1, 65535), st.lists(st.integers(0, 2**63), min_size=1, max_size=5),
+       st.integers(0, 2**32 - 1), st.sampled_from([1, 2]))
+def test_a_links_key_kept_for_every_seq_draws_each_message_as_the_live_radio_does(receiver, sender, seqs, seed,
+                                                                                     stream):
+    link = LinkModel(RadioParams(loss_probability=0.4, latency_s=0.02, jitter_s=0.03, seed=seed))
+    with np.errstate(over="ignore"):
+        key = link_key(np.uint64(seed), np.uint64(receiver), np.uint64(sender), np.uint64(stream))
+        draws = [float(link_uniform(key, np.uint64(seq))) for seq in seqs]
+    assert draws == [link.uniform_one(receiver, sender, seq, stream) for seq in seqs]
 
 
 def test_command_line_overrides_replace_the_radio_table_in_its_units():
