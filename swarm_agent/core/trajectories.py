@@ -213,13 +213,38 @@ class _PolylineArrays:
         self._rows = np.arange(p)
 
     def evaluate(self, t_s) -> tuple[np.ndarray, np.ndarray]:
-        """Points and velocities (P, 2) at a time ``t_s``, or (T, P, 2) at times of shape (T, 1)."""
-        s = self.speed * np.maximum(t_s, 0.0)
-        s = np.where(self.loop, np.fmod(s, self.total), s)
-        leg = np.clip((self.cumulative <= s[..., None]).sum(axis=-1) - 1, 0, self.last_leg)
-        along = s - self.cumulative[self._rows, leg]
-        unit = self.units[self._rows, leg]
-        return self.starts[self._rows, leg] + unit * along[..., None], unit * self.speed[:, None]
+        """Points and velocities (P, 2) at a time ``t_s``, or (T, P, 2) at times of shape (T, 1).
+
+        Over many times, a polyline on the same leg at the earliest and the latest of them is on
+        it at every one (its path length grows with time, and a loop's does too while it does not
+        come round to its start): its leg is found, and read, once."""
+        raw = self.speed * np.maximum(t_s, 0.0)
+        s = np.where(self.loop, np.fmod(raw, self.total), raw)
+        if np.ndim(s) < 2:
+            return self._on_legs(self._rows, s, self._leg(slice(None), s))
+        t = np.reshape(t_s, -1)
+        first, last = int(np.argmin(t)), int(np.argmax(t))
+        ends = self._leg(slice(None), s[[first, last]])
+        unwrapped = (s[last] >= s[first]) & (raw[last] - raw[first] < 0.5 * self.total)
+        steady = (ends[0] == ends[1]) & (~self.loop | unwrapped)
+        pos, vel = self._on_legs(self._rows, s, ends[0])
+        vel = np.broadcast_to(vel, pos.shape).copy()
+        moving = np.flatnonzero(~steady)
+        if moving.size:
+            s_moving = s[:, moving]
+            pos[:, moving], vel[:, moving] = self._on_legs(moving, s_moving, self._leg(moving, s_moving))
+        return pos, vel
+
+    def _leg(self, rows, s):
+        """The leg that each polyline of ``rows`` is on at path lengths ``s`` (..., its rows)."""
+        return np.clip((self.cumulative[rows] <= s[..., None]).sum(axis=-1) - 1, 0, self.last_leg[rows])
+
+    def _on_legs(self, rows, s, leg):
+        """Points and velocities of the polylines ``rows`` at path lengths ``s`` along legs ``leg``
+        (of the shape of ``s``, or one a polyline)."""
+        unit = self.units[rows, leg]
+        along = s - self.cumulative[rows, leg]
+        return self.starts[rows, leg] + unit * along[..., None], unit * self.speed[rows, None]
 
 
 # --- Parsing -------------------------------------------------------------------------------

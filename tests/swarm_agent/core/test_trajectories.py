@@ -127,6 +127,21 @@ def test_one_line_or_polyline_a_vehicle_evaluated_together_is_each_alone_exactly
             assert np.array_equal(pos[i, k], alone_pos[0, 0]) and np.array_equal(vel[i, k], alone_vel[0, 0])
 
 
+@given(st.lists(polylines, min_size=1, max_size=6), times, st.floats(0.01, 20.0), st.integers(1, 300),
+       st.booleans())
+def test_polylines_over_a_run_of_times_are_where_each_time_alone_puts_them_exactly(terms, start, step, count,
+                                                                                 backwards):
+    """A run of times, as the batch simulator evaluates them, over legs, waypoints and loops'
+    ends, in either order: bit for bit the positions and velocities of each time alone."""
+    tracks = DesiredTracks([Trajectory((term,)) for term in terms])
+    ts = start + step * np.arange(count)
+    ts = ts[::-1] if backwards else ts
+    pos, vel = tracks.evaluate(ts)
+    for i, t in enumerate(ts):
+        alone_pos, alone_vel = tracks.evaluate(float(t))
+        assert np.array_equal(pos[i], alone_pos) and np.array_equal(vel[i], alone_vel)
+
+
 @pytest.mark.parametrize(
     "spec, field",
     [
