@@ -3,7 +3,8 @@ firmware and on our SITL (docs/mavlink.md, "Operator handoff"): MAVProxy's ``gui
 an aircraft its agent commands is never overridden: the agent sees its target point moved,
 stops commanding and says so, the aircraft flies to the operator's point, and the agent waits
 until MAVProxy hands GUIDED back with DO_GUIDED_MASTER. MAVProxy signs with the aircraft's key,
-as an operator's ground station must once the run has keyed the autopilot."""
+as an operator's ground station must once the run has keyed the autopilot. The go-to is sent
+just after a reposition, away from the window where the docs say it may be overwritten."""
 
 from __future__ import annotations
 
@@ -55,6 +56,10 @@ def test_mavproxys_go_to_is_never_overridden_and_the_agent_commands_again_only_w
             mp.expect(r"Setup signing key")  # before the go-to: unsigned, the autopilot would refuse it
             run.fly(until_s=30.0)
             assert not _not_commanding(run)
+            # just after a reposition, a period from the next: a go-to landing within a control
+            # period of one may be overwritten unseen (docs/mavlink.md, "What is not covered")
+            held = run.observer.latest_state(1).loiter_point_m
+            wait_until(lambda: run.observer.latest_state(1).loiter_point_m != held, "a reposition", period_s=0.005)
             here = run.observer.latest_truth(1)
             goal = (here.east_m, here.north_m + GO_TO_NORTH_M)
             lat, lon, _ = enu_to_geodetic(*goal, 0.0, scenario.origin)
